@@ -1,0 +1,334 @@
+//! [`Engine`]: the operations the CLI and the daemon share — import through the cache,
+//! tessellate through the cache, export — over any [`Kernel`].
+
+use crate::error::{Error, Result};
+use crate::export::{self, ExportScene, Format};
+use crate::import::{build_scene, ImportOptions};
+use crate::kernel::{Kernel, KernelError};
+use crate::mesh::Mesh;
+use crate::progress::{Progress, StopReason};
+use crate::scene::Scene;
+use crate::source::StepSource;
+use crate::store::Store;
+use crate::tessellation::{self, TessellationParams};
+use crate::weld::weld;
+use rayon::prelude::*;
+use std::io::{Seek, Write};
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tracing::{info, info_span, warn};
+
+/// Limits that keep one request from running away.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Most triangles a part may be expected to get before meshing is refused.
+    /// Default value: 5,000,000.
+    pub triangle_budget: u64,
+    /// Longest the kernel may mesh one part. Default value: 120 s.
+    pub part_time_budget: Duration,
+    /// Longest a STEP import may take; `None` for no limit. Default value: `None`.
+    pub import_time_budget: Option<Duration>,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            triangle_budget: 5_000_000,
+            part_time_budget: Duration::from_secs(120),
+            import_time_budget: None,
+        }
+    }
+}
+
+/// Result of an import.
+#[derive(Debug, Clone)]
+pub struct Imported {
+    /// The scene.
+    pub scene: Scene,
+    /// True when it came from the cache and the STEP reader did not run.
+    pub cached: bool,
+    /// Time spent.
+    pub elapsed: Duration,
+}
+
+/// What tessellating a scene did, per part.
+#[derive(Debug, Clone, Default)]
+pub struct TessellationReport {
+    /// Per prototype: its mesh's triangle count (0 when it failed or is empty).
+    pub triangles: Vec<usize>,
+    /// Parts whose mesh came from the cache.
+    pub cached: usize,
+    /// Parts meshed now.
+    pub meshed: usize,
+    /// Parts that failed, with the message naming each.
+    pub failures: Vec<String>,
+    /// Notes worth showing (failed faces, open shells).
+    pub warnings: Vec<String>,
+    /// Wall time.
+    pub elapsed: Duration,
+}
+
+/// The engine: a kernel plus the cache.
+#[derive(Clone)]
+pub struct Engine {
+    kernel: Arc<dyn Kernel>,
+    store: Store,
+    limits: Limits,
+}
+
+impl Engine {
+    /// An engine over `kernel` and `store`.
+    pub fn new(kernel: Arc<dyn Kernel>, store: Store, limits: Limits) -> Engine {
+        Engine { kernel, store, limits }
+    }
+
+    /// The cache.
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
+    /// The kernel's version.
+    pub fn kernel_version(&self) -> String {
+        self.kernel.version()
+    }
+
+    /// Imports a file: from the cache when its content was imported before with the same
+    /// options, else through the kernel (and then cached).
+    pub fn import_file(&self, path: &Path, options: &ImportOptions, progress: &Progress) -> Result<Imported> {
+        let source = StepSource::read(path)?;
+        self.import_source(source, options, progress)
+    }
+
+    /// Imports checked bytes.
+    pub fn import_source(&self, source: StepSource, options: &ImportOptions, progress: &Progress) -> Result<Imported> {
+        let started = Instant::now();
+        let id = options.scene_id(&source.hash);
+        let _span = info_span!("import", file = %source.name, scene = %id).entered();
+        if let Some(scene) = self.store.scene(&id)? {
+            info!(parts = scene.prototypes.len(), "scene found in the cache");
+            return Ok(Imported {
+                scene,
+                cached: true,
+                elapsed: started.elapsed(),
+            });
+        }
+        let import_progress = progress.child(self.limits.import_time_budget);
+        let doc = self
+            .kernel
+            .read_step(&source.data, &source.name, &import_progress)
+            .map_err(|e| match stop_error(&import_progress, e) {
+                KernelError::Cancelled => Error::Cancelled,
+                e => Error::Import {
+                    file: source.name.clone(),
+                    source: e,
+                },
+            })?;
+        let (scene, breps) = build_scene(id, &source.name, doc, options, TessellationParams::default())?;
+        self.store.put_scene(&scene, &breps)?;
+        info!(
+            parts = scene.prototypes.len(),
+            nodes = scene.nodes.len(),
+            elapsed_ms = started.elapsed().as_millis() as u64,
+            "imported"
+        );
+        Ok(Imported {
+            scene,
+            cached: false,
+            elapsed: started.elapsed(),
+        })
+    }
+
+    /// The scene with `id` from the cache.
+    pub fn scene(&self, id: &crate::scene::SceneId) -> Result<Scene> {
+        self.store.scene(id)?.ok_or_else(|| Error::UnknownScene(id.0.clone()))
+    }
+
+    /// Sets the tessellation parameters of the given prototypes (all when `parts` is None) and
+    /// stores the scene, so later exports use them.
+    pub fn set_params(&self, scene: &mut Scene, parts: Option<&[usize]>, params: TessellationParams) -> Result<()> {
+        params.validate()?;
+        match parts {
+            Some(parts) => {
+                for &p in parts {
+                    if let Some(proto) = scene.prototypes.get_mut(p) {
+                        proto.params = params;
+                    }
+                }
+            }
+            None => scene.prototypes.iter_mut().for_each(|p| p.params = params),
+        }
+        self.store.update_scene(scene)?;
+        Ok(())
+    }
+
+    /// The mesh of every prototype at its current parameters, from the cache or meshed now (in
+    /// parallel). A part that fails is reported and left without a mesh; the call fails only
+    /// when no part could be meshed, or when cancelled. `on_part(done, total)` is called as
+    /// parts finish.
+    pub fn meshes(
+        &self,
+        scene: &Scene,
+        progress: &Progress,
+        on_part: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
+        let started = Instant::now();
+        let _span = info_span!("tessellate", scene = %scene.id, parts = scene.prototypes.len()).entered();
+        let done = AtomicUsize::new(0);
+        let total = scene.prototypes.len();
+        let results: Vec<PartOutcome> = scene
+            .prototypes
+            .par_iter()
+            .map(|proto| {
+                let outcome = self.part_mesh(proto, progress);
+                on_part(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                outcome
+            })
+            .collect();
+        if progress.stop_reason() == Some(StopReason::Cancelled) {
+            return Err(Error::Cancelled);
+        }
+
+        let mut report = TessellationReport::default();
+        let mut meshes = Vec::with_capacity(results.len());
+        for (proto, outcome) in scene.prototypes.iter().zip(results) {
+            match outcome {
+                PartOutcome::Mesh { mesh, cached } => {
+                    if cached {
+                        report.cached += 1;
+                    } else {
+                        report.meshed += 1;
+                    }
+                    if mesh.failed_faces > 0 {
+                        report.warnings.push(format!(
+                            "part '{}' ({}): {} of {} faces could not be triangulated",
+                            proto.name, proto.id, mesh.failed_faces, mesh.face_count
+                        ));
+                    }
+                    report.triangles.push(mesh.triangle_count());
+                    meshes.push(Some(mesh));
+                }
+                PartOutcome::Empty => {
+                    report.triangles.push(0);
+                    meshes.push(None);
+                }
+                PartOutcome::Failed(e) => {
+                    warn!(part = %proto.id, name = %proto.name, error = %e, "part not tessellated");
+                    report.failures.push(e.to_string());
+                    report.triangles.push(0);
+                    meshes.push(None);
+                }
+            }
+        }
+        if meshes.iter().all(Option::is_none) {
+            if let Some(first) = report.failures.first() {
+                return Err(Error::NothingMeshed {
+                    file: scene.source_name.clone(),
+                    first: first.clone(),
+                });
+            }
+        }
+        report.elapsed = started.elapsed();
+        info!(
+            meshed = report.meshed,
+            cached = report.cached,
+            failed = report.failures.len(),
+            elapsed_ms = report.elapsed.as_millis() as u64,
+            "tessellated"
+        );
+        Ok((meshes, report))
+    }
+
+    fn part_mesh(&self, proto: &crate::scene::Prototype, progress: &Progress) -> PartOutcome {
+        let part_err = |reason: String| {
+            PartOutcome::Failed(Error::Part {
+                id: proto.id.0.clone(),
+                name: proto.name.clone(),
+                reason,
+            })
+        };
+        if proto.shape.faces() == 0 {
+            return PartOutcome::Empty;
+        }
+        match self.store.mesh(&proto.brep, &proto.params) {
+            Ok(Some(mesh)) => {
+                return PartOutcome::Mesh {
+                    mesh: Arc::new(mesh),
+                    cached: true,
+                }
+            }
+            Ok(None) => {}
+            Err(e) => return PartOutcome::Failed(e.into()),
+        }
+        let kernel_params = match tessellation::resolve(&proto.params, &proto.shape, self.limits.triangle_budget) {
+            Ok(p) => p,
+            Err(e) => return part_err(e.to_string()),
+        };
+        let brep = match self.store.brep(&proto.brep) {
+            Ok(Some(b)) => b,
+            Ok(None) => return PartOutcome::Failed(Error::MissingBrep(proto.name.clone())),
+            Err(e) => return PartOutcome::Failed(e.into()),
+        };
+        let part_progress = progress.child(Some(self.limits.part_time_budget));
+        let raw = match self.kernel.tessellate(&brep, &kernel_params, &part_progress) {
+            Ok(raw) => raw,
+            Err(e) => {
+                return match stop_error(&part_progress, e) {
+                    KernelError::TimedOut => part_err(format!(
+                        "meshing took longer than the {} s budget at chord tolerance {:.4}; use a coarser tolerance",
+                        self.limits.part_time_budget.as_secs(),
+                        kernel_params.deflection
+                    )),
+                    e => part_err(e.to_string()),
+                }
+            }
+        };
+        let mesh = weld(&raw, proto.params.angle_deg, kernel_params.deflection.max(1e-9));
+        if let Err(e) = self.store.put_mesh(&proto.brep, &proto.params, &mesh) {
+            return PartOutcome::Failed(e.into());
+        }
+        PartOutcome::Mesh {
+            mesh: Arc::new(mesh),
+            cached: false,
+        }
+    }
+
+    /// Writes `scene` with `meshes` (from [`Engine::meshes`]) as `format` to `out`.
+    pub fn export(
+        &self,
+        scene: &Scene,
+        meshes: &[Option<Arc<Mesh>>],
+        format: Format,
+        out: &mut (impl Write + Seek),
+    ) -> Result<()> {
+        let _span = info_span!("export", scene = %scene.id, ?format).entered();
+        match format {
+            Format::Glb => {
+                let resolved = ExportScene::new(scene, meshes, 1.0);
+                export::gltf::write_glb(&resolved, out)?;
+            }
+            Format::Fbx => {
+                let resolved = ExportScene::new(scene, meshes, 0.01);
+                export::fbx::write_fbx(&resolved, out)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+enum PartOutcome {
+    Mesh { mesh: Arc<Mesh>, cached: bool },
+    Empty,
+    Failed(Error),
+}
+
+/// A kernel error, corrected by what the progress knows: a kernel that stopped because the
+/// budget ran out says "cancelled"; the progress knows it was the budget.
+fn stop_error(progress: &Progress, e: KernelError) -> KernelError {
+    match progress.stop_reason() {
+        Some(StopReason::TimedOut) => KernelError::TimedOut,
+        Some(StopReason::Cancelled) => KernelError::Cancelled,
+        None => e,
+    }
+}

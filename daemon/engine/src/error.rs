@@ -1,0 +1,75 @@
+//! The engine's error type. Every variant names what failed (file, part, field) so that the
+//! CLI can print it as is and the daemon can map it to one precise status code.
+
+use crate::export::ExportError;
+use crate::import::NoGeometry;
+use crate::kernel::KernelError;
+use crate::source::SourceError;
+use crate::store::StoreError;
+use crate::tessellation::ParamsError;
+
+/// Result with the engine's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// What can go wrong in the engine.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The input file cannot be read or is not STEP.
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// The kernel failed to read the file.
+    #[error("cannot import {file}: {source}")]
+    Import {
+        /// The file.
+        file: String,
+        /// The kernel's failure.
+        source: KernelError,
+    },
+    /// The file holds nothing to mesh.
+    #[error(transparent)]
+    NoGeometry(#[from] NoGeometry),
+    /// Tessellation parameters out of range (not specific to one part).
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    /// One part cannot be tessellated with the requested parameters, or the kernel failed on it.
+    #[error("part '{name}' ({id}): {reason}")]
+    Part {
+        /// The part's id.
+        id: String,
+        /// The part's name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// No part of the scene produced a mesh.
+    #[error("no part of {file} could be tessellated; first failure: {first}")]
+    NothingMeshed {
+        /// The file.
+        file: String,
+        /// The first part failure.
+        first: String,
+    },
+    /// The cache failed.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// A scene id that the cache does not hold.
+    #[error("no scene with id {0} in the cache")]
+    UnknownScene(String),
+    /// A part id that the scene does not hold.
+    #[error("scene {scene} has no part with id {part}")]
+    UnknownPart {
+        /// The scene.
+        scene: String,
+        /// The part id asked for.
+        part: String,
+    },
+    /// The scene refers to a B-rep the cache lacks (the cache was damaged).
+    #[error("the cache lacks the B-rep of part '{0}'; re-import the file")]
+    MissingBrep(String),
+    /// Writing the output failed.
+    #[error(transparent)]
+    Export(#[from] ExportError),
+    /// The caller cancelled.
+    #[error("cancelled")]
+    Cancelled,
+}

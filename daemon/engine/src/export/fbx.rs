@@ -1,0 +1,441 @@
+//! FBX 7.4 binary writer (through fbxcel's low-level writer).
+//!
+//! Centimetres, Y-up, `UnitScaleFactor` 1 (see [`super`]). The object graph is the one Blender,
+//! Unity and Unreal read: a `Model` per node (type `Mesh` for parts, `Null` for assemblies, each
+//! with its `NodeAttribute` or `Geometry`), one `Geometry` per prototype connected to every
+//! `Model` that shows it, and `Material`s connected to each `Model` in slot order (so instances
+//! may differ in colour while sharing geometry). Normals are per polygon vertex; materials per
+//! polygon; UVs, when the mesh has them, per polygon vertex through an index.
+//!
+//! Transforms are `Lcl Translation`, `Lcl Rotation` (degrees, Euler XYZ: X applied first) and
+//! `Lcl Scaling` (-1 on X for a mirrored placement).
+
+use super::{ExportError, ExportScene};
+use crate::scene::Transform;
+use fbxcel::low::v7400::ArrayAttributeEncoding;
+use fbxcel::low::FbxVersion;
+use fbxcel::writer::v7400::binary::{FbxFooter, Writer};
+use std::io::{Seek, Write};
+
+// The FBX SDK checks the file id and footer against the creation time; these three values are
+// a consistent set (the fixed time that Blender's exporter also writes).
+const FILE_ID: [u8; 16] = [
+    0x28, 0xb3, 0x2a, 0xeb, 0xb6, 0x24, 0xcc, 0xc2, 0xbf, 0xc8, 0xb0, 0x2a, 0xa9, 0x2b, 0xfc, 0xf1,
+];
+const CREATION_TIME: &str = "1970-01-01 10:00:00:000";
+const FOOTER_ID: [u8; 16] = [
+    0xfa, 0xbc, 0xab, 0x09, 0xd0, 0xc8, 0xd4, 0x66, 0xb1, 0x76, 0xfb, 0x83, 0x1c, 0xf7, 0x26, 0x7e,
+];
+
+type W<S> = Writer<S>;
+
+fn err(e: impl std::fmt::Display) -> ExportError {
+    ExportError::Fbx(e.to_string())
+}
+
+/// Writes `scene` (resolved with centimetres as output unit) as FBX 7.4 binary to `out`.
+pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), ExportError> {
+    let mut w = Writer::new(out, FbxVersion::V7_4).map_err(err)?;
+    header(&mut w)?;
+    global_settings(&mut w)?;
+    documents(&mut w)?;
+    node0(&mut w, "References", |_| Ok(()))?;
+
+    // Object ids: stable per position, so the same scene writes the same file.
+    let geometry_id = |m: usize| 1_000_000 + m as i64;
+    let model_id = |n: usize| 2_000_000 + n as i64;
+    let attribute_id = |n: usize| 3_000_000 + n as i64;
+    let material_id = |m: usize| 4_000_000 + m as i64;
+    let null_nodes = scene.nodes.iter().filter(|n| n.mesh.is_none()).count();
+
+    definitions(
+        &mut w,
+        &[
+            ("GlobalSettings", 1),
+            ("Model", scene.nodes.len()),
+            ("Geometry", scene.meshes.len()),
+            ("Material", scene.materials.len()),
+            ("NodeAttribute", null_nodes),
+        ],
+    )?;
+
+    node0(&mut w, "Objects", |w| {
+        for (i, m) in scene.meshes.iter().enumerate() {
+            geometry(w, geometry_id(i), &m.name, m, scene.scale)?;
+        }
+        for (i, m) in scene.materials.iter().enumerate() {
+            material(w, material_id(i), &m.name, m.linear)?;
+        }
+        for (i, n) in scene.nodes.iter().enumerate() {
+            if n.mesh.is_none() {
+                let mut a = w.new_node("NodeAttribute").map_err(err)?;
+                a.append_i64(attribute_id(i)).map_err(err)?;
+                a.append_string_direct(&object_name(&n.name, "NodeAttribute")).map_err(err)?;
+                a.append_string_direct("Null").map_err(err)?;
+                leaf_str(w, "TypeFlags", "Null")?;
+                w.close_node().map_err(err)?;
+            }
+            model(w, model_id(i), &n.name, n.mesh.is_some(), &n.transform)?;
+        }
+        Ok(())
+    })?;
+
+    node0(&mut w, "Connections", |w| {
+        for (i, n) in scene.nodes.iter().enumerate() {
+            let parent = n.parent.map_or(0, model_id);
+            connect(w, model_id(i), parent)?;
+            match &n.mesh {
+                Some((m, materials)) => {
+                    connect(w, geometry_id(*m), model_id(i))?;
+                    for &mat in materials {
+                        connect(w, material_id(mat), model_id(i))?;
+                    }
+                }
+                None => connect(w, attribute_id(i), model_id(i))?,
+            }
+        }
+        Ok(())
+    })?;
+
+    let footer = FbxFooter {
+        unknown1: Some(&FOOTER_ID),
+        ..Default::default()
+    };
+    w.finalize_and_flush(&footer).map_err(err)?;
+    Ok(())
+}
+
+/// "Name\0\x01Class": how FBX binary spells an object's name and class in one string.
+fn object_name(name: &str, class: &str) -> String {
+    // A NUL inside a name would cut it; CAD names do not need one.
+    let clean: String = name.chars().filter(|&c| c != '\0').collect();
+    format!("{clean}\u{0}\u{1}{class}")
+}
+
+fn node0<S: Write + Seek>(
+    w: &mut W<S>,
+    name: &str,
+    body: impl FnOnce(&mut W<S>) -> Result<(), ExportError>,
+) -> Result<(), ExportError> {
+    w.new_node(name).map_err(err)?;
+    body(w)?;
+    w.close_node().map_err(err)
+}
+
+fn leaf_i32<S: Write + Seek>(w: &mut W<S>, name: &str, v: i32) -> Result<(), ExportError> {
+    w.new_node(name).map_err(err)?.append_i32(v).map_err(err)?;
+    w.close_node().map_err(err)
+}
+
+fn leaf_str<S: Write + Seek>(w: &mut W<S>, name: &str, v: &str) -> Result<(), ExportError> {
+    w.new_node(name).map_err(err)?.append_string_direct(v).map_err(err)?;
+    w.close_node().map_err(err)
+}
+
+/// One `P:` entry of a `Properties70` block.
+enum Prop<'a> {
+    Int(i32),
+    Double(f64),
+    Vec3([f64; 3]),
+    Str(&'a str),
+    Time(i64),
+}
+
+fn prop<S: Write + Seek>(w: &mut W<S>, name: &str, ty: &str, label: &str, flags: &str, v: Prop<'_>) -> Result<(), ExportError> {
+    let mut a = w.new_node("P").map_err(err)?;
+    for s in [name, ty, label, flags] {
+        a.append_string_direct(s).map_err(err)?;
+    }
+    match v {
+        Prop::Int(i) => a.append_i32(i).map_err(err)?,
+        Prop::Double(d) => a.append_f64(d).map_err(err)?,
+        Prop::Vec3(v) => {
+            for c in v {
+                a.append_f64(c).map_err(err)?;
+            }
+        }
+        Prop::Str(s) => a.append_string_direct(s).map_err(err)?,
+        Prop::Time(t) => a.append_i64(t).map_err(err)?,
+    }
+    w.close_node().map_err(err)
+}
+
+fn header<S: Write + Seek>(w: &mut W<S>) -> Result<(), ExportError> {
+    node0(w, "FBXHeaderExtension", |w| {
+        leaf_i32(w, "FBXHeaderVersion", 1003)?;
+        leaf_i32(w, "FBXVersion", 7400)?;
+        leaf_i32(w, "EncryptionType", 0)?;
+        node0(w, "CreationTimeStamp", |w| {
+            for (k, v) in [("Version", 1000), ("Year", 1970), ("Month", 1), ("Day", 1), ("Hour", 10), ("Minute", 0), ("Second", 0), ("Millisecond", 0)] {
+                leaf_i32(w, k, v)?;
+            }
+            Ok(())
+        })?;
+        leaf_str(w, "Creator", concat!("cadmesh ", env!("CARGO_PKG_VERSION")))
+    })?;
+    w.new_node("FileId").map_err(err)?.append_binary_direct(&FILE_ID).map_err(err)?;
+    w.close_node().map_err(err)?;
+    leaf_str(w, "CreationTime", CREATION_TIME)?;
+    leaf_str(w, "Creator", concat!("cadmesh ", env!("CARGO_PKG_VERSION")))
+}
+
+fn global_settings<S: Write + Seek>(w: &mut W<S>) -> Result<(), ExportError> {
+    node0(w, "GlobalSettings", |w| {
+        leaf_i32(w, "Version", 1000)?;
+        node0(w, "Properties70", |w| {
+            // Y up, Z front (parity odd), X right: the right-handed Y-up frame.
+            for (name, v) in [
+                ("UpAxis", 1),
+                ("UpAxisSign", 1),
+                ("FrontAxis", 2),
+                ("FrontAxisSign", 1),
+                ("CoordAxis", 0),
+                ("CoordAxisSign", 1),
+                ("OriginalUpAxis", 1),
+                ("OriginalUpAxisSign", 1),
+            ] {
+                prop(w, name, "int", "Integer", "", Prop::Int(v))?;
+            }
+            // Centimetres per file unit.
+            prop(w, "UnitScaleFactor", "double", "Number", "", Prop::Double(1.0))?;
+            prop(w, "OriginalUnitScaleFactor", "double", "Number", "", Prop::Double(1.0))?;
+            prop(w, "AmbientColor", "ColorRGB", "Color", "", Prop::Vec3([0.0; 3]))?;
+            prop(w, "DefaultCamera", "KString", "", "", Prop::Str("Producer Perspective"))?;
+            prop(w, "TimeMode", "enum", "", "", Prop::Int(11))?;
+            prop(w, "TimeSpanStart", "KTime", "Time", "", Prop::Time(0))?;
+            prop(w, "TimeSpanStop", "KTime", "Time", "", Prop::Time(46_186_158_000))?;
+            prop(w, "CustomFrameRate", "double", "Number", "", Prop::Double(-1.0))
+        })
+    })
+}
+
+fn documents<S: Write + Seek>(w: &mut W<S>) -> Result<(), ExportError> {
+    node0(w, "Documents", |w| {
+        leaf_i32(w, "Count", 1)?;
+        let mut a = w.new_node("Document").map_err(err)?;
+        a.append_i64(9_999).map_err(err)?;
+        a.append_string_direct("").map_err(err)?;
+        a.append_string_direct("Scene").map_err(err)?;
+        node0(w, "Properties70", |w| {
+            prop(w, "SourceObject", "object", "", "", Prop::Str(""))?;
+            prop(w, "ActiveAnimStackName", "KString", "", "", Prop::Str(""))
+        })?;
+        w.new_node("RootNode").map_err(err)?.append_i64(0).map_err(err)?;
+        w.close_node().map_err(err)?;
+        w.close_node().map_err(err)
+    })
+}
+
+fn definitions<S: Write + Seek>(w: &mut W<S>, types: &[(&str, usize)]) -> Result<(), ExportError> {
+    node0(w, "Definitions", |w| {
+        leaf_i32(w, "Version", 100)?;
+        let used: Vec<_> = types.iter().filter(|(_, n)| *n > 0).collect();
+        leaf_i32(w, "Count", used.iter().map(|(_, n)| *n as i32).sum())?;
+        for (ty, n) in used {
+            w.new_node("ObjectType").map_err(err)?.append_string_direct(ty).map_err(err)?;
+            leaf_i32(w, "Count", *n as i32)?;
+            w.close_node().map_err(err)?;
+        }
+        Ok(())
+    })
+}
+
+fn connect<S: Write + Seek>(w: &mut W<S>, child: i64, parent: i64) -> Result<(), ExportError> {
+    let mut a = w.new_node("C").map_err(err)?;
+    a.append_string_direct("OO").map_err(err)?;
+    a.append_i64(child).map_err(err)?;
+    a.append_i64(parent).map_err(err)?;
+    w.close_node().map_err(err)
+}
+
+fn geometry<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, m: &super::OutMesh, scale: f64) -> Result<(), ExportError> {
+    let mesh = &m.mesh;
+    let zlib = Some(ArrayAttributeEncoding::Zlib);
+    let mut a = w.new_node("Geometry").map_err(err)?;
+    a.append_i64(id).map_err(err)?;
+    a.append_string_direct(&object_name(name, "Geometry")).map_err(err)?;
+    a.append_string_direct("Mesh").map_err(err)?;
+    node0(w, "Properties70", |_| Ok(()))?;
+    leaf_i32(w, "GeometryVersion", 124)?;
+
+    w.new_node("Vertices")
+        .map_err(err)?
+        .append_arr_f64_from_iter(zlib, mesh.points.iter().flatten().map(|&c| c as f64 * scale))
+        .map_err(err)?;
+    w.close_node().map_err(err)?;
+    // A polygon's last index is stored as its bitwise complement.
+    let polygon_vertices = mesh.triangles.iter().flat_map(|t| {
+        let p = t.map(|v| mesh.vertex_points[v as usize] as i32);
+        [p[0], p[1], !p[2]]
+    });
+    w.new_node("PolygonVertexIndex").map_err(err)?.append_arr_i32_from_iter(zlib, polygon_vertices).map_err(err)?;
+    w.close_node().map_err(err)?;
+
+    let mut a = w.new_node("LayerElementNormal").map_err(err)?;
+    a.append_i32(0).map_err(err)?;
+    leaf_i32(w, "Version", 101)?;
+    leaf_str(w, "Name", "")?;
+    leaf_str(w, "MappingInformationType", "ByPolygonVertex")?;
+    leaf_str(w, "ReferenceInformationType", "Direct")?;
+    let normals = mesh
+        .triangles
+        .iter()
+        .flat_map(|t| t.iter().flat_map(|&v| mesh.normals[v as usize].map(f64::from)));
+    w.new_node("Normals").map_err(err)?.append_arr_f64_from_iter(zlib, normals).map_err(err)?;
+    w.close_node().map_err(err)?;
+    w.close_node().map_err(err)?;
+
+    if let Some(uvs) = &mesh.uvs {
+        let mut a = w.new_node("LayerElementUV").map_err(err)?;
+        a.append_i32(0).map_err(err)?;
+        leaf_i32(w, "Version", 101)?;
+        leaf_str(w, "Name", "UVMap")?;
+        leaf_str(w, "MappingInformationType", "ByPolygonVertex")?;
+        leaf_str(w, "ReferenceInformationType", "IndexToDirect")?;
+        w.new_node("UV")
+            .map_err(err)?
+            .append_arr_f64_from_iter(zlib, uvs.iter().flatten().map(|&c| c as f64))
+            .map_err(err)?;
+        w.close_node().map_err(err)?;
+        let index = mesh.triangles.iter().flat_map(|t| t.map(|v| v as i32));
+        w.new_node("UVIndex").map_err(err)?.append_arr_i32_from_iter(zlib, index).map_err(err)?;
+        w.close_node().map_err(err)?;
+        w.close_node().map_err(err)?;
+    }
+
+    let mut a = w.new_node("LayerElementMaterial").map_err(err)?;
+    a.append_i32(0).map_err(err)?;
+    leaf_i32(w, "Version", 101)?;
+    leaf_str(w, "Name", "")?;
+    leaf_str(w, "MappingInformationType", "ByPolygon")?;
+    leaf_str(w, "ReferenceInformationType", "IndexToDirect")?;
+    w.new_node("Materials")
+        .map_err(err)?
+        .append_arr_i32_from_iter(zlib, m.triangle_slots.iter().map(|&s| s as i32))
+        .map_err(err)?;
+    w.close_node().map_err(err)?;
+    w.close_node().map_err(err)?;
+
+    let mut a = w.new_node("Layer").map_err(err)?;
+    a.append_i32(0).map_err(err)?;
+    leaf_i32(w, "Version", 100)?;
+    let mut elements = vec!["LayerElementNormal", "LayerElementMaterial"];
+    if mesh.uvs.is_some() {
+        elements.push("LayerElementUV");
+    }
+    for ty in elements {
+        node0(w, "LayerElement", |w| {
+            leaf_str(w, "Type", ty)?;
+            leaf_i32(w, "TypedIndex", 0)
+        })?;
+    }
+    w.close_node().map_err(err)?;
+    w.close_node().map_err(err)
+}
+
+fn material<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, linear: [f32; 4]) -> Result<(), ExportError> {
+    let mut a = w.new_node("Material").map_err(err)?;
+    a.append_i64(id).map_err(err)?;
+    a.append_string_direct(&object_name(name, "Material")).map_err(err)?;
+    a.append_string_direct("").map_err(err)?;
+    leaf_i32(w, "Version", 102)?;
+    leaf_str(w, "ShadingModel", "Phong")?;
+    leaf_i32(w, "MultiLayer", 0)?;
+    let rgb = [linear[0] as f64, linear[1] as f64, linear[2] as f64];
+    node0(w, "Properties70", |w| {
+        prop(w, "DiffuseColor", "Color", "", "A", Prop::Vec3(rgb))?;
+        prop(w, "DiffuseFactor", "Number", "", "A", Prop::Double(1.0))?;
+        prop(w, "TransparencyFactor", "Number", "", "A", Prop::Double(1.0 - linear[3] as f64))?;
+        prop(w, "Opacity", "Number", "", "A", Prop::Double(linear[3] as f64))
+    })?;
+    w.close_node().map_err(err)
+}
+
+fn model<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, is_mesh: bool, t: &Transform) -> Result<(), ExportError> {
+    let mut a = w.new_node("Model").map_err(err)?;
+    a.append_i64(id).map_err(err)?;
+    a.append_string_direct(&object_name(name, "Model")).map_err(err)?;
+    a.append_string_direct(if is_mesh { "Mesh" } else { "Null" }).map_err(err)?;
+    leaf_i32(w, "Version", 232)?;
+    let (translation, rotation, scaling) = decompose(t);
+    node0(w, "Properties70", |w| {
+        prop(w, "RotationActive", "bool", "", "", Prop::Int(1))?;
+        prop(w, "InheritType", "enum", "", "", Prop::Int(1))?;
+        prop(w, "DefaultAttributeIndex", "int", "Integer", "", Prop::Int(0))?;
+        prop(w, "Lcl Translation", "Lcl Translation", "", "A", Prop::Vec3(translation))?;
+        prop(w, "Lcl Rotation", "Lcl Rotation", "", "A", Prop::Vec3(rotation))?;
+        prop(w, "Lcl Scaling", "Lcl Scaling", "", "A", Prop::Vec3(scaling))
+    })?;
+    w.new_node("Shading").map_err(err)?.append_bool(true).map_err(err)?;
+    w.close_node().map_err(err)?;
+    leaf_str(w, "Culling", "CullingOff")?;
+    w.close_node().map_err(err)
+}
+
+/// Splits a rigid (possibly mirrored) placement into FBX's translation, Euler XYZ rotation in
+/// degrees (R = Rz·Ry·Rx) and scaling.
+pub fn decompose(t: &Transform) -> ([f64; 3], [f64; 3], [f64; 3]) {
+    let m = &t.0;
+    let translation = [m[3], m[7], m[11]];
+    let mut r = [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]];
+    let mut scaling = [1.0, 1.0, 1.0];
+    if t.determinant() < 0.0 {
+        // M = R·diag(-1, 1, 1): negate the first column to get a proper rotation.
+        scaling[0] = -1.0;
+        for row in r.iter_mut() {
+            row[0] = -row[0];
+        }
+    }
+    let sy = -r[2][0].clamp(-1.0, 1.0);
+    let (x, y, z);
+    if sy.abs() < 1.0 - 1e-9 {
+        y = sy.asin();
+        x = r[2][1].atan2(r[2][2]);
+        z = r[1][0].atan2(r[0][0]);
+    } else {
+        // Gimbal lock: put all of the remaining rotation on X.
+        y = sy.signum() * std::f64::consts::FRAC_PI_2;
+        z = 0.0;
+        x = if sy > 0.0 { r[0][1].atan2(r[1][1]) } else { (-r[0][1]).atan2(r[1][1]) };
+    }
+    (translation, [x.to_degrees(), y.to_degrees(), z.to_degrees()], scaling)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn euler_xyz(deg: [f64; 3]) -> [[f64; 3]; 3] {
+        let [x, y, z] = deg.map(f64::to_radians);
+        let rx = [[1.0, 0.0, 0.0], [0.0, x.cos(), -x.sin()], [0.0, x.sin(), x.cos()]];
+        let ry = [[y.cos(), 0.0, y.sin()], [0.0, 1.0, 0.0], [-y.sin(), 0.0, y.cos()]];
+        let rz = [[z.cos(), -z.sin(), 0.0], [z.sin(), z.cos(), 0.0], [0.0, 0.0, 1.0]];
+        let mul = |a: [[f64; 3]; 3], b: [[f64; 3]; 3]| {
+            let mut m = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    m[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+                }
+            }
+            m
+        };
+        mul(rz, mul(ry, rx))
+    }
+
+    #[test]
+    fn euler_decomposition_round_trips() {
+        for deg in [[10.0, 20.0, 30.0], [-90.0, 0.0, 0.0], [45.0, 90.0, 0.0], [170.0, -40.0, 100.0]] {
+            let r = euler_xyz(deg);
+            let t = Transform([r[0][0], r[0][1], r[0][2], 1.0, r[1][0], r[1][1], r[1][2], 2.0, r[2][0], r[2][1], r[2][2], 3.0]);
+            let (tr, rot, sc) = decompose(&t);
+            let back = euler_xyz(rot);
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((back[i][j] - r[i][j]).abs() < 1e-9, "{deg:?} -> {rot:?}");
+                }
+            }
+            assert_eq!(tr, [1.0, 2.0, 3.0]);
+            assert_eq!(sc, [1.0, 1.0, 1.0]);
+        }
+    }
+}

@@ -1,0 +1,236 @@
+//! Writers from a scene and its meshes to game-engine formats.
+//!
+//! Both writers share the conventions here:
+//! - **Axes**: CAD is Z-up; both outputs are Y-up, right-handed (glTF's frame, and the FBX
+//!   frame every importer is tested on). The conversion is one rotation, `(x, y, z) → (x, z, -y)`,
+//!   folded into the root nodes' transforms; meshes stay in their part frames.
+//! - **Units**: glTF in metres, FBX in centimetres with `UnitScaleFactor` 1 (Unreal's unit;
+//!   Unity and Blender scale by it), so every tool imports at true size.
+//! - **Sharing**: one mesh per prototype, referenced by each of its occurrences.
+//! - **Materials**: a face's colour, else its part's, else the nearest coloured ancestor
+//!   occurrence's, else [`DEFAULT_MATERIAL`]. Colours are written linear.
+//!
+//! [`ExportScene`] resolves all of that once; the writers only serialize it.
+
+pub mod fbx;
+pub mod gltf;
+
+use crate::mesh::Mesh;
+use crate::scene::{Material, Scene, Transform};
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+
+/// An output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// FBX 7.4 binary.
+    Fbx,
+    /// glTF 2.0 binary (.glb).
+    Glb,
+}
+
+impl Format {
+    /// The format a file name asks for by its extension.
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "fbx" => Some(Format::Fbx),
+            "glb" => Some(Format::Glb),
+            _ => None,
+        }
+    }
+}
+
+/// An export failure.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// Writing failed.
+    #[error("writing the output failed: {0}")]
+    Io(#[from] std::io::Error),
+    /// The FBX writer refused.
+    #[error("FBX writer: {0}")]
+    Fbx(String),
+    /// The scene is too large for the format (glTF buffers are limited to 4 GiB).
+    #[error("{0}")]
+    TooLarge(String),
+}
+
+/// Light grey for faces that no colour reaches.
+pub const DEFAULT_MATERIAL: [f32; 4] = [0.8, 0.8, 0.8, 1.0];
+
+/// Z-up to Y-up: `(x, y, z) → (x, z, -y)`.
+pub const Z_UP_TO_Y_UP: Transform = Transform([
+    1.0, 0.0, 0.0, 0.0, //
+    0.0, 0.0, 1.0, 0.0, //
+    0.0, -1.0, 0.0, 0.0,
+]);
+
+/// A material of the output file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutMaterial {
+    /// Name.
+    pub name: String,
+    /// Linear RGBA.
+    pub linear: [f32; 4],
+}
+
+/// One prototype's mesh as the writers see it: triangles grouped by material slot.
+#[derive(Debug, Clone)]
+pub struct OutMesh {
+    /// The part's name.
+    pub name: String,
+    /// The mesh, in model units.
+    pub mesh: Arc<Mesh>,
+    /// Per triangle, its slot.
+    pub triangle_slots: Vec<u32>,
+    /// Number of slots.
+    pub slot_count: u32,
+}
+
+/// One node of the output tree.
+#[derive(Debug, Clone)]
+pub struct OutNode {
+    /// Name.
+    pub name: String,
+    /// Parent index.
+    pub parent: Option<usize>,
+    /// Placement relative to the parent, in output units and (for roots) output axes.
+    pub transform: Transform,
+    /// The mesh it shows, with the material of each slot.
+    pub mesh: Option<(usize, Vec<usize>)>,
+}
+
+/// A scene resolved for writing: units, axes, sharing and materials decided.
+#[derive(Debug, Clone)]
+pub struct ExportScene {
+    /// Scene name (the source file's).
+    pub name: String,
+    /// Output length units per model unit.
+    pub scale: f64,
+    /// Nodes, parents first.
+    pub nodes: Vec<OutNode>,
+    /// Meshes, at most one per prototype.
+    pub meshes: Vec<OutMesh>,
+    /// Materials used.
+    pub materials: Vec<OutMaterial>,
+}
+
+impl ExportScene {
+    /// Resolves `scene` with `meshes[i]` the mesh of prototype `i` (None or empty: not shown),
+    /// for output units of `meters_per_unit` metres.
+    pub fn new(scene: &Scene, meshes: &[Option<Arc<Mesh>>], meters_per_unit: f64) -> ExportScene {
+        let scale = scene.unit_to_meter / meters_per_unit;
+        let mut materials = Materials::new(&scene.materials);
+
+        // Slots per prototype: the distinct face materials in order of first use.
+        let mut out_meshes = Vec::new();
+        let mut mesh_of_proto: Vec<Option<(usize, Vec<Option<u32>>)>> = vec![None; scene.prototypes.len()];
+        for (i, proto) in scene.prototypes.iter().enumerate() {
+            let Some(mesh) = meshes.get(i).and_then(|m| m.clone()) else {
+                continue;
+            };
+            if mesh.triangles.is_empty() {
+                continue;
+            }
+            let mut slot_materials: Vec<Option<u32>> = Vec::new();
+            let mut slot_of: HashMap<Option<u32>, u32> = HashMap::new();
+            let triangle_slots = mesh
+                .triangle_faces
+                .iter()
+                .map(|&f| {
+                    let m = proto.face_materials.get(f as usize).copied().flatten().or(proto.material);
+                    *slot_of.entry(m).or_insert_with(|| {
+                        slot_materials.push(m);
+                        slot_materials.len() as u32 - 1
+                    })
+                })
+                .collect();
+            mesh_of_proto[i] = Some((out_meshes.len(), slot_materials.clone()));
+            out_meshes.push(OutMesh {
+                name: if proto.name.is_empty() { format!("part_{}", proto.id) } else { proto.name.clone() },
+                mesh,
+                triangle_slots,
+                slot_count: slot_materials.len() as u32,
+            });
+        }
+
+        let scaled = |t: &Transform| {
+            let mut m = t.0;
+            for r in 0..3 {
+                m[r * 4 + 3] *= scale;
+            }
+            Transform(m)
+        };
+        let nodes = scene
+            .nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| {
+                let mut transform = scaled(&n.transform);
+                if n.parent.is_none() {
+                    transform = Z_UP_TO_Y_UP.then_after(&transform);
+                }
+                let mesh = n.prototype.and_then(|p| mesh_of_proto[p as usize].as_ref()).map(|(m, slots)| {
+                    let inherited = scene.inherited_material(i as u32);
+                    let resolved = slots.iter().map(|s| materials.index(s.or(inherited))).collect();
+                    (*m, resolved)
+                });
+                OutNode {
+                    name: n.display_name().to_owned(),
+                    parent: n.parent.map(|p| p as usize),
+                    transform,
+                    mesh,
+                }
+            })
+            .collect();
+
+        ExportScene {
+            name: scene.source_name.clone(),
+            scale,
+            nodes,
+            meshes: out_meshes,
+            materials: materials.used,
+        }
+    }
+}
+
+/// Output materials, created on first use so that unused colours are not written.
+struct Materials<'a> {
+    scene: &'a [Material],
+    index_of: HashMap<Option<u32>, usize>,
+    used: Vec<OutMaterial>,
+}
+
+impl<'a> Materials<'a> {
+    fn new(scene: &'a [Material]) -> Materials<'a> {
+        Materials {
+            scene,
+            index_of: HashMap::new(),
+            used: Vec::new(),
+        }
+    }
+
+    fn index(&mut self, m: Option<u32>) -> usize {
+        if let Some(&i) = self.index_of.get(&m) {
+            return i;
+        }
+        let out = match m.and_then(|m| self.scene.get(m as usize)) {
+            Some(mat) => OutMaterial {
+                name: mat.name.clone(),
+                linear: mat.linear_rgba(),
+            },
+            None => {
+                let [r, g, b, a] = DEFAULT_MATERIAL;
+                let linear = crate::scene::srgb_to_linear;
+                OutMaterial {
+                    name: "Default".to_owned(),
+                    linear: [linear(r), linear(g), linear(b), a],
+                }
+            }
+        };
+        self.used.push(out);
+        self.index_of.insert(m, self.used.len() - 1);
+        self.used.len() - 1
+    }
+}

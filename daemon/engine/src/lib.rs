@@ -1,0 +1,35 @@
+//! The engine of cadmesh: everything between a STEP file's bytes and a game-engine mesh file,
+//! except the geometry kernel itself.
+//!
+//! A conversion flows through these modules:
+//! - [`source`] reads the file (gzip or plain), checks it is STEP and hashes its content;
+//! - a [`kernel::Kernel`] (the OCCT bridge, in-process or behind a worker pool) turns the bytes
+//!   into an [`kernel::ImportedDocument`], and one prototype's B-rep into a
+//!   [`kernel::RawPartMesh`];
+//! - [`import`] builds the [`scene::Scene`] (ids, decoded [`names`], materials) from the document;
+//! - [`weld`] turns a raw per-face triangulation into one [`mesh::Mesh`] per part;
+//! - [`store::Store`] keeps scenes, B-reps and meshes in sled so nothing is read twice;
+//! - [`export`] writes FBX 7.4 binary and glTF 2.0 binary from a scene and its meshes;
+//! - [`Engine`] ties them together for the CLI and the daemon.
+//!
+//! **Boundary**: this crate knows nothing of C++, cxx, protobuf or tonic. It never calls OCCT;
+//! it calls a [`kernel::Kernel`]. Algorithms ([`weld`], [`export`]) do no I/O of their own: they
+//! take slices and write to any `impl Write`.
+#![deny(missing_docs)]
+
+pub mod engine;
+pub mod error;
+pub mod export;
+pub mod import;
+pub mod kernel;
+pub mod mesh;
+pub mod names;
+pub mod progress;
+pub mod scene;
+pub mod source;
+pub mod store;
+pub mod tessellation;
+pub mod weld;
+
+pub use engine::{Engine, TessellationReport};
+pub use error::{Error, Result};

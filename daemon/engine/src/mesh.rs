@@ -1,0 +1,158 @@
+//! The triangle mesh of one part, as cached and exported.
+//!
+//! **Frame and winding**: positions are in the part's own frame, model units, right-handed;
+//! triangles are counter-clockwise seen from outside the material, and normals point outside.
+//! **Topology**: `points` are welded (one per distinct position on the B-rep's shared edges and
+//! vertices); `vertices` pair a point with a normal, so a point has several vertices where the
+//! surface creases. Every triangle traces back to its B-rep face (`triangle_faces`).
+
+use std::collections::HashMap;
+
+/// One part's mesh.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Mesh {
+    /// Welded positions.
+    pub points: Vec<[f32; 3]>,
+    /// Per vertex, the index of its point.
+    pub vertex_points: Vec<u32>,
+    /// Per vertex, its unit normal.
+    pub normals: Vec<[f32; 3]>,
+    /// Per vertex, texture coordinates in [0,1]² when UVs were generated.
+    pub uvs: Option<Vec<[f32; 2]>>,
+    /// Vertex triples, counter-clockwise seen from outside.
+    pub triangles: Vec<[u32; 3]>,
+    /// Per triangle, the B-rep face it came from (kernel face order).
+    pub triangle_faces: Vec<u32>,
+    /// Number of B-rep faces of the part (including any that produced no triangles).
+    pub face_count: u32,
+    /// Faces the kernel could not triangulate.
+    pub failed_faces: u32,
+}
+
+/// Counts that say whether a mesh is sound.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MeshCheck {
+    /// Edges (point pairs) used by exactly one triangle: holes or open surfaces.
+    pub boundary_edges: usize,
+    /// Edges used by more than two triangles.
+    pub non_manifold_edges: usize,
+    /// Point pairs used twice in the same direction: neighbours wound inconsistently.
+    pub inconsistent_edges: usize,
+    /// Triangles with two equal points.
+    pub degenerate_triangles: usize,
+    /// Signed volume enclosed, model units³ (positive when the mesh faces outward).
+    pub signed_volume: f64,
+}
+
+impl Mesh {
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    /// The points of a triangle.
+    pub fn triangle_points(&self, t: usize) -> [u32; 3] {
+        let [a, b, c] = self.triangles[t];
+        [
+            self.vertex_points[a as usize],
+            self.vertex_points[b as usize],
+            self.vertex_points[c as usize],
+        ]
+    }
+
+    /// Axis-aligned bounds of the points: min, max. Zero for an empty mesh.
+    pub fn bounds(&self) -> ([f32; 3], [f32; 3]) {
+        if self.points.is_empty() {
+            return ([0.0; 3], [0.0; 3]);
+        }
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for p in &self.points {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Topology and orientation checks over the welded points. O(triangles).
+    pub fn check(&self) -> MeshCheck {
+        let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(self.triangles.len() * 3);
+        let mut check = MeshCheck::default();
+        let mut volume = 0.0f64;
+        for t in 0..self.triangles.len() {
+            let p = self.triangle_points(t);
+            if p[0] == p[1] || p[1] == p[2] || p[0] == p[2] {
+                check.degenerate_triangles += 1;
+                continue;
+            }
+            for k in 0..3 {
+                *directed.entry((p[k], p[(k + 1) % 3])).or_insert(0) += 1;
+            }
+            let [a, b, c] = p.map(|i| self.points[i as usize].map(f64::from));
+            volume += a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                + a[2] * (b[0] * c[1] - b[1] * c[0]);
+        }
+        check.signed_volume = volume / 6.0;
+        let mut undirected: HashMap<(u32, u32), u32> = HashMap::with_capacity(directed.len());
+        for (&(a, b), &n) in &directed {
+            if n > 1 {
+                check.inconsistent_edges += 1;
+            }
+            *undirected.entry((a.min(b), a.max(b))).or_insert(0) += n;
+        }
+        for &n in undirected.values() {
+            match n {
+                1 => check.boundary_edges += 1,
+                2 => {}
+                _ => check.non_manifold_edges += 1,
+            }
+        }
+        check
+    }
+}
+
+/// Small meshes for tests across the crate.
+#[cfg(test)]
+pub(crate) mod tests_support {
+    use super::Mesh;
+
+    /// A unit tetrahedron, wound outward.
+    pub(crate) fn tetrahedron() -> Mesh {
+        Mesh {
+            points: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            vertex_points: vec![0, 1, 2, 3],
+            normals: vec![[0.0, 0.0, 1.0]; 4],
+            uvs: None,
+            triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+            triangle_faces: vec![0, 1, 2, 3],
+            face_count: 4,
+            failed_faces: 0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tests_support::tetrahedron;
+
+    #[test]
+    fn closed_outward_tetrahedron_checks_clean() {
+        let c = tetrahedron().check();
+        assert_eq!(c.boundary_edges, 0);
+        assert_eq!(c.inconsistent_edges, 0);
+        assert!((c.signed_volume - 1.0 / 6.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_missing_or_flipped_triangle_is_seen() {
+        let mut open = tetrahedron();
+        open.triangles.pop();
+        open.triangle_faces.pop();
+        assert_eq!(open.check().boundary_edges, 3);
+        let mut flipped = tetrahedron();
+        flipped.triangles[0] = [0, 1, 2];
+        assert!(flipped.check().inconsistent_edges > 0);
+    }
+}

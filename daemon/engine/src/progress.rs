@@ -1,0 +1,181 @@
+//! Progress reporting and cooperative stopping for long work (STEP translation, meshing).
+//!
+//! A [`Progress`] is cheap to clone and thread-safe: OCCT reports from its own worker threads.
+//! Work stops when [`Progress::should_stop`] turns true, which happens when the caller cancels
+//! (a client went away, Ctrl-C) or the time budget runs out.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// One progress report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProgressEvent {
+    /// What is being done, e.g. "parse", "transfer", "mesh".
+    pub phase: String,
+    /// Fraction done within the phase, 0..=1; OCCT's phases that cannot tell report 0.
+    pub fraction: f64,
+}
+
+type Reporter = dyn Fn(&ProgressEvent) + Send + Sync;
+
+/// Handle through which long work reports progress and learns that it must stop.
+#[derive(Clone)]
+pub struct Progress {
+    inner: Arc<Inner>,
+}
+
+struct Inner {
+    parent: Option<Progress>,
+    cancelled: AtomicBool,
+    deadline: Mutex<Option<Instant>>,
+    reporter: Option<Box<Reporter>>,
+    // OCCT calls back thousands of times a second; only changes of ≥ 1 % or of phase go out.
+    last: Mutex<(String, f64)>,
+}
+
+/// Why work stopped early.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// [`Progress::cancel`] was called.
+    Cancelled,
+    /// The time budget ran out.
+    TimedOut,
+}
+
+impl Progress {
+    /// A progress that nobody listens to and that never stops.
+    pub fn silent() -> Progress {
+        Progress::build(None)
+    }
+
+    /// A progress that calls `reporter` on each noticeable change.
+    pub fn new(reporter: impl Fn(&ProgressEvent) + Send + Sync + 'static) -> Progress {
+        Progress::build(Some(Box::new(reporter)))
+    }
+
+    fn build(reporter: Option<Box<Reporter>>) -> Progress {
+        Progress {
+            inner: Arc::new(Inner {
+                parent: None,
+                cancelled: AtomicBool::new(false),
+                deadline: Mutex::new(None),
+                reporter,
+                last: Mutex::new((String::new(), -1.0)),
+            }),
+        }
+    }
+
+    /// A progress for one piece of a larger job: it stops when this one does or when its own
+    /// budget runs out, and reports nothing (the job reports per piece).
+    pub fn child(&self, budget: Option<Duration>) -> Progress {
+        Progress {
+            inner: Arc::new(Inner {
+                parent: Some(self.clone()),
+                cancelled: AtomicBool::new(false),
+                deadline: Mutex::new(budget.map(|b| Instant::now() + b)),
+                reporter: None,
+                last: Mutex::new((String::new(), -1.0)),
+            }),
+        }
+    }
+
+    /// Sets (or clears) the time budget from now on.
+    pub fn set_budget(&self, budget: Option<Duration>) {
+        let deadline = budget.map(|b| Instant::now() + b);
+        *lock(&self.inner.deadline) = deadline;
+    }
+
+    /// Asks the work to stop at its next check.
+    pub fn cancel(&self) {
+        self.inner.cancelled.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether the work should stop now, and why.
+    pub fn stop_reason(&self) -> Option<StopReason> {
+        if self.inner.cancelled.load(Ordering::Relaxed) {
+            return Some(StopReason::Cancelled);
+        }
+        if let Some(reason) = self.inner.parent.as_ref().and_then(Progress::stop_reason) {
+            return Some(reason);
+        }
+        match *lock(&self.inner.deadline) {
+            Some(deadline) if Instant::now() >= deadline => Some(StopReason::TimedOut),
+            _ => None,
+        }
+    }
+
+    /// Whether the work should stop now.
+    pub fn should_stop(&self) -> bool {
+        self.stop_reason().is_some()
+    }
+
+    /// Reports progress; rate-limited to changes of a percent or of phase.
+    pub fn report(&self, phase: &str, fraction: f64) {
+        let Some(reporter) = &self.inner.reporter else {
+            return;
+        };
+        let fraction = fraction.clamp(0.0, 1.0);
+        {
+            let mut last = lock(&self.inner.last);
+            if last.0 == phase && (fraction - last.1).abs() < 0.01 {
+                return;
+            }
+            *last = (phase.to_owned(), fraction);
+        }
+        reporter(&ProgressEvent {
+            phase: phase.to_owned(),
+            fraction,
+        });
+    }
+}
+
+impl std::fmt::Debug for Progress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Progress")
+            .field("stop_reason", &self.stop_reason())
+            .finish()
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // A panic in a reporter must not poison progress for everyone else.
+    m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn budget_and_cancel_stop_work() {
+        let p = Progress::silent();
+        assert_eq!(p.stop_reason(), None);
+        p.set_budget(Some(Duration::ZERO));
+        assert_eq!(p.stop_reason(), Some(StopReason::TimedOut));
+        p.set_budget(None);
+        assert_eq!(p.stop_reason(), None);
+        let child = p.child(Some(Duration::from_secs(3600)));
+        assert_eq!(child.stop_reason(), None);
+        p.clone().cancel();
+        assert_eq!(p.stop_reason(), Some(StopReason::Cancelled));
+        assert_eq!(child.stop_reason(), Some(StopReason::Cancelled));
+        assert_eq!(p.child(Some(Duration::ZERO)).stop_reason(), Some(StopReason::Cancelled));
+        let fresh = Progress::silent();
+        assert_eq!(fresh.child(Some(Duration::ZERO)).stop_reason(), Some(StopReason::TimedOut));
+    }
+
+    #[test]
+    fn reports_are_rate_limited() {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let sink = seen.clone();
+        let p = Progress::new(move |e| sink.lock().unwrap().push(e.clone()));
+        for i in 0..1000 {
+            p.report("mesh", i as f64 / 1000.0);
+        }
+        p.report("export", 0.0);
+        let seen = seen.lock().unwrap();
+        assert!(seen.len() <= 102, "{} reports", seen.len());
+        assert_eq!(seen.last().unwrap().phase, "export");
+    }
+}

@@ -1,0 +1,288 @@
+//! The store's record types: scene v1 and mesh v1. Field order is the format; change it only
+//! with a new version number and a decoder for the old one.
+
+use super::codec::{Corrupt, Dec, Enc};
+use crate::kernel::ShapeSummary;
+use crate::mesh::Mesh;
+use crate::scene::{BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform};
+use crate::tessellation::{Chord, TessellationParams};
+
+const SCENE_MAGIC: &[u8; 4] = b"CMSC";
+const SCENE_V1: u16 = 1;
+const MESH_MAGIC: &[u8; 4] = b"CMME";
+const MESH_V1: u16 = 1;
+
+/// Encodes a scene.
+pub fn encode_scene(s: &Scene) -> Vec<u8> {
+    let mut e = Enc::record(SCENE_MAGIC, SCENE_V1);
+    e.str(&s.id.0);
+    e.str(&s.source_name);
+    e.f64(s.unit_to_meter);
+    e.str(&s.file_unit);
+    e.str(&s.codepage);
+    e.len(s.materials.len());
+    for m in &s.materials {
+        e.str(&m.name);
+        for c in m.srgba {
+            e.f32(c);
+        }
+    }
+    e.len(s.prototypes.len());
+    for p in &s.prototypes {
+        e.str(&p.id.0);
+        e.str(&p.name);
+        e.buf.extend_from_slice(&p.brep.0);
+        encode_shape(&mut e, &p.shape);
+        e.opt_u32(p.material);
+        e.len(p.face_materials.len());
+        for &m in &p.face_materials {
+            e.opt_u32(m);
+        }
+        encode_params(&mut e, &p.params);
+    }
+    e.len(s.nodes.len());
+    for n in &s.nodes {
+        e.str(&n.name);
+        e.str(&n.instance_name);
+        e.opt_u32(n.parent);
+        for v in n.transform.0 {
+            e.f64(v);
+        }
+        e.opt_u32(n.prototype);
+        e.opt_u32(n.material);
+    }
+    e.len(s.warnings.len());
+    for w in &s.warnings {
+        e.str(w);
+    }
+    e.buf
+}
+
+/// Decodes a scene.
+pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
+    let (mut d, version) = Dec::record(buf, SCENE_MAGIC, "scene")?;
+    if version != SCENE_V1 {
+        return Err(d.corrupt(format!("unknown version {version}")));
+    }
+    let id = SceneId(d.str()?);
+    let source_name = d.str()?;
+    let unit_to_meter = d.f64()?;
+    let file_unit = d.str()?;
+    let codepage = d.str()?;
+    let mut materials = Vec::new();
+    for _ in 0..d.len(20)? {
+        let name = d.str()?;
+        let srgba = [d.f32()?, d.f32()?, d.f32()?, d.f32()?];
+        materials.push(Material { name, srgba });
+    }
+    let mut prototypes = Vec::new();
+    for _ in 0..d.len(100)? {
+        let id = PartId(d.str()?);
+        let name = d.str()?;
+        let mut key = [0u8; 32];
+        for b in key.iter_mut() {
+            *b = d.u8()?;
+        }
+        let shape = decode_shape(&mut d)?;
+        let material = d.opt_u32()?;
+        let mut face_materials = Vec::new();
+        for _ in 0..d.len(4)? {
+            face_materials.push(d.opt_u32()?);
+        }
+        let params = decode_params(&mut d)?;
+        prototypes.push(Prototype {
+            id,
+            name,
+            brep: BrepKey(key),
+            shape,
+            material,
+            face_materials,
+            params,
+        });
+    }
+    let mut nodes = Vec::new();
+    for _ in 0..d.len(116)? {
+        let name = d.str()?;
+        let instance_name = d.str()?;
+        let parent = d.opt_u32()?;
+        let mut m = [0.0; 12];
+        for v in m.iter_mut() {
+            *v = d.f64()?;
+        }
+        let prototype = d.opt_u32()?;
+        let material = d.opt_u32()?;
+        nodes.push(Node {
+            name,
+            instance_name,
+            parent,
+            transform: Transform(m),
+            prototype,
+            material,
+        });
+    }
+    let mut warnings = Vec::new();
+    for _ in 0..d.len(4)? {
+        warnings.push(d.str()?);
+    }
+    d.finish()?;
+    Ok(Scene {
+        id,
+        source_name,
+        unit_to_meter,
+        file_unit,
+        codepage,
+        nodes,
+        prototypes,
+        materials,
+        warnings,
+    })
+}
+
+fn encode_shape(e: &mut Enc, s: &ShapeSummary) {
+    for n in s.surface_types {
+        e.u32(n);
+    }
+    e.u32(s.solids);
+    e.u32(s.shells);
+    e.u32(s.edges);
+    e.f64(s.area);
+    e.f64(s.curved_area);
+    e.f64(s.volume);
+    for v in s.moments.iter().chain(&s.bbox) {
+        e.f64(*v);
+    }
+}
+
+fn decode_shape(d: &mut Dec<'_>) -> Result<ShapeSummary, Corrupt> {
+    let mut s = ShapeSummary::default();
+    for n in s.surface_types.iter_mut() {
+        *n = d.u32()?;
+    }
+    s.solids = d.u32()?;
+    s.shells = d.u32()?;
+    s.edges = d.u32()?;
+    s.area = d.f64()?;
+    s.curved_area = d.f64()?;
+    s.volume = d.f64()?;
+    for v in s.moments.iter_mut().chain(s.bbox.iter_mut()) {
+        *v = d.f64()?;
+    }
+    Ok(s)
+}
+
+fn encode_params(e: &mut Enc, p: &TessellationParams) {
+    match p.chord {
+        Chord::Relative(r) => {
+            e.u8(0);
+            e.f64(r);
+        }
+        Chord::Absolute(a) => {
+            e.u8(1);
+            e.f64(a);
+        }
+    }
+    e.f64(p.angle_deg);
+    e.f64(p.min_edge);
+}
+
+fn decode_params(d: &mut Dec<'_>) -> Result<TessellationParams, Corrupt> {
+    let chord = match d.u8()? {
+        0 => Chord::Relative(d.f64()?),
+        1 => Chord::Absolute(d.f64()?),
+        other => return Err(d.corrupt(format!("unknown chord kind {other}"))),
+    };
+    Ok(TessellationParams {
+        chord,
+        angle_deg: d.f64()?,
+        min_edge: d.f64()?,
+    })
+}
+
+/// Encodes a mesh.
+pub fn encode_mesh(m: &Mesh) -> Vec<u8> {
+    let mut e = Enc::record(MESH_MAGIC, MESH_V1);
+    e.u32(m.face_count);
+    e.u32(m.failed_faces);
+    e.len(m.points.len());
+    for p in &m.points {
+        p.iter().for_each(|&v| e.f32(v));
+    }
+    e.len(m.vertex_points.len());
+    for (&p, n) in m.vertex_points.iter().zip(&m.normals) {
+        e.u32(p);
+        n.iter().for_each(|&v| e.f32(v));
+    }
+    match &m.uvs {
+        Some(uvs) => {
+            e.u8(1);
+            for uv in uvs {
+                uv.iter().for_each(|&v| e.f32(v));
+            }
+        }
+        None => e.u8(0),
+    }
+    e.len(m.triangles.len());
+    for (t, &f) in m.triangles.iter().zip(&m.triangle_faces) {
+        t.iter().for_each(|&v| e.u32(v));
+        e.u32(f);
+    }
+    e.buf
+}
+
+/// Decodes a mesh, checking that every index is in range.
+pub fn decode_mesh(buf: &[u8]) -> Result<Mesh, Corrupt> {
+    let (mut d, version) = Dec::record(buf, MESH_MAGIC, "mesh")?;
+    if version != MESH_V1 {
+        return Err(d.corrupt(format!("unknown version {version}")));
+    }
+    let face_count = d.u32()?;
+    let failed_faces = d.u32()?;
+    let n = d.len(12)?;
+    let mut points = Vec::with_capacity(n);
+    for _ in 0..n {
+        points.push([d.f32()?, d.f32()?, d.f32()?]);
+    }
+    let n = d.len(16)?;
+    let mut vertex_points = Vec::with_capacity(n);
+    let mut normals = Vec::with_capacity(n);
+    for _ in 0..n {
+        let p = d.u32()?;
+        if p as usize >= points.len() {
+            return Err(d.corrupt("vertex point out of range"));
+        }
+        vertex_points.push(p);
+        normals.push([d.f32()?, d.f32()?, d.f32()?]);
+    }
+    let uvs = match d.u8()? {
+        0 => None,
+        _ => {
+            let mut uvs = Vec::with_capacity(n);
+            for _ in 0..n {
+                uvs.push([d.f32()?, d.f32()?]);
+            }
+            Some(uvs)
+        }
+    };
+    let t = d.len(16)?;
+    let mut triangles = Vec::with_capacity(t);
+    let mut triangle_faces = Vec::with_capacity(t);
+    for _ in 0..t {
+        let tri = [d.u32()?, d.u32()?, d.u32()?];
+        if tri.iter().any(|&v| v as usize >= vertex_points.len()) {
+            return Err(d.corrupt("triangle vertex out of range"));
+        }
+        triangles.push(tri);
+        triangle_faces.push(d.u32()?);
+    }
+    d.finish()?;
+    Ok(Mesh {
+        points,
+        vertex_points,
+        normals,
+        uvs,
+        triangles,
+        triangle_faces,
+        face_count,
+        failed_faces,
+    })
+}

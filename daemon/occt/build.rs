@@ -1,0 +1,61 @@
+//! Builds OCCT once per target directory, then the project's own C++ bridge against it.
+//!
+//! `occt_sys::build_occt()` runs cmake every time it is called, and cmake reconfigures and
+//! recompiles all of OCCT's ~4,500 files whenever the flags differ (a dev build hands it `-g`,
+//! a release build does not). So it is called only when the installed libraries are missing;
+//! `occt_path()` resolves to `<target>/OCCT`, shared by every profile.
+
+use std::path::{Path, PathBuf};
+
+fn main() {
+    let occt = occt_sys::occt_path();
+    if !is_installed(&occt) {
+        occt_sys::build_occt();
+    }
+    let include = include_dir(&occt);
+    let lib = occt.join("lib");
+
+    cxx_build::bridge("src/ffi.rs")
+        .file("cpp/bridge.cpp")
+        .include(&include)
+        .include("cpp")
+        .std("c++17")
+        .flag_if_supported("-Wno-deprecated-declarations")
+        .flag_if_supported("-Wno-unused-parameter")
+        .opt_level(2)
+        .compile("cadmesh_occt_bridge");
+
+    println!("cargo:rustc-link-search=native={}", lib.display());
+    println!("cargo:rustc-link-arg=-Wl,--start-group");
+    for toolkit in TOOLKITS {
+        println!("cargo:rustc-link-lib=static={toolkit}");
+    }
+    println!("cargo:rustc-link-arg=-Wl,--end-group");
+    println!("cargo:rustc-link-lib=dylib=stdc++");
+    println!("cargo:rustc-link-lib=dylib=pthread");
+    println!("cargo:rustc-link-lib=dylib=dl");
+    println!("cargo:rerun-if-changed=src/ffi.rs");
+    println!("cargo:rerun-if-changed=cpp/bridge.cpp");
+    println!("cargo:rerun-if-changed=cpp/bridge.hpp");
+}
+
+/// OCCT toolkits that an XCAF STEP reader with meshing and BinTools needs, in link order.
+const TOOLKITS: &[&str] = &[
+    "TKDESTEP", "TKDEIGES", "TKXCAF", "TKVCAF", "TKCAF", "TKLCAF", "TKCDF", "TKBinXCAF", "TKBin",
+    "TKBinL", "TKDE", "TKXSBase", "TKMesh", "TKShHealing", "TKBool", "TKBO", "TKFillet",
+    "TKOffset", "TKFeat", "TKPrim", "TKHLR", "TKTopAlgo", "TKGeomAlgo", "TKBRep", "TKGeomBase",
+    "TKG3d", "TKG2d", "TKService", "TKV3d", "TKMath", "TKernel",
+];
+
+fn is_installed(occt: &Path) -> bool {
+    occt.join("lib/libTKernel.a").exists() && include_dir(occt).join("Standard_Version.hxx").exists()
+}
+
+fn include_dir(occt: &Path) -> PathBuf {
+    let nested = occt.join("include/opencascade");
+    if nested.join("Standard_Version.hxx").exists() {
+        nested
+    } else {
+        occt.join("include")
+    }
+}

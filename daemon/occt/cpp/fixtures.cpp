@@ -1,0 +1,189 @@
+// Generated test solids and an XCAF STEP writer for them: the fixtures that the project commits
+// so that its sample and baseline tests need no third-party file.
+#include "bridge.hpp"
+#include "document.hpp"
+
+#include <BRepAlgoAPI_Cut.hxx>
+#include <BRepAlgoAPI_Fuse.hxx>
+#include <BRepAdaptor_Surface.hxx>
+#include <BRepBndLib.hxx>
+#include <BRepFilletAPI_MakeFillet.hxx>
+#include <BRepPrimAPI_MakeBox.hxx>
+#include <BRepPrimAPI_MakeCylinder.hxx>
+#include <BRepPrimAPI_MakePrism.hxx>
+#include <BRepBuilderAPI_MakePolygon.hxx>
+#include <BRepBuilderAPI_MakeFace.hxx>
+#include <Bnd_Box.hxx>
+#include <Interface_Static.hxx>
+#include <Quantity_ColorRGBA.hxx>
+#include <STEPCAFControl_Writer.hxx>
+#include <TDataStd_Name.hxx>
+#include <TopExp.hxx>
+#include <TopExp_Explorer.hxx>
+#include <TopTools_IndexedMapOfShape.hxx>
+#include <TopoDS.hxx>
+#include <XCAFDoc_ColorTool.hxx>
+#include <XCAFDoc_DocumentTool.hxx>
+#include <XCAFDoc_ShapeTool.hxx>
+#include <gp_Ax2.hxx>
+#include <gp_Trsf.hxx>
+
+#include <cmath>
+#include <vector>
+
+namespace cadmesh {
+namespace {
+
+TopoDS_Shape cut(const TopoDS_Shape& a, const TopoDS_Shape& b) {
+  BRepAlgoAPI_Cut op(a, b);
+  if (!op.IsDone()) throw std::runtime_error("boolean cut failed");
+  return op.Shape();
+}
+
+TopoDS_Shape fuse(const TopoDS_Shape& a, const TopoDS_Shape& b) {
+  BRepAlgoAPI_Fuse op(a, b);
+  if (!op.IsDone()) throw std::runtime_error("boolean fuse failed");
+  return op.Shape();
+}
+
+// 120 x 80 x 8 mm plate with six 8 mm through holes.
+TopoDS_Shape plate() {
+  TopoDS_Shape s = BRepPrimAPI_MakeBox(120.0, 80.0, 8.0).Shape();
+  for (double x : {20.0, 60.0, 100.0}) {
+    for (double y : {20.0, 60.0}) {
+      s = cut(s, BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(x, y, -1.0), gp::DZ()), 4.0, 10.0).Shape());
+    }
+  }
+  return s;
+}
+
+// 60 x 40 x 30 mm block with every edge rounded at 5 mm.
+TopoDS_Shape filleted_block() {
+  TopoDS_Shape box = BRepPrimAPI_MakeBox(60.0, 40.0, 30.0).Shape();
+  BRepFilletAPI_MakeFillet fillet(box);
+  for (TopExp_Explorer ex(box, TopAbs_EDGE); ex.More(); ex.Next()) fillet.Add(5.0, TopoDS::Edge(ex.Current()));
+  fillet.Build();
+  if (!fillet.IsDone()) throw std::runtime_error("fillet failed");
+  return fillet.Shape();
+}
+
+// A 30 mm pin, 60 mm long, drilled across by an 8 mm hole.
+TopoDS_Shape cross_pin() {
+  TopoDS_Shape pin = BRepPrimAPI_MakeCylinder(15.0, 60.0).Shape();
+  TopoDS_Shape hole = BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(-20.0, 0.0, 30.0), gp::DX()), 4.0, 40.0).Shape();
+  return cut(pin, hole);
+}
+
+// An M8 x 20 hex-head screw (plain shank): hexagonal prism head fused to a cylinder.
+TopoDS_Shape screw() {
+  BRepBuilderAPI_MakePolygon hexagon;
+  for (int i = 0; i < 6; ++i) {
+    const double a = M_PI / 3.0 * i;
+    hexagon.Add(gp_Pnt(7.5 * std::cos(a), 7.5 * std::sin(a), 0.0));
+  }
+  hexagon.Close();
+  TopoDS_Face base = BRepBuilderAPI_MakeFace(hexagon.Wire());
+  TopoDS_Shape head = BRepPrimAPI_MakePrism(base, gp_Vec(0, 0, 5.5)).Shape();
+  TopoDS_Shape shank = BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(0, 0, -20.0), gp::DZ()), 4.0, 20.0).Shape();
+  return fuse(head, shank);
+}
+
+TopoDS_Shape make(const std::string& kind) {
+  if (kind == "plate") return plate();
+  if (kind == "filleted_block") return filleted_block();
+  if (kind == "cross_pin") return cross_pin();
+  if (kind == "screw") return screw();
+  throw std::runtime_error("unknown fixture shape '" + kind + "'");
+}
+
+// The planar face whose lowest point is highest: the top of every generated solid.
+TopoDS_Shape top_face(const TopoDS_Shape& shape) {
+  TopoDS_Shape best;
+  double best_z = -1e300;
+  for (TopExp_Explorer ex(shape, TopAbs_FACE); ex.More(); ex.Next()) {
+    BRepAdaptor_Surface surface(TopoDS::Face(ex.Current()));
+    if (surface.GetType() != GeomAbs_Plane) continue;
+    Bnd_Box box;
+    BRepBndLib::Add(ex.Current(), box);
+    double x0, y0, z0, x1, y1, z1;
+    box.Get(x0, y0, z0, x1, y1, z1);
+    if (z0 > best_z) {
+      best_z = z0;
+      best = ex.Current();
+    }
+  }
+  return best;
+}
+
+Quantity_Color color(const XColor& c) { return Quantity_Color(c.r, c.g, c.b, Quantity_TOC_sRGB); }
+
+void set_name(const TDF_Label& label, rust::Str utf8) {
+  const std::string s(utf8);
+  TDataStd_Name::Set(label, TCollection_ExtendedString(s.c_str(), Standard_True));
+}
+
+}  // namespace
+
+void write_fixture_step(rust::Str path, rust::Str assembly_name, const rust::Vec<rust::String>& group_names,
+                        const rust::Vec<XFixturePart>& parts, const rust::Vec<XFixtureInstance>& instances) {
+  guarded("fixture writer", [&]() {
+    ScopedDocument doc;
+    Handle(XCAFDoc_ShapeTool) st = XCAFDoc_DocumentTool::ShapeTool(doc.get()->Main());
+    Handle(XCAFDoc_ColorTool) ct = XCAFDoc_DocumentTool::ColorTool(doc.get()->Main());
+
+    std::vector<TDF_Label> protos;
+    for (const XFixturePart& part : parts) {
+      const TopoDS_Shape shape = make(std::string(part.shape));
+      const TDF_Label label = st->AddShape(shape, Standard_False);
+      set_name(label, part.name);
+      ct->SetColor(label, color(part.color), XCAFDoc_ColorSurf);
+      if (part.face_color.a > 0.0f) {
+        const TDF_Label face = st->AddSubShape(label, top_face(shape));
+        if (!face.IsNull()) ct->SetColor(face, color(part.face_color), XCAFDoc_ColorSurf);
+      }
+      protos.push_back(label);
+    }
+
+    // A single part written without instances is a plain part file, not an assembly.
+    if (instances.empty()) {
+      if (protos.size() != 1) throw std::runtime_error("a fixture without instances has exactly one part");
+    } else {
+      const TDF_Label root = st->NewShape();
+      set_name(root, assembly_name);
+      std::vector<TDF_Label> groups;
+      for (const rust::String& name : group_names) {
+        const TDF_Label group = st->NewShape();
+        set_name(group, name);
+        groups.push_back(group);
+      }
+      std::vector<int> copies(parts.size(), 0);
+      std::vector<std::vector<std::pair<TDF_Label, TopLoc_Location>>> group_members(groups.size());
+      for (const XFixtureInstance& inst : instances) {
+        if (inst.part >= protos.size()) throw std::runtime_error("fixture instance names an unknown part");
+        gp_Trsf rotation, translation;
+        rotation.SetRotation(gp_Ax1(gp::Origin(), gp::DZ()), inst.rotation_z * M_PI / 180.0);
+        translation.SetTranslation(gp_Vec(inst.translation[0], inst.translation[1], inst.translation[2]));
+        const TopLoc_Location loc(translation * rotation);
+        if (inst.group < 0) {
+          st->AddComponent(root, protos[inst.part], loc);
+        } else {
+          if (static_cast<size_t>(inst.group) >= groups.size()) throw std::runtime_error("unknown fixture group");
+          st->AddComponent(groups[inst.group], protos[inst.part], loc);
+        }
+      }
+      for (const TDF_Label& group : groups) st->AddComponent(root, group, TopLoc_Location());
+      st->UpdateAssemblies();
+    }
+
+    STEPCAFControl_Writer writer;
+    writer.SetColorMode(Standard_True);
+    writer.SetNameMode(Standard_True);
+    writer.SetLayerMode(Standard_False);
+    Interface_Static::SetCVal("write.step.schema", "AP214IS");
+    if (!writer.Transfer(doc.get(), STEPControl_AsIs)) throw std::runtime_error("STEP transfer of the fixture failed");
+    const std::string out(path);
+    if (writer.Write(out.c_str()) != IFSelect_RetDone) throw std::runtime_error("cannot write " + out);
+  });
+}
+
+}  // namespace cadmesh

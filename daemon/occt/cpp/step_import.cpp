@@ -1,0 +1,226 @@
+// STEP → XCAF document → flat XDocument, in one call.
+#include "bridge.hpp"
+#include "brep.hpp"
+#include "document.hpp"
+
+#include <Interface_Static.hxx>
+#include <Quantity_ColorRGBA.hxx>
+#include <STEPCAFControl_Reader.hxx>
+#include <STEPControl_Reader.hxx>
+#include <Standard_Version.hxx>
+#include <TColStd_SequenceOfAsciiString.hxx>
+#include <TDF_Label.hxx>
+#include <TDF_LabelSequence.hxx>
+#include <TDF_Tool.hxx>
+#include <TDataStd_Name.hxx>
+#include <TDocStd_Document.hxx>
+#include <TopExp.hxx>
+#include <TopLoc_Location.hxx>
+#include <TopTools_IndexedMapOfShape.hxx>
+#include <UnitsMethods.hxx>
+#include <XCAFApp_Application.hxx>
+#include <XCAFDoc_ColorTool.hxx>
+#include <XCAFDoc_DocumentTool.hxx>
+#include <XCAFDoc_ShapeTool.hxx>
+#include <gp_Trsf.hxx>
+
+#include <array>
+#include <map>
+
+namespace cadmesh {
+
+rust::String occt_version() { return rust::String(OCC_VERSION_COMPLETE); }
+
+namespace {
+
+std::string entry_of(const TDF_Label& label) {
+  TCollection_AsciiString entry;
+  TDF_Tool::Entry(label, entry);
+  return entry.ToCString();
+}
+
+rust::Vec<uint16_t> name_of(const TDF_Label& label) {
+  Handle(TDataStd_Name) name;
+  if (label.IsNull() || !label.FindAttribute(TDataStd_Name::GetID(), name)) return {};
+  return utf16(name->Get());
+}
+
+std::array<double, 12> matrix_of(const TopLoc_Location& loc) {
+  const gp_Trsf t = loc.Transformation();
+  std::array<double, 12> m{};
+  for (int r = 1; r <= 3; ++r) {
+    for (int c = 1; c <= 4; ++c) m[(r - 1) * 4 + (c - 1)] = t.Value(r, c);
+  }
+  return m;
+}
+
+class Walker {
+ public:
+  Walker(const Handle(TDocStd_Document) & doc, XDocument& out, const ProgressSink& progress)
+      : shapes_(XCAFDoc_DocumentTool::ShapeTool(doc->Main())),
+        colors_(XCAFDoc_DocumentTool::ColorTool(doc->Main())),
+        out_(out),
+        progress_(progress) {}
+
+  void run() {
+    TDF_LabelSequence roots;
+    shapes_->GetFreeShapes(roots);
+    for (int i = 1; i <= roots.Length(); ++i) {
+      visit(roots.Value(i), TDF_Label(), -1, TopLoc_Location());
+    }
+  }
+
+ private:
+  // `label` is the referred shape (prototype or assembly); `occurrence` the reference label that
+  // placed it, null for a root.
+  void visit(const TDF_Label& label, const TDF_Label& occurrence, int parent, const TopLoc_Location& loc) {
+    if (progress_.should_stop()) throw std::runtime_error("cancelled");
+    XNode node;
+    node.parent = parent;
+    node.name = name_of(label);
+    node.instance_name = name_of(occurrence);
+    node.transform = matrix_of(loc);
+    node.prototype = -1;
+    node.color = -1;
+    if (!occurrence.IsNull()) node.color = color_of(occurrence);
+    node.entry = entry_of(label);
+    const int index = static_cast<int>(out_.nodes.size());
+
+    if (shapes_->IsAssembly(label)) {
+      if (node.color < 0) node.color = color_of(label);
+      out_.nodes.push_back(std::move(node));
+      TDF_LabelSequence components;
+      shapes_->GetComponents(label, components, Standard_False);
+      for (int i = 1; i <= components.Length(); ++i) {
+        const TDF_Label component = components.Value(i);
+        TDF_Label referred;
+        if (!shapes_->GetReferredShape(component, referred)) continue;
+        visit(referred, component, index, shapes_->GetLocation(component));
+      }
+      return;
+    }
+    node.prototype = prototype_of(label);
+    out_.nodes.push_back(std::move(node));
+  }
+
+  int prototype_of(const TDF_Label& label) {
+    const std::string entry = entry_of(label);
+    auto found = prototypes_.find(entry);
+    if (found != prototypes_.end()) return found->second;
+
+    const TopoDS_Shape shape = shapes_->GetShape(label);
+    XPrototype proto;
+    proto.name = name_of(label);
+    proto.entry = entry;
+    proto.color = color_of(label);
+    TopTools_IndexedMapOfShape faces;
+    TopExp::MapShapes(shape, TopAbs_FACE, faces);
+    std::vector<int> face_colors(faces.Extent(), -1);
+    assign_subshape_colors(label, faces, face_colors);
+    for (int c : face_colors) proto.face_colors.push_back(c);
+    describe_shape(shape, proto);
+    proto.brep = encode_shape(shape);
+
+    const int index = static_cast<int>(out_.prototypes.size());
+    out_.prototypes.push_back(std::move(proto));
+    prototypes_.emplace(entry, index);
+    return index;
+  }
+
+  // Colours on sub-shape labels (solids, shells, faces) of a part, resolved per face. Colours on
+  // faces win over colours on the bodies that contain them.
+  void assign_subshape_colors(const TDF_Label& label, const TopTools_IndexedMapOfShape& faces,
+                              std::vector<int>& face_colors) {
+    TDF_LabelSequence subs;
+    shapes_->GetSubShapes(label, subs);
+    for (int pass = 0; pass < 2; ++pass) {
+      for (int i = 1; i <= subs.Length(); ++i) {
+        const TDF_Label sub = subs.Value(i);
+        const int color = color_of(sub);
+        if (color < 0) continue;
+        TopoDS_Shape shape = shapes_->GetShape(sub);
+        const bool is_face = shape.ShapeType() == TopAbs_FACE;
+        if ((pass == 0) == is_face) continue;
+        TopTools_IndexedMapOfShape sub_faces;
+        TopExp::MapShapes(shape, TopAbs_FACE, sub_faces);
+        for (int f = 1; f <= sub_faces.Extent(); ++f) {
+          const int index = faces.FindIndex(sub_faces(f));
+          if (index > 0) face_colors[index - 1] = color;
+        }
+      }
+    }
+  }
+
+  int color_of(const TDF_Label& label) {
+    Quantity_ColorRGBA rgba;
+    if (!colors_->GetColor(label, XCAFDoc_ColorSurf, rgba) && !colors_->GetColor(label, XCAFDoc_ColorGen, rgba)) {
+      return -1;
+    }
+    Standard_Real r, g, b;
+    rgba.GetRGB().Values(r, g, b, Quantity_TOC_sRGB);
+    XColor c{static_cast<float>(r), static_cast<float>(g), static_cast<float>(b), rgba.Alpha()};
+    for (size_t i = 0; i < out_.colors.size(); ++i) {
+      const XColor& o = out_.colors[i];
+      if (o.r == c.r && o.g == c.g && o.b == c.b && o.a == c.a) return static_cast<int>(i);
+    }
+    out_.colors.push_back(c);
+    return static_cast<int>(out_.colors.size() - 1);
+  }
+
+  Handle(XCAFDoc_ShapeTool) shapes_;
+  Handle(XCAFDoc_ColorTool) colors_;
+  XDocument& out_;
+  const ProgressSink& progress_;
+  std::map<std::string, int> prototypes_;
+};
+
+}  // namespace
+
+XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress) {
+  return guarded("STEP import", [&]() {
+    const std::string name(file_name);
+    STEPCAFControl_Reader reader;
+    reader.SetColorMode(Standard_True);
+    reader.SetNameMode(Standard_True);
+    reader.SetLayerMode(Standard_True);
+    reader.SetPropsMode(Standard_False);
+    // Names arrive byte for byte (ISO 8859-1 maps each byte to the same code point); the Rust
+    // side decides between UTF-8 and a Windows code page. \X2\ escapes are decoded by OCCT.
+    Interface_Static::SetCVal("read.step.codepage", "iso8859-1");
+    // AP242 files may carry tessellated-only bodies; without this they would import empty.
+    Interface_Static::SetIVal("read.step.tessellated", 1);
+
+    progress.report(0.0, "parse");
+    MemoryBuf buf(data.data(), data.size());
+    std::istream in(&buf);
+    const IFSelect_ReturnStatus status = reader.ReadStream(name.c_str(), in);
+    if (status != IFSelect_RetDone) {
+      throw std::runtime_error("the STEP reader could not parse the file (status " + std::to_string(status) + ")");
+    }
+    if (progress.should_stop()) throw std::runtime_error("cancelled");
+
+    XDocument out;
+    TColStd_SequenceOfAsciiString lengths, angles, solid_angles;
+    if (reader.ChangeReader().FileUnits(lengths, angles, solid_angles) && lengths.Length() > 0) {
+      out.file_unit = lengths.First().ToCString();
+    }
+
+    ScopedDocument doc;
+    {
+      SinkProgress indicator(progress, "transfer");
+      const bool ok = reader.Transfer(doc.get(), indicator.Start());
+      if (indicator.stopped()) throw std::runtime_error("cancelled");
+      if (!ok) throw std::runtime_error("the STEP file was read but no shape could be translated");
+    }
+
+    Standard_Real unit = 0.001;
+    if (!XCAFDoc_DocumentTool::GetLengthUnit(doc.get(), unit, UnitsMethods_LengthUnit_Meter)) unit = 0.001;
+    out.unit_to_meter = unit;
+
+    progress.report(0.0, "walk");
+    Walker(doc.get(), out, progress).run();
+    return out;
+  });
+}
+
+}  // namespace cadmesh

@@ -1,0 +1,158 @@
+// One prototype's B-rep → per-face triangulations plus the edge polylines that let the Rust side
+// weld faces into one crack-free mesh.
+#include "bridge.hpp"
+#include "brep.hpp"
+
+#include <BRepLib_ToolTriangulatedShape.hxx>
+#include <BRepMesh_IncrementalMesh.hxx>
+#include <BRep_Tool.hxx>
+#include <IMeshTools_Parameters.hxx>
+#include <Poly_PolygonOnTriangulation.hxx>
+#include <Poly_Triangulation.hxx>
+#include <BRepAdaptor_Surface.hxx>
+#include <TopExp.hxx>
+#include <TopExp_Explorer.hxx>
+#include <TopTools_IndexedMapOfShape.hxx>
+#include <TopoDS.hxx>
+#include <TopoDS_Edge.hxx>
+#include <TopoDS_Face.hxx>
+
+#include <algorithm>
+
+namespace cadmesh {
+
+namespace {
+
+uint8_t surface_type(const TopoDS_Face& face) {
+  if (BRep_Tool::Surface(face).IsNull()) return GeomAbs_OtherSurface;
+  BRepAdaptor_Surface surface(face, Standard_False);
+  return static_cast<uint8_t>(std::min<int>(surface.GetType(), GeomAbs_OtherSurface));
+}
+
+XFaceMesh face_mesh(const TopoDS_Face& face, const Handle(Poly_Triangulation) & tri, const TopLoc_Location& loc) {
+  XFaceMesh out;
+  out.surface_type = surface_type(face);
+  out.reversed = face.Orientation() == TopAbs_REVERSED;
+  const gp_Trsf trsf = loc.Transformation();
+  const bool has_surface = !BRep_Tool::Surface(face).IsNull();
+  if (has_surface && !tri->HasNormals()) BRepLib_ToolTriangulatedShape::ComputeNormals(face, tri);
+  const int n = tri->NbNodes();
+  out.positions.reserve(3 * n);
+  out.normals.reserve(3 * n);
+  out.uvs.reserve(2 * n);
+  for (int i = 1; i <= n; ++i) {
+    const gp_Pnt p = tri->Node(i).Transformed(trsf);
+    out.positions.push_back(p.X());
+    out.positions.push_back(p.Y());
+    out.positions.push_back(p.Z());
+    gp_Dir nrm(0, 0, 1);
+    if (tri->HasNormals()) {
+      gp_Vec v = tri->Normal(i);
+      if (v.SquareMagnitude() > 0) nrm = gp_Dir(v).Transformed(trsf);
+    }
+    // The surface normal points along the surface's own orientation; a reversed face's outside
+    // is the other side.
+    if (out.reversed) nrm.Reverse();
+    out.normals.push_back(static_cast<float>(nrm.X()));
+    out.normals.push_back(static_cast<float>(nrm.Y()));
+    out.normals.push_back(static_cast<float>(nrm.Z()));
+    if (tri->HasUVNodes()) {
+      const gp_Pnt2d uv = tri->UVNode(i);
+      out.uvs.push_back(uv.X());
+      out.uvs.push_back(uv.Y());
+    } else {
+      out.uvs.push_back(0.0);
+      out.uvs.push_back(0.0);
+    }
+  }
+  const bool flip = out.reversed != (trsf.IsNegative() == Standard_True);
+  out.triangles.reserve(3 * tri->NbTriangles());
+  for (int t = 1; t <= tri->NbTriangles(); ++t) {
+    int a, b, c;
+    tri->Triangle(t).Get(a, b, c);
+    if (flip) std::swap(b, c);
+    out.triangles.push_back(static_cast<uint32_t>(a - 1));
+    out.triangles.push_back(static_cast<uint32_t>(b - 1));
+    out.triangles.push_back(static_cast<uint32_t>(c - 1));
+  }
+  // A tessellated-only face (no surface) has no normals from OCCT: derive them from triangles.
+  if (!has_surface || !tri->HasNormals()) {
+    std::vector<double> acc(3 * n, 0.0);
+    for (size_t t = 0; t + 2 < out.triangles.size(); t += 3) {
+      const uint32_t i0 = out.triangles[t], i1 = out.triangles[t + 1], i2 = out.triangles[t + 2];
+      const double* p0 = &out.positions[3 * i0];
+      const double* p1 = &out.positions[3 * i1];
+      const double* p2 = &out.positions[3 * i2];
+      const double e1[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
+      const double e2[3] = {p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]};
+      const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+      for (uint32_t i : {i0, i1, i2}) {
+        for (int k = 0; k < 3; ++k) acc[3 * i + k] += cr[k];
+      }
+    }
+    for (int i = 0; i < n; ++i) {
+      const double len = std::sqrt(acc[3 * i] * acc[3 * i] + acc[3 * i + 1] * acc[3 * i + 1] + acc[3 * i + 2] * acc[3 * i + 2]);
+      for (int k = 0; k < 3; ++k) out.normals[3 * i + k] = len > 0 ? static_cast<float>(acc[3 * i + k] / len) : 0.0f;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+XPartMesh tessellate(rust::Slice<const uint8_t> brep, const XMeshParams& params, const ProgressSink& progress) {
+  return guarded("tessellation", [&]() {
+    if (!(params.deflection > 0.0)) throw std::runtime_error("chord tolerance must be positive");
+    if (!(params.angle > 0.0)) throw std::runtime_error("angular tolerance must be positive");
+    progress.report(0.0, "decode");
+    const TopoDS_Shape shape = decode_shape(brep);
+
+    IMeshTools_Parameters mp;
+    mp.Deflection = params.deflection;
+    mp.Angle = params.angle;
+    mp.Relative = Standard_False;
+    mp.MinSize = params.min_size > 0.0 ? params.min_size : Precision::Confusion();
+    mp.InParallel = params.parallel ? Standard_True : Standard_False;
+    mp.ControlSurfaceDeflection = Standard_True;
+    {
+      SinkProgress indicator(progress, "mesh");
+      BRepMesh_IncrementalMesh mesher(shape, mp, indicator.Start());
+      if (indicator.stopped()) throw std::runtime_error("cancelled");
+    }
+
+    XPartMesh out;
+    out.failed_faces = 0;
+    TopTools_IndexedMapOfShape faces, edges;
+    TopExp::MapShapes(shape, TopAbs_FACE, faces);
+    TopExp::MapShapes(shape, TopAbs_EDGE, edges);
+    out.faces.reserve(faces.Extent());
+    for (int f = 1; f <= faces.Extent(); ++f) {
+      const TopoDS_Face face = TopoDS::Face(faces(f));
+      TopLoc_Location loc;
+      const Handle(Poly_Triangulation) & tri = BRep_Tool::Triangulation(face, loc);
+      if (tri.IsNull() || tri->NbTriangles() == 0) {
+        XFaceMesh empty;
+        empty.surface_type = surface_type(face);
+        empty.reversed = face.Orientation() == TopAbs_REVERSED;
+        out.faces.push_back(std::move(empty));
+        out.failed_faces += 1;
+        continue;
+      }
+      out.faces.push_back(face_mesh(face, tri, loc));
+      for (TopExp_Explorer ex(face, TopAbs_EDGE); ex.More(); ex.Next()) {
+        const TopoDS_Edge edge = TopoDS::Edge(ex.Current());
+        const Handle(Poly_PolygonOnTriangulation) & poly = BRep_Tool::PolygonOnTriangulation(edge, tri, loc);
+        if (poly.IsNull()) continue;
+        XEdgeNodes nodes;
+        nodes.face = static_cast<uint32_t>(f - 1);
+        nodes.edge = static_cast<uint32_t>(edges.FindIndex(edge) - 1);
+        nodes.degenerated = BRep_Tool::Degenerated(edge);
+        for (int k = 1; k <= poly->NbNodes(); ++k) nodes.nodes.push_back(static_cast<uint32_t>(poly->Node(k) - 1));
+        out.edges.push_back(std::move(nodes));
+      }
+    }
+    return out;
+  });
+}
+
+}  // namespace cadmesh
