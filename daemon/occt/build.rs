@@ -16,7 +16,7 @@ fn main() {
     let lib = occt.join("lib");
 
     cxx_build::bridge("src/ffi.rs")
-        .file("cpp/bridge.cpp")
+        .files(CPP_SOURCES.iter().map(|f| format!("cpp/{f}")))
         .include(&include)
         .include("cpp")
         .std("c++17")
@@ -35,9 +35,10 @@ fn main() {
     println!("cargo:rustc-link-lib=dylib=pthread");
     println!("cargo:rustc-link-lib=dylib=dl");
     println!("cargo:rerun-if-changed=src/ffi.rs");
-    println!("cargo:rerun-if-changed=cpp/bridge.cpp");
-    println!("cargo:rerun-if-changed=cpp/bridge.hpp");
+    println!("cargo:rerun-if-changed=cpp");
 }
+
+const CPP_SOURCES: &[&str] = &["brep.cpp", "fixtures.cpp", "step_import.cpp", "tessellate.cpp"];
 
 /// OCCT toolkits that an XCAF STEP reader with meshing and BinTools needs, in link order.
 const TOOLKITS: &[&str] = &[

@@ -67,7 +67,7 @@ impl Progress {
     }
 
     /// A progress for one piece of a larger job: it stops when this one does or when its own
-    /// budget runs out, and reports nothing (the job reports per piece).
+    /// budget runs out, and reports through this one.
     pub fn child(&self, budget: Option<Duration>) -> Progress {
         Progress {
             inner: Arc::new(Inner {
@@ -75,6 +75,19 @@ impl Progress {
                 cancelled: AtomicBool::new(false),
                 deadline: Mutex::new(budget.map(|b| Instant::now() + b)),
                 reporter: None,
+                last: Mutex::new((String::new(), -1.0)),
+            }),
+        }
+    }
+
+    /// A progress that reports to `reporter` and stops when this one does.
+    pub fn reporting(&self, reporter: impl Fn(&ProgressEvent) + Send + Sync + 'static) -> Progress {
+        Progress {
+            inner: Arc::new(Inner {
+                parent: Some(self.clone()),
+                cancelled: AtomicBool::new(false),
+                deadline: Mutex::new(None),
+                reporter: Some(Box::new(reporter)),
                 last: Mutex::new((String::new(), -1.0)),
             }),
         }
@@ -110,9 +123,13 @@ impl Progress {
         self.stop_reason().is_some()
     }
 
-    /// Reports progress; rate-limited to changes of a percent or of phase.
+    /// Reports progress; rate-limited to changes of a percent or of phase. A progress without
+    /// a reporter of its own forwards to its parent's.
     pub fn report(&self, phase: &str, fraction: f64) {
         let Some(reporter) = &self.inner.reporter else {
+            if let Some(parent) = &self.inner.parent {
+                parent.report(phase, fraction);
+            }
             return;
         };
         let fraction = fraction.clamp(0.0, 1.0);

@@ -3,12 +3,15 @@
 #pragma once
 #include "cadmesh-occt/src/ffi.rs.h"
 
+#include <Message.hxx>
+#include <Message_Messenger.hxx>
 #include <Message_ProgressIndicator.hxx>
 #include <Message_ProgressScope.hxx>
 #include <Standard_Failure.hxx>
 #include <TCollection_ExtendedString.hxx>
 
 #include <atomic>
+#include <mutex>
 #include <sstream>
 #include <stdexcept>
 #include <streambuf>
@@ -49,9 +52,23 @@ inline std::string failure_message(const Standard_Failure& e) {
   return type + ": " + msg;
 }
 
+// OCCT's default messenger prints translation statistics to stdout, which would corrupt a
+// command's output (`inspect --json`) and a worker's pipe; errors reach Rust as exceptions.
+inline void silence_occt_messages() {
+  static std::once_flag once;
+  std::call_once(once, []() {
+    const Handle(Message_Messenger)& messenger = Message::DefaultMessenger();
+    Message_SequenceOfPrinters printers = messenger->Printers();
+    for (Message_SequenceOfPrinters::Iterator it(printers); it.More(); it.Next()) {
+      messenger->RemovePrinter(it.Value());
+    }
+  });
+}
+
 // Runs `body`, turning OCCT exceptions into std::runtime_error for cxx.
 template <typename F>
 auto guarded(const char* what, F&& body) -> decltype(body()) {
+  silence_occt_messages();
   try {
     return body();
   } catch (const Standard_Failure& e) {

@@ -1,6 +1,7 @@
 // Generated test solids and an XCAF STEP writer for them: the fixtures that the project commits
 // so that its sample and baseline tests need no third-party file.
 #include "bridge.hpp"
+#include "common.hpp"
 #include "document.hpp"
 
 #include <BRepAlgoAPI_Cut.hxx>

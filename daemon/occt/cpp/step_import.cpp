@@ -201,7 +201,8 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
 
     XDocument out;
     TColStd_SequenceOfAsciiString lengths, angles, solid_angles;
-    if (reader.ChangeReader().FileUnits(lengths, angles, solid_angles) && lengths.Length() > 0) {
+    reader.ChangeReader().FileUnits(lengths, angles, solid_angles);
+    if (lengths.Length() > 0) {
       out.file_unit = lengths.First().ToCString();
     }
 

@@ -1,2 +1,84 @@
+//! The OCCT bridge: the only crate of cadmesh with C++ and `unsafe`.
+//!
+//! OpenCascade 7.8.1 is built once per target directory by `occt-sys` (static libraries, see
+//! `build.rs`), and the project's own C++ in `cpp/` talks to it: XCAF STEP import flattened to
+//! plain structs in one call (`step_import.cpp`), B-reps to and from memory with BinTools
+//! (`brep.cpp`), tessellation with per-face arrays and edge polylines (`tessellate.cpp`), and a
+//! writer of generated test assemblies (`fixtures.cpp`). [`OcctKernel`] implements the engine's
+//! [`Kernel`] trait on top.
+//!
+//! **Boundary**: OCCT exceptions never cross into Rust as unwinding; every entry point catches
+//! `Standard_Failure` and returns an error with OCCT's message. What OCCT can still do — crash
+//! or hang on hostile input — is why the daemon runs this crate in worker processes.
+//!
+//! ```no_run
+//! use cadmesh_engine::{kernel::Kernel, progress::Progress};
+//! let kernel = cadmesh_occt::OcctKernel;
+//! let data = std::fs::read("fixtures/plate_with_holes.step").unwrap();
+//! let doc = kernel.read_step(&data, "plate_with_holes.step", &Progress::silent()).unwrap();
+//! assert_eq!(doc.prototypes.len(), 1);
+//! ```
+#![deny(missing_docs)]
+
+mod convert;
 mod ffi;
-pub fn occt_version() -> String { ffi::ffi::occt_version() }
+pub mod fixtures;
+mod progress;
+
+use cadmesh_engine::kernel::{
+    ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh,
+};
+use cadmesh_engine::progress::Progress;
+pub use progress::ProgressSink;
+
+/// The in-process OCCT kernel.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OcctKernel;
+
+/// OCCT's version string, e.g. "7.8.1".
+pub fn occt_version() -> String {
+    ffi::ffi::occt_version()
+}
+
+fn kernel_error(e: cxx::Exception) -> KernelError {
+    let msg = e.what();
+    if msg == "cancelled" || msg.ends_with(": cancelled") {
+        KernelError::Cancelled
+    } else {
+        KernelError::Failed(msg.to_owned())
+    }
+}
+
+impl Kernel for OcctKernel {
+    fn read_step(
+        &self,
+        data: &[u8],
+        file_name: &str,
+        progress: &Progress,
+    ) -> Result<ImportedDocument, KernelError> {
+        let sink = ProgressSink::new(progress);
+        let doc = ffi::ffi::read_step(data, file_name, &sink).map_err(kernel_error)?;
+        Ok(convert::document(doc))
+    }
+
+    fn tessellate(
+        &self,
+        brep: &[u8],
+        params: &KernelMeshParams,
+        progress: &Progress,
+    ) -> Result<RawPartMesh, KernelError> {
+        let sink = ProgressSink::new(progress);
+        let p = ffi::ffi::XMeshParams {
+            deflection: params.deflection,
+            angle: params.angle,
+            min_size: params.min_size,
+            parallel: params.parallel,
+        };
+        let mesh = ffi::ffi::tessellate(brep, &p, &sink).map_err(kernel_error)?;
+        Ok(convert::part_mesh(mesh))
+    }
+
+    fn version(&self) -> String {
+        format!("OCCT {}", occt_version())
+    }
+}

@@ -153,7 +153,7 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
         doc["buffers"] = json!([{ "byteLength": bin.len() }]);
     }
     let mut json_bytes = serde_json::to_vec(&doc).map_err(|e| ExportError::Io(e.into()))?;
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
     let with_bin = !gltf_meshes.is_empty();
@@ -242,7 +242,7 @@ impl Builder {
         kind: &str,
         bounds: Option<(Vec<f32>, Vec<f32>)>,
     ) -> usize {
-        while self.data.len() % 4 != 0 {
+        while !self.data.len().is_multiple_of(4) {
             self.data.push(0);
         }
         let offset = self.data.len();

@@ -1,0 +1,157 @@
+//! Command-line arguments as parsed (clap), and their checked meaning for the engine.
+
+use cadmesh_engine::engine::Limits;
+use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::names::Codepage;
+use cadmesh_engine::tessellation::{Chord, TessellationParams};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Convert STEP assemblies into game-engine meshes (FBX 7.4 binary, glTF 2.0 binary).
+///
+/// Exit codes: 0 success; 2 bad arguments; 3 the input cannot be used (missing, not STEP, no
+/// geometry); 4 the output cannot be written; 5 the conversion failed; 6 the cache failed;
+/// 130 interrupted.
+#[derive(Debug, Parser)]
+#[command(name = "cadmesh", version, about, long_about = None)]
+pub struct Cli {
+    /// The cache directory (scenes, B-reps, meshes). Default: $XDG_DATA_HOME/cadmesh.
+    #[arg(long, global = true, env = "CADMESH_DATA_DIR", value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// What to do.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Convert a STEP file (.step, .stp, optionally .gz) to .fbx or .glb (chosen by OUT's extension).
+    Convert(ConvertArgs),
+    /// Show a STEP file's assembly tree, parts, colours and triangle counts.
+    Inspect(InspectArgs),
+}
+
+/// `cadmesh convert`.
+#[derive(Debug, Args)]
+pub struct ConvertArgs {
+    /// The STEP file.
+    pub input: PathBuf,
+    /// The output file: .fbx (FBX 7.4 binary) or .glb (glTF 2.0 binary).
+    #[arg(short, long, value_name = "OUT")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+    #[command(flatten)]
+    pub import: ImportArgs,
+    /// Fail when any part cannot be tessellated (default: skip it with a warning).
+    #[arg(long)]
+    pub strict: bool,
+}
+
+/// `cadmesh inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The STEP file.
+    pub input: PathBuf,
+    /// Print JSON instead of a tree.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+    #[command(flatten)]
+    pub import: ImportArgs,
+}
+
+/// Tessellation options.
+#[derive(Debug, Args, Clone)]
+pub struct MeshArgs {
+    /// Chord tolerance in model units (the file's unit after import, usually mm).
+    #[arg(long, value_name = "X", conflicts_with = "relative")]
+    pub chord_tolerance: Option<f64>,
+    /// Chord tolerance as a fraction of each part's bounding-box diagonal [default: 0.002].
+    #[arg(long, value_name = "R")]
+    pub relative: Option<f64>,
+    /// Angular tolerance in degrees; also the crease angle for split normals [default: 20].
+    #[arg(long, value_name = "DEG")]
+    pub angular_tolerance: Option<f64>,
+    /// Smallest triangle edge in model units [default: chosen by the mesher].
+    #[arg(long, value_name = "L")]
+    pub min_edge_length: Option<f64>,
+    /// Most triangles one part may be expected to get before meshing it is refused.
+    #[arg(long, value_name = "N", default_value_t = Limits::default().triangle_budget)]
+    pub max_triangles: u64,
+    /// Longest the mesher may take for one part, in seconds.
+    #[arg(long, value_name = "SECS", default_value_t = Limits::default().part_time_budget.as_secs_f64())]
+    pub part_time_budget: f64,
+}
+
+/// Import options.
+#[derive(Debug, Args, Clone)]
+pub struct ImportArgs {
+    /// Code page of names that are not UTF-8 (e.g. cp1251, cp1252) [default: detected].
+    #[arg(long, value_name = "CP")]
+    pub codepage: Option<String>,
+}
+
+/// A checked argument problem, reported with exit code 2.
+#[derive(Debug)]
+pub struct BadArgument(pub String);
+
+impl MeshArgs {
+    /// The tessellation parameters asked for.
+    pub fn params(&self) -> Result<TessellationParams, BadArgument> {
+        let defaults = TessellationParams::default();
+        let chord = match (self.chord_tolerance, self.relative) {
+            (Some(a), _) => Chord::Absolute(a),
+            (None, Some(r)) => Chord::Relative(r),
+            (None, None) => defaults.chord,
+        };
+        let params = TessellationParams {
+            chord,
+            angle_deg: self.angular_tolerance.unwrap_or(defaults.angle_deg),
+            min_edge: self.min_edge_length.unwrap_or(defaults.min_edge),
+        };
+        params.validate().map_err(|e| BadArgument(format!("--{}", flag_for(&e.to_string()))))?;
+        Ok(params)
+    }
+
+    /// The per-request limits.
+    pub fn limits(&self) -> Result<Limits, BadArgument> {
+        if !(self.part_time_budget > 0.0 && self.part_time_budget.is_finite()) {
+            return Err(BadArgument(format!(
+                "--part-time-budget must be a positive number of seconds, got {}",
+                self.part_time_budget
+            )));
+        }
+        Ok(Limits {
+            triangle_budget: self.max_triangles,
+            part_time_budget: Duration::from_secs_f64(self.part_time_budget),
+            import_time_budget: None,
+        })
+    }
+}
+
+/// Rewrites an engine field name at the start of a message into its flag spelling.
+fn flag_for(message: &str) -> String {
+    let (field, rest) = message.split_once(' ').unwrap_or((message, ""));
+    format!("{} {rest}", field.replace('_', "-"))
+}
+
+impl ImportArgs {
+    /// The import options asked for.
+    pub fn options(&self) -> Result<ImportOptions, BadArgument> {
+        let codepage = match &self.codepage {
+            None => None,
+            Some(label) => Some(Codepage::from_label(label).ok_or_else(|| {
+                BadArgument(format!(
+                    "--codepage: unknown code page '{label}' (try cp1251, cp1252, cp1250, utf-8, shift_jis)"
+                ))
+            })?),
+        };
+        Ok(ImportOptions { codepage })
+    }
+}

@@ -1,0 +1,120 @@
+//! `cadmesh convert`: STEP in, FBX or GLB out, through the cache.
+
+use crate::args::ConvertArgs;
+use crate::failure::{Failure, EXIT_CONVERT, EXIT_OUTPUT, EXIT_USAGE};
+use crate::ui::Ui;
+use cadmesh_engine::export::Format;
+use cadmesh_engine::progress::Progress;
+use cadmesh_engine::Engine;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The output is written here first and renamed at the end, so that a failed conversion never
+/// leaves a half-written file under the requested name.
+fn partial_path(output: &Path) -> PathBuf {
+    let mut name = output.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    name.push(format!(".partial-{}", std::process::id()));
+    output.with_file_name(name)
+}
+
+pub fn run(engine: &Engine, args: &ConvertArgs, ui: &Ui, root: &Progress) -> Result<(), Failure> {
+    let format = Format::from_path(&args.output).ok_or_else(|| {
+        Failure::new(
+            EXIT_USAGE,
+            format!("--output {}: unknown format; use a .fbx or .glb file name", args.output.display()),
+        )
+    })?;
+    let params = args.mesh.params()?;
+    let options = args.import.options()?;
+    let user_chose_params = args.mesh.chord_tolerance.is_some()
+        || args.mesh.relative.is_some()
+        || args.mesh.angular_tolerance.is_some()
+        || args.mesh.min_edge_length.is_some();
+
+    // Fail on an unwritable output before spending minutes on the input.
+    let partial = partial_path(&args.output);
+    let file = File::create(&partial)
+        .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write {}: {e}", args.output.display())))?;
+    let result = convert(engine, args, ui, root, format, params, user_chose_params, &options, file);
+    match result {
+        Ok(()) => std::fs::rename(&partial, &args.output).map_err(|e| {
+            let _ = std::fs::remove_file(&partial);
+            Failure::new(EXIT_OUTPUT, format!("cannot write {}: {e}", args.output.display()))
+        }),
+        Err(e) => {
+            let _ = std::fs::remove_file(&partial);
+            Err(e)
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn convert(
+    engine: &Engine,
+    args: &ConvertArgs,
+    ui: &Ui,
+    root: &Progress,
+    format: Format,
+    params: cadmesh_engine::tessellation::TessellationParams,
+    user_chose_params: bool,
+    options: &cadmesh_engine::import::ImportOptions,
+    file: File,
+) -> Result<(), Failure> {
+    let shown = args.input.display().to_string();
+    let (bar, progress) = ui.import(&shown, root);
+    let imported = engine.import_file(&args.input, options, &progress);
+    bar.finish_and_clear();
+    let imported = imported?;
+    let mut scene = imported.scene;
+    for w in &scene.warnings {
+        ui.warn(w);
+    }
+    if user_chose_params {
+        engine.set_params(&mut scene, None, params)?;
+    }
+
+    let bar = ui.parts(scene.prototypes.len(), "tessellating");
+    let on_part = |done: usize, _total: usize| bar.set_position(done as u64);
+    let meshed = engine.meshes(&scene, root, &on_part);
+    bar.finish_and_clear();
+    let (meshes, report) = meshed?;
+    for w in &report.warnings {
+        ui.warn(w);
+    }
+    for f in &report.failures {
+        ui.warn(&format!("skipped {f}"));
+    }
+    if args.strict && !report.failures.is_empty() {
+        return Err(Failure::new(
+            EXIT_CONVERT,
+            format!("{} part(s) could not be tessellated (--strict)", report.failures.len()),
+        ));
+    }
+
+    let started = Instant::now();
+    let mut out = BufWriter::new(file);
+    engine.export(&scene, &meshes, format, &mut out)?;
+    out.into_inner()
+        .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write {}: {}", args.output.display(), e.error())))?
+        .sync_all()
+        .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write {}: {e}", args.output.display())))?;
+    let export_time = started.elapsed();
+
+    let counts = scene.instance_counts();
+    let triangles: usize = report.triangles.iter().zip(&counts).map(|(t, &n)| t * n as usize).sum();
+    ui.note(&format!(
+        "wrote {}: {} nodes, {} meshes, {} triangles in the scene (import {:.2} s{}, tessellation {:.2} s, {} part(s) from cache, export {:.2} s)",
+        args.output.display(),
+        scene.nodes.len(),
+        meshes.iter().filter(|m| m.is_some()).count(),
+        triangles,
+        imported.elapsed.as_secs_f64(),
+        if imported.cached { " from cache" } else { "" },
+        report.elapsed.as_secs_f64(),
+        report.cached,
+        export_time.as_secs_f64(),
+    ));
+    Ok(())
+}

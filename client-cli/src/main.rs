@@ -1,0 +1,59 @@
+//! `cadmesh`: the command line. Parses arguments, builds the embedded engine, dispatches to a
+//! command and maps failures to exit codes; the work itself is in `cadmesh-engine`.
+
+mod args;
+mod convert;
+mod failure;
+mod inspect;
+mod ui;
+
+use args::{Cli, Command};
+use cadmesh_engine::progress::Progress;
+use cadmesh_engine::store::{default_data_dir, Store};
+use cadmesh_engine::Engine;
+use clap::Parser;
+use failure::Failure;
+use std::sync::Arc;
+
+fn main() {
+    let cli = Cli::parse();
+    init_logging();
+    let root = Progress::silent();
+    let on_interrupt = root.clone();
+    // Ctrl-C stops the work at the kernel's next check; the cache stays consistent.
+    let _ = ctrlc::set_handler(move || on_interrupt.cancel());
+    match run(&cli, &root) {
+        Ok(()) => {}
+        Err(f) => {
+            eprintln!("error: {}", f.message);
+            std::process::exit(f.code);
+        }
+    }
+}
+
+fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
+    let ui = ui::Ui::new(cli.quiet);
+    let limits = match &cli.command {
+        Command::Convert(a) => a.mesh.limits()?,
+        Command::Inspect(a) => a.mesh.limits()?,
+    };
+    let data_dir = cli.data_dir.clone().unwrap_or_else(default_data_dir);
+    let store = Store::open(&data_dir)?;
+    let engine = Engine::new(Arc::new(cadmesh_occt::OcctKernel), store, limits);
+    let result = match &cli.command {
+        Command::Convert(a) => convert::run(&engine, a, &ui, root),
+        Command::Inspect(a) => inspect::run(&engine, a, &ui, root),
+    };
+    engine.store().flush()?;
+    result
+}
+
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("CADMESH_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
+}

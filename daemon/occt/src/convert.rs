@@ -1,0 +1,99 @@
+//! From the bridge's structs to the engine's kernel types.
+
+use crate::ffi::ffi;
+use cadmesh_engine::kernel::{
+    ImportedDocument, ImportedNode, ImportedPrototype, RawEdgeNodes, RawFace, RawPartMesh,
+    ShapeSummary, Srgba,
+};
+
+fn index(i: i32) -> Option<usize> {
+    usize::try_from(i).ok()
+}
+
+pub(crate) fn document(doc: ffi::XDocument) -> ImportedDocument {
+    ImportedDocument {
+        nodes: doc
+            .nodes
+            .into_iter()
+            .map(|n| ImportedNode {
+                parent: index(n.parent),
+                name: n.name,
+                instance_name: n.instance_name,
+                transform: n.transform,
+                prototype: index(n.prototype),
+                color: index(n.color),
+                entry: n.entry,
+            })
+            .collect(),
+        prototypes: doc
+            .prototypes
+            .into_iter()
+            .map(|p| ImportedPrototype {
+                name: p.name,
+                entry: p.entry,
+                brep: p.brep,
+                color: index(p.color),
+                face_colors: p.face_colors.iter().map(|&c| index(c)).collect(),
+                shape: ShapeSummary {
+                    surface_types: p.surface_types,
+                    solids: p.solids,
+                    shells: p.shells,
+                    edges: p.edges,
+                    area: p.area,
+                    curved_area: p.curved_area,
+                    volume: p.volume,
+                    moments: p.moments,
+                    bbox: p.bbox,
+                },
+            })
+            .collect(),
+        colors: doc
+            .colors
+            .iter()
+            .map(|c| Srgba([c.r, c.g, c.b, c.a]))
+            .collect(),
+        unit_to_meter: doc.unit_to_meter,
+        file_unit: doc.file_unit,
+        warnings: doc.warnings,
+    }
+}
+
+pub(crate) fn part_mesh(mesh: ffi::XPartMesh) -> RawPartMesh {
+    RawPartMesh {
+        faces: mesh
+            .faces
+            .into_iter()
+            .map(|f| RawFace {
+                surface_type: f.surface_type,
+                reversed: f.reversed,
+                positions: f
+                    .positions
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect(),
+                normals: f
+                    .normals
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect(),
+                uvs: f.uvs.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
+                triangles: f
+                    .triangles
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect(),
+            })
+            .collect(),
+        edges: mesh
+            .edges
+            .into_iter()
+            .map(|e| RawEdgeNodes {
+                face: e.face,
+                edge: e.edge,
+                degenerated: e.degenerated,
+                nodes: e.nodes,
+            })
+            .collect(),
+        failed_faces: mesh.failed_faces,
+    }
+}

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Installs what building and testing cadmesh needs on Debian 12 with Rust: cmake and a C++
+# compiler for OCCT, protoc for the gRPC API, and the independent readers the tests check
+# outputs with (ufbx and trimesh from PyPI, the Khronos glTF validator from npm).
+# Idempotent: quick when everything is already there.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+source "$here/env.sh"
+
+need_apt=()
+command -v cmake >/dev/null || need_apt+=(cmake)
+command -v g++ >/dev/null || need_apt+=(g++)
+command -v protoc >/dev/null || need_apt+=(protobuf-compiler)
+command -v python3 >/dev/null || need_apt+=(python3 python3-venv)
+command -v npm >/dev/null || need_apt+=(nodejs npm)
+if [ ${#need_apt[@]} -gt 0 ]; then
+  echo "setup: installing ${need_apt[*]}" >&2
+  sudo_cmd=""
+  [ "$(id -u)" = 0 ] || sudo_cmd="sudo"
+  $sudo_cmd apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${need_apt[@]}" >/dev/null
+fi
+
+mkdir -p "$CADMESH_CACHE"
+if ! "$CADMESH_PYTHON" -c "import ufbx, trimesh, numpy" 2>/dev/null; then
+  echo "setup: creating the Python tools venv in $CADMESH_VENV" >&2
+  python3 -m venv "$CADMESH_VENV"
+  "$CADMESH_VENV/bin/pip" install -q --upgrade pip
+  "$CADMESH_VENV/bin/pip" install -q ufbx trimesh numpy
+fi
+if [ ! -f "$CADMESH_GLTF_VALIDATOR/package.json" ]; then
+  echo "setup: installing gltf-validator in $CADMESH_NODE" >&2
+  mkdir -p "$CADMESH_NODE"
+  (cd "$CADMESH_NODE" && npm install --silent --no-audit --no-fund gltf-validator >/dev/null)
+fi

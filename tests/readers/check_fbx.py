@@ -1,0 +1,64 @@
+"""Reads an FBX file with ufbx (an independent reader) and prints what it found as JSON:
+nodes with names, parents, meshes and materials; meshes with triangle counts and instance
+counts; materials with colours; the file's unit and axes."""
+import json
+import sys
+
+import ufbx
+
+# ufbx 0.0.5's Python binding caches element wrappers without owning them: an element reached a
+# second time (a material or mesh shared by instances) after its first wrapper was freed
+# crashes the interpreter. Holding every wrapper for the life of the scene avoids that.
+_held = []
+
+
+def hold(x):
+    _held.append(x)
+    return x
+
+
+def main(path):
+    scene = hold(ufbx.load_file(path))
+    meshes = []
+    for m in hold(list(scene.meshes)):
+        meshes.append({
+            "name": m.name,
+            "faces": m.num_faces,
+            "triangles": m.num_triangles,
+            "vertices": m.num_vertices,
+            "instances": len(hold(list(m.instances))),
+            "has_normals": bool(hold(m.vertex_normal).exists),
+            "has_uv": bool(hold(m.vertex_uv).exists),
+        })
+    nodes = []
+    for n in hold(list(scene.nodes)):
+        if n.is_root:
+            continue
+        parent = hold(n.parent)
+        mesh = hold(n.mesh)
+        nodes.append({
+            "name": n.name,
+            "parent": None if parent is None or parent.is_root else parent.name,
+            "mesh": mesh.name if mesh is not None else None,
+            "materials": [m.name for m in hold(list(n.materials))],
+        })
+    materials = []
+    for m in hold(list(scene.materials)):
+        prop = hold(hold(m.fbx).diffuse_color)
+        c = prop.value_vec4 if prop.has_value else None
+        materials.append({"name": m.name, "diffuse": [c.x, c.y, c.z] if c is not None else None})
+    settings = hold(scene.settings)
+    axes = hold(settings.axes)
+    print(json.dumps({
+        "nodes": nodes,
+        "meshes": meshes,
+        "materials": materials,
+        "unit_meters": settings.unit_meters,
+        "up": int(axes.up),
+        "front": int(axes.front),
+        "right": int(axes.right),
+    }, ensure_ascii=False))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
