@@ -115,7 +115,9 @@ impl MeshArgs {
             angle_deg: self.angular_tolerance.unwrap_or(defaults.angle_deg),
             min_edge: self.min_edge_length.unwrap_or(defaults.min_edge),
         };
-        params.validate().map_err(|e| BadArgument(format!("--{}", flag_for(&e.to_string()))))?;
+        params
+            .validate()
+            .map_err(|e| BadArgument(format!("--{}", flag_for(&e.to_string()))))?;
         Ok(params)
     }
 

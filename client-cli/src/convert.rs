@@ -14,7 +14,10 @@ use std::time::Instant;
 /// The output is written here first and renamed at the end, so that a failed conversion never
 /// leaves a half-written file under the requested name.
 fn partial_path(output: &Path) -> PathBuf {
-    let mut name = output.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    let mut name = output
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
     name.push(format!(".partial-{}", std::process::id()));
     output.with_file_name(name)
 }
@@ -23,7 +26,10 @@ pub fn run(engine: &Engine, args: &ConvertArgs, ui: &Ui, root: &Progress) -> Res
     let format = Format::from_path(&args.output).ok_or_else(|| {
         Failure::new(
             EXIT_USAGE,
-            format!("--output {}: unknown format; use a .fbx or .glb file name", args.output.display()),
+            format!(
+                "--output {}: unknown format; use a .fbx or .glb file name",
+                args.output.display()
+            ),
         )
     })?;
     let params = args.mesh.params()?;
@@ -35,13 +41,30 @@ pub fn run(engine: &Engine, args: &ConvertArgs, ui: &Ui, root: &Progress) -> Res
 
     // Fail on an unwritable output before spending minutes on the input.
     let partial = partial_path(&args.output);
-    let file = File::create(&partial)
-        .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write {}: {e}", args.output.display())))?;
-    let result = convert(engine, args, ui, root, format, params, user_chose_params, &options, file);
+    let file = File::create(&partial).map_err(|e| {
+        Failure::new(
+            EXIT_OUTPUT,
+            format!("cannot write {}: {e}", args.output.display()),
+        )
+    })?;
+    let result = convert(
+        engine,
+        args,
+        ui,
+        root,
+        format,
+        params,
+        user_chose_params,
+        &options,
+        file,
+    );
     match result {
         Ok(()) => std::fs::rename(&partial, &args.output).map_err(|e| {
             let _ = std::fs::remove_file(&partial);
-            Failure::new(EXIT_OUTPUT, format!("cannot write {}: {e}", args.output.display()))
+            Failure::new(
+                EXIT_OUTPUT,
+                format!("cannot write {}: {e}", args.output.display()),
+            )
         }),
         Err(e) => {
             let _ = std::fs::remove_file(&partial);
@@ -89,7 +112,10 @@ fn convert(
     if args.strict && !report.failures.is_empty() {
         return Err(Failure::new(
             EXIT_CONVERT,
-            format!("{} part(s) could not be tessellated (--strict)", report.failures.len()),
+            format!(
+                "{} part(s) could not be tessellated (--strict)",
+                report.failures.len()
+            ),
         ));
     }
 
@@ -97,13 +123,28 @@ fn convert(
     let mut out = BufWriter::new(file);
     engine.export(&scene, &meshes, format, &mut out)?;
     out.into_inner()
-        .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write {}: {}", args.output.display(), e.error())))?
+        .map_err(|e| {
+            Failure::new(
+                EXIT_OUTPUT,
+                format!("cannot write {}: {}", args.output.display(), e.error()),
+            )
+        })?
         .sync_all()
-        .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write {}: {e}", args.output.display())))?;
+        .map_err(|e| {
+            Failure::new(
+                EXIT_OUTPUT,
+                format!("cannot write {}: {e}", args.output.display()),
+            )
+        })?;
     let export_time = started.elapsed();
 
     let counts = scene.instance_counts();
-    let triangles: usize = report.triangles.iter().zip(&counts).map(|(t, &n)| t * n as usize).sum();
+    let triangles: usize = report
+        .triangles
+        .iter()
+        .zip(&counts)
+        .map(|(t, &n)| t * n as usize)
+        .sum();
     ui.note(&format!(
         "wrote {}: {} nodes, {} meshes, {} triangles in the scene (import {:.2} s{}, tessellation {:.2} s, {} part(s) from cache, export {:.2} s)",
         args.output.display(),

@@ -37,7 +37,9 @@ impl From<Error> for Failure {
         let code = match &e {
             Error::Source(_) | Error::NoGeometry(_) | Error::Import { .. } => EXIT_INPUT,
             Error::Params(_) => EXIT_USAGE,
-            Error::Part { .. } | Error::NothingMeshed { .. } | Error::MissingBrep(_) => EXIT_CONVERT,
+            Error::Part { .. } | Error::NothingMeshed { .. } | Error::MissingBrep(_) => {
+                EXIT_CONVERT
+            }
             Error::Export(_) => EXIT_OUTPUT,
             Error::Store(_) | Error::UnknownScene(_) | Error::UnknownPart { .. } => EXIT_CACHE,
             Error::Cancelled => EXIT_INTERRUPTED,

@@ -17,7 +17,10 @@ pub fn run(engine: &Engine, args: &InspectArgs, ui: &Ui, root: &Progress) -> Res
     let imported = engine.import_file(&args.input, &options, &progress);
     bar.finish_and_clear();
     let mut scene = imported?.scene;
-    if args.mesh.chord_tolerance.is_some() || args.mesh.relative.is_some() || args.mesh.angular_tolerance.is_some() {
+    if args.mesh.chord_tolerance.is_some()
+        || args.mesh.relative.is_some()
+        || args.mesh.angular_tolerance.is_some()
+    {
         engine.set_params(&mut scene, None, params)?;
     }
     let bar = ui.parts(scene.prototypes.len(), "tessellating");
@@ -27,7 +30,10 @@ pub fn run(engine: &Engine, args: &InspectArgs, ui: &Ui, root: &Progress) -> Res
     let (_, report) = meshed?;
     let summary = summarize(&scene, &report.triangles, &report.failures);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary).unwrap_or_default());
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary).unwrap_or_default()
+        );
     } else {
         print_tree(&scene, &report.triangles);
         for f in &report.failures {
@@ -46,8 +52,16 @@ fn hex(srgba: [f32; 4]) -> String {
 pub fn summarize(scene: &Scene, triangles: &[usize], failures: &[String]) -> Value {
     let counts = scene.instance_counts();
     let children = scene.children();
-    let color = |m: Option<u32>| m.and_then(|m| scene.materials.get(m as usize)).map(|m| hex(m.srgba));
-    fn node(scene: &Scene, children: &[Vec<u32>], i: u32, color: &dyn Fn(Option<u32>) -> Option<String>) -> Value {
+    let color = |m: Option<u32>| {
+        m.and_then(|m| scene.materials.get(m as usize))
+            .map(|m| hex(m.srgba))
+    };
+    fn node(
+        scene: &Scene,
+        children: &[Vec<u32>],
+        i: u32,
+        color: &dyn Fn(Option<u32>) -> Option<String>,
+    ) -> Value {
         let n = &scene.nodes[i as usize];
         let mut v = json!({
             "name": n.display_name(),
@@ -58,7 +72,10 @@ pub fn summarize(scene: &Scene, triangles: &[usize], failures: &[String]) -> Val
         if let Some(p) = n.prototype {
             v["part"] = json!(scene.prototypes[p as usize].id.0);
         }
-        let kids: Vec<Value> = children[i as usize].iter().map(|&c| node(scene, children, c, color)).collect();
+        let kids: Vec<Value> = children[i as usize]
+            .iter()
+            .map(|&c| node(scene, children, c, color))
+            .collect();
         if !kids.is_empty() {
             v["children"] = json!(kids);
         }
@@ -93,7 +110,11 @@ pub fn summarize(scene: &Scene, triangles: &[usize], failures: &[String]) -> Val
         })
         .collect();
     let leaves = scene.nodes.iter().filter(|n| n.prototype.is_some()).count();
-    let total: usize = triangles.iter().zip(&counts).map(|(t, &n)| t * n as usize).sum();
+    let total: usize = triangles
+        .iter()
+        .zip(&counts)
+        .map(|(t, &n)| t * n as usize)
+        .sum();
     json!({
         "file": scene.source_name,
         "scene_id": scene.id.0,
@@ -124,11 +145,22 @@ fn print_tree(scene: &Scene, triangles: &[usize]) {
         scene.nodes.len(),
         scene.prototypes.len(),
         scene.materials.len(),
-        if scene.file_unit.is_empty() { "?" } else { &scene.file_unit },
+        if scene.file_unit.is_empty() {
+            "?"
+        } else {
+            &scene.file_unit
+        },
         scene.unit_to_meter,
         scene.codepage
     );
-    fn walk(scene: &Scene, children: &[Vec<u32>], counts: &[u32], triangles: &[usize], i: u32, depth: usize) {
+    fn walk(
+        scene: &Scene,
+        children: &[Vec<u32>],
+        counts: &[u32],
+        triangles: &[usize],
+        i: u32,
+        depth: usize,
+    ) {
         let n = &scene.nodes[i as usize];
         let color = n
             .material
@@ -154,7 +186,12 @@ fn print_tree(scene: &Scene, triangles: &[usize]) {
                     indent = depth * 2
                 );
             }
-            None => println!("{:indent$}{}{color}", "", n.display_name(), indent = depth * 2),
+            None => println!(
+                "{:indent$}{}{color}",
+                "",
+                n.display_name(),
+                indent = depth * 2
+            ),
         }
         for &c in &children[i as usize] {
             walk(scene, children, counts, triangles, c, depth + 1);

@@ -15,6 +15,12 @@ use clap::Parser;
 use failure::Failure;
 use std::sync::Arc;
 
+// mimalloc with `override` replaces malloc for the whole process, OCCT's C++ included: the STEP
+// reader and mesher allocate millions of small objects, and glibc's allocator was ~15 % of a
+// large import's profile.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
     let cli = Cli::parse();
     init_logging();

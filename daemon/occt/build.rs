@@ -38,18 +38,51 @@ fn main() {
     println!("cargo:rerun-if-changed=cpp");
 }
 
-const CPP_SOURCES: &[&str] = &["brep.cpp", "fixtures.cpp", "step_import.cpp", "tessellate.cpp"];
+const CPP_SOURCES: &[&str] = &[
+    "brep.cpp",
+    "fixtures.cpp",
+    "step_import.cpp",
+    "tessellate.cpp",
+];
 
 /// OCCT toolkits that an XCAF STEP reader with meshing and BinTools needs, in link order.
 const TOOLKITS: &[&str] = &[
-    "TKDESTEP", "TKDEIGES", "TKXCAF", "TKVCAF", "TKCAF", "TKLCAF", "TKCDF", "TKBinXCAF", "TKBin",
-    "TKBinL", "TKDE", "TKXSBase", "TKMesh", "TKShHealing", "TKBool", "TKBO", "TKFillet",
-    "TKOffset", "TKFeat", "TKPrim", "TKHLR", "TKTopAlgo", "TKGeomAlgo", "TKBRep", "TKGeomBase",
-    "TKG3d", "TKG2d", "TKService", "TKV3d", "TKMath", "TKernel",
+    "TKDESTEP",
+    "TKDEIGES",
+    "TKXCAF",
+    "TKVCAF",
+    "TKCAF",
+    "TKLCAF",
+    "TKCDF",
+    "TKBinXCAF",
+    "TKBin",
+    "TKBinL",
+    "TKDE",
+    "TKXSBase",
+    "TKMesh",
+    "TKShHealing",
+    "TKBool",
+    "TKBO",
+    "TKFillet",
+    "TKOffset",
+    "TKFeat",
+    "TKPrim",
+    "TKHLR",
+    "TKTopAlgo",
+    "TKGeomAlgo",
+    "TKBRep",
+    "TKGeomBase",
+    "TKG3d",
+    "TKG2d",
+    "TKService",
+    "TKV3d",
+    "TKMath",
+    "TKernel",
 ];
 
 fn is_installed(occt: &Path) -> bool {
-    occt.join("lib/libTKernel.a").exists() && include_dir(occt).join("Standard_Version.hxx").exists()
+    occt.join("lib/libTKernel.a").exists()
+        && include_dir(occt).join("Standard_Version.hxx").exists()
 }
 
 fn include_dir(occt: &Path) -> PathBuf {

@@ -51,6 +51,8 @@ pub struct Imported {
     pub cached: bool,
     /// Time spent.
     pub elapsed: Duration,
+    /// The kernel's phases and their wall time in seconds (empty when cached).
+    pub phases: Vec<(String, f64)>,
 }
 
 /// What tessellating a scene did, per part.
@@ -81,7 +83,11 @@ pub struct Engine {
 impl Engine {
     /// An engine over `kernel` and `store`.
     pub fn new(kernel: Arc<dyn Kernel>, store: Store, limits: Limits) -> Engine {
-        Engine { kernel, store, limits }
+        Engine {
+            kernel,
+            store,
+            limits,
+        }
     }
 
     /// The cache.
@@ -96,13 +102,23 @@ impl Engine {
 
     /// Imports a file: from the cache when its content was imported before with the same
     /// options, else through the kernel (and then cached).
-    pub fn import_file(&self, path: &Path, options: &ImportOptions, progress: &Progress) -> Result<Imported> {
+    pub fn import_file(
+        &self,
+        path: &Path,
+        options: &ImportOptions,
+        progress: &Progress,
+    ) -> Result<Imported> {
         let source = StepSource::read(path)?;
         self.import_source(source, options, progress)
     }
 
     /// Imports checked bytes.
-    pub fn import_source(&self, source: StepSource, options: &ImportOptions, progress: &Progress) -> Result<Imported> {
+    pub fn import_source(
+        &self,
+        source: StepSource,
+        options: &ImportOptions,
+        progress: &Progress,
+    ) -> Result<Imported> {
         let started = Instant::now();
         let id = options.scene_id(&source.hash);
         let _span = info_span!("import", file = %source.name, scene = %id).entered();
@@ -112,6 +128,7 @@ impl Engine {
                 scene,
                 cached: true,
                 elapsed: started.elapsed(),
+                phases: Vec::new(),
             });
         }
         let import_progress = progress.child(self.limits.import_time_budget);
@@ -125,29 +142,45 @@ impl Engine {
                     source: e,
                 },
             })?;
-        let (scene, breps) = build_scene(id, &source.name, doc, options, TessellationParams::default())?;
+        let phases = doc.phases.clone();
+        let (scene, breps) = build_scene(
+            id,
+            &source.name,
+            doc,
+            options,
+            TessellationParams::default(),
+        )?;
         self.store.put_scene(&scene, &breps)?;
         info!(
             parts = scene.prototypes.len(),
             nodes = scene.nodes.len(),
             elapsed_ms = started.elapsed().as_millis() as u64,
+            phases = ?phases,
             "imported"
         );
         Ok(Imported {
             scene,
             cached: false,
             elapsed: started.elapsed(),
+            phases,
         })
     }
 
     /// The scene with `id` from the cache.
     pub fn scene(&self, id: &crate::scene::SceneId) -> Result<Scene> {
-        self.store.scene(id)?.ok_or_else(|| Error::UnknownScene(id.0.clone()))
+        self.store
+            .scene(id)?
+            .ok_or_else(|| Error::UnknownScene(id.0.clone()))
     }
 
     /// Sets the tessellation parameters of the given prototypes (all when `parts` is None) and
     /// stores the scene, so later exports use them.
-    pub fn set_params(&self, scene: &mut Scene, parts: Option<&[usize]>, params: TessellationParams) -> Result<()> {
+    pub fn set_params(
+        &self,
+        scene: &mut Scene,
+        parts: Option<&[usize]>,
+        params: TessellationParams,
+    ) -> Result<()> {
         params.validate()?;
         match parts {
             Some(parts) => {
@@ -174,7 +207,8 @@ impl Engine {
         on_part: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
         let started = Instant::now();
-        let _span = info_span!("tessellate", scene = %scene.id, parts = scene.prototypes.len()).entered();
+        let _span =
+            info_span!("tessellate", scene = %scene.id, parts = scene.prototypes.len()).entered();
         let done = AtomicUsize::new(0);
         let total = scene.prototypes.len();
         let results: Vec<PartOutcome> = scene
@@ -261,10 +295,11 @@ impl Engine {
             Ok(None) => {}
             Err(e) => return PartOutcome::Failed(e.into()),
         }
-        let kernel_params = match tessellation::resolve(&proto.params, &proto.shape, self.limits.triangle_budget) {
-            Ok(p) => p,
-            Err(e) => return part_err(e.to_string()),
-        };
+        let kernel_params =
+            match tessellation::resolve(&proto.params, &proto.shape, self.limits.triangle_budget) {
+                Ok(p) => p,
+                Err(e) => return part_err(e.to_string()),
+            };
         let brep = match self.store.brep(&proto.brep) {
             Ok(Some(b)) => b,
             Ok(None) => return PartOutcome::Failed(Error::MissingBrep(proto.name.clone())),
@@ -284,7 +319,11 @@ impl Engine {
                 }
             }
         };
-        let mesh = weld(&raw, proto.params.angle_deg, kernel_params.deflection.max(1e-9));
+        let mesh = weld(
+            &raw,
+            proto.params.angle_deg,
+            kernel_params.deflection.max(1e-9),
+        );
         if let Err(e) = self.store.put_mesh(&proto.brep, &proto.params, &mesh) {
             return PartOutcome::Failed(e.into());
         }

@@ -93,7 +93,10 @@ pub fn build_scene(
     for p in doc.prototypes {
         let name = decoder.decode(&p.name);
         if p.shape.faces() == 0 {
-            warnings.push(format!("part '{name}' ({}) has no faces and is skipped", p.entry));
+            warnings.push(format!(
+                "part '{name}' ({}) has no faces and is skipped",
+                p.entry
+            ));
         }
         let mut h = blake3::Hasher::new();
         h.update(id.0.as_bytes());
@@ -130,7 +133,7 @@ pub fn build_scene(
         source_name: source_name.to_owned(),
         unit_to_meter: doc.unit_to_meter,
         file_unit: doc.file_unit,
-        codepage: decoder.codepage().name().to_owned(),
+        codepage: decoder.describe().to_owned(),
         nodes,
         prototypes,
         materials,
@@ -188,6 +191,7 @@ mod tests {
             unit_to_meter: 0.001,
             file_unit: "MM".into(),
             warnings: vec![],
+            phases: vec![],
         }
     }
 
@@ -196,7 +200,8 @@ mod tests {
         let opts = ImportOptions::default();
         let id = opts.scene_id(&[7; 32]);
         assert_eq!(id, opts.scene_id(&[7; 32]));
-        let (a, breps) = build_scene(id.clone(), "f.step", doc(), &opts, Default::default()).unwrap();
+        let (a, breps) =
+            build_scene(id.clone(), "f.step", doc(), &opts, Default::default()).unwrap();
         let (b, _) = build_scene(id, "f.step", doc(), &opts, Default::default()).unwrap();
         assert_eq!(a.prototypes[0].id, b.prototypes[0].id);
         assert_eq!(a.nodes[1].name, "Винт");
@@ -227,6 +232,8 @@ mod tests {
             Default::default(),
         )
         .unwrap_err();
-        assert!(err.to_string().starts_with("empty.step contains no geometry"));
+        assert!(err
+            .to_string()
+            .starts_with("empty.step contains no geometry"));
     }
 }

@@ -139,6 +139,8 @@ pub struct ImportedDocument {
     pub file_unit: String,
     /// Translation messages worth showing a user.
     pub warnings: Vec<String>,
+    /// Wall time of the kernel's phases, in seconds, in order (for logs and benchmarks).
+    pub phases: Vec<(String, f64)>,
 }
 
 /// Parameters handed to the kernel's mesher, already resolved to absolute values.

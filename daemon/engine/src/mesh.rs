@@ -78,7 +78,8 @@ impl Mesh {
 
     /// Topology and orientation checks over the welded points. O(triangles).
     pub fn check(&self) -> MeshCheck {
-        let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(self.triangles.len() * 3);
+        let mut directed: HashMap<(u32, u32), u32> =
+            HashMap::with_capacity(self.triangles.len() * 3);
         let mut check = MeshCheck::default();
         let mut volume = 0.0f64;
         for t in 0..self.triangles.len() {
@@ -121,7 +122,12 @@ pub(crate) mod tests_support {
     /// A unit tetrahedron, wound outward.
     pub(crate) fn tetrahedron() -> Mesh {
         Mesh {
-            points: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            points: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+            ],
             vertex_points: vec![0, 1, 2, 3],
             normals: vec![[0.0, 0.0, 1.0]; 4],
             uvs: None,

@@ -44,6 +44,7 @@ impl Codepage {
 pub struct NameDecoder {
     forced: Option<Codepage>,
     fallback: Codepage,
+    needed: bool,
 }
 
 impl NameDecoder {
@@ -52,6 +53,7 @@ impl NameDecoder {
         names: impl IntoIterator<Item = &'a [u16]>,
         forced: Option<Codepage>,
     ) -> NameDecoder {
+        let mut needed = forced.is_some();
         let fallback = match forced {
             Some(codepage) => codepage,
             None => {
@@ -65,15 +67,30 @@ impl NameDecoder {
                         }
                     }
                 }
+                needed = !undecodable.is_empty();
                 detect_codepage(undecodable.iter().map(|b| b.as_slice()))
             }
         };
-        NameDecoder { forced, fallback }
+        NameDecoder {
+            forced,
+            fallback,
+            needed,
+        }
     }
 
     /// The code page used for bytes that are not UTF-8.
     pub fn codepage(&self) -> Codepage {
         self.fallback
+    }
+
+    /// How the file's names were read, for reports: the forced or detected code page, or
+    /// "utf-8" when every name was ASCII, UTF-8 or escaped.
+    pub fn describe(&self) -> &'static str {
+        if self.needed {
+            self.fallback.name()
+        } else {
+            "utf-8"
+        }
     }
 
     /// Decodes one name; leading and trailing blanks are dropped.

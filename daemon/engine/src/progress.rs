@@ -177,9 +177,15 @@ mod tests {
         p.clone().cancel();
         assert_eq!(p.stop_reason(), Some(StopReason::Cancelled));
         assert_eq!(child.stop_reason(), Some(StopReason::Cancelled));
-        assert_eq!(p.child(Some(Duration::ZERO)).stop_reason(), Some(StopReason::Cancelled));
+        assert_eq!(
+            p.child(Some(Duration::ZERO)).stop_reason(),
+            Some(StopReason::Cancelled)
+        );
         let fresh = Progress::silent();
-        assert_eq!(fresh.child(Some(Duration::ZERO)).stop_reason(), Some(StopReason::TimedOut));
+        assert_eq!(
+            fresh.child(Some(Duration::ZERO)).stop_reason(),
+            Some(StopReason::TimedOut)
+        );
     }
 
     #[test]

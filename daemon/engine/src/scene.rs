@@ -243,7 +243,10 @@ impl Scene {
 
     /// The part with id `id`.
     pub fn prototype_by_id(&self, id: &str) -> Option<(usize, &Prototype)> {
-        self.prototypes.iter().enumerate().find(|(_, p)| p.id.0 == id)
+        self.prototypes
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p.id.0 == id)
     }
 }
 

@@ -112,14 +112,20 @@ mod tests {
 
     #[test]
     fn accepts_step_with_bom_and_comment() {
-        let s = StepSource::from_bytes("a.step", b"\xEF\xBB\xBF/* hi */\nISO-10303-21;\nHEADER;".to_vec());
+        let s = StepSource::from_bytes(
+            "a.step",
+            b"\xEF\xBB\xBF/* hi */\nISO-10303-21;\nHEADER;".to_vec(),
+        );
         assert!(s.is_ok());
     }
 
     #[test]
     fn rejects_other_files_naming_them() {
         let err = StepSource::from_bytes("model.obj", b"v 0 0 0\n".to_vec()).unwrap_err();
-        assert!(err.to_string().contains("model.obj is not a STEP file"), "{err}");
+        assert!(
+            err.to_string().contains("model.obj is not a STEP file"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -98,7 +98,11 @@ impl TessellationParams {
             ));
         }
         if !(self.min_edge >= 0.0 && self.min_edge.is_finite()) {
-            return Err(out("min_edge_length", "zero or a positive length", self.min_edge));
+            return Err(out(
+                "min_edge_length",
+                "zero or a positive length",
+                self.min_edge,
+            ));
         }
         Ok(())
     }
@@ -197,7 +201,11 @@ mod tests {
             chord: Chord::Relative(2.0),
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().to_string().starts_with("relative"));
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .starts_with("relative"));
         let p = TessellationParams {
             angle_deg: 0.0,
             ..Default::default()

@@ -50,7 +50,8 @@ pub fn weld(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> Mesh {
     let mut edge_ids: Vec<_> = by_edge.keys().copied().collect();
     edge_ids.sort_unstable();
     for id in edge_ids {
-        let copies: Vec<&RawEdgeNodes> = by_edge[&id].iter().copied().filter(|e| valid(e)).collect();
+        let copies: Vec<&RawEdgeNodes> =
+            by_edge[&id].iter().copied().filter(|e| valid(e)).collect();
         for e in &copies {
             if e.degenerated {
                 for k in 1..e.nodes.len() {
@@ -269,7 +270,12 @@ mod tests {
         let bottom = RawFace {
             surface_type: 0,
             reversed: false,
-            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+            positions: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [0.0, 1.0, 0.0],
+            ],
             normals: vec![[0.0, 0.0, -1.0]; 4],
             uvs: vec![[0.0, 0.0]; 4],
             triangles: vec![[0, 2, 1], [0, 3, 2]],
@@ -277,7 +283,12 @@ mod tests {
         let side = RawFace {
             surface_type: 0,
             reversed: false,
-            positions: vec![[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 1.0]],
+            positions: vec![
+                [1.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [1.0, 0.0, 1.0],
+            ],
             normals: vec![[0.0, -1.0, 0.0]; 4],
             uvs: vec![[0.0, 0.0]; 4],
             triangles: vec![[0, 1, 2], [0, 2, 3]],
@@ -285,8 +296,18 @@ mod tests {
         RawPartMesh {
             faces: vec![bottom, side],
             edges: vec![
-                RawEdgeNodes { face: 0, edge: 0, degenerated: false, nodes: vec![0, 1] },
-                RawEdgeNodes { face: 1, edge: 0, degenerated: false, nodes: vec![0, 1] },
+                RawEdgeNodes {
+                    face: 0,
+                    edge: 0,
+                    degenerated: false,
+                    nodes: vec![0, 1],
+                },
+                RawEdgeNodes {
+                    face: 1,
+                    edge: 0,
+                    degenerated: false,
+                    nodes: vec![0, 1],
+                },
             ],
             failed_faces: 0,
         }
@@ -304,9 +325,17 @@ mod tests {
     #[test]
     fn normals_split_at_creases_and_merge_when_smooth() {
         let sharp = weld(&folded_pair(), 20.0, 1e-6);
-        assert_eq!(sharp.vertex_points.len(), 8, "a 90° crease keeps both normals");
+        assert_eq!(
+            sharp.vertex_points.len(),
+            8,
+            "a 90° crease keeps both normals"
+        );
         let smooth = weld(&folded_pair(), 95.0, 1e-6);
-        assert_eq!(smooth.vertex_points.len(), 6, "under the crease angle they merge");
+        assert_eq!(
+            smooth.vertex_points.len(),
+            6,
+            "under the crease angle they merge"
+        );
         for n in &smooth.normals {
             let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
             assert!((len - 1.0).abs() < 1e-5);
@@ -317,8 +346,17 @@ mod tests {
     fn degenerated_edges_collapse_and_their_triangles_go() {
         let mut raw = folded_pair();
         // Pretend nodes 2 and 3 of the bottom face are a degenerated edge (a pole).
-        raw.edges.push(RawEdgeNodes { face: 0, edge: 9, degenerated: true, nodes: vec![2, 3] });
+        raw.edges.push(RawEdgeNodes {
+            face: 0,
+            edge: 9,
+            degenerated: true,
+            nodes: vec![2, 3],
+        });
         let mesh = weld(&raw, 20.0, 1e-6);
-        assert_eq!(mesh.triangle_count(), 3, "the triangle spanning the pole is degenerate");
+        assert_eq!(
+            mesh.triangle_count(),
+            3,
+            "the triangle spanning the pole is degenerate"
+        );
     }
 }

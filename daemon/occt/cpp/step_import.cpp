@@ -4,6 +4,8 @@
 #include "document.hpp"
 
 #include <Interface_Static.hxx>
+#include <OSD_Parallel.hxx>
+#include <TopExp_Explorer.hxx>
 #include <Quantity_ColorRGBA.hxx>
 #include <STEPCAFControl_Reader.hxx>
 #include <STEPControl_Reader.hxx>
@@ -25,6 +27,8 @@
 #include <gp_Trsf.hxx>
 
 #include <array>
+#include <vector>
+#include <chrono>
 #include <map>
 
 namespace cadmesh {
@@ -118,14 +122,48 @@ class Walker {
     std::vector<int> face_colors(faces.Extent(), -1);
     assign_subshape_colors(label, faces, face_colors);
     for (int c : face_colors) proto.face_colors.push_back(c);
-    describe_shape(shape, proto);
-    proto.brep = encode_shape(shape);
 
     const int index = static_cast<int>(out_.prototypes.size());
     out_.prototypes.push_back(std::move(proto));
     prototypes_.emplace(entry, index);
+    shapes_of_.push_back(shape);
     return index;
   }
+
+ public:
+  // Serializes and describes every prototype found by run(), in parallel where no two share a
+  // face (OCCT algorithms are safe on distinct shapes, not on one shape from two threads).
+  void describe_prototypes() {
+    const int n = static_cast<int>(shapes_of_.size());
+    std::map<const TopoDS_TShape*, int> owner;
+    std::vector<bool> shared(n, false);
+    for (int i = 0; i < n; ++i) {
+      for (TopExp_Explorer ex(shapes_of_[i], TopAbs_FACE); ex.More(); ex.Next()) {
+        auto [it, fresh] = owner.emplace(ex.Current().TShape().get(), i);
+        if (!fresh && it->second != i) shared[i] = shared[it->second] = true;
+      }
+    }
+    std::vector<std::string> errors(n);
+    auto one = [&](int i) {
+      try {
+        out_.prototypes[i].brep = encode_shape(shapes_of_[i]);
+        describe_shape(shapes_of_[i], out_.prototypes[i]);
+      } catch (const Standard_Failure& e) {
+        errors[i] = failure_message(e);
+      } catch (const std::exception& e) {
+        errors[i] = e.what();
+      }
+    };
+    std::vector<int> parallel, serial;
+    for (int i = 0; i < n; ++i) (shared[i] ? serial : parallel).push_back(i);
+    OSD_Parallel::For(0, static_cast<int>(parallel.size()), [&](int k) { one(parallel[k]); });
+    for (int i : serial) one(i);
+    for (int i = 0; i < n; ++i) {
+      if (!errors[i].empty()) throw std::runtime_error("part " + std::string(out_.prototypes[i].entry) + ": " + errors[i]);
+    }
+  }
+
+ private:
 
   // Colours on sub-shape labels (solids, shells, faces) of a part, resolved per face. Colours on
   // faces win over colours on the bodies that contain them.
@@ -172,6 +210,7 @@ class Walker {
   XDocument& out_;
   const ProgressSink& progress_;
   std::map<std::string, int> prototypes_;
+  std::vector<TopoDS_Shape> shapes_of_;
 };
 
 }  // namespace
@@ -190,6 +229,14 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
     // AP242 files may carry tessellated-only bodies; without this they would import empty.
     Interface_Static::SetIVal("read.step.tessellated", 1);
 
+    XDocument out;
+    auto t0 = std::chrono::steady_clock::now();
+    auto lap = [&](const char* phase) {
+      const auto t = std::chrono::steady_clock::now();
+      out.phases.push_back(rust::String(phase));
+      out.phase_seconds.push_back(std::chrono::duration<double>(t - t0).count());
+      t0 = t;
+    };
     progress.report(0.0, "parse");
     MemoryBuf buf(data.data(), data.size());
     std::istream in(&buf);
@@ -198,8 +245,7 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
       throw std::runtime_error("the STEP reader could not parse the file (status " + std::to_string(status) + ")");
     }
     if (progress.should_stop()) throw std::runtime_error("cancelled");
-
-    XDocument out;
+    lap("parse");
     TColStd_SequenceOfAsciiString lengths, angles, solid_angles;
     reader.ChangeReader().FileUnits(lengths, angles, solid_angles);
     if (lengths.Length() > 0) {
@@ -214,12 +260,18 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
       if (!ok) throw std::runtime_error("the STEP file was read but no shape could be translated");
     }
 
+    lap("transfer");
     Standard_Real unit = 0.001;
     if (!XCAFDoc_DocumentTool::GetLengthUnit(doc.get(), unit, UnitsMethods_LengthUnit_Meter)) unit = 0.001;
     out.unit_to_meter = unit;
 
     progress.report(0.0, "walk");
-    Walker(doc.get(), out, progress).run();
+    Walker walker(doc.get(), out, progress);
+    walker.run();
+    progress.report(0.0, "describe");
+    lap("walk");
+    walker.describe_prototypes();
+    lap("describe");
     return out;
   });
 }

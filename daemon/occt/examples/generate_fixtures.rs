@@ -2,7 +2,9 @@
 //! generate_fixtures -- fixtures`.
 
 fn main() {
-    let dir = std::env::args().nth(1).unwrap_or_else(|| "fixtures".to_owned());
+    let dir = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "fixtures".to_owned());
     match cadmesh_occt::fixtures::write_all(std::path::Path::new(&dir)) {
         Ok(files) => {
             for f in files {

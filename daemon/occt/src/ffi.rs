@@ -70,6 +70,9 @@ pub(crate) mod ffi {
         file_unit: String,
         /// Messages from the translation that a user may want to see.
         warnings: Vec<String>,
+        /// Wall time of each phase (parse, transfer, walk, describe), for benchmarks and logs.
+        phases: Vec<String>,
+        phase_seconds: Vec<f64>,
     }
 
     #[derive(Debug, Clone, Copy)]
@@ -153,15 +156,14 @@ pub(crate) mod ffi {
         fn occt_version() -> String;
 
         /// Reads STEP data (already decompressed) into a flat document.
-        fn read_step(
-            data: &[u8],
-            file_name: &str,
-            progress: &ProgressSink,
-        ) -> Result<XDocument>;
+        fn read_step(data: &[u8], file_name: &str, progress: &ProgressSink) -> Result<XDocument>;
 
         /// Decodes a B-rep and triangulates every face.
-        fn tessellate(brep: &[u8], params: &XMeshParams, progress: &ProgressSink)
-            -> Result<XPartMesh>;
+        fn tessellate(
+            brep: &[u8],
+            params: &XMeshParams,
+            progress: &ProgressSink,
+        ) -> Result<XPartMesh>;
 
         /// Writes a named, coloured STEP assembly of generated solids (for fixtures).
         fn write_fixture_step(

@@ -41,7 +41,13 @@ fn at(part: u32, group: i32, translation: [f64; 3], rotation_z: f64) -> XFixture
     }
 }
 
-fn write(path: &Path, assembly: &str, groups: &[&str], parts: Vec<XFixturePart>, instances: Vec<XFixtureInstance>) -> Result<(), String> {
+fn write(
+    path: &Path,
+    assembly: &str,
+    groups: &[&str],
+    parts: Vec<XFixturePart>,
+    instances: Vec<XFixtureInstance>,
+) -> Result<(), String> {
     let groups: Vec<String> = groups.iter().map(|g| g.to_string()).collect();
     let shown = path.display().to_string();
     ffi::write_fixture_step(&shown, assembly, &groups, &parts, &instances)
@@ -63,9 +69,18 @@ pub fn write_all(dir: &Path) -> Result<Vec<PathBuf>, String> {
         written.push(path);
         Ok(())
     };
-    single("plate_with_holes.step", part("plate", "Plate 120x80 with holes", steel, NO_COLOR))?;
-    single("filleted_block.step", part("filleted_block", "Filleted block", orange, red))?;
-    single("cross_drilled_pin.step", part("cross_pin", "Cross-drilled pin", grey, NO_COLOR))?;
+    single(
+        "plate_with_holes.step",
+        part("plate", "Plate 120x80 with holes", steel, NO_COLOR),
+    )?;
+    single(
+        "filleted_block.step",
+        part("filleted_block", "Filleted block", orange, red),
+    )?;
+    single(
+        "cross_drilled_pin.step",
+        part("cross_pin", "Cross-drilled pin", grey, NO_COLOR),
+    )?;
 
     // A named, coloured assembly: plate, block on it, pin on the block, and four instances of
     // one screw prototype in a "Fasteners" sub-assembly.
@@ -95,7 +110,13 @@ pub fn write_all(dir: &Path) -> Result<Vec<PathBuf>, String> {
     // The plate again, its name as raw CP1251 bytes as some CAD systems write them undeclared.
     let cp1251 = dir.join("cp1251_named_part.step");
     let ascii_name = "CP1251 PLACEHOLDER";
-    write(&cp1251, "", &[], vec![part("plate", ascii_name, steel, NO_COLOR)], vec![])?;
+    write(
+        &cp1251,
+        "",
+        &[],
+        vec![part("plate", ascii_name, steel, NO_COLOR)],
+        vec![],
+    )?;
     let text = std::fs::read(&cp1251).map_err(|e| format!("{}: {e}", cp1251.display()))?;
     let (encoded, _, _) = encoding_rs::WINDOWS_1251.encode(CP1251_NAME);
     let replaced = replace_all(&text, ascii_name.as_bytes(), &encoded);

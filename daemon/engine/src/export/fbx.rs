@@ -70,7 +70,8 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
             if n.mesh.is_none() {
                 let mut a = w.new_node("NodeAttribute").map_err(err)?;
                 a.append_i64(attribute_id(i)).map_err(err)?;
-                a.append_string_direct(&object_name(&n.name, "NodeAttribute")).map_err(err)?;
+                a.append_string_direct(&object_name(&n.name, "NodeAttribute"))
+                    .map_err(err)?;
                 a.append_string_direct("Null").map_err(err)?;
                 leaf_str(w, "TypeFlags", "Null")?;
                 w.close_node().map_err(err)?;
@@ -128,7 +129,10 @@ fn leaf_i32<S: Write + Seek>(w: &mut W<S>, name: &str, v: i32) -> Result<(), Exp
 }
 
 fn leaf_str<S: Write + Seek>(w: &mut W<S>, name: &str, v: &str) -> Result<(), ExportError> {
-    w.new_node(name).map_err(err)?.append_string_direct(v).map_err(err)?;
+    w.new_node(name)
+        .map_err(err)?
+        .append_string_direct(v)
+        .map_err(err)?;
     w.close_node().map_err(err)
 }
 
@@ -141,7 +145,14 @@ enum Prop<'a> {
     Time(i64),
 }
 
-fn prop<S: Write + Seek>(w: &mut W<S>, name: &str, ty: &str, label: &str, flags: &str, v: Prop<'_>) -> Result<(), ExportError> {
+fn prop<S: Write + Seek>(
+    w: &mut W<S>,
+    name: &str,
+    ty: &str,
+    label: &str,
+    flags: &str,
+    v: Prop<'_>,
+) -> Result<(), ExportError> {
     let mut a = w.new_node("P").map_err(err)?;
     for s in [name, ty, label, flags] {
         a.append_string_direct(s).map_err(err)?;
@@ -166,14 +177,26 @@ fn header<S: Write + Seek>(w: &mut W<S>) -> Result<(), ExportError> {
         leaf_i32(w, "FBXVersion", 7400)?;
         leaf_i32(w, "EncryptionType", 0)?;
         node0(w, "CreationTimeStamp", |w| {
-            for (k, v) in [("Version", 1000), ("Year", 1970), ("Month", 1), ("Day", 1), ("Hour", 10), ("Minute", 0), ("Second", 0), ("Millisecond", 0)] {
+            for (k, v) in [
+                ("Version", 1000),
+                ("Year", 1970),
+                ("Month", 1),
+                ("Day", 1),
+                ("Hour", 10),
+                ("Minute", 0),
+                ("Second", 0),
+                ("Millisecond", 0),
+            ] {
                 leaf_i32(w, k, v)?;
             }
             Ok(())
         })?;
         leaf_str(w, "Creator", concat!("cadmesh ", env!("CARGO_PKG_VERSION")))
     })?;
-    w.new_node("FileId").map_err(err)?.append_binary_direct(&FILE_ID).map_err(err)?;
+    w.new_node("FileId")
+        .map_err(err)?
+        .append_binary_direct(&FILE_ID)
+        .map_err(err)?;
     w.close_node().map_err(err)?;
     leaf_str(w, "CreationTime", CREATION_TIME)?;
     leaf_str(w, "Creator", concat!("cadmesh ", env!("CARGO_PKG_VERSION")))
@@ -197,14 +220,56 @@ fn global_settings<S: Write + Seek>(w: &mut W<S>) -> Result<(), ExportError> {
                 prop(w, name, "int", "Integer", "", Prop::Int(v))?;
             }
             // Centimetres per file unit.
-            prop(w, "UnitScaleFactor", "double", "Number", "", Prop::Double(1.0))?;
-            prop(w, "OriginalUnitScaleFactor", "double", "Number", "", Prop::Double(1.0))?;
-            prop(w, "AmbientColor", "ColorRGB", "Color", "", Prop::Vec3([0.0; 3]))?;
-            prop(w, "DefaultCamera", "KString", "", "", Prop::Str("Producer Perspective"))?;
+            prop(
+                w,
+                "UnitScaleFactor",
+                "double",
+                "Number",
+                "",
+                Prop::Double(1.0),
+            )?;
+            prop(
+                w,
+                "OriginalUnitScaleFactor",
+                "double",
+                "Number",
+                "",
+                Prop::Double(1.0),
+            )?;
+            prop(
+                w,
+                "AmbientColor",
+                "ColorRGB",
+                "Color",
+                "",
+                Prop::Vec3([0.0; 3]),
+            )?;
+            prop(
+                w,
+                "DefaultCamera",
+                "KString",
+                "",
+                "",
+                Prop::Str("Producer Perspective"),
+            )?;
             prop(w, "TimeMode", "enum", "", "", Prop::Int(11))?;
             prop(w, "TimeSpanStart", "KTime", "Time", "", Prop::Time(0))?;
-            prop(w, "TimeSpanStop", "KTime", "Time", "", Prop::Time(46_186_158_000))?;
-            prop(w, "CustomFrameRate", "double", "Number", "", Prop::Double(-1.0))
+            prop(
+                w,
+                "TimeSpanStop",
+                "KTime",
+                "Time",
+                "",
+                Prop::Time(46_186_158_000),
+            )?;
+            prop(
+                w,
+                "CustomFrameRate",
+                "double",
+                "Number",
+                "",
+                Prop::Double(-1.0),
+            )
         })
     })
 }
@@ -220,7 +285,10 @@ fn documents<S: Write + Seek>(w: &mut W<S>) -> Result<(), ExportError> {
             prop(w, "SourceObject", "object", "", "", Prop::Str(""))?;
             prop(w, "ActiveAnimStackName", "KString", "", "", Prop::Str(""))
         })?;
-        w.new_node("RootNode").map_err(err)?.append_i64(0).map_err(err)?;
+        w.new_node("RootNode")
+            .map_err(err)?
+            .append_i64(0)
+            .map_err(err)?;
         w.close_node().map_err(err)?;
         w.close_node().map_err(err)
     })
@@ -232,7 +300,10 @@ fn definitions<S: Write + Seek>(w: &mut W<S>, types: &[(&str, usize)]) -> Result
         let used: Vec<_> = types.iter().filter(|(_, n)| *n > 0).collect();
         leaf_i32(w, "Count", used.iter().map(|(_, n)| *n as i32).sum())?;
         for (ty, n) in used {
-            w.new_node("ObjectType").map_err(err)?.append_string_direct(ty).map_err(err)?;
+            w.new_node("ObjectType")
+                .map_err(err)?
+                .append_string_direct(ty)
+                .map_err(err)?;
             leaf_i32(w, "Count", *n as i32)?;
             w.close_node().map_err(err)?;
         }
@@ -248,19 +319,29 @@ fn connect<S: Write + Seek>(w: &mut W<S>, child: i64, parent: i64) -> Result<(),
     w.close_node().map_err(err)
 }
 
-fn geometry<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, m: &super::OutMesh, scale: f64) -> Result<(), ExportError> {
+fn geometry<S: Write + Seek>(
+    w: &mut W<S>,
+    id: i64,
+    name: &str,
+    m: &super::OutMesh,
+    scale: f64,
+) -> Result<(), ExportError> {
     let mesh = &m.mesh;
     let zlib = Some(ArrayAttributeEncoding::Zlib);
     let mut a = w.new_node("Geometry").map_err(err)?;
     a.append_i64(id).map_err(err)?;
-    a.append_string_direct(&object_name(name, "Geometry")).map_err(err)?;
+    a.append_string_direct(&object_name(name, "Geometry"))
+        .map_err(err)?;
     a.append_string_direct("Mesh").map_err(err)?;
     node0(w, "Properties70", |_| Ok(()))?;
     leaf_i32(w, "GeometryVersion", 124)?;
 
     w.new_node("Vertices")
         .map_err(err)?
-        .append_arr_f64_from_iter(zlib, mesh.points.iter().flatten().map(|&c| c as f64 * scale))
+        .append_arr_f64_from_iter(
+            zlib,
+            mesh.points.iter().flatten().map(|&c| c as f64 * scale),
+        )
         .map_err(err)?;
     w.close_node().map_err(err)?;
     // A polygon's last index is stored as its bitwise complement.
@@ -268,7 +349,10 @@ fn geometry<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, m: &super::OutMe
         let p = t.map(|v| mesh.vertex_points[v as usize] as i32);
         [p[0], p[1], !p[2]]
     });
-    w.new_node("PolygonVertexIndex").map_err(err)?.append_arr_i32_from_iter(zlib, polygon_vertices).map_err(err)?;
+    w.new_node("PolygonVertexIndex")
+        .map_err(err)?
+        .append_arr_i32_from_iter(zlib, polygon_vertices)
+        .map_err(err)?;
     w.close_node().map_err(err)?;
 
     let mut a = w.new_node("LayerElementNormal").map_err(err)?;
@@ -277,11 +361,14 @@ fn geometry<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, m: &super::OutMe
     leaf_str(w, "Name", "")?;
     leaf_str(w, "MappingInformationType", "ByPolygonVertex")?;
     leaf_str(w, "ReferenceInformationType", "Direct")?;
-    let normals = mesh
-        .triangles
-        .iter()
-        .flat_map(|t| t.iter().flat_map(|&v| mesh.normals[v as usize].map(f64::from)));
-    w.new_node("Normals").map_err(err)?.append_arr_f64_from_iter(zlib, normals).map_err(err)?;
+    let normals = mesh.triangles.iter().flat_map(|t| {
+        t.iter()
+            .flat_map(|&v| mesh.normals[v as usize].map(f64::from))
+    });
+    w.new_node("Normals")
+        .map_err(err)?
+        .append_arr_f64_from_iter(zlib, normals)
+        .map_err(err)?;
     w.close_node().map_err(err)?;
     w.close_node().map_err(err)?;
 
@@ -298,7 +385,10 @@ fn geometry<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, m: &super::OutMe
             .map_err(err)?;
         w.close_node().map_err(err)?;
         let index = mesh.triangles.iter().flat_map(|t| t.map(|v| v as i32));
-        w.new_node("UVIndex").map_err(err)?.append_arr_i32_from_iter(zlib, index).map_err(err)?;
+        w.new_node("UVIndex")
+            .map_err(err)?
+            .append_arr_i32_from_iter(zlib, index)
+            .map_err(err)?;
         w.close_node().map_err(err)?;
         w.close_node().map_err(err)?;
     }
@@ -333,10 +423,16 @@ fn geometry<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, m: &super::OutMe
     w.close_node().map_err(err)
 }
 
-fn material<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, linear: [f32; 4]) -> Result<(), ExportError> {
+fn material<S: Write + Seek>(
+    w: &mut W<S>,
+    id: i64,
+    name: &str,
+    linear: [f32; 4],
+) -> Result<(), ExportError> {
     let mut a = w.new_node("Material").map_err(err)?;
     a.append_i64(id).map_err(err)?;
-    a.append_string_direct(&object_name(name, "Material")).map_err(err)?;
+    a.append_string_direct(&object_name(name, "Material"))
+        .map_err(err)?;
     a.append_string_direct("").map_err(err)?;
     leaf_i32(w, "Version", 102)?;
     leaf_str(w, "ShadingModel", "Phong")?;
@@ -345,28 +441,81 @@ fn material<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, linear: [f32; 4]
     node0(w, "Properties70", |w| {
         prop(w, "DiffuseColor", "Color", "", "A", Prop::Vec3(rgb))?;
         prop(w, "DiffuseFactor", "Number", "", "A", Prop::Double(1.0))?;
-        prop(w, "TransparencyFactor", "Number", "", "A", Prop::Double(1.0 - linear[3] as f64))?;
-        prop(w, "Opacity", "Number", "", "A", Prop::Double(linear[3] as f64))
+        prop(
+            w,
+            "TransparencyFactor",
+            "Number",
+            "",
+            "A",
+            Prop::Double(1.0 - linear[3] as f64),
+        )?;
+        prop(
+            w,
+            "Opacity",
+            "Number",
+            "",
+            "A",
+            Prop::Double(linear[3] as f64),
+        )
     })?;
     w.close_node().map_err(err)
 }
 
-fn model<S: Write + Seek>(w: &mut W<S>, id: i64, name: &str, is_mesh: bool, t: &Transform) -> Result<(), ExportError> {
+fn model<S: Write + Seek>(
+    w: &mut W<S>,
+    id: i64,
+    name: &str,
+    is_mesh: bool,
+    t: &Transform,
+) -> Result<(), ExportError> {
     let mut a = w.new_node("Model").map_err(err)?;
     a.append_i64(id).map_err(err)?;
-    a.append_string_direct(&object_name(name, "Model")).map_err(err)?;
-    a.append_string_direct(if is_mesh { "Mesh" } else { "Null" }).map_err(err)?;
+    a.append_string_direct(&object_name(name, "Model"))
+        .map_err(err)?;
+    a.append_string_direct(if is_mesh { "Mesh" } else { "Null" })
+        .map_err(err)?;
     leaf_i32(w, "Version", 232)?;
     let (translation, rotation, scaling) = decompose(t);
     node0(w, "Properties70", |w| {
         prop(w, "RotationActive", "bool", "", "", Prop::Int(1))?;
         prop(w, "InheritType", "enum", "", "", Prop::Int(1))?;
-        prop(w, "DefaultAttributeIndex", "int", "Integer", "", Prop::Int(0))?;
-        prop(w, "Lcl Translation", "Lcl Translation", "", "A", Prop::Vec3(translation))?;
-        prop(w, "Lcl Rotation", "Lcl Rotation", "", "A", Prop::Vec3(rotation))?;
-        prop(w, "Lcl Scaling", "Lcl Scaling", "", "A", Prop::Vec3(scaling))
+        prop(
+            w,
+            "DefaultAttributeIndex",
+            "int",
+            "Integer",
+            "",
+            Prop::Int(0),
+        )?;
+        prop(
+            w,
+            "Lcl Translation",
+            "Lcl Translation",
+            "",
+            "A",
+            Prop::Vec3(translation),
+        )?;
+        prop(
+            w,
+            "Lcl Rotation",
+            "Lcl Rotation",
+            "",
+            "A",
+            Prop::Vec3(rotation),
+        )?;
+        prop(
+            w,
+            "Lcl Scaling",
+            "Lcl Scaling",
+            "",
+            "A",
+            Prop::Vec3(scaling),
+        )
     })?;
-    w.new_node("Shading").map_err(err)?.append_bool(true).map_err(err)?;
+    w.new_node("Shading")
+        .map_err(err)?
+        .append_bool(true)
+        .map_err(err)?;
     w.close_node().map_err(err)?;
     leaf_str(w, "Culling", "CullingOff")?;
     w.close_node().map_err(err)
@@ -396,9 +545,17 @@ pub fn decompose(t: &Transform) -> ([f64; 3], [f64; 3], [f64; 3]) {
         // Gimbal lock: put all of the remaining rotation on X.
         y = sy.signum() * std::f64::consts::FRAC_PI_2;
         z = 0.0;
-        x = if sy > 0.0 { r[0][1].atan2(r[1][1]) } else { (-r[0][1]).atan2(r[1][1]) };
+        x = if sy > 0.0 {
+            r[0][1].atan2(r[1][1])
+        } else {
+            (-r[0][1]).atan2(r[1][1])
+        };
     }
-    (translation, [x.to_degrees(), y.to_degrees(), z.to_degrees()], scaling)
+    (
+        translation,
+        [x.to_degrees(), y.to_degrees(), z.to_degrees()],
+        scaling,
+    )
 }
 
 #[cfg(test)]
@@ -407,9 +564,21 @@ mod tests {
 
     fn euler_xyz(deg: [f64; 3]) -> [[f64; 3]; 3] {
         let [x, y, z] = deg.map(f64::to_radians);
-        let rx = [[1.0, 0.0, 0.0], [0.0, x.cos(), -x.sin()], [0.0, x.sin(), x.cos()]];
-        let ry = [[y.cos(), 0.0, y.sin()], [0.0, 1.0, 0.0], [-y.sin(), 0.0, y.cos()]];
-        let rz = [[z.cos(), -z.sin(), 0.0], [z.sin(), z.cos(), 0.0], [0.0, 0.0, 1.0]];
+        let rx = [
+            [1.0, 0.0, 0.0],
+            [0.0, x.cos(), -x.sin()],
+            [0.0, x.sin(), x.cos()],
+        ];
+        let ry = [
+            [y.cos(), 0.0, y.sin()],
+            [0.0, 1.0, 0.0],
+            [-y.sin(), 0.0, y.cos()],
+        ];
+        let rz = [
+            [z.cos(), -z.sin(), 0.0],
+            [z.sin(), z.cos(), 0.0],
+            [0.0, 0.0, 1.0],
+        ];
         let mul = |a: [[f64; 3]; 3], b: [[f64; 3]; 3]| {
             let mut m = [[0.0; 3]; 3];
             for i in 0..3 {
@@ -424,9 +593,17 @@ mod tests {
 
     #[test]
     fn euler_decomposition_round_trips() {
-        for deg in [[10.0, 20.0, 30.0], [-90.0, 0.0, 0.0], [45.0, 90.0, 0.0], [170.0, -40.0, 100.0]] {
+        for deg in [
+            [10.0, 20.0, 30.0],
+            [-90.0, 0.0, 0.0],
+            [45.0, 90.0, 0.0],
+            [170.0, -40.0, 100.0],
+        ] {
             let r = euler_xyz(deg);
-            let t = Transform([r[0][0], r[0][1], r[0][2], 1.0, r[1][0], r[1][1], r[1][2], 2.0, r[2][0], r[2][1], r[2][2], 3.0]);
+            let t = Transform([
+                r[0][0], r[0][1], r[0][2], 1.0, r[1][0], r[1][1], r[1][2], 2.0, r[2][0], r[2][1],
+                r[2][2], 3.0,
+            ]);
             let (tr, rot, sc) = decompose(&t);
             let back = euler_xyz(rot);
             for i in 0..3 {

@@ -56,19 +56,45 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
             None,
         );
         let uv = mesh.uvs.as_ref().map(|uvs| {
-            buf.accessor(bytes_f32(uvs.iter().flatten()), ARRAY_BUFFER, FLOAT, uvs.len(), "VEC2", None)
+            buf.accessor(
+                bytes_f32(uvs.iter().flatten()),
+                ARRAY_BUFFER,
+                FLOAT,
+                uvs.len(),
+                "VEC2",
+                None,
+            )
         });
         let small = mesh.vertex_points.len() < 65_536;
         let mut indices = Vec::with_capacity(m.slot_count as usize);
         for slot in 0..m.slot_count {
-            let tris = mesh.triangles.iter().zip(&m.triangle_slots).filter(|(_, &s)| s == slot);
+            let tris = mesh
+                .triangles
+                .iter()
+                .zip(&m.triangle_slots)
+                .filter(|(_, &s)| s == slot);
             let flat: Vec<u32> = tris.flat_map(|(t, _)| t.iter().copied()).collect();
             let (bytes, kind) = if small {
-                (flat.iter().flat_map(|&i| (i as u16).to_le_bytes()).collect(), UNSIGNED_SHORT)
+                (
+                    flat.iter()
+                        .flat_map(|&i| (i as u16).to_le_bytes())
+                        .collect(),
+                    UNSIGNED_SHORT,
+                )
             } else {
-                (flat.iter().flat_map(|&i| i.to_le_bytes()).collect(), UNSIGNED_INT)
+                (
+                    flat.iter().flat_map(|&i| i.to_le_bytes()).collect(),
+                    UNSIGNED_INT,
+                )
             };
-            indices.push(buf.accessor(bytes, ELEMENT_ARRAY_BUFFER, kind, flat.len(), "SCALAR", None));
+            indices.push(buf.accessor(
+                bytes,
+                ELEMENT_ARRAY_BUFFER,
+                kind,
+                flat.len(),
+                "SCALAR",
+                None,
+            ));
         }
         geometry.push((position, normal, uv, indices));
     }
@@ -112,7 +138,9 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
         nodes.push(Value::Object(node));
     }
 
-    let roots: Vec<usize> = (0..scene.nodes.len()).filter(|&i| scene.nodes[i].parent.is_none()).collect();
+    let roots: Vec<usize> = (0..scene.nodes.len())
+        .filter(|&i| scene.nodes[i].parent.is_none())
+        .collect();
     let materials: Vec<Value> = scene
         .materials
         .iter()
@@ -180,7 +208,8 @@ fn write_transform(node: &mut serde_json::Map<String, Value>, t: &Transform) {
     if t.determinant() < 0.0 {
         // Column-major 4x4.
         let matrix = [
-            m[0], m[4], m[8], 0.0, m[1], m[5], m[9], 0.0, m[2], m[6], m[10], 0.0, m[3], m[7], m[11], 1.0,
+            m[0], m[4], m[8], 0.0, m[1], m[5], m[9], 0.0, m[2], m[6], m[10], 0.0, m[3], m[7],
+            m[11], 1.0,
         ];
         node.insert("matrix".into(), json!(matrix));
         return;
@@ -198,7 +227,8 @@ fn write_transform(node: &mut serde_json::Map<String, Value>, t: &Transform) {
 /// The unit quaternion (x, y, z, w) of the rotation part of a proper rigid transform.
 pub fn quaternion(t: &Transform) -> [f64; 4] {
     let m = &t.0;
-    let (r00, r01, r02, r10, r11, r12, r20, r21, r22) = (m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+    let (r00, r01, r02, r10, r11, r12, r20, r21, r22) =
+        (m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
     let trace = r00 + r11 + r22;
     let q = if trace > 0.0 {
         let s = (trace + 1.0).sqrt() * 2.0;
@@ -271,6 +301,9 @@ mod tests {
         let t = Transform([0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
         let q = quaternion(&t);
         let h = std::f64::consts::FRAC_1_SQRT_2;
-        assert!((q[2] - h).abs() < 1e-12 && (q[3] - h).abs() < 1e-12, "{q:?}");
+        assert!(
+            (q[2] - h).abs() < 1e-12 && (q[3] - h).abs() < 1e-12,
+            "{q:?}"
+        );
     }
 }

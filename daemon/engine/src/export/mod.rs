@@ -125,7 +125,8 @@ impl ExportScene {
 
         // Slots per prototype: the distinct face materials in order of first use.
         let mut out_meshes = Vec::new();
-        let mut mesh_of_proto: Vec<Option<(usize, Vec<Option<u32>>)>> = vec![None; scene.prototypes.len()];
+        let mut mesh_of_proto: Vec<Option<(usize, Vec<Option<u32>>)>> =
+            vec![None; scene.prototypes.len()];
         for (i, proto) in scene.prototypes.iter().enumerate() {
             let Some(mesh) = meshes.get(i).and_then(|m| m.clone()) else {
                 continue;
@@ -139,7 +140,12 @@ impl ExportScene {
                 .triangle_faces
                 .iter()
                 .map(|&f| {
-                    let m = proto.face_materials.get(f as usize).copied().flatten().or(proto.material);
+                    let m = proto
+                        .face_materials
+                        .get(f as usize)
+                        .copied()
+                        .flatten()
+                        .or(proto.material);
                     *slot_of.entry(m).or_insert_with(|| {
                         slot_materials.push(m);
                         slot_materials.len() as u32 - 1
@@ -148,7 +154,11 @@ impl ExportScene {
                 .collect();
             mesh_of_proto[i] = Some((out_meshes.len(), slot_materials.clone()));
             out_meshes.push(OutMesh {
-                name: if proto.name.is_empty() { format!("part_{}", proto.id) } else { proto.name.clone() },
+                name: if proto.name.is_empty() {
+                    format!("part_{}", proto.id)
+                } else {
+                    proto.name.clone()
+                },
                 mesh,
                 triangle_slots,
                 slot_count: slot_materials.len() as u32,
@@ -171,11 +181,17 @@ impl ExportScene {
                 if n.parent.is_none() {
                     transform = Z_UP_TO_Y_UP.then_after(&transform);
                 }
-                let mesh = n.prototype.and_then(|p| mesh_of_proto[p as usize].as_ref()).map(|(m, slots)| {
-                    let inherited = scene.inherited_material(i as u32);
-                    let resolved = slots.iter().map(|s| materials.index(s.or(inherited))).collect();
-                    (*m, resolved)
-                });
+                let mesh = n
+                    .prototype
+                    .and_then(|p| mesh_of_proto[p as usize].as_ref())
+                    .map(|(m, slots)| {
+                        let inherited = scene.inherited_material(i as u32);
+                        let resolved = slots
+                            .iter()
+                            .map(|s| materials.index(s.or(inherited)))
+                            .collect();
+                        (*m, resolved)
+                    });
                 OutNode {
                     name: n.display_name().to_owned(),
                     parent: n.parent.map(|p| p as usize),

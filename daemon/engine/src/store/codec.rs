@@ -73,7 +73,11 @@ pub struct Dec<'a> {
 
 impl<'a> Dec<'a> {
     /// Opens a record, checking its magic; returns the decoder and the record's version.
-    pub fn record(buf: &'a [u8], magic: &[u8; 4], what: &'static str) -> Result<(Dec<'a>, u16), Corrupt> {
+    pub fn record(
+        buf: &'a [u8],
+        magic: &[u8; 4],
+        what: &'static str,
+    ) -> Result<(Dec<'a>, u16), Corrupt> {
         let mut d = Dec { buf, what };
         if d.take(4)? != magic {
             return Err(d.corrupt("wrong magic"));

@@ -119,13 +119,15 @@ impl Store {
         }
         self.breps.apply_batch(batch)?;
         self.breps.flush()?;
-        self.scenes.insert(scene.id.0.as_bytes(), records::encode_scene(scene))?;
+        self.scenes
+            .insert(scene.id.0.as_bytes(), records::encode_scene(scene))?;
         Ok(())
     }
 
     /// Replaces a stored scene's record (e.g. after per-part parameters changed).
     pub fn update_scene(&self, scene: &Scene) -> Result<(), StoreError> {
-        self.scenes.insert(scene.id.0.as_bytes(), records::encode_scene(scene))?;
+        self.scenes
+            .insert(scene.id.0.as_bytes(), records::encode_scene(scene))?;
         Ok(())
     }
 
@@ -163,7 +165,11 @@ impl Store {
     }
 
     /// The mesh of B-rep `key` at `params`, if cached.
-    pub fn mesh(&self, key: &BrepKey, params: &TessellationParams) -> Result<Option<Mesh>, StoreError> {
+    pub fn mesh(
+        &self,
+        key: &BrepKey,
+        params: &TessellationParams,
+    ) -> Result<Option<Mesh>, StoreError> {
         match self.meshes.get(Store::mesh_key(key, params))? {
             Some(bytes) => Ok(Some(records::decode_mesh(&bytes)?)),
             None => Ok(None),
@@ -171,8 +177,14 @@ impl Store {
     }
 
     /// Caches a mesh.
-    pub fn put_mesh(&self, key: &BrepKey, params: &TessellationParams, mesh: &Mesh) -> Result<(), StoreError> {
-        self.meshes.insert(Store::mesh_key(key, params), records::encode_mesh(mesh))?;
+    pub fn put_mesh(
+        &self,
+        key: &BrepKey,
+        params: &TessellationParams,
+        mesh: &Mesh,
+    ) -> Result<(), StoreError> {
+        self.meshes
+            .insert(Store::mesh_key(key, params), records::encode_mesh(mesh))?;
         Ok(())
     }
 
@@ -192,7 +204,9 @@ pub fn default_data_dir() -> PathBuf {
     if let Some(dir) = std::env::var_os("XDG_DATA_HOME").filter(|d| !d.is_empty()) {
         return PathBuf::from(dir).join("cadmesh");
     }
-    let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("."));
+    let home = std::env::var_os("HOME")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
     home.join(".local/share/cadmesh")
 }
 
@@ -239,14 +253,21 @@ mod tests {
         let mesh = crate::mesh::tests_support::tetrahedron();
         {
             let store = Store::open(dir.path()).unwrap();
-            store.put_scene(&scene(), &[(BrepKey([9; 32]), vec![1, 2, 3])]).unwrap();
-            store.put_mesh(&BrepKey([9; 32]), &Default::default(), &mesh).unwrap();
+            store
+                .put_scene(&scene(), &[(BrepKey([9; 32]), vec![1, 2, 3])])
+                .unwrap();
+            store
+                .put_mesh(&BrepKey([9; 32]), &Default::default(), &mesh)
+                .unwrap();
             store.flush().unwrap();
         }
         let store = Store::open(dir.path()).unwrap();
         assert_eq!(store.scene(&SceneId("abc".into())).unwrap(), Some(scene()));
         assert_eq!(store.brep(&BrepKey([9; 32])).unwrap(), Some(vec![1, 2, 3]));
-        assert_eq!(store.mesh(&BrepKey([9; 32]), &Default::default()).unwrap(), Some(mesh));
+        assert_eq!(
+            store.mesh(&BrepKey([9; 32]), &Default::default()).unwrap(),
+            Some(mesh)
+        );
         assert_eq!(store.scenes().unwrap().len(), 1);
     }
 
