@@ -8,7 +8,8 @@ import trimesh
 
 
 def main(path):
-    scene = trimesh.load(path, force="scene", process=False)
+    # One trimesh geometry per glTF mesh (its primitives, one per material, merged).
+    scene = trimesh.load(path, force="scene", process=False, merge_primitives=True)
     meshes = {}
     for name, geom in scene.geometry.items():
         m = geom.copy()

@@ -1,0 +1,114 @@
+//! Helpers for cadmesh's end-to-end tests: where the fixtures and the binary are, running the
+//! CLI, and reading its outputs back with readers that share no code with our writers
+//! (fbxcel-dom and the `gltf` crate in-process; ufbx, trimesh and the Khronos validator as
+//! subprocesses installed by `scripts/setup.sh`).
+
+pub mod readers;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+
+/// The workspace root.
+pub fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_owned()
+}
+
+/// A STEP file the project generates itself (committed in `fixtures/`).
+pub fn fixture(name: &str) -> PathBuf {
+    workspace().join("fixtures").join(name)
+}
+
+/// `../shared/fixtures/step`, or `$CADMESH_SHARED_FIXTURES`, when present.
+pub fn shared_root() -> Option<PathBuf> {
+    let dir = std::env::var_os("CADMESH_SHARED_FIXTURES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace().join("../shared/fixtures/step"));
+    dir.join("MANIFEST.md").is_file().then_some(dir)
+}
+
+/// A file under the shared fixtures, or `None` after printing that `test` is skipped. On CI
+/// (`CI=true`) the shared fixtures are part of the job, so their absence fails instead.
+pub fn shared(test: &str, rel: &str) -> Option<PathBuf> {
+    match shared_root() {
+        Some(root) => Some(root.join(rel)),
+        None if std::env::var("CI").is_ok_and(|v| v == "true") => {
+            panic!("{test}: ../shared/fixtures/step is missing on CI")
+        }
+        None => {
+            eprintln!("SKIPPED {test}: ../shared/fixtures/step not found");
+            None
+        }
+    }
+}
+
+/// The `cadmesh` binary next to the test executable (built by `cargo build` before the tests).
+pub fn cadmesh_bin() -> PathBuf {
+    if let Some(bin) = std::env::var_os("CADMESH_BIN") {
+        return PathBuf::from(bin);
+    }
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> → target/<profile>/cadmesh
+    let bin = exe.parent().and_then(Path::parent).expect("target dir").join("cadmesh");
+    assert!(bin.is_file(), "{} not built: run `cargo build -p cadmesh-cli` first", bin.display());
+    bin
+}
+
+/// Runs `cadmesh ARGS` with a time limit; returns its output.
+pub fn cadmesh(args: &[&std::ffi::OsStr], limit: Duration) -> Output {
+    let mut child = Command::new(cadmesh_bin())
+        .args(args)
+        .arg("--quiet")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn cadmesh");
+    let started = std::time::Instant::now();
+    loop {
+        match child.try_wait().expect("wait for cadmesh") {
+            Some(_) => break,
+            None if started.elapsed() > limit => {
+                let _ = child.kill();
+                panic!("cadmesh {args:?} still running after {limit:?}");
+            }
+            None => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+    child.wait_with_output().expect("cadmesh output")
+}
+
+/// `cadmesh` with string arguments.
+pub fn run(args: &[&str]) -> Output {
+    let os: Vec<&std::ffi::OsStr> = args.iter().map(std::ffi::OsStr::new).collect();
+    cadmesh(&os, Duration::from_secs(600))
+}
+
+/// Stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// `cadmesh inspect FILE --json` parsed, with a fresh cache in `data`.
+pub fn inspect(file: &Path, data: &Path) -> serde_json::Value {
+    let out = run(&["--data-dir", path(data), "inspect", path(file), "--json"]);
+    assert!(out.status.success(), "inspect {} failed: {}", file.display(), stderr(&out));
+    serde_json::from_slice(&out.stdout).expect("inspect --json prints JSON")
+}
+
+/// A path as &str (test paths are UTF-8).
+pub fn path(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+/// Counts from `MANIFEST.md` for one file: (leaves, protos, colours).
+pub fn manifest_counts(file_name: &str) -> Option<(u64, u64, u64)> {
+    let text = std::fs::read_to_string(shared_root()?.join("MANIFEST.md")).ok()?;
+    for line in text.lines() {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        if cells.len() > 7 && cells[1] == file_name {
+            let n = |s: &str| s.parse::<u64>().ok();
+            return Some((n(cells[5])?, n(cells[6])?, n(cells[7])?));
+        }
+    }
+    None
+}
