@@ -70,22 +70,22 @@ pub struct InspectArgs {
 #[derive(Debug, Args, Clone)]
 pub struct MeshArgs {
     /// Chord tolerance in model units (the file's unit after import, usually mm).
-    #[arg(long, value_name = "X", conflicts_with = "relative")]
+    #[arg(long, value_name = "X", conflicts_with = "relative", allow_negative_numbers = true)]
     pub chord_tolerance: Option<f64>,
     /// Chord tolerance as a fraction of each part's bounding-box diagonal [default: 0.002].
-    #[arg(long, value_name = "R")]
+    #[arg(long, value_name = "R", allow_negative_numbers = true)]
     pub relative: Option<f64>,
     /// Angular tolerance in degrees; also the crease angle for split normals [default: 20].
-    #[arg(long, value_name = "DEG")]
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub angular_tolerance: Option<f64>,
     /// Smallest triangle edge in model units [default: chosen by the mesher].
-    #[arg(long, value_name = "L")]
+    #[arg(long, value_name = "L", allow_negative_numbers = true)]
     pub min_edge_length: Option<f64>,
     /// Most triangles one part may be expected to get before meshing it is refused.
     #[arg(long, value_name = "N", default_value_t = Limits::default().triangle_budget)]
     pub max_triangles: u64,
     /// Longest the mesher may take for one part, in seconds.
-    #[arg(long, value_name = "SECS", default_value_t = Limits::default().part_time_budget.as_secs_f64())]
+    #[arg(long, value_name = "SECS", allow_negative_numbers = true, default_value_t = Limits::default().part_time_budget.as_secs_f64())]
     pub part_time_budget: f64,
 }
 

@@ -18,7 +18,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tracing::{info, info_span, warn};
+use tracing::{info, info_span};
 
 /// Limits that keep one request from running away.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -248,7 +248,8 @@ impl Engine {
                     meshes.push(None);
                 }
                 PartOutcome::Failed(e) => {
-                    warn!(part = %proto.id, name = %proto.name, error = %e, "part not tessellated");
+                    // The report carries the failure to the caller, who decides how loudly to say it.
+                    info!(part = %proto.id, name = %proto.name, error = %e, "part not tessellated");
                     report.failures.push(e.to_string());
                     report.triangles.push(0);
                     meshes.push(None);
@@ -311,8 +312,8 @@ impl Engine {
             Err(e) => {
                 return match stop_error(&part_progress, e) {
                     KernelError::TimedOut => part_err(format!(
-                        "meshing took longer than the {} s budget at chord tolerance {:.4}; use a coarser tolerance",
-                        self.limits.part_time_budget.as_secs(),
+                        "meshing took longer than the {} s budget at chord tolerance {}; use a coarser tolerance",
+                        self.limits.part_time_budget.as_secs_f64(),
                         kernel_params.deflection
                     )),
                     e => part_err(e.to_string()),

@@ -57,7 +57,7 @@ pub enum ParamsError {
     },
     /// The tolerance is so fine for this part that meshing would exceed the triangle budget.
     #[error(
-        "chord tolerance {deflection:.4} is too fine for a part of size {size:.1}: about {estimate} \
+        "chord tolerance {deflection} is too fine for a part of size {size:.1}: about {estimate} \
          triangles expected, the budget is {budget} (use a relative tolerance, a coarser one, or \
          raise the budget)"
     )]
