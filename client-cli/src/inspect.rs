@@ -140,7 +140,7 @@ fn print_tree(scene: &Scene, triangles: &[usize]) {
     let counts = scene.instance_counts();
     let children = scene.children();
     println!(
-        "{}  ({} nodes, {} parts, {} colours, unit {} = {} m, names {})",
+        "{}  ({} nodes, {} parts, {} colours, file unit {}, model unit {} m, names {})",
         scene.source_name,
         scene.nodes.len(),
         scene.prototypes.len(),

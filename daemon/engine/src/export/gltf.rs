@@ -160,7 +160,11 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
         })
         .collect();
 
-    let bin = buf.data;
+    let mut bin = buf.data;
+    // GLB chunks are 4-byte aligned; the buffer may end inside the padding (u16 indices).
+    while !bin.len().is_multiple_of(4) {
+        bin.push(0);
+    }
     if bin.len() > u32::MAX as usize - 1024 {
         return Err(ExportError::TooLarge(format!(
             "the binary buffer would be {} bytes; glTF binary files hold at most 4 GiB (use FBX or a coarser tolerance)",
