@@ -70,7 +70,12 @@ pub struct InspectArgs {
 #[derive(Debug, Args, Clone)]
 pub struct MeshArgs {
     /// Chord tolerance in model units (the file's unit after import, usually mm).
-    #[arg(long, value_name = "X", conflicts_with = "relative", allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "X",
+        conflicts_with = "relative",
+        allow_negative_numbers = true
+    )]
     pub chord_tolerance: Option<f64>,
     /// Chord tolerance as a fraction of each part's bounding-box diagonal [default: 0.002].
     #[arg(long, value_name = "R", allow_negative_numbers = true)]

@@ -11,7 +11,10 @@ use std::time::Duration;
 
 /// The workspace root.
 pub fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_owned()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ has a parent")
+        .to_owned()
 }
 
 /// A STEP file the project generates itself (committed in `fixtures/`).
@@ -49,8 +52,16 @@ pub fn cadmesh_bin() -> PathBuf {
     }
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> → target/<profile>/cadmesh
-    let bin = exe.parent().and_then(Path::parent).expect("target dir").join("cadmesh");
-    assert!(bin.is_file(), "{} not built: run `cargo build -p cadmesh-cli` first", bin.display());
+    let bin = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target dir")
+        .join("cadmesh");
+    assert!(
+        bin.is_file(),
+        "{} not built: run `cargo build -p cadmesh-cli` first",
+        bin.display()
+    );
     bin
 }
 
@@ -91,7 +102,12 @@ pub fn stderr(o: &Output) -> String {
 /// `cadmesh inspect FILE --json` parsed, with a fresh cache in `data`.
 pub fn inspect(file: &Path, data: &Path) -> serde_json::Value {
     let out = run(&["--data-dir", path(data), "inspect", path(file), "--json"]);
-    assert!(out.status.success(), "inspect {} failed: {}", file.display(), stderr(&out));
+    assert!(
+        out.status.success(),
+        "inspect {} failed: {}",
+        file.display(),
+        stderr(&out)
+    );
     serde_json::from_slice(&out.stdout).expect("inspect --json prints JSON")
 }
 

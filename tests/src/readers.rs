@@ -55,12 +55,18 @@ pub fn fbx(path: &Path) -> FbxRead {
                     .filter_map(|c| c.object_handle())
                     .find(|o| o.class() == "Model")
                     .map(|o| o.name().unwrap_or("").to_owned());
-                let sources: Vec<_> = obj.source_objects().filter_map(|c| c.object_handle()).collect();
+                let sources: Vec<_> = obj
+                    .source_objects()
+                    .filter_map(|c| c.object_handle())
+                    .collect();
                 models.push(FbxModel {
                     name: obj.name().unwrap_or("").to_owned(),
                     kind: obj.subclass().to_owned(),
                     parent,
-                    geometry: sources.iter().find(|o| o.class() == "Geometry").map(|o| o.object_id().raw()),
+                    geometry: sources
+                        .iter()
+                        .find(|o| o.class() == "Geometry")
+                        .map(|o| o.object_id().raw()),
                     materials: sources
                         .iter()
                         .filter(|o| o.class() == "Material")
@@ -73,7 +79,9 @@ pub fn fbx(path: &Path) -> FbxRead {
                 let triangles = node
                     .first_child_by_name("PolygonVertexIndex")
                     .and_then(|n| match n.attributes().first() {
-                        Some(AttributeValue::ArrI32(v)) => Some(v.iter().filter(|&&i| i < 0).count()),
+                        Some(AttributeValue::ArrI32(v)) => {
+                            Some(v.iter().filter(|&&i| i < 0).count())
+                        }
                         _ => None,
                     })
                     .expect("geometry has PolygonVertexIndex");
@@ -94,8 +102,14 @@ pub fn fbx(path: &Path) -> FbxRead {
     for p in settings.children_by_name("P") {
         let a = p.attributes();
         match (a.first(), a.get(4)) {
-            (Some(AttributeValue::String(n)), Some(AttributeValue::F64(v))) if n == "UnitScaleFactor" => unit_scale = *v,
-            (Some(AttributeValue::String(n)), Some(AttributeValue::I32(v))) if n == "UpAxis" => up_axis = *v,
+            (Some(AttributeValue::String(n)), Some(AttributeValue::F64(v)))
+                if n == "UnitScaleFactor" =>
+            {
+                unit_scale = *v
+            }
+            (Some(AttributeValue::String(n)), Some(AttributeValue::I32(v))) if n == "UpAxis" => {
+                up_axis = *v
+            }
             _ => {}
         }
     }
@@ -132,7 +146,13 @@ pub fn glb(path: &Path) -> GlbRead {
     }
     let nodes = doc
         .nodes()
-        .map(|n| (n.name().unwrap_or("").to_owned(), n.mesh().map(|m| m.index()), parent.get(&n.index()).copied()))
+        .map(|n| {
+            (
+                n.name().unwrap_or("").to_owned(),
+                n.mesh().map(|m| m.index()),
+                parent.get(&n.index()).copied(),
+            )
+        })
         .collect();
     let mut all_normals = true;
     let mesh_triangles = doc
@@ -142,12 +162,18 @@ pub fn glb(path: &Path) -> GlbRead {
                 .map(|p| {
                     let reader = p.reader(|b| Some(&buffers[b.index()]));
                     all_normals &= reader.read_normals().is_some();
-                    reader.read_indices().map(|i| i.into_u32().count() / 3).unwrap_or(0)
+                    reader
+                        .read_indices()
+                        .map(|i| i.into_u32().count() / 3)
+                        .unwrap_or(0)
                 })
                 .sum()
         })
         .collect();
-    let materials = doc.materials().map(|m| m.pbr_metallic_roughness().base_color_factor()).collect();
+    let materials = doc
+        .materials()
+        .map(|m| m.pbr_metallic_roughness().base_color_factor())
+        .collect();
     GlbRead {
         nodes,
         mesh_triangles,
@@ -159,7 +185,9 @@ pub fn glb(path: &Path) -> GlbRead {
 fn cache_dir() -> PathBuf {
     std::env::var_os("CADMESH_CACHE")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(std::env::var_os("HOME").unwrap_or_default()).join(".cache/cadmesh"))
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var_os("HOME").unwrap_or_default()).join(".cache/cadmesh")
+        })
 }
 
 /// The Python of the tools venv, when set up.
@@ -193,7 +221,8 @@ fn run_json(mut cmd: Command, what: &str) -> Value {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{what} printed no JSON ({e}): {text}"))
+    serde_json::from_str(text.trim())
+        .unwrap_or_else(|e| panic!("{what} printed no JSON ({e}): {text}"))
 }
 
 fn script(name: &str) -> PathBuf {

@@ -10,7 +10,14 @@ fn code(o: &std::process::Output) -> i32 {
 #[test]
 fn a_missing_input_is_named_with_exit_code_3() {
     let data = tempfile::tempdir().unwrap();
-    let o = run(&["--data-dir", path(data.path()), "convert", "/no/such/model.step", "-o", "/tmp/cadmesh-never.glb"]);
+    let o = run(&[
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        "/no/such/model.step",
+        "-o",
+        "/tmp/cadmesh-never.glb",
+    ]);
     assert_eq!(code(&o), 3);
     assert!(stderr(&o).contains("/no/such/model.step"), "{}", stderr(&o));
     assert!(!std::path::Path::new("/tmp/cadmesh-never.glb").exists());
@@ -22,11 +29,33 @@ fn a_file_that_is_not_step_is_refused() {
     let obj = dir.path().join("model.step");
     std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nf 1 2 1\n").unwrap();
     let out = dir.path().join("model.fbx");
-    let o = run(&["--data-dir", path(dir.path()), "convert", path(&obj), "-o", path(&out)]);
+    let o = run(&[
+        "--data-dir",
+        path(dir.path()),
+        "convert",
+        path(&obj),
+        "-o",
+        path(&out),
+    ]);
     assert_eq!(code(&o), 3);
-    assert!(stderr(&o).contains("model.step is not a STEP file"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("model.step is not a STEP file"),
+        "{}",
+        stderr(&o)
+    );
     assert!(!out.exists(), "no output, not even a partial one");
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("partial")).count(), 0);
+    assert_eq!(
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter(|e| e
+                .as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .contains("partial"))
+            .count(),
+        0
+    );
 }
 
 /// A valid ISO 10303-21 file whose data section holds no shape.
@@ -47,19 +76,40 @@ fn a_step_file_without_geometry_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let step = dir.path().join("empty.step");
     std::fs::write(&step, NO_GEOMETRY).unwrap();
-    let o = run(&["--data-dir", path(dir.path()), "convert", path(&step), "-o", path(&dir.path().join("e.glb"))]);
+    let o = run(&[
+        "--data-dir",
+        path(dir.path()),
+        "convert",
+        path(&step),
+        "-o",
+        path(&dir.path().join("e.glb")),
+    ]);
     assert_eq!(code(&o), 3, "{}", stderr(&o));
     let err = stderr(&o);
     assert!(err.contains("empty.step"), "{err}");
-    assert!(err.contains("no geometry") || err.contains("no shape"), "{err}");
+    assert!(
+        err.contains("no geometry") || err.contains("no shape"),
+        "{err}"
+    );
 }
 
 #[test]
 fn an_unwritable_output_fails_before_the_import() {
     let data = tempfile::tempdir().unwrap();
-    let o = run(&["--data-dir", path(data.path()), "convert", path(&fixture("plate_with_holes.step")), "-o", "/no/such/dir/plate.fbx"]);
+    let o = run(&[
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        path(&fixture("plate_with_holes.step")),
+        "-o",
+        "/no/such/dir/plate.fbx",
+    ]);
     assert_eq!(code(&o), 4);
-    assert!(stderr(&o).contains("cannot write /no/such/dir/plate.fbx"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cannot write /no/such/dir/plate.fbx"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -73,13 +123,27 @@ fn bad_options_name_the_flag() {
         (&["--codepage", "klingon"], "--codepage"),
     ];
     for (flags, named) in cases {
-        let mut args = vec!["--data-dir", path(data.path()), "convert", path(&plate), "-o", "/tmp/cadmesh-bad.glb"];
+        let mut args = vec![
+            "--data-dir",
+            path(data.path()),
+            "convert",
+            path(&plate),
+            "-o",
+            "/tmp/cadmesh-bad.glb",
+        ];
         args.extend_from_slice(flags);
         let o = run(&args);
         assert_eq!(code(&o), 2, "{flags:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(named), "{flags:?}: {}", stderr(&o));
     }
-    let o = run(&["--data-dir", path(data.path()), "convert", path(&plate), "-o", "/tmp/plate.obj"]);
+    let o = run(&[
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        path(&plate),
+        "-o",
+        "/tmp/plate.obj",
+    ]);
     assert_eq!(code(&o), 2);
     assert!(stderr(&o).contains(".fbx or .glb"), "{}", stderr(&o));
 }
@@ -90,12 +154,21 @@ fn an_absurdly_fine_tolerance_is_refused_naming_the_part() {
     let out = tempfile::tempdir().unwrap();
     let glb = out.path().join("plate.glb");
     let o = run(&[
-        "--data-dir", path(data.path()), "convert", path(&fixture("plate_with_holes.step")), "-o", path(&glb),
-        "--chord-tolerance", "0.0000001",
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        path(&fixture("plate_with_holes.step")),
+        "-o",
+        path(&glb),
+        "--chord-tolerance",
+        "0.0000001",
     ]);
     assert_eq!(code(&o), 5, "{}", stderr(&o));
     let err = stderr(&o);
-    assert!(err.contains("Plate 120x80 with holes") && err.contains("too fine"), "{err}");
+    assert!(
+        err.contains("Plate 120x80 with holes") && err.contains("too fine"),
+        "{err}"
+    );
     assert!(!glb.exists());
 }
 
@@ -104,8 +177,15 @@ fn a_part_over_its_time_budget_is_stopped_and_named() {
     let data = tempfile::tempdir().unwrap();
     let out = tempfile::tempdir().unwrap();
     let o = run(&[
-        "--data-dir", path(data.path()), "convert", path(&fixture("bracket_assembly.step")), "-o",
-        path(&out.path().join("b.glb")), "--part-time-budget", "0.000001", "--strict",
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        path(&fixture("bracket_assembly.step")),
+        "-o",
+        path(&out.path().join("b.glb")),
+        "--part-time-budget",
+        "0.000001",
+        "--strict",
     ]);
     assert_eq!(code(&o), 5, "{}", stderr(&o));
     let err = stderr(&o);
@@ -121,12 +201,24 @@ fn a_failed_part_is_skipped_with_a_warning_unless_strict() {
     // budget. The plate's holes and the screws' shanks stay under it.
     let input = fixture("bracket_assembly.step");
     let args = [
-        "--data-dir", path(data.path()), "convert", path(&input), "-o", path(&glb),
-        "--chord-tolerance", "0.001", "--max-triangles", "30000",
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        path(&input),
+        "-o",
+        path(&glb),
+        "--chord-tolerance",
+        "0.001",
+        "--max-triangles",
+        "30000",
     ];
     let o = run(&args);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("warning: skipped part 'Bearing block'"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("warning: skipped part 'Bearing block'"),
+        "{}",
+        stderr(&o)
+    );
     assert!(!stderr(&o).contains("'Base plate'"), "{}", stderr(&o));
     let meshes = cadmesh_tests::readers::glb(&glb).mesh_triangles.len();
     assert_eq!(meshes, 2, "plate and screw");

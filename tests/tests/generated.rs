@@ -3,7 +3,9 @@
 
 use cadmesh_engine::engine::{Engine, Limits};
 use cadmesh_engine::import::ImportOptions;
-use cadmesh_engine::kernel::{ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh};
+use cadmesh_engine::kernel::{
+    ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh,
+};
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::store::Store;
 use cadmesh_occt::OcctKernel;
@@ -27,16 +29,36 @@ fn bracket_assembly_inspects_with_names_instances_and_colours() {
     assert_eq!(j["counts"]["nodes"], 9);
     assert_eq!(j["counts"]["leaves"], 7);
     assert_eq!(j["counts"]["prototypes"], 4);
-    assert_eq!(j["counts"]["materials"], 5, "4 part colours and the block's red top face");
+    assert_eq!(
+        j["counts"]["materials"], 5,
+        "4 part colours and the block's red top face"
+    );
     let mut all = Vec::new();
     names(&j["tree"], &mut all);
     assert_eq!(all.iter().filter(|n| *n == "Screw M8x20").count(), 4);
-    assert!(all.contains(&cadmesh_occt::fixtures::UNICODE_NAME.to_owned()), "{all:?}");
+    assert!(
+        all.contains(&cadmesh_occt::fixtures::UNICODE_NAME.to_owned()),
+        "{all:?}"
+    );
     assert!(all.contains(&"Fasteners".to_owned()));
-    let screw = j["parts"].as_array().unwrap().iter().find(|p| p["name"] == "Screw M8x20").unwrap();
+    let screw = j["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "Screw M8x20")
+        .unwrap();
     assert_eq!(screw["instances"], 4);
-    let block = j["parts"].as_array().unwrap().iter().find(|p| p["name"] == "Bearing block").unwrap();
-    assert_eq!(block["face_colors"], serde_json::json!(["#CC1A1A"]), "the red top face");
+    let block = j["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "Bearing block")
+        .unwrap();
+    assert_eq!(
+        block["face_colors"],
+        serde_json::json!(["#CC1A1A"]),
+        "the red top face"
+    );
     assert_eq!(block["color"], "#F28C1A");
     assert_eq!(j["unit_to_meter"], 0.001);
 }
@@ -51,20 +73,38 @@ fn fbx_and_glb_read_back_with_the_same_tree_meshes_and_counts() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|p| (p["name"].as_str().unwrap().to_owned(), p["triangles"].as_u64().unwrap()))
+        .map(|p| {
+            (
+                p["name"].as_str().unwrap().to_owned(),
+                p["triangles"].as_u64().unwrap(),
+            )
+        })
         .collect();
 
     let fbx = out.path().join("bracket.fbx");
-    let o = run(&["--data-dir", path(data.path()), "convert", path(&input), "-o", path(&fbx)]);
+    let o = run(&[
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        path(&input),
+        "-o",
+        path(&fbx),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let f = readers::fbx(&fbx);
     assert_eq!(f.models.len(), 9);
     assert_eq!(f.geometries.len(), 4, "one Geometry per prototype");
     assert_eq!(f.unit_scale, 1.0, "centimetres");
     assert_eq!(f.up_axis, 1, "Y up");
-    let screws: Vec<_> = f.models.iter().filter(|m| m.name == "Screw M8x20").collect();
+    let screws: Vec<_> = f
+        .models
+        .iter()
+        .filter(|m| m.name == "Screw M8x20")
+        .collect();
     assert_eq!(screws.len(), 4);
-    assert!(screws.iter().all(|m| m.geometry == screws[0].geometry && m.parent.as_deref() == Some("Fasteners")));
+    assert!(screws
+        .iter()
+        .all(|m| m.geometry == screws[0].geometry && m.parent.as_deref() == Some("Fasteners")));
     for m in f.models.iter().filter(|m| m.kind == "Mesh") {
         let g = m.geometry.expect("mesh model has a geometry");
         assert_eq!(f.geometries[&g] as u64, tris[&m.name], "{}", m.name);
@@ -73,15 +113,29 @@ fn fbx_and_glb_read_back_with_the_same_tree_meshes_and_counts() {
     assert_eq!(block.materials.len(), 2, "body and red top face");
 
     let glb = out.path().join("bracket.glb");
-    let o = run(&["--data-dir", path(data.path()), "convert", path(&input), "-o", path(&glb)]);
+    let o = run(&[
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        path(&input),
+        "-o",
+        path(&glb),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let g = readers::glb(&glb);
     assert_eq!(g.nodes.len(), 9);
     assert_eq!(g.mesh_triangles.len(), 4, "one mesh per prototype");
     assert!(g.all_normals);
-    let screw_meshes: Vec<_> = g.nodes.iter().filter(|n| n.0 == "Screw M8x20").map(|n| n.1).collect();
+    let screw_meshes: Vec<_> = g
+        .nodes
+        .iter()
+        .filter(|n| n.0 == "Screw M8x20")
+        .map(|n| n.1)
+        .collect();
     assert_eq!(screw_meshes.len(), 4);
-    assert!(screw_meshes.iter().all(|m| m.is_some() && *m == screw_meshes[0]));
+    assert!(screw_meshes
+        .iter()
+        .all(|m| m.is_some() && *m == screw_meshes[0]));
     for (name, mesh, _) in &g.nodes {
         if let Some(m) = mesh {
             assert_eq!(g.mesh_triangles[*m] as u64, tris[name], "{name}");
@@ -118,7 +172,14 @@ fn glb_places_instances_in_metres_with_y_up() {
     let data = tempfile::tempdir().unwrap();
     let out = tempfile::tempdir().unwrap();
     let glb = out.path().join("bracket.glb");
-    let o = run(&["--data-dir", path(data.path()), "convert", path(&fixture("bracket_assembly.step")), "-o", path(&glb)]);
+    let o = run(&[
+        "--data-dir",
+        path(data.path()),
+        "convert",
+        path(&fixture("bracket_assembly.step")),
+        "-o",
+        path(&glb),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let (doc, _, _) = gltf::import(&glb).unwrap();
     let origins: Vec<[f32; 3]> = doc
@@ -128,9 +189,16 @@ fn glb_places_instances_in_metres_with_y_up() {
         .collect();
     assert_eq!(origins.len(), 4);
     // Screws stand at (20|100, 20|60, 8) mm in the Z-up CAD frame: (x, z, -y) in metres.
-    let expected = [[0.02, 0.008, -0.06], [0.02, 0.008, -0.02], [0.1, 0.008, -0.06], [0.1, 0.008, -0.02]];
+    let expected = [
+        [0.02, 0.008, -0.06],
+        [0.02, 0.008, -0.02],
+        [0.1, 0.008, -0.06],
+        [0.1, 0.008, -0.02],
+    ];
     for e in expected {
-        let found = origins.iter().any(|o| (0..3).all(|k| (o[k] - e[k]).abs() < 1e-6));
+        let found = origins
+            .iter()
+            .any(|o| (0..3).all(|k| (o[k] - e[k]).abs() < 1e-6));
         assert!(found, "no screw at {e:?}: {origins:?}");
     }
 }
@@ -139,33 +207,67 @@ fn glb_places_instances_in_metres_with_y_up() {
 fn independent_readers_accept_every_generated_fixture() {
     let data = tempfile::tempdir().unwrap();
     let out = tempfile::tempdir().unwrap();
-    for name in ["bracket_assembly", "plate_with_holes", "filleted_block", "cross_drilled_pin", "cp1251_named_part"] {
+    for name in [
+        "bracket_assembly",
+        "plate_with_holes",
+        "filleted_block",
+        "cross_drilled_pin",
+        "cp1251_named_part",
+    ] {
         let input = fixture(&format!("{name}.step"));
         let glb = out.path().join(format!("{name}.glb"));
         let fbx = out.path().join(format!("{name}.fbx"));
         for o in [&glb, &fbx] {
-            let r = run(&["--data-dir", path(data.path()), "convert", path(&input), "-o", path(o)]);
+            let r = run(&[
+                "--data-dir",
+                path(data.path()),
+                "convert",
+                path(&input),
+                "-o",
+                path(o),
+            ]);
             assert!(r.status.success(), "{name}: {}", stderr(&r));
         }
-        if let Some(report) = readers::gltf_validator("independent_readers_accept_every_generated_fixture", &glb) {
+        if let Some(report) =
+            readers::gltf_validator("independent_readers_accept_every_generated_fixture", &glb)
+        {
             assert_eq!(report["errors"], 0, "{name}: {report}");
             assert_eq!(report["warnings"], 0, "{name}: {report}");
         }
-        if let Some(t) = readers::trimesh("independent_readers_accept_every_generated_fixture", &glb) {
+        if let Some(t) =
+            readers::trimesh("independent_readers_accept_every_generated_fixture", &glb)
+        {
             for (mesh, m) in t["meshes"].as_object().unwrap() {
                 assert_eq!(m["watertight"], true, "{name}/{mesh}: {t}");
                 assert_eq!(m["winding_consistent"], true, "{name}/{mesh}");
-                assert!(m["volume"].as_f64().unwrap() > 0.0, "{name}/{mesh}: outward");
+                assert!(
+                    m["volume"].as_f64().unwrap() > 0.0,
+                    "{name}/{mesh}: outward"
+                );
             }
         }
         if let Some(u) = readers::ufbx("independent_readers_accept_every_generated_fixture", &fbx) {
             assert_eq!(u["unit_meters"], 0.01, "{name}");
-            assert!(u["meshes"].as_array().unwrap().iter().all(|m| m["has_normals"] == true));
+            assert!(u["meshes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|m| m["has_normals"] == true));
             if name == "bracket_assembly" {
                 assert_eq!(u["nodes"].as_array().unwrap().len(), 9);
-                let screw = u["meshes"].as_array().unwrap().iter().find(|m| m["name"] == "Screw M8x20").unwrap();
+                let screw = u["meshes"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|m| m["name"] == "Screw M8x20")
+                    .unwrap();
                 assert_eq!(screw["instances"], 4);
-                let block = u["nodes"].as_array().unwrap().iter().find(|n| n["name"] == "Bearing block").unwrap();
+                let block = u["nodes"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|n| n["name"] == "Bearing block")
+                    .unwrap();
                 assert_eq!(block["materials"].as_array().unwrap().len(), 2);
             }
         }
@@ -180,14 +282,31 @@ fn engine(dir: &std::path::Path, kernel: Arc<dyn Kernel>) -> Engine {
 fn closed_solids_mesh_watertight_outward_and_true_to_volume() {
     let data = tempfile::tempdir().unwrap();
     let e = engine(data.path(), Arc::new(OcctKernel));
-    for name in ["bracket_assembly", "plate_with_holes", "filleted_block", "cross_drilled_pin"] {
-        let imported = e.import_file(&fixture(&format!("{name}.step")), &ImportOptions::default(), &Progress::silent()).unwrap();
-        let (meshes, report) = e.meshes(&imported.scene, &Progress::silent(), &|_, _| {}).unwrap();
+    for name in [
+        "bracket_assembly",
+        "plate_with_holes",
+        "filleted_block",
+        "cross_drilled_pin",
+    ] {
+        let imported = e
+            .import_file(
+                &fixture(&format!("{name}.step")),
+                &ImportOptions::default(),
+                &Progress::silent(),
+            )
+            .unwrap();
+        let (meshes, report) = e
+            .meshes(&imported.scene, &Progress::silent(), &|_, _| {})
+            .unwrap();
         assert!(report.failures.is_empty(), "{:?}", report.failures);
         for (proto, mesh) in imported.scene.prototypes.iter().zip(&meshes) {
             let mesh = mesh.as_ref().unwrap();
             let check = mesh.check();
-            assert_eq!(check.boundary_edges, 0, "{name}/{}: welded solid has no boundary", proto.name);
+            assert_eq!(
+                check.boundary_edges, 0,
+                "{name}/{}: welded solid has no boundary",
+                proto.name
+            );
             assert_eq!(check.non_manifold_edges, 0, "{name}/{}", proto.name);
             assert_eq!(check.inconsistent_edges, 0, "{name}/{}", proto.name);
             assert_eq!(check.degenerate_triangles, 0, "{name}/{}", proto.name);
@@ -210,11 +329,21 @@ struct Counting {
 }
 
 impl Kernel for Counting {
-    fn read_step(&self, data: &[u8], name: &str, p: &Progress) -> Result<ImportedDocument, KernelError> {
+    fn read_step(
+        &self,
+        data: &[u8],
+        name: &str,
+        p: &Progress,
+    ) -> Result<ImportedDocument, KernelError> {
         self.reads.fetch_add(1, Ordering::SeqCst);
         OcctKernel.read_step(data, name, p)
     }
-    fn tessellate(&self, brep: &[u8], params: &KernelMeshParams, p: &Progress) -> Result<RawPartMesh, KernelError> {
+    fn tessellate(
+        &self,
+        brep: &[u8],
+        params: &KernelMeshParams,
+        p: &Progress,
+    ) -> Result<RawPartMesh, KernelError> {
         self.meshes.fetch_add(1, Ordering::SeqCst);
         OcctKernel.tessellate(brep, params, p)
     }
@@ -233,7 +362,9 @@ fn a_second_conversion_reads_nothing_but_the_cache() {
     });
     let first_scene = {
         let e = engine(data.path(), counting.clone());
-        let a = e.import_file(&file, &ImportOptions::default(), &Progress::silent()).unwrap();
+        let a = e
+            .import_file(&file, &ImportOptions::default(), &Progress::silent())
+            .unwrap();
         assert!(!a.cached);
         e.meshes(&a.scene, &Progress::silent(), &|_, _| {}).unwrap();
         e.store().flush().unwrap();
@@ -244,13 +375,23 @@ fn a_second_conversion_reads_nothing_but_the_cache() {
     assert!(meshed >= 1 && meshed <= 4);
     // A new engine over the same data dir: what a second `cadmesh convert` does.
     let e = engine(data.path(), counting.clone());
-    let b = e.import_file(&file, &ImportOptions::default(), &Progress::silent()).unwrap();
+    let b = e
+        .import_file(&file, &ImportOptions::default(), &Progress::silent())
+        .unwrap();
     assert!(b.cached);
     assert_eq!(b.scene, first_scene, "same file, same ids");
     let (_, report) = e.meshes(&b.scene, &Progress::silent(), &|_, _| {}).unwrap();
     assert_eq!(report.cached, 4);
-    assert_eq!(counting.reads.load(Ordering::SeqCst), 1, "the STEP reader did not run again");
-    assert_eq!(counting.meshes.load(Ordering::SeqCst), meshed, "nor the mesher");
+    assert_eq!(
+        counting.reads.load(Ordering::SeqCst),
+        1,
+        "the STEP reader did not run again"
+    );
+    assert_eq!(
+        counting.meshes.load(Ordering::SeqCst),
+        meshed,
+        "nor the mesher"
+    );
 }
 
 #[test]
@@ -259,13 +400,27 @@ fn cp1251_names_are_detected_and_the_codepage_can_be_forced() {
     let file = fixture("cp1251_named_part.step");
     let auto = inspect(&file, data.path());
     assert_eq!(auto["codepage"], "windows-1251");
-    assert_eq!(auto["parts"][0]["name"], cadmesh_occt::fixtures::CP1251_NAME);
-    let o = run(&["--data-dir", path(data.path()), "inspect", path(&file), "--json", "--codepage", "cp1252"]);
+    assert_eq!(
+        auto["parts"][0]["name"],
+        cadmesh_occt::fixtures::CP1251_NAME
+    );
+    let o = run(&[
+        "--data-dir",
+        path(data.path()),
+        "inspect",
+        path(&file),
+        "--json",
+        "--codepage",
+        "cp1252",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let forced: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(forced["codepage"], "windows-1252");
     assert_ne!(forced["parts"][0]["name"], auto["parts"][0]["name"]);
-    assert_ne!(forced["scene_id"], auto["scene_id"], "the code page is part of the scene's identity");
+    assert_ne!(
+        forced["scene_id"], auto["scene_id"],
+        "the code page is part of the scene's identity"
+    );
 }
 
 #[test]
@@ -275,7 +430,14 @@ fn utf8_names_survive_into_both_formats() {
     let fbx = out.path().join("a.fbx");
     let glb = out.path().join("a.glb");
     for o in [&fbx, &glb] {
-        let r = run(&["--data-dir", path(data.path()), "convert", path(&fixture("bracket_assembly.step")), "-o", path(o)]);
+        let r = run(&[
+            "--data-dir",
+            path(data.path()),
+            "convert",
+            path(&fixture("bracket_assembly.step")),
+            "-o",
+            path(o),
+        ]);
         assert!(r.status.success(), "{}", stderr(&r));
     }
     let name = cadmesh_occt::fixtures::UNICODE_NAME;

@@ -24,7 +24,8 @@ const ASSEMBLIES: &[&str] = &[
 
 fn tree_names(tree: &Value, out: &mut BTreeMap<String, usize>) {
     for n in tree.as_array().into_iter().flatten() {
-        *out.entry(n["name"].as_str().unwrap_or_default().to_owned()).or_default() += 1;
+        *out.entry(n["name"].as_str().unwrap_or_default().to_owned())
+            .or_default() += 1;
         tree_names(&n["children"], out);
     }
 }
@@ -46,7 +47,9 @@ fn assembly_counts_equal_the_xcaf_document_and_survive_export() {
     let data = tempfile::tempdir().unwrap();
     let out = tempfile::tempdir().unwrap();
     for file in ASSEMBLIES {
-        let Some(step) = shared(test, &format!("assemblies/{file}")) else { return };
+        let Some(step) = shared(test, &format!("assemblies/{file}")) else {
+            return;
+        };
         let (leaves, protos, colours) = manifest_counts(file).expect("file listed in MANIFEST.md");
         let j = inspect(&step, data.path());
         assert_eq!(j["counts"]["leaves"], leaves, "{file}: leaf occurrences");
@@ -58,7 +61,12 @@ fn assembly_counts_equal_the_xcaf_document_and_survive_export() {
             .as_array()
             .unwrap()
             .iter()
-            .map(|p| (p["id"].as_str().unwrap().to_owned(), p["triangles"].as_u64().unwrap()))
+            .map(|p| {
+                (
+                    p["id"].as_str().unwrap().to_owned(),
+                    p["triangles"].as_u64().unwrap(),
+                )
+            })
             .collect();
         let meshed = part_tris.values().filter(|&&t| t > 0).count();
         // Leaves whose part has triangles: some CAD systems add empty bodies (Pro/E writes a
@@ -69,15 +77,33 @@ fn assembly_counts_equal_the_xcaf_document_and_survive_export() {
         let fbx = out.path().join(format!("{file}.fbx"));
         let glb = out.path().join(format!("{file}.glb"));
         for o in [&fbx, &glb] {
-            let r = run(&["--data-dir", path(data.path()), "convert", path(&step), "-o", path(o)]);
+            let r = run(&[
+                "--data-dir",
+                path(data.path()),
+                "convert",
+                path(&step),
+                "-o",
+                path(o),
+            ]);
             assert!(r.status.success(), "{file}: {}", stderr(&r));
         }
 
         let f = readers::fbx(&fbx);
-        assert_eq!(f.models.len() as u64, j["counts"]["nodes"].as_u64().unwrap(), "{file}: FBX models");
+        assert_eq!(
+            f.models.len() as u64,
+            j["counts"]["nodes"].as_u64().unwrap(),
+            "{file}: FBX models"
+        );
         let mesh_models = f.models.iter().filter(|m| m.geometry.is_some()).count() as u64;
-        assert_eq!(mesh_models, meshed_leaves, "{file}: FBX models with geometry");
-        assert_eq!(f.geometries.len(), meshed, "{file}: one FBX geometry per prototype");
+        assert_eq!(
+            mesh_models, meshed_leaves,
+            "{file}: FBX models with geometry"
+        );
+        assert_eq!(
+            f.geometries.len(),
+            meshed,
+            "{file}: one FBX geometry per prototype"
+        );
         let mut fbx_names = BTreeMap::new();
         for m in &f.models {
             *fbx_names.entry(m.name.clone()).or_default() += 1;
@@ -85,22 +111,48 @@ fn assembly_counts_equal_the_xcaf_document_and_survive_export() {
         assert_eq!(fbx_names, names, "{file}: FBX node names");
 
         let g = readers::glb(&glb);
-        assert_eq!(g.nodes.len() as u64, j["counts"]["nodes"].as_u64().unwrap(), "{file}: glTF nodes");
-        assert_eq!(g.nodes.iter().filter(|n| n.1.is_some()).count() as u64, meshed_leaves, "{file}: glTF mesh nodes");
+        assert_eq!(
+            g.nodes.len() as u64,
+            j["counts"]["nodes"].as_u64().unwrap(),
+            "{file}: glTF nodes"
+        );
+        assert_eq!(
+            g.nodes.iter().filter(|n| n.1.is_some()).count() as u64,
+            meshed_leaves,
+            "{file}: glTF mesh nodes"
+        );
         let mut glb_names = BTreeMap::new();
         for n in &g.nodes {
             *glb_names.entry(n.0.clone()).or_default() += 1;
         }
         assert_eq!(glb_names, names, "{file}: glTF node names");
-        let total: u64 = g.nodes.iter().filter_map(|n| n.1).map(|m| g.mesh_triangles[m] as u64).sum();
-        assert_eq!(total, j["counts"]["triangles"].as_u64().unwrap(), "{file}: triangles in the scene");
+        let total: u64 = g
+            .nodes
+            .iter()
+            .filter_map(|n| n.1)
+            .map(|m| g.mesh_triangles[m] as u64)
+            .sum();
+        assert_eq!(
+            total,
+            j["counts"]["triangles"].as_u64().unwrap(),
+            "{file}: triangles in the scene"
+        );
 
         if let Some(report) = readers::gltf_validator(test, &glb) {
             assert_eq!(report["errors"], 0, "{file}: {report}");
         }
         if let Some(u) = readers::ufbx(test, &fbx) {
-            assert_eq!(u["nodes"].as_array().unwrap().len() as u64, j["counts"]["nodes"].as_u64().unwrap(), "{file}: ufbx nodes");
-            let instances: u64 = u["meshes"].as_array().unwrap().iter().map(|m| m["instances"].as_u64().unwrap()).sum();
+            assert_eq!(
+                u["nodes"].as_array().unwrap().len() as u64,
+                j["counts"]["nodes"].as_u64().unwrap(),
+                "{file}: ufbx nodes"
+            );
+            let instances: u64 = u["meshes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|m| m["instances"].as_u64().unwrap())
+                .sum();
             assert_eq!(instances, meshed_leaves, "{file}: ufbx mesh instances");
         }
     }
@@ -108,12 +160,23 @@ fn assembly_counts_equal_the_xcaf_document_and_survive_export() {
 
 #[test]
 fn raw_utf8_cyrillic_names_of_the_solidworks_valve_are_decoded() {
-    let Some(step) = shared("raw_utf8_cyrillic_names_of_the_solidworks_valve_are_decoded", "parts/bug33398_sw2012_valve.step") else { return };
+    let Some(step) = shared(
+        "raw_utf8_cyrillic_names_of_the_solidworks_valve_are_decoded",
+        "parts/bug33398_sw2012_valve.step",
+    ) else {
+        return;
+    };
     let data = tempfile::tempdir().unwrap();
     let j = inspect(&step, data.path());
     let name = j["parts"][0]["name"].as_str().unwrap().to_owned();
-    assert!(name.chars().any(|c| ('\u{0400}'..='\u{04FF}').contains(&c)), "Cyrillic expected: {name:?}");
-    assert!(!name.contains('\u{FFFD}') && !name.contains('Ð') && !name.contains('Ñ'), "no mojibake: {name:?}");
+    assert!(
+        name.chars().any(|c| ('\u{0400}'..='\u{04FF}').contains(&c)),
+        "Cyrillic expected: {name:?}"
+    );
+    assert!(
+        !name.contains('\u{FFFD}') && !name.contains('Ð') && !name.contains('Ñ'),
+        "no mojibake: {name:?}"
+    );
     assert_eq!(j["codepage"], "utf-8");
 }
 
@@ -130,9 +193,18 @@ fn every_defective_file_fails_cleanly_or_converts() {
         "select_segfault_210e3.stp",
         "trj10_ch1-id-chs.stp",
     ] {
-        let Some(step) = shared(test, &format!("defects/{file}")) else { return };
+        let Some(step) = shared(test, &format!("defects/{file}")) else {
+            return;
+        };
         let glb = out.path().join(format!("{file}.glb"));
-        let r = run(&["--data-dir", path(data.path()), "convert", path(&step), "-o", path(&glb)]);
+        let r = run(&[
+            "--data-dir",
+            path(data.path()),
+            "convert",
+            path(&step),
+            "-o",
+            path(&glb),
+        ]);
         match r.status.code() {
             Some(0) => {
                 if let Some(report) = readers::gltf_validator(test, &glb) {
@@ -141,7 +213,10 @@ fn every_defective_file_fails_cleanly_or_converts() {
             }
             Some(3) | Some(5) => {
                 let err = stderr(&r);
-                assert!(err.starts_with("error: ") && err.contains(file), "{file}: the message names the file: {err}");
+                assert!(
+                    err.starts_with("error: ") && err.contains(file),
+                    "{file}: the message names the file: {err}"
+                );
                 assert!(!glb.exists());
             }
             other => panic!("{file}: exit {other:?} (a signal?): {}", stderr(&r)),
@@ -153,11 +228,26 @@ fn every_defective_file_fails_cleanly_or_converts() {
 fn real_closed_solids_weld_watertight_and_outward() {
     let test = "real_closed_solids_weld_watertight_and_outward";
     let data = tempfile::tempdir().unwrap();
-    let engine = Engine::new(Arc::new(OcctKernel), Store::open(data.path()).unwrap(), Limits::default());
-    for file in ["parts/screw.step", "parts/rounded-cube.step", "parts/bug27453_nx9_piattello.stp", "assemblies/as1-oc-214.stp"] {
-        let Some(step) = shared(test, file) else { return };
-        let imported = engine.import_file(&step, &ImportOptions::default(), &Progress::silent()).unwrap();
-        let (meshes, _) = engine.meshes(&imported.scene, &Progress::silent(), &|_, _| {}).unwrap();
+    let engine = Engine::new(
+        Arc::new(OcctKernel),
+        Store::open(data.path()).unwrap(),
+        Limits::default(),
+    );
+    for file in [
+        "parts/screw.step",
+        "parts/rounded-cube.step",
+        "parts/bug27453_nx9_piattello.stp",
+        "assemblies/as1-oc-214.stp",
+    ] {
+        let Some(step) = shared(test, file) else {
+            return;
+        };
+        let imported = engine
+            .import_file(&step, &ImportOptions::default(), &Progress::silent())
+            .unwrap();
+        let (meshes, _) = engine
+            .meshes(&imported.scene, &Progress::silent(), &|_, _| {})
+            .unwrap();
         for (proto, mesh) in imported.scene.prototypes.iter().zip(&meshes) {
             if proto.shape.solids == 0 {
                 continue;
@@ -167,7 +257,13 @@ fn real_closed_solids_weld_watertight_and_outward() {
             assert_eq!(c.inconsistent_edges, 0, "{file}/{}: {c:?}", proto.name);
             assert!(c.signed_volume > 0.0, "{file}/{}: outward", proto.name);
             let rel = (c.signed_volume - proto.shape.volume).abs() / proto.shape.volume;
-            assert!(rel < 0.03, "{file}/{}: mesh volume {} vs B-rep {}", proto.name, c.signed_volume, proto.shape.volume);
+            assert!(
+                rel < 0.03,
+                "{file}/{}: mesh volume {} vs B-rep {}",
+                proto.name,
+                c.signed_volume,
+                proto.shape.volume
+            );
         }
     }
 }

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The test command (README, .ci/run): installs what it needs, checks formatting and lints, builds
+# the workspace (OCCT once per machine, into $CARGO_TARGET_DIR/OCCT) and runs every test.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+source "$here/env.sh"
+cd "$here/.."
+
+bash "$here/setup.sh"
+echo "== cargo fmt --check" >&2
+cargo fmt --all -- --check
+if [ ! -f "$CARGO_TARGET_DIR/OCCT/lib/libTKernel.a" ]; then
+  echo "== first build on this machine: OCCT 7.8.1 compiles once (about 30 minutes on 2 cores)" >&2
+fi
+echo "== cargo clippy -D warnings" >&2
+cargo clippy --workspace --all-targets --quiet -- -D warnings
+echo "== cargo build" >&2
+cargo build --workspace --bins --quiet
+echo "== cargo test" >&2
+cargo test --workspace
