@@ -15,7 +15,7 @@ fn main() {
     let include = include_dir(&occt);
     let lib = occt.join("lib");
 
-    cxx_build::bridge("src/ffi.rs")
+    cxx_build::bridge("src/bridge.rs")
         .files(CPP_SOURCES.iter().map(|f| format!("cpp/{f}")))
         .include(&include)
         .include("cpp")
@@ -34,7 +34,7 @@ fn main() {
     println!("cargo:rustc-link-lib=dylib=stdc++");
     println!("cargo:rustc-link-lib=dylib=pthread");
     println!("cargo:rustc-link-lib=dylib=dl");
-    println!("cargo:rerun-if-changed=src/ffi.rs");
+    println!("cargo:rerun-if-changed=src/bridge.rs");
     println!("cargo:rerun-if-changed=cpp");
 }
 

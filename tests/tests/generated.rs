@@ -372,7 +372,7 @@ fn a_second_conversion_reads_nothing_but_the_cache() {
     };
     assert_eq!(counting.reads.load(Ordering::SeqCst), 1);
     let meshed = counting.meshes.load(Ordering::SeqCst);
-    assert!(meshed >= 1 && meshed <= 4);
+    assert!((1..=4).contains(&meshed));
     // A new engine over the same data dir: what a second `cadmesh convert` does.
     let e = engine(data.path(), counting.clone());
     let b = e

@@ -1,7 +1,7 @@
 // Helpers shared by the bridge's translation units: progress adapter, exception translation,
 // streams over memory.
 #pragma once
-#include "cadmesh-occt/src/ffi.rs.h"
+#include "cadmesh-occt/src/bridge.rs.h"
 
 #include <Message.hxx>
 #include <Message_Messenger.hxx>

@@ -1,6 +1,6 @@
 //! From the bridge's structs to the engine's kernel types.
 
-use crate::ffi::ffi;
+use crate::bridge::ffi;
 use cadmesh_engine::kernel::{
     ImportedDocument, ImportedNode, ImportedPrototype, RawEdgeNodes, RawFace, RawPartMesh,
     ShapeSummary, Srgba,

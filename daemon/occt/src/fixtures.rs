@@ -4,7 +4,7 @@
 //!
 //! Run `cargo run -p cadmesh-occt --example generate_fixtures -- fixtures` to rewrite them.
 
-use crate::ffi::ffi::{self, XColor, XFixtureInstance, XFixturePart};
+use crate::bridge::ffi::{self, XColor, XFixtureInstance, XFixturePart};
 use std::path::{Path, PathBuf};
 
 /// The name the CP1251 fixture's part gets, written as raw Windows-1251 bytes.

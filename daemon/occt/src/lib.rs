@@ -20,8 +20,8 @@
 //! ```
 #![deny(missing_docs)]
 
+mod bridge;
 mod convert;
-mod ffi;
 pub mod fixtures;
 mod progress;
 
@@ -37,7 +37,7 @@ pub struct OcctKernel;
 
 /// OCCT's version string, e.g. "7.8.1".
 pub fn occt_version() -> String {
-    ffi::ffi::occt_version()
+    bridge::ffi::occt_version()
 }
 
 fn kernel_error(e: cxx::Exception) -> KernelError {
@@ -57,7 +57,7 @@ impl Kernel for OcctKernel {
         progress: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
         let sink = ProgressSink::new(progress);
-        let doc = ffi::ffi::read_step(data, file_name, &sink).map_err(kernel_error)?;
+        let doc = bridge::ffi::read_step(data, file_name, &sink).map_err(kernel_error)?;
         Ok(convert::document(doc))
     }
 
@@ -68,13 +68,13 @@ impl Kernel for OcctKernel {
         progress: &Progress,
     ) -> Result<RawPartMesh, KernelError> {
         let sink = ProgressSink::new(progress);
-        let p = ffi::ffi::XMeshParams {
+        let p = bridge::ffi::XMeshParams {
             deflection: params.deflection,
             angle: params.angle,
             min_size: params.min_size,
             parallel: params.parallel,
         };
-        let mesh = ffi::ffi::tessellate(brep, &p, &sink).map_err(kernel_error)?;
+        let mesh = bridge::ffi::tessellate(brep, &p, &sink).map_err(kernel_error)?;
         Ok(convert::part_mesh(mesh))
     }
 
