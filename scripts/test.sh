@@ -17,4 +17,11 @@ cargo clippy --workspace --all-targets --quiet -- -D warnings
 echo "== cargo build" >&2
 cargo build --workspace --bins --quiet
 echo "== cargo test" >&2
-cargo test --workspace
+log="$(mktemp)"
+trap 'rm -f "$log"' EXIT
+cargo test --workspace 2>&1 | tee "$log"
+# One closing line over all test binaries (cargo prints one per binary, the last often a doc-test
+# run with nothing in it).
+awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+     /^SKIPPED / { s += 1 }
+     END { printf "tests: %d passed, %d failed, %d skipped\n", p, f, s }' "$log"

@@ -39,10 +39,17 @@ pub fn shared(test: &str, rel: &str) -> Option<PathBuf> {
             panic!("{test}: ../shared/fixtures/step is missing on CI")
         }
         None => {
-            eprintln!("SKIPPED {test}: ../shared/fixtures/step not found");
+            skipped(test, "../shared/fixtures/step not found");
             None
         }
     }
+}
+
+/// Reports `test` as skipped on the real stderr: libtest captures `eprintln!`, not writes to
+/// the stream itself, so the line shows in every run (and `scripts/test.sh` counts it).
+pub fn skipped(test: &str, why: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "SKIPPED {test}: {why}");
 }
 
 /// The `cadmesh` binary next to the test executable (built by `cargo build` before the tests).

@@ -209,7 +209,10 @@ fn missing_tool(test: &str, tool: &str) -> Option<Value> {
     if std::env::var("CI").is_ok_and(|v| v == "true") {
         panic!("{test}: {tool} is not installed (scripts/setup.sh installs it)");
     }
-    eprintln!("SKIPPED {test}: {tool} not installed (run scripts/setup.sh)");
+    crate::skipped(
+        test,
+        &format!("{tool} not installed (run scripts/setup.sh)"),
+    );
     None
 }
 
