@@ -50,6 +50,9 @@ pub struct ConvertArgs {
     /// Fail when any part cannot be tessellated (default: skip it with a warning).
     #[arg(long)]
     pub strict: bool,
+    /// Print a JSON report (counts, per-phase time and peak memory) on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `cadmesh inspect`.

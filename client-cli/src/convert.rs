@@ -22,6 +22,14 @@ fn partial_path(output: &Path) -> PathBuf {
     output.with_file_name(name)
 }
 
+/// The process's peak resident memory so far (Linux `VmHWM`), for `--json` reports.
+fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
 pub fn run(engine: &Engine, args: &ConvertArgs, ui: &Ui, root: &Progress) -> Result<(), Failure> {
     let format = Format::from_path(&args.output).ok_or_else(|| {
         Failure::new(
@@ -90,6 +98,7 @@ fn convert(
     let imported = engine.import_file(&args.input, options, &progress);
     bar.finish_and_clear();
     let imported = imported?;
+    let import_peak = peak_rss_bytes();
     let mut scene = imported.scene;
     for w in &scene.warnings {
         ui.warn(w);
@@ -103,6 +112,7 @@ fn convert(
     let meshed = engine.meshes(&scene, root, &on_part);
     bar.finish_and_clear();
     let (meshes, report) = meshed?;
+    let tessellation_peak = peak_rss_bytes();
     for w in &report.warnings {
         ui.warn(w);
     }
@@ -145,6 +155,39 @@ fn convert(
         .zip(&counts)
         .map(|(t, &n)| t * n as usize)
         .sum();
+    if args.json {
+        let phases: serde_json::Map<String, serde_json::Value> = imported
+            .phases
+            .iter()
+            .map(|(k, v)| (k.clone(), serde_json::json!(v)))
+            .collect();
+        let summary = serde_json::json!({
+            "output": args.output.display().to_string(),
+            "scene_id": scene.id.0,
+            "nodes": scene.nodes.len(),
+            "parts": scene.prototypes.len(),
+            "meshes": meshes.iter().filter(|m| m.is_some()).count(),
+            "triangles": triangles,
+            "failures": report.failures,
+            "import": {
+                "seconds": imported.elapsed.as_secs_f64(),
+                "cached": imported.cached,
+                "kernel_phases": phases,
+                "peak_rss_bytes": import_peak,
+            },
+            "tessellation": {
+                "seconds": report.elapsed.as_secs_f64(),
+                "meshed": report.meshed,
+                "cached": report.cached,
+                "peak_rss_bytes": tessellation_peak,
+            },
+            "export": {
+                "seconds": export_time.as_secs_f64(),
+                "peak_rss_bytes": peak_rss_bytes(),
+            },
+        });
+        println!("{summary}");
+    }
     ui.note(&format!(
         "wrote {}: {} nodes, {} meshes, {} triangles in the scene (import {:.2} s{}, tessellation {:.2} s, {} part(s) from cache, export {:.2} s)",
         args.output.display(),
