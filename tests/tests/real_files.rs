@@ -11,15 +11,27 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-const ASSEMBLIES: &[&str] = &[
-    "as1-oc-214.stp",
-    "as1-tu-203.stp",
-    "as1_pe_203.stp",
-    "dm1-id-214.stp",
-    "as1_motor.step",
-    "trj6_pm4-ec-203.stp",
-    "Hall_Effect_XY_Endstop.step",
-    "FS_Hotend_Mount_Bambu_X1C.step",
+const FILES: &[&str] = &[
+    "assemblies/as1-oc-214.stp",
+    "assemblies/as1-tu-203.stp",
+    "assemblies/as1_pe_203.stp",
+    "assemblies/dm1-id-214.stp",
+    "assemblies/as1_motor.step",
+    "assemblies/mayo_issue332.stp",
+    "assemblies/trj6_pm4-ec-203.stp",
+    "assemblies/Hall_Effect_XY_Endstop.step",
+    "assemblies/FS_Hotend_Mount_Bambu_X1C.step",
+    "parts/STS3215_03a.step",
+    "parts/bug27453_nx9_piattello.stp",
+    "parts/bug32596_abc_0_13.step",
+    "parts/bug33398_sw2012_valve.step",
+    "parts/bug33569_creo_ap242.stp",
+    "parts/nist_ftc_08_asme1_ap242-e1-tg.stp",
+    "parts/rounded-cube.step",
+    "parts/screw.step",
+    "parts/trj3_s1-al-214.stp",
+    "parts/trj8_k1-db-214.stp",
+    "parts/upper_leg_module_shell_base.STEP",
 ];
 
 fn tree_names(tree: &Value, out: &mut BTreeMap<String, usize>) {
@@ -42,14 +54,15 @@ fn count_meshed_leaves(tree: &Value, tris: &BTreeMap<String, u64>, out: &mut u64
 }
 
 #[test]
-fn assembly_counts_equal_the_xcaf_document_and_survive_export() {
-    let test = "assembly_counts_equal_the_xcaf_document_and_survive_export";
+fn counts_equal_the_xcaf_document_and_survive_export() {
+    let test = "counts_equal_the_xcaf_document_and_survive_export";
     let data = tempfile::tempdir().unwrap();
     let out = tempfile::tempdir().unwrap();
-    for file in ASSEMBLIES {
-        let Some(step) = shared(test, &format!("assemblies/{file}")) else {
+    for rel in FILES {
+        let Some(step) = shared(test, rel) else {
             return;
         };
+        let file = rel.rsplit('/').next().unwrap();
         let (leaves, protos, colours) = manifest_counts(file).expect("file listed in MANIFEST.md");
         let j = inspect(&step, data.path());
         assert_eq!(j["counts"]["leaves"], leaves, "{file}: leaf occurrences");

@@ -14,7 +14,7 @@ pub struct ImportOptions {
 
 /// Bumped whenever the scene an import builds changes for the same file, so that old cache
 /// entries are not taken for new ones.
-const IMPORT_REVISION: &str = "cadmesh-import-1";
+const IMPORT_REVISION: &str = "cadmesh-import-2";
 
 impl ImportOptions {
     /// The scene id of a file with content hash `hash` imported with these options.

@@ -3,7 +3,13 @@
 #include "brep.hpp"
 #include "document.hpp"
 
+#include <BRep_Tool.hxx>
 #include <Interface_Static.hxx>
+#include <ShapeBuild_ReShape.hxx>
+#include <ShapeFix_Shape.hxx>
+#include <ShapeFix_Solid.hxx>
+#include <ShapeFix_Wire.hxx>
+#include <TopoDS.hxx>
 #include <OSD_Parallel.hxx>
 #include <TopExp_Explorer.hxx>
 #include <Quantity_ColorRGBA.hxx>
@@ -26,7 +32,9 @@
 #include <XCAFDoc_ShapeTool.hxx>
 #include <gp_Trsf.hxx>
 
+#include <algorithm>
 #include <array>
+#include <mutex>
 #include <vector>
 #include <chrono>
 #include <map>
@@ -36,6 +44,45 @@ namespace cadmesh {
 rust::String occt_version() { return rust::String(OCC_VERSION_COMPLETE); }
 
 namespace {
+
+constexpr const char* kNoHealing = "cadmesh.noheal";
+
+void disable_transfer_healing() {
+  static std::once_flag once;
+  std::call_once(once, []() { Interface_Static::Init("step", "cadmesh.noheal.exec.op", 't', ""); });
+  // An empty resource name makes the translator take its operators from the static parameters,
+  // where the sequence above exists and is empty.
+  Interface_Static::SetCVal("read.step.resource.name", "");
+  Interface_Static::SetCVal("read.step.sequence", kNoHealing);
+}
+
+// What STEP's "FromSTEP" FixShape sequence does during the transfer, on one part: the same
+// ShapeFix_Shape with the resource file's settings. The working precision is the one the
+// translator built the part with (its smallest vertex tolerance).
+TopoDS_Shape heal_shape(const TopoDS_Shape& shape, Handle(ShapeBuild_ReShape)& history) {
+  double precision = 1e300;
+  for (TopExp_Explorer ex(shape, TopAbs_VERTEX); ex.More(); ex.Next()) {
+    precision = std::min(precision, BRep_Tool::Tolerance(TopoDS::Vertex(ex.Current())));
+  }
+  if (precision == 1e300) return shape;
+  precision = std::max(precision, 1e-7);
+  Handle(ShapeFix_Shape) fix = new ShapeFix_Shape;
+  fix->Init(shape);
+  fix->SetPrecision(precision);
+  fix->SetMinTolerance(1e-7);
+  fix->SetMaxTolerance(std::max(precision, Interface_Static::RVal("read.maxprecision.val")));
+  fix->FixSolidTool()->CreateOpenSolidMode() = Standard_False;
+  fix->FixVertexPositionMode() = 0;
+  Handle(ShapeFix_Wire) wire = fix->FixWireTool();
+  wire->ModifyTopologyMode() = Standard_False;
+  wire->ModifyGeometryMode() = Standard_True;
+  wire->ClosedWireMode() = Standard_True;
+  wire->PreferencePCurveMode() = Standard_True;
+  fix->Perform();
+  history = fix->Context();
+  const TopoDS_Shape healed = fix->Shape();
+  return healed.IsNull() ? shape : healed;
+}
 
 std::string entry_of(const TDF_Label& label) {
   TCollection_AsciiString entry;
@@ -72,6 +119,7 @@ class Walker {
     for (int i = 1; i <= roots.Length(); ++i) {
       visit(roots.Value(i), TDF_Label(), -1, TopLoc_Location());
     }
+    intern_colour_table();
   }
 
  private:
@@ -138,14 +186,20 @@ class Walker {
     std::map<const TopoDS_TShape*, int> owner;
     std::vector<bool> shared(n, false);
     for (int i = 0; i < n; ++i) {
-      for (TopExp_Explorer ex(shapes_of_[i], TopAbs_FACE); ex.More(); ex.Next()) {
-        auto [it, fresh] = owner.emplace(ex.Current().TShape().get(), i);
-        if (!fresh && it->second != i) shared[i] = shared[it->second] = true;
+      for (TopAbs_ShapeEnum kind : {TopAbs_FACE, TopAbs_EDGE}) {
+        for (TopExp_Explorer ex(shapes_of_[i], kind); ex.More(); ex.Next()) {
+          auto [it, fresh] = owner.emplace(ex.Current().TShape().get(), i);
+          if (!fresh && it->second != i) shared[i] = shared[it->second] = true;
+        }
       }
     }
     std::vector<std::string> errors(n);
     auto one = [&](int i) {
       try {
+        Handle(ShapeBuild_ReShape) history;
+        const TopoDS_Shape healed = heal_shape(shapes_of_[i], history);
+        if (!history.IsNull()) remap_face_colors(shapes_of_[i], healed, history, out_.prototypes[i].face_colors);
+        shapes_of_[i] = healed;
         out_.prototypes[i].brep = encode_shape(shapes_of_[i]);
         describe_shape(shapes_of_[i], out_.prototypes[i]);
       } catch (const Standard_Failure& e) {
@@ -189,11 +243,39 @@ class Walker {
     }
   }
 
+  // Face colours were found on the translated faces; healing may have replaced, split or
+  // removed some. Carry each colour to whatever its face became.
+  static void remap_face_colors(const TopoDS_Shape& before, const TopoDS_Shape& after,
+                                const Handle(ShapeBuild_ReShape)& history, rust::Vec<int32_t>& colors) {
+    TopTools_IndexedMapOfShape old_faces, new_faces;
+    TopExp::MapShapes(before, TopAbs_FACE, old_faces);
+    TopExp::MapShapes(after, TopAbs_FACE, new_faces);
+    if (old_faces.Extent() != static_cast<int>(colors.size())) return;
+    std::vector<int32_t> remapped(new_faces.Extent(), -1);
+    for (int i = 1; i <= old_faces.Extent(); ++i) {
+      const int32_t c = colors[i - 1];
+      if (c < 0) continue;
+      const TopoDS_Shape now = history->Apply(old_faces(i));
+      if (now.IsNull()) continue;
+      for (TopExp_Explorer ex(now, TopAbs_FACE); ex.More(); ex.Next()) {
+        const int index = new_faces.FindIndex(ex.Current());
+        if (index > 0) remapped[index - 1] = c;
+      }
+    }
+    colors.clear();
+    for (int32_t c : remapped) colors.push_back(c);
+  }
+
   int color_of(const TDF_Label& label) {
     Quantity_ColorRGBA rgba;
     if (!colors_->GetColor(label, XCAFDoc_ColorSurf, rgba) && !colors_->GetColor(label, XCAFDoc_ColorGen, rgba)) {
       return -1;
     }
+    return intern(rgba);
+  }
+
+  // The index of a colour in the document's table, as the file states it (sRGB).
+  int intern(const Quantity_ColorRGBA& rgba) {
     Standard_Real r, g, b;
     rgba.GetRGB().Values(r, g, b, Quantity_TOC_sRGB);
     XColor c{static_cast<float>(r), static_cast<float>(g), static_cast<float>(b), rgba.Alpha()};
@@ -203,6 +285,16 @@ class Walker {
     }
     out_.colors.push_back(c);
     return static_cast<int>(out_.colors.size() - 1);
+  }
+
+  // Colours that no face uses (curve and edge colours) still belong to the file's table.
+  void intern_colour_table() {
+    TDF_LabelSequence table;
+    colors_->GetColors(table);
+    for (int i = 1; i <= table.Length(); ++i) {
+      Quantity_ColorRGBA rgba;
+      if (colors_->GetColor(table.Value(i), rgba)) intern(rgba);
+    }
   }
 
   Handle(XCAFDoc_ShapeTool) shapes_;
@@ -228,6 +320,10 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
     Interface_Static::SetCVal("read.step.codepage", "iso8859-1");
     // AP242 files may carry tessellated-only bodies; without this they would import empty.
     Interface_Static::SetIVal("read.step.tessellated", 1);
+    // Shape healing runs later, per part and in parallel (heal_shape); during the transfer it is
+    // serial and took 1.3 s of a 1.9 s translation on a 215-part plant. An operator sequence
+    // that names no operator makes the translator's ShapeProcess step a no-op.
+    disable_transfer_healing();
 
     XDocument out;
     auto t0 = std::chrono::steady_clock::now();
