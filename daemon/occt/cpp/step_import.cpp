@@ -5,7 +5,14 @@
 
 #include <BRep_Tool.hxx>
 #include <Interface_Static.hxx>
+#include <STEPConstruct_UnitContext.hxx>
+#include <StepRepr_GlobalUncertaintyAssignedContext.hxx>
+#include <StepRepr_GlobalUnitAssignedContext.hxx>
 #include <ShapeBuild_ReShape.hxx>
+#include <StepData_Factors.hxx>
+#include <StepData_StepModel.hxx>
+#include <StepGeom_GeomRepContextAndGlobUnitAssCtxAndGlobUncertaintyAssCtx.hxx>
+#include <XSControl_WorkSession.hxx>
 #include <ShapeFix_Shape.hxx>
 #include <ShapeFix_Solid.hxx>
 #include <ShapeFix_Wire.hxx>
@@ -56,16 +63,31 @@ void disable_transfer_healing() {
   Interface_Static::SetCVal("read.step.sequence", kNoHealing);
 }
 
-// What STEP's "FromSTEP" FixShape sequence does during the transfer, on one part: the same
-// ShapeFix_Shape with the resource file's settings. The working precision is the one the
-// translator built the part with (its smallest vertex tolerance).
-TopoDS_Shape heal_shape(const TopoDS_Shape& shape, Handle(ShapeBuild_ReShape)& history) {
-  double precision = 1e300;
-  for (TopExp_Explorer ex(shape, TopAbs_VERTEX); ex.More(); ex.Next()) {
-    precision = std::min(precision, BRep_Tool::Tolerance(TopoDS::Vertex(ex.Current())));
+// The precision the translator works with: the file's length uncertainty in document units (the
+// largest any representation context declares), else OCCT's user precision.
+double file_precision(STEPControl_Reader& reader) {
+  double precision = 0.0;
+  Handle(StepData_StepModel) model = Handle(StepData_StepModel)::DownCast(reader.WS()->Model());
+  if (!model.IsNull()) {
+    const StepData_Factors factors;
+    for (int i = 1; i <= model->NbEntities(); ++i) {
+      Handle(StepGeom_GeomRepContextAndGlobUnitAssCtxAndGlobUncertaintyAssCtx) context =
+          Handle(StepGeom_GeomRepContextAndGlobUnitAssCtxAndGlobUncertaintyAssCtx)::DownCast(model->Value(i));
+      if (context.IsNull()) continue;
+      STEPConstruct_UnitContext unit;
+      unit.ComputeFactors(context->GlobalUnitAssignedContext(), factors);
+      unit.ComputeTolerance(context->GlobalUncertaintyAssignedContext());
+      if (unit.HasUncertainty()) precision = std::max(precision, unit.Uncertainty() * unit.LengthFactor());
+    }
   }
-  if (precision == 1e300) return shape;
-  precision = std::max(precision, 1e-7);
+  if (!(precision > 0.0)) precision = Interface_Static::RVal("read.precision.val");
+  return std::max(precision, 1e-7);
+}
+
+// What STEP's "FromSTEP" FixShape sequence does during the transfer, on one part: the same
+// ShapeFix_Shape with the resource file's settings and the translator's precision (with it,
+// the meshes of the real fixtures come out as with OCCT's own in-transfer healing).
+TopoDS_Shape heal_shape(const TopoDS_Shape& shape, double precision, Handle(ShapeBuild_ReShape)& history) {
   Handle(ShapeFix_Shape) fix = new ShapeFix_Shape;
   fix->Init(shape);
   fix->SetPrecision(precision);
@@ -181,7 +203,8 @@ class Walker {
  public:
   // Serializes and describes every prototype found by run(), in parallel where no two share a
   // face (OCCT algorithms are safe on distinct shapes, not on one shape from two threads).
-  void describe_prototypes() {
+  void describe_prototypes(double precision) {
+    precision_ = precision;
     const int n = static_cast<int>(shapes_of_.size());
     std::map<const TopoDS_TShape*, int> owner;
     std::vector<bool> shared(n, false);
@@ -197,7 +220,7 @@ class Walker {
     auto one = [&](int i) {
       try {
         Handle(ShapeBuild_ReShape) history;
-        const TopoDS_Shape healed = heal_shape(shapes_of_[i], history);
+        const TopoDS_Shape healed = heal_shape(shapes_of_[i], precision_, history);
         if (!history.IsNull()) remap_face_colors(shapes_of_[i], healed, history, out_.prototypes[i].face_colors);
         shapes_of_[i] = healed;
         out_.prototypes[i].brep = encode_shape(shapes_of_[i]);
@@ -303,6 +326,7 @@ class Walker {
   const ProgressSink& progress_;
   std::map<std::string, int> prototypes_;
   std::vector<TopoDS_Shape> shapes_of_;
+  double precision_ = 1e-7;
 };
 
 }  // namespace
@@ -342,6 +366,7 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
     }
     if (progress.should_stop()) throw std::runtime_error("cancelled");
     lap("parse");
+    const double precision = file_precision(reader.ChangeReader());
     TColStd_SequenceOfAsciiString lengths, angles, solid_angles;
     reader.ChangeReader().FileUnits(lengths, angles, solid_angles);
     if (lengths.Length() > 0) {
@@ -366,7 +391,7 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
     walker.run();
     progress.report(0.0, "describe");
     lap("walk");
-    walker.describe_prototypes();
+    walker.describe_prototypes(precision);
     lap("describe");
     return out;
   });
