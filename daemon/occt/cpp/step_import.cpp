@@ -88,6 +88,11 @@ double file_precision(STEPControl_Reader& reader) {
 // ShapeFix_Shape with the resource file's settings and the translator's precision (with it,
 // the meshes of the real fixtures come out as with OCCT's own in-transfer healing).
 TopoDS_Shape heal_shape(const TopoDS_Shape& shape, double precision, Handle(ShapeBuild_ReShape)& history) {
+  // Tessellated-only faces (AP242) have no surface: there is nothing to heal, and ShapeFix
+  // dereferences the surface (a crash on the NIST test model).
+  for (TopExp_Explorer ex(shape, TopAbs_FACE); ex.More(); ex.Next()) {
+    if (BRep_Tool::Surface(TopoDS::Face(ex.Current())).IsNull()) return shape;
+  }
   Handle(ShapeFix_Shape) fix = new ShapeFix_Shape;
   fix->Init(shape);
   fix->SetPrecision(precision);
