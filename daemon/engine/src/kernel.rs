@@ -88,7 +88,9 @@ pub struct ImportedPrototype {
     pub shape: ShapeSummary,
 }
 
-/// Counts, mass properties and bounds of a part, in model units.
+/// Counts, mass properties and bounds of a part, in model units. Area, volume and moments come
+/// from a coarse triangulation (chord 1 % of the part's size): consistent between identical
+/// parts, and a few percent short of the exact values on small curved solids.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ShapeSummary {
     /// Faces per surface type, indexed by [`SurfaceType`] as u8.
