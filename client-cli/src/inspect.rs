@@ -28,7 +28,8 @@ pub fn run(engine: &Engine, args: &InspectArgs, ui: &Ui, root: &Progress) -> Res
     let meshed = engine.meshes(&scene, root, &on_part);
     bar.finish_and_clear();
     let (_, report) = meshed?;
-    let summary = summarize(&scene, &report.triangles, &report.failures);
+    let mut summary = summarize(&scene, &report.triangles, &report.failures);
+    summary["mesh_warnings"] = serde_json::json!(report.warnings);
     if args.json {
         println!(
             "{}",
@@ -36,8 +37,8 @@ pub fn run(engine: &Engine, args: &InspectArgs, ui: &Ui, root: &Progress) -> Res
         );
     } else {
         print_tree(&scene, &report.triangles);
-        for f in &report.failures {
-            ui.warn(f);
+        for w in report.warnings.iter().chain(&report.failures) {
+            ui.warn(w);
         }
     }
     Ok(())

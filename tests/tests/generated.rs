@@ -444,3 +444,79 @@ fn utf8_names_survive_into_both_formats() {
     assert!(readers::fbx(&fbx).models.iter().any(|m| m.name == name));
     assert!(readers::glb(&glb).nodes.iter().any(|n| n.0 == name));
 }
+
+#[test]
+fn a_uv_layer_reaches_both_formats() {
+    use cadmesh_engine::export::Format;
+    // UVs come from the UV pipeline (a later issue); here a planar projection stands in for
+    // them so that the writers' UV layer is read back by independent readers.
+    let data = tempfile::tempdir().unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let e = engine(data.path(), Arc::new(OcctKernel));
+    let imported = e
+        .import_file(
+            &fixture("bracket_assembly.step"),
+            &ImportOptions::default(),
+            &Progress::silent(),
+        )
+        .unwrap();
+    let (meshes, _) = e
+        .meshes(&imported.scene, &Progress::silent(), &|_, _| {})
+        .unwrap();
+    let with_uv: Vec<_> = meshes
+        .iter()
+        .map(|m| {
+            m.as_ref().map(|m| {
+                let mut m = (**m).clone();
+                let (lo, hi) = m.bounds();
+                let uvs = m
+                    .vertex_points
+                    .iter()
+                    .map(|&p| {
+                        let p = m.points[p as usize];
+                        [
+                            (p[0] - lo[0]) / (hi[0] - lo[0]).max(1e-6),
+                            (p[1] - lo[1]) / (hi[1] - lo[1]).max(1e-6),
+                        ]
+                    })
+                    .collect();
+                m.uvs = Some(uvs);
+                Arc::new(m)
+            })
+        })
+        .collect();
+    let fbx = out.path().join("uv.fbx");
+    let glb = out.path().join("uv.glb");
+    for (path, format) in [(&fbx, Format::Fbx), (&glb, Format::Glb)] {
+        let mut file = std::fs::File::create(path).unwrap();
+        e.export(&imported.scene, &with_uv, format, &mut file)
+            .unwrap();
+    }
+    let (doc, buffers, _) = gltf::import(&glb).unwrap();
+    for mesh in doc.meshes() {
+        for p in mesh.primitives() {
+            let uvs: Vec<[f32; 2]> = p
+                .reader(|b| Some(&buffers[b.index()]))
+                .read_tex_coords(0)
+                .expect("TEXCOORD_0")
+                .into_f32()
+                .collect();
+            assert!(uvs
+                .iter()
+                .all(|uv| (0.0..=1.0).contains(&uv[0]) && (0.0..=1.0).contains(&uv[1])));
+        }
+    }
+    if let Some(report) = readers::gltf_validator("a_uv_layer_reaches_both_formats", &glb) {
+        assert_eq!(report["errors"], 0, "{report}");
+    }
+    if let Some(u) = readers::ufbx("a_uv_layer_reaches_both_formats", &fbx) {
+        assert!(
+            u["meshes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|m| m["has_uv"] == true),
+            "{u}"
+        );
+    }
+}

@@ -223,6 +223,7 @@ class Walker {
     }
     std::vector<std::string> errors(n);
     auto one = [&](int i) {
+      if (progress_.should_stop()) return;
       try {
         Handle(ShapeBuild_ReShape) history;
         const TopoDS_Shape healed = heal_shape(shapes_of_[i], precision_, history);
@@ -240,6 +241,7 @@ class Walker {
     for (int i = 0; i < n; ++i) (shared[i] ? serial : parallel).push_back(i);
     OSD_Parallel::For(0, static_cast<int>(parallel.size()), [&](int k) { one(parallel[k]); });
     for (int i : serial) one(i);
+    if (progress_.should_stop()) throw std::runtime_error("cancelled");
     for (int i = 0; i < n; ++i) {
       if (!errors[i].empty()) throw std::runtime_error("part " + std::string(out_.prototypes[i].entry) + ": " + errors[i]);
     }
