@@ -137,6 +137,14 @@ pub fn summarize(scene: &Scene, triangles: &[usize], failures: &[String]) -> Val
     })
 }
 
+/// " #RRGGBB" for a material, empty for none.
+fn color_suffix(scene: &Scene, material: Option<u32>) -> String {
+    material
+        .and_then(|m| scene.materials.get(m as usize))
+        .map(|m| format!(" {}", hex(m.srgba)))
+        .unwrap_or_default()
+}
+
 fn print_tree(scene: &Scene, triangles: &[usize]) {
     let counts = scene.instance_counts();
     let children = scene.children();
@@ -163,19 +171,11 @@ fn print_tree(scene: &Scene, triangles: &[usize]) {
         depth: usize,
     ) {
         let n = &scene.nodes[i as usize];
-        let color = n
-            .material
-            .and_then(|m| scene.materials.get(m as usize))
-            .map(|m| format!(" {}", hex(m.srgba)))
-            .unwrap_or_default();
+        let color = color_suffix(scene, n.material);
         match n.prototype {
             Some(p) => {
                 let proto = &scene.prototypes[p as usize];
-                let pc = proto
-                    .material
-                    .and_then(|m| scene.materials.get(m as usize))
-                    .map(|m| format!(" {}", hex(m.srgba)))
-                    .unwrap_or_default();
+                let pc = color_suffix(scene, proto.material);
                 println!(
                     "{:indent$}{}  [part {} ×{}, {} faces, {} triangles{pc}{color}]",
                     "",

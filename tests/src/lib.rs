@@ -101,6 +101,28 @@ pub fn run(args: &[&str]) -> Output {
     cadmesh(&os, Duration::from_secs(600))
 }
 
+/// `cadmesh --data-dir DATA convert INPUT -o OUTPUT EXTRA...`.
+pub fn convert(data: &Path, input: &Path, output: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "--data-dir",
+        path(data),
+        "convert",
+        path(input),
+        "-o",
+        path(output),
+    ];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
+/// The element of JSON array `items` whose `key` equals `name`.
+pub fn find<'a>(items: &'a serde_json::Value, key: &str, name: &str) -> &'a serde_json::Value {
+    items
+        .as_array()
+        .and_then(|a| a.iter().find(|v| v[key] == name))
+        .unwrap_or_else(|| panic!("no element with {key} = {name:?} in {items}"))
+}
+
 /// Stderr as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -1,7 +1,7 @@
 //! The CLI's answers to bad input: each names the problem, exits with its documented code, and
 //! leaves no half-written output behind.
 
-use cadmesh_tests::{fixture, path, run, stderr};
+use cadmesh_tests::{convert, fixture, path, run, stderr};
 
 fn code(o: &std::process::Output) -> i32 {
     o.status.code().expect("exited, not killed by a signal")
@@ -29,14 +29,7 @@ fn a_file_that_is_not_step_is_refused() {
     let obj = dir.path().join("model.step");
     std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nf 1 2 1\n").unwrap();
     let out = dir.path().join("model.fbx");
-    let o = run(&[
-        "--data-dir",
-        path(dir.path()),
-        "convert",
-        path(&obj),
-        "-o",
-        path(&out),
-    ]);
+    let o = convert(dir.path(), &obj, &out, &[]);
     assert_eq!(code(&o), 3);
     assert!(
         stderr(&o).contains("model.step is not a STEP file"),

@@ -9,7 +9,7 @@ use cadmesh_engine::kernel::{
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::store::Store;
 use cadmesh_occt::OcctKernel;
-use cadmesh_tests::{fixture, inspect, path, readers, run, stderr};
+use cadmesh_tests::{convert, find, fixture, inspect, path, readers, run, stderr};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -41,19 +41,9 @@ fn bracket_assembly_inspects_with_names_instances_and_colours() {
         "{all:?}"
     );
     assert!(all.contains(&"Fasteners".to_owned()));
-    let screw = j["parts"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "Screw M8x20")
-        .unwrap();
+    let screw = find(&j["parts"], "name", "Screw M8x20");
     assert_eq!(screw["instances"], 4);
-    let block = j["parts"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "Bearing block")
-        .unwrap();
+    let block = find(&j["parts"], "name", "Bearing block");
     assert_eq!(
         block["face_colors"],
         serde_json::json!(["#CC1A1A"]),
@@ -82,14 +72,7 @@ fn fbx_and_glb_read_back_with_the_same_tree_meshes_and_counts() {
         .collect();
 
     let fbx = out.path().join("bracket.fbx");
-    let o = run(&[
-        "--data-dir",
-        path(data.path()),
-        "convert",
-        path(&input),
-        "-o",
-        path(&fbx),
-    ]);
+    let o = convert(data.path(), &input, &fbx, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let f = readers::fbx(&fbx);
     assert_eq!(f.models.len(), 9);
@@ -113,14 +96,7 @@ fn fbx_and_glb_read_back_with_the_same_tree_meshes_and_counts() {
     assert_eq!(block.materials.len(), 2, "body and red top face");
 
     let glb = out.path().join("bracket.glb");
-    let o = run(&[
-        "--data-dir",
-        path(data.path()),
-        "convert",
-        path(&input),
-        "-o",
-        path(&glb),
-    ]);
+    let o = convert(data.path(), &input, &glb, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let g = readers::glb(&glb);
     assert_eq!(g.nodes.len(), 9);
@@ -172,14 +148,7 @@ fn glb_places_instances_in_metres_with_y_up() {
     let data = tempfile::tempdir().unwrap();
     let out = tempfile::tempdir().unwrap();
     let glb = out.path().join("bracket.glb");
-    let o = run(&[
-        "--data-dir",
-        path(data.path()),
-        "convert",
-        path(&fixture("bracket_assembly.step")),
-        "-o",
-        path(&glb),
-    ]);
+    let o = convert(data.path(), &fixture("bracket_assembly.step"), &glb, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let (doc, _, _) = gltf::import(&glb).unwrap();
     let origins: Vec<[f32; 3]> = doc
@@ -218,14 +187,7 @@ fn independent_readers_accept_every_generated_fixture() {
         let glb = out.path().join(format!("{name}.glb"));
         let fbx = out.path().join(format!("{name}.fbx"));
         for o in [&glb, &fbx] {
-            let r = run(&[
-                "--data-dir",
-                path(data.path()),
-                "convert",
-                path(&input),
-                "-o",
-                path(o),
-            ]);
+            let r = convert(data.path(), &input, o, &[]);
             assert!(r.status.success(), "{name}: {}", stderr(&r));
         }
         if let Some(report) =
@@ -255,19 +217,9 @@ fn independent_readers_accept_every_generated_fixture() {
                 .all(|m| m["has_normals"] == true));
             if name == "bracket_assembly" {
                 assert_eq!(u["nodes"].as_array().unwrap().len(), 9);
-                let screw = u["meshes"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .find(|m| m["name"] == "Screw M8x20")
-                    .unwrap();
+                let screw = find(&u["meshes"], "name", "Screw M8x20");
                 assert_eq!(screw["instances"], 4);
-                let block = u["nodes"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .find(|n| n["name"] == "Bearing block")
-                    .unwrap();
+                let block = find(&u["nodes"], "name", "Bearing block");
                 assert_eq!(block["materials"].as_array().unwrap().len(), 2);
             }
         }
@@ -430,14 +382,7 @@ fn utf8_names_survive_into_both_formats() {
     let fbx = out.path().join("a.fbx");
     let glb = out.path().join("a.glb");
     for o in [&fbx, &glb] {
-        let r = run(&[
-            "--data-dir",
-            path(data.path()),
-            "convert",
-            path(&fixture("bracket_assembly.step")),
-            "-o",
-            path(o),
-        ]);
+        let r = convert(data.path(), &fixture("bracket_assembly.step"), o, &[]);
         assert!(r.status.success(), "{}", stderr(&r));
     }
     let name = cadmesh_occt::fixtures::UNICODE_NAME;

@@ -6,7 +6,7 @@ use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::store::Store;
 use cadmesh_occt::OcctKernel;
-use cadmesh_tests::{inspect, manifest_counts, path, readers, run, shared, stderr};
+use cadmesh_tests::{convert, inspect, manifest_counts, readers, shared, stderr};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -90,14 +90,7 @@ fn counts_equal_the_xcaf_document_and_survive_export() {
         let fbx = out.path().join(format!("{file}.fbx"));
         let glb = out.path().join(format!("{file}.glb"));
         for o in [&fbx, &glb] {
-            let r = run(&[
-                "--data-dir",
-                path(data.path()),
-                "convert",
-                path(&step),
-                "-o",
-                path(o),
-            ]);
+            let r = convert(data.path(), &step, o, &[]);
             assert!(r.status.success(), "{file}: {}", stderr(&r));
         }
 
@@ -210,14 +203,7 @@ fn every_defective_file_fails_cleanly_or_converts() {
             return;
         };
         let glb = out.path().join(format!("{file}.glb"));
-        let r = run(&[
-            "--data-dir",
-            path(data.path()),
-            "convert",
-            path(&step),
-            "-o",
-            path(&glb),
-        ]);
+        let r = convert(data.path(), &step, &glb, &[]);
         match r.status.code() {
             Some(0) => {
                 if let Some(report) = readers::gltf_validator(test, &glb) {
