@@ -11,7 +11,7 @@ need_apt=()
 command -v cmake >/dev/null || need_apt+=(cmake)
 command -v g++ >/dev/null || need_apt+=(g++)
 command -v protoc >/dev/null || need_apt+=(protobuf-compiler)
-command -v python3 >/dev/null || need_apt+=(python3 python3-venv)
+python3 -c "import venv, ensurepip" 2>/dev/null || need_apt+=(python3 python3-venv)
 command -v npm >/dev/null || need_apt+=(nodejs npm)
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: installing ${need_apt[*]}" >&2
