@@ -220,3 +220,23 @@ fn a_failed_part_is_skipped_with_a_warning_unless_strict() {
     let o = run(&strict);
     assert_eq!(code(&o), 5, "{}", stderr(&o));
 }
+
+#[test]
+fn a_cache_held_by_another_process_is_named_with_a_hint() {
+    let data = tempfile::tempdir().unwrap();
+    // This test process holds the sled lock, as a running cadmeshd would.
+    let _held = cadmesh_engine::store::Store::open(data.path()).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let o = convert(
+        data.path(),
+        &fixture("plate_with_holes.step"),
+        &out.path().join("p.glb"),
+        &[],
+    );
+    assert_eq!(code(&o), 6, "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("cannot open the cache") && err.contains("another cadmesh process"),
+        "{err}"
+    );
+}

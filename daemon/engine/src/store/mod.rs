@@ -68,14 +68,11 @@ impl Store {
     /// Opens (creating if needed) the cache in `dir`.
     pub fn open(dir: &Path) -> Result<Store, StoreError> {
         let open_err = |source: sled::Error| {
-            let hint = match &source {
-                sled::Error::Io(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
-                    " (another cadmesh process, e.g. a running cadmeshd, holds it: use --server or another --data-dir)"
-                }
-                sled::Error::Io(e) if e.raw_os_error() == Some(11) => {
-                    " (another cadmesh process, e.g. a running cadmeshd, holds it: use --server or another --data-dir)"
-                }
-                _ => "",
+            // sled reports a held lock as an I/O error whose text names the lock.
+            let hint = if source.to_string().contains("acquire lock") {
+                " (another cadmesh process, e.g. a running cadmeshd, is using it: wait for it, use --server, or pick another --data-dir)"
+            } else {
+                ""
             };
             StoreError::Open {
                 dir: dir.to_owned(),
