@@ -22,6 +22,10 @@ pub struct Cli {
     /// Print nothing but errors.
     #[arg(long, short, global = true)]
     pub quiet: bool,
+    /// Run OpenCascade in worker processes (one per core), so that a crash or hang on a hostile
+    /// file fails that part or file with a message instead of taking the command down.
+    #[arg(long, global = true)]
+    pub isolate: bool,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -33,6 +37,17 @@ pub enum Command {
     Convert(ConvertArgs),
     /// Show a STEP file's assembly tree, parts, colours and triangle counts.
     Inspect(InspectArgs),
+    /// Serve OpenCascade requests on stdin/stdout (started by --isolate and by cadmeshd).
+    #[command(hide = true)]
+    Worker(WorkerArgs),
+}
+
+/// `cadmesh worker`.
+#[derive(Debug, Args)]
+pub struct WorkerArgs {
+    /// Cap the worker's address space at this many bytes.
+    #[arg(long, value_name = "BYTES")]
+    pub memory_limit: Option<u64>,
 }
 
 /// `cadmesh convert`.

@@ -8,9 +8,11 @@ mod inspect;
 mod ui;
 
 use args::{Cli, Command};
+use cadmesh_engine::kernel::Kernel;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::store::{default_data_dir, Store};
 use cadmesh_engine::Engine;
+use cadmesh_workers::{WorkerCommand, WorkerPool};
 use clap::Parser;
 use failure::Failure;
 use std::sync::Arc;
@@ -42,16 +44,45 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
     let limits = match &cli.command {
         Command::Convert(a) => a.mesh.limits()?,
         Command::Inspect(a) => a.mesh.limits()?,
+        Command::Worker(a) => return worker(a),
     };
     let data_dir = cli.data_dir.clone().unwrap_or_else(default_data_dir);
     let store = Store::open(&data_dir)?;
-    let engine = Engine::new(Arc::new(cadmesh_occt::OcctKernel), store, limits);
+    let kernel: Arc<dyn Kernel> = if cli.isolate {
+        let program = std::env::current_exe().map_err(|e| {
+            Failure::new(
+                failure::EXIT_CONVERT,
+                format!("cannot find the cadmesh binary for workers: {e}"),
+            )
+        })?;
+        let size = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let command = WorkerCommand {
+            program,
+            args: vec!["worker".to_owned()],
+        };
+        Arc::new(WorkerPool::new(command, size))
+    } else {
+        Arc::new(cadmesh_occt::OcctKernel)
+    };
+    let engine = Engine::new(kernel, store, limits);
     let result = match &cli.command {
         Command::Convert(a) => convert::run(&engine, a, &ui, root),
         Command::Inspect(a) => inspect::run(&engine, a, &ui, root),
+        Command::Worker(_) => unreachable!("handled above"),
     };
     engine.store().flush()?;
     result
+}
+
+/// The worker loop: OCCT requests on stdin, answers on stdout, until stdin closes.
+fn worker(args: &args::WorkerArgs) -> Result<(), Failure> {
+    cadmesh_workers::serve(
+        &cadmesh_occt::OcctKernel,
+        std::io::stdin(),
+        std::io::stdout(),
+        args.memory_limit,
+    )
+    .map_err(|e| Failure::new(failure::EXIT_CONVERT, format!("worker: {e}")))
 }
 
 fn init_logging() {

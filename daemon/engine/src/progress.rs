@@ -118,6 +118,16 @@ impl Progress {
         }
     }
 
+    /// Time left before the nearest budget (this one's or an ancestor's) runs out.
+    pub fn remaining(&self) -> Option<Duration> {
+        let own = lock(&self.inner.deadline).map(|d| d.saturating_duration_since(Instant::now()));
+        let parent = self.inner.parent.as_ref().and_then(Progress::remaining);
+        match (own, parent) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
     /// Whether the work should stop now.
     pub fn should_stop(&self) -> bool {
         self.stop_reason().is_some()

@@ -1,0 +1,287 @@
+//! Engine kernel types to and from the wire messages. Decoding checks lengths, so a corrupt
+//! frame is an error, never a panic.
+
+use crate::protocol as p;
+use cadmesh_engine::kernel::{
+    ImportedDocument, ImportedNode, ImportedPrototype, KernelError, RawEdgeNodes, RawFace,
+    RawPartMesh, ShapeSummary, Srgba,
+};
+
+fn opt(i: Option<usize>) -> u32 {
+    i.map_or(0, |i| i as u32 + 1)
+}
+
+fn unopt(i: u32) -> Option<usize> {
+    i.checked_sub(1).map(|i| i as usize)
+}
+
+fn units(v: &[u16]) -> Vec<u32> {
+    v.iter().map(|&u| u as u32).collect()
+}
+
+fn ununits(v: &[u32]) -> Vec<u16> {
+    v.iter().map(|&u| u as u16).collect()
+}
+
+fn bad(what: &str) -> KernelError {
+    KernelError::Failed(format!("worker sent a malformed {what}"))
+}
+
+pub(crate) fn document_to_wire(d: &ImportedDocument) -> p::Document {
+    p::Document {
+        nodes: d
+            .nodes
+            .iter()
+            .map(|n| p::Node {
+                parent: opt(n.parent),
+                name: units(&n.name),
+                instance_name: units(&n.instance_name),
+                transform: n.transform.to_vec(),
+                prototype: opt(n.prototype),
+                color: opt(n.color),
+                entry: n.entry.clone(),
+            })
+            .collect(),
+        prototypes: d
+            .prototypes
+            .iter()
+            .map(|q| {
+                let s = &q.shape;
+                let mut measures = vec![s.area, s.curved_area, s.volume];
+                measures.extend(s.moments);
+                measures.extend(s.bbox);
+                p::Prototype {
+                    name: units(&q.name),
+                    entry: q.entry.clone(),
+                    brep: q.brep.clone(),
+                    color: opt(q.color),
+                    face_colors: q.face_colors.iter().map(|&c| opt(c)).collect(),
+                    surface_types: s.surface_types.to_vec(),
+                    solids: s.solids,
+                    shells: s.shells,
+                    edges: s.edges,
+                    measures,
+                }
+            })
+            .collect(),
+        colors: d.colors.iter().flat_map(|c| c.0).collect(),
+        unit_to_meter: d.unit_to_meter,
+        file_unit: d.file_unit.clone(),
+        warnings: d.warnings.clone(),
+        phase_names: d.phases.iter().map(|(n, _)| n.clone()).collect(),
+        phase_seconds: d.phases.iter().map(|(_, s)| *s).collect(),
+    }
+}
+
+pub(crate) fn document_from_wire(d: p::Document) -> Result<ImportedDocument, KernelError> {
+    let mut nodes = Vec::with_capacity(d.nodes.len());
+    for n in d.nodes {
+        let transform: [f64; 12] = n.transform.try_into().map_err(|_| bad("transform"))?;
+        nodes.push(ImportedNode {
+            parent: unopt(n.parent),
+            name: ununits(&n.name),
+            instance_name: ununits(&n.instance_name),
+            transform,
+            prototype: unopt(n.prototype),
+            color: unopt(n.color),
+            entry: n.entry,
+        });
+    }
+    let mut prototypes = Vec::with_capacity(d.prototypes.len());
+    for q in d.prototypes {
+        let surface_types: [u32; 11] = q
+            .surface_types
+            .try_into()
+            .map_err(|_| bad("surface histogram"))?;
+        if q.measures.len() != 12 {
+            return Err(bad("shape summary"));
+        }
+        let m = &q.measures;
+        prototypes.push(ImportedPrototype {
+            name: ununits(&q.name),
+            entry: q.entry,
+            brep: q.brep,
+            color: unopt(q.color),
+            face_colors: q.face_colors.iter().map(|&c| unopt(c)).collect(),
+            shape: ShapeSummary {
+                surface_types,
+                solids: q.solids,
+                shells: q.shells,
+                edges: q.edges,
+                area: m[0],
+                curved_area: m[1],
+                volume: m[2],
+                moments: [m[3], m[4], m[5]],
+                bbox: [m[6], m[7], m[8], m[9], m[10], m[11]],
+            },
+        });
+    }
+    if d.colors.len() % 4 != 0 || d.phase_names.len() != d.phase_seconds.len() {
+        return Err(bad("document"));
+    }
+    Ok(ImportedDocument {
+        nodes,
+        prototypes,
+        colors: d
+            .colors
+            .chunks_exact(4)
+            .map(|c| Srgba([c[0], c[1], c[2], c[3]]))
+            .collect(),
+        unit_to_meter: d.unit_to_meter,
+        file_unit: d.file_unit,
+        warnings: d.warnings,
+        phases: d.phase_names.into_iter().zip(d.phase_seconds).collect(),
+    })
+}
+
+pub(crate) fn mesh_to_wire(m: &RawPartMesh) -> p::PartMesh {
+    p::PartMesh {
+        faces: m
+            .faces
+            .iter()
+            .map(|f| p::Face {
+                surface_type: f.surface_type as u32,
+                reversed: f.reversed,
+                positions: f.positions.iter().flatten().copied().collect(),
+                normals: f.normals.iter().flatten().copied().collect(),
+                uvs: f.uvs.iter().flatten().copied().collect(),
+                triangles: f.triangles.iter().flatten().copied().collect(),
+            })
+            .collect(),
+        edges: m
+            .edges
+            .iter()
+            .map(|e| p::EdgeNodes {
+                face: e.face,
+                edge: e.edge,
+                degenerated: e.degenerated,
+                nodes: e.nodes.clone(),
+            })
+            .collect(),
+        failed_faces: m.failed_faces,
+    }
+}
+
+pub(crate) fn mesh_from_wire(m: p::PartMesh) -> Result<RawPartMesh, KernelError> {
+    let mut faces = Vec::with_capacity(m.faces.len());
+    for f in m.faces {
+        if f.positions.len() % 3 != 0
+            || f.normals.len() % 3 != 0
+            || f.uvs.len() % 2 != 0
+            || f.triangles.len() % 3 != 0
+        {
+            return Err(bad("face"));
+        }
+        faces.push(RawFace {
+            surface_type: f.surface_type.min(u8::MAX as u32) as u8,
+            reversed: f.reversed,
+            positions: f
+                .positions
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]])
+                .collect(),
+            normals: f
+                .normals
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]])
+                .collect(),
+            uvs: f.uvs.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
+            triangles: f
+                .triangles
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]])
+                .collect(),
+        });
+    }
+    Ok(RawPartMesh {
+        faces,
+        edges: m
+            .edges
+            .into_iter()
+            .map(|e| RawEdgeNodes {
+                face: e.face,
+                edge: e.edge,
+                degenerated: e.degenerated,
+                nodes: e.nodes,
+            })
+            .collect(),
+        failed_faces: m.failed_faces,
+    })
+}
+
+pub(crate) fn error_to_wire(e: &KernelError) -> p::ErrorReport {
+    let (kind, message) = match e {
+        KernelError::Failed(m) => (0, m.clone()),
+        KernelError::Cancelled => (1, String::new()),
+        KernelError::TimedOut => (2, String::new()),
+    };
+    p::ErrorReport { kind, message }
+}
+
+pub(crate) fn error_from_wire(e: p::ErrorReport) -> KernelError {
+    match e.kind {
+        1 => KernelError::Cancelled,
+        2 => KernelError::TimedOut,
+        _ => KernelError::Failed(e.message),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn documents_and_meshes_survive_the_wire() {
+        let doc = ImportedDocument {
+            nodes: vec![ImportedNode {
+                parent: None,
+                name: vec![0x41, 0x416, 0xE9],
+                instance_name: vec![],
+                transform: [1.0, 0.0, 0.0, 5.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+                prototype: Some(0),
+                color: None,
+                entry: "0:1:1:1".into(),
+            }],
+            prototypes: vec![ImportedPrototype {
+                name: vec![0x42],
+                entry: "0:1:1:1".into(),
+                brep: vec![1, 2, 3],
+                color: Some(0),
+                face_colors: vec![None, Some(0)],
+                shape: ShapeSummary {
+                    surface_types: [1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0],
+                    volume: 3.5,
+                    bbox: [0.0, 0.0, 0.0, 1.0, 2.0, 3.0],
+                    ..Default::default()
+                },
+            }],
+            colors: vec![Srgba([1.0, 0.5, 0.25, 1.0])],
+            unit_to_meter: 0.001,
+            file_unit: "MM".into(),
+            warnings: vec!["w".into()],
+            phases: vec![("parse".into(), 0.5)],
+        };
+        assert_eq!(document_from_wire(document_to_wire(&doc)).unwrap(), doc);
+        let mesh = RawPartMesh {
+            faces: vec![RawFace {
+                surface_type: 1,
+                reversed: true,
+                positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                normals: vec![[0.0, 0.0, 1.0]; 3],
+                uvs: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+                triangles: vec![[0, 1, 2]],
+            }],
+            edges: vec![RawEdgeNodes {
+                face: 0,
+                edge: 3,
+                degenerated: false,
+                nodes: vec![0, 1],
+            }],
+            failed_faces: 0,
+        };
+        assert_eq!(mesh_from_wire(mesh_to_wire(&mesh)).unwrap(), mesh);
+        let mut broken = mesh_to_wire(&mesh);
+        broken.faces[0].positions.pop();
+        assert!(mesh_from_wire(broken).is_err());
+    }
+}

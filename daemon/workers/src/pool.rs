@@ -1,0 +1,324 @@
+//! The pool's side: spawn workers on demand (up to a size), hand each request to an idle one,
+//! relay its progress, and replace it when it dies, overruns or is cancelled.
+
+use crate::convert;
+use crate::protocol::{self, request, response, Request, Response};
+use cadmesh_engine::kernel::{
+    ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh,
+};
+use cadmesh_engine::progress::{Progress, StopReason};
+use std::io::{self, BufReader};
+use std::os::unix::process::ExitStatusExt;
+use std::path::PathBuf;
+use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+use tracing::{info, warn};
+
+/// How to start a worker process.
+#[derive(Debug, Clone)]
+pub struct WorkerCommand {
+    /// The program (the `cadmesh` binary).
+    pub program: PathBuf,
+    /// Its arguments (e.g. `["worker"]`).
+    pub args: Vec<String>,
+}
+
+/// How long a worker that overran its budget gets to stop by itself before it is killed.
+const GRACE: Duration = Duration::from_secs(2);
+
+/// A pool of worker processes implementing [`Kernel`]. Cheap to clone; thread-safe.
+#[derive(Clone)]
+pub struct WorkerPool {
+    inner: Arc<Inner>,
+}
+
+struct Inner {
+    command: WorkerCommand,
+    size: usize,
+    state: Mutex<State>,
+    changed: Condvar,
+    next_id: AtomicU64,
+}
+
+#[derive(Default)]
+struct State {
+    idle: Vec<Worker>,
+    running: usize,
+    busy_pids: Vec<u32>,
+}
+
+struct Worker {
+    child: Child,
+    stdin: ChildStdin,
+    frames: Receiver<io::Result<Option<Response>>>,
+}
+
+impl Worker {
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+}
+
+fn describe_exit(status: Option<ExitStatus>) -> String {
+    match status {
+        Some(s) => match (s.code(), s.signal()) {
+            (Some(code), _) => format!("exited with code {code}"),
+            (None, Some(9)) => {
+                "was killed (signal 9; out of memory or killed from outside)".to_owned()
+            }
+            (None, Some(sig)) => format!("crashed (signal {sig})"),
+            _ => "stopped".to_owned(),
+        },
+        None => "stopped".to_owned(),
+    }
+}
+
+impl WorkerPool {
+    /// A pool of at most `size` workers started with `command` (none started yet).
+    pub fn new(command: WorkerCommand, size: usize) -> WorkerPool {
+        WorkerPool {
+            inner: Arc::new(Inner {
+                command,
+                size: size.max(1),
+                state: Mutex::new(State::default()),
+                changed: Condvar::new(),
+                next_id: AtomicU64::new(1),
+            }),
+        }
+    }
+
+    /// Process ids of the workers now serving a request (for supervision and tests).
+    pub fn busy_pids(&self) -> Vec<u32> {
+        self.lock().busy_pids.clone()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        self.inner.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn spawn(&self) -> Result<Worker, KernelError> {
+        let c = &self.inner.command;
+        let mut child = Command::new(&c.program)
+            .args(&c.args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| {
+                KernelError::Failed(format!(
+                    "cannot start a worker ({}): {e}",
+                    c.program.display()
+                ))
+            })?;
+        let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
+            let _ = child.kill();
+            return Err(KernelError::Failed("worker started without pipes".into()));
+        };
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut reader = BufReader::new(stdout);
+            loop {
+                let frame = protocol::read_frame::<Response>(&mut reader);
+                let done = !matches!(frame, Ok(Some(_)));
+                if tx.send(frame).is_err() || done {
+                    break;
+                }
+            }
+        });
+        info!(pid = child.id(), "worker started");
+        Ok(Worker {
+            child,
+            stdin,
+            frames: rx,
+        })
+    }
+
+    fn acquire(&self) -> Result<Worker, KernelError> {
+        let mut state = self.lock();
+        loop {
+            if let Some(w) = state.idle.pop() {
+                state.busy_pids.push(w.pid());
+                return Ok(w);
+            }
+            if state.running < self.inner.size {
+                state.running += 1;
+                drop(state);
+                return match self.spawn() {
+                    Ok(w) => {
+                        self.lock().busy_pids.push(w.pid());
+                        Ok(w)
+                    }
+                    Err(e) => {
+                        self.lock().running -= 1;
+                        self.inner.changed.notify_one();
+                        Err(e)
+                    }
+                };
+            }
+            state = self
+                .inner
+                .changed
+                .wait(state)
+                .unwrap_or_else(|p| p.into_inner());
+        }
+    }
+
+    fn release(&self, w: Worker) {
+        let mut state = self.lock();
+        let pid = w.pid();
+        state.busy_pids.retain(|&p| p != pid);
+        state.idle.push(w);
+        drop(state);
+        self.inner.changed.notify_one();
+    }
+
+    /// Kills and reaps a worker; returns how it ended.
+    fn discard(&self, mut w: Worker) -> String {
+        let pid = w.pid();
+        let status = match w.child.try_wait() {
+            Ok(Some(s)) => Some(s),
+            _ => {
+                let _ = w.child.kill();
+                w.child.wait().ok()
+            }
+        };
+        let mut state = self.lock();
+        state.busy_pids.retain(|&p| p != pid);
+        state.running -= 1;
+        drop(state);
+        self.inner.changed.notify_one();
+        let how = describe_exit(status);
+        warn!(pid, how = %how, "worker replaced");
+        how
+    }
+
+    /// Sends one request and waits for its final answer, relaying progress.
+    fn call(
+        &self,
+        what: &str,
+        body: request::Body,
+        progress: &Progress,
+    ) -> Result<response::Body, KernelError> {
+        let id = self.inner.next_id.fetch_add(1, Ordering::Relaxed);
+        let budget_ms = progress
+            .remaining()
+            .map_or(0, |d| d.as_millis().max(1) as u64);
+        let request = Request {
+            id,
+            budget_ms,
+            body: Some(body),
+        };
+        let mut worker = self.acquire()?;
+        if protocol::write_frame(&mut worker.stdin, &request).is_err() {
+            // A worker that died while idle: one fresh try.
+            self.discard(worker);
+            worker = self.acquire()?;
+            if let Err(e) = protocol::write_frame(&mut worker.stdin, &request) {
+                let how = self.discard(worker);
+                return Err(KernelError::Failed(format!(
+                    "the worker {how} before {what} could start: {e}"
+                )));
+            }
+        }
+        let mut overran: Option<Instant> = None;
+        loop {
+            match worker.frames.recv_timeout(Duration::from_millis(50)) {
+                Ok(Ok(Some(response))) if response.id == id => match response.body {
+                    Some(response::Body::Progress(p)) => progress.report(&p.phase, p.fraction),
+                    Some(body) => {
+                        self.release(worker);
+                        return Ok(body);
+                    }
+                    None => {
+                        self.release(worker);
+                        return Err(KernelError::Failed(
+                            "the worker sent an empty answer".into(),
+                        ));
+                    }
+                },
+                Ok(Ok(Some(_))) => {} // a stale answer to a request abandoned earlier
+                Ok(Ok(None)) | Ok(Err(_)) | Err(RecvTimeoutError::Disconnected) => {
+                    let how = self.discard(worker);
+                    return Err(KernelError::Failed(format!(
+                        "the worker process {how} while {what}"
+                    )));
+                }
+                Err(RecvTimeoutError::Timeout) => match progress.stop_reason() {
+                    Some(StopReason::Cancelled) => {
+                        self.discard(worker);
+                        return Err(KernelError::Cancelled);
+                    }
+                    Some(StopReason::TimedOut) => {
+                        // The worker stops itself at the same budget; kill it if it cannot.
+                        let since = *overran.get_or_insert_with(Instant::now);
+                        if since.elapsed() > GRACE {
+                            self.discard(worker);
+                            return Err(KernelError::TimedOut);
+                        }
+                    }
+                    None => {}
+                },
+            }
+        }
+    }
+}
+
+fn unexpected(what: &str) -> KernelError {
+    KernelError::Failed(format!("the worker answered {what} with something else"))
+}
+
+impl Kernel for WorkerPool {
+    fn read_step(
+        &self,
+        data: &[u8],
+        file_name: &str,
+        progress: &Progress,
+    ) -> Result<ImportedDocument, KernelError> {
+        let body = request::Body::ReadStep(protocol::ReadStep {
+            data: data.to_vec(),
+            file_name: file_name.to_owned(),
+        });
+        match self.call(&format!("reading {file_name}"), body, progress)? {
+            response::Body::Document(d) => convert::document_from_wire(d),
+            response::Body::Error(e) => Err(convert::error_from_wire(e)),
+            _ => Err(unexpected("a STEP read")),
+        }
+    }
+
+    fn tessellate(
+        &self,
+        brep: &[u8],
+        params: &KernelMeshParams,
+        progress: &Progress,
+    ) -> Result<RawPartMesh, KernelError> {
+        let body = request::Body::Tessellate(protocol::Tessellate {
+            brep: brep.to_vec(),
+            deflection: params.deflection,
+            angle: params.angle,
+            min_size: params.min_size,
+            parallel: params.parallel,
+        });
+        match self.call("tessellating", body, progress)? {
+            response::Body::PartMesh(m) => convert::mesh_from_wire(m),
+            response::Body::Error(e) => Err(convert::error_from_wire(e)),
+            _ => Err(unexpected("a tessellation")),
+        }
+    }
+
+    fn version(&self) -> String {
+        format!("worker processes ({} at most)", self.inner.size)
+    }
+}
+
+impl Drop for Inner {
+    fn drop(&mut self) {
+        let state = self.state.get_mut().unwrap_or_else(|p| p.into_inner());
+        for w in &mut state.idle {
+            let _ = w.child.kill();
+            let _ = w.child.wait();
+        }
+    }
+}

@@ -1,0 +1,79 @@
+//! The worker's side: read requests from stdin, run them on a kernel, answer on stdout.
+
+use crate::convert;
+use crate::protocol::{self, request, response, ProgressReport, Request, Response};
+use cadmesh_engine::kernel::{Kernel, KernelMeshParams};
+use cadmesh_engine::progress::Progress;
+use std::io::{self, BufReader, BufWriter, Write};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// Serves requests from `input` on `kernel` until `input` closes. Progress goes out as it comes
+/// (from the kernel's threads too, hence the shared writer). With `memory_limit` (bytes), the
+/// process's address space is capped first, so a blow-up fails here and not on the machine.
+pub fn serve(
+    kernel: &dyn Kernel,
+    input: impl io::Read,
+    output: impl Write + Send + 'static,
+    memory_limit: Option<u64>,
+) -> io::Result<()> {
+    if let Some(limit) = memory_limit {
+        rlimit::setrlimit(rlimit::Resource::AS, limit, limit)?;
+    }
+    let mut input = BufReader::new(input);
+    let output = Arc::new(Mutex::new(BufWriter::new(output)));
+    while let Some(request) = protocol::read_frame::<Request>(&mut input)? {
+        let id = request.id;
+        let sink = output.clone();
+        let progress = Progress::new(move |e| {
+            let report = Response {
+                id,
+                body: Some(response::Body::Progress(ProgressReport {
+                    phase: e.phase.clone(),
+                    fraction: e.fraction,
+                })),
+            };
+            // The pool may have gone; the final answer's write reports that.
+            let _ = protocol::write_frame(&mut *lock(&sink), &report);
+        });
+        if request.budget_ms > 0 {
+            progress.set_budget(Some(Duration::from_millis(request.budget_ms)));
+        }
+        let body = match request.body {
+            Some(request::Body::ReadStep(r)) => {
+                match kernel.read_step(&r.data, &r.file_name, &progress) {
+                    Ok(doc) => response::Body::Document(convert::document_to_wire(&doc)),
+                    Err(e) => response::Body::Error(convert::error_to_wire(&e)),
+                }
+            }
+            Some(request::Body::Tessellate(t)) => {
+                let params = KernelMeshParams {
+                    deflection: t.deflection,
+                    angle: t.angle,
+                    min_size: t.min_size,
+                    parallel: t.parallel,
+                };
+                match kernel.tessellate(&t.brep, &params, &progress) {
+                    Ok(mesh) => response::Body::PartMesh(convert::mesh_to_wire(&mesh)),
+                    Err(e) => response::Body::Error(convert::error_to_wire(&e)),
+                }
+            }
+            None => response::Body::Error(protocol::ErrorReport {
+                kind: 0,
+                message: "empty request".into(),
+            }),
+        };
+        protocol::write_frame(
+            &mut *lock(&output),
+            &Response {
+                id,
+                body: Some(body),
+            },
+        )?;
+    }
+    Ok(())
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
