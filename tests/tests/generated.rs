@@ -465,3 +465,29 @@ fn a_uv_layer_reaches_both_formats() {
         );
     }
 }
+
+#[test]
+fn isolate_runs_occt_in_workers_with_the_same_output() {
+    let out = tempfile::tempdir().unwrap();
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let input = fixture("bracket_assembly.step");
+    let plain = out.path().join("plain.glb");
+    let isolated = out.path().join("isolated.glb");
+    let o = convert(a.path(), &input, &plain, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&[
+        "--isolate",
+        "--data-dir",
+        path(b.path()),
+        "convert",
+        path(&input),
+        "-o",
+        path(&isolated),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(&plain).unwrap(),
+        std::fs::read(&isolated).unwrap(),
+        "byte-identical output"
+    );
+}

@@ -28,7 +28,7 @@ mod progress;
 use cadmesh_engine::kernel::{
     ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh,
 };
-use cadmesh_engine::progress::Progress;
+use cadmesh_engine::progress::{Progress, StopReason};
 pub use progress::ProgressSink;
 
 /// The in-process OCCT kernel.
@@ -40,10 +40,15 @@ pub fn occt_version() -> String {
     bridge::ffi::occt_version()
 }
 
-fn kernel_error(e: cxx::Exception) -> KernelError {
+/// The bridge's error as a kernel error. C++ says "cancelled" whenever the progress asked it to
+/// stop; the progress knows whether that was the caller or the time budget.
+fn kernel_error(e: cxx::Exception, progress: &Progress) -> KernelError {
     let msg = e.what();
     if msg == "cancelled" || msg.ends_with(": cancelled") {
-        KernelError::Cancelled
+        match progress.stop_reason() {
+            Some(StopReason::TimedOut) => KernelError::TimedOut,
+            _ => KernelError::Cancelled,
+        }
     } else {
         KernelError::Failed(msg.to_owned())
     }
@@ -57,7 +62,8 @@ impl Kernel for OcctKernel {
         progress: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
         let sink = ProgressSink::new(progress);
-        let doc = bridge::ffi::read_step(data, file_name, &sink).map_err(kernel_error)?;
+        let doc = bridge::ffi::read_step(data, file_name, &sink)
+            .map_err(|e| kernel_error(e, progress))?;
         Ok(convert::document(doc))
     }
 
@@ -74,7 +80,8 @@ impl Kernel for OcctKernel {
             min_size: params.min_size,
             parallel: params.parallel,
         };
-        let mesh = bridge::ffi::tessellate(brep, &p, &sink).map_err(kernel_error)?;
+        let mesh =
+            bridge::ffi::tessellate(brep, &p, &sink).map_err(|e| kernel_error(e, progress))?;
         Ok(convert::part_mesh(mesh))
     }
 

@@ -1,0 +1,140 @@
+//! OCCT in worker processes: the same results as in-process, and a worker that crashes, is
+//! killed or overruns its budget fails only its own request.
+
+use cadmesh_engine::engine::{Engine, Limits};
+use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::kernel::{Kernel, KernelError, KernelMeshParams};
+use cadmesh_engine::progress::Progress;
+use cadmesh_engine::store::Store;
+use cadmesh_occt::OcctKernel;
+use cadmesh_tests::{cadmesh_bin, fixture};
+use cadmesh_workers::{WorkerCommand, WorkerPool};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+fn pool(size: usize) -> WorkerPool {
+    WorkerPool::new(
+        WorkerCommand {
+            program: cadmesh_bin(),
+            args: vec!["worker".into()],
+        },
+        size,
+    )
+}
+
+#[test]
+fn workers_give_the_same_scene_and_meshes_as_in_process() {
+    let file = fixture("bracket_assembly.step");
+    let run = |kernel: Arc<dyn Kernel>| {
+        let data = tempfile::tempdir().unwrap();
+        let e = Engine::new(kernel, Store::open(data.path()).unwrap(), Limits::default());
+        let imported = e
+            .import_file(&file, &ImportOptions::default(), &Progress::silent())
+            .unwrap();
+        let (meshes, report) = e
+            .meshes(&imported.scene, &Progress::silent(), &|_, _| {})
+            .unwrap();
+        assert!(report.failures.is_empty(), "{:?}", report.failures);
+        let meshes: Vec<_> = meshes.into_iter().map(|m| (*m.unwrap()).clone()).collect();
+        (imported.scene, meshes)
+    };
+    let (scene_a, meshes_a) = run(Arc::new(OcctKernel));
+    let (scene_b, meshes_b) = run(Arc::new(pool(2)));
+    assert_eq!(scene_a, scene_b);
+    assert_eq!(meshes_a, meshes_b);
+}
+
+/// A B-rep and parameters that keep BRepMesh busy for seconds: the filleted block at a chord
+/// of 0.05 µm.
+fn slow_job() -> (Vec<u8>, KernelMeshParams) {
+    let data = std::fs::read(fixture("filleted_block.step")).unwrap();
+    let doc = OcctKernel
+        .read_step(&data, "filleted_block.step", &Progress::silent())
+        .unwrap();
+    let params = KernelMeshParams {
+        deflection: 0.00005,
+        angle: 0.01,
+        min_size: 0.0,
+        parallel: false,
+    };
+    (doc.prototypes[0].brep.clone(), params)
+}
+
+fn quick_job_works(p: &WorkerPool) {
+    let data = std::fs::read(fixture("plate_with_holes.step")).unwrap();
+    let doc = p
+        .read_step(&data, "plate_with_holes.step", &Progress::silent())
+        .expect("the next request succeeds");
+    assert_eq!(doc.prototypes.len(), 1);
+}
+
+#[test]
+fn a_killed_worker_fails_its_request_and_is_replaced() {
+    let p = pool(1);
+    let (brep, params) = slow_job();
+    let busy = p.clone();
+    let job = std::thread::spawn(move || busy.tessellate(&brep, &params, &Progress::silent()));
+    let started = Instant::now();
+    let pid = loop {
+        if let Some(&pid) = p.busy_pids().first() {
+            break pid;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the worker never got busy"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    let killed = std::process::Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    match job.join().unwrap() {
+        Err(KernelError::Failed(msg)) => assert!(
+            msg.contains("worker process") && msg.contains("signal 9"),
+            "{msg}"
+        ),
+        other => panic!("expected a failure, got {:?}", other.map(|m| m.faces.len())),
+    }
+    quick_job_works(&p);
+}
+
+#[test]
+fn a_worker_over_its_budget_is_stopped_and_the_pool_goes_on() {
+    let p = pool(1);
+    let (brep, params) = slow_job();
+    let progress = Progress::silent().child(Some(Duration::from_millis(300)));
+    let started = Instant::now();
+    let result = p.tessellate(&brep, &params, &progress);
+    assert!(
+        matches!(result, Err(KernelError::TimedOut)),
+        "{:?}",
+        result.map(|m| m.faces.len())
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(10),
+        "stopped within the grace period"
+    );
+    quick_job_works(&p);
+}
+
+#[test]
+fn a_cancelled_request_is_abandoned_at_once() {
+    let p = pool(1);
+    let (brep, params) = slow_job();
+    let progress = Progress::silent();
+    let cancel = progress.clone();
+    std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(300));
+        cancel.cancel();
+    });
+    let result = p.tessellate(&brep, &params, &progress);
+    assert!(
+        matches!(result, Err(KernelError::Cancelled)),
+        "{:?}",
+        result.map(|m| m.faces.len())
+    );
+    quick_job_works(&p);
+}
