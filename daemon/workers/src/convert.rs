@@ -116,7 +116,7 @@ pub(crate) fn document_from_wire(d: p::Document) -> Result<ImportedDocument, Ker
             },
         });
     }
-    if d.colors.len() % 4 != 0 || d.phase_names.len() != d.phase_seconds.len() {
+    if !d.colors.len().is_multiple_of(4) || d.phase_names.len() != d.phase_seconds.len() {
         return Err(bad("document"));
     }
     Ok(ImportedDocument {
@@ -165,10 +165,10 @@ pub(crate) fn mesh_to_wire(m: &RawPartMesh) -> p::PartMesh {
 pub(crate) fn mesh_from_wire(m: p::PartMesh) -> Result<RawPartMesh, KernelError> {
     let mut faces = Vec::with_capacity(m.faces.len());
     for f in m.faces {
-        if f.positions.len() % 3 != 0
-            || f.normals.len() % 3 != 0
-            || f.uvs.len() % 2 != 0
-            || f.triangles.len() % 3 != 0
+        if !f.positions.len().is_multiple_of(3)
+            || !f.normals.len().is_multiple_of(3)
+            || !f.uvs.len().is_multiple_of(2)
+            || !f.triangles.len().is_multiple_of(3)
         {
             return Err(bad("face"));
         }
