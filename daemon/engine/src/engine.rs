@@ -206,15 +206,37 @@ impl Engine {
         progress: &Progress,
         on_part: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
+        self.meshes_of(scene, None, progress, on_part)
+    }
+
+    /// [`Engine::meshes`] for the prototypes in `selection` only (all when `None`); the others
+    /// come back as `None`.
+    pub fn meshes_of(
+        &self,
+        scene: &Scene,
+        selection: Option<&[usize]>,
+        progress: &Progress,
+        on_part: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
         let started = Instant::now();
         let _span =
             info_span!("tessellate", scene = %scene.id, parts = scene.prototypes.len()).entered();
         let done = AtomicUsize::new(0);
-        let total = scene.prototypes.len();
+        let mut chosen = vec![selection.is_none(); scene.prototypes.len()];
+        for &i in selection.unwrap_or(&[]) {
+            if let Some(c) = chosen.get_mut(i) {
+                *c = true;
+            }
+        }
+        let total = chosen.iter().filter(|&&c| c).count();
         let results: Vec<PartOutcome> = scene
             .prototypes
             .par_iter()
-            .map(|proto| {
+            .zip(chosen.par_iter())
+            .map(|(proto, &chosen)| {
+                if !chosen {
+                    return PartOutcome::Empty;
+                }
                 let outcome = self.part_mesh(proto, progress);
                 on_part(done.fetch_add(1, Ordering::Relaxed) + 1, total);
                 outcome
@@ -273,6 +295,11 @@ impl Engine {
             "tessellated"
         );
         Ok((meshes, report))
+    }
+
+    /// The cached mesh of a prototype at its current parameters, without meshing.
+    pub fn cached_mesh(&self, proto: &crate::scene::Prototype) -> Result<Option<Mesh>> {
+        Ok(self.store.mesh(&proto.brep, &proto.params)?)
     }
 
     fn part_mesh(&self, proto: &crate::scene::Prototype, progress: &Progress) -> PartOutcome {

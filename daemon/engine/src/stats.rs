@@ -1,0 +1,66 @@
+//! Counts for a scene or a selection of its parts: what a designer watches while tuning.
+
+use crate::mesh::Mesh;
+use crate::scene::Scene;
+use crate::tessellation::TessellationParams;
+
+/// One part's counts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartStats {
+    /// Prototype index.
+    pub prototype: usize,
+    /// Occurrences in the scene.
+    pub instances: u32,
+    /// Triangles of one occurrence (0 when not tessellated).
+    pub triangles: u64,
+    /// Vertices of one occurrence.
+    pub vertices: u64,
+    /// The part's current parameters.
+    pub params: TessellationParams,
+}
+
+/// Totals over a selection.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Stats {
+    /// Parts selected.
+    pub parts: u32,
+    /// Their occurrences.
+    pub instances: u32,
+    /// Triangles over all occurrences.
+    pub triangles: u64,
+    /// Vertices over all occurrences.
+    pub vertices: u64,
+    /// Selected parts without a mesh at their current parameters.
+    pub untessellated: u32,
+    /// Per part.
+    pub per_part: Vec<PartStats>,
+}
+
+/// Counts for the prototypes `selected` of `scene`; `meshes[i]` is prototype i's mesh at its
+/// current parameters, if there is one.
+pub fn stats(scene: &Scene, selected: &[usize], meshes: &[Option<&Mesh>]) -> Stats {
+    let counts = scene.instance_counts();
+    let mut s = Stats::default();
+    for &i in selected {
+        let instances = counts[i];
+        let (triangles, vertices) = match meshes.get(i).copied().flatten() {
+            Some(m) => (m.triangles.len() as u64, m.vertex_points.len() as u64),
+            None => {
+                s.untessellated += 1;
+                (0, 0)
+            }
+        };
+        s.parts += 1;
+        s.instances += instances;
+        s.triangles += triangles * instances as u64;
+        s.vertices += vertices * instances as u64;
+        s.per_part.push(PartStats {
+            prototype: i,
+            instances,
+            triangles,
+            vertices,
+            params: scene.prototypes[i].params,
+        });
+    }
+    s
+}

@@ -1,0 +1,128 @@
+//! Translation between the API's messages and the engine's types. Nothing else happens here.
+
+use cadmesh_engine::scene::Scene;
+use cadmesh_engine::select::Selector;
+use cadmesh_engine::stats::{PartStats, Stats};
+use cadmesh_engine::tessellation::{Chord, TessellationParams};
+use cadmesh_proto::v1 as pb;
+use tonic::Status;
+
+pub fn params_to_pb(p: &TessellationParams) -> pb::TessellationParams {
+    pb::TessellationParams {
+        chord: Some(match p.chord {
+            Chord::Relative(r) => pb::tessellation_params::Chord::Relative(r),
+            Chord::Absolute(a) => pb::tessellation_params::Chord::Absolute(a),
+        }),
+        angular_tolerance: p.angle_deg,
+        min_edge_length: p.min_edge,
+    }
+}
+
+/// The engine's parameters; unset fields take the defaults; out-of-range ones are
+/// INVALID_ARGUMENT naming the field.
+pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<TessellationParams, Status> {
+    let defaults = TessellationParams::default();
+    let Some(p) = p else { return Ok(defaults) };
+    let params = TessellationParams {
+        chord: match p.chord {
+            Some(pb::tessellation_params::Chord::Relative(r)) => Chord::Relative(r),
+            Some(pb::tessellation_params::Chord::Absolute(a)) => Chord::Absolute(a),
+            None => defaults.chord,
+        },
+        angle_deg: if p.angular_tolerance == 0.0 { defaults.angle_deg } else { p.angular_tolerance },
+        min_edge: p.min_edge_length,
+    };
+    params.validate().map_err(|e| Status::invalid_argument(format!("params.{e}")))?;
+    Ok(params)
+}
+
+/// The engine's selector; a missing one is INVALID_ARGUMENT.
+pub fn selector_from_pb(s: Option<&pb::Selector>, field: &str) -> Result<Selector, Status> {
+    use pb::selector::Kind;
+    match s.and_then(|s| s.kind.as_ref()) {
+        Some(Kind::Parts(ids)) if !ids.ids.is_empty() => Ok(Selector::Parts(ids.ids.clone())),
+        Some(Kind::Parts(_)) => Err(Status::invalid_argument(format!("{field}.parts: no part ids"))),
+        Some(Kind::SameTypeAs(id)) => Ok(Selector::SameTypeAs(id.clone())),
+        Some(Kind::SameMaterialAs(id)) => Ok(Selector::SameMaterialAs(id.clone())),
+        Some(Kind::All(true)) => Ok(Selector::All),
+        Some(Kind::All(false)) | None => Err(Status::invalid_argument(format!(
+            "{field}: choose parts, same_type_as, same_material_as or all"
+        ))),
+    }
+}
+
+fn index(i: Option<u32>) -> i32 {
+    i.map_or(-1, |i| i as i32)
+}
+
+/// The API's scene; `triangles[i]` is prototype i's current triangle count (0 if unknown).
+pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
+    let counts = s.instance_counts();
+    pb::Scene {
+        scene_id: s.id.0.clone(),
+        source_name: s.source_name.clone(),
+        unit_to_meter: s.unit_to_meter,
+        file_unit: s.file_unit.clone(),
+        codepage: s.codepage.clone(),
+        nodes: s
+            .nodes
+            .iter()
+            .map(|n| pb::Node {
+                name: n.display_name().to_owned(),
+                instance_name: n.instance_name.clone(),
+                parent: index(n.parent),
+                transform: n.transform.0.to_vec(),
+                part_id: n.prototype.map(|p| s.prototypes[p as usize].id.0.clone()).unwrap_or_default(),
+                material: index(n.material),
+            })
+            .collect(),
+        parts: s
+            .prototypes
+            .iter()
+            .enumerate()
+            .map(|(i, p)| pb::Part {
+                part_id: p.id.0.clone(),
+                name: p.name.clone(),
+                instances: counts[i],
+                faces: p.shape.faces(),
+                solids: p.shape.solids,
+                size: p.shape.diagonal(),
+                material: index(p.material),
+                params: Some(params_to_pb(&p.params)),
+                triangles: triangles.get(i).copied().unwrap_or(0),
+            })
+            .collect(),
+        materials: s
+            .materials
+            .iter()
+            .map(|m| pb::Material {
+                name: m.name.clone(),
+                srgba: m.srgba.to_vec(),
+            })
+            .collect(),
+        warnings: s.warnings.clone(),
+    }
+}
+
+pub fn part_stats_to_pb(s: &Scene, p: &PartStats) -> pb::PartStats {
+    let proto = &s.prototypes[p.prototype];
+    pb::PartStats {
+        part_id: proto.id.0.clone(),
+        name: proto.name.clone(),
+        instances: p.instances,
+        triangles: p.triangles,
+        vertices: p.vertices,
+        params: Some(params_to_pb(&p.params)),
+    }
+}
+
+pub fn stats_to_pb(s: &Scene, st: &Stats) -> pb::Stats {
+    pb::Stats {
+        parts: st.parts,
+        instances: st.instances,
+        triangles: st.triangles,
+        vertices: st.vertices,
+        untessellated: st.untessellated,
+        per_part: st.per_part.iter().map(|p| part_stats_to_pb(s, p)).collect(),
+    }
+}
