@@ -1,7 +1,7 @@
 //! [`Engine`]: the operations the CLI and the daemon share — import through the cache,
 //! tessellate through the cache, export — over any [`Kernel`].
 
-use crate::error::{Error, Result};
+use crate::error::{Error, PartFailure, Result};
 use crate::export::{self, ExportScene, Format};
 use crate::import::{build_scene, ImportOptions};
 use crate::kernel::{Kernel, KernelError};
@@ -247,6 +247,7 @@ impl Engine {
         }
 
         let mut report = TessellationReport::default();
+        let mut first_kind = None;
         let mut meshes = Vec::with_capacity(results.len());
         for (proto, outcome) in scene.prototypes.iter().zip(results) {
             match outcome {
@@ -270,6 +271,9 @@ impl Engine {
                     meshes.push(None);
                 }
                 PartOutcome::Failed(e) => {
+                    if let Error::Part { kind, .. } = &e {
+                        first_kind.get_or_insert(*kind);
+                    }
                     // The report carries the failure to the caller, who decides how loudly to say it.
                     info!(part = %proto.id, name = %proto.name, error = %e, "part not tessellated");
                     report.failures.push(e.to_string());
@@ -282,6 +286,7 @@ impl Engine {
             if let Some(first) = report.failures.first() {
                 return Err(Error::NothingMeshed {
                     file: scene.source_name.clone(),
+                    kind: first_kind.unwrap_or(PartFailure::Kernel),
                     first: first.clone(),
                 });
             }
@@ -303,10 +308,11 @@ impl Engine {
     }
 
     fn part_mesh(&self, proto: &crate::scene::Prototype, progress: &Progress) -> PartOutcome {
-        let part_err = |reason: String| {
+        let part_err = |kind: PartFailure, reason: String| {
             PartOutcome::Failed(Error::Part {
                 id: proto.id.0.clone(),
                 name: proto.name.clone(),
+                kind,
                 reason,
             })
         };
@@ -326,7 +332,7 @@ impl Engine {
         let kernel_params =
             match tessellation::resolve(&proto.params, &proto.shape, self.limits.triangle_budget) {
                 Ok(p) => p,
-                Err(e) => return part_err(e.to_string()),
+                Err(e) => return part_err(PartFailure::OverBudget, e.to_string()),
             };
         let brep = match self.store.brep(&proto.brep) {
             Ok(Some(b)) => b,
@@ -338,12 +344,12 @@ impl Engine {
             Ok(raw) => raw,
             Err(e) => {
                 return match stop_error(&part_progress, e) {
-                    KernelError::TimedOut => part_err(format!(
+                    KernelError::TimedOut => part_err(PartFailure::OverTime, format!(
                         "meshing took longer than the {} s budget at chord tolerance {}; use a coarser tolerance",
                         self.limits.part_time_budget.as_secs_f64(),
                         kernel_params.deflection
                     )),
-                    e => part_err(e.to_string()),
+                    e => part_err(PartFailure::Kernel, e.to_string()),
                 }
             }
         };

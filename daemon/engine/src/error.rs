@@ -11,6 +11,17 @@ use crate::tessellation::ParamsError;
 /// Result with the engine's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
+/// Why a part has no mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PartFailure {
+    /// Refused before meshing: the triangle budget would be exceeded.
+    OverBudget,
+    /// Meshing overran the part's time budget.
+    OverTime,
+    /// The kernel failed (or the cache did).
+    Kernel,
+}
+
 /// What can go wrong in the engine.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -38,14 +49,18 @@ pub enum Error {
         id: String,
         /// The part's name.
         name: String,
-        /// Why.
+        /// What kind of failure.
+        kind: PartFailure,
+        /// Why, in words.
         reason: String,
     },
-    /// No part of the scene produced a mesh.
+    /// No part asked for produced a mesh.
     #[error("no part of {file} could be tessellated; first failure: {first}")]
     NothingMeshed {
         /// The file.
         file: String,
+        /// The first part failure's kind.
+        kind: PartFailure,
         /// The first part failure.
         first: String,
     },

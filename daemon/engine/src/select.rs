@@ -53,28 +53,34 @@ impl Selector {
     /// The prototype indices selected, in scene order.
     pub fn resolve(&self, scene: &Scene) -> Result<Vec<usize>, UnknownPart> {
         let find = |id: &str| {
-            scene.prototype_by_id(id).map(|(i, _)| i).ok_or_else(|| UnknownPart {
-                scene: scene.id.0.clone(),
-                part: id.to_owned(),
-            })
+            scene
+                .prototype_by_id(id)
+                .map(|(i, _)| i)
+                .ok_or_else(|| UnknownPart {
+                    scene: scene.id.0.clone(),
+                    part: id.to_owned(),
+                })
         };
         let all = 0..scene.prototypes.len();
         Ok(match self {
             Selector::All => all.collect(),
             Selector::Parts(ids) => {
-                let mut picked: Vec<usize> = ids.iter().map(|id| find(id)).collect::<Result<_, _>>()?;
+                let mut picked: Vec<usize> =
+                    ids.iter().map(|id| find(id)).collect::<Result<_, _>>()?;
                 picked.sort_unstable();
                 picked.dedup();
                 picked
             }
             Selector::SameTypeAs(id) => {
                 let me = &scene.prototypes[find(id)?].shape;
-                all.filter(|&i| same_signature(me, &scene.prototypes[i].shape)).collect()
+                all.filter(|&i| same_signature(me, &scene.prototypes[i].shape))
+                    .collect()
             }
             Selector::SameMaterialAs(id) => {
                 let me = &scene.prototypes[find(id)?];
                 let colours = |p: &crate::scene::Prototype| -> Vec<Option<u32>> {
-                    let mut c: Vec<Option<u32>> = p.face_materials.iter().map(|m| m.or(p.material)).collect();
+                    let mut c: Vec<Option<u32>> =
+                        p.face_materials.iter().map(|m| m.or(p.material)).collect();
                     c.sort_unstable();
                     c.dedup();
                     c

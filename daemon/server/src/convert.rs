@@ -29,10 +29,16 @@ pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<Tessellation
             Some(pb::tessellation_params::Chord::Absolute(a)) => Chord::Absolute(a),
             None => defaults.chord,
         },
-        angle_deg: if p.angular_tolerance == 0.0 { defaults.angle_deg } else { p.angular_tolerance },
+        angle_deg: if p.angular_tolerance == 0.0 {
+            defaults.angle_deg
+        } else {
+            p.angular_tolerance
+        },
         min_edge: p.min_edge_length,
     };
-    params.validate().map_err(|e| Status::invalid_argument(format!("params.{e}")))?;
+    params
+        .validate()
+        .map_err(|e| Status::invalid_argument(format!("params.{e}")))?;
     Ok(params)
 }
 
@@ -41,7 +47,9 @@ pub fn selector_from_pb(s: Option<&pb::Selector>, field: &str) -> Result<Selecto
     use pb::selector::Kind;
     match s.and_then(|s| s.kind.as_ref()) {
         Some(Kind::Parts(ids)) if !ids.ids.is_empty() => Ok(Selector::Parts(ids.ids.clone())),
-        Some(Kind::Parts(_)) => Err(Status::invalid_argument(format!("{field}.parts: no part ids"))),
+        Some(Kind::Parts(_)) => Err(Status::invalid_argument(format!(
+            "{field}.parts: no part ids"
+        ))),
         Some(Kind::SameTypeAs(id)) => Ok(Selector::SameTypeAs(id.clone())),
         Some(Kind::SameMaterialAs(id)) => Ok(Selector::SameMaterialAs(id.clone())),
         Some(Kind::All(true)) => Ok(Selector::All),
@@ -72,7 +80,10 @@ pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
                 instance_name: n.instance_name.clone(),
                 parent: index(n.parent),
                 transform: n.transform.0.to_vec(),
-                part_id: n.prototype.map(|p| s.prototypes[p as usize].id.0.clone()).unwrap_or_default(),
+                part_id: n
+                    .prototype
+                    .map(|p| s.prototypes[p as usize].id.0.clone())
+                    .unwrap_or_default(),
                 material: index(n.material),
             })
             .collect(),

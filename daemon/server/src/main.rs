@@ -75,9 +75,17 @@ fn main() {
     let args = Args::parse();
     let filter = tracing_subscriber::EnvFilter::try_from_env("CADMESH_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
     if let Some(Command::Worker { memory_limit }) = args.command {
-        if let Err(e) = cadmesh_workers::serve(&cadmesh_occt::OcctKernel, std::io::stdin(), std::io::stdout(), memory_limit) {
+        if let Err(e) = cadmesh_workers::serve(
+            &cadmesh_occt::OcctKernel,
+            std::io::stdin(),
+            std::io::stdout(),
+            memory_limit,
+        ) {
             error!("worker: {e}");
             std::process::exit(1);
         }
@@ -93,7 +101,9 @@ fn budget(secs: f64, flag: &str) -> Result<Duration, String> {
     if secs > 0.0 && secs.is_finite() {
         Ok(Duration::from_secs_f64(secs))
     } else {
-        Err(format!("--{flag} must be a positive number of seconds, got {secs}"))
+        Err(format!(
+            "--{flag} must be a positive number of seconds, got {secs}"
+        ))
     }
 }
 
@@ -108,15 +118,27 @@ fn run(args: Args) -> Result<(), String> {
     let store = Store::open(&data_dir).map_err(|e| e.to_string())?;
     let mut allowed = Vec::new();
     for d in &args.allow_dirs {
-        allowed.push(d.canonicalize().map_err(|e| format!("--allow-dir {}: {e}", d.display()))?);
+        allowed.push(
+            d.canonicalize()
+                .map_err(|e| format!("--allow-dir {}: {e}", d.display()))?,
+        );
     }
-    let program = std::env::current_exe().map_err(|e| format!("cannot find my own binary for workers: {e}"))?;
+    let program = std::env::current_exe()
+        .map_err(|e| format!("cannot find my own binary for workers: {e}"))?;
     let mut worker_args = vec!["worker".to_owned()];
     if let Some(limit) = args.worker_memory_limit {
         worker_args.extend(["--memory-limit".to_owned(), limit.to_string()]);
     }
-    let size = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-    let pool = WorkerPool::new(WorkerCommand { program, args: worker_args }, size);
+    let size = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let pool = WorkerPool::new(
+        WorkerCommand {
+            program,
+            args: worker_args,
+        },
+        size,
+    );
     let limits = Limits {
         part_time_budget: budget(args.part_time_budget, "part-time-budget")?,
         import_time_budget: Some(budget(args.import_time_budget, "import-time-budget")?),

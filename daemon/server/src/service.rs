@@ -80,13 +80,18 @@ fn codepage(label: &str) -> Result<ImportOptions, Status> {
     if label.is_empty() {
         return Ok(ImportOptions::default());
     }
-    let codepage = Codepage::from_label(label)
-        .ok_or_else(|| Status::invalid_argument(format!("codepage: unknown code page '{label}'")))?;
-    Ok(ImportOptions { codepage: Some(codepage) })
+    let codepage = Codepage::from_label(label).ok_or_else(|| {
+        Status::invalid_argument(format!("codepage: unknown code page '{label}'"))
+    })?;
+    Ok(ImportOptions {
+        codepage: Some(codepage),
+    })
 }
 
 /// Runs `work` on a blocking thread; its panics become INTERNAL, not a dead daemon.
-async fn blocking<T: Send + 'static>(work: impl FnOnce() -> Result<T, Status> + Send + 'static) -> Result<T, Status> {
+async fn blocking<T: Send + 'static>(
+    work: impl FnOnce() -> Result<T, Status> + Send + 'static,
+) -> Result<T, Status> {
     tokio::task::spawn_blocking(work)
         .await
         .map_err(|e| Status::internal(format!("request failed: {e}")))?
@@ -109,7 +114,12 @@ impl Service {
         let canonical = Path::new(path)
             .canonicalize()
             .map_err(|e| Status::not_found(format!("path: cannot open {path}: {e}")))?;
-        if self.policy.allowed_dirs.iter().any(|d| canonical.starts_with(d)) {
+        if self
+            .policy
+            .allowed_dirs
+            .iter()
+            .any(|d| canonical.starts_with(d))
+        {
             Ok(canonical)
         } else {
             Err(Status::permission_denied(format!(
@@ -120,9 +130,17 @@ impl Service {
 
     /// Imports through the per-scene gate: a second import of the same content waits for the
     /// first and then finds it in the cache.
-    fn import(&self, source: StepSource, options: ImportOptions, progress: &Progress) -> Result<Imported, Error> {
+    fn import(
+        &self,
+        source: StepSource,
+        options: ImportOptions,
+        progress: &Progress,
+    ) -> Result<Imported, Error> {
         let id = options.scene_id(&source.hash);
-        let gate = lock(&self.importing).entry(id.0.clone()).or_default().clone();
+        let gate = lock(&self.importing)
+            .entry(id.0.clone())
+            .or_default()
+            .clone();
         let result = {
             let _turn = lock(&gate);
             self.engine.import_source(source, &options, progress)
@@ -134,7 +152,11 @@ impl Service {
         result
     }
 
-    fn import_stream(&self, source: Result<StepSource, Error>, options: ImportOptions) -> Stream<pb::ImportEvent> {
+    fn import_stream(
+        &self,
+        source: Result<StepSource, Error>,
+        options: ImportOptions,
+    ) -> Stream<pb::ImportEvent> {
         let (tx, rx) = mpsc::channel(64);
         let this = self.clone();
         tokio::task::spawn_blocking(move || {
@@ -180,7 +202,9 @@ impl Service {
     }
 
     fn resolve(scene: &Scene, selector: &Selector) -> Result<Vec<usize>, Status> {
-        selector.resolve(scene).map_err(|e| Status::not_found(e.to_string()))
+        selector
+            .resolve(scene)
+            .map_err(|e| Status::not_found(e.to_string()))
     }
 }
 
@@ -208,7 +232,10 @@ impl pb::cadmesh_server::Cadmesh for Service {
     type FetchMeshStream = Stream<pb::MeshChunk>;
     type ExportStream = Stream<pb::FileChunk>;
 
-    async fn import_path(&self, request: Request<pb::ImportPathRequest>) -> Result<Response<Self::ImportPathStream>, Status> {
+    async fn import_path(
+        &self,
+        request: Request<pb::ImportPathRequest>,
+    ) -> Result<Response<Self::ImportPathStream>, Status> {
         let r = request.into_inner();
         let path = self.allowed(&r.path)?;
         let options = codepage(&r.codepage)?;
@@ -226,7 +253,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
             Some(pb::UploadChunk {
                 body: Some(pb::upload_chunk::Body::Header(h)),
             }) => h,
-            _ => return Err(Status::invalid_argument("the first upload message must be the header")),
+            _ => {
+                return Err(Status::invalid_argument(
+                    "the first upload message must be the header",
+                ))
+            }
         };
         if header.size > self.policy.max_upload {
             return Err(Status::resource_exhausted(format!(
@@ -247,7 +278,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     }
                     data.extend_from_slice(&d);
                 }
-                _ => return Err(Status::invalid_argument("only data may follow the upload header")),
+                _ => {
+                    return Err(Status::invalid_argument(
+                        "only data may follow the upload header",
+                    ))
+                }
             }
         }
         if data.len() as u64 != header.size {
@@ -257,22 +292,35 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 header.size
             )));
         }
-        let name = if header.file_name.is_empty() { "upload.step".to_owned() } else { header.file_name };
+        let name = if header.file_name.is_empty() {
+            "upload.step".to_owned()
+        } else {
+            header.file_name
+        };
         let source = StepSource::from_bytes(&name, data).map_err(Error::from);
         Ok(Response::new(self.import_stream(source, options)))
     }
 
-    async fn get_scene(&self, request: Request<pb::SceneRef>) -> Result<Response<pb::Scene>, Status> {
+    async fn get_scene(
+        &self,
+        request: Request<pb::SceneRef>,
+    ) -> Result<Response<pb::Scene>, Status> {
         let this = self.clone();
         let id = request.into_inner().scene_id;
         blocking(move || {
             let scene = this.scene(&id)?;
-            Ok(Response::new(convert::scene_to_pb(&scene, &this.triangle_counts(&scene))))
+            Ok(Response::new(convert::scene_to_pb(
+                &scene,
+                &this.triangle_counts(&scene),
+            )))
         })
         .await
     }
 
-    async fn list_scenes(&self, _: Request<pb::ListScenesRequest>) -> Result<Response<pb::ListScenesResponse>, Status> {
+    async fn list_scenes(
+        &self,
+        _: Request<pb::ListScenesRequest>,
+    ) -> Result<Response<pb::ListScenesResponse>, Status> {
         let this = self.clone();
         blocking(move || {
             let scenes = this.engine.store().scenes().map_err(|e| status(e.into()))?;
@@ -291,20 +339,32 @@ impl pb::cadmesh_server::Cadmesh for Service {
         .await
     }
 
-    async fn delete_scene(&self, request: Request<pb::SceneRef>) -> Result<Response<pb::DeleteSceneResponse>, Status> {
+    async fn delete_scene(
+        &self,
+        request: Request<pb::SceneRef>,
+    ) -> Result<Response<pb::DeleteSceneResponse>, Status> {
         let this = self.clone();
         let id = request.into_inner().scene_id;
         blocking(move || {
-            let deleted = this.engine.store().delete_scene(&SceneId(id.clone())).map_err(|e| status(e.into()))?;
+            let deleted = this
+                .engine
+                .store()
+                .delete_scene(&SceneId(id.clone()))
+                .map_err(|e| status(e.into()))?;
             if !deleted {
-                return Err(Status::not_found(format!("no scene with id {id} in the cache")));
+                return Err(Status::not_found(format!(
+                    "no scene with id {id} in the cache"
+                )));
             }
             Ok(Response::new(pb::DeleteSceneResponse { deleted }))
         })
         .await
     }
 
-    async fn get_stats(&self, request: Request<pb::StatsRequest>) -> Result<Response<pb::Stats>, Status> {
+    async fn get_stats(
+        &self,
+        request: Request<pb::StatsRequest>,
+    ) -> Result<Response<pb::Stats>, Status> {
         let this = self.clone();
         let r = request.into_inner();
         blocking(move || {
@@ -326,7 +386,10 @@ impl pb::cadmesh_server::Cadmesh for Service {
         .await
     }
 
-    async fn tessellate(&self, request: Request<pb::TessellateRequest>) -> Result<Response<Self::TessellateStream>, Status> {
+    async fn tessellate(
+        &self,
+        request: Request<pb::TessellateRequest>,
+    ) -> Result<Response<Self::TessellateStream>, Status> {
         let r = request.into_inner();
         let params = convert::params_from_pb(r.params.as_ref())?;
         let selector = convert::selector_from_pb(r.selector.as_ref(), "selector")?;
@@ -339,7 +402,8 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let (tx, rx) = mpsc::channel(64);
         let this = self.clone();
         tokio::task::spawn_blocking(move || {
-            let _span = info_span!("tessellate", scene = %scene.id, parts = selected.len()).entered();
+            let _span =
+                info_span!("tessellate", scene = %scene.id, parts = selected.len()).entered();
             let progress = streamed(&tx, |e| pb::TessellateEvent {
                 body: Some(pb::tessellate_event::Body::Progress(progress_pb(e))),
             });
@@ -357,13 +421,20 @@ impl pb::cadmesh_server::Cadmesh for Service {
             let result = this
                 .engine
                 .set_params(&mut scene, Some(&selected), params)
-                .and_then(|()| this.engine.meshes_of(&scene, Some(&selected), &progress, &on_part));
+                .and_then(|()| {
+                    this.engine
+                        .meshes_of(&scene, Some(&selected), &progress, &on_part)
+                });
             let message = result.map_err(status).map(|(meshes, report)| {
                 let refs: Vec<_> = meshes.iter().map(|m| m.as_deref()).collect();
                 let stats = cadmesh_engine::stats::stats(&scene, &selected, &refs);
                 pb::TessellateEvent {
                     body: Some(pb::tessellate_event::Body::Result(pb::TessellateResult {
-                        parts: stats.per_part.iter().map(|p| convert::part_stats_to_pb(&scene, p)).collect(),
+                        parts: stats
+                            .per_part
+                            .iter()
+                            .map(|p| convert::part_stats_to_pb(&scene, p))
+                            .collect(),
                         failures: report.failures,
                         seconds: report.elapsed.as_secs_f64(),
                     })),
@@ -374,7 +445,10 @@ impl pb::cadmesh_server::Cadmesh for Service {
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
-    async fn fetch_mesh(&self, request: Request<pb::PartRef>) -> Result<Response<Self::FetchMeshStream>, Status> {
+    async fn fetch_mesh(
+        &self,
+        request: Request<pb::PartRef>,
+    ) -> Result<Response<Self::FetchMeshStream>, Status> {
         let this = self.clone();
         let r = request.into_inner();
         let (header, bytes) = blocking(move || {
@@ -385,11 +459,20 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 .meshes_of(&scene, Some(&selected), &Progress::silent(), &|_, _| {})
                 .map_err(status)?;
             let mesh = meshes[selected[0]].clone().ok_or_else(|| {
-                Status::internal(report.failures.first().cloned().unwrap_or_else(|| "the part has no faces".into()))
+                Status::internal(
+                    report
+                        .failures
+                        .first()
+                        .cloned()
+                        .unwrap_or_else(|| "the part has no faces".into()),
+                )
             })?;
-            let mut bytes = Vec::with_capacity(mesh.vertex_points.len() * 24 + mesh.triangles.len() * 16);
+            let mut bytes =
+                Vec::with_capacity(mesh.vertex_points.len() * 24 + mesh.triangles.len() * 16);
             for &p in &mesh.vertex_points {
-                mesh.points[p as usize].iter().for_each(|v| bytes.extend(v.to_le_bytes()));
+                mesh.points[p as usize]
+                    .iter()
+                    .for_each(|v| bytes.extend(v.to_le_bytes()));
             }
             for n in &mesh.normals {
                 n.iter().for_each(|v| bytes.extend(v.to_le_bytes()));
@@ -416,26 +499,42 @@ impl pb::cadmesh_server::Cadmesh for Service {
         })))
     }
 
-    async fn export(&self, request: Request<pb::ExportRequest>) -> Result<Response<Self::ExportStream>, Status> {
+    async fn export(
+        &self,
+        request: Request<pb::ExportRequest>,
+    ) -> Result<Response<Self::ExportStream>, Status> {
         let r = request.into_inner();
         let (format, ext) = match pb::Format::try_from(r.format) {
             Ok(pb::Format::Fbx) => (Format::Fbx, "fbx"),
             Ok(pb::Format::Glb) => (Format::Glb, "glb"),
-            _ => return Err(Status::invalid_argument("format: choose FORMAT_FBX or FORMAT_GLB")),
+            _ => {
+                return Err(Status::invalid_argument(
+                    "format: choose FORMAT_FBX or FORMAT_GLB",
+                ))
+            }
         };
         let this = self.clone();
         let (header, bytes) = blocking(move || {
             let scene = this.scene(&r.scene_id)?;
             let _span = info_span!("export", scene = %scene.id, format = ext).entered();
-            let (meshes, _) = this.engine.meshes(&scene, &Progress::silent(), &|_, _| {}).map_err(status)?;
+            let (meshes, _) = this
+                .engine
+                .meshes(&scene, &Progress::silent(), &|_, _| {})
+                .map_err(status)?;
             let mut out = std::io::Cursor::new(Vec::new());
-            this.engine.export(&scene, &meshes, format, &mut out).map_err(status)?;
+            this.engine
+                .export(&scene, &meshes, format, &mut out)
+                .map_err(status)?;
             let bytes = out.into_inner();
             let stem = Path::new(&scene.source_name)
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| scene.id.0.clone());
-            let stem = stem.strip_suffix(".step").or_else(|| stem.strip_suffix(".stp")).unwrap_or(&stem).to_owned();
+            let stem = stem
+                .strip_suffix(".step")
+                .or_else(|| stem.strip_suffix(".stp"))
+                .unwrap_or(&stem)
+                .to_owned();
             let header = pb::FileHeader {
                 file_name: format!("{stem}.{ext}"),
                 size: bytes.len() as u64,

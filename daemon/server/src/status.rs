@@ -1,5 +1,6 @@
 //! The one mapping from engine errors to gRPC status codes.
 
+use cadmesh_engine::error::PartFailure;
 use cadmesh_engine::kernel::KernelError;
 use cadmesh_engine::source::SourceError;
 use cadmesh_engine::Error;
@@ -9,15 +10,23 @@ use tonic::{Code, Status};
 /// engine's, which names the file, part or field) says which.
 pub fn status(e: Error) -> Status {
     let code = match &e {
-        Error::Source(SourceError::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => Code::NotFound,
+        Error::Source(SourceError::Io { source, .. })
+            if source.kind() == std::io::ErrorKind::NotFound =>
+        {
+            Code::NotFound
+        }
         Error::Source(SourceError::Io { .. }) => Code::Unavailable,
-        Error::Source(SourceError::NotStep { .. } | SourceError::Gzip { .. }) => Code::FailedPrecondition,
+        Error::Source(SourceError::NotStep { .. } | SourceError::Gzip { .. }) => {
+            Code::FailedPrecondition
+        }
         Error::NoGeometry(_) => Code::FailedPrecondition,
         Error::Import { source, .. } => kernel_code(source),
         Error::Params(_) => Code::InvalidArgument,
-        Error::Part { reason, .. } if reason.contains("too fine") => Code::ResourceExhausted,
-        Error::Part { reason, .. } if reason.contains("budget") => Code::DeadlineExceeded,
-        Error::Part { .. } | Error::NothingMeshed { .. } => Code::Internal,
+        Error::Part { kind, .. } | Error::NothingMeshed { kind, .. } => match kind {
+            PartFailure::OverBudget => Code::ResourceExhausted,
+            PartFailure::OverTime => Code::DeadlineExceeded,
+            PartFailure::Kernel => Code::Internal,
+        },
         Error::Store(_) | Error::MissingBrep(_) => Code::Internal,
         Error::UnknownScene(_) | Error::UnknownPart { .. } => Code::NotFound,
         Error::Export(_) => Code::Internal,

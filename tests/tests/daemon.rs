@@ -1,0 +1,393 @@
+//! End-to-end tests of `cadmeshd`: the real daemon on a loopback port, driven by a real gRPC
+//! client.
+
+use cadmesh_proto::v1 as pb;
+use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
+use cadmesh_tests::fixture;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+use tonic::transport::Channel;
+
+struct Daemon {
+    child: Child,
+    url: String,
+}
+
+impl Daemon {
+    fn start(data: &Path, extra: &[&str]) -> Daemon {
+        let bin = cadmesh_tests::cadmesh_bin().with_file_name("cadmeshd");
+        let mut child = Command::new(bin)
+            .args(["--listen", "127.0.0.1:0", "--workers", "2", "--data-dir"])
+            .arg(data)
+            .arg("--allow-dir")
+            .arg(fixture(""))
+            .args(extra)
+            .env("CADMESH_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start cadmeshd");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let addr = line
+            .trim()
+            .strip_prefix("cadmeshd listening on ")
+            .unwrap_or_else(|| panic!("{line:?}"));
+        Daemon {
+            child,
+            url: format!("http://{addr}"),
+        }
+    }
+
+    async fn client(&self) -> CadmeshClient<Channel> {
+        CadmeshClient::connect(self.url.clone())
+            .await
+            .expect("connect")
+    }
+
+    /// SIGTERM, then wait: the daemon finishes and flushes the cache.
+    fn stop(mut self) {
+        let pid = self.child.id().to_string();
+        Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+        let status = self.child.wait().unwrap();
+        assert!(status.success(), "cadmeshd exited with {status}");
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+async fn import(c: &mut CadmeshClient<Channel>, file: &str) -> pb::ImportResult {
+    let request = pb::ImportPathRequest {
+        path: fixture(file).display().to_string(),
+        codepage: String::new(),
+    };
+    let mut events = c.import_path(request).await.expect("import").into_inner();
+    let mut result = None;
+    while let Some(e) = events.message().await.expect("import stream") {
+        if let Some(pb::import_event::Body::Result(r)) = e.body {
+            result = Some(r);
+        }
+    }
+    result.expect("an import result")
+}
+
+async fn tessellate(
+    c: &mut CadmeshClient<Channel>,
+    scene: &str,
+    kind: pb::selector::Kind,
+    relative: f64,
+    angle: f64,
+) -> Result<pb::TessellateResult, tonic::Status> {
+    let request = pb::TessellateRequest {
+        scene_id: scene.to_owned(),
+        selector: Some(pb::Selector { kind: Some(kind) }),
+        params: Some(pb::TessellationParams {
+            chord: Some(pb::tessellation_params::Chord::Relative(relative)),
+            angular_tolerance: angle,
+            min_edge_length: 0.0,
+        }),
+    };
+    let mut events = c.tessellate(request).await?.into_inner();
+    let mut result = None;
+    while let Some(e) = events.message().await? {
+        if let Some(pb::tessellate_event::Body::Result(r)) = e.body {
+            result = Some(r);
+        }
+    }
+    Ok(result.expect("a tessellation result"))
+}
+
+async fn per_part(
+    c: &mut CadmeshClient<Channel>,
+    scene: &str,
+) -> std::collections::BTreeMap<String, u64> {
+    let stats = c
+        .get_stats(pb::StatsRequest {
+            scene_id: scene.to_owned(),
+            selector: None,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    stats
+        .per_part
+        .into_iter()
+        .map(|p| (p.name, p.triangles))
+        .collect()
+}
+
+fn part_id(scene: &pb::Scene, name: &str) -> String {
+    scene
+        .parts
+        .iter()
+        .find(|p| p.name == name)
+        .unwrap()
+        .part_id
+        .clone()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_designer_tunes_one_part_and_exports() {
+    let data = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(data.path(), &[]);
+    let mut c = daemon.client().await;
+
+    let channel = Channel::from_shared(daemon.url.clone())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
+    let h = health
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: String::new(),
+        })
+        .await
+        .unwrap();
+    assert_eq!(
+        h.into_inner().status,
+        tonic_health::pb::health_check_response::ServingStatus::Serving as i32
+    );
+
+    let imported = import(&mut c, "bracket_assembly.step").await;
+    let scene = imported.scene.unwrap();
+    assert!(!imported.cached);
+    assert_eq!(scene.parts.len(), 4);
+    let id = scene.scene_id.clone();
+    let plate = part_id(&scene, "Base plate");
+
+    tessellate(&mut c, &id, pb::selector::Kind::All(true), 0.002, 20.0)
+        .await
+        .unwrap();
+    let before = per_part(&mut c, &id).await;
+    // The plate's holes are bound by the angle at 20°: a finer chord alone changes nothing.
+    let finer = tessellate(
+        &mut c,
+        &id,
+        pb::selector::Kind::Parts(pb::PartIds {
+            ids: vec![plate.clone()],
+        }),
+        0.0002,
+        5.0,
+    )
+    .await
+    .unwrap();
+    assert_eq!(finer.parts.len(), 1, "{finer:?}");
+    let after = per_part(&mut c, &id).await;
+    assert!(
+        after["Base plate"] > before["Base plate"],
+        "{before:?} -> {after:?}"
+    );
+    for name in ["Bearing block", "Screw M8x20", "Stift Ø30 – Halter"] {
+        assert_eq!(after[name], before[name], "{name} untouched");
+    }
+    tessellate(
+        &mut c,
+        &id,
+        pb::selector::Kind::Parts(pb::PartIds {
+            ids: vec![plate.clone()],
+        }),
+        0.02,
+        45.0,
+    )
+    .await
+    .unwrap();
+    let coarser = per_part(&mut c, &id).await;
+    assert!(
+        coarser["Base plate"] < before["Base plate"],
+        "{before:?} -> {coarser:?}"
+    );
+
+    // Selection by type and by material, checked against the scene.
+    let screw = part_id(&scene, "Screw M8x20");
+    let same_type = tessellate(
+        &mut c,
+        &id,
+        pb::selector::Kind::SameTypeAs(screw.clone()),
+        0.002,
+        20.0,
+    )
+    .await
+    .unwrap();
+    assert_eq!(
+        same_type
+            .parts
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect::<Vec<_>>(),
+        ["Screw M8x20"]
+    );
+    assert_eq!(same_type.parts[0].instances, 4);
+    let same_colour = tessellate(
+        &mut c,
+        &id,
+        pb::selector::Kind::SameMaterialAs(plate.clone()),
+        0.02,
+        45.0,
+    )
+    .await
+    .unwrap();
+    let plate_material = scene
+        .parts
+        .iter()
+        .find(|p| p.part_id == plate)
+        .unwrap()
+        .material;
+    let expected: Vec<&str> = scene
+        .parts
+        .iter()
+        .filter(|p| p.material == plate_material)
+        .map(|p| p.name.as_str())
+        .collect();
+    assert_eq!(
+        same_colour
+            .parts
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect::<Vec<_>>(),
+        expected
+    );
+
+    // Export uses each part's own parameters: the coarse plate is in the file.
+    let mut chunks = c
+        .export(pb::ExportRequest {
+            scene_id: id.clone(),
+            format: pb::Format::Glb as i32,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut header = None;
+    let mut bytes = Vec::new();
+    while let Some(chunk) = chunks.message().await.unwrap() {
+        match chunk.body.unwrap() {
+            pb::file_chunk::Body::Header(h) => header = Some(h),
+            pb::file_chunk::Body::Data(d) => {
+                assert!(d.len() <= 64 * 1024);
+                bytes.extend(d)
+            }
+        }
+    }
+    let header = header.expect("header first");
+    assert_eq!(header.size as usize, bytes.len());
+    assert_eq!(header.file_name, "bracket_assembly.glb");
+    let gltf = gltf::Gltf::from_slice(&bytes).expect("a glTF the gltf crate reads");
+    assert_eq!(gltf.nodes().count(), 9);
+
+    // Precise status codes.
+    let err = c
+        .get_scene(pb::SceneRef {
+            scene_id: "nope".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(err.code(), tonic::Code::NotFound);
+    let err = tessellate(&mut c, &id, pb::selector::Kind::All(true), 7.0, 20.0)
+        .await
+        .unwrap_err();
+    assert_eq!(err.code(), tonic::Code::InvalidArgument);
+    assert!(err.message().contains("relative"), "{}", err.message());
+    let err = tessellate(
+        &mut c,
+        &id,
+        pb::selector::Kind::Parts(pb::PartIds {
+            ids: vec!["0000".into()],
+        }),
+        0.01,
+        20.0,
+    )
+    .await
+    .unwrap_err();
+    assert_eq!(err.code(), tonic::Code::NotFound);
+    let err = c
+        .import_path(pb::ImportPathRequest {
+            path: "/etc/hostname".into(),
+            codepage: String::new(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(err.code(), tonic::Code::PermissionDenied);
+    daemon.stop();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_imports_run_once_and_scenes_survive_a_restart() {
+    let data = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(data.path(), &[]);
+    let (mut a, mut b) = (daemon.client().await, daemon.client().await);
+    let (ra, rb) = tokio::join!(
+        import(&mut a, "filleted_block.step"),
+        import(&mut b, "filleted_block.step")
+    );
+    let (sa, sb) = (ra.scene.unwrap(), rb.scene.unwrap());
+    assert_eq!(sa.scene_id, sb.scene_id);
+    assert_eq!(
+        [ra.cached, rb.cached].iter().filter(|&&c| !c).count(),
+        1,
+        "imported once"
+    );
+    daemon.stop();
+
+    let daemon = Daemon::start(data.path(), &[]);
+    let mut c = daemon.client().await;
+    let scenes = c
+        .list_scenes(pb::ListScenesRequest {})
+        .await
+        .unwrap()
+        .into_inner()
+        .scenes;
+    assert!(
+        scenes.iter().any(|s| s.scene_id == sa.scene_id),
+        "{scenes:?}"
+    );
+    assert!(import(&mut c, "filleted_block.step").await.cached);
+    daemon.stop();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_request_over_its_budget_fails_and_the_daemon_goes_on() {
+    let data = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(data.path(), &["--part-time-budget", "0.5"]);
+    let mut c = daemon.client().await;
+    let scene = import(&mut c, "filleted_block.step").await.scene.unwrap();
+    let block = scene.parts[0].part_id.clone();
+    let request = pb::TessellateRequest {
+        scene_id: scene.scene_id.clone(),
+        selector: Some(pb::Selector {
+            kind: Some(pb::selector::Kind::Parts(pb::PartIds { ids: vec![block] })),
+        }),
+        params: Some(pb::TessellationParams {
+            chord: Some(pb::tessellation_params::Chord::Absolute(0.00005)),
+            angular_tolerance: 1.0,
+            min_edge_length: 0.0,
+        }),
+    };
+    let started = std::time::Instant::now();
+    let mut events = c.tessellate(request).await.unwrap().into_inner();
+    let err = loop {
+        match events.message().await {
+            Ok(Some(_)) => continue,
+            Ok(None) => panic!("the over-budget request succeeded"),
+            Err(e) => break e,
+        }
+    };
+    assert!(started.elapsed() < Duration::from_secs(30));
+    assert_eq!(err.code(), tonic::Code::DeadlineExceeded, "{err:?}");
+    assert!(
+        err.message().contains("Filleted block") && err.message().contains("budget"),
+        "{}",
+        err.message()
+    );
+    // The next request on the same daemon succeeds.
+    let plate = import(&mut c, "plate_with_holes.step").await.scene.unwrap();
+    assert_eq!(plate.parts.len(), 1);
+    daemon.stop();
+}
