@@ -22,6 +22,18 @@ pub struct Cli {
     /// Print nothing but errors.
     #[arg(long, short, global = true)]
     pub quiet: bool,
+    /// Talk to a running cadmeshd (e.g. http://127.0.0.1:50551) instead of working embedded.
+    #[arg(long, global = true, env = "CADMESH_SERVER", value_name = "URL")]
+    pub server: Option<String>,
+    /// Bearer token for --server.
+    #[arg(
+        long,
+        global = true,
+        env = "CADMESH_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
+    pub token: Option<String>,
     /// Run OpenCascade in worker processes (one per core), so that a crash or hang on a hostile
     /// file fails that part or file with a message instead of taking the command down.
     #[arg(long, global = true)]
@@ -37,9 +49,105 @@ pub enum Command {
     Convert(ConvertArgs),
     /// Show a STEP file's assembly tree, parts, colours and triangle counts.
     Inspect(InspectArgs),
+    /// Import a STEP file into the cache and mesh it at each part's current parameters.
+    Import(ImportCmdArgs),
+    /// List the scenes in the cache.
+    Scenes(JsonArgs),
+    /// Parts, instances, triangles and vertices of a scene at its current parameters.
+    Stats(StatsArgs),
+    /// Re-tessellate some parts of a scene with new parameters (kept for later exports).
+    Retessellate(RetessellateArgs),
     /// Serve OpenCascade requests on stdin/stdout (started by --isolate and by cadmeshd).
     #[command(hide = true)]
     Worker(WorkerArgs),
+}
+
+/// `cadmesh import`.
+#[derive(Debug, Args)]
+pub struct ImportCmdArgs {
+    /// The STEP file.
+    pub input: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub import: ImportArgs,
+}
+
+/// Commands with only a --json flag.
+#[derive(Debug, Args)]
+pub struct JsonArgs {
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `cadmesh stats`.
+#[derive(Debug, Args)]
+pub struct StatsArgs {
+    /// The scene id (from `import` or `scenes`).
+    pub scene: String,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `cadmesh retessellate`.
+#[derive(Debug, Args)]
+pub struct RetessellateArgs {
+    /// The scene id.
+    pub scene: String,
+    #[command(flatten)]
+    pub select: SelectArgs,
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Which parts.
+#[derive(Debug, Args)]
+#[group(required = true, multiple = false)]
+pub struct SelectArgs {
+    /// These parts (repeat the flag for several).
+    #[arg(long = "part", value_name = "ID")]
+    pub parts: Vec<String>,
+    /// Every part of the same type as this one.
+    #[arg(long, value_name = "ID")]
+    pub same_type_as: Option<String>,
+    /// Every part with this part's colour.
+    #[arg(long, value_name = "ID")]
+    pub same_material_as: Option<String>,
+    /// The whole scene.
+    #[arg(long)]
+    pub all: bool,
+}
+
+impl SelectArgs {
+    /// The engine's selector.
+    pub fn selector(&self) -> cadmesh_engine::select::Selector {
+        use cadmesh_engine::select::Selector;
+        if let Some(id) = &self.same_type_as {
+            Selector::SameTypeAs(id.clone())
+        } else if let Some(id) = &self.same_material_as {
+            Selector::SameMaterialAs(id.clone())
+        } else if self.all {
+            Selector::All
+        } else {
+            Selector::Parts(self.parts.clone())
+        }
+    }
+}
+
+impl MeshArgs {
+    /// Whether any tessellation flag was given.
+    pub fn any(&self) -> bool {
+        self.chord_tolerance.is_some()
+            || self.relative.is_some()
+            || self.angular_tolerance.is_some()
+            || self.min_edge_length.is_some()
+    }
 }
 
 /// `cadmesh worker`.

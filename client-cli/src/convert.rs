@@ -30,6 +30,87 @@ fn peak_rss_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// `convert --server`: upload, re-tessellate when asked, export on the daemon, write here.
+pub fn run_remote(
+    remote: &mut crate::backend::Remote,
+    args: &ConvertArgs,
+    ui: &Ui,
+) -> Result<(), Failure> {
+    use cadmesh_engine::select::Selector;
+    use cadmesh_proto::v1::Format as PbFormat;
+    let format = match Format::from_path(&args.output) {
+        Some(Format::Fbx) => PbFormat::Fbx,
+        Some(Format::Glb) => PbFormat::Glb,
+        None => {
+            return Err(Failure::new(
+                EXIT_USAGE,
+                format!(
+                    "--output {}: unknown format; use a .fbx or .glb file name",
+                    args.output.display()
+                ),
+            ))
+        }
+    };
+    let params = if args.mesh.any() {
+        Some(args.mesh.params()?)
+    } else {
+        None
+    };
+    let partial = partial_path(&args.output);
+    let mut file = File::create(&partial).map_err(|e| {
+        Failure::new(
+            EXIT_OUTPUT,
+            format!("cannot write {}: {e}", args.output.display()),
+        )
+    })?;
+    let result = (|| {
+        let codepage = args.import.codepage.clone().unwrap_or_default();
+        let imported = remote.upload(&args.input, &codepage)?;
+        let scene = imported.scene.unwrap_or_default();
+        let meshed = remote.tessellate(&scene.scene_id, &Selector::All, params.as_ref())?;
+        for f in &meshed.failures {
+            ui.warn(&format!("skipped {f}"));
+        }
+        if args.strict && !meshed.failures.is_empty() {
+            return Err(Failure::new(
+                EXIT_CONVERT,
+                format!(
+                    "{} part(s) could not be tessellated (--strict)",
+                    meshed.failures.len()
+                ),
+            ));
+        }
+        let bytes = remote.export(&scene.scene_id, format)?;
+        std::io::Write::write_all(&mut file, &bytes)
+            .and_then(|()| file.sync_all())
+            .map_err(|e| {
+                Failure::new(
+                    EXIT_OUTPUT,
+                    format!("cannot write {}: {e}", args.output.display()),
+                )
+            })?;
+        ui.note(&format!(
+            "wrote {} ({} bytes, scene {})",
+            args.output.display(),
+            bytes.len(),
+            scene.scene_id
+        ));
+        Ok(())
+    })();
+    match result {
+        Ok(()) => std::fs::rename(&partial, &args.output).map_err(|e| {
+            Failure::new(
+                EXIT_OUTPUT,
+                format!("cannot write {}: {e}", args.output.display()),
+            )
+        }),
+        Err(e) => {
+            let _ = std::fs::remove_file(&partial);
+            Err(e)
+        }
+    }
+}
+
 pub fn run(engine: &Engine, args: &ConvertArgs, ui: &Ui, root: &Progress) -> Result<(), Failure> {
     let format = Format::from_path(&args.output).ok_or_else(|| {
         Failure::new(

@@ -2,9 +2,11 @@
 //! command and maps failures to exit codes; the work itself is in `cadmesh-engine`.
 
 mod args;
+mod backend;
 mod convert;
 mod failure;
 mod inspect;
+mod scenecmds;
 mod ui;
 
 use args::{Cli, Command};
@@ -44,8 +46,21 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
     let limits = match &cli.command {
         Command::Convert(a) => a.mesh.limits()?,
         Command::Inspect(a) => a.mesh.limits()?,
+        Command::Retessellate(a) => a.mesh.limits()?,
         Command::Worker(a) => return worker(a),
+        _ => cadmesh_engine::engine::Limits::default(),
     };
+    if let Some(url) = &cli.server {
+        let mut remote = backend::Remote::connect(url, cli.token.clone())?;
+        return match &cli.command {
+            Command::Convert(a) => convert::run_remote(&mut remote, a, &ui),
+            Command::Inspect(_) => Err(Failure::new(
+                failure::EXIT_USAGE,
+                "inspect works embedded only for now; with --server use import, stats and scenes",
+            )),
+            other => scene_command(&mut backend::Backend::Remote(Box::new(remote)), other, root),
+        };
+    }
     let data_dir = cli.data_dir.clone().unwrap_or_else(default_data_dir);
     let store = Store::open(&data_dir)?;
     let kernel: Arc<dyn Kernel> = if cli.isolate {
@@ -68,10 +83,26 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
     let result = match &cli.command {
         Command::Convert(a) => convert::run(&engine, a, &ui, root),
         Command::Inspect(a) => inspect::run(&engine, a, &ui, root),
-        Command::Worker(_) => unreachable!("handled above"),
+        other => scene_command(&mut backend::Backend::Embedded(engine.clone()), other, root),
     };
     engine.store().flush()?;
     result
+}
+
+fn scene_command(
+    b: &mut backend::Backend,
+    command: &Command,
+    root: &Progress,
+) -> Result<(), Failure> {
+    match command {
+        Command::Import(a) => scenecmds::import(b, a, root),
+        Command::Scenes(a) => scenecmds::scenes(b, a),
+        Command::Stats(a) => scenecmds::stats(b, a),
+        Command::Retessellate(a) => scenecmds::retessellate(b, a, root),
+        Command::Convert(_) | Command::Inspect(_) | Command::Worker(_) => {
+            unreachable!("dispatched before")
+        }
+    }
 }
 
 /// The worker loop: OCCT requests on stdin, answers on stdout, until stdin closes.

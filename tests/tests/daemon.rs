@@ -391,3 +391,85 @@ async fn a_request_over_its_budget_fails_and_the_daemon_goes_on() {
     assert_eq!(plate.parts.len(), 1);
     daemon.stop();
 }
+
+fn cli_json(args: &[&str]) -> serde_json::Value {
+    let o = cadmesh_tests::run(args);
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        cadmesh_tests::stderr(&o)
+    );
+    serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("{args:?}: {e}: {}", String::from_utf8_lossy(&o.stdout)))
+}
+
+/// The scripted commands, against a daemon and embedded, print the same.
+#[test]
+fn the_cli_drives_a_daemon_as_it_works_embedded() {
+    let data = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(data.path(), &[]);
+    let local = tempfile::tempdir().unwrap();
+    let file = fixture("bracket_assembly.step");
+    let file = file.to_str().unwrap();
+    let local_dir = local.path().to_str().unwrap();
+    for mode in [
+        vec!["--server", daemon.url.as_str()],
+        vec!["--data-dir", local_dir],
+    ] {
+        let with = |rest: &[&str]| -> Vec<String> {
+            mode.iter().chain(rest).map(|s| s.to_string()).collect()
+        };
+        let args = with(&["import", file, "--json"]);
+        let imported = cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let scene = imported["scene_id"].as_str().unwrap().to_owned();
+        let parts = imported["parts"].as_array().unwrap();
+        assert_eq!(parts.len(), 4);
+        let plate = cadmesh_tests::find(&imported["parts"], "name", "Base plate");
+        let plate_id = plate["id"].as_str().unwrap().to_owned();
+        let args = with(&[
+            "retessellate",
+            &scene,
+            "--part",
+            &plate_id,
+            "--relative",
+            "0.0002",
+            "--angular-tolerance",
+            "5",
+            "--json",
+        ]);
+        let r = cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let refined = r["parts"][0]["triangles"].as_u64().unwrap();
+        assert!(
+            refined > plate["triangles"].as_u64().unwrap(),
+            "{mode:?}: {r}"
+        );
+        let args = with(&["stats", &scene, "--json"]);
+        let stats = cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(stats["parts"], 4);
+        assert_eq!(stats["instances"], 7);
+        assert_eq!(
+            cadmesh_tests::find(&stats["per_part"], "name", "Base plate")["triangles"],
+            refined
+        );
+        let args = with(&["scenes", "--json"]);
+        let scenes = cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(scenes["scenes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["scene_id"] == scene.as_str()));
+        // convert keeps the refined plate: the FBX geometry has the refined count.
+        let fbx = local.path().join("out.fbx");
+        let args = with(&["convert", file, "-o", fbx.to_str().unwrap()]);
+        let o = cadmesh_tests::run(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(o.status.success(), "{}", cadmesh_tests::stderr(&o));
+        let read = cadmesh_tests::readers::fbx(&fbx);
+        let model = read.models.iter().find(|m| m.name == "Base plate").unwrap();
+        assert_eq!(
+            read.geometries[&model.geometry.unwrap()] as u64,
+            refined,
+            "{mode:?}"
+        );
+    }
+    daemon.stop();
+}

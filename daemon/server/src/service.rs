@@ -391,7 +391,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<pb::TessellateRequest>,
     ) -> Result<Response<Self::TessellateStream>, Status> {
         let r = request.into_inner();
-        let params = convert::params_from_pb(r.params.as_ref())?;
+        // No params: mesh each selected part at the parameters it already has.
+        let params = match &r.params {
+            Some(p) => Some(convert::params_from_pb(Some(p))?),
+            None => None,
+        };
         let selector = convert::selector_from_pb(r.selector.as_ref(), "selector")?;
         let mut scene = {
             let this = self.clone();
@@ -418,13 +422,14 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     })),
                 }));
             };
-            let result = this
-                .engine
-                .set_params(&mut scene, Some(&selected), params)
-                .and_then(|()| {
-                    this.engine
-                        .meshes_of(&scene, Some(&selected), &progress, &on_part)
-                });
+            let result = match params {
+                Some(params) => this.engine.set_params(&mut scene, Some(&selected), params),
+                None => Ok(()),
+            }
+            .and_then(|()| {
+                this.engine
+                    .meshes_of(&scene, Some(&selected), &progress, &on_part)
+            });
             let message = result.map_err(status).map(|(meshes, report)| {
                 let refs: Vec<_> = meshes.iter().map(|m| m.as_deref()).collect();
                 let stats = cadmesh_engine::stats::stats(&scene, &selected, &refs);
