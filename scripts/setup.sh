@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs what building and testing cadmesh needs on Debian 12 with Rust: cmake and a C++
-# compiler for OCCT, protoc for the gRPC API, and the independent readers the tests check
-# outputs with (ufbx and trimesh from PyPI, the Khronos glTF validator from npm).
+# compiler for OCCT (protoc comes vendored with the build), and the independent readers the
+# tests check outputs with (ufbx and trimesh from PyPI, the Khronos glTF validator from npm).
 # Idempotent: quick when everything is already there.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -10,7 +10,6 @@ source "$here/env.sh"
 need_apt=()
 command -v cmake >/dev/null || need_apt+=(cmake)
 command -v g++ >/dev/null || need_apt+=(g++)
-command -v protoc >/dev/null || need_apt+=(protobuf-compiler)
 python3 -c "import venv, ensurepip" 2>/dev/null || need_apt+=(python3 python3-venv)
 command -v npm >/dev/null || need_apt+=(nodejs npm)
 if [ ${#need_apt[@]} -gt 0 ]; then

@@ -10,6 +10,7 @@
 //! - [`weld`] turns a raw per-face triangulation into one [`mesh::Mesh`] per part;
 //! - [`store::Store`] keeps scenes, B-reps and meshes in sled so nothing is read twice;
 //! - [`export`] writes FBX 7.4 binary and glTF 2.0 binary from a scene and its meshes;
+//! - [`select`] picks parts (by id, type, material) and [`stats`] counts them;
 //! - [`Engine`] ties them together for the CLI and the daemon.
 //!
 //! **Boundary**: this crate knows nothing of C++, cxx, protobuf or tonic. It never calls OCCT;
