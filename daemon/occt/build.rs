@@ -8,10 +8,10 @@
 use std::path::{Path, PathBuf};
 
 fn main() {
-    let occt = occt_sys::occt_path();
-    if !is_installed(&occt) {
+    let occt = installed_occt().unwrap_or_else(|| {
         occt_sys::build_occt();
-    }
+        occt_sys::occt_path()
+    });
     let include = include_dir(&occt);
     let lib = occt.join("lib");
 
@@ -79,6 +79,23 @@ const TOOLKITS: &[&str] = &[
     "TKMath",
     "TKernel",
 ];
+
+/// An OCCT already built on this machine: `$CADMESH_OCCT_DIR`, this target directory's, or the
+/// one in the machine's shared target directory (`~/.cache/cadmesh/target/OCCT`, what
+/// `scripts/env.sh` sets up). A `cargo build` with another target directory then reuses it
+/// instead of spending half an hour compiling OCCT again.
+fn installed_occt() -> Option<PathBuf> {
+    println!("cargo:rerun-if-env-changed=CADMESH_OCCT_DIR");
+    let mut candidates: Vec<PathBuf> = Vec::new();
+    if let Some(dir) = std::env::var_os("CADMESH_OCCT_DIR") {
+        candidates.push(dir.into());
+    }
+    candidates.push(occt_sys::occt_path());
+    if let Some(home) = std::env::var_os("HOME") {
+        candidates.push(Path::new(&home).join(".cache/cadmesh/target/OCCT"));
+    }
+    candidates.into_iter().find(|c| is_installed(c))
+}
 
 fn is_installed(occt: &Path) -> bool {
     occt.join("lib/libTKernel.a").exists()
