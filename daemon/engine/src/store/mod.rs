@@ -269,6 +269,16 @@ mod tests {
     }
 
     #[test]
+    fn out_of_range_indices_are_refused() {
+        let mut s = scene();
+        s.nodes[0].prototype = Some(5);
+        assert!(records::decode_scene(&records::encode_scene(&s)).is_err());
+        let mut s = scene();
+        s.prototypes[0].face_materials[1] = Some(9);
+        assert!(records::decode_scene(&records::encode_scene(&s)).is_err());
+    }
+
+    #[test]
     fn truncated_records_are_errors_not_panics() {
         let bytes = records::encode_scene(&scene());
         for cut in [0, 3, 10, bytes.len() - 1] {

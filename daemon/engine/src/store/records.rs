@@ -125,6 +125,33 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
         warnings.push(d.str()?);
     }
     d.finish()?;
+    // Indices are checked here so that nothing downstream can index out of bounds.
+    let (n_nodes, n_protos, n_materials) = (nodes.len(), prototypes.len(), materials.len());
+    let bad = |what: &str| Corrupt {
+        what: "scene",
+        detail: format!("{what} out of range"),
+    };
+    for (i, n) in nodes.iter().enumerate() {
+        if n.parent.is_some_and(|p| p as usize >= i.min(n_nodes)) {
+            return Err(bad("node parent"));
+        }
+        if n.prototype.is_some_and(|p| p as usize >= n_protos) {
+            return Err(bad("node prototype"));
+        }
+        if n.material.is_some_and(|m| m as usize >= n_materials) {
+            return Err(bad("node material"));
+        }
+    }
+    for p in &prototypes {
+        if p.material.is_some_and(|m| m as usize >= n_materials)
+            || p.face_materials
+                .iter()
+                .flatten()
+                .any(|&m| m as usize >= n_materials)
+        {
+            return Err(bad("part material"));
+        }
+    }
     Ok(Scene {
         id,
         source_name,
