@@ -235,6 +235,36 @@ pub struct RawFace {
     pub triangles: Vec<[u32; 3]>,
 }
 
+impl RawFace {
+    /// A face from flat arrays (xyz, xyz, uv and node triples, as kernels and wires carry them);
+    /// `None` when a length is not a whole number of items.
+    pub fn from_flat(
+        surface_type: u8,
+        reversed: bool,
+        positions: &[f64],
+        normals: &[f32],
+        uvs: &[f64],
+        triangles: &[u32],
+    ) -> Option<RawFace> {
+        fn triples<T: Copy>(v: &[T]) -> Option<Vec<[T; 3]>> {
+            v.len()
+                .is_multiple_of(3)
+                .then(|| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+        }
+        Some(RawFace {
+            surface_type,
+            reversed,
+            positions: triples(positions)?,
+            normals: triples(normals)?,
+            uvs: uvs
+                .len()
+                .is_multiple_of(2)
+                .then(|| uvs.chunks_exact(2).map(|c| [c[0], c[1]]).collect())?,
+            triangles: triples(triangles)?,
+        })
+    }
+}
+
 /// The nodes of one B-rep edge's discretization inside one face's triangulation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RawEdgeNodes {

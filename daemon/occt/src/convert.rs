@@ -64,25 +64,17 @@ pub(crate) fn part_mesh(mesh: ffi::XPartMesh) -> RawPartMesh {
         faces: mesh
             .faces
             .into_iter()
-            .map(|f| RawFace {
-                surface_type: f.surface_type,
-                reversed: f.reversed,
-                positions: f
-                    .positions
-                    .chunks_exact(3)
-                    .map(|c| [c[0], c[1], c[2]])
-                    .collect(),
-                normals: f
-                    .normals
-                    .chunks_exact(3)
-                    .map(|c| [c[0], c[1], c[2]])
-                    .collect(),
-                uvs: f.uvs.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
-                triangles: f
-                    .triangles
-                    .chunks_exact(3)
-                    .map(|c| [c[0], c[1], c[2]])
-                    .collect(),
+            .map(|f| {
+                // The C++ side fills whole triples; an empty face is the safe reading otherwise.
+                RawFace::from_flat(
+                    f.surface_type,
+                    f.reversed,
+                    &f.positions,
+                    &f.normals,
+                    &f.uvs,
+                    &f.triangles,
+                )
+                .unwrap_or_default()
             })
             .collect(),
         edges: mesh

@@ -165,33 +165,16 @@ pub(crate) fn mesh_to_wire(m: &RawPartMesh) -> p::PartMesh {
 pub(crate) fn mesh_from_wire(m: p::PartMesh) -> Result<RawPartMesh, KernelError> {
     let mut faces = Vec::with_capacity(m.faces.len());
     for f in m.faces {
-        if !f.positions.len().is_multiple_of(3)
-            || !f.normals.len().is_multiple_of(3)
-            || !f.uvs.len().is_multiple_of(2)
-            || !f.triangles.len().is_multiple_of(3)
-        {
-            return Err(bad("face"));
-        }
-        faces.push(RawFace {
-            surface_type: f.surface_type.min(u8::MAX as u32) as u8,
-            reversed: f.reversed,
-            positions: f
-                .positions
-                .chunks_exact(3)
-                .map(|c| [c[0], c[1], c[2]])
-                .collect(),
-            normals: f
-                .normals
-                .chunks_exact(3)
-                .map(|c| [c[0], c[1], c[2]])
-                .collect(),
-            uvs: f.uvs.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
-            triangles: f
-                .triangles
-                .chunks_exact(3)
-                .map(|c| [c[0], c[1], c[2]])
-                .collect(),
-        });
+        let surface_type = f.surface_type.min(u8::MAX as u32) as u8;
+        let face = RawFace::from_flat(
+            surface_type,
+            f.reversed,
+            &f.positions,
+            &f.normals,
+            &f.uvs,
+            &f.triangles,
+        );
+        faces.push(face.ok_or_else(|| bad("face"))?);
     }
     Ok(RawPartMesh {
         faces,
