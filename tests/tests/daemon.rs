@@ -282,6 +282,20 @@ async fn a_designer_tunes_one_part_and_exports() {
     let gltf = gltf::Gltf::from_slice(&bytes).expect("a glTF the gltf crate reads");
     assert_eq!(gltf.nodes().count(), 9);
 
+    let part = c
+        .get_part(pb::PartRef {
+            scene_id: id.clone(),
+            part_id: screw.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(
+        (part.name.as_str(), part.instances, part.faces),
+        ("Screw M8x20", 4, 10)
+    );
+    assert!(part.triangles > 0);
+
     // Precise status codes.
     let err = c
         .get_scene(pb::SceneRef {

@@ -87,21 +87,8 @@ pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
                 material: index(n.material),
             })
             .collect(),
-        parts: s
-            .prototypes
-            .iter()
-            .enumerate()
-            .map(|(i, p)| pb::Part {
-                part_id: p.id.0.clone(),
-                name: p.name.clone(),
-                instances: counts[i],
-                faces: p.shape.faces(),
-                solids: p.shape.solids,
-                size: p.shape.diagonal(),
-                material: index(p.material),
-                params: Some(params_to_pb(&p.params)),
-                triangles: triangles.get(i).copied().unwrap_or(0),
-            })
+        parts: (0..s.prototypes.len())
+            .map(|i| part_to_pb(s, i, counts[i], triangles.get(i).copied().unwrap_or(0)))
             .collect(),
         materials: s
             .materials
@@ -112,6 +99,22 @@ pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
             })
             .collect(),
         warnings: s.warnings.clone(),
+    }
+}
+
+/// The API's part `i` of `s`, with its instance and current triangle counts.
+pub fn part_to_pb(s: &Scene, i: usize, instances: u32, triangles: u64) -> pb::Part {
+    let p = &s.prototypes[i];
+    pb::Part {
+        part_id: p.id.0.clone(),
+        name: p.name.clone(),
+        instances,
+        faces: p.shape.faces(),
+        solids: p.shape.solids,
+        size: p.shape.diagonal(),
+        material: index(p.material),
+        params: Some(params_to_pb(&p.params)),
+        triangles,
     }
 }
 

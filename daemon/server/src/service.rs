@@ -152,9 +152,11 @@ impl Service {
         result
     }
 
+    /// Runs `load` (reading, gunzipping and hashing are blocking work too) and the import on a
+    /// blocking thread, streaming progress and then the result.
     fn import_stream(
         &self,
-        source: Result<StepSource, Error>,
+        load: impl FnOnce() -> Result<StepSource, Error> + Send + 'static,
         options: ImportOptions,
     ) -> Stream<pb::ImportEvent> {
         let (tx, rx) = mpsc::channel(64);
@@ -163,7 +165,7 @@ impl Service {
             let progress = streamed(&tx, |e| pb::ImportEvent {
                 body: Some(pb::import_event::Body::Progress(progress_pb(e))),
             });
-            let result = source.and_then(|s| {
+            let result = load().and_then(|s| {
                 let _span = info_span!("import", file = %s.name).entered();
                 this.import(s, options, &progress)
             });
@@ -240,8 +242,8 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let path = self.allowed(&r.path)?;
         let options = codepage(&r.codepage)?;
         info!(path = %path.display(), "import by path");
-        let source = StepSource::read(&path).map_err(Error::from);
-        Ok(Response::new(self.import_stream(source, options)))
+        let load = move || StepSource::read(&path).map_err(Error::from);
+        Ok(Response::new(self.import_stream(load, options)))
     }
 
     async fn import_upload(
@@ -297,8 +299,8 @@ impl pb::cadmesh_server::Cadmesh for Service {
         } else {
             header.file_name
         };
-        let source = StepSource::from_bytes(&name, data).map_err(Error::from);
-        Ok(Response::new(self.import_stream(source, options)))
+        let load = move || StepSource::from_bytes(&name, data).map_err(Error::from);
+        Ok(Response::new(self.import_stream(load, options)))
     }
 
     async fn get_scene(
@@ -312,6 +314,24 @@ impl pb::cadmesh_server::Cadmesh for Service {
             Ok(Response::new(convert::scene_to_pb(
                 &scene,
                 &this.triangle_counts(&scene),
+            )))
+        })
+        .await
+    }
+
+    async fn get_part(&self, request: Request<pb::PartRef>) -> Result<Response<pb::Part>, Status> {
+        let this = self.clone();
+        let r = request.into_inner();
+        blocking(move || {
+            let scene = this.scene(&r.scene_id)?;
+            let i = Service::resolve(&scene, &Selector::Parts(vec![r.part_id.clone()]))?[0];
+            let triangles = match this.engine.cached_mesh(&scene.prototypes[i]) {
+                Ok(Some(m)) => m.triangles.len() as u64,
+                _ => 0,
+            };
+            let instances = scene.instance_counts()[i];
+            Ok(Response::new(convert::part_to_pb(
+                &scene, i, instances, triangles,
             )))
         })
         .await
