@@ -491,3 +491,41 @@ fn isolate_runs_occt_in_workers_with_the_same_output() {
         "byte-identical output"
     );
 }
+
+#[test]
+fn two_clients_tuning_different_parts_keep_both_changes() {
+    use cadmesh_engine::tessellation::{Chord, TessellationParams};
+    let data = tempfile::tempdir().unwrap();
+    let e = engine(data.path(), Arc::new(OcctKernel));
+    let scene = e
+        .import_file(
+            &fixture("bracket_assembly.step"),
+            &ImportOptions::default(),
+            &Progress::silent(),
+        )
+        .unwrap()
+        .scene;
+    let index = |name: &str| {
+        scene
+            .prototypes
+            .iter()
+            .position(|p| p.name == name)
+            .unwrap()
+    };
+    let (plate, screw) = (index("Base plate"), index("Screw M8x20"));
+    let fine = TessellationParams {
+        chord: Chord::Relative(0.0005),
+        ..Default::default()
+    };
+    let coarse = TessellationParams {
+        chord: Chord::Absolute(0.5),
+        ..Default::default()
+    };
+    // Both read the scene before either writes, as two daemon requests would.
+    let (mut a, mut b) = (scene.clone(), scene.clone());
+    e.set_params(&mut a, Some(&[plate]), fine).unwrap();
+    e.set_params(&mut b, Some(&[screw]), coarse).unwrap();
+    let stored = e.scene(&scene.id).unwrap();
+    assert_eq!(stored.prototypes[plate].params, fine);
+    assert_eq!(stored.prototypes[screw].params, coarse);
+}

@@ -78,6 +78,9 @@ pub struct Engine {
     kernel: Arc<dyn Kernel>,
     store: Store,
     limits: Limits,
+    /// Serializes read-modify-write of scene records: two clients tuning different parts of one
+    /// scene at once must both keep their changes.
+    scene_writes: Arc<std::sync::Mutex<()>>,
 }
 
 impl Engine {
@@ -87,6 +90,7 @@ impl Engine {
             kernel,
             store,
             limits,
+            scene_writes: Arc::new(std::sync::Mutex::new(())),
         }
     }
 
@@ -174,7 +178,8 @@ impl Engine {
     }
 
     /// Sets the tessellation parameters of the given prototypes (all when `parts` is None) and
-    /// stores the scene, so later exports use them.
+    /// stores the scene, so later exports use them. `scene` is refreshed from the store first,
+    /// so concurrent changes to other parts are kept.
     pub fn set_params(
         &self,
         scene: &mut Scene,
@@ -182,6 +187,12 @@ impl Engine {
         params: TessellationParams,
     ) -> Result<()> {
         params.validate()?;
+        let _writing = self.scene_writes.lock().unwrap_or_else(|p| p.into_inner());
+        // Start from the stored record: another client may have changed other parts since
+        // `scene` was read.
+        if let Some(latest) = self.store.scene(&scene.id)? {
+            *scene = latest;
+        }
         match parts {
             Some(parts) => {
                 for &p in parts {
