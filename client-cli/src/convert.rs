@@ -30,6 +30,59 @@ fn peak_rss_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+fn cannot_write(output: &Path, e: impl std::fmt::Display) -> Failure {
+    Failure::new(
+        EXIT_OUTPUT,
+        format!("cannot write {}: {e}", output.display()),
+    )
+}
+
+/// Creates the partial file first (an unwritable output fails before any work), hands it to
+/// `body`, and renames it to `output` on success or removes it on failure.
+fn write_atomically(
+    output: &Path,
+    body: impl FnOnce(File) -> Result<(), Failure>,
+) -> Result<(), Failure> {
+    let partial = partial_path(output);
+    let file = File::create(&partial).map_err(|e| cannot_write(output, e))?;
+    let result = body(file)
+        .and_then(|()| std::fs::rename(&partial, output).map_err(|e| cannot_write(output, e)));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&partial);
+    }
+    result
+}
+
+/// The format `--output`'s extension asks for.
+fn output_format(args: &ConvertArgs) -> Result<Format, Failure> {
+    Format::from_path(&args.output).ok_or_else(|| {
+        Failure::new(
+            EXIT_USAGE,
+            format!(
+                "--output {}: unknown format; use a .fbx or .glb file name",
+                args.output.display()
+            ),
+        )
+    })
+}
+
+/// Warns about each part that could not be tessellated; with --strict, any is a failure.
+fn report_failures(ui: &Ui, failures: &[String], strict: bool) -> Result<(), Failure> {
+    for f in failures {
+        ui.warn(&format!("skipped {f}"));
+    }
+    if strict && !failures.is_empty() {
+        return Err(Failure::new(
+            EXIT_CONVERT,
+            format!(
+                "{} part(s) could not be tessellated (--strict)",
+                failures.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// `convert --server`: upload, re-tessellate when asked, export on the daemon, write here.
 pub fn run_remote(
     remote: &mut crate::backend::Remote,
@@ -38,57 +91,25 @@ pub fn run_remote(
 ) -> Result<(), Failure> {
     use cadmesh_engine::select::Selector;
     use cadmesh_proto::v1::Format as PbFormat;
-    let format = match Format::from_path(&args.output) {
-        Some(Format::Fbx) => PbFormat::Fbx,
-        Some(Format::Glb) => PbFormat::Glb,
-        None => {
-            return Err(Failure::new(
-                EXIT_USAGE,
-                format!(
-                    "--output {}: unknown format; use a .fbx or .glb file name",
-                    args.output.display()
-                ),
-            ))
-        }
+    let format = match output_format(args)? {
+        Format::Fbx => PbFormat::Fbx,
+        Format::Glb => PbFormat::Glb,
     };
     let params = if args.mesh.any() {
         Some(args.mesh.params()?)
     } else {
         None
     };
-    let partial = partial_path(&args.output);
-    let mut file = File::create(&partial).map_err(|e| {
-        Failure::new(
-            EXIT_OUTPUT,
-            format!("cannot write {}: {e}", args.output.display()),
-        )
-    })?;
-    let result = (|| {
+    write_atomically(&args.output, |mut file| {
         let codepage = args.import.codepage.clone().unwrap_or_default();
         let imported = remote.upload(&args.input, &codepage)?;
         let scene = imported.scene.unwrap_or_default();
         let meshed = remote.tessellate(&scene.scene_id, &Selector::All, params.as_ref())?;
-        for f in &meshed.failures {
-            ui.warn(&format!("skipped {f}"));
-        }
-        if args.strict && !meshed.failures.is_empty() {
-            return Err(Failure::new(
-                EXIT_CONVERT,
-                format!(
-                    "{} part(s) could not be tessellated (--strict)",
-                    meshed.failures.len()
-                ),
-            ));
-        }
+        report_failures(ui, &meshed.failures, args.strict)?;
         let bytes = remote.export(&scene.scene_id, format)?;
         std::io::Write::write_all(&mut file, &bytes)
             .and_then(|()| file.sync_all())
-            .map_err(|e| {
-                Failure::new(
-                    EXIT_OUTPUT,
-                    format!("cannot write {}: {e}", args.output.display()),
-                )
-            })?;
+            .map_err(|e| cannot_write(&args.output, e))?;
         ui.note(&format!(
             "wrote {} ({} bytes, scene {})",
             args.output.display(),
@@ -96,70 +117,17 @@ pub fn run_remote(
             scene.scene_id
         ));
         Ok(())
-    })();
-    match result {
-        Ok(()) => std::fs::rename(&partial, &args.output).map_err(|e| {
-            Failure::new(
-                EXIT_OUTPUT,
-                format!("cannot write {}: {e}", args.output.display()),
-            )
-        }),
-        Err(e) => {
-            let _ = std::fs::remove_file(&partial);
-            Err(e)
-        }
-    }
+    })
 }
 
 pub fn run(engine: &Engine, args: &ConvertArgs, ui: &Ui, root: &Progress) -> Result<(), Failure> {
-    let format = Format::from_path(&args.output).ok_or_else(|| {
-        Failure::new(
-            EXIT_USAGE,
-            format!(
-                "--output {}: unknown format; use a .fbx or .glb file name",
-                args.output.display()
-            ),
-        )
-    })?;
+    let format = output_format(args)?;
     let params = args.mesh.params()?;
     let options = args.import.options()?;
-    let user_chose_params = args.mesh.chord_tolerance.is_some()
-        || args.mesh.relative.is_some()
-        || args.mesh.angular_tolerance.is_some()
-        || args.mesh.min_edge_length.is_some();
-
-    // Fail on an unwritable output before spending minutes on the input.
-    let partial = partial_path(&args.output);
-    let file = File::create(&partial).map_err(|e| {
-        Failure::new(
-            EXIT_OUTPUT,
-            format!("cannot write {}: {e}", args.output.display()),
-        )
-    })?;
-    let result = convert(
-        engine,
-        args,
-        ui,
-        root,
-        format,
-        params,
-        user_chose_params,
-        &options,
-        file,
-    );
-    match result {
-        Ok(()) => std::fs::rename(&partial, &args.output).map_err(|e| {
-            let _ = std::fs::remove_file(&partial);
-            Failure::new(
-                EXIT_OUTPUT,
-                format!("cannot write {}: {e}", args.output.display()),
-            )
-        }),
-        Err(e) => {
-            let _ = std::fs::remove_file(&partial);
-            Err(e)
-        }
-    }
+    let user_params = args.mesh.any().then_some(params);
+    write_atomically(&args.output, |file| {
+        convert(engine, args, ui, root, format, user_params, &options, file)
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -169,8 +137,7 @@ fn convert(
     ui: &Ui,
     root: &Progress,
     format: Format,
-    params: cadmesh_engine::tessellation::TessellationParams,
-    user_chose_params: bool,
+    user_params: Option<cadmesh_engine::tessellation::TessellationParams>,
     options: &cadmesh_engine::import::ImportOptions,
     file: File,
 ) -> Result<(), Failure> {
@@ -184,7 +151,7 @@ fn convert(
     for w in &scene.warnings {
         ui.warn(w);
     }
-    if user_chose_params {
+    if let Some(params) = user_params {
         engine.set_params(&mut scene, None, params)?;
     }
 
@@ -197,36 +164,15 @@ fn convert(
     for w in &report.warnings {
         ui.warn(w);
     }
-    for f in &report.failures {
-        ui.warn(&format!("skipped {f}"));
-    }
-    if args.strict && !report.failures.is_empty() {
-        return Err(Failure::new(
-            EXIT_CONVERT,
-            format!(
-                "{} part(s) could not be tessellated (--strict)",
-                report.failures.len()
-            ),
-        ));
-    }
+    report_failures(ui, &report.failures, args.strict)?;
 
     let started = Instant::now();
     let mut out = BufWriter::new(file);
     engine.export(&scene, &meshes, format, &mut out)?;
     out.into_inner()
-        .map_err(|e| {
-            Failure::new(
-                EXIT_OUTPUT,
-                format!("cannot write {}: {}", args.output.display(), e.error()),
-            )
-        })?
+        .map_err(|e| cannot_write(&args.output, e.error()))?
         .sync_all()
-        .map_err(|e| {
-            Failure::new(
-                EXIT_OUTPUT,
-                format!("cannot write {}: {e}", args.output.display()),
-            )
-        })?;
+        .map_err(|e| cannot_write(&args.output, e))?;
     let export_time = started.elapsed();
 
     let counts = scene.instance_counts();

@@ -17,10 +17,7 @@ pub fn run(engine: &Engine, args: &InspectArgs, ui: &Ui, root: &Progress) -> Res
     let imported = engine.import_file(&args.input, &options, &progress);
     bar.finish_and_clear();
     let mut scene = imported?.scene;
-    if args.mesh.chord_tolerance.is_some()
-        || args.mesh.relative.is_some()
-        || args.mesh.angular_tolerance.is_some()
-    {
+    if args.mesh.any() {
         engine.set_params(&mut scene, None, params)?;
     }
     let bar = ui.parts(scene.prototypes.len(), "tessellating");
