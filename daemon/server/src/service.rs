@@ -394,11 +394,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 None => Selector::All,
             };
             let selected = Service::resolve(&scene, &selector)?;
-            let meshes: Vec<_> = scene
-                .prototypes
-                .iter()
-                .map(|p| this.engine.cached_mesh(p).ok().flatten())
-                .collect();
+            // Decode only the selected parts' meshes: a mesh record can be megabytes.
+            let mut meshes = vec![None; scene.prototypes.len()];
+            for &i in &selected {
+                meshes[i] = this.engine.cached_mesh(&scene.prototypes[i]).ok().flatten();
+            }
             let refs: Vec<_> = meshes.iter().map(Option::as_ref).collect();
             let stats = cadmesh_engine::stats::stats(&scene, &selected, &refs);
             Ok(Response::new(convert::stats_to_pb(&scene, &stats)))
