@@ -77,7 +77,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         };
         Arc::new(WorkerPool::new(command, size))
     } else {
-        Arc::new(cadmesh_occt::OcctKernel)
+        Arc::new(cadmesh_occt::OcctKernel::default())
     };
     let engine = Engine::new(kernel, store, limits);
     let result = match &cli.command {
@@ -108,7 +108,7 @@ fn scene_command(
 /// The worker loop: OCCT requests on stdin, answers on stdout, until stdin closes.
 fn worker(args: &args::WorkerArgs) -> Result<(), Failure> {
     cadmesh_workers::serve(
-        &cadmesh_occt::OcctKernel,
+        &cadmesh_occt::OcctKernel::with_shape_cache(cadmesh_workers::SHAPE_CACHE_BYTES),
         std::io::stdin(),
         std::io::stdout(),
         args.memory_limit,

@@ -233,7 +233,7 @@ fn engine(dir: &std::path::Path, kernel: Arc<dyn Kernel>) -> Engine {
 #[test]
 fn closed_solids_mesh_watertight_outward_and_true_to_volume() {
     let data = tempfile::tempdir().unwrap();
-    let e = engine(data.path(), Arc::new(OcctKernel));
+    let e = engine(data.path(), Arc::new(OcctKernel::default()));
     for name in [
         "bracket_assembly",
         "plate_with_holes",
@@ -288,7 +288,7 @@ impl Kernel for Counting {
         p: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
         self.reads.fetch_add(1, Ordering::SeqCst);
-        OcctKernel.read_step(data, name, p)
+        OcctKernel::default().read_step(data, name, p)
     }
     fn tessellate(
         &self,
@@ -297,10 +297,10 @@ impl Kernel for Counting {
         p: &Progress,
     ) -> Result<RawPartMesh, KernelError> {
         self.meshes.fetch_add(1, Ordering::SeqCst);
-        OcctKernel.tessellate(brep, params, p)
+        OcctKernel::default().tessellate(brep, params, p)
     }
     fn version(&self) -> String {
-        OcctKernel.version()
+        OcctKernel::default().version()
     }
 }
 
@@ -397,7 +397,7 @@ fn a_uv_layer_reaches_both_formats() {
     // them so that the writers' UV layer is read back by independent readers.
     let data = tempfile::tempdir().unwrap();
     let out = tempfile::tempdir().unwrap();
-    let e = engine(data.path(), Arc::new(OcctKernel));
+    let e = engine(data.path(), Arc::new(OcctKernel::default()));
     let imported = e
         .import_file(
             &fixture("bracket_assembly.step"),
@@ -496,7 +496,7 @@ fn isolate_runs_occt_in_workers_with_the_same_output() {
 fn two_clients_tuning_different_parts_keep_both_changes() {
     use cadmesh_engine::tessellation::{Chord, TessellationParams};
     let data = tempfile::tempdir().unwrap();
-    let e = engine(data.path(), Arc::new(OcctKernel));
+    let e = engine(data.path(), Arc::new(OcctKernel::default()));
     let scene = e
         .import_file(
             &fixture("bracket_assembly.step"),

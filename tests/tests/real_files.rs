@@ -228,7 +228,7 @@ fn real_closed_solids_weld_watertight_and_outward() {
     let test = "real_closed_solids_weld_watertight_and_outward";
     let data = tempfile::tempdir().unwrap();
     let engine = Engine::new(
-        Arc::new(OcctKernel),
+        Arc::new(OcctKernel::default()),
         Store::open(data.path()).unwrap(),
         Limits::default(),
     );

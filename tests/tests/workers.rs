@@ -38,7 +38,7 @@ fn workers_give_the_same_scene_and_meshes_as_in_process() {
         let meshes: Vec<_> = meshes.into_iter().map(|m| (*m.unwrap()).clone()).collect();
         (imported.scene, meshes)
     };
-    let (scene_a, meshes_a) = run(Arc::new(OcctKernel));
+    let (scene_a, meshes_a) = run(Arc::new(OcctKernel::default()));
     let (scene_b, meshes_b) = run(Arc::new(pool(2)));
     assert_eq!(scene_a, scene_b);
     assert_eq!(meshes_a, meshes_b);
@@ -48,7 +48,7 @@ fn workers_give_the_same_scene_and_meshes_as_in_process() {
 /// of 0.05 µm.
 fn slow_job() -> (Vec<u8>, KernelMeshParams) {
     let data = std::fs::read(fixture("filleted_block.step")).unwrap();
-    let doc = OcctKernel
+    let doc = OcctKernel::default()
         .read_step(&data, "filleted_block.step", &Progress::silent())
         .unwrap();
     let params = KernelMeshParams {

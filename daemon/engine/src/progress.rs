@@ -18,6 +18,7 @@ pub struct ProgressEvent {
 }
 
 type Reporter = dyn Fn(&ProgressEvent) + Send + Sync;
+type Condition = dyn Fn() -> bool + Send + Sync;
 
 /// Handle through which long work reports progress and learns that it must stop.
 #[derive(Clone)]
@@ -30,6 +31,8 @@ struct Inner {
     cancelled: AtomicBool,
     deadline: Mutex<Option<Instant>>,
     reporter: Option<Box<Reporter>>,
+    /// Polled on every stop check: true means cancelled (e.g. the client's stream closed).
+    cancel_when: Option<Box<Condition>>,
     // OCCT calls back thousands of times a second; only changes of ≥ 1 % or of phase go out.
     last: Mutex<(String, f64)>,
 }
@@ -61,6 +64,7 @@ impl Progress {
                 cancelled: AtomicBool::new(false),
                 deadline: Mutex::new(None),
                 reporter,
+                cancel_when: None,
                 last: Mutex::new((String::new(), -1.0)),
             }),
         }
@@ -75,6 +79,7 @@ impl Progress {
                 cancelled: AtomicBool::new(false),
                 deadline: Mutex::new(budget.map(|b| Instant::now() + b)),
                 reporter: None,
+                cancel_when: None,
                 last: Mutex::new((String::new(), -1.0)),
             }),
         }
@@ -88,6 +93,23 @@ impl Progress {
                 cancelled: AtomicBool::new(false),
                 deadline: Mutex::new(None),
                 reporter: Some(Box::new(reporter)),
+                cancel_when: None,
+                last: Mutex::new((String::new(), -1.0)),
+            }),
+        }
+    }
+
+    /// A progress that also stops, as cancelled, as soon as `gone` returns true. `gone` is
+    /// polled on every stop check, so a client that leaves is noticed even by work that
+    /// reports nothing (a long face in BRepMesh, a worker request).
+    pub fn cancelled_when(&self, gone: impl Fn() -> bool + Send + Sync + 'static) -> Progress {
+        Progress {
+            inner: Arc::new(Inner {
+                parent: Some(self.clone()),
+                cancelled: AtomicBool::new(false),
+                deadline: Mutex::new(None),
+                reporter: None,
+                cancel_when: Some(Box::new(gone)),
                 last: Mutex::new((String::new(), -1.0)),
             }),
         }
@@ -107,6 +129,10 @@ impl Progress {
     /// Whether the work should stop now, and why.
     pub fn stop_reason(&self) -> Option<StopReason> {
         if self.inner.cancelled.load(Ordering::Relaxed) {
+            return Some(StopReason::Cancelled);
+        }
+        if self.inner.cancel_when.as_ref().is_some_and(|gone| gone()) {
+            self.cancel();
             return Some(StopReason::Cancelled);
         }
         if let Some(reason) = self.inner.parent.as_ref().and_then(Progress::stop_reason) {
@@ -196,6 +222,19 @@ mod tests {
             fresh.child(Some(Duration::ZERO)).stop_reason(),
             Some(StopReason::TimedOut)
         );
+    }
+
+    #[test]
+    fn a_condition_cancels_without_any_report() {
+        let gone = Arc::new(AtomicBool::new(false));
+        let flag = gone.clone();
+        let p = Progress::silent().cancelled_when(move || flag.load(Ordering::Relaxed));
+        let child = p.child(None);
+        assert_eq!(child.stop_reason(), None);
+        gone.store(true, Ordering::Relaxed);
+        assert_eq!(child.stop_reason(), Some(StopReason::Cancelled));
+        gone.store(false, Ordering::Relaxed);
+        assert_eq!(p.stop_reason(), Some(StopReason::Cancelled), "cancel is sticky");
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 #include <BRepLib_ToolTriangulatedShape.hxx>
 #include <BRepMesh_IncrementalMesh.hxx>
+#include <BRepTools.hxx>
 #include <BRep_Tool.hxx>
 #include <IMeshTools_Parameters.hxx>
 #include <Poly_PolygonOnTriangulation.hxx>
@@ -100,12 +101,32 @@ XFaceMesh face_mesh(const TopoDS_Face& face, const Handle(Poly_Triangulation) & 
 
 }  // namespace
 
-XPartMesh tessellate(rust::Slice<const uint8_t> brep, const XMeshParams& params, const ProgressSink& progress) {
+std::unique_ptr<XShape> decode_brep(rust::Slice<const uint8_t> brep) {
+  return guarded("B-rep decoding", [&]() {
+    auto out = std::make_unique<XShape>();
+    out->shape = decode_shape(brep);
+    return out;
+  });
+}
+
+XPartMesh tessellate_shape(XShape& decoded, const XMeshParams& params, const ProgressSink& progress) {
   return guarded("tessellation", [&]() {
     if (!(params.deflection > 0.0)) throw std::runtime_error("chord tolerance must be positive");
     if (!(params.angle > 0.0)) throw std::runtime_error("angular tolerance must be positive");
-    progress.report(0.0, "decode");
-    const TopoDS_Shape shape = decode_shape(brep);
+    const TopoDS_Shape& shape = decoded.shape;
+    // A cached shape keeps the triangulation of its last request, and BRepMesh would keep any
+    // finer one: start clean so the result depends on these parameters only. Cleaning after
+    // reading the result also keeps cached shapes small.
+    BRepTools::Clean(shape);
+    struct CleanOnExit {
+      const TopoDS_Shape& shape;
+      ~CleanOnExit() {
+        try {
+          BRepTools::Clean(shape);
+        } catch (...) {
+        }
+      }
+    } clean_on_exit{shape};
 
     IMeshTools_Parameters mp;
     mp.Deflection = params.deflection;

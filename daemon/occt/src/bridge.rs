@@ -158,9 +158,15 @@ pub(crate) mod ffi {
         /// Reads STEP data (already decompressed) into a flat document.
         fn read_step(data: &[u8], file_name: &str, progress: &ProgressSink) -> Result<XDocument>;
 
-        /// Decodes a B-rep and triangulates every face.
-        fn tessellate(
-            brep: &[u8],
+        /// A decoded B-rep.
+        type XShape;
+
+        /// Decodes BinTools bytes into a shape.
+        fn decode_brep(brep: &[u8]) -> Result<UniquePtr<XShape>>;
+
+        /// Triangulates every face of `shape` (any earlier triangulation is discarded first).
+        fn tessellate_shape(
+            shape: Pin<&mut XShape>,
             params: &XMeshParams,
             progress: &ProgressSink,
         ) -> Result<XPartMesh>;
@@ -175,3 +181,8 @@ pub(crate) mod ffi {
         ) -> Result<()>;
     }
 }
+
+// SAFETY: an `XShape` owns its TopoDS_Shape exclusively (decoded fresh, never shared with
+// another shape), and OCCT's handles count references atomically, so moving one to another
+// thread is sound. It is not `Sync`: the cache hands each shape to one request at a time.
+unsafe impl Send for ffi::XShape {}

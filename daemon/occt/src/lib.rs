@@ -13,7 +13,7 @@
 //!
 //! ```no_run
 //! use cadmesh_engine::{kernel::Kernel, progress::Progress};
-//! let kernel = cadmesh_occt::OcctKernel;
+//! let kernel = cadmesh_occt::OcctKernel::default();
 //! let data = std::fs::read("fixtures/plate_with_holes.step").unwrap();
 //! let doc = kernel.read_step(&data, "plate_with_holes.step", &Progress::silent()).unwrap();
 //! assert_eq!(doc.prototypes.len(), 1);
@@ -24,16 +24,39 @@ mod bridge;
 mod convert;
 pub mod fixtures;
 mod progress;
+mod shapes;
 
 use cadmesh_engine::kernel::{
     ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh,
 };
 use cadmesh_engine::progress::{Progress, StopReason};
 pub use progress::ProgressSink;
+use shapes::ShapeCache;
+use std::sync::Arc;
 
 /// The in-process OCCT kernel.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct OcctKernel;
+#[derive(Clone, Default)]
+pub struct OcctKernel {
+    shapes: Option<Arc<ShapeCache>>,
+}
+
+impl OcctKernel {
+    /// A kernel that keeps recently meshed shapes decoded, up to `max_bytes` of their
+    /// encoding, so that re-tessellating them skips decoding (for long-lived workers).
+    pub fn with_shape_cache(max_bytes: usize) -> OcctKernel {
+        OcctKernel {
+            shapes: Some(Arc::new(ShapeCache::new(max_bytes))),
+        }
+    }
+}
+
+impl std::fmt::Debug for OcctKernel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OcctKernel")
+            .field("shape_cache", &self.shapes.is_some())
+            .finish()
+    }
+}
 
 /// OCCT's version string, e.g. "7.8.1".
 pub fn occt_version() -> String {
@@ -80,9 +103,20 @@ impl Kernel for OcctKernel {
             min_size: params.min_size,
             parallel: params.parallel,
         };
-        let mesh =
-            bridge::ffi::tessellate(brep, &p, &sink).map_err(|e| kernel_error(e, progress))?;
-        Ok(convert::part_mesh(mesh))
+        progress.report("decode", 0.0);
+        let failed = |e| kernel_error(e, progress);
+        let Some(cache) = &self.shapes else {
+            let mut shape = bridge::ffi::decode_brep(brep).map_err(failed)?;
+            let mesh = bridge::ffi::tessellate_shape(shape.pin_mut(), &p, &sink).map_err(failed)?;
+            return Ok(convert::part_mesh(mesh));
+        };
+        let mut cached = cache.take_or_decode(brep).map_err(failed)?;
+        let mesh = bridge::ffi::tessellate_shape(cached.shape.pin_mut(), &p, &sink);
+        // After a failure the shape may hold a half-built triangulation: not worth keeping.
+        if mesh.is_ok() {
+            cache.put_back(cached);
+        }
+        Ok(convert::part_mesh(mesh.map_err(failed)?))
     }
 
     fn version(&self) -> String {

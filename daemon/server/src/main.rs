@@ -81,7 +81,7 @@ fn main() {
         .init();
     if let Some(Command::Worker { memory_limit }) = args.command {
         if let Err(e) = cadmesh_workers::serve(
-            &cadmesh_occt::OcctKernel,
+            &cadmesh_occt::OcctKernel::with_shape_cache(cadmesh_workers::SHAPE_CACHE_BYTES),
             std::io::stdin(),
             std::io::stdout(),
             memory_limit,

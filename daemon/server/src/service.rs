@@ -49,22 +49,20 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// A progress that streams its events through `tx` and cancels the work when the client has
-/// gone (the stream's receiver dropped).
+/// A progress that streams its events through `tx` and cancels the work as soon as the client
+/// has gone (the stream's receiver dropped). The watch holds only a weak sender: a strong one
+/// would keep the response stream open after the work ends, and the client would hang.
 fn streamed<T: Send + 'static>(
     tx: &mpsc::Sender<Result<T, Status>>,
     wrap: impl Fn(&ProgressEvent) -> T + Send + Sync + 'static,
 ) -> Progress {
-    let root = Progress::silent();
-    let stop = root.clone();
+    let watch = tx.downgrade();
     let tx = tx.clone();
-    root.reporting(move |e| {
-        if tx.is_closed() {
-            stop.cancel();
-        } else {
+    Progress::silent()
+        .cancelled_when(move || watch.upgrade().is_none_or(|tx| tx.is_closed()))
+        .reporting(move |e| {
             let _ = tx.try_send(Ok(wrap(e)));
-        }
-    })
+        })
 }
 
 fn progress_pb(e: &ProgressEvent) -> pb::Progress {

@@ -19,4 +19,8 @@ pub mod protocol;
 mod worker;
 
 pub use pool::{WorkerCommand, WorkerPool};
+
+/// How much B-rep (by encoded size) a worker keeps decoded between requests, so that tuning a
+/// part again and again decodes it once. A few large parts or many small ones.
+pub const SHAPE_CACHE_BYTES: usize = 64 << 20;
 pub use worker::serve;
