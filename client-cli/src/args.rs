@@ -34,6 +34,10 @@ pub struct Cli {
         hide_env_values = true
     )]
     pub token: Option<String>,
+    /// CA certificate (PEM) that signed the daemon's TLS certificate, for https:// servers
+    /// with a private CA or a self-signed certificate.
+    #[arg(long, global = true, env = "CADMESH_CA_CERT", value_name = "FILE")]
+    pub ca_cert: Option<PathBuf>,
     /// Run OpenCascade in worker processes (one per core), so that a crash or hang on a hostile
     /// file fails that part or file with a message instead of taking the command down.
     #[arg(long, global = true)]
@@ -152,11 +156,7 @@ impl MeshArgs {
 
 /// `cadmesh worker`.
 #[derive(Debug, Args)]
-pub struct WorkerArgs {
-    /// Cap the worker's address space at this many bytes.
-    #[arg(long, value_name = "BYTES")]
-    pub memory_limit: Option<u64>,
-}
+pub struct WorkerArgs {}
 
 /// `cadmesh convert`.
 #[derive(Debug, Args)]

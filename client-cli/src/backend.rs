@@ -12,7 +12,7 @@ use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
 use serde_json::{json, Value};
 use std::path::Path;
-use tonic::transport::Channel;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
 /// Daemon unreachable or refusing us.
 pub const EXIT_SERVER: i32 = 7;
@@ -294,6 +294,17 @@ pub struct Remote {
 /// A gRPC status as a CLI failure: the daemon's message, the exit code of its kind.
 pub fn status_failure(s: tonic::Status) -> Failure {
     use tonic::Code;
+    // Transport failures arrive as statuses too, and only they carry a source error (a status
+    // the daemon sent has none): they are the connection's fault, not the file's.
+    if std::error::Error::source(&s).is_some() {
+        return Failure::new(
+            EXIT_SERVER,
+            format!(
+                "the connection to cadmeshd failed: {} (an http:// URL for a daemon that serves TLS? use https://)",
+                s.message()
+            ),
+        );
+    }
     let code = match s.code() {
         Code::InvalidArgument => EXIT_USAGE,
         Code::NotFound | Code::FailedPrecondition | Code::PermissionDenied => EXIT_INPUT,
@@ -305,8 +316,36 @@ pub fn status_failure(s: tonic::Status) -> Failure {
 }
 
 impl Remote {
-    /// Connects to `url`.
-    pub fn connect(url: &str, token: Option<String>) -> Result<Remote, Failure> {
+    /// Connects to `url`; `https://` URLs use TLS, trusting `ca_cert` (PEM) when given and the
+    /// public web roots otherwise.
+    pub fn connect(
+        url: &str,
+        token: Option<String>,
+        ca_cert: Option<&Path>,
+    ) -> Result<Remote, Failure> {
+        let unreachable = |e: &dyn std::fmt::Display| {
+            Failure::new(EXIT_SERVER, format!("cannot reach cadmeshd at {url}: {e}"))
+        };
+        let mut endpoint = Endpoint::from_shared(url.to_owned())
+            .map_err(|e| Failure::new(EXIT_USAGE, format!("--server {url}: not a URL ({e})")))?;
+        if url.starts_with("https://") {
+            let mut tls = ClientTlsConfig::new();
+            tls = match ca_cert {
+                Some(path) => {
+                    let pem = std::fs::read(path).map_err(|e| {
+                        Failure::new(EXIT_USAGE, format!("--ca-cert {}: {e}", path.display()))
+                    })?;
+                    tls.ca_certificate(Certificate::from_pem(pem))
+                }
+                None => tls.with_webpki_roots(),
+            };
+            endpoint = endpoint.tls_config(tls).map_err(|e| unreachable(&e))?;
+        } else if ca_cert.is_some() {
+            return Err(Failure::new(
+                EXIT_USAGE,
+                format!("--ca-cert is for TLS: use an https:// URL, not {url}"),
+            ));
+        }
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()
@@ -314,11 +353,10 @@ impl Remote {
             .map_err(|e| {
                 Failure::new(EXIT_SERVER, format!("cannot start the client runtime: {e}"))
             })?;
-        let client = rt
-            .block_on(CadmeshClient::connect(url.to_owned()))
-            .map_err(|e| {
-                Failure::new(EXIT_SERVER, format!("cannot reach cadmeshd at {url}: {e}"))
-            })?;
+        let channel = rt
+            .block_on(endpoint.connect())
+            .map_err(|e| unreachable(&DisplayChain(&e)))?;
+        let client = CadmeshClient::new(channel);
         Ok(Remote {
             rt,
             client,
@@ -435,5 +473,21 @@ impl Remote {
                 _ => Err(Failure::new(EXIT_SERVER, "the export stream ended early")),
             }
         })
+    }
+}
+
+/// An error with its sources ("transport error: tls handshake: invalid certificate"): tonic's
+/// top-level message alone says only "transport error".
+struct DisplayChain<'a>(&'a dyn std::error::Error);
+
+impl std::fmt::Display for DisplayChain<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)?;
+        let mut source = self.0.source();
+        while let Some(e) = source {
+            write!(f, ": {e}")?;
+            source = e.source();
+        }
+        Ok(())
     }
 }

@@ -51,7 +51,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         _ => cadmesh_engine::engine::Limits::default(),
     };
     if let Some(url) = &cli.server {
-        let mut remote = backend::Remote::connect(url, cli.token.clone())?;
+        let mut remote = backend::Remote::connect(url, cli.token.clone(), cli.ca_cert.as_deref())?;
         return match &cli.command {
             Command::Convert(a) => convert::run_remote(&mut remote, a, &ui),
             Command::Inspect(_) => Err(Failure::new(
@@ -106,12 +106,11 @@ fn scene_command(
 }
 
 /// The worker loop: OCCT requests on stdin, answers on stdout, until stdin closes.
-fn worker(args: &args::WorkerArgs) -> Result<(), Failure> {
+fn worker(_: &args::WorkerArgs) -> Result<(), Failure> {
     cadmesh_workers::serve(
         &cadmesh_occt::OcctKernel::with_shape_cache(cadmesh_workers::SHAPE_CACHE_BYTES),
         std::io::stdin(),
         std::io::stdout(),
-        args.memory_limit,
     )
     .map_err(|e| Failure::new(failure::EXIT_CONVERT, format!("worker: {e}")))
 }

@@ -3,6 +3,7 @@
 //! (fbxcel-dom and the `gltf` crate in-process; ufbx, trimesh and the Khronos validator as
 //! subprocesses installed by `scripts/setup.sh`).
 
+pub mod daemon;
 pub mod readers;
 
 use std::path::{Path, PathBuf};

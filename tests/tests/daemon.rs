@@ -3,66 +3,10 @@
 
 use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
+use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::fixture;
-use std::io::{BufRead, BufReader};
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 use tonic::transport::Channel;
-
-struct Daemon {
-    child: Child,
-    url: String,
-}
-
-impl Daemon {
-    fn start(data: &Path, extra: &[&str]) -> Daemon {
-        let bin = cadmesh_tests::cadmesh_bin().with_file_name("cadmeshd");
-        let mut child = Command::new(bin)
-            .args(["--listen", "127.0.0.1:0", "--workers", "2", "--data-dir"])
-            .arg(data)
-            .arg("--allow-dir")
-            .arg(fixture(""))
-            .args(extra)
-            .env("CADMESH_LOG", "warn")
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("start cadmeshd");
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let addr = line
-            .trim()
-            .strip_prefix("cadmeshd listening on ")
-            .unwrap_or_else(|| panic!("{line:?}"));
-        Daemon {
-            child,
-            url: format!("http://{addr}"),
-        }
-    }
-
-    async fn client(&self) -> CadmeshClient<Channel> {
-        CadmeshClient::connect(self.url.clone())
-            .await
-            .expect("connect")
-    }
-
-    /// SIGTERM, then wait: the daemon finishes and flushes the cache.
-    fn stop(mut self) {
-        let pid = self.child.id().to_string();
-        Command::new("kill").args(["-TERM", &pid]).status().unwrap();
-        let status = self.child.wait().unwrap();
-        assert!(status.success(), "cadmeshd exited with {status}");
-    }
-}
-
-impl Drop for Daemon {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 async fn import(c: &mut CadmeshClient<Channel>, file: &str) -> pb::ImportResult {
     let request = pb::ImportPathRequest {
@@ -539,5 +483,69 @@ async fn bad_uploads_get_precise_codes_and_good_ones_import() {
         .await
         .unwrap();
     assert_eq!(ok.scene.unwrap().parts[0].name, "Plate 120x80 with holes");
+    daemon.stop();
+}
+
+#[test]
+fn tls_and_a_token_guard_the_daemon() {
+    let dir = tempfile::tempdir().unwrap();
+    let cert = rcgen::generate_simple_self_signed(vec!["localhost".to_owned()]).unwrap();
+    let (cert_pem, key_pem) = (dir.path().join("cert.pem"), dir.path().join("key.pem"));
+    std::fs::write(&cert_pem, cert.cert.pem()).unwrap();
+    std::fs::write(&key_pem, cert.key_pair.serialize_pem()).unwrap();
+    let token = dir.path().join("token");
+    std::fs::write(&token, "s3cret\n").unwrap();
+    let data = dir.path().join("data");
+    let (c, k, t) = (
+        cert_pem.to_str().unwrap(),
+        key_pem.to_str().unwrap(),
+        token.to_str().unwrap(),
+    );
+    let daemon = Daemon::start(&data, &["--tls-cert", c, "--tls-key", k, "--token-file", t]);
+    let url = format!("https://localhost:{}", daemon.port());
+    let scenes = cli_json(&[
+        "--server",
+        &url,
+        "--ca-cert",
+        c,
+        "--token",
+        "s3cret",
+        "scenes",
+        "--json",
+    ]);
+    assert!(scenes.is_array() || scenes.is_object(), "{scenes}");
+
+    let fails = |args: &[&str], expect: &str| {
+        let o = cadmesh_tests::run(args);
+        let err = cadmesh_tests::stderr(&o);
+        assert_eq!(o.status.code(), Some(7), "{args:?}: {err}");
+        assert!(err.contains(expect), "{args:?}: {err}");
+    };
+    fails(
+        &[
+            "--server",
+            &url,
+            "--ca-cert",
+            c,
+            "--token",
+            "wrong",
+            "scenes",
+        ],
+        "bearer token",
+    );
+    fails(
+        &["--server", &url, "--ca-cert", c, "scenes"],
+        "bearer token",
+    );
+    // A certificate nobody vouches for, and plaintext to a TLS port, do not connect.
+    fails(
+        &["--server", &url, "--token", "s3cret", "scenes"],
+        "cannot reach cadmeshd",
+    );
+    let plain = format!("http://127.0.0.1:{}", daemon.port());
+    fails(
+        &["--server", &plain, "--token", "s3cret", "scenes"],
+        "use https://",
+    );
     daemon.stop();
 }

@@ -360,6 +360,9 @@ impl Engine {
                         self.limits.part_time_budget.as_secs_f64(),
                         kernel_params.deflection
                     )),
+                    e @ KernelError::OutOfMemory { .. } => {
+                        part_err(PartFailure::OutOfMemory, e.to_string())
+                    }
                     e => part_err(PartFailure::Kernel, e.to_string()),
                 }
             }

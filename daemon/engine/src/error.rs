@@ -20,6 +20,8 @@ pub enum PartFailure {
     OverTime,
     /// The kernel failed (or the cache did).
     Kernel,
+    /// Meshing needed more memory than allowed.
+    OutOfMemory,
 }
 
 /// What can go wrong in the engine.

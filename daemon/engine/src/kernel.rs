@@ -45,6 +45,14 @@ pub enum KernelError {
     /// The work overran its time budget.
     #[error("time budget exceeded")]
     TimedOut,
+    /// The process doing the work grew past its memory limit and was stopped.
+    #[error("the worker grew past its memory limit of {limit_mb} MB (at {used_mb} MB); the file or tolerance needs more memory than the daemon allows")]
+    OutOfMemory {
+        /// The limit, MB.
+        limit_mb: u64,
+        /// What it had reached when stopped, MB.
+        used_mb: u64,
+    },
 }
 
 /// An RGBA colour as the STEP file states it: sRGB components in 0..=1, alpha 1 = opaque.

@@ -234,7 +234,11 @@ mod tests {
         gone.store(true, Ordering::Relaxed);
         assert_eq!(child.stop_reason(), Some(StopReason::Cancelled));
         gone.store(false, Ordering::Relaxed);
-        assert_eq!(p.stop_reason(), Some(StopReason::Cancelled), "cancel is sticky");
+        assert_eq!(
+            p.stop_reason(),
+            Some(StopReason::Cancelled),
+            "cancel is sticky"
+        );
     }
 
     #[test]

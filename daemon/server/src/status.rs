@@ -7,7 +7,8 @@ use cadmesh_engine::Error;
 use tonic::{Code, Status};
 
 /// The status for an engine error: the code says what kind of failure it is, the message (the
-/// engine's, which names the file, part or field) says which.
+/// engine's, which names the file, part or field) says which. Logged once here, in the span
+/// of the request.
 pub fn status(e: Error) -> Status {
     let code = match &e {
         Error::Source(SourceError::Io { source, .. })
@@ -23,7 +24,7 @@ pub fn status(e: Error) -> Status {
         Error::Import { source, .. } => kernel_code(source),
         Error::Params(_) => Code::InvalidArgument,
         Error::Part { kind, .. } | Error::NothingMeshed { kind, .. } => match kind {
-            PartFailure::OverBudget => Code::ResourceExhausted,
+            PartFailure::OverBudget | PartFailure::OutOfMemory => Code::ResourceExhausted,
             PartFailure::OverTime => Code::DeadlineExceeded,
             PartFailure::Kernel => Code::Internal,
         },
@@ -32,6 +33,7 @@ pub fn status(e: Error) -> Status {
         Error::Export(_) => Code::Internal,
         Error::Cancelled => Code::Cancelled,
     };
+    tracing::warn!(?code, "{e}");
     Status::new(code, e.to_string())
 }
 
@@ -40,5 +42,6 @@ fn kernel_code(e: &KernelError) -> Code {
         KernelError::Failed(_) => Code::FailedPrecondition,
         KernelError::Cancelled => Code::Cancelled,
         KernelError::TimedOut => Code::DeadlineExceeded,
+        KernelError::OutOfMemory { .. } => Code::ResourceExhausted,
     }
 }

@@ -8,7 +8,7 @@
 //! worker is replaced, and every other request goes on. [`serve`] is the worker's side.
 //!
 //! **Boundary**: no OCCT here and no `unsafe`: the worker side takes any [`Kernel`] (the CLI
-//! hands it the OCCT bridge); memory limits use `setrlimit` through the safe `rlimit` crate.
+//! hands it the OCCT bridge); the pool watches each worker's resident memory in `/proc`.
 //!
 //! [`Kernel`]: cadmesh_engine::kernel::Kernel
 #![deny(missing_docs)]

@@ -38,6 +38,8 @@ pub struct WorkerPool {
 struct Inner {
     command: WorkerCommand,
     size: usize,
+    /// Resident-memory limit of each worker, bytes.
+    memory_limit: Option<u64>,
     state: Mutex<State>,
     changed: Condvar,
     next_id: AtomicU64,
@@ -79,10 +81,23 @@ fn describe_exit(status: Option<ExitStatus>) -> String {
 impl WorkerPool {
     /// A pool of at most `size` workers started with `command` (none started yet).
     pub fn new(command: WorkerCommand, size: usize) -> WorkerPool {
+        WorkerPool::with_memory_limit(command, size, None)
+    }
+
+    /// A pool whose workers are stopped when their resident memory passes `limit` bytes; the
+    /// request fails with [`KernelError::OutOfMemory`]. Resident memory is watched every 50 ms
+    /// rather than capped with `setrlimit`: an address-space cap makes thread creation fail,
+    /// and OCCT's thread pool then waits forever for threads that never started.
+    pub fn with_memory_limit(
+        command: WorkerCommand,
+        size: usize,
+        limit: Option<u64>,
+    ) -> WorkerPool {
         WorkerPool {
             inner: Arc::new(Inner {
                 command,
                 size: size.max(1),
+                memory_limit: limit,
                 state: Mutex::new(State::default()),
                 changed: Condvar::new(),
                 next_id: AtomicU64::new(1),
@@ -246,24 +261,44 @@ impl WorkerPool {
                         "the worker process {how} while {what}"
                     )));
                 }
-                Err(RecvTimeoutError::Timeout) => match progress.stop_reason() {
-                    Some(StopReason::Cancelled) => {
-                        self.discard(worker);
-                        return Err(KernelError::Cancelled);
-                    }
-                    Some(StopReason::TimedOut) => {
-                        // The worker stops itself at the same budget; kill it if it cannot.
-                        let since = *overran.get_or_insert_with(Instant::now);
-                        if since.elapsed() > GRACE {
+                Err(RecvTimeoutError::Timeout) => {
+                    if let Some(limit) = self.inner.memory_limit {
+                        let used = resident_bytes(worker.pid()).unwrap_or(0);
+                        if used > limit {
                             self.discard(worker);
-                            return Err(KernelError::TimedOut);
+                            return Err(KernelError::OutOfMemory {
+                                limit_mb: limit >> 20,
+                                used_mb: used >> 20,
+                            });
                         }
                     }
-                    None => {}
-                },
+                    match progress.stop_reason() {
+                        Some(StopReason::Cancelled) => {
+                            self.discard(worker);
+                            return Err(KernelError::Cancelled);
+                        }
+                        Some(StopReason::TimedOut) => {
+                            // The worker stops itself at the same budget; kill it if it cannot.
+                            let since = *overran.get_or_insert_with(Instant::now);
+                            if since.elapsed() > GRACE {
+                                self.discard(worker);
+                                return Err(KernelError::TimedOut);
+                            }
+                        }
+                        None => {}
+                    }
+                }
             }
         }
     }
+}
+
+/// A process's resident memory, from `/proc/PID/status` (Linux).
+fn resident_bytes(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 fn unexpected(what: &str) -> KernelError {

@@ -9,17 +9,12 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 /// Serves requests from `input` on `kernel` until `input` closes. Progress goes out as it comes
-/// (from the kernel's threads too, hence the shared writer). With `memory_limit` (bytes), the
-/// process's address space is capped first, so a blow-up fails here and not on the machine.
+/// (from the kernel's threads too, hence the shared writer). Memory is the pool's to watch.
 pub fn serve(
     kernel: &dyn Kernel,
     input: impl io::Read,
     output: impl Write + Send + 'static,
-    memory_limit: Option<u64>,
 ) -> io::Result<()> {
-    if let Some(limit) = memory_limit {
-        rlimit::setrlimit(rlimit::Resource::AS, limit, limit)?;
-    }
     let mut input = BufReader::new(input);
     let output = Arc::new(Mutex::new(BufWriter::new(output)));
     while let Some(request) = protocol::read_frame::<Request>(&mut input)? {

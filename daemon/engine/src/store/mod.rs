@@ -3,14 +3,22 @@
 //! Trees and keys:
 //! - `scenes`: scene id → scene record ([`records`]);
 //! - `breps`: B-rep key (content hash) → the kernel's B-rep bytes;
-//! - `meshes`: mesh revision ‖ B-rep key ‖ tessellation params → mesh record.
+//! - `meshes`: mesh revision ‖ B-rep key ‖ tessellation params → mesh record;
+//! - `used`: kind ‖ key → last use (ms since the epoch), kept only under a size limit
+//!   ([`limit`]).
 //!
 //! **Invariant**: a scene is written only after all its B-reps, so a scene in the store can
 //! always be tessellated. Records are explicit versioned encodings, never engine structs.
 //! Every handle of one process shares one `sled::Db` (sled allows one process per directory).
 
 pub mod codec;
+mod limit;
 pub mod records;
+
+pub use limit::Trimmed;
+use limit::{used_key, Kind};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 use crate::mesh::Mesh;
 use crate::scene::{BrepKey, Scene, SceneId};
@@ -48,7 +56,16 @@ pub struct Store {
     scenes: sled::Tree,
     breps: sled::Tree,
     meshes: sled::Tree,
+    used: sled::Tree,
+    limit: Arc<SizeLimit>,
     dir: PathBuf,
+}
+
+struct SizeLimit {
+    max_bytes: Option<u64>,
+    /// Stored bytes (keys and values of scenes, B-reps and meshes), counted only under a limit.
+    size: AtomicU64,
+    trimming: Mutex<()>,
 }
 
 /// A scene's listing entry.
@@ -65,8 +82,14 @@ pub struct SceneListing {
 }
 
 impl Store {
-    /// Opens (creating if needed) the cache in `dir`.
+    /// Opens (creating if needed) the cache in `dir`, without a size limit.
     pub fn open(dir: &Path) -> Result<Store, StoreError> {
+        Store::open_with_limit(dir, None)
+    }
+
+    /// Opens the cache in `dir`; with `max_bytes`, least recently used records are evicted to
+    /// keep it below that size (see [`limit`](self::limit) for the order).
+    pub fn open_with_limit(dir: &Path, max_bytes: Option<u64>) -> Result<Store, StoreError> {
         let open_err = |source: sled::Error| {
             // sled reports a held lock as an I/O error whose text names the lock.
             let hint = if source.to_string().contains("acquire lock") {
@@ -86,13 +109,74 @@ impl Store {
             .cache_capacity(256 << 20)
             .open()
             .map_err(open_err)?;
-        Ok(Store {
+        let store = Store {
             scenes: db.open_tree("scenes")?,
             breps: db.open_tree("breps")?,
             meshes: db.open_tree("meshes")?,
+            used: db.open_tree("used")?,
             db,
+            limit: Arc::new(SizeLimit {
+                max_bytes,
+                size: AtomicU64::new(0),
+                trimming: Mutex::new(()),
+            }),
             dir: dir.to_owned(),
-        })
+        };
+        if max_bytes.is_some() {
+            let mut size = 0;
+            for tree in [&store.scenes, &store.breps, &store.meshes] {
+                for item in tree.iter() {
+                    let (k, v) = item?;
+                    size += (k.len() + v.len()) as u64;
+                }
+            }
+            store.limit.size.store(size, Ordering::Relaxed);
+            store.enforce_limit(None)?;
+        }
+        Ok(store)
+    }
+
+    /// Stored bytes (keys and values), counted only when the store has a size limit.
+    pub fn size(&self) -> u64 {
+        self.limit.size.load(Ordering::Relaxed)
+    }
+
+    /// The size limit, if any.
+    pub fn size_limit(&self) -> Option<u64> {
+        self.limit.max_bytes
+    }
+
+    fn grow(&self, bytes: usize) {
+        self.limit.size.fetch_add(bytes as u64, Ordering::Relaxed);
+    }
+
+    fn shrink(&self, bytes: u64) {
+        let _ = self
+            .limit
+            .size
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |s| {
+                Some(s.saturating_sub(bytes))
+            });
+    }
+
+    /// Inserts into `tree`, keeping the size count.
+    fn insert(&self, tree: &sled::Tree, key: &[u8], value: &[u8]) -> Result<(), StoreError> {
+        if let Some(old) = tree.insert(key, value)? {
+            self.shrink((key.len() + old.len()) as u64);
+        }
+        self.grow(key.len() + value.len());
+        Ok(())
+    }
+
+    /// Records a use of a scene or mesh, for least-recently-used eviction.
+    fn touch(&self, kind: Kind, key: &[u8]) -> Result<(), StoreError> {
+        if self.limit.max_bytes.is_some() {
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_millis() as u64);
+            self.used.insert(used_key(kind, key), &now.to_be_bytes())?;
+        }
+        Ok(())
     }
 
     /// The data directory.
@@ -103,29 +187,48 @@ impl Store {
     /// The scene with `id`, if stored.
     pub fn scene(&self, id: &SceneId) -> Result<Option<Scene>, StoreError> {
         match self.scenes.get(id.0.as_bytes())? {
-            Some(bytes) => Ok(Some(records::decode_scene(&bytes)?)),
+            Some(bytes) => {
+                let scene = records::decode_scene(&bytes)?;
+                self.touch(Kind::Scene, id.0.as_bytes())?;
+                Ok(Some(scene))
+            }
             None => Ok(None),
         }
     }
 
-    /// Stores a scene and its B-reps (B-reps first).
+    /// Stores a scene and its B-reps (B-reps first). B-reps are content-addressed: those
+    /// already stored (shared with another scene) are not written again.
     pub fn put_scene(&self, scene: &Scene, breps: &[(BrepKey, Vec<u8>)]) -> Result<(), StoreError> {
+        // Trimming must not see the new B-reps before the scene that refers to them.
+        let writing = lock(&self.limit.trimming);
         let mut batch = sled::Batch::default();
         for (key, bytes) in breps {
-            batch.insert(&key.0[..], bytes.as_slice());
+            if !self.breps.contains_key(key.0)? {
+                batch.insert(&key.0[..], bytes.as_slice());
+                self.grow(key.0.len() + bytes.len());
+            }
         }
         self.breps.apply_batch(batch)?;
         self.breps.flush()?;
-        self.scenes
-            .insert(scene.id.0.as_bytes(), records::encode_scene(scene))?;
+        self.insert(
+            &self.scenes,
+            scene.id.0.as_bytes(),
+            &records::encode_scene(scene),
+        )?;
+        self.touch(Kind::Scene, scene.id.0.as_bytes())?;
+        drop(writing);
+        self.enforce_limit(Some(scene.id.0.as_bytes()))?;
         Ok(())
     }
 
     /// Replaces a stored scene's record (e.g. after per-part parameters changed).
     pub fn update_scene(&self, scene: &Scene) -> Result<(), StoreError> {
-        self.scenes
-            .insert(scene.id.0.as_bytes(), records::encode_scene(scene))?;
-        Ok(())
+        self.insert(
+            &self.scenes,
+            scene.id.0.as_bytes(),
+            &records::encode_scene(scene),
+        )?;
+        self.touch(Kind::Scene, scene.id.0.as_bytes())
     }
 
     /// All stored scenes.
@@ -144,9 +247,16 @@ impl Store {
         Ok(out)
     }
 
-    /// Removes a scene (its B-reps and meshes stay: other scenes may share them).
+    /// Removes a scene, and the B-reps and meshes that no other scene shares.
     pub fn delete_scene(&self, id: &SceneId) -> Result<bool, StoreError> {
-        Ok(self.scenes.remove(id.0.as_bytes())?.is_some())
+        let _writing = lock(&self.limit.trimming);
+        let Some(old) = self.scenes.remove(id.0.as_bytes())? else {
+            return Ok(false);
+        };
+        self.shrink((id.0.len() + old.len()) as u64);
+        self.used.remove(used_key(Kind::Scene, id.0.as_bytes()))?;
+        self.remove_orphans(&mut 0)?;
+        Ok(true)
     }
 
     /// A B-rep's bytes.
@@ -167,8 +277,13 @@ impl Store {
         key: &BrepKey,
         params: &TessellationParams,
     ) -> Result<Option<Mesh>, StoreError> {
-        match self.meshes.get(Store::mesh_key(key, params))? {
-            Some(bytes) => Ok(Some(records::decode_mesh(&bytes)?)),
+        let key = Store::mesh_key(key, params);
+        match self.meshes.get(&key)? {
+            Some(bytes) => {
+                let mesh = records::decode_mesh(&bytes)?;
+                self.touch(Kind::Mesh, &key)?;
+                Ok(Some(mesh))
+            }
             None => Ok(None),
         }
     }
@@ -180,8 +295,10 @@ impl Store {
         params: &TessellationParams,
         mesh: &Mesh,
     ) -> Result<(), StoreError> {
-        self.meshes
-            .insert(Store::mesh_key(key, params), records::encode_mesh(mesh))?;
+        let key = Store::mesh_key(key, params);
+        self.insert(&self.meshes, &key, &records::encode_mesh(mesh))?;
+        self.touch(Kind::Mesh, &key)?;
+        self.enforce_limit(None)?;
         Ok(())
     }
 
@@ -190,6 +307,10 @@ impl Store {
         self.db.flush()?;
         Ok(())
     }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 /// The default data directory: `$CADMESH_DATA_DIR`, else `$XDG_DATA_HOME/cadmesh`, else
@@ -266,6 +387,57 @@ mod tests {
             Some(mesh)
         );
         assert_eq!(store.scenes().unwrap().len(), 1);
+    }
+
+    fn scene_with(id: &str, brep: u8) -> Scene {
+        let mut s = scene();
+        s.id = SceneId(id.into());
+        s.prototypes[0].brep = BrepKey([brep; 32]);
+        s
+    }
+
+    #[test]
+    fn the_size_limit_evicts_meshes_then_the_least_recently_used_scene() {
+        let dir = tempfile::tempdir().unwrap();
+        let mesh = crate::mesh::tests_support::tetrahedron();
+        let limit = 10_000;
+        let store = Store::open_with_limit(dir.path(), Some(limit)).unwrap();
+        let tick = || std::thread::sleep(std::time::Duration::from_millis(3));
+        for (id, b) in [("a", 1), ("b", 2)] {
+            store
+                .put_scene(&scene_with(id, b), &[(BrepKey([b; 32]), vec![b; 3000])])
+                .unwrap();
+            store
+                .put_mesh(&BrepKey([b; 32]), &Default::default(), &mesh)
+                .unwrap();
+            tick();
+        }
+        // `a` used after `b`: `b` is now the least recently used scene.
+        store.scene(&SceneId("a".into())).unwrap().unwrap();
+        tick();
+        assert!(store.size() < limit, "{}", store.size());
+        store
+            .put_scene(&scene_with("c", 3), &[(BrepKey([3; 32]), vec![3; 3000])])
+            .unwrap();
+        assert!(store.size() <= limit, "{}", store.size());
+        let present = |id: &str| store.scenes.contains_key(id).unwrap();
+        assert!(present("a") && present("c") && !present("b"));
+        assert_eq!(
+            store.brep(&BrepKey([2; 32])).unwrap(),
+            None,
+            "b's B-rep went with it"
+        );
+        assert_eq!(store.meshes.len(), 0, "meshes go before any scene");
+
+        // Reopening counts the same size; deleting frees what only that scene held.
+        let size = store.size();
+        drop(store);
+        let store = Store::open_with_limit(dir.path(), Some(limit)).unwrap();
+        assert_eq!(store.size(), size);
+        assert!(store.delete_scene(&SceneId("c".into())).unwrap());
+        assert_eq!(store.brep(&BrepKey([3; 32])).unwrap(), None);
+        assert!(store.brep(&BrepKey([1; 32])).unwrap().is_some());
+        assert!(store.size() < size - 3000);
     }
 
     #[test]

@@ -1,0 +1,327 @@
+//! The daemon's settings: flags, else environment, else the config file, else defaults.
+//!
+//! Every setting has the same name in all three places: `--part-time-budget`,
+//! `CADMESH_PART_BUDGET`, `part_time_budget = 120` in the TOML file given by `--config`.
+
+use clap::{Parser, Subcommand};
+use serde::Deserialize;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// The cadmesh daemon: a shared cache of CAD scenes behind a gRPC API.
+#[derive(Debug, Parser)]
+#[command(name = "cadmeshd", version, about)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// A TOML file with any of the settings below (flags and environment win over it).
+    #[arg(long, env = "CADMESH_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Address to listen on [default: 127.0.0.1:50551]. Anything but loopback requires TLS or
+    /// a token.
+    #[arg(long, env = "CADMESH_LISTEN")]
+    pub listen: Option<SocketAddr>,
+    /// The cache directory [default: $XDG_DATA_HOME/cadmesh].
+    #[arg(long, env = "CADMESH_DATA_DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// Directories whose files ImportPath may read (repeat, or ':'-separated in the environment).
+    #[arg(long = "allow-dir", env = "CADMESH_ALLOW_DIRS", value_delimiter = ':')]
+    pub allow_dirs: Vec<PathBuf>,
+    /// Worker processes for OCCT work [default: one per core].
+    #[arg(long, env = "CADMESH_WORKERS")]
+    pub workers: Option<usize>,
+    /// Resident-memory limit of each worker, e.g. 8G: a request whose worker grows past it
+    /// fails with RESOURCE_EXHAUSTED and the worker is replaced [default: no limit].
+    #[arg(long, env = "CADMESH_WORKER_MEMORY")]
+    pub worker_memory_limit: Option<String>,
+    /// Bearer token every call must carry ("authorization: Bearer TOKEN").
+    #[arg(long, env = "CADMESH_TOKEN")]
+    pub token: Option<String>,
+    /// A file holding the bearer token (keeps it out of `ps` and of the config file).
+    #[arg(long, env = "CADMESH_TOKEN_FILE")]
+    pub token_file: Option<PathBuf>,
+    /// TLS certificate chain, PEM; with --tls-key, the daemon serves TLS only.
+    #[arg(long, env = "CADMESH_TLS_CERT", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// TLS private key, PEM.
+    #[arg(long, env = "CADMESH_TLS_KEY", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Largest upload accepted, e.g. 2G [default: 2G].
+    #[arg(long, env = "CADMESH_MAX_UPLOAD")]
+    pub max_upload_bytes: Option<String>,
+    /// Size the cache is kept under, e.g. 20G; least recently used meshes, then scenes, are
+    /// evicted [default: no limit].
+    #[arg(long, env = "CADMESH_CACHE_LIMIT")]
+    pub cache_size_limit: Option<String>,
+    /// Longest one part may take to mesh, seconds [default: 120].
+    #[arg(long, env = "CADMESH_PART_BUDGET")]
+    pub part_time_budget: Option<f64>,
+    /// Longest one STEP import may take, seconds [default: 600].
+    #[arg(long, env = "CADMESH_IMPORT_BUDGET")]
+    pub import_time_budget: Option<f64>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Serve OCCT requests on stdin/stdout (started by the daemon itself).
+    #[command(hide = true)]
+    Worker,
+}
+
+/// The config file: the same settings, snake_case.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    listen: Option<SocketAddr>,
+    data_dir: Option<PathBuf>,
+    allow_dirs: Option<Vec<PathBuf>>,
+    workers: Option<usize>,
+    worker_memory_limit: Option<Size>,
+    token: Option<String>,
+    token_file: Option<PathBuf>,
+    tls_cert: Option<PathBuf>,
+    tls_key: Option<PathBuf>,
+    max_upload_bytes: Option<Size>,
+    cache_size_limit: Option<Size>,
+    part_time_budget: Option<f64>,
+    import_time_budget: Option<f64>,
+}
+
+/// A size in a config file: bytes, or a string such as "20G".
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Size {
+    Bytes(u64),
+    Text(String),
+}
+
+/// TLS identity files.
+#[derive(Debug, Clone)]
+pub struct Tls {
+    pub cert: PathBuf,
+    pub key: PathBuf,
+}
+
+/// The settings the daemon runs with.
+#[derive(Debug)]
+pub struct Settings {
+    pub listen: SocketAddr,
+    pub data_dir: Option<PathBuf>,
+    pub allow_dirs: Vec<PathBuf>,
+    pub workers: Option<usize>,
+    pub worker_memory_limit: Option<u64>,
+    pub token: Option<String>,
+    pub tls: Option<Tls>,
+    pub max_upload_bytes: u64,
+    pub cache_size_limit: Option<u64>,
+    pub part_time_budget: Duration,
+    pub import_time_budget: Duration,
+}
+
+impl Settings {
+    /// Flags and environment (`args`) over the config file over the defaults.
+    pub fn resolve(args: Args) -> Result<Settings, String> {
+        let file = match &args.config {
+            Some(path) => read_file(path)?,
+            None => File::default(),
+        };
+        let origin = |flag: &str| match &args.config {
+            Some(path) => format!(
+                "--{flag} (or {} in {})",
+                flag.replace('-', "_"),
+                path.display()
+            ),
+            None => format!("--{flag}"),
+        };
+        let size = |arg: Option<String>, file: Option<Size>, flag: &str| -> Result<_, String> {
+            match (arg, file) {
+                (Some(text), _) | (None, Some(Size::Text(text))) => parse_size(&text)
+                    .map(Some)
+                    .map_err(|e| format!("{}: {e}", origin(flag))),
+                (None, Some(Size::Bytes(n))) => Ok(Some(n)),
+                (None, None) => Ok(None),
+            }
+        };
+        let seconds = |value: Option<f64>, default: f64, flag: &str| {
+            let secs = value.unwrap_or(default);
+            if secs > 0.0 && secs.is_finite() {
+                Ok(Duration::from_secs_f64(secs))
+            } else {
+                Err(format!(
+                    "{}: must be a positive number of seconds, got {secs}",
+                    origin(flag)
+                ))
+            }
+        };
+        let token = match (
+            args.token.or(file.token),
+            args.token_file.or(file.token_file),
+        ) {
+            (Some(_), Some(_)) => return Err("give the token or a token file, not both".into()),
+            (Some(token), None) => Some(token),
+            (None, Some(path)) => Some(read_token(&path)?),
+            (None, None) => None,
+        };
+        let tls = match (
+            args.tls_cert.or(file.tls_cert),
+            args.tls_key.or(file.tls_key),
+        ) {
+            (Some(cert), Some(key)) => Some(Tls { cert, key }),
+            (None, None) => None,
+            _ => return Err("TLS needs both a certificate (tls_cert) and a key (tls_key)".into()),
+        };
+        let settings = Settings {
+            listen: args
+                .listen
+                .or(file.listen)
+                .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], 50551))),
+            data_dir: args.data_dir.or(file.data_dir),
+            allow_dirs: if args.allow_dirs.is_empty() {
+                file.allow_dirs.unwrap_or_default()
+            } else {
+                args.allow_dirs
+            },
+            workers: args.workers.or(file.workers),
+            worker_memory_limit: size(
+                args.worker_memory_limit,
+                file.worker_memory_limit,
+                "worker-memory-limit",
+            )?,
+            token,
+            tls,
+            max_upload_bytes: size(
+                args.max_upload_bytes,
+                file.max_upload_bytes,
+                "max-upload-bytes",
+            )?
+            .unwrap_or(2 << 30),
+            cache_size_limit: size(
+                args.cache_size_limit,
+                file.cache_size_limit,
+                "cache-size-limit",
+            )?,
+            part_time_budget: seconds(
+                args.part_time_budget.or(file.part_time_budget),
+                120.0,
+                "part-time-budget",
+            )?,
+            import_time_budget: seconds(
+                args.import_time_budget.or(file.import_time_budget),
+                600.0,
+                "import-time-budget",
+            )?,
+        };
+        if settings.workers == Some(0) {
+            return Err(format!("{}: must be at least 1", origin("workers")));
+        }
+        if !settings.listen.ip().is_loopback() && settings.token.is_none() && settings.tls.is_none()
+        {
+            return Err(format!(
+                "refusing to listen on {} without TLS or a token: only loopback addresses are served without either",
+                settings.listen
+            ));
+        }
+        Ok(settings)
+    }
+}
+
+fn read_file(path: &Path) -> Result<File, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read the config file {}: {e}", path.display()))?;
+    toml::from_str(&text).map_err(|e| format!("config file {}: {e}", path.display()))
+}
+
+fn read_token(path: &Path) -> Result<String, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read the token file {}: {e}", path.display()))?;
+    let token = text.trim();
+    if token.is_empty() {
+        return Err(format!("the token file {} is empty", path.display()));
+    }
+    Ok(token.to_owned())
+}
+
+/// "1048576", "512M", "20G", "1.5T" (binary multiples; a trailing "B" or "iB" is allowed).
+fn parse_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let t = t
+        .strip_suffix("iB")
+        .or_else(|| t.strip_suffix('B'))
+        .unwrap_or(t);
+    let (number, scale) = match t.char_indices().last() {
+        Some((i, c)) if c.is_ascii_alphabetic() => {
+            let scale = match c.to_ascii_uppercase() {
+                'K' => 1u64 << 10,
+                'M' => 1 << 20,
+                'G' => 1 << 30,
+                'T' => 1 << 40,
+                _ => return Err(format!("unknown size unit in '{text}' (use K, M, G or T)")),
+            };
+            (&t[..i], scale)
+        }
+        _ => (t, 1),
+    };
+    let value: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{text}' is not a size (e.g. 512M, 20G)"))?;
+    if !(value > 0.0 && value.is_finite()) {
+        return Err(format!("'{text}' must be a positive size"));
+    }
+    Ok((value * scale as f64) as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(extra: &[&str]) -> Args {
+        Args::try_parse_from(std::iter::once("cadmeshd").chain(extra.iter().copied())).unwrap()
+    }
+
+    #[test]
+    fn sizes_read_as_people_write_them() {
+        assert_eq!(parse_size("1048576"), Ok(1 << 20));
+        assert_eq!(parse_size("512M"), Ok(512 << 20));
+        assert_eq!(parse_size("20GB"), Ok(20 << 30));
+        assert_eq!(parse_size("1.5 GiB"), Ok(3 << 29));
+        assert!(parse_size("12X").is_err());
+        assert!(parse_size("-1G").is_err());
+        assert!(parse_size("lots").is_err());
+    }
+
+    #[test]
+    fn flags_win_over_the_file_and_the_file_over_defaults() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cadmeshd.toml");
+        std::fs::write(
+            &path,
+            "listen = \"127.0.0.1:6000\"\nworkers = 3\ncache_size_limit = \"2G\"\npart_time_budget = 30\n",
+        )
+        .unwrap();
+        let config = path.to_str().unwrap();
+        let s = Settings::resolve(args(&["--config", config, "--workers", "5"])).unwrap();
+        assert_eq!(s.listen.port(), 6000);
+        assert_eq!(s.workers, Some(5));
+        assert_eq!(s.cache_size_limit, Some(2 << 30));
+        assert_eq!(s.part_time_budget, Duration::from_secs(30));
+        assert_eq!(s.import_time_budget, Duration::from_secs(600));
+        assert_eq!(s.max_upload_bytes, 2 << 30);
+    }
+
+    #[test]
+    fn bad_settings_name_what_is_wrong() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cadmeshd.toml");
+        std::fs::write(&path, "wokers = 3\n").unwrap();
+        let e = Settings::resolve(args(&["--config", path.to_str().unwrap()])).unwrap_err();
+        assert!(e.contains("wokers") && e.contains("cadmeshd.toml"), "{e}");
+        std::fs::write(&path, "part_time_budget = -1\n").unwrap();
+        let e = Settings::resolve(args(&["--config", path.to_str().unwrap()])).unwrap_err();
+        assert!(e.contains("part_time_budget") && e.contains("-1"), "{e}");
+        let e = Settings::resolve(args(&["--listen", "0.0.0.0:50551"])).unwrap_err();
+        assert!(e.contains("without TLS or a token"), "{e}");
+        assert!(Settings::resolve(args(&["--listen", "0.0.0.0:50551", "--token", "t"])).is_ok());
+    }
+}

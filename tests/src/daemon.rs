@@ -1,0 +1,105 @@
+//! The real `cadmeshd` on a loopback port, for end-to-end tests.
+
+use crate::{fixture, shared_root};
+use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use tonic::transport::Channel;
+
+/// A running daemon, killed when dropped.
+pub struct Daemon {
+    child: Child,
+    /// `http://127.0.0.1:PORT`.
+    pub url: String,
+    /// Where its log goes (warnings and errors, one line each).
+    pub log: PathBuf,
+}
+
+impl Daemon {
+    /// Starts `cadmeshd` on a free loopback port with two workers, `data` as its cache, and
+    /// the generated (and, when present, the shared) fixtures allowed; `extra` flags last.
+    pub fn start(data: &Path, extra: &[&str]) -> Daemon {
+        let bin = crate::cadmesh_bin().with_file_name("cadmeshd");
+        let log = data.join("cadmeshd.log");
+        std::fs::create_dir_all(data).expect("data dir");
+        let mut allowed = vec![fixture("")];
+        allowed.extend(shared_root());
+        let mut command = Command::new(bin);
+        command
+            .args(["--listen", "127.0.0.1:0", "--workers", "2", "--data-dir"])
+            .arg(data);
+        for dir in &allowed {
+            command.arg("--allow-dir").arg(dir);
+        }
+        let mut child = command
+            .args(extra)
+            .env("CADMESH_LOG", "warn")
+            .env("NO_COLOR", "1")
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(&log).expect("daemon log file"))
+            .spawn()
+            .expect("start cadmeshd");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().expect("piped stdout"))
+            .read_line(&mut line)
+            .expect("cadmeshd's first line");
+        let Some(addr) = line.trim().strip_prefix("cadmeshd listening on ") else {
+            let log = std::fs::read_to_string(&log).unwrap_or_default();
+            panic!("cadmeshd did not start: {line:?}\n{log}");
+        };
+        Daemon {
+            child,
+            url: format!("http://{addr}"),
+            log,
+        }
+    }
+
+    /// A gRPC client.
+    pub async fn client(&self) -> CadmeshClient<Channel> {
+        CadmeshClient::connect(self.url.clone())
+            .await
+            .expect("connect")
+    }
+
+    /// The port it listens on.
+    pub fn port(&self) -> u16 {
+        self.url
+            .rsplit(':')
+            .next()
+            .and_then(|p| p.parse().ok())
+            .expect("a port in the URL")
+    }
+
+    /// Waits until the log has a line containing every one of `words`; returns that line.
+    pub fn wait_for_log(&self, words: &[&str], limit: Duration) -> Option<String> {
+        let start = Instant::now();
+        while start.elapsed() < limit {
+            let log = std::fs::read_to_string(&self.log).unwrap_or_default();
+            if let Some(line) = log.lines().find(|l| words.iter().all(|w| l.contains(w))) {
+                return Some(line.to_owned());
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        None
+    }
+
+    /// SIGTERM, then wait: the daemon finishes and flushes the cache.
+    pub fn stop(mut self) {
+        let pid = self.child.id().to_string();
+        Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .expect("kill");
+        let status = self.child.wait().expect("wait for cadmeshd");
+        assert!(status.success(), "cadmeshd exited with {status}");
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
