@@ -6,8 +6,9 @@ use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::{Scene, SceneId};
 use cadmesh_engine::select::Selector;
-use cadmesh_engine::tessellation::{Chord, TessellationParams};
+use cadmesh_engine::tessellation::TessellationParams;
 use cadmesh_engine::Engine;
+use cadmesh_proto::convert;
 use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
 use serde_json::{json, Value};
@@ -109,29 +110,6 @@ fn pb_lines(parts: &[pb::PartStats]) -> Vec<PartLine> {
             vertices: p.vertices,
         })
         .collect()
-}
-
-fn params_pb(p: &TessellationParams) -> pb::TessellationParams {
-    pb::TessellationParams {
-        chord: Some(match p.chord {
-            Chord::Relative(r) => pb::tessellation_params::Chord::Relative(r),
-            Chord::Absolute(a) => pb::tessellation_params::Chord::Absolute(a),
-        }),
-        angular_tolerance: p.angle_deg,
-        min_edge_length: p.min_edge,
-    }
-}
-
-fn selector_pb(s: &Selector) -> pb::Selector {
-    use pb::selector::Kind;
-    pb::Selector {
-        kind: Some(match s {
-            Selector::Parts(ids) => Kind::Parts(pb::PartIds { ids: ids.clone() }),
-            Selector::SameTypeAs(id) => Kind::SameTypeAs(id.clone()),
-            Selector::SameMaterialAs(id) => Kind::SameMaterialAs(id.clone()),
-            Selector::All => Kind::All(true),
-        }),
-    }
 }
 
 impl Backend {
@@ -424,8 +402,8 @@ impl Remote {
     ) -> Result<pb::TessellateResult, Failure> {
         let request = self.request(pb::TessellateRequest {
             scene_id: scene_id.to_owned(),
-            selector: Some(selector_pb(selector)),
-            params: params.map(params_pb),
+            selector: Some(convert::selector_to_pb(selector)),
+            params: params.map(convert::params_to_pb),
         });
         self.rt.block_on(async {
             let mut events = self

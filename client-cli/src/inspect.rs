@@ -1,13 +1,46 @@
 //! `cadmesh inspect`: the assembly tree, parts, colours and triangle counts of a STEP file.
 
 use crate::args::InspectArgs;
+use crate::backend::Remote;
 use crate::failure::Failure;
 use crate::ui::Ui;
 use cadmesh_engine::kernel::SurfaceType;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
+use cadmesh_engine::select::Selector;
 use cadmesh_engine::Engine;
 use serde_json::{json, Value};
+
+/// `inspect --server`: the daemon imports and meshes; the report is the embedded one.
+pub fn run_remote(remote: &mut Remote, args: &InspectArgs, ui: &Ui) -> Result<(), Failure> {
+    let params = if args.mesh.any() {
+        Some(args.mesh.params()?)
+    } else {
+        None
+    };
+    let codepage = args.import.codepage.clone().unwrap_or_default();
+    let (spinner, _) = ui.import(
+        &format!("{} on the daemon", args.input.display()),
+        &Progress::silent(),
+    );
+    let imported = remote.upload(&args.input, &codepage)?;
+    let scene = cadmesh_proto::convert::scene_from_pb(&imported.scene.unwrap_or_default());
+    let meshed = remote.tessellate(&scene.id.0, &Selector::All, params.as_ref())?;
+    spinner.finish_and_clear();
+    let triangles: Vec<usize> = scene
+        .prototypes
+        .iter()
+        .map(|p| {
+            meshed
+                .parts
+                .iter()
+                .find(|s| s.part_id == p.id.0)
+                .map_or(0, |s| s.triangles as usize)
+        })
+        .collect();
+    report(&scene, &triangles, &[], &meshed.failures, args.json, ui);
+    Ok(())
+}
 
 pub fn run(engine: &Engine, args: &InspectArgs, ui: &Ui, root: &Progress) -> Result<(), Failure> {
     let params = args.mesh.params()?;
@@ -24,21 +57,39 @@ pub fn run(engine: &Engine, args: &InspectArgs, ui: &Ui, root: &Progress) -> Res
     let on_part = |done: usize, _: usize| bar.set_position(done as u64);
     let meshed = engine.meshes(&scene, root, &on_part);
     bar.finish_and_clear();
-    let (_, report) = meshed?;
-    let mut summary = summarize(&scene, &report.triangles, &report.failures);
-    summary["mesh_warnings"] = serde_json::json!(report.warnings);
-    if args.json {
+    let (_, r) = meshed?;
+    report(
+        &scene,
+        &r.triangles,
+        &r.warnings,
+        &r.failures,
+        args.json,
+        ui,
+    );
+    Ok(())
+}
+
+fn report(
+    scene: &Scene,
+    triangles: &[usize],
+    warnings: &[String],
+    failures: &[String],
+    json: bool,
+    ui: &Ui,
+) {
+    if json {
+        let mut summary = summarize(scene, triangles, failures);
+        summary["mesh_warnings"] = serde_json::json!(warnings);
         println!(
             "{}",
             serde_json::to_string_pretty(&summary).unwrap_or_default()
         );
     } else {
-        print_tree(&scene, &report.triangles);
-        for w in report.warnings.iter().chain(&report.failures) {
+        print_tree(scene, triangles);
+        for w in warnings.iter().chain(failures) {
             ui.warn(w);
         }
     }
-    Ok(())
 }
 
 fn hex(srgba: [f32; 4]) -> String {

@@ -54,10 +54,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         let mut remote = backend::Remote::connect(url, cli.token.clone(), cli.ca_cert.as_deref())?;
         return match &cli.command {
             Command::Convert(a) => convert::run_remote(&mut remote, a, &ui),
-            Command::Inspect(_) => Err(Failure::new(
-                failure::EXIT_USAGE,
-                "inspect works embedded only for now; with --server use import, stats and scenes",
-            )),
+            Command::Inspect(a) => inspect::run_remote(&mut remote, a, &ui),
             other => scene_command(&mut backend::Backend::Remote(Box::new(remote)), other, root),
         };
     }

@@ -2,8 +2,13 @@
 //! message and call is documented): generated messages, the tonic client and server, and the
 //! encoded descriptor set for server reflection.
 //!
-//! **Boundary**: generated code only. Conversions to the engine's types live in the server.
+//! **Boundary**: generated code, plus (feature `engine`) the one translation between these
+//! messages and the engine's types, shared by the daemon and the CLI so both sides of the wire
+//! agree by construction.
 #![allow(missing_docs)]
+
+#[cfg(feature = "engine")]
+pub mod convert;
 
 /// `cadmesh.v1`.
 pub mod v1 {

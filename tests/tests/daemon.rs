@@ -370,6 +370,7 @@ fn the_cli_drives_a_daemon_as_it_works_embedded() {
     let file = fixture("bracket_assembly.step");
     let file = file.to_str().unwrap();
     let local_dir = local.path().to_str().unwrap();
+    let mut inspected = Vec::new();
     for mode in [
         vec!["--server", daemon.url.as_str()],
         vec!["--data-dir", local_dir],
@@ -428,7 +429,14 @@ fn the_cli_drives_a_daemon_as_it_works_embedded() {
             refined,
             "{mode:?}"
         );
+        let args = with(&["inspect", file, "--json", "--relative", "0.001"]);
+        let mut report = cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        report.as_object_mut().unwrap().remove("mesh_warnings");
+        inspected.push(report);
     }
+    // Tree, names, colours, surface types, sizes and triangle counts: the same either way.
+    assert_eq!(inspected[0], inspected[1]);
+    assert_eq!(inspected[0]["counts"]["prototypes"], 4);
     daemon.stop();
 }
 

@@ -6,7 +6,6 @@
 //! `status.rs` maps errors, `service.rs` holds thin handlers over the engine.
 
 mod config;
-mod convert;
 mod service;
 mod status;
 

@@ -2,7 +2,6 @@
 //! call on a blocking thread, translate the answer. The work itself is the engine's, shared
 //! with the CLI.
 
-use crate::convert;
 use crate::status::status;
 use cadmesh_engine::engine::Imported;
 use cadmesh_engine::export::Format;
@@ -13,6 +12,7 @@ use cadmesh_engine::scene::{Scene, SceneId};
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::source::StepSource;
 use cadmesh_engine::{Engine, Error};
+use cadmesh_proto::convert;
 use cadmesh_proto::v1 as pb;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

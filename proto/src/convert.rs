@@ -1,10 +1,14 @@
-//! Translation between the API's messages and the engine's types. Nothing else happens here.
+//! Translation between the API's messages and the engine's types, both ways. Nothing else
+//! happens here.
 
-use cadmesh_engine::scene::Scene;
+use crate::v1 as pb;
+use cadmesh_engine::kernel::{ShapeSummary, SurfaceType};
+use cadmesh_engine::scene::{
+    BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform,
+};
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::stats::{PartStats, Stats};
 use cadmesh_engine::tessellation::{Chord, TessellationParams};
-use cadmesh_proto::v1 as pb;
 use tonic::Status;
 
 pub fn params_to_pb(p: &TessellationParams) -> pb::TessellationParams {
@@ -59,8 +63,25 @@ pub fn selector_from_pb(s: Option<&pb::Selector>, field: &str) -> Result<Selecto
     }
 }
 
+/// The API's selector.
+pub fn selector_to_pb(s: &Selector) -> pb::Selector {
+    use pb::selector::Kind;
+    pb::Selector {
+        kind: Some(match s {
+            Selector::Parts(ids) => Kind::Parts(pb::PartIds { ids: ids.clone() }),
+            Selector::SameTypeAs(id) => Kind::SameTypeAs(id.clone()),
+            Selector::SameMaterialAs(id) => Kind::SameMaterialAs(id.clone()),
+            Selector::All => Kind::All(true),
+        }),
+    }
+}
+
 fn index(i: Option<u32>) -> i32 {
     i.map_or(-1, |i| i as i32)
+}
+
+fn from_index(i: i32, len: usize) -> Option<u32> {
+    (i >= 0 && (i as usize) < len).then_some(i as u32)
 }
 
 /// The API's scene; `triangles[i]` is prototype i's current triangle count (0 if unknown).
@@ -77,6 +98,7 @@ pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
             .iter()
             .map(|n| pb::Node {
                 name: n.display_name().to_owned(),
+                product_name: n.name.clone(),
                 instance_name: n.instance_name.clone(),
                 parent: index(n.parent),
                 transform: n.transform.0.to_vec(),
@@ -115,6 +137,99 @@ pub fn part_to_pb(s: &Scene, i: usize, instances: u32, triangles: u64) -> pb::Pa
         material: index(p.material),
         params: Some(params_to_pb(&p.params)),
         triangles,
+        surface_types: SurfaceType::ALL
+            .iter()
+            .filter_map(|&t| {
+                let n = p.shape.surface_types[t as usize];
+                (n > 0).then(|| (t.name().to_owned(), n))
+            })
+            .collect(),
+        bbox: p.shape.bbox.to_vec(),
+        face_materials: p.face_materials.iter().map(|&m| index(m)).collect(),
+        shells: p.shape.shells,
+        edges: p.shape.edges,
+        area: p.shape.area,
+        volume: p.shape.volume,
+    }
+}
+
+/// The engine's view of a scene the daemon described, for a client that presents it as the
+/// embedded engine would. What the API does not carry stays empty: B-rep keys (the daemon keeps
+/// the B-reps), curved area and moments. Indices out of range read as none.
+pub fn scene_from_pb(s: &pb::Scene) -> Scene {
+    let materials = s.materials.len();
+    let part_index: std::collections::HashMap<&str, u32> = s
+        .parts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.part_id.as_str(), i as u32))
+        .collect();
+    let nodes = s
+        .nodes
+        .iter()
+        .enumerate()
+        .map(|(i, n)| Node {
+            name: n.product_name.clone(),
+            instance_name: n.instance_name.clone(),
+            // Parents come first; anything else would not be a tree.
+            parent: from_index(n.parent, i),
+            transform: <[f64; 12]>::try_from(n.transform.as_slice())
+                .map_or(Transform::IDENTITY, Transform),
+            prototype: part_index.get(n.part_id.as_str()).copied(),
+            material: from_index(n.material, materials),
+        })
+        .collect();
+    let prototypes = s
+        .parts
+        .iter()
+        .map(|p| {
+            let mut surface_types = [0u32; 11];
+            for (name, &n) in &p.surface_types {
+                if let Some(t) = SurfaceType::ALL.iter().find(|t| t.name() == name) {
+                    surface_types[*t as usize] = n;
+                }
+            }
+            Prototype {
+                id: PartId(p.part_id.clone()),
+                name: p.name.clone(),
+                brep: BrepKey([0; 32]),
+                shape: ShapeSummary {
+                    surface_types,
+                    solids: p.solids,
+                    shells: p.shells,
+                    edges: p.edges,
+                    area: p.area,
+                    volume: p.volume,
+                    bbox: <[f64; 6]>::try_from(p.bbox.as_slice()).unwrap_or_default(),
+                    ..ShapeSummary::default()
+                },
+                material: from_index(p.material, materials),
+                face_materials: p
+                    .face_materials
+                    .iter()
+                    .map(|&m| from_index(m, materials))
+                    .collect(),
+                params: params_from_pb(p.params.as_ref()).unwrap_or_default(),
+            }
+        })
+        .collect();
+    Scene {
+        id: SceneId(s.scene_id.clone()),
+        source_name: s.source_name.clone(),
+        unit_to_meter: s.unit_to_meter,
+        file_unit: s.file_unit.clone(),
+        codepage: s.codepage.clone(),
+        nodes,
+        prototypes,
+        materials: s
+            .materials
+            .iter()
+            .map(|m| Material {
+                name: m.name.clone(),
+                srgba: <[f32; 4]>::try_from(m.srgba.as_slice()).unwrap_or([0.8, 0.8, 0.8, 1.0]),
+            })
+            .collect(),
+        warnings: s.warnings.clone(),
     }
 }
 
