@@ -61,6 +61,9 @@ pub enum Command {
     Stats(StatsArgs),
     /// Re-tessellate some parts of a scene with new parameters (kept for later exports).
     Retessellate(RetessellateArgs),
+    /// A part's UV charts: list them with their quality, merge or split them, repack, draw
+    /// the atlas.
+    Uv(UvCmdArgs),
     /// Serve OpenCascade requests on stdin/stdout (started by --isolate and by cadmeshd).
     #[command(hide = true)]
     Worker(WorkerArgs),
@@ -170,6 +173,8 @@ pub struct ConvertArgs {
     pub mesh: MeshArgs,
     #[command(flatten)]
     pub import: ImportArgs,
+    #[command(flatten)]
+    pub uv: UvArgs,
     /// Fail when any part cannot be tessellated (default: skip it with a warning).
     #[arg(long)]
     pub strict: bool,
@@ -218,6 +223,99 @@ pub struct MeshArgs {
     /// Longest the mesher may take for one part, in seconds.
     #[arg(long, value_name = "SECS", allow_negative_numbers = true, default_value_t = Limits::default().part_time_budget.as_secs_f64())]
     pub part_time_budget: f64,
+}
+
+/// UV options (they stay with each part, like its tessellation parameters).
+#[derive(Debug, Args, Clone, Default)]
+pub struct UvArgs {
+    /// Write no texture coordinates.
+    #[arg(long)]
+    pub no_uv: bool,
+    /// Atlas width and height, texels [default: 1024].
+    #[arg(long, value_name = "TEXELS")]
+    pub uv_resolution: Option<u32>,
+    /// Empty texels around each chart [default: 4].
+    #[arg(long, value_name = "TEXELS")]
+    pub uv_padding: Option<u32>,
+    /// Largest area-weighted L2 stretch of a merged chart, ≥ 1 [default: 1.1].
+    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    pub max_stretch: Option<f64>,
+    /// Texels per model unit; the atlas grows to the smallest power of two that holds the part
+    /// [default: the part fills --uv-resolution].
+    #[arg(long, value_name = "D", allow_negative_numbers = true)]
+    pub texel_density: Option<f64>,
+    /// Also write a lightmap UV set (glTF TEXCOORD_1, FBX's second UV layer), packed for an
+    /// atlas of this many texels [default when given: 512].
+    #[arg(long, value_name = "TEXELS", num_args = 0..=1, default_missing_value = "512")]
+    pub lightmap: Option<u32>,
+}
+
+impl UvArgs {
+    /// Whether any UV flag was given.
+    pub fn any(&self) -> bool {
+        self.no_uv
+            || self.uv_resolution.is_some()
+            || self.uv_padding.is_some()
+            || self.max_stretch.is_some()
+            || self.texel_density.is_some()
+            || self.lightmap.is_some()
+    }
+
+    /// Applies the flags given to `s`.
+    pub fn apply(&self, s: &mut cadmesh_engine::uv::UvSettings) {
+        s.enabled = !self.no_uv;
+        let o = &mut s.options;
+        if let Some(r) = self.uv_resolution {
+            o.resolution = r;
+        }
+        if let Some(p) = self.uv_padding {
+            o.padding = p;
+        }
+        if let Some(x) = self.max_stretch {
+            o.max_stretch = x;
+        }
+        if self.texel_density.is_some() {
+            o.texels_per_unit = self.texel_density;
+        }
+        if let Some(r) = self.lightmap {
+            o.lightmap = Some((r, (r / 128).max(2)));
+        }
+    }
+}
+
+/// `cadmesh uv`.
+#[derive(Debug, Args)]
+pub struct UvCmdArgs {
+    /// The STEP file.
+    pub input: PathBuf,
+    /// These parts only (repeat the flag) [default: every part].
+    #[arg(long = "part", value_name = "ID")]
+    pub parts: Vec<String>,
+    /// Merge these charts of the one --part into one chart, e.g. --merge 3,4,9 (repeatable).
+    #[arg(long, value_name = "CHARTS", value_delimiter = ',', num_args = 1)]
+    pub merge: Vec<u32>,
+    /// Split this chart of the one --part back into one chart per B-rep face (repeatable).
+    #[arg(long, value_name = "CHART")]
+    pub split: Vec<u32>,
+    /// Forget the part's merges and splits.
+    #[arg(long)]
+    pub reset: bool,
+    /// Draw the atlas (chart outlines on a checker) to this PNG; with several parts, one file
+    /// per part, named FILE-stem.PART.png.
+    #[arg(long, value_name = "FILE")]
+    pub png: Option<PathBuf>,
+    /// Size of the picture, pixels [default: the atlas resolution, at most 2048].
+    #[arg(long, value_name = "PIXELS")]
+    pub png_size: Option<u32>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub uv: UvArgs,
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+    #[command(flatten)]
+    pub import: ImportArgs,
 }
 
 /// Import options.

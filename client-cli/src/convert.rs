@@ -154,6 +154,9 @@ fn convert(
     if let Some(params) = user_params {
         engine.set_params(&mut scene, None, params)?;
     }
+    if args.uv.any() {
+        engine.set_uv(&mut scene, None, |s| args.uv.apply(s))?;
+    }
 
     let bar = ui.parts(scene.prototypes.len(), "tessellating");
     let on_part = |done: usize, _total: usize| bar.set_position(done as u64);

@@ -8,6 +8,7 @@ mod failure;
 mod inspect;
 mod scenecmds;
 mod ui;
+mod uvcmd;
 
 use args::{Cli, Command};
 use cadmesh_engine::kernel::Kernel;
@@ -47,6 +48,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         Command::Convert(a) => a.mesh.limits()?,
         Command::Inspect(a) => a.mesh.limits()?,
         Command::Retessellate(a) => a.mesh.limits()?,
+        Command::Uv(a) => a.mesh.limits()?,
         Command::Worker(a) => return worker(a),
         _ => cadmesh_engine::engine::Limits::default(),
     };
@@ -55,6 +57,10 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         return match &cli.command {
             Command::Convert(a) => convert::run_remote(&mut remote, a, &ui),
             Command::Inspect(a) => inspect::run_remote(&mut remote, a, &ui),
+            Command::Uv(_) => Err(Failure::new(
+                failure::EXIT_USAGE,
+                "cadmesh uv works embedded only so far; run it without --server",
+            )),
             other => scene_command(&mut backend::Backend::Remote(Box::new(remote)), other, root),
         };
     }
@@ -80,6 +86,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
     let result = match &cli.command {
         Command::Convert(a) => convert::run(&engine, a, &ui, root),
         Command::Inspect(a) => inspect::run(&engine, a, &ui, root),
+        Command::Uv(a) => uvcmd::run(&engine, a, &ui, root),
         other => scene_command(&mut backend::Backend::Embedded(engine.clone()), other, root),
     };
     engine.store().flush()?;
@@ -96,7 +103,7 @@ fn scene_command(
         Command::Scenes(a) => scenecmds::scenes(b, a),
         Command::Stats(a) => scenecmds::stats(b, a),
         Command::Retessellate(a) => scenecmds::retessellate(b, a, root),
-        Command::Convert(_) | Command::Inspect(_) | Command::Worker(_) => {
+        Command::Convert(_) | Command::Inspect(_) | Command::Uv(_) | Command::Worker(_) => {
             unreachable!("dispatched before")
         }
     }

@@ -210,6 +210,7 @@ pub fn scene_from_pb(s: &pb::Scene) -> Scene {
                     .map(|&m| from_index(m, materials))
                     .collect(),
                 params: params_from_pb(p.params.as_ref()).unwrap_or_default(),
+                uv: Default::default(),
             }
         })
         .collect();

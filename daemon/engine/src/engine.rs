@@ -11,14 +11,15 @@ use crate::scene::Scene;
 use crate::source::StepSource;
 use crate::store::Store;
 use crate::tessellation::{self, TessellationParams};
-use crate::weld::weld;
+use crate::uv;
+use crate::weld::weld_with_map;
 use rayon::prelude::*;
 use std::io::{Seek, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tracing::{info, info_span};
+use tracing::{info, info_span, warn};
 
 /// Limits that keep one request from running away.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -207,6 +208,34 @@ impl Engine {
         Ok(())
     }
 
+    /// Changes the UV settings of the given prototypes (all when `parts` is None) with
+    /// `change`, and stores the scene; like [`Engine::set_params`], a locked read-modify-write
+    /// of the stored record.
+    pub fn set_uv(
+        &self,
+        scene: &mut Scene,
+        parts: Option<&[usize]>,
+        change: impl Fn(&mut uv::UvSettings),
+    ) -> Result<()> {
+        let _writing = self.scene_writes.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(latest) = self.store.scene(&scene.id)? {
+            *scene = latest;
+        }
+        let all: Vec<usize> = (0..scene.prototypes.len()).collect();
+        for &p in parts.unwrap_or(&all) {
+            if let Some(proto) = scene.prototypes.get_mut(p) {
+                change(&mut proto.uv);
+                proto
+                    .uv
+                    .options
+                    .validate()
+                    .map_err(|e| Error::UvOptions(e.to_string()))?;
+            }
+        }
+        self.store.update_scene(scene)?;
+        Ok(())
+    }
+
     /// The mesh of every prototype at its current parameters, from the cache or meshed now (in
     /// parallel). A part that fails is reported and left without a mesh; the call fails only
     /// when no part could be meshed, or when cancelled. `on_part(done, total)` is called as
@@ -315,7 +344,7 @@ impl Engine {
 
     /// The cached mesh of a prototype at its current parameters, without meshing.
     pub fn cached_mesh(&self, proto: &crate::scene::Prototype) -> Result<Option<Mesh>> {
-        Ok(self.store.mesh(&proto.brep, &proto.params)?)
+        Ok(self.store.mesh(&proto.brep, &proto.params, &proto.uv)?)
     }
 
     fn part_mesh(&self, proto: &crate::scene::Prototype, progress: &Progress) -> PartOutcome {
@@ -330,7 +359,7 @@ impl Engine {
         if proto.shape.faces() == 0 {
             return PartOutcome::Empty;
         }
-        match self.store.mesh(&proto.brep, &proto.params) {
+        match self.store.mesh(&proto.brep, &proto.params, &proto.uv) {
             Ok(Some(mesh)) => {
                 return PartOutcome::Mesh {
                     mesh: Arc::new(mesh),
@@ -367,12 +396,23 @@ impl Engine {
                 }
             }
         };
-        let mesh = weld(
+        let (mut mesh, map) = weld_with_map(
             &raw,
             proto.params.angle_deg,
             kernel_params.deflection.max(1e-9),
         );
-        if let Err(e) = self.store.put_mesh(&proto.brep, &proto.params, &mesh) {
+        if proto.uv.enabled && !mesh.triangles.is_empty() {
+            let _span = info_span!("uv", part = %proto.id).entered();
+            let unwrapped = uv::unwrap(&raw, &mesh, &map, &proto.uv.options, &proto.uv.edits);
+            for w in &unwrapped.warnings {
+                warn!(part = %proto.id, name = %proto.name, "{w}");
+            }
+            mesh = unwrapped.mesh;
+        }
+        if let Err(e) = self
+            .store
+            .put_mesh(&proto.brep, &proto.params, &proto.uv, &mesh)
+        {
             return PartOutcome::Failed(e.into());
         }
         PartOutcome::Mesh {

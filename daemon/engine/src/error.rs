@@ -27,6 +27,9 @@ pub enum PartFailure {
 /// What can go wrong in the engine.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
+    /// UV options out of range; the message names the option.
+    #[error("{0}")]
+    UvOptions(String),
     /// The input file cannot be read or is not STEP.
     #[error(transparent)]
     Source(#[from] SourceError),

@@ -112,6 +112,7 @@ pub fn build_scene(
             material: p.color.map(|c| c as u32),
             face_materials: p.face_colors.iter().map(|c| c.map(|c| c as u32)).collect(),
             params,
+            uv: Default::default(),
         });
     }
 

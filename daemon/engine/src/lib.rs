@@ -32,6 +32,7 @@ pub mod source;
 pub mod stats;
 pub mod store;
 pub mod tessellation;
+pub mod uv;
 pub mod weld;
 
 pub use engine::{Engine, TessellationReport};

@@ -19,6 +19,12 @@ pub struct Mesh {
     pub normals: Vec<[f32; 3]>,
     /// Per vertex, texture coordinates in [0,1]² when UVs were generated.
     pub uvs: Option<Vec<[f32; 2]>>,
+    /// Per vertex, a second set packed for lightmaps, when asked for.
+    pub lightmap_uvs: Option<Vec<[f32; 2]>>,
+    /// Per triangle, its UV chart, when UVs were generated.
+    pub triangle_charts: Option<Vec<u32>>,
+    /// Width and height of the texture atlas the UVs were packed for, texels (0: none).
+    pub uv_resolution: u32,
     /// Vertex triples, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
     /// Per triangle, the B-rep face it came from (kernel face order).
@@ -135,6 +141,7 @@ pub(crate) mod tests_support {
             triangle_faces: vec![0, 1, 2, 3],
             face_count: 4,
             failed_faces: 0,
+            ..Mesh::default()
         }
     }
 }

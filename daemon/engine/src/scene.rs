@@ -143,6 +143,8 @@ pub struct Prototype {
     pub face_materials: Vec<Option<u32>>,
     /// The tessellation parameters last chosen for this part; export uses them.
     pub params: TessellationParams,
+    /// How its UVs are made (on by default), with the user's chart edits.
+    pub uv: crate::uv::UvSettings,
 }
 
 /// A colour from the file, as a material.

@@ -22,6 +22,31 @@ use std::collections::HashMap;
 /// (model units) is how far apart two copies of an edge node may be and still be matched when
 /// their counts disagree.
 pub fn weld(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> Mesh {
+    weld_with_map(raw, crease_deg, tolerance).0
+}
+
+/// How a welded mesh relates to the kernel's per-face nodes (what UV charts are built from).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct WeldMap {
+    /// Per face, the global index of its first node (plus the total at the end).
+    pub offsets: Vec<usize>,
+    /// Per welded triangle, the global face-node index of each corner.
+    pub triangle_nodes: Vec<[u32; 3]>,
+    /// Per global face node, its vertex in the welded mesh.
+    pub node_vertex: Vec<u32>,
+}
+
+impl WeldMap {
+    /// The face and its local node index of global node `g`.
+    pub fn face_node(&self, g: u32) -> (usize, usize) {
+        let g = g as usize;
+        let f = self.offsets.partition_point(|&o| o <= g) - 1;
+        (f, g - self.offsets[f])
+    }
+}
+
+/// [`weld`], also returning the [`WeldMap`].
+pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mesh, WeldMap) {
     let mut offsets = Vec::with_capacity(raw.faces.len() + 1);
     let mut total = 0usize;
     for face in &raw.faces {
@@ -144,6 +169,7 @@ pub fn weld(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> Mesh {
 
     let mut triangles = Vec::new();
     let mut triangle_faces = Vec::new();
+    let mut triangle_nodes = Vec::new();
     for (f, face) in raw.faces.iter().enumerate() {
         let n = face.positions.len();
         for t in &face.triangles {
@@ -157,10 +183,11 @@ pub fn weld(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> Mesh {
             }
             triangles.push(g.map(|i| node_vertex[i]));
             triangle_faces.push(f as u32);
+            triangle_nodes.push(g.map(|i| i as u32));
         }
     }
 
-    Mesh {
+    let mesh = Mesh {
         points,
         vertex_points,
         normals,
@@ -169,7 +196,14 @@ pub fn weld(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> Mesh {
         triangle_faces,
         face_count: raw.faces.len() as u32,
         failed_faces: raw.failed_faces,
-    }
+        ..Mesh::default()
+    };
+    let map = WeldMap {
+        offsets,
+        triangle_nodes,
+        node_vertex,
+    };
+    (mesh, map)
 }
 
 /// The face's normals, with any zero or non-finite one replaced by the normal of a triangle

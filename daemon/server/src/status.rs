@@ -22,7 +22,7 @@ pub fn status(e: Error) -> Status {
         }
         Error::NoGeometry(_) => Code::FailedPrecondition,
         Error::Import { source, .. } => kernel_code(source),
-        Error::Params(_) => Code::InvalidArgument,
+        Error::Params(_) | Error::UvOptions(_) => Code::InvalidArgument,
         Error::Part { kind, .. } | Error::NothingMeshed { kind, .. } => match kind {
             PartFailure::OverBudget | PartFailure::OutOfMemory => Code::ResourceExhausted,
             PartFailure::OverTime => Code::DeadlineExceeded,

@@ -373,24 +373,10 @@ fn geometry<S: Write + Seek>(
     w.close_node().map_err(err)?;
 
     if let Some(uvs) = &mesh.uvs {
-        let mut a = w.new_node("LayerElementUV").map_err(err)?;
-        a.append_i32(0).map_err(err)?;
-        leaf_i32(w, "Version", 101)?;
-        leaf_str(w, "Name", "UVMap")?;
-        leaf_str(w, "MappingInformationType", "ByPolygonVertex")?;
-        leaf_str(w, "ReferenceInformationType", "IndexToDirect")?;
-        w.new_node("UV")
-            .map_err(err)?
-            .append_arr_f64_from_iter(zlib, uvs.iter().flatten().map(|&c| c as f64))
-            .map_err(err)?;
-        w.close_node().map_err(err)?;
-        let index = mesh.triangles.iter().flat_map(|t| t.map(|v| v as i32));
-        w.new_node("UVIndex")
-            .map_err(err)?
-            .append_arr_i32_from_iter(zlib, index)
-            .map_err(err)?;
-        w.close_node().map_err(err)?;
-        w.close_node().map_err(err)?;
+        uv_layer(w, 0, "UVMap", uvs, &mesh.triangles, zlib)?;
+    }
+    if let Some(uvs) = &mesh.lightmap_uvs {
+        uv_layer(w, 1, "Lightmap", uvs, &mesh.triangles, zlib)?;
     }
 
     let mut a = w.new_node("LayerElementMaterial").map_err(err)?;
@@ -419,6 +405,46 @@ fn geometry<S: Write + Seek>(
             leaf_i32(w, "TypedIndex", 0)
         })?;
     }
+    w.close_node().map_err(err)?;
+    // A second UV set lives in a layer of its own, as Blender and Maya write it.
+    if mesh.lightmap_uvs.is_some() {
+        let mut a = w.new_node("Layer").map_err(err)?;
+        a.append_i32(1).map_err(err)?;
+        leaf_i32(w, "Version", 100)?;
+        node0(w, "LayerElement", |w| {
+            leaf_str(w, "Type", "LayerElementUV")?;
+            leaf_i32(w, "TypedIndex", 1)
+        })?;
+        w.close_node().map_err(err)?;
+    }
+    w.close_node().map_err(err)
+}
+
+/// One `LayerElementUV`: the UVs per vertex, indexed per polygon vertex.
+fn uv_layer<S: Write + Seek>(
+    w: &mut W<S>,
+    index: i32,
+    name: &str,
+    uvs: &[[f32; 2]],
+    triangles: &[[u32; 3]],
+    zlib: Option<ArrayAttributeEncoding>,
+) -> Result<(), ExportError> {
+    let mut a = w.new_node("LayerElementUV").map_err(err)?;
+    a.append_i32(index).map_err(err)?;
+    leaf_i32(w, "Version", 101)?;
+    leaf_str(w, "Name", name)?;
+    leaf_str(w, "MappingInformationType", "ByPolygonVertex")?;
+    leaf_str(w, "ReferenceInformationType", "IndexToDirect")?;
+    w.new_node("UV")
+        .map_err(err)?
+        .append_arr_f64_from_iter(zlib, uvs.iter().flatten().map(|&c| c as f64))
+        .map_err(err)?;
+    w.close_node().map_err(err)?;
+    let index = triangles.iter().flat_map(|t| t.map(|v| v as i32));
+    w.new_node("UVIndex")
+        .map_err(err)?
+        .append_arr_i32_from_iter(zlib, index)
+        .map_err(err)?;
     w.close_node().map_err(err)?;
     w.close_node().map_err(err)
 }

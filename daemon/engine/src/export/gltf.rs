@@ -55,16 +55,20 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
             "VEC3",
             None,
         );
-        let uv = mesh.uvs.as_ref().map(|uvs| {
+        // glTF puts the texture origin top-left, ours (and FBX's) is bottom-left.
+        let mut uv_accessor = |uvs: &Vec<[f32; 2]>| {
+            let flipped: Vec<f32> = uvs.iter().flat_map(|p| [p[0], 1.0 - p[1]]).collect();
             buf.accessor(
-                bytes_f32(uvs.iter().flatten()),
+                bytes_f32(flipped.iter()),
                 ARRAY_BUFFER,
                 FLOAT,
                 uvs.len(),
                 "VEC2",
                 None,
             )
-        });
+        };
+        let uv = mesh.uvs.as_ref().map(&mut uv_accessor);
+        let uv1 = mesh.lightmap_uvs.as_ref().map(&mut uv_accessor);
         let small = mesh.vertex_points.len() < 65_536;
         let mut indices = Vec::with_capacity(m.slot_count as usize);
         for slot in 0..m.slot_count {
@@ -96,7 +100,7 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
                 None,
             ));
         }
-        geometry.push((position, normal, uv, indices));
+        geometry.push((position, normal, uv, uv1, indices));
     }
 
     let mut gltf_meshes: Vec<Value> = Vec::new();
@@ -118,7 +122,7 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
         if let Some((m, materials)) = &n.mesh {
             let key = (*m, materials.clone());
             let index = *mesh_index.entry(key).or_insert_with(|| {
-                let (position, normal, uv, indices) = &geometry[*m];
+                let (position, normal, uv, uv1, indices) = &geometry[*m];
                 let primitives: Vec<Value> = indices
                     .iter()
                     .zip(materials)
@@ -126,6 +130,9 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
                         let mut attributes = json!({ "POSITION": position, "NORMAL": normal });
                         if let Some(uv) = uv {
                             attributes["TEXCOORD_0"] = json!(uv);
+                        }
+                        if let Some(uv1) = uv1 {
+                            attributes["TEXCOORD_1"] = json!(uv1);
                         }
                         json!({ "attributes": attributes, "indices": ix, "material": mat, "mode": 4 })
                     })

@@ -3,7 +3,7 @@
 //! Trees and keys:
 //! - `scenes`: scene id → scene record ([`records`]);
 //! - `breps`: B-rep key (content hash) → the kernel's B-rep bytes;
-//! - `meshes`: mesh revision ‖ B-rep key ‖ tessellation params → mesh record;
+//! - `meshes`: mesh revision ‖ B-rep key ‖ tessellation params ‖ UV settings → mesh record;
 //! - `used`: kind ‖ key → last use (ms since the epoch), kept only under a size limit
 //!   ([`limit`]).
 //!
@@ -23,10 +23,11 @@ use std::sync::{Arc, Mutex};
 use crate::mesh::Mesh;
 use crate::scene::{BrepKey, Scene, SceneId};
 use crate::tessellation::TessellationParams;
+use crate::uv::UvSettings;
 use std::path::{Path, PathBuf};
 
 /// Bumped whenever welding or meshing changes what a mesh holds for the same parameters.
-const MESH_REVISION: u8 = 1;
+const MESH_REVISION: u8 = 2;
 
 /// A store failure.
 #[derive(Debug, thiserror::Error)]
@@ -264,20 +265,22 @@ impl Store {
         Ok(self.breps.get(key.0)?.map(|v| v.to_vec()))
     }
 
-    fn mesh_key(key: &BrepKey, params: &TessellationParams) -> Vec<u8> {
+    fn mesh_key(key: &BrepKey, params: &TessellationParams, uv: &UvSettings) -> Vec<u8> {
         let mut k = vec![MESH_REVISION];
         k.extend_from_slice(&key.0);
         k.extend(params.cache_key());
+        k.extend(uv.cache_key());
         k
     }
 
-    /// The mesh of B-rep `key` at `params`, if cached.
+    /// The mesh of B-rep `key` at `params` with `uv`, if cached.
     pub fn mesh(
         &self,
         key: &BrepKey,
         params: &TessellationParams,
+        uv: &UvSettings,
     ) -> Result<Option<Mesh>, StoreError> {
-        let key = Store::mesh_key(key, params);
+        let key = Store::mesh_key(key, params, uv);
         match self.meshes.get(&key)? {
             Some(bytes) => {
                 let mesh = records::decode_mesh(&bytes)?;
@@ -293,9 +296,10 @@ impl Store {
         &self,
         key: &BrepKey,
         params: &TessellationParams,
+        uv: &UvSettings,
         mesh: &Mesh,
     ) -> Result<(), StoreError> {
-        let key = Store::mesh_key(key, params);
+        let key = Store::mesh_key(key, params, uv);
         self.insert(&self.meshes, &key, &records::encode_mesh(mesh))?;
         self.touch(Kind::Mesh, &key)?;
         self.enforce_limit(None)?;
@@ -356,6 +360,7 @@ mod tests {
                 material: Some(0),
                 face_materials: vec![None, Some(0)],
                 params: Default::default(),
+                uv: Default::default(),
             }],
             materials: vec![Material {
                 name: "Color_FF0000".into(),
@@ -375,7 +380,12 @@ mod tests {
                 .put_scene(&scene(), &[(BrepKey([9; 32]), vec![1, 2, 3])])
                 .unwrap();
             store
-                .put_mesh(&BrepKey([9; 32]), &Default::default(), &mesh)
+                .put_mesh(
+                    &BrepKey([9; 32]),
+                    &Default::default(),
+                    &Default::default(),
+                    &mesh,
+                )
                 .unwrap();
             store.flush().unwrap();
         }
@@ -383,7 +393,9 @@ mod tests {
         assert_eq!(store.scene(&SceneId("abc".into())).unwrap(), Some(scene()));
         assert_eq!(store.brep(&BrepKey([9; 32])).unwrap(), Some(vec![1, 2, 3]));
         assert_eq!(
-            store.mesh(&BrepKey([9; 32]), &Default::default()).unwrap(),
+            store
+                .mesh(&BrepKey([9; 32]), &Default::default(), &Default::default())
+                .unwrap(),
             Some(mesh)
         );
         assert_eq!(store.scenes().unwrap().len(), 1);
@@ -408,7 +420,12 @@ mod tests {
                 .put_scene(&scene_with(id, b), &[(BrepKey([b; 32]), vec![b; 3000])])
                 .unwrap();
             store
-                .put_mesh(&BrepKey([b; 32]), &Default::default(), &mesh)
+                .put_mesh(
+                    &BrepKey([b; 32]),
+                    &Default::default(),
+                    &Default::default(),
+                    &mesh,
+                )
                 .unwrap();
             tick();
         }

@@ -6,15 +6,20 @@ use crate::kernel::ShapeSummary;
 use crate::mesh::Mesh;
 use crate::scene::{BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform};
 use crate::tessellation::{Chord, TessellationParams};
+use crate::uv::{UvEdits, UvOptions, UvSettings};
 
 const SCENE_MAGIC: &[u8; 4] = b"CMSC";
 const SCENE_V1: u16 = 1;
+/// V2: per-prototype UV settings.
+const SCENE_V2: u16 = 2;
 const MESH_MAGIC: &[u8; 4] = b"CMME";
 const MESH_V1: u16 = 1;
+/// V2: lightmap UVs, chart per triangle, atlas resolution.
+const MESH_V2: u16 = 2;
 
 /// Encodes a scene.
 pub fn encode_scene(s: &Scene) -> Vec<u8> {
-    let mut e = Enc::record(SCENE_MAGIC, SCENE_V1);
+    let mut e = Enc::record(SCENE_MAGIC, SCENE_V2);
     e.str(&s.id.0);
     e.str(&s.source_name);
     e.f64(s.unit_to_meter);
@@ -39,6 +44,7 @@ pub fn encode_scene(s: &Scene) -> Vec<u8> {
             e.opt_u32(m);
         }
         encode_params(&mut e, &p.params);
+        encode_uv(&mut e, &p.uv);
     }
     e.len(s.nodes.len());
     for n in &s.nodes {
@@ -61,7 +67,7 @@ pub fn encode_scene(s: &Scene) -> Vec<u8> {
 /// Decodes a scene.
 pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
     let (mut d, version) = Dec::record(buf, SCENE_MAGIC, "scene")?;
-    if version != SCENE_V1 {
+    if version != SCENE_V1 && version != SCENE_V2 {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
     let id = SceneId(d.str()?);
@@ -90,6 +96,11 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
             face_materials.push(d.opt_u32()?);
         }
         let params = decode_params(&mut d)?;
+        let uv = if version >= SCENE_V2 {
+            decode_uv(&mut d)?
+        } else {
+            UvSettings::default()
+        };
         prototypes.push(Prototype {
             id,
             name,
@@ -98,6 +109,7 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
             material,
             face_materials,
             params,
+            uv,
         });
     }
     let mut nodes = Vec::new();
@@ -197,6 +209,65 @@ fn decode_shape(d: &mut Dec<'_>) -> Result<ShapeSummary, Corrupt> {
     Ok(s)
 }
 
+fn encode_uv(e: &mut Enc, u: &UvSettings) {
+    e.u8(u.enabled as u8);
+    let o = &u.options;
+    e.f64(o.max_stretch);
+    e.f64(o.smooth_angle_deg);
+    e.u32(o.resolution);
+    e.u32(o.padding);
+    e.f64(o.texels_per_unit.unwrap_or(0.0));
+    let (r, p) = o.lightmap.unwrap_or((0, 0));
+    e.u32(r);
+    e.u32(p);
+    e.len(u.edits.merges.len());
+    for g in &u.edits.merges {
+        e.len(g.len());
+        g.iter().for_each(|&f| e.u32(f));
+    }
+    e.len(u.edits.isolated.len());
+    u.edits.isolated.iter().for_each(|&f| e.u32(f));
+}
+
+fn decode_uv(d: &mut Dec<'_>) -> Result<UvSettings, Corrupt> {
+    let enabled = d.u8()? != 0;
+    let max_stretch = d.f64()?;
+    let smooth_angle_deg = d.f64()?;
+    let resolution = d.u32()?;
+    let padding = d.u32()?;
+    let density = d.f64()?;
+    let (r, p) = (d.u32()?, d.u32()?);
+    let mut merges = Vec::new();
+    for _ in 0..d.len(4)? {
+        let mut g = Vec::new();
+        for _ in 0..d.len(4)? {
+            g.push(d.u32()?);
+        }
+        merges.push(g);
+    }
+    let mut isolated = Vec::new();
+    for _ in 0..d.len(4)? {
+        isolated.push(d.u32()?);
+    }
+    let settings = UvSettings {
+        enabled,
+        options: UvOptions {
+            max_stretch,
+            smooth_angle_deg,
+            resolution,
+            padding,
+            texels_per_unit: (density > 0.0).then_some(density),
+            lightmap: (r > 0).then_some((r, p)),
+        },
+        edits: UvEdits { merges, isolated },
+    };
+    settings
+        .options
+        .validate()
+        .map_err(|e| d.corrupt(format!("UV settings: {e}")))?;
+    Ok(settings)
+}
+
 fn encode_params(e: &mut Enc, p: &TessellationParams) {
     match p.chord {
         Chord::Relative(r) => {
@@ -227,7 +298,7 @@ fn decode_params(d: &mut Dec<'_>) -> Result<TessellationParams, Corrupt> {
 
 /// Encodes a mesh.
 pub fn encode_mesh(m: &Mesh) -> Vec<u8> {
-    let mut e = Enc::record(MESH_MAGIC, MESH_V1);
+    let mut e = Enc::record(MESH_MAGIC, MESH_V2);
     e.u32(m.face_count);
     e.u32(m.failed_faces);
     e.len(m.points.len());
@@ -253,13 +324,30 @@ pub fn encode_mesh(m: &Mesh) -> Vec<u8> {
         t.iter().for_each(|&v| e.u32(v));
         e.u32(f);
     }
+    match &m.lightmap_uvs {
+        Some(uvs) => {
+            e.u8(1);
+            for uv in uvs {
+                uv.iter().for_each(|&v| e.f32(v));
+            }
+        }
+        None => e.u8(0),
+    }
+    match &m.triangle_charts {
+        Some(charts) => {
+            e.u8(1);
+            charts.iter().for_each(|&c| e.u32(c));
+        }
+        None => e.u8(0),
+    }
+    e.u32(m.uv_resolution);
     e.buf
 }
 
 /// Decodes a mesh, checking that every index is in range.
 pub fn decode_mesh(buf: &[u8]) -> Result<Mesh, Corrupt> {
     let (mut d, version) = Dec::record(buf, MESH_MAGIC, "mesh")?;
-    if version != MESH_V1 {
+    if version != MESH_V1 && version != MESH_V2 {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
     let face_count = d.u32()?;
@@ -301,12 +389,33 @@ pub fn decode_mesh(buf: &[u8]) -> Result<Mesh, Corrupt> {
         triangles.push(tri);
         triangle_faces.push(d.u32()?);
     }
+    let (mut lightmap_uvs, mut triangle_charts, mut uv_resolution) = (None, None, 0);
+    if version >= MESH_V2 {
+        if d.u8()? != 0 {
+            let mut uvs = Vec::with_capacity(n);
+            for _ in 0..n {
+                uvs.push([d.f32()?, d.f32()?]);
+            }
+            lightmap_uvs = Some(uvs);
+        }
+        if d.u8()? != 0 {
+            let mut charts = Vec::with_capacity(t);
+            for _ in 0..t {
+                charts.push(d.u32()?);
+            }
+            triangle_charts = Some(charts);
+        }
+        uv_resolution = d.u32()?;
+    }
     d.finish()?;
     Ok(Mesh {
         points,
         vertex_points,
         normals,
         uvs,
+        lightmap_uvs,
+        triangle_charts,
+        uv_resolution,
         triangles,
         triangle_faces,
         face_count,

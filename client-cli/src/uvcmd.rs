@@ -1,0 +1,247 @@
+//! `cadmesh uv`: a part's charts and their quality; merge, split, repack; a picture of the atlas.
+
+use crate::args::UvCmdArgs;
+use crate::failure::{Failure, EXIT_OUTPUT, EXIT_USAGE};
+use crate::ui::Ui;
+use cadmesh_engine::mesh::Mesh;
+use cadmesh_engine::progress::Progress;
+use cadmesh_engine::scene::Scene;
+use cadmesh_engine::uv::metrics::{self, ChartSummary, UvMetrics};
+use cadmesh_engine::uv::raster;
+use cadmesh_engine::Engine;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+pub fn run(engine: &Engine, args: &UvCmdArgs, ui: &Ui, root: &Progress) -> Result<(), Failure> {
+    let options = args.import.options()?;
+    let (bar, progress) = ui.import(&args.input.display().to_string(), root);
+    let imported = engine.import_file(&args.input, &options, &progress);
+    bar.finish_and_clear();
+    let mut scene = imported?.scene;
+    let selected = select(&scene, &args.parts, &args.input)?;
+    let editing = !args.merge.is_empty() || !args.split.is_empty();
+    if editing && selected.len() != 1 {
+        return Err(Failure::new(
+            EXIT_USAGE,
+            "--merge and --split change one part's charts: give exactly one --part",
+        ));
+    }
+    if args.mesh.any() {
+        engine.set_params(&mut scene, Some(&selected), args.mesh.params()?)?;
+    }
+    if args.uv.any() {
+        engine.set_uv(&mut scene, Some(&selected), |s| args.uv.apply(s))?;
+    }
+    if args.reset {
+        engine.set_uv(&mut scene, Some(&selected), |s| {
+            s.edits = Default::default()
+        })?;
+    }
+    let mut meshes = mesh(engine, &scene, &selected, ui, root)?;
+    if editing {
+        let p = selected[0];
+        let charts = meshes[p]
+            .as_deref()
+            .map(metrics::charts)
+            .unwrap_or_default();
+        let part_id = scene.prototypes[p].id.0.clone();
+        let faces_of = |ids: &[u32]| -> Result<Vec<u32>, Failure> {
+            let mut faces = Vec::new();
+            for id in ids {
+                let chart = charts.iter().find(|c| c.id == *id).ok_or_else(|| {
+                    Failure::new(
+                        EXIT_USAGE,
+                        format!(
+                            "part {part_id} has no chart {id} (it has {}; list them with `cadmesh uv {} --part {part_id}`)",
+                            charts.len(),
+                            args.input.display(),
+                        ),
+                    )
+                })?;
+                faces.extend(&chart.faces);
+            }
+            Ok(faces)
+        };
+        let merge_faces = faces_of(&args.merge)?;
+        let split_faces = faces_of(&args.split)?;
+        if !merge_faces.is_empty() {
+            engine.set_uv(&mut scene, Some(&selected), |s| s.edits.merge(&merge_faces))?;
+        }
+        if !split_faces.is_empty() {
+            engine.set_uv(&mut scene, Some(&selected), |s| s.edits.split(&split_faces))?;
+        }
+        meshes = mesh(engine, &scene, &selected, ui, root)?;
+        if !merge_faces.is_empty() {
+            let merged = meshes[p]
+                .as_deref()
+                .map(metrics::charts)
+                .unwrap_or_default();
+            let faces = merge_faces;
+            let apart = merged
+                .iter()
+                .filter(|c| c.faces.iter().any(|f| faces.contains(f)))
+                .count();
+            if apart > 1 {
+                ui.warn(&format!(
+                    "the charts do not flatten as one without folding (or do not touch): they form {apart} charts"
+                ));
+            }
+        }
+    }
+
+    let mut parts = Vec::new();
+    for &p in &selected {
+        let proto = &scene.prototypes[p];
+        let Some(mesh) = meshes[p].as_deref() else {
+            continue;
+        };
+        let charts = metrics::charts(mesh);
+        let m = metrics::measure(mesh, mesh.uv_resolution);
+        if let Some(png) = &args.png {
+            let path = if selected.len() == 1 {
+                png.clone()
+            } else {
+                per_part(png, &proto.id.0)
+            };
+            let size = args.png_size.unwrap_or(mesh.uv_resolution.clamp(64, 2048));
+            write_png(&path, size, &raster::picture(mesh, size))?;
+            ui.note(&format!("wrote {}", path.display()));
+        }
+        parts.push((p, charts, m));
+    }
+    if args.json {
+        let out: Vec<Value> = parts
+            .iter()
+            .map(|(p, charts, m)| part_json(&scene, *p, meshes[*p].as_deref(), charts, m))
+            .collect();
+        println!(
+            "{}",
+            json!({ "file": scene.source_name, "scene_id": scene.id.0, "parts": out })
+        );
+    } else {
+        for (p, charts, m) in &parts {
+            let proto = &scene.prototypes[*p];
+            println!(
+                "{} [{}]: {} charts, stretch {:.3} (max {:.2}), angle error {:.2}° (max {:.1}°), utilization {:.0}%, seams {:.2}·√area, {} flipped, {} overlapping, {} mirrored",
+                proto.name, proto.id, m.charts, m.stretch_l2, m.stretch_max, m.angle_mean_deg, m.angle_max_deg,
+                m.utilization * 100.0, m.seam_ratio, m.flipped, m.overlapping_pairs, m.mirrored
+            );
+            for c in charts {
+                println!(
+                    "  chart {:>3}: {:>6} triangles, stretch {:.3}, faces {:?}",
+                    c.id, c.triangles, c.stretch, c.faces
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn select(scene: &Scene, ids: &[String], input: &Path) -> Result<Vec<usize>, Failure> {
+    if ids.is_empty() {
+        return Ok((0..scene.prototypes.len()).collect());
+    }
+    ids.iter()
+        .map(|id| {
+            scene
+                .prototypes
+                .iter()
+                .position(|p| p.id.0 == *id)
+                .ok_or_else(|| {
+                    Failure::new(
+                        EXIT_USAGE,
+                        format!(
+                            "--part {id}: no such part in {} (see `cadmesh inspect {}`)",
+                            input.display(),
+                            input.display()
+                        ),
+                    )
+                })
+        })
+        .collect()
+}
+
+fn mesh(
+    engine: &Engine,
+    scene: &Scene,
+    selected: &[usize],
+    ui: &Ui,
+    root: &Progress,
+) -> Result<Vec<Option<Arc<Mesh>>>, Failure> {
+    let bar = ui.parts(selected.len(), "unwrapping");
+    let on_part = |done: usize, _: usize| bar.set_position(done as u64);
+    let meshed = engine.meshes_of(scene, Some(selected), root, &on_part);
+    bar.finish_and_clear();
+    let (meshes, report) = meshed?;
+    for w in report.warnings.iter().chain(&report.failures) {
+        ui.warn(w);
+    }
+    Ok(meshes)
+}
+
+fn per_part(png: &Path, part: &str) -> PathBuf {
+    let stem = png
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "atlas".into());
+    png.with_file_name(format!("{stem}.{part}.png"))
+}
+
+fn write_png(path: &Path, size: u32, rgb: &[u8]) -> Result<(), Failure> {
+    let fail = |e: &dyn std::fmt::Display| {
+        Failure::new(EXIT_OUTPUT, format!("cannot write {}: {e}", path.display()))
+    };
+    let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), size, size);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(|e| fail(&e))?;
+    writer.write_image_data(rgb).map_err(|e| fail(&e))?;
+    writer.finish().map_err(|e| fail(&e))
+}
+
+/// The JSON report of one part.
+pub fn part_json(
+    scene: &Scene,
+    p: usize,
+    mesh: Option<&Mesh>,
+    charts: &[ChartSummary],
+    m: &UvMetrics,
+) -> Value {
+    let proto = &scene.prototypes[p];
+    let mut face_charts: Vec<Vec<u32>> = vec![Vec::new(); proto.shape.faces() as usize];
+    for c in charts {
+        for &f in &c.faces {
+            if let Some(list) = face_charts.get_mut(f as usize) {
+                list.push(c.id);
+            }
+        }
+    }
+    json!({
+        "id": proto.id.0,
+        "name": proto.name,
+        "resolution": mesh.map_or(0, |m| m.uv_resolution),
+        "metrics": {
+            "charts": m.charts,
+            "stretch_l2": m.stretch_l2,
+            "stretch_max": m.stretch_max,
+            "angle_mean_deg": m.angle_mean_deg,
+            "angle_max_deg": m.angle_max_deg,
+            "utilization": m.utilization,
+            "seam_ratio": m.seam_ratio,
+            "flipped": m.flipped,
+            "overlapping_pairs": m.overlapping_pairs,
+            "mirrored": m.mirrored,
+        },
+        "charts": charts.iter().map(|c| json!({
+            "id": c.id, "faces": c.faces, "triangles": c.triangles, "stretch": c.stretch, "area": c.area,
+        })).collect::<Vec<_>>(),
+        "face_charts": face_charts,
+        "triangle_charts": mesh.and_then(|m| m.triangle_charts.clone()).unwrap_or_default(),
+        "uv_edits": {
+            "merges": proto.uv.edits.merges,
+            "isolated": proto.uv.edits.isolated,
+        },
+    })
+}
