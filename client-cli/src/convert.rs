@@ -154,7 +154,13 @@ fn convert(
     if let Some(params) = user_params {
         engine.set_params(&mut scene, None, params)?;
     }
-    if args.uv.any() {
+    // UVs are on unless this command says --no-uv (an earlier --no-uv does not stick); the
+    // other UV options stay with each part.
+    let uv_off = scene
+        .prototypes
+        .iter()
+        .any(|p| p.uv.enabled == args.uv.no_uv);
+    if args.uv.any() || uv_off {
         engine.set_uv(&mut scene, None, |s| args.uv.apply(s))?;
     }
 

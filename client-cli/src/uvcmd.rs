@@ -30,7 +30,8 @@ pub fn run(engine: &Engine, args: &UvCmdArgs, ui: &Ui, root: &Progress) -> Resul
     if args.mesh.any() {
         engine.set_params(&mut scene, Some(&selected), args.mesh.params()?)?;
     }
-    if args.uv.any() {
+    // Asking for a part's UVs turns them on, whatever an earlier `convert --no-uv` chose.
+    if args.uv.any() || selected.iter().any(|&p| !scene.prototypes[p].uv.enabled) {
         engine.set_uv(&mut scene, Some(&selected), |s| args.uv.apply(s))?;
     }
     if args.reset {
@@ -65,6 +66,7 @@ pub fn run(engine: &Engine, args: &UvCmdArgs, ui: &Ui, root: &Progress) -> Resul
         };
         let merge_faces = faces_of(&args.merge)?;
         let split_faces = faces_of(&args.split)?;
+        let before = scene.prototypes[p].uv.edits.clone();
         if !merge_faces.is_empty() {
             engine.set_uv(&mut scene, Some(&selected), |s| s.edits.merge(&merge_faces))?;
         }
@@ -77,14 +79,19 @@ pub fn run(engine: &Engine, args: &UvCmdArgs, ui: &Ui, root: &Progress) -> Resul
                 .as_deref()
                 .map(metrics::charts)
                 .unwrap_or_default();
-            let faces = merge_faces;
             let apart = merged
                 .iter()
-                .filter(|c| c.faces.iter().any(|f| faces.contains(f)))
+                .filter(|c| c.faces.iter().any(|f| merge_faces.contains(f)))
                 .count();
             if apart > 1 {
-                ui.warn(&format!(
-                    "the charts do not flatten as one without folding (or do not touch): they form {apart} charts"
+                // Refused: keep what the part had, earlier merges included.
+                engine.set_uv(&mut scene, Some(&selected), |s| s.edits = before.clone())?;
+                return Err(Failure::new(
+                    EXIT_USAGE,
+                    format!(
+                        "charts {:?} of part {part_id} do not flatten as one chart without folding, or do not touch; nothing changed",
+                        args.merge
+                    ),
                 ));
             }
         }

@@ -29,6 +29,7 @@ def main(path):
             "instances": len(hold(list(m.instances))),
             "has_normals": bool(hold(m.vertex_normal).exists),
             "has_uv": bool(hold(m.vertex_uv).exists),
+            "uv_sets": [hold(s).name for s in hold(list(m.uv_sets))],
         })
     nodes = []
     for n in hold(list(scene.nodes)):

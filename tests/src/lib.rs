@@ -73,8 +73,10 @@ pub fn cadmesh_bin() -> PathBuf {
     bin
 }
 
-/// Runs `cadmesh ARGS` with a time limit; returns its output.
+/// Runs `cadmesh ARGS` with a time limit; returns its output. Output is drained while the
+/// command runs: a report larger than a pipe's buffer would otherwise block it forever.
 pub fn cadmesh(args: &[&std::ffi::OsStr], limit: Duration) -> Output {
+    use std::io::Read;
     let mut child = Command::new(cadmesh_bin())
         .args(args)
         .arg("--quiet")
@@ -82,18 +84,31 @@ pub fn cadmesh(args: &[&std::ffi::OsStr], limit: Duration) -> Output {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("spawn cadmesh");
+    let drain = |mut pipe: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut buf = Vec::new();
+            let _ = pipe.read_to_end(&mut buf);
+            buf
+        })
+    };
+    let stdout = drain(Box::new(child.stdout.take().expect("piped stdout")));
+    let stderr = drain(Box::new(child.stderr.take().expect("piped stderr")));
     let started = std::time::Instant::now();
-    loop {
+    let status = loop {
         match child.try_wait().expect("wait for cadmesh") {
-            Some(_) => break,
+            Some(status) => break status,
             None if started.elapsed() > limit => {
                 let _ = child.kill();
                 panic!("cadmesh {args:?} still running after {limit:?}");
             }
             None => std::thread::sleep(Duration::from_millis(20)),
         }
+    };
+    Output {
+        status,
+        stdout: stdout.join().unwrap_or_default(),
+        stderr: stderr.join().unwrap_or_default(),
     }
-    child.wait_with_output().expect("cadmesh output")
 }
 
 /// `cadmesh` with string arguments.

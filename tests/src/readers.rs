@@ -261,3 +261,17 @@ pub fn gltf_validator(test: &str, file: &Path) -> Option<Value> {
     cmd.arg(script("validate_gltf.mjs")).arg(dir).arg(file);
     Some(run_json(cmd, "gltf-validator"))
 }
+
+/// UV quality of every mesh of a .glb, measured by `tests/readers/uv_metrics.py` (numpy, no
+/// cadmesh code) at `resolution`; None when the Python venv is not installed.
+pub fn uv_metrics(test: &str, file: &Path, resolution: u32, texcoord: &str) -> Option<Value> {
+    let Some(py) = python() else {
+        return missing_tool(test, "numpy (Python venv)");
+    };
+    let mut cmd = Command::new(py);
+    cmd.arg(script("uv_metrics.py"))
+        .arg(file)
+        .arg(resolution.to_string())
+        .arg(texcoord);
+    Some(run_json(cmd, "uv_metrics.py"))
+}

@@ -19,7 +19,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tracing::{info, info_span, warn};
+use tracing::{info, info_span};
 
 /// Limits that keep one request from running away.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -405,7 +405,7 @@ impl Engine {
             let _span = info_span!("uv", part = %proto.id).entered();
             let unwrapped = uv::unwrap(&raw, &mesh, &map, &proto.uv.options, &proto.uv.edits);
             for w in &unwrapped.warnings {
-                warn!(part = %proto.id, name = %proto.name, "{w}");
+                info!(part = %proto.id, name = %proto.name, "{w}");
             }
             mesh = unwrapped.mesh;
         }

@@ -131,10 +131,11 @@ impl Ctx<'_> {
             }
             compact[i] = compact[r];
         }
-        let corners: Vec<[u32; 3]> = tris
+        let mut corners: Vec<[u32; 3]> = tris
             .iter()
             .map(|&t| self.map.triangle_nodes[t as usize].map(|g| compact[local[&g]]))
             .collect();
+        split_pinched_nodes(&mut corners, &mut nodes);
         let positions = nodes.iter().map(|&g| self.position(g)).collect();
         // Components, through shared nodes.
         let mut tp: Vec<usize> = (0..nodes.len()).collect();
@@ -183,11 +184,51 @@ impl Ctx<'_> {
 
     /// Flattens triangles `tris` into one valid chart, or `None`.
     fn flatten(&self, tris: &[u32], mesh: &Mesh, fallback: bool) -> Option<Flat> {
+        self.flatten_from(tris, mesh, fallback, None)
+    }
+
+    /// Flattens the union of two flattened charts, starting from `a`'s layout with `b`'s laid
+    /// against it along their shared nodes: near the answer when the union unfolds well, so
+    /// the solver takes a few steps instead of thousands.
+    fn flatten_merged(&self, a: &Flat, b: &Flat, mesh: &Mesh) -> Option<Flat> {
+        let tris: Vec<u32> = a.triangles.iter().chain(&b.triangles).copied().collect();
+        self.flatten_from(&tris, mesh, false, Some((a, b)))
+    }
+
+    fn flatten_from(
+        &self,
+        tris: &[u32],
+        mesh: &Mesh,
+        fallback: bool,
+        parts: Option<(&Flat, &Flat)>,
+    ) -> Option<Flat> {
         let geometry = self.geometry(tris, mesh);
         if geometry.components != 1 {
             return None;
         }
-        let warm = self.surface_uv(&geometry);
+        let warm = match parts {
+            Some((a, b)) => {
+                let (layout, misfit) = aligned(a, b, &geometry)?;
+                // Laid side by side, they already unfold together: nothing to solve.
+                if misfit < 1e-6 {
+                    if let Some(stretch) = valid_stretch(&geometry, &layout) {
+                        return Some(Flat {
+                            triangles: tris.to_vec(),
+                            geometry,
+                            uv: layout,
+                            stretch,
+                        });
+                    }
+                }
+                // Shared edges that do not match rigidly within a tenth would have to be
+                // bent into each other: more stretch than the bound allows, so do not try.
+                if misfit > 0.1 {
+                    return None;
+                }
+                Some(layout)
+            }
+            None => self.surface_uv(&geometry),
+        };
         let chart = ChartMesh {
             positions: &geometry.positions,
             triangles: &geometry.corners,
@@ -301,6 +342,119 @@ impl Ctx<'_> {
     }
 }
 
+/// A start for flattening the union of `a` and `b` (triangles in that order in `union`): `a`'s
+/// layout, and `b`'s turned and moved onto it where they share nodes (a rigid fit: both are
+/// already at the surface's scale). `None` when they share fewer than two nodes.
+fn aligned(a: &Flat, b: &Flat, union: &Geometry) -> Option<(Vec<[f64; 2]>, f64)> {
+    let n = union.nodes.len();
+    let mut from_a: Vec<Option<[f64; 2]>> = vec![None; n];
+    let mut from_b: Vec<Option<[f64; 2]>> = vec![None; n];
+    for (k, c) in union.corners.iter().enumerate() {
+        let (flat, local, slot) = if k < a.triangles.len() {
+            (a, k, &mut from_a)
+        } else {
+            (b, k - a.triangles.len(), &mut from_b)
+        };
+        for j in 0..3 {
+            let node = flat.geometry.corners[local][j] as usize;
+            slot[c[j] as usize] = Some(flat.uv[node]);
+        }
+    }
+    let pairs: Vec<([f64; 2], [f64; 2])> = (0..n)
+        .filter_map(|u| Some((from_a[u]?, from_b[u]?)))
+        .collect();
+    if pairs.len() < 2 {
+        return None;
+    }
+    let m = pairs.len() as f64;
+    let ca = pairs
+        .iter()
+        .fold([0.0; 2], |s, (p, _)| [s[0] + p[0] / m, s[1] + p[1] / m]);
+    let cb = pairs
+        .iter()
+        .fold([0.0; 2], |s, (_, q)| [s[0] + q[0] / m, s[1] + q[1] / m]);
+    let (mut cos, mut sin) = (0.0, 0.0);
+    for (p, q) in &pairs {
+        let (x, y) = ([p[0] - ca[0], p[1] - ca[1]], [q[0] - cb[0], q[1] - cb[1]]);
+        cos += y[0] * x[0] + y[1] * x[1];
+        sin += y[0] * x[1] - y[1] * x[0];
+    }
+    let angle = sin.atan2(cos);
+    let (c, s) = (angle.cos(), angle.sin());
+    let place = |q: [f64; 2]| {
+        let d = [q[0] - cb[0], q[1] - cb[1]];
+        [c * d[0] - s * d[1] + ca[0], s * d[0] + c * d[1] + ca[1]]
+    };
+    // How far the shared nodes land from their partners, relative to the shared stretch's size.
+    let spread = pairs
+        .iter()
+        .map(|(p, _)| ((p[0] - ca[0]).powi(2) + (p[1] - ca[1]).powi(2)).sqrt())
+        .fold(0.0, f64::max)
+        .max(1e-300);
+    let misfit = pairs
+        .iter()
+        .map(|(p, q)| {
+            let r = place(*q);
+            ((r[0] - p[0]).powi(2) + (r[1] - p[1]).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max)
+        / spread;
+    let layout = (0..n)
+        .map(|u| match (from_a[u], from_b[u]) {
+            (Some(p), _) => p,
+            (None, Some(q)) => place(q),
+            (None, None) => ca,
+        })
+        .collect();
+    Some((layout, misfit))
+}
+
+/// Gives every fan of triangles around a node its own copy of the node, so that two parts of
+/// a chart that touch at a single point (where faces meet at a vertex only) are not pinned
+/// together there: pinned, they could overlap around that point unseen by the boundary test.
+fn split_pinched_nodes(corners: &mut [[u32; 3]], nodes: &mut Vec<u32>) {
+    let mut incident: Vec<Vec<(usize, usize)>> = vec![Vec::new(); nodes.len()];
+    for (t, c) in corners.iter().enumerate() {
+        for (j, &n) in c.iter().enumerate() {
+            incident[n as usize].push((t, j));
+        }
+    }
+    for (n, around) in incident.iter().enumerate() {
+        if around.len() < 2 {
+            continue;
+        }
+        // Triangles around the node are in one fan when they share a second node.
+        let mut fan: Vec<usize> = (0..around.len()).collect();
+        for x in 0..around.len() {
+            for y in x + 1..around.len() {
+                let (a, b) = (corners[around[x].0], corners[around[y].0]);
+                let shared = a
+                    .iter()
+                    .filter(|&&m| m != n as u32 && b.contains(&m))
+                    .count();
+                if shared > 0 {
+                    let (rx, ry) = (find(&mut fan, x), find(&mut fan, y));
+                    fan[rx] = ry;
+                }
+            }
+        }
+        let first = find(&mut fan, 0);
+        let mut copies: HashMap<usize, u32> = HashMap::new();
+        for x in 0..around.len() {
+            let r = find(&mut fan, x);
+            if r == first {
+                continue;
+            }
+            let copy = *copies.entry(r).or_insert_with(|| {
+                nodes.push(nodes[n]);
+                (nodes.len() - 1) as u32
+            });
+            let (t, j) = around[x];
+            corners[t][j] = copy;
+        }
+    }
+}
+
 /// The chart's area-weighted L2 stretch if it has no flipped triangle and no crossing
 /// boundary; `None` otherwise.
 fn valid_stretch(g: &Geometry, uv: &[[f64; 2]]) -> Option<f64> {
@@ -311,11 +465,17 @@ fn valid_stretch(g: &Geometry, uv: &[[f64; 2]]) -> Option<f64> {
         .iter()
         .map(|c| area3(c.map(|i| g.positions[i as usize])))
         .sum();
+    let a2_total: f64 = g
+        .corners
+        .iter()
+        .map(|c| signed_area(c.map(|i| uv[i as usize])).abs())
+        .sum();
     let eps = 1e-12 * total3.max(1e-300);
     for c in &g.corners {
         let t2 = signed_area(c.map(|i| uv[i as usize]));
         let t3 = area3(c.map(|i| g.positions[i as usize]));
-        if t3 > eps && t2 <= 0.0 {
+        // A triangle squashed a millionfold would flip once rounded to f32 in the atlas.
+        if t3 > eps && t2 <= 1e-6 * t3 * (a2_total / total3) {
             return None;
         }
         a2 += t2.max(0.0);
@@ -605,11 +765,10 @@ pub(super) fn build(
         let (Some(ca), Some(cb)) = (&charts[a], &charts[b]) else {
             continue;
         };
-        let tris: Vec<u32> = ca.triangles.iter().chain(&cb.triangles).copied().collect();
-        if tris.len() > 60_000 {
+        if ca.triangles.len() + cb.triangles.len() > 60_000 {
             continue;
         }
-        let Some(flat) = ctx.flatten(&tris, mesh, false) else {
+        let Some(flat) = ctx.flatten_merged(ca, cb, mesh) else {
             continue;
         };
         if flat.stretch > options.max_stretch {

@@ -199,13 +199,26 @@ fn conjugate_gradients(q: &Csr, x: &mut [f64], pinned: &[bool]) -> bool {
     let mut z: Vec<f64> = r.iter().zip(&inv).map(|(a, b)| a * b).collect();
     let mut p = z.clone();
     let mut rz: f64 = dot_n(&r, &z);
-    // The scale of the system: the right-hand side when x is only the pins' contribution.
-    let reference = dot_n(&r, &r).sqrt().max(1e-300);
-    let limit = 4 * m + 1000;
+    // The scale of the system: the right-hand side, i.e. the residual with the free entries
+    // at zero and only the pins set. Measuring against the warm start's own residual instead
+    // would make a good start's target needlessly strict.
+    let pins_only: Vec<f64> = (0..m).map(|i| if pinned[i] { x[i] } else { 0.0 }).collect();
+    let mut rhs = vec![0.0; m];
+    q.mul(&pins_only, &mut rhs);
+    let reference = (0..m)
+        .filter(|&i| !pinned[i])
+        .map(|i| rhs[i] * rhs[i])
+        .sum::<f64>()
+        .sqrt()
+        .max(1e-300);
+    // Texture coordinates need a few significant digits, not ten: a residual a millionth of
+    // the right-hand side is far below a texel. A warm start close to the answer ends in a
+    // handful of steps; the cap bounds the cost of the rest.
+    let limit = (2 * m).clamp(500, 4000);
     let mut qp = vec![0.0; m];
     for _ in 0..limit {
         let rr = dot_n(&r, &r).sqrt();
-        if rr <= 1e-10 * reference || rr <= 1e-280 {
+        if rr <= 1e-6 * reference || rr <= 1e-280 {
             return true;
         }
         q.mul(&p, &mut qp);
@@ -216,7 +229,7 @@ fn conjugate_gradients(q: &Csr, x: &mut [f64], pinned: &[bool]) -> bool {
         }
         let pqp = dot_n(&p, &qp);
         if pqp.abs() <= 1e-300 || !pqp.is_finite() {
-            return rr <= 1e-6 * reference;
+            return rr <= 1e-4 * reference;
         }
         let alpha = rz / pqp;
         for i in 0..m {
@@ -233,7 +246,8 @@ fn conjugate_gradients(q: &Csr, x: &mut [f64], pinned: &[bool]) -> bool {
             p[i] = z[i] + beta * p[i];
         }
     }
-    dot_n(&r, &r).sqrt() <= 1e-6 * reference
+    // Not converged to the target but well on the way: the caller's checks decide.
+    dot_n(&r, &r).sqrt() <= 1e-3 * reference
 }
 
 fn dot_n(a: &[f64], b: &[f64]) -> f64 {
