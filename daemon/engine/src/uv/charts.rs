@@ -440,7 +440,7 @@ fn split_pinched_nodes(corners: &mut [[u32; 3]], nodes: &mut Vec<u32>) {
         }
         let first = find(&mut fan, 0);
         let mut copies: HashMap<usize, u32> = HashMap::new();
-        for x in 0..around.len() {
+        for (x, &(t, j)) in around.iter().enumerate() {
             let r = find(&mut fan, x);
             if r == first {
                 continue;
@@ -449,7 +449,6 @@ fn split_pinched_nodes(corners: &mut [[u32; 3]], nodes: &mut Vec<u32>) {
                 nodes.push(nodes[n]);
                 (nodes.len() - 1) as u32
             });
-            let (t, j) = around[x];
             corners[t][j] = copy;
         }
     }
