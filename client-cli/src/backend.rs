@@ -424,6 +424,19 @@ impl Remote {
         })
     }
 
+    /// Changes one part's UVs on the daemon (options and/or a chart edit).
+    pub fn edit_charts(&mut self, request: pb::EditChartsRequest) -> Result<pb::Charts, Failure> {
+        let request = self.request(request);
+        self.rt.block_on(async {
+            Ok(self
+                .client
+                .edit_charts(request)
+                .await
+                .map_err(status_failure)?
+                .into_inner())
+        })
+    }
+
     /// The scene exported by the daemon.
     pub fn export(&mut self, scene_id: &str, format: pb::Format) -> Result<Vec<u8>, Failure> {
         let request = self.request(pb::ExportRequest {

@@ -83,6 +83,18 @@ fn report_failures(ui: &Ui, failures: &[String], strict: bool) -> Result<(), Fai
     Ok(())
 }
 
+/// The UV flags as the API's options (unset fields keep the part's own).
+fn uv_options_pb(a: &crate::args::UvArgs) -> cadmesh_proto::v1::UvOptions {
+    cadmesh_proto::v1::UvOptions {
+        max_stretch: a.max_stretch.unwrap_or(0.0),
+        resolution: a.uv_resolution.unwrap_or(0),
+        padding: a.uv_padding,
+        texel_density: a.texel_density.unwrap_or(0.0),
+        lightmap_resolution: a.lightmap.unwrap_or(0),
+        disabled: a.no_uv,
+    }
+}
+
 /// `convert --server`: upload, re-tessellate when asked, export on the daemon, write here.
 pub fn run_remote(
     remote: &mut crate::backend::Remote,
@@ -104,6 +116,16 @@ pub fn run_remote(
         let codepage = args.import.codepage.clone().unwrap_or_default();
         let imported = remote.upload(&args.input, &codepage)?;
         let scene = imported.scene.unwrap_or_default();
+        // As embedded: UVs on unless --no-uv, other UV flags kept by each part.
+        let options = uv_options_pb(&args.uv);
+        for part in &scene.parts {
+            remote.edit_charts(cadmesh_proto::v1::EditChartsRequest {
+                scene_id: scene.scene_id.clone(),
+                part_id: part.part_id.clone(),
+                edit: None,
+                options: Some(options.clone()),
+            })?;
+        }
         let meshed = remote.tessellate(&scene.scene_id, &Selector::All, params.as_ref())?;
         report_failures(ui, &meshed.failures, args.strict)?;
         let bytes = remote.export(&scene.scene_id, format)?;

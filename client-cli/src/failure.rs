@@ -36,7 +36,10 @@ impl From<Error> for Failure {
     fn from(e: Error) -> Failure {
         let code = match &e {
             Error::Source(_) | Error::NoGeometry(_) | Error::Import { .. } => EXIT_INPUT,
-            Error::Params(_) | Error::UvOptions(_) => EXIT_USAGE,
+            Error::Params(_)
+            | Error::UvOptions(_)
+            | Error::UnknownChart { .. }
+            | Error::UnmergeableCharts { .. } => EXIT_USAGE,
             Error::Part { .. } | Error::NothingMeshed { .. } | Error::MissingBrep(_) => {
                 EXIT_CONVERT
             }

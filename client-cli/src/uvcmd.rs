@@ -3,6 +3,7 @@
 use crate::args::UvCmdArgs;
 use crate::failure::{Failure, EXIT_OUTPUT, EXIT_USAGE};
 use crate::ui::Ui;
+use cadmesh_engine::engine::ChartEdit;
 use cadmesh_engine::mesh::Mesh;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
@@ -42,58 +43,13 @@ pub fn run(engine: &Engine, args: &UvCmdArgs, ui: &Ui, root: &Progress) -> Resul
     let mut meshes = mesh(engine, &scene, &selected, ui, root)?;
     if editing {
         let p = selected[0];
-        let charts = meshes[p]
-            .as_deref()
-            .map(metrics::charts)
-            .unwrap_or_default();
-        let part_id = scene.prototypes[p].id.0.clone();
-        let faces_of = |ids: &[u32]| -> Result<Vec<u32>, Failure> {
-            let mut faces = Vec::new();
-            for id in ids {
-                let chart = charts.iter().find(|c| c.id == *id).ok_or_else(|| {
-                    Failure::new(
-                        EXIT_USAGE,
-                        format!(
-                            "part {part_id} has no chart {id} (it has {}; list them with `cadmesh uv {} --part {part_id}`)",
-                            charts.len(),
-                            args.input.display(),
-                        ),
-                    )
-                })?;
-                faces.extend(&chart.faces);
-            }
-            Ok(faces)
-        };
-        let merge_faces = faces_of(&args.merge)?;
-        let split_faces = faces_of(&args.split)?;
-        let before = scene.prototypes[p].uv.edits.clone();
-        if !merge_faces.is_empty() {
-            engine.set_uv(&mut scene, Some(&selected), |s| s.edits.merge(&merge_faces))?;
+        if !args.merge.is_empty() {
+            let edit = ChartEdit::Merge(args.merge.clone());
+            meshes[p] = Some(engine.edit_charts(&mut scene, p, &edit, root)?);
         }
-        if !split_faces.is_empty() {
-            engine.set_uv(&mut scene, Some(&selected), |s| s.edits.split(&split_faces))?;
-        }
-        meshes = mesh(engine, &scene, &selected, ui, root)?;
-        if !merge_faces.is_empty() {
-            let merged = meshes[p]
-                .as_deref()
-                .map(metrics::charts)
-                .unwrap_or_default();
-            let apart = merged
-                .iter()
-                .filter(|c| c.faces.iter().any(|f| merge_faces.contains(f)))
-                .count();
-            if apart > 1 {
-                // Refused: keep what the part had, earlier merges included.
-                engine.set_uv(&mut scene, Some(&selected), |s| s.edits = before.clone())?;
-                return Err(Failure::new(
-                    EXIT_USAGE,
-                    format!(
-                        "charts {:?} of part {part_id} do not flatten as one chart without folding, or do not touch; nothing changed",
-                        args.merge
-                    ),
-                ));
-            }
+        if !args.split.is_empty() {
+            let edit = ChartEdit::Split(args.split.clone());
+            meshes[p] = Some(engine.edit_charts(&mut scene, p, &edit, root)?);
         }
     }
 

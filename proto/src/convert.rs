@@ -256,3 +256,57 @@ pub fn stats_to_pb(s: &Scene, st: &Stats) -> pb::Stats {
         per_part: st.per_part.iter().map(|p| part_stats_to_pb(s, p)).collect(),
     }
 }
+
+/// A part's charts for the API.
+pub fn charts_to_pb(part_id: &str, mesh: &cadmesh_engine::mesh::Mesh) -> pb::Charts {
+    use cadmesh_engine::uv::metrics;
+    let m = metrics::measure(mesh, mesh.uv_resolution);
+    pb::Charts {
+        part_id: part_id.to_owned(),
+        resolution: mesh.uv_resolution,
+        charts: metrics::charts(mesh)
+            .into_iter()
+            .map(|c| pb::Chart {
+                id: c.id,
+                faces: c.faces,
+                triangles: c.triangles,
+                stretch: c.stretch,
+                area: c.area,
+            })
+            .collect(),
+        triangle_charts: mesh.triangle_charts.clone().unwrap_or_default(),
+        metrics: Some(pb::UvMetrics {
+            charts: m.charts,
+            stretch_l2: m.stretch_l2,
+            stretch_max: m.stretch_max,
+            angle_mean_deg: m.angle_mean_deg,
+            angle_max_deg: m.angle_max_deg,
+            utilization: m.utilization,
+            seam_ratio: m.seam_ratio,
+            flipped: m.flipped,
+            overlapping_pairs: m.overlapping_pairs,
+            mirrored: m.mirrored,
+        }),
+    }
+}
+
+/// Applies the API's UV options to a part's settings (zero or unset fields keep theirs).
+pub fn apply_uv_options(o: &pb::UvOptions, s: &mut cadmesh_engine::uv::UvSettings) {
+    s.enabled = !o.disabled;
+    if o.max_stretch != 0.0 {
+        s.options.max_stretch = o.max_stretch;
+    }
+    if o.resolution != 0 {
+        s.options.resolution = o.resolution;
+    }
+    if let Some(p) = o.padding {
+        s.options.padding = p;
+    }
+    if o.texel_density != 0.0 {
+        s.options.texels_per_unit = Some(o.texel_density);
+    }
+    if o.lightmap_resolution != 0 {
+        let r = o.lightmap_resolution;
+        s.options.lightmap = Some((r, cadmesh_engine::uv::lightmap_padding(r)));
+    }
+}

@@ -35,16 +35,39 @@ def weld(positions, faces):
 
 
 def xatlas_uv(positions, faces, resolution, padding):
-    atlas = xatlas.Atlas()
-    atlas.add_mesh(positions, faces)
-    pack = xatlas.PackOptions()
-    pack.resolution = resolution
-    pack.padding = padding
-    t = time.perf_counter()
-    atlas.generate(xatlas.ChartOptions(), pack)
-    elapsed = time.perf_counter() - t
+    """xatlas at `resolution`: its own estimate of the density leaves the atlas smaller than
+    asked, which would make `padding` relatively larger than ours, so the density is raised
+    until one atlas just fits. The time is that of the final run."""
+
+    def run(texels_per_unit):
+        atlas = xatlas.Atlas()
+        atlas.add_mesh(positions, faces)
+        pack = xatlas.PackOptions()
+        pack.resolution = resolution
+        pack.padding = padding
+        pack.texels_per_unit = texels_per_unit
+        t = time.perf_counter()
+        atlas.generate(xatlas.ChartOptions(), pack)
+        return atlas, time.perf_counter() - t
+
+    atlas, elapsed = run(0.0)
+    best = (atlas, elapsed)
+    tpu = atlas.texels_per_unit
+    for _ in range(8):
+        size = max(atlas.width, atlas.height)
+        if size <= 0:
+            break
+        tpu *= 0.99 * resolution / size if atlas.atlas_count == 1 and size <= resolution else 0.93
+        atlas, elapsed = run(tpu)
+        if atlas.atlas_count == 1 and max(atlas.width, atlas.height) <= resolution:
+            if max(atlas.width, atlas.height) >= max(best[0].width, best[0].height):
+                best = (atlas, elapsed)
+    atlas, elapsed = best
     vmapping, indices, uvs = atlas[0]
-    return positions[vmapping], uvs, indices, elapsed, atlas.width or resolution
+    width = max(atlas.width, atlas.height) or resolution
+    # Coordinates over the square atlas the metrics assume.
+    uvs = uvs * np.array([atlas.width / width, atlas.height / width])
+    return positions[vmapping], uvs, indices, elapsed, width
 
 
 def row(name, m, seconds):

@@ -557,3 +557,92 @@ fn tls_and_a_token_guard_the_daemon() {
     );
     daemon.stop();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn charts_are_listed_merged_and_repacked_through_the_api() {
+    let data = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(data.path(), &[]);
+    let mut c = daemon.client().await;
+    let scene = import(&mut c, "bracket_assembly.step").await.scene.unwrap();
+    let plate = part_id(&scene, "Base plate");
+    let part = pb::PartRef {
+        scene_id: scene.scene_id.clone(),
+        part_id: plate.clone(),
+    };
+    let charts = c.get_charts(part.clone()).await.unwrap().into_inner();
+    let m = charts.metrics.clone().unwrap();
+    assert_eq!((m.flipped, m.overlapping_pairs, m.mirrored), (0, 0, 0));
+    assert_eq!(charts.charts.len() as u32, m.charts);
+    assert!(charts.triangle_charts.iter().all(|&t| t < m.charts));
+    let with_face =
+        |cs: &pb::Charts, f: u32| cs.charts.iter().find(|c| c.faces.contains(&f)).unwrap().id;
+    let edit = |e: pb::edit_charts_request::Edit| pb::EditChartsRequest {
+        scene_id: scene.scene_id.clone(),
+        part_id: plate.clone(),
+        edit: Some(e),
+        options: None,
+    };
+    use pb::edit_charts_request::Edit;
+    // A side and the top share an edge: one chart.
+    let ids = vec![with_face(&charts, 0), with_face(&charts, 2)];
+    let merged = c
+        .edit_charts(edit(Edit::Merge(pb::ChartIds { ids })))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(merged.charts.len(), charts.charts.len() - 1);
+    assert_eq!(with_face(&merged, 0), with_face(&merged, 2));
+    // A hole's wall cannot fold into the top: refused, nothing changed.
+    let hole = charts.charts.iter().find(|c| c.triangles == 72).unwrap();
+    let hole_face = hole.faces[0];
+    let ids = vec![with_face(&merged, 0), with_face(&merged, hole_face)];
+    let refused = c
+        .edit_charts(edit(Edit::Merge(pb::ChartIds { ids })))
+        .await
+        .unwrap_err();
+    assert_eq!(
+        refused.code(),
+        tonic::Code::FailedPrecondition,
+        "{refused:?}"
+    );
+    let unknown = c
+        .edit_charts(edit(Edit::Split(pb::ChartIds { ids: vec![999] })))
+        .await
+        .unwrap_err();
+    assert_eq!(unknown.code(), tonic::Code::NotFound, "{unknown:?}");
+    assert!(unknown.message().contains("999"), "{unknown:?}");
+    // Repack: the merge stays.
+    let repacked = c
+        .edit_charts(pb::EditChartsRequest {
+            scene_id: scene.scene_id.clone(),
+            part_id: plate.clone(),
+            edit: None,
+            options: Some(pb::UvOptions {
+                resolution: 256,
+                padding: Some(6),
+                ..Default::default()
+            }),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(repacked.resolution, 256);
+    assert_eq!(repacked.charts.len(), merged.charts.len());
+    let m = repacked.metrics.unwrap();
+    assert_eq!((m.flipped, m.overlapping_pairs, m.mirrored), (0, 0, 0));
+    let bad = c
+        .edit_charts(pb::EditChartsRequest {
+            scene_id: scene.scene_id.clone(),
+            part_id: plate.clone(),
+            edit: None,
+            options: Some(pb::UvOptions {
+                max_stretch: 0.5,
+                ..Default::default()
+            }),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(bad.code(), tonic::Code::InvalidArgument, "{bad:?}");
+    assert!(bad.message().contains("max_stretch"), "{bad:?}");
+    daemon.stop();
+}

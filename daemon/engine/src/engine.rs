@@ -236,6 +236,78 @@ impl Engine {
         Ok(())
     }
 
+    /// Applies a user's chart edit to prototype `part` and returns its new mesh. Chart ids are
+    /// those of the part's current mesh. A merge that cannot flatten as one chart is undone
+    /// (earlier edits stay) and reported as [`Error::UnmergeableCharts`].
+    pub fn edit_charts(
+        &self,
+        scene: &mut Scene,
+        part: usize,
+        edit: &ChartEdit,
+        progress: &Progress,
+    ) -> Result<Arc<Mesh>> {
+        let mesh_of = |scene: &Scene| -> Result<Arc<Mesh>> {
+            let (mut meshes, _) = self.meshes_of(scene, Some(&[part]), progress, &|_, _| {})?;
+            meshes
+                .get_mut(part)
+                .and_then(Option::take)
+                .ok_or_else(|| Error::UnknownPart {
+                    scene: scene.id.0.clone(),
+                    part: part.to_string(),
+                })
+        };
+        if !scene.prototypes.get(part).is_some_and(|p| p.uv.enabled) {
+            self.set_uv(scene, Some(&[part]), |s| s.enabled = true)?;
+        }
+        let part_id = scene.prototypes[part].id.0.clone();
+        let current = mesh_of(scene)?;
+        let charts = uv::metrics::charts(&current);
+        let faces_of = |ids: &[u32]| -> Result<Vec<u32>> {
+            let mut faces = Vec::new();
+            for &id in ids {
+                let chart = charts
+                    .iter()
+                    .find(|c| c.id == id)
+                    .ok_or(Error::UnknownChart {
+                        part: part_id.clone(),
+                        chart: id,
+                        count: charts.len(),
+                    })?;
+                faces.extend(&chart.faces);
+            }
+            Ok(faces)
+        };
+        let before = scene.prototypes[part].uv.edits.clone();
+        match edit {
+            ChartEdit::Merge(ids) => {
+                let faces = faces_of(ids)?;
+                self.set_uv(scene, Some(&[part]), |s| s.edits.merge(&faces))?;
+                let mesh = mesh_of(scene)?;
+                let apart = uv::metrics::charts(&mesh)
+                    .iter()
+                    .filter(|c| c.faces.iter().any(|f| faces.contains(f)))
+                    .count();
+                if apart > 1 {
+                    self.set_uv(scene, Some(&[part]), |s| s.edits = before.clone())?;
+                    return Err(Error::UnmergeableCharts {
+                        part: part_id,
+                        charts: ids.clone(),
+                    });
+                }
+                Ok(mesh)
+            }
+            ChartEdit::Split(ids) => {
+                let faces = faces_of(ids)?;
+                self.set_uv(scene, Some(&[part]), |s| s.edits.split(&faces))?;
+                mesh_of(scene)
+            }
+            ChartEdit::Reset => {
+                self.set_uv(scene, Some(&[part]), |s| s.edits = Default::default())?;
+                mesh_of(scene)
+            }
+        }
+    }
+
     /// The mesh of every prototype at its current parameters, from the cache or meshed now (in
     /// parallel). A part that fails is reported and left without a mesh; the call fails only
     /// when no part could be meshed, or when cancelled. `on_part(done, total)` is called as
@@ -442,6 +514,17 @@ impl Engine {
         }
         Ok(())
     }
+}
+
+/// A user's change to a part's charts.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ChartEdit {
+    /// Make these charts one ("paint to merge").
+    Merge(Vec<u32>),
+    /// Give these charts back as one chart per B-rep face, never merged automatically.
+    Split(Vec<u32>),
+    /// Forget the part's merges and splits.
+    Reset,
 }
 
 enum PartOutcome {

@@ -30,6 +30,24 @@ pub enum Error {
     /// UV options out of range; the message names the option.
     #[error("{0}")]
     UvOptions(String),
+    /// A chart id that the part does not have.
+    #[error("part {part} has no chart {chart} (it has {count})")]
+    UnknownChart {
+        /// The part's id.
+        part: String,
+        /// The chart asked for.
+        chart: u32,
+        /// How many charts it has.
+        count: usize,
+    },
+    /// Charts that cannot become one chart; nothing was changed.
+    #[error("charts {charts:?} of part {part} do not flatten as one chart without folding, or do not touch; nothing changed")]
+    UnmergeableCharts {
+        /// The part's id.
+        part: String,
+        /// The charts asked for.
+        charts: Vec<u32>,
+    },
     /// The input file cannot be read or is not STEP.
     #[error(transparent)]
     Source(#[from] SourceError),

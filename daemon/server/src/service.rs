@@ -468,6 +468,88 @@ impl pb::cadmesh_server::Cadmesh for Service {
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
+    async fn get_charts(
+        &self,
+        request: Request<pb::PartRef>,
+    ) -> Result<Response<pb::Charts>, Status> {
+        let this = self.clone();
+        let r = request.into_inner();
+        blocking(move || {
+            let mut scene = this.scene(&r.scene_id)?;
+            let i = Service::resolve(&scene, &Selector::Parts(vec![r.part_id.clone()]))?[0];
+            let _span = info_span!("charts", scene = %scene.id, part = %r.part_id).entered();
+            if !scene.prototypes[i].uv.enabled {
+                this.engine
+                    .set_uv(&mut scene, Some(&[i]), |s| s.enabled = true)
+                    .map_err(status)?;
+            }
+            let (meshes, _) = this
+                .engine
+                .meshes_of(&scene, Some(&[i]), &Progress::silent(), &|_, _| {})
+                .map_err(status)?;
+            let mesh = meshes[i].clone().ok_or_else(|| {
+                Status::failed_precondition(format!("part {} has no mesh", r.part_id))
+            })?;
+            Ok(Response::new(convert::charts_to_pb(&r.part_id, &mesh)))
+        })
+        .await
+    }
+
+    async fn edit_charts(
+        &self,
+        request: Request<pb::EditChartsRequest>,
+    ) -> Result<Response<pb::Charts>, Status> {
+        use cadmesh_engine::engine::ChartEdit;
+        let this = self.clone();
+        let r = request.into_inner();
+        blocking(move || {
+            let mut scene = this.scene(&r.scene_id)?;
+            let i = Service::resolve(&scene, &Selector::Parts(vec![r.part_id.clone()]))?[0];
+            let _span = info_span!("edit_charts", scene = %scene.id, part = %r.part_id).entered();
+            if let Some(options) = &r.options {
+                this.engine
+                    .set_uv(&mut scene, Some(&[i]), |s| {
+                        convert::apply_uv_options(options, s)
+                    })
+                    .map_err(status)?;
+            }
+            use pb::edit_charts_request::Edit;
+            let edit = match &r.edit {
+                Some(Edit::Merge(ids)) if ids.ids.len() >= 2 => {
+                    Some(ChartEdit::Merge(ids.ids.clone()))
+                }
+                Some(Edit::Merge(_)) => {
+                    return Err(Status::invalid_argument(
+                        "merge.ids: give at least two charts",
+                    ))
+                }
+                Some(Edit::Split(ids)) if !ids.ids.is_empty() => {
+                    Some(ChartEdit::Split(ids.ids.clone()))
+                }
+                Some(Edit::Split(_)) => return Err(Status::invalid_argument("split.ids: empty")),
+                Some(Edit::Reset(true)) => Some(ChartEdit::Reset),
+                Some(Edit::Reset(false)) | None => None,
+            };
+            let mesh = match edit {
+                Some(edit) => this
+                    .engine
+                    .edit_charts(&mut scene, i, &edit, &Progress::silent())
+                    .map_err(status)?,
+                None => {
+                    let (meshes, _) = this
+                        .engine
+                        .meshes_of(&scene, Some(&[i]), &Progress::silent(), &|_, _| {})
+                        .map_err(status)?;
+                    meshes[i].clone().ok_or_else(|| {
+                        Status::failed_precondition(format!("part {} has no mesh", r.part_id))
+                    })?
+                }
+            };
+            Ok(Response::new(convert::charts_to_pb(&r.part_id, &mesh)))
+        })
+        .await
+    }
+
     async fn fetch_mesh(
         &self,
         request: Request<pb::PartRef>,

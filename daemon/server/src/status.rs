@@ -23,6 +23,8 @@ pub fn status(e: Error) -> Status {
         Error::NoGeometry(_) => Code::FailedPrecondition,
         Error::Import { source, .. } => kernel_code(source),
         Error::Params(_) | Error::UvOptions(_) => Code::InvalidArgument,
+        Error::UnknownChart { .. } => Code::NotFound,
+        Error::UnmergeableCharts { .. } => Code::FailedPrecondition,
         Error::Part { kind, .. } | Error::NothingMeshed { kind, .. } => match kind {
             PartFailure::OverBudget | PartFailure::OutOfMemory => Code::ResourceExhausted,
             PartFailure::OverTime => Code::DeadlineExceeded,

@@ -61,6 +61,12 @@ impl Default for UvOptions {
     }
 }
 
+/// The padding of a lightmap set packed for a `resolution`² atlas: lightmaps are filtered
+/// bilinearly at low resolution, so they bleed further than colour textures.
+pub fn lightmap_padding(resolution: u32) -> u32 {
+    (resolution / 128).max(2)
+}
+
 /// An option out of range, naming the field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{field} {problem}")]
