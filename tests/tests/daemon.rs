@@ -570,7 +570,7 @@ async fn charts_are_listed_merged_and_repacked_through_the_api() {
         part_id: plate.clone(),
     };
     let charts = c.get_charts(part.clone()).await.unwrap().into_inner();
-    let m = charts.metrics.clone().unwrap();
+    let m = charts.metrics.unwrap();
     assert_eq!((m.flipped, m.overlapping_pairs, m.mirrored), (0, 0, 0));
     assert_eq!(charts.charts.len() as u32, m.charts);
     assert!(charts.triangle_charts.iter().all(|&t| t < m.charts));
