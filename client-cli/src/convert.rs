@@ -123,7 +123,7 @@ pub fn run_remote(
                 scene_id: scene.scene_id.clone(),
                 part_id: part.part_id.clone(),
                 edit: None,
-                options: Some(options.clone()),
+                options: Some(options),
             })?;
         }
         let meshed = remote.tessellate(&scene.scene_id, &Selector::All, params.as_ref())?;
