@@ -338,8 +338,19 @@ class Walker {
 
 }  // namespace
 
+// The STEP translator reads its settings from process-wide statics (Interface_Static), which
+// every import sets, and shares protocol singletons; two imports at once in one process race on
+// them and corrupt the heap (seen as "malloc(): unaligned tcache chunk" in a test binary that
+// imported on two threads). Imports in one process therefore take turns; the daemon runs them
+// in parallel in separate worker processes.
+static std::mutex& step_reader_mutex() {
+  static std::mutex m;
+  return m;
+}
+
 XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress) {
   return guarded("STEP import", [&]() {
+    std::lock_guard<std::mutex> one_reader(step_reader_mutex());
     const std::string name(file_name);
     STEPCAFControl_Reader reader;
     reader.SetColorMode(Standard_True);
