@@ -182,6 +182,24 @@ impl Service {
         ReceiverStream::new(rx)
     }
 
+    /// Prototype `i`'s mesh at its current settings, meshed now if not cached.
+    fn part_mesh(
+        &self,
+        scene: &Scene,
+        i: usize,
+    ) -> Result<std::sync::Arc<cadmesh_engine::mesh::Mesh>, Status> {
+        let (mut meshes, _) = self
+            .engine
+            .meshes_of(scene, Some(&[i]), &Progress::silent(), &|_, _| {})
+            .map_err(status)?;
+        meshes.get_mut(i).and_then(Option::take).ok_or_else(|| {
+            Status::failed_precondition(format!(
+                "part {} has no mesh (it has no faces)",
+                scene.prototypes[i].id
+            ))
+        })
+    }
+
     fn scene(&self, id: &str) -> Result<Scene, Status> {
         if id.is_empty() {
             return Err(Status::invalid_argument("scene_id: empty"));
@@ -483,13 +501,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     .set_uv(&mut scene, Some(&[i]), |s| s.enabled = true)
                     .map_err(status)?;
             }
-            let (meshes, _) = this
-                .engine
-                .meshes_of(&scene, Some(&[i]), &Progress::silent(), &|_, _| {})
-                .map_err(status)?;
-            let mesh = meshes[i].clone().ok_or_else(|| {
-                Status::failed_precondition(format!("part {} has no mesh", r.part_id))
-            })?;
+            let mesh = this.part_mesh(&scene, i)?;
             Ok(Response::new(convert::charts_to_pb(&r.part_id, &mesh)))
         })
         .await
@@ -535,15 +547,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     .engine
                     .edit_charts(&mut scene, i, &edit, &Progress::silent())
                     .map_err(status)?,
-                None => {
-                    let (meshes, _) = this
-                        .engine
-                        .meshes_of(&scene, Some(&[i]), &Progress::silent(), &|_, _| {})
-                        .map_err(status)?;
-                    meshes[i].clone().ok_or_else(|| {
-                        Status::failed_precondition(format!("part {} has no mesh", r.part_id))
-                    })?
-                }
+                None => this.part_mesh(&scene, i)?,
             };
             Ok(Response::new(convert::charts_to_pb(&r.part_id, &mesh)))
         })
