@@ -64,10 +64,9 @@ def xatlas_uv(positions, faces, resolution, padding):
                 best = (atlas, elapsed)
     atlas, elapsed = best
     vmapping, indices, uvs = atlas[0]
-    width = max(atlas.width, atlas.height) or resolution
-    # Coordinates over the square atlas the metrics assume.
-    uvs = uvs * np.array([atlas.width / width, atlas.height / width])
-    return positions[vmapping], uvs, indices, elapsed, width
+    # Utilization over xatlas's own (possibly narrower) rectangle, not our square: a texture of
+    # that size would do.
+    return positions[vmapping], uvs, indices, elapsed, (atlas.width or resolution, atlas.height or resolution)
 
 
 def row(name, m, seconds):
@@ -98,12 +97,12 @@ def main(cadmesh, resolution, padding, files):
                 area = float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
                 m_ours = uv_metrics.measure(v, uv, f, resolution)
                 wv, wf = weld(v, f)
-                xv, xuv, xf, xt, width = xatlas_uv(wv, wf, resolution, padding)
+                xv, xuv, xf, xt, (width, height) = xatlas_uv(wv, wf, resolution, padding)
                 # xatlas does not say which way its v axis points: judge it in the orientation
                 # that flips fewer of its triangles.
-                m_x = uv_metrics.measure(xv, xuv, xf, width)
+                m_x = uv_metrics.measure(xv, xuv, xf, width, height)
                 turned = np.column_stack([xuv[:, 0], 1.0 - xuv[:, 1]])
-                m_t = uv_metrics.measure(xv, turned, xf, width)
+                m_t = uv_metrics.measure(xv, turned, xf, width, height)
                 if m_t["flipped"] < m_x["flipped"]:
                     m_x = m_t
                 file_x += xt

@@ -3,8 +3,8 @@ the xatlas comparison (scripts/bench/uv_compare.py), so both tools are judged by
 
 measure(positions, uvs, faces, resolution) -> dict with: charts, stretch_l2 (Sander et al.
 2001, area-weighted, texture area scaled to the surface area), stretch_max, angle_mean_deg,
-angle_max_deg, utilization (texels whose centre some triangle covers / all texels, as xatlas
-counts), seam_ratio (seam length / sqrt(surface area)), flipped, overlapping_pairs (pairs of
+angle_max_deg, utilization (texels some triangle touches / all texels, as xatlas counts
+occupied texels), seam_ratio (seam length / sqrt(surface area)), flipped, overlapping_pairs (pairs of
 charts sharing a texel), mirrored (charts with negative total texture area).
 
 Used as a script: python uv_metrics.py FILE.glb [RESOLUTION [TEXCOORD_n]] prints one JSON object per glTF
@@ -42,7 +42,8 @@ def _charts(uvs, faces):
     return np.array([find(i) for i in range(n)])
 
 
-def measure(positions, uvs, faces, resolution):
+def measure(positions, uvs, faces, resolution, height=None):
+    """`resolution` is the atlas width in texels; `height` its height (default: square)."""
     positions = np.asarray(positions, dtype=np.float64)
     uvs = np.asarray(uvs, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
@@ -110,22 +111,31 @@ def measure(positions, uvs, faces, resolution):
 
     # Texel coverage at texel centres, owner chart per texel.
     R = int(resolution)
-    owner = np.full((R, R), -1, dtype=np.int64)
+    H = int(height or resolution)
+    owner = np.full((H, R), -1, dtype=np.int64)
     pairs = set()
     for fi in range(len(f)):
-        tri = t[f[fi]] * R
+        tri = t[f[fi]] * np.array([R, H])
         if (tri[1, 0] - tri[0, 0]) * (tri[2, 1] - tri[0, 1]) - (tri[2, 0] - tri[0, 0]) * (tri[1, 1] - tri[0, 1]) < 0:
             tri = tri[[0, 2, 1]]
+        if not np.isfinite(tri).all():
+            continue
         lo = np.maximum(np.floor(tri.min(0)).astype(int), 0)
-        hi = np.minimum(np.ceil(tri.max(0)).astype(int), R)
+        hi = np.minimum(np.ceil(tri.max(0)).astype(int), [R, H])
         if hi[0] <= lo[0] or hi[1] <= lo[1]:
             continue
+        # A texel counts when the triangle touches it (as xatlas counts occupied texels):
+        # separating axes are the texel's two and the triangle's three edge normals.
         xs, ys = np.meshgrid(np.arange(lo[0], hi[0]) + 0.5, np.arange(lo[1], hi[1]) + 0.5)
         inside = np.ones(xs.shape, dtype=bool)
         for kk in range(3):
             a, b = tri[kk], tri[(kk + 1) % 3]
-            e = (b[0] - a[0]) * (ys - a[1]) - (b[1] - a[1]) * (xs - a[0])
-            inside &= e >= 0
+            best = None
+            for dx in (-0.5, 0.5):
+                for dy in (-0.5, 0.5):
+                    e = (b[0] - a[0]) * (ys + dy - a[1]) - (b[1] - a[1]) * (xs + dx - a[0])
+                    best = e if best is None else np.maximum(best, e)
+            inside &= best >= 0
         yy = (ys[inside] - 0.5).astype(int)
         xx = (xs[inside] - 0.5).astype(int)
         cur = owner[yy, xx]
@@ -139,7 +149,7 @@ def measure(positions, uvs, faces, resolution):
         "stretch_max": stretch_max,
         "angle_mean_deg": float(d.mean()) if len(d) else 0.0,
         "angle_max_deg": float(d.max()) if len(d) else 0.0,
-        "utilization": float(np.count_nonzero(owner >= 0)) / (R * R),
+        "utilization": float(np.count_nonzero(owner >= 0)) / (R * H),
         "seam_ratio": seam / math.sqrt(total3) if total3 > 0 else 0.0,
         "flipped": flipped,
         "overlapping_pairs": len(pairs),

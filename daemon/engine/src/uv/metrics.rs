@@ -19,7 +19,7 @@ pub struct UvMetrics {
     pub angle_mean_deg: f64,
     /// See `angle_mean_deg`.
     pub angle_max_deg: f64,
-    /// Texels covered by some triangle over all texels (counted at texel centres).
+    /// Texels some triangle touches over all texels (xatlas's count of occupied texels).
     pub utilization: f64,
     /// Length of the seams (edges whose two sides have different UVs) over √(surface area).
     pub seam_ratio: f64,

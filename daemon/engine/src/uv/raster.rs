@@ -63,7 +63,58 @@ pub fn texels(uv: [[f32; 2]; 3], resolution: u32, mut f: impl FnMut(u32, u32)) {
     }
 }
 
-/// Texels covered by any triangle, and the number of chart pairs that share a texel.
+/// Calls `f(x, y)` for every texel of a `resolution`² grid that triangle `uv` touches (as
+/// xatlas counts occupied texels): no separating axis among the texel's two and the
+/// triangle's three edge normals.
+pub fn touched_texels(uv: [[f32; 2]; 3], resolution: u32, mut f: impl FnMut(u32, u32)) {
+    let r = resolution as f64;
+    let mut p = uv.map(|q| [q[0] as f64 * r, q[1] as f64 * r]);
+    let area =
+        (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+    if !area.is_finite() || p.iter().flatten().any(|v| !v.is_finite()) {
+        return;
+    }
+    if area < 0.0 {
+        p.swap(1, 2);
+    }
+    let clamp = |v: f64| (v.max(0.0) as u32).min(resolution);
+    let (lo_x, hi_x) = (
+        clamp(p.iter().map(|q| q[0]).fold(f64::INFINITY, f64::min).floor()),
+        clamp(
+            p.iter()
+                .map(|q| q[0])
+                .fold(f64::NEG_INFINITY, f64::max)
+                .ceil(),
+        ),
+    );
+    let (lo_y, hi_y) = (
+        clamp(p.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min).floor()),
+        clamp(
+            p.iter()
+                .map(|q| q[1])
+                .fold(f64::NEG_INFINITY, f64::max)
+                .ceil(),
+        ),
+    );
+    for y in lo_y..hi_y {
+        for x in lo_x..hi_x {
+            let touches = (0..3).all(|k| {
+                let (a, b) = (p[k], p[(k + 1) % 3]);
+                [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
+                    .iter()
+                    .any(|(dx, dy)| {
+                        let c = [x as f64 + dx, y as f64 + dy];
+                        (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) >= 0.0
+                    })
+            });
+            if touches {
+                f(x, y);
+            }
+        }
+    }
+}
+
+/// Texels touched by any triangle, and the number of chart pairs that share a texel.
 pub fn coverage(mesh: &Mesh, resolution: u32) -> (u64, u32) {
     let Some(uvs) = &mesh.uvs else { return (0, 0) };
     let charts = mesh.triangle_charts.as_deref().unwrap_or(&[]);
@@ -72,7 +123,7 @@ pub fn coverage(mesh: &Mesh, resolution: u32) -> (u64, u32) {
     let mut pairs: HashSet<(u32, u32)> = HashSet::new();
     for (t, tri) in mesh.triangles.iter().enumerate() {
         let chart = charts.get(t).copied().unwrap_or(0);
-        texels(tri.map(|v| uvs[v as usize]), resolution, |x, y| {
+        touched_texels(tri.map(|v| uvs[v as usize]), resolution, |x, y| {
             let slot = &mut owner[(y * resolution + x) as usize];
             if *slot == u32::MAX {
                 *slot = chart;
