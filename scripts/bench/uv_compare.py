@@ -51,18 +51,19 @@ def xatlas_uv(positions, faces, resolution, padding):
         return atlas, time.perf_counter() - t
 
     atlas, elapsed = run(0.0)
-    best = (atlas, elapsed)
+    used = lambda a: float(np.max(a[0][2])) if a.atlas_count == 1 else 2.0
+    best = (atlas, elapsed, used(atlas))
     tpu = atlas.texels_per_unit
+    # With a resolution, xatlas always reports a resolution² atlas; how much of it the charts
+    # use shows in their coordinates. Grow the density until they reach the far side.
     for _ in range(8):
-        size = max(atlas.width, atlas.height)
-        if size <= 0:
-            break
-        tpu *= 0.99 * resolution / size if atlas.atlas_count == 1 and size <= resolution else 0.93
+        u = used(atlas)
+        tpu *= 0.98 / u if u <= 1.0 else 0.93
         atlas, elapsed = run(tpu)
-        if atlas.atlas_count == 1 and max(atlas.width, atlas.height) <= resolution:
-            if max(atlas.width, atlas.height) >= max(best[0].width, best[0].height):
-                best = (atlas, elapsed)
-    atlas, elapsed = best
+        u = used(atlas)
+        if u <= 1.0 and (best[2] > 1.0 or u * tpu > best[2] * best[0].texels_per_unit):
+            best = (atlas, elapsed, u)
+    atlas, elapsed, _ = best
     vmapping, indices, uvs = atlas[0]
     # Utilization over xatlas's own (possibly narrower) rectangle, not our square: a texture of
     # that size would do.
