@@ -194,6 +194,9 @@ impl Skyline {
     }
 }
 
+/// Where each chart's rectangle went: texel position, and whether it was turned a quarter.
+type Spots = Vec<(u32, u32, bool)>;
+
 /// Packs at `scale` texels per unit; `None` if it does not fit.
 fn try_pack(
     charts: &[Oriented],
@@ -201,7 +204,7 @@ fn try_pack(
     scale: f64,
     resolution: u32,
     padding: u32,
-) -> Option<Vec<(u32, u32, bool)>> {
+) -> Option<Spots> {
     let mut sky = Skyline::new(resolution, resolution);
     let mut spots = vec![(0, 0, false); charts.len()];
     for &i in order {
@@ -235,19 +238,31 @@ pub fn pack(
     texels_per_unit: Option<f64>,
 ) -> Option<Packing> {
     let oriented: Vec<Oriented> = charts.iter().map(|c| orient(c)).collect();
-    let mut order: Vec<usize> = (0..charts.len()).collect();
-    // Tallest first (after turning each to lie wide), the classic skyline order.
-    order.sort_by(|&a, &b| {
-        let ha = oriented[a].size[0].min(oriented[a].size[1]);
-        let hb = oriented[b].size[0].min(oriented[b].size[1]);
-        hb.total_cmp(&ha).then(a.cmp(&b))
-    });
+    // Skyline packing depends on the order; five classic ones are tried and the densest kept.
+    let orders: Vec<Vec<usize>> = [
+        |o: &Oriented| o.size[0].min(o.size[1]),
+        |o: &Oriented| o.size[0] * o.size[1],
+        |o: &Oriented| o.size[0].max(o.size[1]),
+        |o: &Oriented| o.size[0] + o.size[1],
+        |o: &Oriented| o.size[1],
+    ]
+    .iter()
+    .map(|key| {
+        let mut order: Vec<usize> = (0..charts.len()).collect();
+        order.sort_by(|&a, &b| {
+            key(&oriented[b])
+                .total_cmp(&key(&oriented[a]))
+                .then(a.cmp(&b))
+        });
+        order
+    })
+    .collect();
     let area: f64 = oriented.iter().map(|o| o.size[0] * o.size[1]).sum();
     let (resolution, scale, spots) = match texels_per_unit {
         Some(scale) => {
             let mut r = 64u32;
             loop {
-                if let Some(s) = try_pack(&oriented, &order, scale, r, padding) {
+                if let Some(s) = try_pack(&oriented, &orders[0], scale, r, padding) {
                     break (r, scale, s);
                 }
                 if r >= 16384 {
@@ -260,20 +275,24 @@ pub fn pack(
             if area <= 0.0 {
                 return None;
             }
-            let mut hi = resolution as f64 / area.sqrt();
-            let mut lo = 0.0;
-            let mut best = None;
-            for step in 0..30 {
-                let mid = if step == 0 { hi } else { (lo + hi) / 2.0 };
-                match try_pack(&oriented, &order, mid, resolution, padding) {
-                    Some(s) => {
-                        best = Some((mid, s));
-                        lo = mid;
+            let mut best: Option<(f64, Spots)> = None;
+            for order in &orders {
+                let mut hi = resolution as f64 / area.sqrt();
+                let mut lo = best.as_ref().map_or(0.0, |b| b.0);
+                for step in 0..30 {
+                    let mid = if step == 0 { hi } else { (lo + hi) / 2.0 };
+                    match try_pack(&oriented, order, mid, resolution, padding) {
+                        Some(s) => {
+                            if best.as_ref().is_none_or(|b| mid > b.0) {
+                                best = Some((mid, s));
+                            }
+                            lo = mid;
+                        }
+                        None => hi = mid,
                     }
-                    None => hi = mid,
-                }
-                if best.is_some() && hi - lo < 1e-3 * hi {
-                    break;
+                    if lo > 0.0 && hi - lo < 1e-3 * hi {
+                        break;
+                    }
                 }
             }
             let (scale, spots) = best?;
