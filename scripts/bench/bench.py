@@ -44,12 +44,13 @@ def mb(b):
 def bench(cadmesh, path, workdir):
     step = plain_copy(path, workdir)
     data = tempfile.mkdtemp(dir=workdir)
+    # The yardstick makes no UVs, so neither does cadmesh here (scripts/uv-compare.sh times them).
     cold, cold_wall = run_json([cadmesh, "-q", "--data-dir", data, "convert", step, "-o",
-                                os.path.join(workdir, "out.glb"), "--json"])
+                                os.path.join(workdir, "out.glb"), "--no-uv", "--json"])
     warm, warm_wall = run_json([cadmesh, "-q", "--data-dir", data, "convert", step, "-o",
-                                os.path.join(workdir, "out2.glb"), "--json"])
+                                os.path.join(workdir, "out2.glb"), "--no-uv", "--json"])
     fbx, fbx_wall = run_json([cadmesh, "-q", "--data-dir", data, "convert", step, "-o",
-                              os.path.join(workdir, "out.fbx"), "--json"])
+                              os.path.join(workdir, "out.fbx"), "--no-uv", "--json"])
     python = os.environ.get("CADMESH_PYTHON", sys.executable)
     ocp, ocp_wall = run_json([python, os.path.join(HERE, "ocp_yardstick.py"), step, str(RELATIVE), str(ANGLE)])
     shutil.rmtree(data, ignore_errors=True)
