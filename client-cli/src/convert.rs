@@ -84,7 +84,7 @@ fn report_failures(ui: &Ui, failures: &[String], strict: bool) -> Result<(), Fai
 }
 
 /// The UV flags as the API's options (unset fields keep the part's own).
-fn uv_options_pb(a: &crate::args::UvArgs) -> cadmesh_proto::v1::UvOptions {
+pub(crate) fn uv_options_pb(a: &crate::args::UvArgs) -> cadmesh_proto::v1::UvOptions {
     cadmesh_proto::v1::UvOptions {
         max_stretch: a.max_stretch.unwrap_or(0.0),
         resolution: a.uv_resolution.unwrap_or(0),

@@ -57,10 +57,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         return match &cli.command {
             Command::Convert(a) => convert::run_remote(&mut remote, a, &ui),
             Command::Inspect(a) => inspect::run_remote(&mut remote, a, &ui),
-            Command::Uv(_) => Err(Failure::new(
-                failure::EXIT_USAGE,
-                "cadmesh uv works embedded only so far; run it without --server",
-            )),
+            Command::Uv(a) => uvcmd::run_remote(&mut remote, a),
             other => scene_command(&mut backend::Backend::Remote(Box::new(remote)), other, root),
         };
     }

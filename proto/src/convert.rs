@@ -257,8 +257,12 @@ pub fn stats_to_pb(s: &Scene, st: &Stats) -> pb::Stats {
     }
 }
 
-/// A part's charts for the API.
-pub fn charts_to_pb(part_id: &str, mesh: &cadmesh_engine::mesh::Mesh) -> pb::Charts {
+/// A part's charts for the API, with the part's chart edits.
+pub fn charts_to_pb(
+    part_id: &str,
+    mesh: &cadmesh_engine::mesh::Mesh,
+    uv: &cadmesh_engine::uv::UvSettings,
+) -> pb::Charts {
     use cadmesh_engine::uv::metrics;
     let m = metrics::measure(mesh, mesh.uv_resolution);
     pb::Charts {
@@ -287,6 +291,29 @@ pub fn charts_to_pb(part_id: &str, mesh: &cadmesh_engine::mesh::Mesh) -> pb::Cha
             overlapping_pairs: m.overlapping_pairs,
             mirrored: m.mirrored,
         }),
+        merges: uv
+            .edits
+            .merges
+            .iter()
+            .map(|g| pb::FaceGroup { faces: g.clone() })
+            .collect(),
+        isolated: uv.edits.isolated.clone(),
+    }
+}
+
+/// The engine's view of the API's chart metrics.
+pub fn uv_metrics_from_pb(m: &pb::UvMetrics) -> cadmesh_engine::uv::UvMetrics {
+    cadmesh_engine::uv::UvMetrics {
+        charts: m.charts,
+        stretch_l2: m.stretch_l2,
+        stretch_max: m.stretch_max,
+        angle_mean_deg: m.angle_mean_deg,
+        angle_max_deg: m.angle_max_deg,
+        utilization: m.utilization,
+        seam_ratio: m.seam_ratio,
+        flipped: m.flipped,
+        overlapping_pairs: m.overlapping_pairs,
+        mirrored: m.mirrored,
     }
 }
 

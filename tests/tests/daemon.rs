@@ -371,6 +371,7 @@ fn the_cli_drives_a_daemon_as_it_works_embedded() {
     let file = file.to_str().unwrap();
     let local_dir = local.path().to_str().unwrap();
     let mut inspected = Vec::new();
+    let mut uvs = Vec::new();
     for mode in [
         vec!["--server", daemon.url.as_str()],
         vec!["--data-dir", local_dir],
@@ -433,7 +434,22 @@ fn the_cli_drives_a_daemon_as_it_works_embedded() {
         let mut report = cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>());
         report.as_object_mut().unwrap().remove("mesh_warnings");
         inspected.push(report);
+        // UV charts, with a merge of the plate's side and top: the same either way.
+        let args = with(&["uv", file, "--json", "--part", &plate_id]);
+        let charts = cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let part = &charts["parts"][0];
+        let chart_of = |f: usize| part["face_charts"][f][0].as_u64().unwrap().to_string();
+        let merge = format!("{},{}", chart_of(0), chart_of(2));
+        let args = with(&["uv", file, "--json", "--part", &plate_id, "--merge", &merge]);
+        uvs.push(cli_json(
+            &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        ));
     }
+    assert_eq!(uvs[0], uvs[1]);
+    assert_eq!(
+        uvs[0]["parts"][0]["uv_edits"]["merges"],
+        serde_json::json!([[0, 2]])
+    );
     // Tree, names, colours, surface types, sizes and triangle counts: the same either way.
     assert_eq!(inspected[0], inspected[1]);
     assert_eq!(inspected[0]["counts"]["prototypes"], 4);

@@ -502,7 +502,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     .map_err(status)?;
             }
             let mesh = this.part_mesh(&scene, i)?;
-            Ok(Response::new(convert::charts_to_pb(&r.part_id, &mesh)))
+            Ok(Response::new(convert::charts_to_pb(
+                &r.part_id,
+                &mesh,
+                &scene.prototypes[i].uv,
+            )))
         })
         .await
     }
@@ -549,7 +553,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     .map_err(status)?,
                 None => this.part_mesh(&scene, i)?,
             };
-            Ok(Response::new(convert::charts_to_pb(&r.part_id, &mesh)))
+            Ok(Response::new(convert::charts_to_pb(
+                &r.part_id,
+                &mesh,
+                &scene.prototypes[i].uv,
+            )))
         })
         .await
     }
