@@ -180,8 +180,12 @@ pub fn measure(mesh: &Mesh, resolution: u32) -> UvMetrics {
             sides.entry(key).or_default().push(ends);
         }
     }
+    // Summed in a fixed order, so that the figure is the same in every process (hash maps
+    // iterate in a per-process random order).
+    let mut edges: Vec<_> = sides.iter().collect();
+    edges.sort_unstable_by_key(|(k, _)| **k);
     let mut seam = 0.0;
-    for ((pa, pb), ends) in &sides {
+    for ((pa, pb), ends) in edges {
         if ends.len() != 2 {
             continue;
         }
