@@ -10,7 +10,7 @@ use std::collections::{BinaryHeap, HashMap, HashSet};
 
 /// One chart of a part.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Chart {
+pub(crate) struct Chart {
     /// The B-rep faces it covers (sorted); a face split for stretch appears in several charts.
     pub faces: Vec<u32>,
     /// Its triangles (indices into the mesh's triangles).

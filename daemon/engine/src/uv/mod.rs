@@ -27,7 +27,6 @@ pub mod raster;
 use crate::kernel::RawPartMesh;
 use crate::mesh::Mesh;
 use crate::weld::WeldMap;
-pub use charts::Chart;
 pub use metrics::UvMetrics;
 
 /// How UVs are made.
@@ -228,15 +227,12 @@ impl UvSettings {
     }
 }
 
-/// A mesh with texture coordinates, and what they are made of.
+/// A mesh with texture coordinates. Its charts and quality are derived from the mesh when asked
+/// for ([`metrics::charts`], [`metrics::measure`]), not on every tessellation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unwrapped {
     /// The mesh, vertices split along chart seams, `uvs` (and `lightmap_uvs`) set.
     pub mesh: Mesh,
-    /// The charts, in chart id order.
-    pub charts: Vec<Chart>,
-    /// Quality of the result.
-    pub metrics: UvMetrics,
     /// User merges that could not be honoured, and why.
     pub warnings: Vec<String>,
 }
@@ -301,11 +297,8 @@ pub fn unwrap(
         .as_ref()
         .map_or(options.resolution, |p| p.resolution);
     out.uv_resolution = resolution;
-    let metrics = metrics::measure(&out, resolution);
     Unwrapped {
         mesh: out,
-        charts: built.charts,
-        metrics,
         warnings: built.warnings,
     }
 }
