@@ -25,13 +25,7 @@ pub fn run(engine: &Engine, args: &UvCmdArgs, ui: &Ui, root: &Progress) -> Resul
     bar.finish_and_clear();
     let mut scene = imported?.scene;
     let selected = select(&scene, &args.parts, &args.input)?;
-    let editing = !args.merge.is_empty() || !args.split.is_empty();
-    if editing && selected.len() != 1 {
-        return Err(Failure::new(
-            EXIT_USAGE,
-            "--merge and --split change one part's charts: give exactly one --part",
-        ));
-    }
+    let editing = edits_one_part(args, &selected)?;
     if args.mesh.any() {
         engine.set_params(&mut scene, Some(&selected), args.mesh.params()?)?;
     }
@@ -98,13 +92,7 @@ pub fn run_remote(remote: &mut Remote, args: &UvCmdArgs) -> Result<(), Failure> 
     let imported = remote.upload(&args.input, &codepage)?;
     let scene = cadmesh_proto::convert::scene_from_pb(&imported.scene.unwrap_or_default());
     let selected = select(&scene, &args.parts, &args.input)?;
-    let editing = !args.merge.is_empty() || !args.split.is_empty();
-    if editing && selected.len() != 1 {
-        return Err(Failure::new(
-            EXIT_USAGE,
-            "--merge and --split change one part's charts: give exactly one --part",
-        ));
-    }
+    edits_one_part(args, &selected)?;
     let ids: Vec<String> = selected
         .iter()
         .map(|&p| scene.prototypes[p].id.0.clone())
@@ -207,6 +195,18 @@ fn report(scene: &Scene, parts: &[PartUv], json: bool) {
             );
         }
     }
+}
+
+/// Whether the command edits charts; chart ids belong to one part, so an edit needs exactly one.
+fn edits_one_part(args: &UvCmdArgs, selected: &[usize]) -> Result<bool, Failure> {
+    let editing = !args.merge.is_empty() || !args.split.is_empty();
+    if editing && selected.len() != 1 {
+        return Err(Failure::new(
+            EXIT_USAGE,
+            "--merge and --split change one part's charts: give exactly one --part",
+        ));
+    }
+    Ok(editing)
 }
 
 fn select(scene: &Scene, ids: &[String], input: &Path) -> Result<Vec<usize>, Failure> {

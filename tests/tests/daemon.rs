@@ -5,6 +5,7 @@ use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
 use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::fixture;
+use std::path::Path;
 use std::time::Duration;
 use tonic::transport::Channel;
 
@@ -660,5 +661,36 @@ async fn charts_are_listed_merged_and_repacked_through_the_api() {
         .unwrap_err();
     assert_eq!(bad.code(), tonic::Code::InvalidArgument, "{bad:?}");
     assert!(bad.message().contains("max_stretch"), "{bad:?}");
+    daemon.stop();
+}
+
+#[test]
+fn convert_through_the_daemon_honours_no_uv() {
+    let data = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(data.path(), &[]);
+    let out = tempfile::tempdir().unwrap();
+    let file = fixture("bracket_assembly.step");
+    let texcoords = |glb: &Path| {
+        let (doc, _, _) = gltf::import(glb).unwrap();
+        doc.meshes()
+            .flat_map(|m| m.primitives().collect::<Vec<_>>())
+            .filter(|p| p.get(&gltf::Semantic::TexCoords(0)).is_some())
+            .count()
+    };
+    for (flag, expect_uv) in [(Some("--no-uv"), false), (None, true)] {
+        let glb = out.path().join("out.glb");
+        let mut args = vec![
+            "--server",
+            daemon.url.as_str(),
+            "convert",
+            file.to_str().unwrap(),
+            "-o",
+            glb.to_str().unwrap(),
+        ];
+        args.extend(flag);
+        let o = cadmesh_tests::run(&args);
+        assert!(o.status.success(), "{}", cadmesh_tests::stderr(&o));
+        assert_eq!(texcoords(&glb) > 0, expect_uv, "{flag:?}");
+    }
     daemon.stop();
 }

@@ -236,6 +236,37 @@ impl Engine {
         Ok(())
     }
 
+    /// Prototype `part`'s mesh with UVs: asking for its charts turns its UVs on (whatever an
+    /// earlier `--no-uv` chose), then it is meshed and unwrapped unless cached.
+    pub fn uv_mesh(
+        &self,
+        scene: &mut Scene,
+        part: usize,
+        progress: &Progress,
+    ) -> Result<Arc<Mesh>> {
+        if !scene.prototypes.get(part).is_some_and(|p| p.uv.enabled) {
+            self.set_uv(scene, Some(&[part]), |s| s.enabled = true)?;
+        }
+        self.part_mesh_now(scene, part, progress)
+    }
+
+    /// Prototype `part`'s mesh at its current settings, from the cache or meshed now.
+    pub fn part_mesh_now(
+        &self,
+        scene: &Scene,
+        part: usize,
+        progress: &Progress,
+    ) -> Result<Arc<Mesh>> {
+        let (mut meshes, _) = self.meshes_of(scene, Some(&[part]), progress, &|_, _| {})?;
+        meshes
+            .get_mut(part)
+            .and_then(Option::take)
+            .ok_or_else(|| Error::UnknownPart {
+                scene: scene.id.0.clone(),
+                part: part.to_string(),
+            })
+    }
+
     /// Applies a user's chart edit to prototype `part` and returns its new mesh. Chart ids are
     /// those of the part's current mesh. A merge that cannot flatten as one chart is undone
     /// (earlier edits stay) and reported as [`Error::UnmergeableCharts`].
@@ -246,19 +277,7 @@ impl Engine {
         edit: &ChartEdit,
         progress: &Progress,
     ) -> Result<Arc<Mesh>> {
-        let mesh_of = |scene: &Scene| -> Result<Arc<Mesh>> {
-            let (mut meshes, _) = self.meshes_of(scene, Some(&[part]), progress, &|_, _| {})?;
-            meshes
-                .get_mut(part)
-                .and_then(Option::take)
-                .ok_or_else(|| Error::UnknownPart {
-                    scene: scene.id.0.clone(),
-                    part: part.to_string(),
-                })
-        };
-        if !scene.prototypes.get(part).is_some_and(|p| p.uv.enabled) {
-            self.set_uv(scene, Some(&[part]), |s| s.enabled = true)?;
-        }
+        let mesh_of = |scene: &mut Scene| self.uv_mesh(scene, part, progress);
         let part_id = scene.prototypes[part].id.0.clone();
         let current = mesh_of(scene)?;
         let charts = uv::metrics::charts(&current);

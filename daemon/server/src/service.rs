@@ -182,24 +182,6 @@ impl Service {
         ReceiverStream::new(rx)
     }
 
-    /// Prototype `i`'s mesh at its current settings, meshed now if not cached.
-    fn part_mesh(
-        &self,
-        scene: &Scene,
-        i: usize,
-    ) -> Result<std::sync::Arc<cadmesh_engine::mesh::Mesh>, Status> {
-        let (mut meshes, _) = self
-            .engine
-            .meshes_of(scene, Some(&[i]), &Progress::silent(), &|_, _| {})
-            .map_err(status)?;
-        meshes.get_mut(i).and_then(Option::take).ok_or_else(|| {
-            Status::failed_precondition(format!(
-                "part {} has no mesh (it has no faces)",
-                scene.prototypes[i].id
-            ))
-        })
-    }
-
     fn scene(&self, id: &str) -> Result<Scene, Status> {
         if id.is_empty() {
             return Err(Status::invalid_argument("scene_id: empty"));
@@ -496,12 +478,10 @@ impl pb::cadmesh_server::Cadmesh for Service {
             let mut scene = this.scene(&r.scene_id)?;
             let i = Service::resolve(&scene, &Selector::Parts(vec![r.part_id.clone()]))?[0];
             let _span = info_span!("charts", scene = %scene.id, part = %r.part_id).entered();
-            if !scene.prototypes[i].uv.enabled {
-                this.engine
-                    .set_uv(&mut scene, Some(&[i]), |s| s.enabled = true)
-                    .map_err(status)?;
-            }
-            let mesh = this.part_mesh(&scene, i)?;
+            let mesh = this
+                .engine
+                .uv_mesh(&mut scene, i, &Progress::silent())
+                .map_err(status)?;
             Ok(Response::new(convert::charts_to_pb(
                 &r.part_id,
                 &mesh,
@@ -551,7 +531,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     .engine
                     .edit_charts(&mut scene, i, &edit, &Progress::silent())
                     .map_err(status)?,
-                None => this.part_mesh(&scene, i)?,
+                // Options only: they may just have turned the part's UVs off.
+                None => this
+                    .engine
+                    .part_mesh_now(&scene, i, &Progress::silent())
+                    .map_err(status)?,
             };
             Ok(Response::new(convert::charts_to_pb(
                 &r.part_id,
