@@ -278,7 +278,7 @@ impl UvArgs {
             o.texels_per_unit = self.texel_density;
         }
         if let Some(r) = self.lightmap {
-            o.lightmap = Some((r, cadmesh_engine::uv::lightmap_padding(r)));
+            o.lightmap = Some((r, cadmesh_geometry::uv::lightmap_padding(r)));
         }
     }
 }

@@ -260,10 +260,10 @@ pub fn stats_to_pb(s: &Scene, st: &Stats) -> pb::Stats {
 /// A part's charts for the API, with the part's chart edits.
 pub fn charts_to_pb(
     part_id: &str,
-    mesh: &cadmesh_engine::mesh::Mesh,
+    mesh: &cadmesh_geometry::mesh::Mesh,
     uv: &cadmesh_engine::uv::UvSettings,
 ) -> pb::Charts {
-    use cadmesh_engine::uv::metrics;
+    use cadmesh_geometry::uv::metrics;
     let m = metrics::measure(mesh, mesh.uv_resolution);
     pb::Charts {
         part_id: part_id.to_owned(),
@@ -302,8 +302,8 @@ pub fn charts_to_pb(
 }
 
 /// The engine's view of the API's chart metrics.
-pub fn uv_metrics_from_pb(m: &pb::UvMetrics) -> cadmesh_engine::uv::UvMetrics {
-    cadmesh_engine::uv::UvMetrics {
+pub fn uv_metrics_from_pb(m: &pb::UvMetrics) -> cadmesh_geometry::uv::UvMetrics {
+    cadmesh_geometry::uv::UvMetrics {
         charts: m.charts,
         stretch_l2: m.stretch_l2,
         stretch_max: m.stretch_max,
@@ -334,6 +334,6 @@ pub fn apply_uv_options(o: &pb::UvOptions, s: &mut cadmesh_engine::uv::UvSetting
     }
     if o.lightmap_resolution != 0 {
         let r = o.lightmap_resolution;
-        s.options.lightmap = Some((r, cadmesh_engine::uv::lightmap_padding(r)));
+        s.options.lightmap = Some((r, cadmesh_geometry::uv::lightmap_padding(r)));
     }
 }

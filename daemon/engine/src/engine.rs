@@ -5,14 +5,15 @@ use crate::error::{Error, PartFailure, Result};
 use crate::export::{self, ExportScene, Format};
 use crate::import::{build_scene, ImportOptions};
 use crate::kernel::{Kernel, KernelError};
-use crate::mesh::Mesh;
 use crate::progress::{Progress, StopReason};
 use crate::scene::Scene;
 use crate::source::StepSource;
 use crate::store::Store;
 use crate::tessellation::{self, TessellationParams};
-use crate::uv;
-use crate::weld::weld_with_map;
+use crate::uv::UvSettings;
+use cadmesh_geometry::mesh::Mesh;
+use cadmesh_geometry::uv;
+use cadmesh_geometry::weld::weld_with_map;
 use rayon::prelude::*;
 use std::io::{Seek, Write};
 use std::path::Path;
@@ -215,7 +216,7 @@ impl Engine {
         &self,
         scene: &mut Scene,
         parts: Option<&[usize]>,
-        change: impl Fn(&mut uv::UvSettings),
+        change: impl Fn(&mut UvSettings),
     ) -> Result<()> {
         let _writing = self.scene_writes.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(latest) = self.store.scene(&scene.id)? {

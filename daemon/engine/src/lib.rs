@@ -7,15 +7,16 @@
 //!   into an [`kernel::ImportedDocument`], and one prototype's B-rep into a
 //!   [`kernel::RawPartMesh`];
 //! - [`import`] builds the [`scene::Scene`] (ids, decoded [`names`], materials) from the document;
-//! - [`weld`] turns a raw per-face triangulation into one [`mesh::Mesh`] per part;
+//! - [`cadmesh_geometry`] welds a raw per-face triangulation into one mesh per part and makes
+//!   its UVs ([`uv`] holds what each part asks of it);
 //! - [`store::Store`] keeps scenes, B-reps and meshes in sled so nothing is read twice;
 //! - [`export`] writes FBX 7.4 binary and glTF 2.0 binary from a scene and its meshes;
 //! - [`select`] picks parts (by id, type, material) and [`stats`] counts them;
 //! - [`Engine`] ties them together for the CLI and the daemon.
 //!
 //! **Boundary**: this crate knows nothing of C++, cxx, protobuf or tonic. It never calls OCCT;
-//! it calls a [`kernel::Kernel`]. Algorithms ([`weld`], [`export`]) do no I/O of their own: they
-//! take slices and write to any `impl Write`.
+//! it calls a [`kernel::Kernel`]. The geometry lives in `cadmesh-geometry` (no I/O at all); the
+//! writers in [`export`] take slices and write to any `impl Write`.
 #![deny(missing_docs)]
 
 pub mod engine;
@@ -23,7 +24,6 @@ pub mod error;
 pub mod export;
 pub mod import;
 pub mod kernel;
-pub mod mesh;
 pub mod names;
 pub mod progress;
 pub mod scene;
@@ -33,7 +33,6 @@ pub mod stats;
 pub mod store;
 pub mod tessellation;
 pub mod uv;
-pub mod weld;
 
 pub use engine::{Engine, TessellationReport};
 pub use error::{Error, Result};

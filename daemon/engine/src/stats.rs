@@ -1,8 +1,8 @@
 //! Counts for a scene or a selection of its parts: what a designer watches while tuning.
 
-use crate::mesh::Mesh;
 use crate::scene::Scene;
 use crate::tessellation::TessellationParams;
+use cadmesh_geometry::mesh::Mesh;
 
 /// One part's counts.
 #[derive(Debug, Clone, PartialEq)]

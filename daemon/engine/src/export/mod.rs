@@ -15,8 +15,8 @@
 pub mod fbx;
 pub mod gltf;
 
-use crate::mesh::Mesh;
 use crate::scene::{Material, Scene, Transform};
+use cadmesh_geometry::mesh::Mesh;
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;

@@ -20,10 +20,10 @@ use limit::{used_key, Kind};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use crate::mesh::Mesh;
 use crate::scene::{BrepKey, Scene, SceneId};
 use crate::tessellation::TessellationParams;
 use crate::uv::UvSettings;
+use cadmesh_geometry::mesh::Mesh;
 use std::path::{Path, PathBuf};
 
 /// Bumped whenever welding or meshing changes what a mesh holds for the same parameters.
@@ -373,7 +373,7 @@ mod tests {
     #[test]
     fn records_round_trip_and_survive_reopen() {
         let dir = tempfile::tempdir().unwrap();
-        let mesh = crate::mesh::tests_support::tetrahedron();
+        let mesh = Mesh::unit_tetrahedron();
         {
             let store = Store::open(dir.path()).unwrap();
             store
@@ -411,7 +411,7 @@ mod tests {
     #[test]
     fn the_size_limit_evicts_meshes_then_the_least_recently_used_scene() {
         let dir = tempfile::tempdir().unwrap();
-        let mesh = crate::mesh::tests_support::tetrahedron();
+        let mesh = Mesh::unit_tetrahedron();
         let limit = 10_000;
         let store = Store::open_with_limit(dir.path(), Some(limit)).unwrap();
         let tick = || std::thread::sleep(std::time::Duration::from_millis(3));
@@ -473,7 +473,7 @@ mod tests {
         for cut in [0, 3, 10, bytes.len() - 1] {
             assert!(records::decode_scene(&bytes[..cut]).is_err());
         }
-        let mesh = records::encode_mesh(&crate::mesh::tests_support::tetrahedron());
+        let mesh = records::encode_mesh(&Mesh::unit_tetrahedron());
         assert!(records::decode_mesh(&mesh[..mesh.len() - 2]).is_err());
     }
 }

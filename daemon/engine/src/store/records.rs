@@ -3,10 +3,11 @@
 
 use super::codec::{Corrupt, Dec, Enc};
 use crate::kernel::ShapeSummary;
-use crate::mesh::Mesh;
 use crate::scene::{BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform};
 use crate::tessellation::{Chord, TessellationParams};
-use crate::uv::{UvEdits, UvOptions, UvSettings};
+use crate::uv::UvSettings;
+use cadmesh_geometry::mesh::Mesh;
+use cadmesh_geometry::uv::{UvEdits, UvOptions};
 
 const SCENE_MAGIC: &[u8; 4] = b"CMSC";
 const SCENE_V1: u16 = 1;

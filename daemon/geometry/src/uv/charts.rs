@@ -3,8 +3,8 @@
 use super::flatten::{lscm, ChartMesh};
 use super::geom::{area3, l2_stretch, segments_cross, signed_area};
 use super::{UvEdits, UvOptions};
-use crate::kernel::RawPartMesh;
 use crate::mesh::Mesh;
+use crate::raw::RawPartMesh;
 use crate::weld::WeldMap;
 use std::collections::{BinaryHeap, HashMap, HashSet};
 
@@ -588,7 +588,7 @@ fn adjacency(raw: &RawPartMesh, map: &WeldMap, smooth_deg: f64) -> Vec<Vec<Adjac
                     continue;
                 }
                 let (fa, fb) = (&raw.faces[a.face as usize], &raw.faces[b.face as usize]);
-                let ok = |f: &crate::kernel::RawFace, n: &[u32]| {
+                let ok = |f: &crate::raw::RawFace, n: &[u32]| {
                     n.iter().all(|&k| (k as usize) < f.positions.len())
                 };
                 if !ok(fa, &a.nodes) || !ok(fb, &b.nodes) {

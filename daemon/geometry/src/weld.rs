@@ -14,8 +14,8 @@
 //! Input: a [`RawPartMesh`] in model units. Output: a [`Mesh`]. Cost: O(n α(n)) for n face
 //! nodes, plus O(k²) per edge whose copies disagree in node count (then matched by position).
 
-use crate::kernel::{RawEdgeNodes, RawPartMesh};
 use crate::mesh::Mesh;
+use crate::raw::{RawEdgeNodes, RawPartMesh};
 use std::collections::HashMap;
 
 /// Welds `raw` into one mesh. `crease_deg` is the angle above which normals split; `tolerance`
@@ -208,7 +208,7 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
 
 /// The face's normals, with any zero or non-finite one replaced by the normal of a triangle
 /// that uses the node (exporters and validators require unit normals).
-fn usable_normals(face: &crate::kernel::RawFace) -> Vec<[f32; 3]> {
+fn usable_normals(face: &crate::raw::RawFace) -> Vec<[f32; 3]> {
     let mut normals: Vec<[f32; 3]> = face
         .normals
         .iter()
@@ -297,7 +297,7 @@ impl UnionFind {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kernel::RawFace;
+    use crate::raw::RawFace;
 
     /// Two faces of a unit cube's corner meeting at a right angle along edge 0 (x axis).
     fn folded_pair() -> RawPartMesh {

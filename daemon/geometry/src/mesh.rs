@@ -120,13 +120,10 @@ impl Mesh {
     }
 }
 
-/// Small meshes for tests across the crate.
-#[cfg(test)]
-pub(crate) mod tests_support {
-    use super::Mesh;
-
-    /// A unit tetrahedron, wound outward.
-    pub(crate) fn tetrahedron() -> Mesh {
+impl Mesh {
+    /// A unit tetrahedron (corners at the origin and on the three axes), wound outward, one
+    /// face per triangle: the smallest closed mesh, for examples and tests.
+    pub fn unit_tetrahedron() -> Mesh {
         Mesh {
             points: vec![
                 [0.0, 0.0, 0.0],
@@ -148,7 +145,10 @@ pub(crate) mod tests_support {
 
 #[cfg(test)]
 mod tests {
-    use super::tests_support::tetrahedron;
+    use super::Mesh;
+    fn tetrahedron() -> Mesh {
+        Mesh::unit_tetrahedron()
+    }
 
     #[test]
     fn closed_outward_tetrahedron_checks_clean() {

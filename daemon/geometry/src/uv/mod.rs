@@ -24,8 +24,8 @@ pub mod metrics;
 mod pack;
 pub mod raster;
 
-use crate::kernel::RawPartMesh;
 use crate::mesh::Mesh;
+use crate::raw::RawPartMesh;
 use crate::weld::WeldMap;
 pub use metrics::UvMetrics;
 
@@ -122,20 +122,6 @@ impl UvOptions {
         }
         Ok(())
     }
-
-    /// Bytes that identify these options in cache keys.
-    pub fn cache_key(&self) -> Vec<u8> {
-        let mut k = Vec::with_capacity(64);
-        k.extend(self.max_stretch.to_le_bytes());
-        k.extend(self.smooth_angle_deg.to_le_bytes());
-        k.extend(self.resolution.to_le_bytes());
-        k.extend(self.padding.to_le_bytes());
-        k.extend(self.texels_per_unit.unwrap_or(0.0).to_le_bytes());
-        let (r, p) = self.lightmap.unwrap_or((0, 0));
-        k.extend(r.to_le_bytes());
-        k.extend(p.to_le_bytes());
-        k
-    }
 }
 
 /// What the user changed by hand, in B-rep face indices (stable across re-tessellation).
@@ -148,22 +134,6 @@ pub struct UvEdits {
 }
 
 impl UvEdits {
-    /// Bytes that identify these edits in cache keys.
-    pub fn cache_key(&self) -> Vec<u8> {
-        let mut k = Vec::new();
-        for g in &self.merges {
-            k.extend((g.len() as u32).to_le_bytes());
-            for f in g {
-                k.extend(f.to_le_bytes());
-            }
-        }
-        k.extend(u32::MAX.to_le_bytes());
-        for f in &self.isolated {
-            k.extend(f.to_le_bytes());
-        }
-        k
-    }
-
     /// Merges the charts covering `faces` into one group (and takes them out of isolation).
     pub fn merge(&mut self, faces: &[u32]) {
         let mut group: Vec<u32> = faces.to_vec();
@@ -190,40 +160,6 @@ impl UvEdits {
         self.isolated.extend(faces);
         self.isolated.sort_unstable();
         self.isolated.dedup();
-    }
-}
-
-/// A part's UV settings, kept with the part like its tessellation parameters.
-#[derive(Debug, Clone, PartialEq)]
-pub struct UvSettings {
-    /// Make UVs at all.
-    pub enabled: bool,
-    /// How.
-    pub options: UvOptions,
-    /// The user's merges and splits.
-    pub edits: UvEdits,
-}
-
-impl Default for UvSettings {
-    fn default() -> UvSettings {
-        UvSettings {
-            enabled: true,
-            options: UvOptions::default(),
-            edits: UvEdits::default(),
-        }
-    }
-}
-
-impl UvSettings {
-    /// Bytes that identify these settings in mesh cache keys.
-    pub fn cache_key(&self) -> Vec<u8> {
-        if !self.enabled {
-            return vec![b'n'];
-        }
-        let mut k = vec![b'u'];
-        k.extend(self.options.cache_key());
-        k.extend(self.edits.cache_key());
-        k
     }
 }
 

@@ -1,0 +1,29 @@
+//! The geometry of cadmesh: what happens to a part's triangles between the kernel's mesher and
+//! the exporters, as plain functions over slices.
+//!
+//! - [`raw`]: a kernel's per-face triangulation of one part (the input);
+//! - [`weld`]: per-face triangulations → one crack-free [`mesh::Mesh`] with crease-aware normals;
+//! - [`uv`]: texture coordinates from the B-rep's faces — charts, conformal flattening, packing —
+//!   and [`uv::metrics`], their quality measured as the literature and xatlas measure it;
+//! - [`mesh`]: the part mesh type and its topology checks.
+//!
+//! ```
+//! use cadmesh_geometry::mesh::Mesh;
+//! let tetrahedron = Mesh::unit_tetrahedron();
+//! let check = tetrahedron.check();
+//! assert_eq!(check.boundary_edges, 0);
+//! assert!((check.signed_volume - 1.0 / 6.0).abs() < 1e-9);
+//! ```
+//!
+//! **Boundary**: no I/O, no store, no RPC, no FFI, no thread pool: every function takes its
+//! inputs as values or slices and returns values; callers choose where and how in parallel it
+//! runs. The crate graph enforces it (`tests/tests/crate_graph.rs`): this crate depends only on
+//! small math crates (`glam`'s vectors, `petgraph`'s union-find) and `thiserror`.
+//! **Units**: lengths in model units (whatever the kernel produced; the scene knows the metres
+//! per unit), right-handed, triangles counter-clockwise seen from outside.
+#![deny(missing_docs)]
+
+pub mod mesh;
+pub mod raw;
+pub mod uv;
+pub mod weld;
