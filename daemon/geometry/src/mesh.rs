@@ -6,6 +6,7 @@
 //! vertices); `vertices` pair a point with a normal, so a point has several vertices where the
 //! surface creases. Every triangle traces back to its B-rep face (`triangle_faces`).
 
+use glam::{DVec2, DVec3, Vec2, Vec3};
 use std::collections::HashMap;
 
 /// One part's mesh.
@@ -64,6 +65,17 @@ impl Mesh {
             self.vertex_points[b as usize],
             self.vertex_points[c as usize],
         ]
+    }
+
+    /// The positions of triangle `t`'s corners, in double precision.
+    pub fn corner_positions(&self, t: usize) -> [DVec3; 3] {
+        self.triangles[t]
+            .map(|v| Vec3::from(self.points[self.vertex_points[v as usize] as usize]).as_dvec3())
+    }
+
+    /// The texture coordinates `uvs` (one per vertex) of triangle `t`'s corners.
+    pub fn corner_uvs(&self, uvs: &[[f32; 2]], t: usize) -> [DVec2; 3] {
+        self.triangles[t].map(|v| Vec2::from(uvs[v as usize]).as_dvec2())
     }
 
     /// Axis-aligned bounds of the points: min, max. Zero for an empty mesh.

@@ -15,7 +15,9 @@
 //! nodes, plus O(k²) per edge whose copies disagree in node count (then matched by position).
 
 use crate::mesh::Mesh;
-use crate::raw::{RawEdgeNodes, RawPartMesh};
+use crate::raw::{RawEdgeNodes, RawFace, RawPartMesh};
+use glam::{DVec3, Vec3};
+use petgraph::unionfind::UnionFind;
 use std::collections::HashMap;
 
 /// Welds `raw` into one mesh. `crease_deg` is the angle above which normals split; `tolerance`
@@ -54,12 +56,12 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
         total += face.positions.len();
     }
     offsets.push(total);
-    let position = |g: usize| -> [f64; 3] {
+    let position = |g: usize| -> DVec3 {
         let f = offsets.partition_point(|&o| o <= g) - 1;
-        raw.faces[f].positions[g - offsets[f]]
+        DVec3::from(raw.faces[f].positions[g - offsets[f]])
     };
 
-    let mut sets = UnionFind::new(total);
+    let mut sets = UnionFind::<usize>::new(total);
     let mut by_edge: HashMap<u32, Vec<&RawEdgeNodes>> = HashMap::new();
     for e in &raw.edges {
         if (e.face as usize) >= raw.faces.len() {
@@ -91,8 +93,9 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
             if other.nodes.len() == first.nodes.len() && !other.nodes.is_empty() {
                 // Same discretization: pair in order, or reversed if the ends say so.
                 let n = first.nodes.len();
-                let forward = dist(position(global(first, 0)), position(global(other, 0)))
-                    <= dist(position(global(first, 0)), position(global(other, n - 1)));
+                let start = position(global(first, 0));
+                let forward = start.distance(position(global(other, 0)))
+                    <= start.distance(position(global(other, n - 1)));
                 for k in 0..n {
                     let j = if forward { k } else { n - 1 - k };
                     sets.union(global(first, k), global(other, j));
@@ -101,7 +104,7 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
                 for j in 0..other.nodes.len() {
                     let p = position(global(other, j));
                     let nearest = (0..first.nodes.len())
-                        .map(|k| (k, dist(p, position(global(first, k)))))
+                        .map(|k| (k, p.distance(position(global(first, k)))))
                         .min_by(|a, b| a.1.total_cmp(&b.1));
                     if let Some((k, d)) = nearest {
                         if d <= tolerance {
@@ -113,16 +116,16 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
         }
     }
 
-    // Points: one per set, in order of first appearance.
+    // Points: one per set, in order of first appearance; a point's position is its first
+    // node's, so it comes from the first face that has it.
     let mut point_of_root = vec![u32::MAX; total];
     let mut points = Vec::new();
     let mut node_point = vec![0u32; total];
     for (g, slot) in node_point.iter_mut().enumerate() {
-        let root = sets.find(g);
+        let root = sets.find_mut(g);
         if point_of_root[root] == u32::MAX {
             point_of_root[root] = points.len() as u32;
-            let p = position(root);
-            points.push([p[0] as f32, p[1] as f32, p[2] as f32]);
+            points.push(position(g).as_vec3().to_array());
         }
         *slot = point_of_root[root];
     }
@@ -131,8 +134,8 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
     let cos_crease = crease_deg.to_radians().cos() as f32;
     let mut clusters: Vec<Vec<u32>> = vec![Vec::new(); points.len()];
     let mut vertex_points = Vec::new();
-    let mut normal_sums: Vec<[f32; 3]> = Vec::new();
-    let mut first_normals: Vec<[f32; 3]> = Vec::new();
+    let mut normal_sums: Vec<Vec3> = Vec::new();
+    let mut first_normals: Vec<Vec3> = Vec::new();
     let mut node_vertex = vec![0u32; total];
     for (f, face) in raw.faces.iter().enumerate() {
         let face_normals = usable_normals(face);
@@ -142,29 +145,26 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
             let found = clusters[p]
                 .iter()
                 .copied()
-                .find(|&v| dot(first_normals[v as usize], *n) >= cos_crease);
+                .find(|&v| first_normals[v as usize].dot(*n) >= cos_crease);
             let v = match found {
                 Some(v) => v,
                 None => {
                     let v = vertex_points.len() as u32;
                     vertex_points.push(p as u32);
-                    normal_sums.push([0.0; 3]);
+                    normal_sums.push(Vec3::ZERO);
                     first_normals.push(*n);
                     clusters[p].push(v);
                     v
                 }
             };
-            let s = &mut normal_sums[v as usize];
-            for k in 0..3 {
-                s[k] += n[k];
-            }
+            normal_sums[v as usize] += *n;
             node_vertex[g] = v;
         }
     }
     let normals = normal_sums
         .iter()
         .zip(&first_normals)
-        .map(|(s, first)| normalize(*s).unwrap_or(*first))
+        .map(|(s, first)| s.try_normalize().unwrap_or(*first).to_array())
         .collect();
 
     let mut triangles = Vec::new();
@@ -208,96 +208,40 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
 
 /// The face's normals, with any zero or non-finite one replaced by the normal of a triangle
 /// that uses the node (exporters and validators require unit normals).
-fn usable_normals(face: &crate::raw::RawFace) -> Vec<[f32; 3]> {
-    let mut normals: Vec<[f32; 3]> = face
+fn usable_normals(face: &RawFace) -> Vec<Vec3> {
+    let mut normals: Vec<Vec3> = face
         .normals
         .iter()
-        .map(|&n| normalize(n).unwrap_or([0.0; 3]))
+        .map(|&n| Vec3::from(n).try_normalize().unwrap_or(Vec3::ZERO))
         .collect();
-    normals.resize(face.positions.len(), [0.0; 3]);
-    if normals.iter().all(|n| *n != [0.0; 3]) {
+    normals.resize(face.positions.len(), Vec3::ZERO);
+    if normals.iter().all(|n| *n != Vec3::ZERO) {
         return normals;
     }
     for t in &face.triangles {
         if t.iter().any(|&i| i as usize >= face.positions.len()) {
             continue;
         }
-        let [a, b, c] = t.map(|i| face.positions[i as usize]);
-        let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-        let cross = [
-            (e1[1] * e2[2] - e1[2] * e2[1]) as f32,
-            (e1[2] * e2[0] - e1[0] * e2[2]) as f32,
-            (e1[0] * e2[1] - e1[1] * e2[0]) as f32,
-        ];
-        if let Some(n) = normalize(cross) {
+        let [a, b, c] = t.map(|i| DVec3::from(face.positions[i as usize]));
+        if let Some(n) = (b - a).cross(c - a).as_vec3().try_normalize() {
             for &i in t {
-                if normals[i as usize] == [0.0; 3] {
+                if normals[i as usize] == Vec3::ZERO {
                     normals[i as usize] = n;
                 }
             }
         }
     }
     for n in &mut normals {
-        if *n == [0.0; 3] {
-            *n = [0.0, 0.0, 1.0];
+        if *n == Vec3::ZERO {
+            *n = Vec3::Z;
         }
     }
     normals
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn normalize(v: [f32; 3]) -> Option<[f32; 3]> {
-    let len = dot(v, v).sqrt();
-    if len.is_finite() && len > 1e-12 {
-        Some([v[0] / len, v[1] / len, v[2] / len])
-    } else {
-        None
-    }
-}
-
-struct UnionFind {
-    parent: Vec<u32>,
-}
-
-impl UnionFind {
-    fn new(n: usize) -> UnionFind {
-        UnionFind {
-            parent: (0..n as u32).collect(),
-        }
-    }
-
-    fn find(&mut self, mut x: usize) -> usize {
-        while self.parent[x] as usize != x {
-            let up = self.parent[x] as usize;
-            self.parent[x] = self.parent[up];
-            x = up;
-        }
-        x
-    }
-
-    /// Unites the sets of `a` and `b`; the smaller index becomes the root so that a point's
-    /// position comes from the first face that has it.
-    fn union(&mut self, a: usize, b: usize) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        if ra != rb {
-            let (lo, hi) = (ra.min(rb), ra.max(rb));
-            self.parent[hi] = lo as u32;
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::raw::RawFace;
 
     /// Two faces of a unit cube's corner meeting at a right angle along edge 0 (x axis).
     fn folded_pair() -> RawPartMesh {

@@ -1,12 +1,46 @@
 //! Charts: B-rep faces, split where they cannot be flattened well, merged across smooth edges.
+//!
+//! [`build`] runs in named steps, each a function with its inputs and outputs stated:
+//! 1. [`Ctx::face_pieces`]: each B-rep face's triangles, in connected pieces;
+//! 2. [`Ctx::split_to_bound`]: each piece flattened as one chart, or halved until its pieces
+//!    flatten within the stretch bound;
+//! 3. [`Ctx::user_merges`]: the user's face groups, each made one chart where it flattens
+//!    without folding;
+//! 4. [`Ctx::smooth_merges`]: neighbouring charts across smooth edges, longest shared edge
+//!    first, while the merged chart stays within the stretch bound;
+//! 5. [`Atlas::finish`]: the charts in a stable order.
 
 use super::flatten::{lscm, ChartMesh};
 use super::geom::{area3, l2_stretch, segments_cross, signed_area};
 use super::{UvEdits, UvOptions};
 use crate::mesh::Mesh;
-use crate::raw::RawPartMesh;
+use crate::raw::{RawFace, RawPartMesh};
 use crate::weld::WeldMap;
-use std::collections::{BinaryHeap, HashMap, HashSet};
+use glam::{DVec2, DVec3};
+use petgraph::unionfind::UnionFind;
+use std::collections::{BTreeSet, BinaryHeap, HashMap, HashSet};
+
+/// A face is halved at most this many times (into at most 64 pieces) before its pieces are
+/// taken as they flatten: a face that still exceeds the stretch bound then is better as a few
+/// stretched charts than as a confetti of tiny ones.
+const MAX_SPLIT_DEPTH: u32 = 6;
+/// Pieces this small are not halved further, for the same reason.
+const MIN_SPLIT_TRIANGLES: usize = 8;
+/// Merges into charts larger than this are not tried: each attempt solves the whole chart, and
+/// a chart this large is no longer where seams cost utilization.
+const MAX_MERGED_TRIANGLES: usize = 60_000;
+/// Two layouts rigidly aligned on their shared nodes within this fraction of the shared
+/// stretch's size already unfold together: nothing to solve.
+const ALIGNED_EXACTLY: f64 = 1e-6;
+/// Shared edges that do not match rigidly within this fraction would have to be bent into each
+/// other, more stretch than the bound allows: the merge is not tried.
+const MAX_ALIGNMENT_MISFIT: f64 = 0.1;
+/// A texture triangle squashed to this fraction of its share of the chart's area (a
+/// millionfold) would flip once rounded to f32 in the atlas: the layout is refused.
+const MIN_TEXTURE_AREA_RATIO: f64 = 1e-6;
+/// Triangles below this fraction of the chart's surface area are treated as degenerate: they
+/// have no shape to keep, so they neither count for stretch nor can they flip.
+const DEGENERATE_AREA_RATIO: f64 = 1e-12;
 
 /// One chart of a part.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,9 +54,10 @@ pub(crate) struct Chart {
     /// Per triangle, the chart's node at each corner.
     pub(crate) corners: Vec<[u32; 3]>,
     /// Per chart node, its flattened position, model units.
-    pub(crate) uv: Vec<[f64; 2]>,
+    pub(crate) uv: Vec<DVec2>,
 }
 
+/// The charts of a part and what could not be honoured.
 pub(super) struct Built {
     pub charts: Vec<Chart>,
     pub warnings: Vec<String>,
@@ -37,8 +72,11 @@ struct Adjacent {
     length: f64,
 }
 
+/// What every step reads: the part, its welding, the options, and per face its triangles and
+/// its neighbours.
 struct Ctx<'a> {
     raw: &'a RawPartMesh,
+    mesh: &'a Mesh,
     map: &'a WeldMap,
     options: &'a UvOptions,
     face_triangles: Vec<Vec<u32>>,
@@ -47,7 +85,7 @@ struct Ctx<'a> {
 
 /// A chart's geometry before flattening.
 struct Geometry {
-    positions: Vec<[f64; 3]>,
+    positions: Vec<DVec3>,
     corners: Vec<[u32; 3]>,
     /// Per chart node, its global face node (the first one united into it).
     nodes: Vec<u32>,
@@ -57,45 +95,288 @@ struct Geometry {
 /// A flattened chart.
 struct Flat {
     triangles: Vec<u32>,
+    /// The B-rep faces of its triangles, sorted.
+    faces: Vec<u32>,
     geometry: Geometry,
-    uv: Vec<[f64; 2]>,
+    uv: Vec<DVec2>,
     stretch: f64,
 }
 
-impl Flat {
-    fn faces(&self, mesh: &Mesh) -> Vec<u32> {
-        let mut faces: Vec<u32> = self
-            .triangles
+/// The charts while they are built: merged charts leave `None` behind, so ids stay valid.
+struct Atlas {
+    charts: Vec<Option<Flat>>,
+    /// Per B-rep face, the chart that holds it whole; `None` for a face split into pieces
+    /// (those are never merged) or without triangles.
+    chart_of_face: Vec<Option<usize>>,
+}
+
+/// Charts of a part: step by step, as the module says.
+pub(super) fn build(
+    raw: &RawPartMesh,
+    mesh: &Mesh,
+    map: &WeldMap,
+    options: &UvOptions,
+    edits: &UvEdits,
+) -> Built {
+    let ctx = Ctx::new(raw, mesh, map, options);
+    let mut atlas = Atlas {
+        charts: Vec::new(),
+        chart_of_face: vec![None; raw.faces.len()],
+    };
+    for (face, pieces) in ctx.face_pieces() {
+        let mut flats = Vec::new();
+        for piece in pieces {
+            ctx.split_to_bound(piece, 0, &mut flats);
+        }
+        if flats.len() == 1 {
+            atlas.chart_of_face[face] = Some(atlas.charts.len());
+        }
+        atlas.charts.extend(flats.into_iter().map(Some));
+    }
+    let warnings = ctx.user_merges(&mut atlas, &edits.merges);
+    let isolated: HashSet<u32> = edits.isolated.iter().copied().collect();
+    ctx.smooth_merges(&mut atlas, &isolated);
+    Built {
+        charts: atlas.finish(),
+        warnings,
+    }
+}
+
+impl<'a> Ctx<'a> {
+    fn new(raw: &'a RawPartMesh, mesh: &'a Mesh, map: &'a WeldMap, options: &'a UvOptions) -> Self {
+        let mut face_triangles: Vec<Vec<u32>> = vec![Vec::new(); raw.faces.len()];
+        for (t, &f) in mesh.triangle_faces.iter().enumerate() {
+            if let Some(list) = face_triangles.get_mut(f as usize) {
+                list.push(t as u32);
+            }
+        }
+        Ctx {
+            raw,
+            mesh,
+            map,
+            options,
+            adjacent: adjacency(raw, map, options.smooth_angle_deg),
+            face_triangles,
+        }
+    }
+
+    /// Step 1. In: the part's faces. Out: per face with triangles, its connected pieces.
+    fn face_pieces(&self) -> Vec<(usize, Vec<Vec<u32>>)> {
+        self.face_triangles
             .iter()
-            .map(|&t| mesh.triangle_faces[t as usize])
+            .enumerate()
+            .filter(|(_, tris)| !tris.is_empty())
+            .map(|(f, tris)| (f, self.components(tris.clone())))
+            .collect()
+    }
+
+    /// Step 2. In: connected triangles `tris`, how often they were halved already. Out: into
+    /// `out`, one chart if they flatten within the bound, else the charts of their halves.
+    fn split_to_bound(&self, tris: Vec<u32>, depth: u32, out: &mut Vec<Flat>) {
+        let flat = self.flatten(&tris, true);
+        let good = flat
+            .as_ref()
+            .is_some_and(|f| f.stretch <= self.options.max_stretch);
+        if good || depth >= MAX_SPLIT_DEPTH || tris.len() <= MIN_SPLIT_TRIANGLES {
+            match flat {
+                Some(f) => out.push(f),
+                None if tris.len() > 1 => {
+                    // Even the smallest piece folds: one chart per triangle always flattens.
+                    for t in tris {
+                        self.split_to_bound(vec![t], MAX_SPLIT_DEPTH, out);
+                    }
+                }
+                None => {
+                    if let Some(f) = self.flatten(&tris, true) {
+                        out.push(f);
+                    }
+                }
+            }
+            return;
+        }
+        let Some((a, b)) = self.halves(&tris) else {
+            if let Some(f) = flat.or_else(|| self.flatten(&tris, true)) {
+                out.push(f);
+            }
+            return;
+        };
+        for half in [a, b] {
+            for piece in self.components(half) {
+                self.split_to_bound(piece, depth + 1, out);
+            }
+        }
+    }
+
+    /// `tris` cut at the median of their centroids across the longest extent; `None` when one
+    /// side would be empty.
+    fn halves(&self, tris: &[u32]) -> Option<(Vec<u32>, Vec<u32>)> {
+        let centroid = |t: u32| -> DVec3 {
+            let g = self.map.triangle_nodes[t as usize].map(|g| self.position(g));
+            (g[0] + g[1] + g[2]) / 3.0
+        };
+        let cs: Vec<DVec3> = tris.iter().map(|&t| centroid(t)).collect();
+        let lo = cs.iter().copied().fold(DVec3::INFINITY, DVec3::min);
+        let hi = cs.iter().copied().fold(DVec3::NEG_INFINITY, DVec3::max);
+        let extent = hi - lo;
+        let axis = (0..3)
+            .max_by(|&a, &b| extent[a].total_cmp(&extent[b]))
+            .unwrap_or(0);
+        let mut keys: Vec<f64> = cs.iter().map(|c| c[axis]).collect();
+        keys.sort_by(f64::total_cmp);
+        let median = keys[keys.len() / 2];
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for (&t, c) in tris.iter().zip(&cs) {
+            if c[axis] < median {
+                a.push(t);
+            } else {
+                b.push(t);
+            }
+        }
+        (!a.is_empty() && !b.is_empty()).then_some((a, b))
+    }
+
+    /// Step 3. In: the face-charts, the user's face groups. Out: each group's charts made one
+    /// where the union flattens without folding (else left apart, with a warning).
+    fn user_merges(&self, atlas: &mut Atlas, groups: &[Vec<u32>]) -> Vec<String> {
+        let mut warnings = Vec::new();
+        for group in groups {
+            // In a fixed order, so that the layout is the same in every process.
+            let members: Vec<usize> = group
+                .iter()
+                .filter_map(|&f| atlas.chart_of_face.get(f as usize).copied().flatten())
+                .collect::<BTreeSet<_>>()
+                .into_iter()
+                .collect();
+            if members.len() < 2 {
+                continue;
+            }
+            let tris: Vec<u32> = members
+                .iter()
+                .filter_map(|&c| atlas.charts[c].as_ref())
+                .flat_map(|c| c.triangles.iter().copied())
+                .collect();
+            match self.flatten(&tris, false) {
+                Some(flat) => {
+                    let keep = members[0];
+                    for &c in &members[1..] {
+                        atlas.charts[c] = None;
+                    }
+                    atlas.put(keep, flat);
+                }
+                None => warnings.push(format!(
+                    "faces {group:?} do not flatten as one chart without folding or are not connected; kept apart"
+                )),
+            }
+        }
+        warnings
+    }
+
+    /// Step 4. In: whole-face charts (after the user's merges); faces the user isolated. Out:
+    /// neighbours across smooth edges merged, longest shared edge first, while the merged chart
+    /// flattens without flips or crossings and within the stretch bound.
+    fn smooth_merges(&self, atlas: &mut Atlas, isolated: &HashSet<u32>) {
+        // A candidate is stale once either chart changed; versions tell.
+        let mut version = vec![0u32; atlas.charts.len()];
+        let mut heap: BinaryHeap<Candidate> = BinaryHeap::new();
+        let mut whole = vec![false; atlas.charts.len()];
+        for c in atlas.chart_of_face.iter().flatten() {
+            whole[*c] = true;
+        }
+        for (c, _) in whole.iter().enumerate().filter(|(_, &w)| w) {
+            for (o, length) in self.smooth_neighbours(atlas, c, isolated) {
+                if o > c {
+                    heap.push(Candidate {
+                        length,
+                        a: c,
+                        b: o,
+                        va: 0,
+                        vb: 0,
+                    });
+                }
+            }
+        }
+        while let Some(cand) = heap.pop() {
+            let (a, b) = (cand.a, cand.b);
+            if version[a] != cand.va || version[b] != cand.vb {
+                continue;
+            }
+            let (Some(ca), Some(cb)) = (&atlas.charts[a], &atlas.charts[b]) else {
+                continue;
+            };
+            if ca.triangles.len() + cb.triangles.len() > MAX_MERGED_TRIANGLES {
+                continue;
+            }
+            let Some(flat) = self.flatten_merged(ca, cb) else {
+                continue;
+            };
+            if flat.stretch > self.options.max_stretch {
+                continue;
+            }
+            atlas.put(a, flat);
+            atlas.charts[b] = None;
+            version[a] += 1;
+            version[b] += 1;
+            for (o, length) in self.smooth_neighbours(atlas, a, isolated) {
+                let (x, y) = (a.min(o), a.max(o));
+                heap.push(Candidate {
+                    length,
+                    a: x,
+                    b: y,
+                    va: version[x],
+                    vb: version[y],
+                });
+            }
+        }
+    }
+
+    /// Chart `c`'s neighbours across smooth edges (not through isolated faces), with the
+    /// length of edge they share.
+    fn smooth_neighbours(
+        &self,
+        atlas: &Atlas,
+        c: usize,
+        isolated: &HashSet<u32>,
+    ) -> HashMap<usize, f64> {
+        let mut shared: HashMap<usize, f64> = HashMap::new();
+        let Some(chart) = &atlas.charts[c] else {
+            return shared;
+        };
+        for &f in &chart.faces {
+            if isolated.contains(&f) {
+                continue;
+            }
+            for adj in &self.adjacent[f as usize] {
+                if !adj.smooth || isolated.contains(&adj.other) {
+                    continue;
+                }
+                if let Some(o) = atlas.chart_of_face[adj.other as usize] {
+                    if o != c {
+                        *shared.entry(o).or_default() += adj.length;
+                    }
+                }
+            }
+        }
+        shared
+    }
+
+    fn position(&self, g: u32) -> DVec3 {
+        let (f, i) = self.map.face_node(g);
+        DVec3::from(self.raw.faces[f].positions[i])
+    }
+
+    fn faces_of(&self, tris: &[u32]) -> Vec<u32> {
+        let mut faces: Vec<u32> = tris
+            .iter()
+            .map(|&t| self.mesh.triangle_faces[t as usize])
             .collect();
         faces.sort_unstable();
         faces.dedup();
         faces
     }
-}
-
-fn find(parent: &mut [usize], mut i: usize) -> usize {
-    while parent[i] != i {
-        parent[i] = parent[parent[i]];
-        i = parent[i];
-    }
-    i
-}
-
-impl Ctx<'_> {
-    fn position(&self, g: u32) -> [f64; 3] {
-        let (f, i) = self.map.face_node(g);
-        self.raw.faces[f].positions[i]
-    }
-
-    fn face_of(&self, t: u32, mesh: &Mesh) -> u32 {
-        mesh.triangle_faces[t as usize]
-    }
 
     /// The chart made of triangles `tris`: face nodes united along edges shared by two of its
     /// faces (never along a seam inside one face, which stays cut).
-    fn geometry(&self, tris: &[u32], mesh: &Mesh) -> Geometry {
+    fn geometry(&self, tris: &[u32]) -> Geometry {
         let mut local: HashMap<u32, usize> = HashMap::new();
         let mut globals = Vec::new();
         for &t in tris {
@@ -106,8 +387,11 @@ impl Ctx<'_> {
                 });
             }
         }
-        let mut parent: Vec<usize> = (0..globals.len()).collect();
-        let faces: HashSet<u32> = tris.iter().map(|&t| self.face_of(t, mesh)).collect();
+        let mut united = UnionFind::<usize>::new(globals.len());
+        let faces: HashSet<u32> = tris
+            .iter()
+            .map(|&t| self.mesh.triangle_faces[t as usize])
+            .collect();
         for &f in &faces {
             for adj in &self.adjacent[f as usize] {
                 if adj.other <= f || !faces.contains(&adj.other) {
@@ -115,21 +399,22 @@ impl Ctx<'_> {
                 }
                 for &(a, b) in &adj.pairs {
                     if let (Some(&la), Some(&lb)) = (local.get(&a), local.get(&b)) {
-                        let (ra, rb) = (find(&mut parent, la), find(&mut parent, lb));
-                        parent[ra] = rb;
+                        united.union(la, lb);
                     }
                 }
             }
         }
-        let mut compact = vec![u32::MAX; globals.len()];
+        // Chart nodes in order of first appearance, each named by its first face node.
+        let mut compact_of_root = vec![u32::MAX; globals.len()];
+        let mut compact = vec![0u32; globals.len()];
         let mut nodes = Vec::new();
-        for i in 0..globals.len() {
-            let r = find(&mut parent, i);
-            if compact[r] == u32::MAX {
-                compact[r] = nodes.len() as u32;
-                nodes.push(globals[r]);
+        for (i, &g) in globals.iter().enumerate() {
+            let r = united.find_mut(i);
+            if compact_of_root[r] == u32::MAX {
+                compact_of_root[r] = nodes.len() as u32;
+                nodes.push(g);
             }
-            compact[i] = compact[r];
+            compact[i] = compact_of_root[r];
         }
         let mut corners: Vec<[u32; 3]> = tris
             .iter()
@@ -137,16 +422,7 @@ impl Ctx<'_> {
             .collect();
         split_pinched_nodes(&mut corners, &mut nodes);
         let positions = nodes.iter().map(|&g| self.position(g)).collect();
-        // Components, through shared nodes.
-        let mut tp: Vec<usize> = (0..nodes.len()).collect();
-        for c in &corners {
-            let r0 = find(&mut tp, c[0] as usize);
-            for &k in &c[1..] {
-                let rk = find(&mut tp, k as usize);
-                tp[rk] = r0;
-            }
-        }
-        let components = (0..nodes.len()).filter(|&i| find(&mut tp, i) == i).count();
+        let components = connected(nodes.len(), &corners).1;
         Geometry {
             positions,
             corners,
@@ -157,16 +433,16 @@ impl Ctx<'_> {
 
     /// The surface's own (u, v) when every node is of one face, turned counter-clockwise and
     /// scaled to the 3D area.
-    fn surface_uv(&self, g: &Geometry) -> Option<Vec<[f64; 2]>> {
+    fn surface_uv(&self, g: &Geometry) -> Option<Vec<DVec2>> {
         let face = self.map.face_node(*g.nodes.first()?).0;
-        let raw = &self.raw.faces[face];
+        let raw: &RawFace = &self.raw.faces[face];
         let mut uv = Vec::with_capacity(g.nodes.len());
         for &n in &g.nodes {
             let (f, i) = self.map.face_node(n);
             if f != face {
                 return None;
             }
-            uv.push(*raw.uvs.get(i)?);
+            uv.push(DVec2::from(*raw.uvs.get(i)?));
         }
         let mut a2 = 0.0;
         let mut a3 = 0.0;
@@ -179,50 +455,53 @@ impl Ctx<'_> {
         }
         let s = (a3 / a2.abs()).sqrt();
         let flip = if a2 < 0.0 { -1.0 } else { 1.0 };
-        Some(uv.iter().map(|p| [flip * p[0] * s, p[1] * s]).collect())
+        Some(
+            uv.iter()
+                .map(|p| DVec2::new(flip * p.x * s, p.y * s))
+                .collect(),
+        )
     }
 
-    /// Flattens triangles `tris` into one valid chart, or `None`.
-    fn flatten(&self, tris: &[u32], mesh: &Mesh, fallback: bool) -> Option<Flat> {
-        self.flatten_from(tris, mesh, fallback, None)
+    /// Flattens triangles `tris` into one valid chart, or `None`. With `fallback`, the
+    /// surface's own (u, v) is taken when the conformal map is not valid.
+    fn flatten(&self, tris: &[u32], fallback: bool) -> Option<Flat> {
+        self.flatten_from(tris, fallback, None)
     }
 
     /// Flattens the union of two flattened charts, starting from `a`'s layout with `b`'s laid
     /// against it along their shared nodes: near the answer when the union unfolds well, so
     /// the solver takes a few steps instead of thousands.
-    fn flatten_merged(&self, a: &Flat, b: &Flat, mesh: &Mesh) -> Option<Flat> {
+    fn flatten_merged(&self, a: &Flat, b: &Flat) -> Option<Flat> {
         let tris: Vec<u32> = a.triangles.iter().chain(&b.triangles).copied().collect();
-        self.flatten_from(&tris, mesh, false, Some((a, b)))
+        self.flatten_from(&tris, false, Some((a, b)))
     }
 
     fn flatten_from(
         &self,
         tris: &[u32],
-        mesh: &Mesh,
         fallback: bool,
         parts: Option<(&Flat, &Flat)>,
     ) -> Option<Flat> {
-        let geometry = self.geometry(tris, mesh);
+        let geometry = self.geometry(tris);
         if geometry.components != 1 {
             return None;
         }
+        let flat = |geometry, uv, stretch| Flat {
+            triangles: tris.to_vec(),
+            faces: self.faces_of(tris),
+            geometry,
+            uv,
+            stretch,
+        };
         let warm = match parts {
             Some((a, b)) => {
                 let (layout, misfit) = aligned(a, b, &geometry)?;
-                // Laid side by side, they already unfold together: nothing to solve.
-                if misfit < 1e-6 {
+                if misfit < ALIGNED_EXACTLY {
                     if let Some(stretch) = valid_stretch(&geometry, &layout) {
-                        return Some(Flat {
-                            triangles: tris.to_vec(),
-                            geometry,
-                            uv: layout,
-                            stretch,
-                        });
+                        return Some(flat(geometry, layout, stretch));
                     }
                 }
-                // Shared edges that do not match rigidly within a tenth would have to be
-                // bent into each other: more stretch than the bound allows, so do not try.
-                if misfit > 0.1 {
+                if misfit > MAX_ALIGNMENT_MISFIT {
                     return None;
                 }
                 Some(layout)
@@ -242,99 +521,26 @@ impl Ctx<'_> {
         }
         for uv in candidates {
             if let Some(stretch) = valid_stretch(&geometry, &uv) {
-                return Some(Flat {
-                    triangles: tris.to_vec(),
-                    geometry,
-                    uv,
-                    stretch,
-                });
+                return Some(flat(geometry, uv, stretch));
             }
         }
         None
     }
 
-    /// Charts for triangles `tris`: one if it flattens within the bound, else its halves.
-    fn split(&self, tris: Vec<u32>, mesh: &Mesh, depth: u32, out: &mut Vec<Flat>) {
-        let flat = self.flatten(&tris, mesh, true);
-        let good = flat
-            .as_ref()
-            .is_some_and(|f| f.stretch <= self.options.max_stretch);
-        if good || depth >= 6 || tris.len() <= 8 {
-            match flat {
-                Some(f) => out.push(f),
-                None if tris.len() > 1 => {
-                    // Even the smallest piece folds: one chart per triangle always flattens.
-                    for t in tris {
-                        self.split(vec![t], mesh, 6, out);
-                    }
-                }
-                None => {
-                    if let Some(f) = self.flatten(&tris, mesh, true) {
-                        out.push(f);
-                    }
-                }
-            }
-            return;
-        }
-        // Cut across the longer extent: of the flattening if there is one, else of the part.
-        let centroid = |t: u32| -> [f64; 3] {
-            let g = self.map.triangle_nodes[t as usize].map(|g| self.position(g));
-            std::array::from_fn(|k| (g[0][k] + g[1][k] + g[2][k]) / 3.0)
-        };
-        let cs: Vec<[f64; 3]> = tris.iter().map(|&t| centroid(t)).collect();
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for c in &cs {
-            for k in 0..3 {
-                lo[k] = lo[k].min(c[k]);
-                hi[k] = hi[k].max(c[k]);
-            }
-        }
-        let axis = (0..3)
-            .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
-            .unwrap_or(0);
-        let mut keys: Vec<f64> = cs.iter().map(|c| c[axis]).collect();
-        keys.sort_by(f64::total_cmp);
-        let median = keys[keys.len() / 2];
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        for (&t, c) in tris.iter().zip(&cs) {
-            if c[axis] < median {
-                a.push(t);
-            } else {
-                b.push(t);
-            }
-        }
-        if a.is_empty() || b.is_empty() {
-            if let Some(f) = flat.or_else(|| self.flatten(&tris, mesh, true)) {
-                out.push(f);
-            }
-            return;
-        }
-        for half in [a, b] {
-            for part in self.components(half, mesh) {
-                self.split(part, mesh, depth + 1, out);
-            }
-        }
-    }
-
-    /// Triangles `tris` grouped into connected pieces.
-    fn components(&self, tris: Vec<u32>, mesh: &Mesh) -> Vec<Vec<u32>> {
-        let g = self.geometry(&tris, mesh);
+    /// Triangles `tris` grouped into connected pieces (through shared chart nodes), in a
+    /// fixed order.
+    fn components(&self, tris: Vec<u32>) -> Vec<Vec<u32>> {
+        let g = self.geometry(&tris);
         if g.components <= 1 {
             return vec![tris];
         }
-        let mut parent: Vec<usize> = (0..g.nodes.len()).collect();
-        for c in &g.corners {
-            let r0 = find(&mut parent, c[0] as usize);
-            for &k in &c[1..] {
-                let rk = find(&mut parent, k as usize);
-                parent[rk] = r0;
-            }
-        }
+        let (mut sets, _) = connected(g.nodes.len(), &g.corners);
         let mut groups: HashMap<usize, Vec<u32>> = HashMap::new();
         for (k, &t) in tris.iter().enumerate() {
-            let r = find(&mut parent, g.corners[k][0] as usize);
-            groups.entry(r).or_default().push(t);
+            groups
+                .entry(sets.find_mut(g.corners[k][0] as usize))
+                .or_default()
+                .push(t);
         }
         let mut out: Vec<Vec<u32>> = groups.into_values().collect();
         out.sort();
@@ -342,13 +548,59 @@ impl Ctx<'_> {
     }
 }
 
+impl Atlas {
+    /// Puts `flat` in slot `c`, which now holds each of its faces whole.
+    fn put(&mut self, c: usize, flat: Flat) {
+        for &f in &flat.faces {
+            self.chart_of_face[f as usize] = Some(c);
+        }
+        self.charts[c] = Some(flat);
+    }
+
+    /// Step 5. Out: the charts, ordered by their first face and triangle, so that chart ids
+    /// do not depend on the order merges happened in.
+    fn finish(self) -> Vec<Chart> {
+        let mut out: Vec<Chart> = self
+            .charts
+            .into_iter()
+            .flatten()
+            .map(|f| Chart {
+                faces: f.faces,
+                triangles: f.triangles,
+                stretch: f.stretch,
+                corners: f.geometry.corners,
+                uv: f.uv,
+            })
+            .collect();
+        out.sort_by(|a, b| {
+            (a.faces.first(), a.triangles.first()).cmp(&(b.faces.first(), b.triangles.first()))
+        });
+        out
+    }
+}
+
+/// Nodes `0..n` united through the triangles `corners`, and the number of connected pieces.
+fn connected(n: usize, corners: &[[u32; 3]]) -> (UnionFind<usize>, usize) {
+    let mut sets = UnionFind::<usize>::new(n);
+    let mut pieces = n;
+    for c in corners {
+        for &k in &c[1..] {
+            if sets.union(c[0] as usize, k as usize) {
+                pieces -= 1;
+            }
+        }
+    }
+    (sets, pieces)
+}
+
 /// A start for flattening the union of `a` and `b` (triangles in that order in `union`): `a`'s
 /// layout, and `b`'s turned and moved onto it where they share nodes (a rigid fit: both are
-/// already at the surface's scale). `None` when they share fewer than two nodes.
-fn aligned(a: &Flat, b: &Flat, union: &Geometry) -> Option<(Vec<[f64; 2]>, f64)> {
+/// already at the surface's scale), and how far the shared nodes land from their partners
+/// relative to the shared stretch's size. `None` when they share fewer than two nodes.
+fn aligned(a: &Flat, b: &Flat, union: &Geometry) -> Option<(Vec<DVec2>, f64)> {
     let n = union.nodes.len();
-    let mut from_a: Vec<Option<[f64; 2]>> = vec![None; n];
-    let mut from_b: Vec<Option<[f64; 2]>> = vec![None; n];
+    let mut from_a: Vec<Option<DVec2>> = vec![None; n];
+    let mut from_b: Vec<Option<DVec2>> = vec![None; n];
     for (k, c) in union.corners.iter().enumerate() {
         let (flat, local, slot) = if k < a.triangles.len() {
             (a, k, &mut from_a)
@@ -360,43 +612,32 @@ fn aligned(a: &Flat, b: &Flat, union: &Geometry) -> Option<(Vec<[f64; 2]>, f64)>
             slot[c[j] as usize] = Some(flat.uv[node]);
         }
     }
-    let pairs: Vec<([f64; 2], [f64; 2])> = (0..n)
+    let pairs: Vec<(DVec2, DVec2)> = (0..n)
         .filter_map(|u| Some((from_a[u]?, from_b[u]?)))
         .collect();
     if pairs.len() < 2 {
         return None;
     }
     let m = pairs.len() as f64;
-    let ca = pairs
-        .iter()
-        .fold([0.0; 2], |s, (p, _)| [s[0] + p[0] / m, s[1] + p[1] / m]);
-    let cb = pairs
-        .iter()
-        .fold([0.0; 2], |s, (_, q)| [s[0] + q[0] / m, s[1] + q[1] / m]);
-    let (mut cos, mut sin) = (0.0, 0.0);
+    let ca = pairs.iter().map(|(p, _)| *p).sum::<DVec2>() / m;
+    let cb = pairs.iter().map(|(_, q)| *q).sum::<DVec2>() / m;
+    // The rotation that best lays b's shared nodes on a's (2D Procrustes): the angle of
+    // Σ conj(q − cb)·(p − ca) as complex numbers.
+    let mut turn = DVec2::ZERO;
     for (p, q) in &pairs {
-        let (x, y) = ([p[0] - ca[0], p[1] - ca[1]], [q[0] - cb[0], q[1] - cb[1]]);
-        cos += y[0] * x[0] + y[1] * x[1];
-        sin += y[0] * x[1] - y[1] * x[0];
+        let (x, y) = (*p - ca, *q - cb);
+        turn += DVec2::new(y.dot(x), y.perp_dot(x));
     }
-    let angle = sin.atan2(cos);
-    let (c, s) = (angle.cos(), angle.sin());
-    let place = |q: [f64; 2]| {
-        let d = [q[0] - cb[0], q[1] - cb[1]];
-        [c * d[0] - s * d[1] + ca[0], s * d[0] + c * d[1] + ca[1]]
-    };
-    // How far the shared nodes land from their partners, relative to the shared stretch's size.
+    let rotation = DVec2::from_angle(turn.y.atan2(turn.x));
+    let place = |q: DVec2| rotation.rotate(q - cb) + ca;
     let spread = pairs
         .iter()
-        .map(|(p, _)| ((p[0] - ca[0]).powi(2) + (p[1] - ca[1]).powi(2)).sqrt())
+        .map(|(p, _)| p.distance(ca))
         .fold(0.0, f64::max)
         .max(1e-300);
     let misfit = pairs
         .iter()
-        .map(|(p, q)| {
-            let r = place(*q);
-            ((r[0] - p[0]).powi(2) + (r[1] - p[1]).powi(2)).sqrt()
-        })
+        .map(|(p, q)| place(*q).distance(*p))
         .fold(0.0, f64::max)
         / spread;
     let layout = (0..n)
@@ -412,6 +653,7 @@ fn aligned(a: &Flat, b: &Flat, union: &Geometry) -> Option<(Vec<[f64; 2]>, f64)>
 /// Gives every fan of triangles around a node its own copy of the node, so that two parts of
 /// a chart that touch at a single point (where faces meet at a vertex only) are not pinned
 /// together there: pinned, they could overlap around that point unseen by the boundary test.
+/// O(k²) per node of k incident triangles.
 fn split_pinched_nodes(corners: &mut [[u32; 3]], nodes: &mut Vec<u32>) {
     let mut incident: Vec<Vec<(usize, usize)>> = vec![Vec::new(); nodes.len()];
     for (t, c) in corners.iter().enumerate() {
@@ -424,28 +666,23 @@ fn split_pinched_nodes(corners: &mut [[u32; 3]], nodes: &mut Vec<u32>) {
             continue;
         }
         // Triangles around the node are in one fan when they share a second node.
-        let mut fan: Vec<usize> = (0..around.len()).collect();
+        let mut fans = UnionFind::<usize>::new(around.len());
         for x in 0..around.len() {
             for y in x + 1..around.len() {
                 let (a, b) = (corners[around[x].0], corners[around[y].0]);
-                let shared = a
-                    .iter()
-                    .filter(|&&m| m != n as u32 && b.contains(&m))
-                    .count();
-                if shared > 0 {
-                    let (rx, ry) = (find(&mut fan, x), find(&mut fan, y));
-                    fan[rx] = ry;
+                if a.iter().any(|&m| m != n as u32 && b.contains(&m)) {
+                    fans.union(x, y);
                 }
             }
         }
-        let first = find(&mut fan, 0);
+        let first = fans.find_mut(0);
         let mut copies: HashMap<usize, u32> = HashMap::new();
         for (x, &(t, j)) in around.iter().enumerate() {
-            let r = find(&mut fan, x);
-            if r == first {
+            let fan = fans.find_mut(x);
+            if fan == first {
                 continue;
             }
-            let copy = *copies.entry(r).or_insert_with(|| {
+            let copy = *copies.entry(fan).or_insert_with(|| {
                 nodes.push(nodes[n]);
                 (nodes.len() - 1) as u32
             });
@@ -456,25 +693,18 @@ fn split_pinched_nodes(corners: &mut [[u32; 3]], nodes: &mut Vec<u32>) {
 
 /// The chart's area-weighted L2 stretch if it has no flipped triangle and no crossing
 /// boundary; `None` otherwise.
-fn valid_stretch(g: &Geometry, uv: &[[f64; 2]]) -> Option<f64> {
+fn valid_stretch(g: &Geometry, uv: &[DVec2]) -> Option<f64> {
+    let q = |c: &[u32; 3]| c.map(|i| g.positions[i as usize]);
+    let p = |c: &[u32; 3]| c.map(|i| uv[i as usize]);
+    let total3: f64 = g.corners.iter().map(|c| area3(q(c))).sum();
+    let a2_total: f64 = g.corners.iter().map(|c| signed_area(p(c)).abs()).sum();
+    let eps = DEGENERATE_AREA_RATIO * total3.max(1e-300);
     let mut a2 = 0.0;
     let mut a3 = 0.0;
-    let total3: f64 = g
-        .corners
-        .iter()
-        .map(|c| area3(c.map(|i| g.positions[i as usize])))
-        .sum();
-    let a2_total: f64 = g
-        .corners
-        .iter()
-        .map(|c| signed_area(c.map(|i| uv[i as usize])).abs())
-        .sum();
-    let eps = 1e-12 * total3.max(1e-300);
     for c in &g.corners {
-        let t2 = signed_area(c.map(|i| uv[i as usize]));
-        let t3 = area3(c.map(|i| g.positions[i as usize]));
-        // A triangle squashed a millionfold would flip once rounded to f32 in the atlas.
-        if t3 > eps && t2 <= 1e-6 * t3 * (a2_total / total3) {
+        let t2 = signed_area(p(c));
+        let t3 = area3(q(c));
+        if t3 > eps && t2 <= MIN_TEXTURE_AREA_RATIO * t3 * (a2_total / total3) {
             return None;
         }
         a2 += t2.max(0.0);
@@ -486,23 +716,19 @@ fn valid_stretch(g: &Geometry, uv: &[[f64; 2]]) -> Option<f64> {
     let k = (a3 / a2).sqrt();
     let mut sum = 0.0;
     for c in &g.corners {
-        let q = c.map(|i| g.positions[i as usize]);
-        let t3 = area3(q);
+        let t3 = area3(q(c));
         if t3 <= eps {
             continue;
         }
-        let p = c.map(|i| {
-            let p = uv[i as usize];
-            [p[0] * k, p[1] * k]
-        });
-        let s = l2_stretch(q, p)?;
+        let s = l2_stretch(q(c), p(c).map(|x| x * k))?;
         sum += s * s * t3;
     }
     Some((sum / a3).sqrt())
 }
 
 /// Whether two boundary edges of the chart cross in the plane (a chart laid over itself).
-fn boundary_crosses(g: &Geometry, uv: &[[f64; 2]]) -> bool {
+/// A uniform grid of about one edge per cell keeps it near O(boundary edges).
+fn boundary_crosses(g: &Geometry, uv: &[DVec2]) -> bool {
     let mut count: HashMap<(u32, u32), u32> = HashMap::new();
     for c in &g.corners {
         for k in 0..3 {
@@ -518,30 +744,25 @@ fn boundary_crosses(g: &Geometry, uv: &[[f64; 2]]) -> bool {
     if edges.len() < 4 {
         return false;
     }
-    // A uniform grid over the boundary's bounds, about one edge per cell.
-    let mut lo = [f64::INFINITY; 2];
-    let mut hi = [f64::NEG_INFINITY; 2];
+    let mut lo = DVec2::INFINITY;
+    let mut hi = DVec2::NEG_INFINITY;
     for &(a, b) in &edges {
         for p in [uv[a as usize], uv[b as usize]] {
-            for k in 0..2 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
+            lo = lo.min(p);
+            hi = hi.max(p);
         }
     }
     let cells = (edges.len() as f64).sqrt().ceil().max(1.0) as usize;
-    let size = [
-        ((hi[0] - lo[0]) / cells as f64).max(1e-300),
-        ((hi[1] - lo[1]) / cells as f64).max(1e-300),
-    ];
-    let cell = |p: [f64; 2], k: usize| (((p[k] - lo[k]) / size[k]) as usize).min(cells - 1);
+    let size = ((hi - lo) / cells as f64).max(DVec2::splat(1e-300));
+    let cell = |p: DVec2| {
+        let c = ((p - lo) / size).as_uvec2();
+        ((c.x as usize).min(cells - 1), (c.y as usize).min(cells - 1))
+    };
     let mut grid: Vec<Vec<u32>> = vec![Vec::new(); cells * cells];
     for (i, &(a, b)) in edges.iter().enumerate() {
-        let (pa, pb) = (uv[a as usize], uv[b as usize]);
-        let (x0, x1) = (cell(pa, 0).min(cell(pb, 0)), cell(pa, 0).max(cell(pb, 0)));
-        let (y0, y1) = (cell(pa, 1).min(cell(pb, 1)), cell(pa, 1).max(cell(pb, 1)));
-        for x in x0..=x1 {
-            for y in y0..=y1 {
+        let (ca, cb) = (cell(uv[a as usize]), cell(uv[b as usize]));
+        for x in ca.0.min(cb.0)..=ca.0.max(cb.0) {
+            for y in ca.1.min(cb.1)..=ca.1.max(cb.1) {
                 grid[y * cells + x].push(i as u32);
             }
         }
@@ -568,6 +789,8 @@ fn boundary_crosses(g: &Geometry, uv: &[[f64; 2]]) -> bool {
     false
 }
 
+/// Per face, the faces it shares a B-rep edge with: the node pairs along the edge, whether the
+/// surface is smooth across it (normals within `smooth_deg` at every pair), and its length.
 fn adjacency(raw: &RawPartMesh, map: &WeldMap, smooth_deg: f64) -> Vec<Vec<Adjacent>> {
     let mut by_edge: HashMap<u32, Vec<usize>> = HashMap::new();
     for (i, e) in raw.edges.iter().enumerate() {
@@ -588,17 +811,16 @@ fn adjacency(raw: &RawPartMesh, map: &WeldMap, smooth_deg: f64) -> Vec<Vec<Adjac
                     continue;
                 }
                 let (fa, fb) = (&raw.faces[a.face as usize], &raw.faces[b.face as usize]);
-                let ok = |f: &crate::raw::RawFace, n: &[u32]| {
-                    n.iter().all(|&k| (k as usize) < f.positions.len())
-                };
-                if !ok(fa, &a.nodes) || !ok(fb, &b.nodes) {
+                let in_range =
+                    |f: &RawFace, n: &[u32]| n.iter().all(|&k| (k as usize) < f.positions.len());
+                if !in_range(fa, &a.nodes) || !in_range(fb, &b.nodes) {
                     continue;
                 }
                 let n = a.nodes.len();
-                let d = |p: [f64; 3], q: [f64; 3]| super::geom::norm(super::geom::sub(p, q));
-                let pa0 = fa.positions[a.nodes[0] as usize];
-                let forward = d(pa0, fb.positions[b.nodes[0] as usize])
-                    <= d(pa0, fb.positions[b.nodes[n - 1] as usize]);
+                let pos = |f: &RawFace, k: u32| DVec3::from(f.positions[k as usize]);
+                let pa0 = pos(fa, a.nodes[0]);
+                let forward =
+                    pa0.distance(pos(fb, b.nodes[0])) <= pa0.distance(pos(fb, b.nodes[n - 1]));
                 let mut pairs = Vec::with_capacity(n);
                 let mut smooth = true;
                 let mut length = 0.0;
@@ -611,15 +833,14 @@ fn adjacency(raw: &RawPartMesh, map: &WeldMap, smooth_deg: f64) -> Vec<Vec<Adjac
                     ));
                     match (fa.normals.get(na), fb.normals.get(nb)) {
                         (Some(u), Some(v)) => {
-                            let dot = u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
-                            if dot < cos {
+                            if glam::Vec3::from(*u).dot(glam::Vec3::from(*v)) < cos {
                                 smooth = false;
                             }
                         }
                         _ => smooth = false,
                     }
                     if k > 0 {
-                        length += d(fa.positions[a.nodes[k - 1] as usize], fa.positions[na]);
+                        length += pos(fa, a.nodes[k - 1]).distance(pos(fa, a.nodes[k]));
                     }
                 }
                 let reversed: Vec<(u32, u32)> = pairs.iter().map(|&(p, q)| (q, p)).collect();
@@ -641,180 +862,8 @@ fn adjacency(raw: &RawPartMesh, map: &WeldMap, smooth_deg: f64) -> Vec<Vec<Adjac
     out
 }
 
-pub(super) fn build(
-    raw: &RawPartMesh,
-    mesh: &Mesh,
-    map: &WeldMap,
-    options: &UvOptions,
-    edits: &UvEdits,
-) -> Built {
-    let mut face_triangles: Vec<Vec<u32>> = vec![Vec::new(); raw.faces.len()];
-    for (t, &f) in mesh.triangle_faces.iter().enumerate() {
-        if let Some(list) = face_triangles.get_mut(f as usize) {
-            list.push(t as u32);
-        }
-    }
-    let ctx = Ctx {
-        raw,
-        map,
-        options,
-        adjacent: adjacency(raw, map, options.smooth_angle_deg),
-        face_triangles,
-    };
-    let mut warnings = Vec::new();
-
-    // Per face: one chart, or several where it had to be split.
-    let mut charts: Vec<Option<Flat>> = Vec::new();
-    let mut chart_of_face: Vec<Option<usize>> = vec![None; raw.faces.len()];
-    for (f, tris) in ctx.face_triangles.iter().enumerate() {
-        if tris.is_empty() {
-            continue;
-        }
-        let mut pieces = Vec::new();
-        for part in ctx.components(tris.clone(), mesh) {
-            ctx.split(part, mesh, 0, &mut pieces);
-        }
-        if pieces.len() == 1 {
-            chart_of_face[f] = Some(charts.len());
-        }
-        charts.extend(pieces.into_iter().map(Some));
-    }
-
-    // The user's merges first: kept where they flatten without folding.
-    let isolated: HashSet<u32> = edits.isolated.iter().copied().collect();
-    let mut merged_by_user: HashSet<usize> = HashSet::new();
-    for group in &edits.merges {
-        let members: Vec<usize> = group
-            .iter()
-            .filter_map(|&f| chart_of_face.get(f as usize).copied().flatten())
-            .collect::<HashSet<_>>()
-            .into_iter()
-            .collect();
-        if members.len() < 2 {
-            continue;
-        }
-        let tris: Vec<u32> = members
-            .iter()
-            .filter_map(|&c| charts[c].as_ref())
-            .flat_map(|c| c.triangles.iter().copied())
-            .collect();
-        match ctx.flatten(&tris, mesh, false) {
-            Some(flat) => {
-                let keep = members[0];
-                for &c in &members[1..] {
-                    charts[c] = None;
-                }
-                for f in flat.faces(mesh) {
-                    chart_of_face[f as usize] = Some(keep);
-                }
-                charts[keep] = Some(flat);
-                merged_by_user.insert(keep);
-            }
-            None => warnings.push(format!(
-                "faces {group:?} do not flatten as one chart without folding or are not connected; kept apart"
-            )),
-        }
-    }
-
-    // Then smooth neighbours, longest shared edge first, within the stretch bound.
-    let mut version = vec![0u32; charts.len()];
-    let mut heap: BinaryHeap<Candidate> = BinaryHeap::new();
-    let neighbours = |c: usize, charts: &[Option<Flat>], chart_of_face: &[Option<usize>]| {
-        let mut shared: HashMap<usize, f64> = HashMap::new();
-        let Some(chart) = &charts[c] else {
-            return shared;
-        };
-        for f in chart.faces(mesh) {
-            if isolated.contains(&f) {
-                continue;
-            }
-            for adj in &ctx.adjacent[f as usize] {
-                if !adj.smooth || isolated.contains(&adj.other) {
-                    continue;
-                }
-                if let Some(o) = chart_of_face[adj.other as usize] {
-                    if o != c {
-                        *shared.entry(o).or_default() += adj.length;
-                    }
-                }
-            }
-        }
-        shared
-    };
-    for c in 0..charts.len() {
-        if chart_of_face.contains(&Some(c)) {
-            for (o, length) in neighbours(c, &charts, &chart_of_face) {
-                if o > c {
-                    heap.push(Candidate {
-                        length,
-                        a: c,
-                        b: o,
-                        va: 0,
-                        vb: 0,
-                    });
-                }
-            }
-        }
-    }
-    while let Some(cand) = heap.pop() {
-        let (a, b) = (cand.a, cand.b);
-        if version[a] != cand.va || version[b] != cand.vb {
-            continue;
-        }
-        let (Some(ca), Some(cb)) = (&charts[a], &charts[b]) else {
-            continue;
-        };
-        if ca.triangles.len() + cb.triangles.len() > 60_000 {
-            continue;
-        }
-        let Some(flat) = ctx.flatten_merged(ca, cb, mesh) else {
-            continue;
-        };
-        if flat.stretch > options.max_stretch {
-            continue;
-        }
-        for f in flat.faces(mesh) {
-            chart_of_face[f as usize] = Some(a);
-        }
-        charts[a] = Some(flat);
-        charts[b] = None;
-        version[a] += 1;
-        version[b] += 1;
-        for (o, length) in neighbours(a, &charts, &chart_of_face) {
-            let (x, y) = (a.min(o), a.max(o));
-            heap.push(Candidate {
-                length,
-                a: x,
-                b: y,
-                va: version[x],
-                vb: version[y],
-            });
-        }
-    }
-
-    let mut out: Vec<Chart> = charts
-        .into_iter()
-        .flatten()
-        .map(|f| {
-            let faces = f.faces(mesh);
-            Chart {
-                faces,
-                triangles: f.triangles.clone(),
-                stretch: f.stretch,
-                corners: f.geometry.corners,
-                uv: f.uv,
-            }
-        })
-        .collect();
-    out.sort_by(|a, b| {
-        (a.faces.first(), a.triangles.first()).cmp(&(b.faces.first(), b.triangles.first()))
-    });
-    Built {
-        charts: out,
-        warnings,
-    }
-}
-
+/// A merge to try: charts `a` < `b`, the length of edge they share, and the versions of the
+/// two charts it was computed for. Longest first; ties in a fixed order.
 #[derive(Debug, PartialEq)]
 struct Candidate {
     length: f64,

@@ -15,11 +15,14 @@
 //! from the surface's own (u, v) where the caller has it, converges in a few hundred iterations
 //! on the charts of real parts.
 
-use super::geom::{cross, dot, norm, sub};
+use super::geom::signed_area;
+use glam::{DVec2, DVec3};
 
 /// Nodes and triangles of one connected chart.
 pub struct ChartMesh<'a> {
-    pub positions: &'a [[f64; 3]],
+    /// Node positions, model units.
+    pub positions: &'a [DVec3],
+    /// Node triples, counter-clockwise seen from outside.
     pub triangles: &'a [[u32; 3]],
 }
 
@@ -78,7 +81,7 @@ impl Csr {
 
 /// The conformal flattening of `chart`, scaled so that its area equals the 3D area; `None`
 /// when the chart has no triangle with area or the solver does not converge.
-pub fn lscm(chart: &ChartMesh, warm: Option<&[[f64; 2]]>) -> Option<Vec<[f64; 2]>> {
+pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>) -> Option<Vec<DVec2>> {
     let n = chart.positions.len();
     if n < 3 {
         return None;
@@ -87,19 +90,19 @@ pub fn lscm(chart: &ChartMesh, warm: Option<&[[f64; 2]]>) -> Option<Vec<[f64; 2]
     let mut area3 = 0.0;
     for t in chart.triangles {
         let [p0, p1, p2] = t.map(|i| chart.positions[i as usize]);
-        let e1 = sub(p1, p0);
-        let e2 = sub(p2, p0);
-        let normal = cross(e1, e2);
-        let twice_area = norm(normal);
-        let len1 = norm(e1);
+        let e1 = p1 - p0;
+        let e2 = p2 - p0;
+        let normal = e1.cross(e2);
+        let twice_area = normal.length();
+        let len1 = e1.length();
         if twice_area <= 1e-300 || len1 <= 1e-300 {
             continue;
         }
         area3 += twice_area / 2.0;
         // The triangle in its own orthonormal frame, counter-clockwise.
-        let ex = e1.map(|c| c / len1);
-        let ey = cross(normal, ex).map(|c| c / twice_area);
-        let local = [[0.0, 0.0], [len1, 0.0], [dot(e2, ex), dot(e2, ey)]];
+        let ex = e1 / len1;
+        let ey = normal.cross(ex) / twice_area;
+        let local = [[0.0, 0.0], [len1, 0.0], [e2.dot(ex), e2.dot(ey)]];
         // Gradient of each hat function: the opposite edge turned a quarter, over twice the area.
         let grad: [[f64; 2]; 3] = std::array::from_fn(|j| {
             let a = local[(j + 1) % 3];
@@ -133,8 +136,8 @@ pub fn lscm(chart: &ChartMesh, warm: Option<&[[f64; 2]]>) -> Option<Vec<[f64; 2]
     let far = |from: usize| {
         (0..n)
             .max_by(|&a, &b| {
-                let da = norm(sub(chart.positions[a], chart.positions[from]));
-                let db = norm(sub(chart.positions[b], chart.positions[from]));
+                let da = chart.positions[a].distance(chart.positions[from]);
+                let db = chart.positions[b].distance(chart.positions[from]);
                 da.total_cmp(&db)
             })
             .unwrap_or(0)
@@ -148,13 +151,12 @@ pub fn lscm(chart: &ChartMesh, warm: Option<&[[f64; 2]]>) -> Option<Vec<[f64; 2]
     match warm {
         Some(w) if w.len() == n => {
             for (i, uv) in w.iter().enumerate() {
-                x[2 * i] = uv[0];
-                x[2 * i + 1] = uv[1];
+                x[2 * i] = uv.x;
+                x[2 * i + 1] = uv.y;
             }
         }
         _ => {
-            let d = norm(sub(chart.positions[b], chart.positions[a]));
-            x[2 * b] = d;
+            x[2 * b] = chart.positions[b].distance(chart.positions[a]);
         }
     }
     let mut pinned = vec![false; 2 * n];
@@ -164,21 +166,17 @@ pub fn lscm(chart: &ChartMesh, warm: Option<&[[f64; 2]]>) -> Option<Vec<[f64; 2]
     if !conjugate_gradients(&q, &mut x, &pinned) {
         return None;
     }
-    let mut uv: Vec<[f64; 2]> = (0..n).map(|i| [x[2 * i], x[2 * i + 1]]).collect();
+    let uv: Vec<DVec2> = (0..n).map(|i| DVec2::new(x[2 * i], x[2 * i + 1])).collect();
     let area2: f64 = chart
         .triangles
         .iter()
-        .map(|t| super::geom::signed_area(t.map(|i| uv[i as usize])))
+        .map(|t| signed_area(t.map(|i| uv[i as usize])))
         .sum();
     if !(area2.is_finite() && area2.abs() > 0.0) {
         return None;
     }
     let s = (area3 / area2.abs()).sqrt();
-    for p in &mut uv {
-        p[0] *= s;
-        p[1] *= s;
-    }
-    Some(uv)
+    Some(uv.into_iter().map(|p| p * s).collect())
 }
 
 /// Solves `Q x = 0` for the free entries of `x`, the pinned ones held, by Jacobi-preconditioned
@@ -259,12 +257,12 @@ mod tests {
     use super::*;
 
     /// A half cylinder of radius 2 and height 3, as rows of quads split in two.
-    fn half_cylinder(segments: usize) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
+    fn half_cylinder(segments: usize) -> (Vec<DVec3>, Vec<[u32; 3]>) {
         let mut p = Vec::new();
         for i in 0..=segments {
             let a = std::f64::consts::PI * i as f64 / segments as f64;
-            p.push([2.0 * a.cos(), 2.0 * a.sin(), 0.0]);
-            p.push([2.0 * a.cos(), 2.0 * a.sin(), 3.0]);
+            p.push(DVec3::new(2.0 * a.cos(), 2.0 * a.sin(), 0.0));
+            p.push(DVec3::new(2.0 * a.cos(), 2.0 * a.sin(), 3.0));
         }
         let mut t = Vec::new();
         for i in 0..segments as u32 {
@@ -288,14 +286,13 @@ mod tests {
         )
         .unwrap();
         for tri in &t {
-            let a3: [[f64; 3]; 3] = tri.map(|i| p[i as usize]);
+            let a3 = tri.map(|i| p[i as usize]);
             let a2 = tri.map(|i| uv[i as usize]);
-            assert!(super::super::geom::signed_area(a2) > 0.0, "not mirrored");
+            assert!(signed_area(a2) > 0.0, "not mirrored");
             // Every edge keeps its length.
             for k in 0..3 {
-                let l3 = norm(sub(a3[(k + 1) % 3], a3[k]));
-                let d = [a2[(k + 1) % 3][0] - a2[k][0], a2[(k + 1) % 3][1] - a2[k][1]];
-                let l2 = (d[0] * d[0] + d[1] * d[1]).sqrt();
+                let l3 = a3[(k + 1) % 3].distance(a3[k]);
+                let l2 = a2[(k + 1) % 3].distance(a2[k]);
                 assert!((l2 / l3 - 1.0).abs() < 1e-6, "{l2} vs {l3}");
             }
         }

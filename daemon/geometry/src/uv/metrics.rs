@@ -2,6 +2,7 @@
 
 use super::geom::{angles2, angles3, area3, l2_stretch, signed_area};
 use crate::mesh::Mesh;
+use glam::Vec3;
 use std::collections::{HashMap, HashSet};
 
 /// Quality of one part's UVs.
@@ -65,9 +66,8 @@ pub fn charts(mesh: &Mesh) -> Vec<ChartSummary> {
     let mut tris: Vec<Vec<usize>> = vec![Vec::new(); count];
     for (t, &c) in ids.iter().enumerate() {
         let c = c as usize;
-        let q = mesh.triangles[t]
-            .map(|v| mesh.points[mesh.vertex_points[v as usize] as usize].map(f64::from));
-        let u = mesh.triangles[t].map(|v| uvs[v as usize].map(f64::from));
+        let q = mesh.corner_positions(t);
+        let u = mesh.corner_uvs(uvs, t);
         out[c].faces.push(mesh.triangle_faces[t]);
         out[c].triangles += 1;
         out[c].area += area3(q);
@@ -83,9 +83,8 @@ pub fn charts(mesh: &Mesh) -> Vec<ChartSummary> {
         let k = (chart.area / area2[c]).sqrt();
         let mut sum = 0.0;
         for &t in &tris[c] {
-            let q = mesh.triangles[t]
-                .map(|v| mesh.points[mesh.vertex_points[v as usize] as usize].map(f64::from));
-            let u = mesh.triangles[t].map(|v| uvs[v as usize].map(|x| f64::from(x) * k));
+            let q = mesh.corner_positions(t);
+            let u = mesh.corner_uvs(uvs, t).map(|p| p * k);
             if let Some(s) = l2_stretch(q, u) {
                 sum += s * s * area3(q);
             }
@@ -102,11 +101,8 @@ pub fn measure(mesh: &Mesh, resolution: u32) -> UvMetrics {
         return UvMetrics::default();
     };
     let charts = mesh.triangle_charts.clone().unwrap_or_default();
-    let q = |t: usize| {
-        mesh.triangles[t]
-            .map(|v| mesh.points[mesh.vertex_points[v as usize] as usize].map(f64::from))
-    };
-    let u = |t: usize| mesh.triangles[t].map(|v| uvs[v as usize].map(f64::from));
+    let q = |t: usize| mesh.corner_positions(t);
+    let u = |t: usize| mesh.corner_uvs(uvs, t);
     let n = mesh.triangles.len();
     let a3: Vec<f64> = (0..n).map(|t| area3(q(t))).collect();
     let a2: Vec<f64> = (0..n).map(|t| signed_area(u(t))).collect();
@@ -137,7 +133,7 @@ pub fn measure(mesh: &Mesh, resolution: u32) -> UvMetrics {
             m.flipped += 1;
             continue;
         }
-        let uv = u(t).map(|p| [p[0] * k, p[1] * k]);
+        let uv = u(t).map(|p| p * k);
         if let Some(s) = l2_stretch(q(t), uv) {
             sum += s * s * a3[t];
             weight += a3[t];
@@ -192,11 +188,7 @@ pub fn measure(mesh: &Mesh, resolution: u32) -> UvMetrics {
         let same = |x: u32, y: u32| uvs[x as usize] == uvs[y as usize];
         if !(same(ends[0].0, ends[1].0) && same(ends[0].1, ends[1].1)) {
             let (a, b) = (mesh.points[*pa as usize], mesh.points[*pb as usize]);
-            let d: f64 = (0..3)
-                .map(|k| f64::from(a[k] - b[k]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            seam += d;
+            seam += Vec3::from(a).as_dvec3().distance(Vec3::from(b).as_dvec3());
         }
     }
     m.seam_ratio = seam / total3.sqrt();

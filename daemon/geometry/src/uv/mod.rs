@@ -182,7 +182,7 @@ pub fn unwrap(
     edits: &UvEdits,
 ) -> Unwrapped {
     let built = charts::build(raw, mesh, map, options, edits);
-    let layouts: Vec<Vec<[f64; 2]>> = built.charts.iter().map(|c| c.uv.clone()).collect();
+    let layouts: Vec<Vec<glam::DVec2>> = built.charts.iter().map(|c| c.uv.clone()).collect();
     let packing = pack::pack(
         &layouts,
         options.resolution,
@@ -214,9 +214,9 @@ pub fn unwrap(
                     out.normals.push(mesh.normals[old as usize]);
                     let p = chart.uv[node as usize];
                     let place = |pk: &Option<pack::Packing>| {
-                        pk.as_ref()
-                            .map_or([0.0, 0.0], |pk| pk.placements[c].apply(p))
-                            .map(|x| x as f32)
+                        pk.as_ref().map_or([0.0, 0.0], |pk| {
+                            pk.placements[c].apply(p).as_vec2().to_array()
+                        })
                     };
                     uvs.push(place(&packing));
                     uvs1.push(place(&lightmap));

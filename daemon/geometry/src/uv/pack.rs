@@ -8,15 +8,16 @@
 //! charts, and the padding around each is respected by construction.
 
 use super::geom::convex_hull;
+use glam::DVec2;
 
 /// Where one chart goes: uv' = (R · (uv − pivot) + offset) / resolution, with R a rotation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Placement {
     cos: f64,
     sin: f64,
-    pivot: [f64; 2],
+    pivot: DVec2,
     /// Texels.
-    offset: [f64; 2],
+    offset: DVec2,
     /// Texels per model unit.
     scale: f64,
     resolution: f64,
@@ -24,16 +25,9 @@ pub struct Placement {
 
 impl Placement {
     /// The atlas coordinates, in [0, 1]², of a chart point.
-    pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
-        let d = [p[0] - self.pivot[0], p[1] - self.pivot[1]];
-        let r = [
-            self.cos * d[0] - self.sin * d[1],
-            self.sin * d[0] + self.cos * d[1],
-        ];
-        [
-            (r[0] * self.scale + self.offset[0]) / self.resolution,
-            (r[1] * self.scale + self.offset[1]) / self.resolution,
-        ]
+    pub fn apply(&self, p: DVec2) -> DVec2 {
+        let turned = DVec2::new(self.cos, self.sin).rotate(p - self.pivot);
+        (turned * self.scale + self.offset) / self.resolution
     }
 }
 
@@ -57,7 +51,7 @@ struct Oriented {
     size: [f64; 2],
 }
 
-fn orient(points: &[[f64; 2]]) -> Oriented {
+fn orient(points: &[DVec2]) -> Oriented {
     let hull = convex_hull(points);
     let mut best = Oriented {
         cos: 1.0,
@@ -71,7 +65,7 @@ fn orient(points: &[[f64; 2]]) -> Oriented {
     for i in 0..n {
         let a = hull[i];
         let b = hull[(i + 1) % n];
-        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let (dx, dy) = (b.x - a.x, b.y - a.y);
         let len = (dx * dx + dy * dy).sqrt();
         if len > 0.0 {
             // Turn by minus the edge's angle, so the edge lies along x.
@@ -82,7 +76,7 @@ fn orient(points: &[[f64; 2]]) -> Oriented {
         let mut lo = [f64::INFINITY; 2];
         let mut hi = [f64::NEG_INFINITY; 2];
         for p in &hull {
-            let r = [cos * p[0] - sin * p[1], sin * p[0] + cos * p[1]];
+            let r = [cos * p.x - sin * p.y, sin * p.x + cos * p.y];
             for k in 0..2 {
                 lo[k] = lo[k].min(r[k]);
                 hi[k] = hi[k].max(r[k]);
@@ -232,7 +226,7 @@ fn try_pack(
 /// `padding` texels around every chart; with `texels_per_unit`, at that density in the
 /// smallest power-of-two atlas (up to 16384) that holds it. `None` when nothing fits.
 pub fn pack(
-    charts: &[Vec<[f64; 2]>],
+    charts: &[Vec<DVec2>],
     resolution: u32,
     padding: u32,
     texels_per_unit: Option<f64>,
@@ -313,8 +307,8 @@ pub fn pack(
             Placement {
                 cos,
                 sin,
-                pivot: [0.0, 0.0],
-                offset: [x as f64 + p - min[0] * scale, y as f64 + p - min[1] * scale],
+                pivot: DVec2::ZERO,
+                offset: DVec2::new(x as f64 + p - min[0] * scale, y as f64 + p - min[1] * scale),
                 scale,
                 resolution: resolution as f64,
             }
@@ -331,8 +325,10 @@ pub fn pack(
 mod tests {
     use super::*;
 
-    fn square(x: f64, y: f64, s: f64) -> Vec<[f64; 2]> {
-        vec![[x, y], [x + s, y], [x + s, y + s], [x, y + s]]
+    fn square(x: f64, y: f64, s: f64) -> Vec<DVec2> {
+        [[x, y], [x + s, y], [x + s, y + s], [x, y + s]]
+            .map(DVec2::from)
+            .to_vec()
     }
 
     #[test]
@@ -345,7 +341,7 @@ mod tests {
             .iter()
             .zip(&p.placements)
             .map(|(c, pl)| {
-                let pts: Vec<_> = c.iter().map(|&q| pl.apply(q)).collect();
+                let pts: Vec<[f64; 2]> = c.iter().map(|&q| pl.apply(q).to_array()).collect();
                 let lo = [
                     pts.iter().map(|q| q[0]).fold(f64::MAX, f64::min),
                     pts.iter().map(|q| q[1]).fold(f64::MAX, f64::min),
