@@ -12,13 +12,15 @@
 
 use super::flatten::{lscm, ChartMesh};
 use super::geom::{area3, l2_stretch, segments_cross, signed_area};
-use super::{UvEdits, UvOptions};
+use super::{UnwrapProfile, UvEdits, UvOptions};
 use crate::mesh::Mesh;
 use crate::raw::{RawFace, RawPartMesh};
 use crate::weld::WeldMap;
 use glam::{DVec2, DVec3};
 use petgraph::unionfind::UnionFind;
+use std::cell::RefCell;
 use std::collections::{BTreeSet, BinaryHeap, HashMap, HashSet};
+use std::time::Instant;
 
 /// A face is halved at most this many times (into at most 64 pieces) before its pieces are
 /// taken as they flatten: a face that still exceeds the stretch bound then is better as a few
@@ -61,6 +63,7 @@ pub(crate) struct Chart {
 pub(super) struct Built {
     pub charts: Vec<Chart>,
     pub warnings: Vec<String>,
+    pub profile: UnwrapProfile,
 }
 
 /// Faces that share a B-rep edge, and the node pairs along it.
@@ -81,6 +84,7 @@ struct Ctx<'a> {
     options: &'a UvOptions,
     face_triangles: Vec<Vec<u32>>,
     adjacent: Vec<Vec<Adjacent>>,
+    profile: RefCell<UnwrapProfile>,
 }
 
 /// A chart's geometry before flattening.
@@ -100,6 +104,8 @@ struct Flat {
     geometry: Geometry,
     uv: Vec<DVec2>,
     stretch: f64,
+    /// Whether the conformal solver made the layout (else it was laid out directly).
+    solved: bool,
 }
 
 /// The charts while they are built: merged charts leave `None` behind, so ids stay valid.
@@ -123,6 +129,7 @@ pub(super) fn build(
         charts: Vec::new(),
         chart_of_face: vec![None; raw.faces.len()],
     };
+    let started = Instant::now();
     for (face, pieces) in ctx.face_pieces() {
         let mut flats = Vec::new();
         for piece in pieces {
@@ -133,12 +140,19 @@ pub(super) fn build(
         }
         atlas.charts.extend(flats.into_iter().map(Some));
     }
+    let faces_done = Instant::now();
     let warnings = ctx.user_merges(&mut atlas, &edits.merges);
+    let user_done = Instant::now();
     let isolated: HashSet<u32> = edits.isolated.iter().copied().collect();
     ctx.smooth_merges(&mut atlas, &isolated);
+    let mut profile = ctx.profile.into_inner();
+    profile.face_charts_seconds = (faces_done - started).as_secs_f64();
+    profile.user_merge_seconds = (user_done - faces_done).as_secs_f64();
+    profile.smooth_merge_seconds = user_done.elapsed().as_secs_f64();
     Built {
         charts: atlas.finish(),
         warnings,
+        profile,
     }
 }
 
@@ -157,6 +171,7 @@ impl<'a> Ctx<'a> {
             options,
             adjacent: adjacency(raw, map, options.smooth_angle_deg),
             face_triangles,
+            profile: RefCell::new(UnwrapProfile::default()),
         }
     }
 
@@ -181,22 +196,27 @@ impl<'a> Ctx<'a> {
             match flat {
                 Some(f) => out.push(f),
                 None if tris.len() > 1 => {
-                    // Even the smallest piece folds: one chart per triangle always flattens.
+                    // Even the smallest piece folds: a chart per triangle.
                     for t in tris {
                         self.split_to_bound(vec![t], MAX_SPLIT_DEPTH, out);
                     }
                 }
-                None => {
-                    if let Some(f) = self.flatten(&tris, true) {
-                        out.push(f);
-                    }
-                }
+                // One triangle that did not flatten (degenerate, or with no usable surface
+                // parameters): laid out as it is.
+                None => out.extend(tris.first().map(|&t| self.alone(t))),
             }
             return;
         }
         let Some((a, b)) = self.halves(&tris) else {
-            if let Some(f) = flat.or_else(|| self.flatten(&tris, true)) {
-                out.push(f);
+            // No cut separates them (all centroids at one median): as they flatten, else a
+            // chart per triangle.
+            match flat {
+                Some(f) => out.push(f),
+                None => {
+                    for t in tris {
+                        self.split_to_bound(vec![t], MAX_SPLIT_DEPTH, out);
+                    }
+                }
             }
             return;
         };
@@ -204,6 +224,30 @@ impl<'a> Ctx<'a> {
             for piece in self.components(half) {
                 self.split_to_bound(piece, depth + 1, out);
             }
+        }
+    }
+
+    /// Triangle `t` as a chart of its own, laid out with its own shape (isometric, counter-
+    /// clockwise). Every triangle gets a chart this way, even a degenerate one (its layout is
+    /// then degenerate too: it covers no texel and counts as neither stretched nor flipped).
+    fn alone(&self, t: u32) -> Flat {
+        let geometry = self.geometry(&[t]);
+        let [a, b, c] = geometry.corners[0].map(|i| geometry.positions[i as usize]);
+        let (e1, e2) = (b - a, c - a);
+        let x = e1.try_normalize().unwrap_or(DVec3::X);
+        let normal = e1.cross(e2);
+        let y = normal.cross(x).try_normalize().unwrap_or(DVec3::ZERO);
+        let mut uv = vec![DVec2::ZERO; geometry.positions.len()];
+        for (&node, p) in geometry.corners[0].iter().zip([a, b, c]) {
+            uv[node as usize] = DVec2::new((p - a).dot(x), (p - a).dot(y));
+        }
+        Flat {
+            triangles: vec![t],
+            faces: self.faces_of(&[t]),
+            geometry,
+            uv,
+            stretch: 1.0,
+            solved: false,
         }
     }
 
@@ -306,11 +350,21 @@ impl<'a> Ctx<'a> {
             if ca.triangles.len() + cb.triangles.len() > MAX_MERGED_TRIANGLES {
                 continue;
             }
+            self.profile.borrow_mut().merge_attempts += 1;
             let Some(flat) = self.flatten_merged(ca, cb) else {
                 continue;
             };
-            if flat.stretch > self.options.max_stretch {
-                continue;
+            {
+                let mut p = self.profile.borrow_mut();
+                if flat.stretch > self.options.max_stretch {
+                    p.refused_stretch += 1;
+                    continue;
+                }
+                if flat.solved {
+                    p.merged_solved += 1;
+                } else {
+                    p.merged_aligned += 1;
+                }
             }
             atlas.put(a, flat);
             atlas.charts[b] = None;
@@ -377,6 +431,13 @@ impl<'a> Ctx<'a> {
     /// The chart made of triangles `tris`: face nodes united along edges shared by two of its
     /// faces (never along a seam inside one face, which stays cut).
     fn geometry(&self, tris: &[u32]) -> Geometry {
+        let started = Instant::now();
+        let g = self.geometry_of(tris);
+        self.profile.borrow_mut().geometry_seconds += started.elapsed().as_secs_f64();
+        g
+    }
+
+    fn geometry_of(&self, tris: &[u32]) -> Geometry {
         let mut local: HashMap<u32, usize> = HashMap::new();
         let mut globals = Vec::new();
         for &t in tris {
@@ -486,22 +547,25 @@ impl<'a> Ctx<'a> {
         if geometry.components != 1 {
             return None;
         }
-        let flat = |geometry, uv, stretch| Flat {
+        let flat = |geometry, uv, stretch, solved| Flat {
             triangles: tris.to_vec(),
             faces: self.faces_of(tris),
             geometry,
             uv,
             stretch,
+            solved,
         };
+        let merging = parts.is_some();
         let warm = match parts {
             Some((a, b)) => {
                 let (layout, misfit) = aligned(a, b, &geometry)?;
                 if misfit < ALIGNED_EXACTLY {
-                    if let Some(stretch) = valid_stretch(&geometry, &layout) {
-                        return Some(flat(geometry, layout, stretch));
+                    if let Some(stretch) = self.valid_stretch(&geometry, &layout) {
+                        return Some(flat(geometry, layout, stretch, false));
                     }
                 }
                 if misfit > MAX_ALIGNMENT_MISFIT {
+                    self.profile.borrow_mut().refused_misfit += 1;
                     return None;
                 }
                 Some(layout)
@@ -513,18 +577,35 @@ impl<'a> Ctx<'a> {
             triangles: &geometry.corners,
         };
         let mut candidates = Vec::new();
-        if let Some(uv) = lscm(&chart, warm.as_deref()) {
-            candidates.push(uv);
+        let solve_started = Instant::now();
+        let mut iterations = 0;
+        let solved = lscm(&chart, warm.as_deref(), &mut iterations);
+        {
+            let mut p = self.profile.borrow_mut();
+            p.lscm_solves += 1;
+            p.cg_iterations += iterations;
+            p.lscm_seconds += solve_started.elapsed().as_secs_f64();
         }
+        candidates.extend(solved.map(|uv| (uv, true)));
         if fallback {
-            candidates.extend(warm);
+            candidates.extend(warm.map(|uv| (uv, false)));
         }
-        for uv in candidates {
-            if let Some(stretch) = valid_stretch(&geometry, &uv) {
-                return Some(flat(geometry, uv, stretch));
+        for (uv, solved) in candidates {
+            if let Some(stretch) = self.valid_stretch(&geometry, &uv) {
+                return Some(flat(geometry, uv, stretch, solved));
             }
         }
+        if merging {
+            self.profile.borrow_mut().refused_folded += 1;
+        }
         None
+    }
+
+    fn valid_stretch(&self, g: &Geometry, uv: &[DVec2]) -> Option<f64> {
+        let started = Instant::now();
+        let stretch = valid_stretch(g, uv);
+        self.profile.borrow_mut().validate_seconds += started.elapsed().as_secs_f64();
+        stretch
     }
 
     /// Triangles `tris` grouped into connected pieces (through shared chart nodes), in a

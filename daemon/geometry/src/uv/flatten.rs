@@ -80,8 +80,9 @@ impl Csr {
 }
 
 /// The conformal flattening of `chart`, scaled so that its area equals the 3D area; `None`
-/// when the chart has no triangle with area or the solver does not converge.
-pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>) -> Option<Vec<DVec2>> {
+/// when the chart has no triangle with area or the solver does not converge. `iterations`
+/// counts the solver's steps.
+pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>, iterations: &mut u64) -> Option<Vec<DVec2>> {
     let n = chart.positions.len();
     if n < 3 {
         return None;
@@ -163,7 +164,7 @@ pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>) -> Option<Vec<DVec2>> {
     for k in [2 * a, 2 * a + 1, 2 * b, 2 * b + 1] {
         pinned[k] = true;
     }
-    if !conjugate_gradients(&q, &mut x, &pinned) {
+    if !conjugate_gradients(&q, &mut x, &pinned, iterations) {
         return None;
     }
     let uv: Vec<DVec2> = (0..n).map(|i| DVec2::new(x[2 * i], x[2 * i + 1])).collect();
@@ -181,7 +182,7 @@ pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>) -> Option<Vec<DVec2>> {
 
 /// Solves `Q x = 0` for the free entries of `x`, the pinned ones held, by Jacobi-preconditioned
 /// conjugate gradients. Returns whether it converged.
-fn conjugate_gradients(q: &Csr, x: &mut [f64], pinned: &[bool]) -> bool {
+fn conjugate_gradients(q: &Csr, x: &mut [f64], pinned: &[bool], iterations: &mut u64) -> bool {
     let m = x.len();
     let diag = q.diagonal();
     let inv: Vec<f64> = diag
@@ -215,6 +216,7 @@ fn conjugate_gradients(q: &Csr, x: &mut [f64], pinned: &[bool]) -> bool {
     let limit = (2 * m).clamp(500, 4000);
     let mut qp = vec![0.0; m];
     for _ in 0..limit {
+        *iterations += 1;
         let rr = dot_n(&r, &r).sqrt();
         if rr <= 1e-6 * reference || rr <= 1e-280 {
             return true;
@@ -283,6 +285,7 @@ mod tests {
                 triangles: &t,
             },
             None,
+            &mut 0,
         )
         .unwrap();
         for tri in &t {

@@ -163,6 +163,71 @@ impl UvEdits {
     }
 }
 
+/// Where one unwrap's time went and what it tried: `scripts/bench-uv.sh` prints it summed over
+/// a scene, the engine logs it per part. Times in seconds.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct UnwrapProfile {
+    /// Steps 1–2: charts from faces, split to the stretch bound.
+    pub face_charts_seconds: f64,
+    /// Step 3: the user's merges.
+    pub user_merge_seconds: f64,
+    /// Step 4: merging smooth neighbours.
+    pub smooth_merge_seconds: f64,
+    /// Packing (and the lightmap set's).
+    pub pack_seconds: f64,
+    /// Building chart geometry (node unions, pinch splitting) for every attempt.
+    pub geometry_seconds: f64,
+    /// Checking layouts (flips, boundary crossings, stretch).
+    pub validate_seconds: f64,
+    /// Conformal solves run, their conjugate-gradient steps and time.
+    pub lscm_solves: u64,
+    /// See `lscm_solves`.
+    pub cg_iterations: u64,
+    /// See `lscm_solves`.
+    pub lscm_seconds: f64,
+    /// Merges of neighbours tried.
+    pub merge_attempts: u64,
+    /// Merges accepted as the two layouts aligned, without a solve.
+    pub merged_aligned: u64,
+    /// Merges accepted after a solve.
+    pub merged_solved: u64,
+    /// Merges refused before solving: the shared edges did not match rigidly.
+    pub refused_misfit: u64,
+    /// Merges refused after solving: the layout folded.
+    pub refused_folded: u64,
+    /// Merges refused after solving: over the stretch bound.
+    pub refused_stretch: u64,
+}
+
+impl UnwrapProfile {
+    /// Adds `other`'s times and counts to these.
+    pub fn add(&mut self, other: &UnwrapProfile) {
+        self.face_charts_seconds += other.face_charts_seconds;
+        self.user_merge_seconds += other.user_merge_seconds;
+        self.smooth_merge_seconds += other.smooth_merge_seconds;
+        self.pack_seconds += other.pack_seconds;
+        self.geometry_seconds += other.geometry_seconds;
+        self.validate_seconds += other.validate_seconds;
+        self.lscm_solves += other.lscm_solves;
+        self.cg_iterations += other.cg_iterations;
+        self.lscm_seconds += other.lscm_seconds;
+        self.merge_attempts += other.merge_attempts;
+        self.merged_aligned += other.merged_aligned;
+        self.merged_solved += other.merged_solved;
+        self.refused_misfit += other.refused_misfit;
+        self.refused_folded += other.refused_folded;
+        self.refused_stretch += other.refused_stretch;
+    }
+
+    /// All the time it accounts for.
+    pub fn total_seconds(&self) -> f64 {
+        self.face_charts_seconds
+            + self.user_merge_seconds
+            + self.smooth_merge_seconds
+            + self.pack_seconds
+    }
+}
+
 /// A mesh with texture coordinates. Its charts and quality are derived from the mesh when asked
 /// for ([`metrics::charts`], [`metrics::measure`]), not on every tessellation.
 #[derive(Debug, Clone, PartialEq)]
@@ -171,6 +236,8 @@ pub struct Unwrapped {
     pub mesh: Mesh,
     /// User merges that could not be honoured, and why.
     pub warnings: Vec<String>,
+    /// Where the time went.
+    pub profile: UnwrapProfile,
 }
 
 /// Makes UVs for `mesh`, welded from `raw` as `map` says.
@@ -182,6 +249,8 @@ pub fn unwrap(
     edits: &UvEdits,
 ) -> Unwrapped {
     let built = charts::build(raw, mesh, map, options, edits);
+    let mut profile = built.profile;
+    let packing_started = std::time::Instant::now();
     let layouts: Vec<Vec<glam::DVec2>> = built.charts.iter().map(|c| c.uv.clone()).collect();
     let packing = pack::pack(
         &layouts,
@@ -194,10 +263,15 @@ pub fn unwrap(
         .lightmap
         .and_then(|(r, p)| pack::pack(&layouts, r, p, None));
 
+    profile.pack_seconds = packing_started.elapsed().as_secs_f64();
+
     // Vertices: one per (welded vertex, chart node), so seams split and nothing else does.
+    // Every triangle is in exactly one chart (the charts step guarantees it), so every corner
+    // below gets a vertex of the rebuilt array.
     let mut out = mesh.clone();
     out.vertex_points.clear();
     out.normals.clear();
+    out.triangles = vec![[u32::MAX; 3]; mesh.triangles.len()];
     let mut uvs = Vec::new();
     let mut uvs1 = Vec::new();
     let mut index = std::collections::HashMap::new();
@@ -226,6 +300,10 @@ pub fn unwrap(
             }
         }
     }
+    debug_assert!(
+        out.triangles.iter().all(|t| !t.contains(&u32::MAX)),
+        "a triangle is in no chart"
+    );
     out.uvs = Some(uvs);
     out.lightmap_uvs = lightmap.is_some().then_some(uvs1);
     out.triangle_charts = Some(triangle_charts);
@@ -236,5 +314,98 @@ pub fn unwrap(
     Unwrapped {
         mesh: out,
         warnings: built.warnings,
+        profile,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::raw::{RawEdgeNodes, RawFace, RawPartMesh};
+    use crate::weld::weld_with_map;
+
+    fn face(positions: Vec<[f64; 3]>, triangles: Vec<[u32; 3]>) -> RawFace {
+        RawFace {
+            surface_type: 0,
+            reversed: false,
+            uvs: positions.iter().map(|p| [p[0], p[1]]).collect(),
+            normals: vec![[0.0, 0.0, 1.0]; positions.len()],
+            positions,
+            triangles,
+        }
+    }
+
+    /// A unit square, a face that is one degenerate (collinear) triangle, and a face that is a
+    /// needle a millionth as wide as it is long: the last two cannot be flattened as charts
+    /// of the usual kind, and must still end in a chart.
+    fn awkward_part() -> RawPartMesh {
+        let square = face(
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [0.0, 1.0, 0.0],
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+        );
+        let collinear = face(
+            vec![[2.0, 0.0, 0.0], [3.0, 0.0, 0.0], [4.0, 0.0, 0.0]],
+            vec![[0, 1, 2]],
+        );
+        let mut needle = face(
+            vec![[0.0, 2.0, 0.0], [10.0, 2.0, 0.0], [5.0, 2.0 + 1e-5, 0.0]],
+            vec![[0, 1, 2]],
+        );
+        // Its surface parameters are all one point: no warm start to fall back on.
+        needle.uvs = vec![[0.0, 0.0]; 3];
+        RawPartMesh {
+            faces: vec![square, collinear, needle],
+            edges: vec![RawEdgeNodes {
+                face: 0,
+                edge: 0,
+                degenerated: false,
+                nodes: vec![0, 1],
+            }],
+            failed_faces: 0,
+        }
+    }
+
+    #[test]
+    fn every_triangle_ends_in_a_chart_with_valid_vertices() {
+        let raw = awkward_part();
+        let (mesh, map) = weld_with_map(&raw, 20.0, 1e-9);
+        assert_eq!(mesh.triangle_count(), 4);
+        let out = unwrap(
+            &raw,
+            &mesh,
+            &map,
+            &UvOptions::default(),
+            &UvEdits::default(),
+        )
+        .mesh;
+        let uvs = out.uvs.as_ref().expect("uvs");
+        let charts = out.triangle_charts.as_ref().expect("charts");
+        assert_eq!(out.triangles.len(), mesh.triangles.len());
+        let summaries = metrics::charts(&out);
+        for (t, tri) in out.triangles.iter().enumerate() {
+            for (j, &v) in tri.iter().enumerate() {
+                assert!((v as usize) < out.vertex_points.len(), "triangle {t}");
+                assert!((v as usize) < uvs.len());
+                assert_eq!(
+                    out.vertex_points[v as usize],
+                    mesh.vertex_points[mesh.triangles[t][j] as usize],
+                    "triangle {t} corner {j} moved to another point"
+                );
+            }
+            let chart = summaries
+                .iter()
+                .find(|c| c.id == charts[t])
+                .expect("its chart is listed");
+            assert!(chart.faces.contains(&mesh.triangle_faces[t]));
+        }
+        // Each of the three faces has a chart of its own (nothing smooth joins them).
+        assert_eq!(summaries.len(), 3);
+        let m = metrics::measure(&out, 1024);
+        assert_eq!((m.flipped, m.overlapping_pairs, m.mirrored), (0, 0, 0));
     }
 }
