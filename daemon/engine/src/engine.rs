@@ -8,9 +8,10 @@ use crate::kernel::{Kernel, KernelError};
 use crate::progress::{Progress, StopReason};
 use crate::scene::Scene;
 use crate::source::StepSource;
+use crate::stats::{self, MeshCounts, Stats};
 use crate::store::Store;
 use crate::tessellation::{self, TessellationParams};
-use crate::uv::UvSettings;
+use crate::uv::{UvChange, UvSettings};
 use cadmesh_geometry::mesh::Mesh;
 use cadmesh_geometry::uv;
 use cadmesh_geometry::weld::weld_with_map;
@@ -180,8 +181,7 @@ impl Engine {
     }
 
     /// Sets the tessellation parameters of the given prototypes (all when `parts` is None) and
-    /// stores the scene, so later exports use them. `scene` is refreshed from the store first,
-    /// so concurrent changes to other parts are kept.
+    /// stores the scene, so later exports use them. See [`Engine::change_parts`].
     pub fn set_params(
         &self,
         scene: &mut Scene,
@@ -189,52 +189,126 @@ impl Engine {
         params: TessellationParams,
     ) -> Result<()> {
         params.validate()?;
-        let _writing = self.scene_writes.lock().unwrap_or_else(|p| p.into_inner());
-        // Start from the stored record: another client may have changed other parts since
-        // `scene` was read.
-        if let Some(latest) = self.store.scene(&scene.id)? {
-            *scene = latest;
-        }
-        match parts {
-            Some(parts) => {
-                for &p in parts {
-                    if let Some(proto) = scene.prototypes.get_mut(p) {
-                        proto.params = params;
-                    }
-                }
-            }
-            None => scene.prototypes.iter_mut().for_each(|p| p.params = params),
-        }
-        self.store.update_scene(scene)?;
-        Ok(())
+        self.change_parts(scene, parts, |proto| {
+            proto.params = params;
+            Ok(())
+        })
     }
 
     /// Changes the UV settings of the given prototypes (all when `parts` is None) with
-    /// `change`, and stores the scene; like [`Engine::set_params`], a locked read-modify-write
-    /// of the stored record.
+    /// `change`, and stores the scene; options out of range change nothing. See
+    /// [`Engine::change_parts`].
     pub fn set_uv(
         &self,
         scene: &mut Scene,
         parts: Option<&[usize]>,
         change: impl Fn(&mut UvSettings),
     ) -> Result<()> {
+        self.change_parts(scene, parts, |proto| {
+            change(&mut proto.uv);
+            Ok(proto.uv.options.validate()?)
+        })
+    }
+
+    /// A read-modify-write of the stored scene under a lock: `change` is applied to the given
+    /// prototypes (all when `parts` is None) of the *stored* record — another client may have
+    /// changed other parts since `scene` was read — and the result is stored and given back in
+    /// `scene`. All or nothing: when `change` fails for any part, or a part index is out of
+    /// range, nothing is written; a scene no longer stored (deleted meanwhile) is
+    /// [`Error::UnknownScene`] and is not written back.
+    fn change_parts(
+        &self,
+        scene: &mut Scene,
+        parts: Option<&[usize]>,
+        change: impl Fn(&mut crate::scene::Prototype) -> Result<()>,
+    ) -> Result<()> {
         let _writing = self.scene_writes.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(latest) = self.store.scene(&scene.id)? {
-            *scene = latest;
-        }
-        let all: Vec<usize> = (0..scene.prototypes.len()).collect();
+        let gone = || Error::UnknownScene(scene.id.0.clone());
+        let mut latest = self.store.scene(&scene.id)?.ok_or_else(gone)?;
+        let all: Vec<usize> = (0..latest.prototypes.len()).collect();
         for &p in parts.unwrap_or(&all) {
-            if let Some(proto) = scene.prototypes.get_mut(p) {
-                change(&mut proto.uv);
-                proto
-                    .uv
-                    .options
-                    .validate()
-                    .map_err(|e| Error::UvOptions(e.to_string()))?;
+            let proto = latest
+                .prototypes
+                .get_mut(p)
+                .ok_or_else(|| Error::UnknownPart {
+                    scene: scene.id.0.clone(),
+                    part: p.to_string(),
+                })?;
+            change(proto)?;
+        }
+        if !self.store.update_scene(&latest)? {
+            return Err(gone());
+        }
+        *scene = latest;
+        Ok(())
+    }
+
+    /// Gives the prototypes `selected` new tessellation parameters and UV settings (each
+    /// `None` keeps theirs) and meshes them, from the cache where it can: what a client's
+    /// "re-tessellate these parts" asks. See [`Engine::meshes_of`] for the outcome.
+    pub fn tessellate(
+        &self,
+        scene: &mut Scene,
+        selected: &[usize],
+        params: Option<TessellationParams>,
+        uv: Option<&UvChange>,
+        progress: &Progress,
+        on_part: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
+        if let Some(params) = params {
+            self.set_params(scene, Some(selected), params)?;
+        }
+        if let Some(uv) = uv {
+            let changes = selected
+                .iter()
+                .any(|&p| scene.prototypes.get(p).is_some_and(|x| uv.changes(&x.uv)));
+            if changes {
+                self.set_uv(scene, Some(selected), |s| uv.apply(s))?;
             }
         }
-        self.store.update_scene(scene)?;
-        Ok(())
+        self.meshes_of(scene, Some(selected), progress, on_part)
+    }
+
+    /// Prototype `part`'s mesh after a client's chart request: `options` applied to its UV
+    /// settings, then `edit` (see [`Engine::edit_charts`]). With neither, asking for the
+    /// charts turns the part's UVs on; with options only, they decide (they may turn UVs off).
+    pub fn charts(
+        &self,
+        scene: &mut Scene,
+        part: usize,
+        options: Option<&UvChange>,
+        edit: Option<&ChartEdit>,
+        progress: &Progress,
+    ) -> Result<Arc<Mesh>> {
+        if let Some(options) = options {
+            if scene
+                .prototypes
+                .get(part)
+                .is_some_and(|p| options.changes(&p.uv))
+            {
+                self.set_uv(scene, Some(&[part]), |s| options.apply(s))?;
+            }
+        }
+        match (edit, options) {
+            (Some(edit), _) => self.edit_charts(scene, part, edit, progress),
+            (None, Some(_)) => self.part_mesh_now(scene, part, progress),
+            (None, None) => self.uv_mesh(scene, part, progress),
+        }
+    }
+
+    /// Writes `scene` as `format` to `out`, meshing (or taking from the cache) every part at
+    /// its own settings first; `on_part(done, total)` as parts are ready.
+    pub fn export_scene(
+        &self,
+        scene: &Scene,
+        format: Format,
+        out: &mut (impl Write + Seek),
+        progress: &Progress,
+        on_part: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<TessellationReport> {
+        let (meshes, report) = self.meshes(scene, progress, on_part)?;
+        self.export(scene, &meshes, format, out)?;
+        Ok(report)
     }
 
     /// Prototype `part`'s mesh with UVs: asking for its charts turns its UVs on (whatever an
@@ -258,14 +332,26 @@ impl Engine {
         part: usize,
         progress: &Progress,
     ) -> Result<Arc<Mesh>> {
-        let (mut meshes, _) = self.meshes_of(scene, Some(&[part]), progress, &|_, _| {})?;
-        meshes
-            .get_mut(part)
-            .and_then(Option::take)
+        let proto = scene
+            .prototypes
+            .get(part)
             .ok_or_else(|| Error::UnknownPart {
                 scene: scene.id.0.clone(),
                 part: part.to_string(),
-            })
+            })?;
+        let _span = info_span!("mesh", scene = %scene.id, part = %proto.id).entered();
+        let outcome = self.part_mesh(proto, progress);
+        if progress.stop_reason() == Some(StopReason::Cancelled) {
+            return Err(Error::Cancelled);
+        }
+        match outcome {
+            PartOutcome::Mesh { mesh, .. } => Ok(mesh),
+            PartOutcome::Empty => Err(Error::EmptyPart {
+                id: proto.id.0.clone(),
+                name: proto.name.clone(),
+            }),
+            PartOutcome::Failed(e) => Err(e),
+        }
     }
 
     /// Applies a user's chart edit to prototype `part` and returns its new mesh. Chart ids are
@@ -279,7 +365,16 @@ impl Engine {
         progress: &Progress,
     ) -> Result<Arc<Mesh>> {
         let mesh_of = |scene: &mut Scene| self.uv_mesh(scene, part, progress);
-        let part_id = scene.prototypes[part].id.0.clone();
+        let part_id = scene
+            .prototypes
+            .get(part)
+            .ok_or_else(|| Error::UnknownPart {
+                scene: scene.id.0.clone(),
+                part: part.to_string(),
+            })?
+            .id
+            .0
+            .clone();
         let current = mesh_of(scene)?;
         let charts = uv::metrics::charts(&current);
         let faces_of = |ids: &[u32]| -> Result<Vec<u32>> {
@@ -437,6 +532,26 @@ impl Engine {
     /// The cached mesh of a prototype at its current parameters, without meshing.
     pub fn cached_mesh(&self, proto: &crate::scene::Prototype) -> Result<Option<Mesh>> {
         Ok(self.store.mesh(&proto.brep, &proto.params, &proto.uv)?)
+    }
+
+    /// The size of a prototype's mesh at its current parameters, if it is cached; no mesh is
+    /// decoded.
+    pub fn mesh_counts(&self, proto: &crate::scene::Prototype) -> Result<Option<MeshCounts>> {
+        Ok(self
+            .store
+            .mesh_counts(&proto.brep, &proto.params, &proto.uv)?)
+    }
+
+    /// Counts for the prototypes `selected` of `scene` at their current parameters, from the
+    /// cache's count records (parts not meshed yet count as untessellated).
+    pub fn stats(&self, scene: &Scene, selected: &[usize]) -> Result<Stats> {
+        let mut counts = vec![None; scene.prototypes.len()];
+        for &i in selected {
+            if let Some(p) = scene.prototypes.get(i) {
+                counts[i] = self.mesh_counts(p)?;
+            }
+        }
+        Ok(stats::stats(scene, selected, &counts))
     }
 
     fn part_mesh(&self, proto: &crate::scene::Prototype, progress: &Progress) -> PartOutcome {

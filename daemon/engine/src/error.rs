@@ -7,6 +7,7 @@ use crate::kernel::KernelError;
 use crate::source::SourceError;
 use crate::store::StoreError;
 use crate::tessellation::ParamsError;
+use cadmesh_geometry::uv::UvOptionError;
 
 /// Result with the engine's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
@@ -27,9 +28,9 @@ pub enum PartFailure {
 /// What can go wrong in the engine.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// UV options out of range; the message names the option.
-    #[error("{0}")]
-    UvOptions(String),
+    /// UV options out of range; the error names the option.
+    #[error(transparent)]
+    UvOptions(#[from] UvOptionError),
     /// A chart id that the part does not have.
     #[error("part {part} has no chart {chart} (it has {count})")]
     UnknownChart {
@@ -101,6 +102,14 @@ pub enum Error {
         /// The part id asked for.
         part: String,
     },
+    /// A part with no faces has nothing to mesh.
+    #[error("part '{name}' ({id}) has no faces to mesh")]
+    EmptyPart {
+        /// The part's id.
+        id: String,
+        /// The part's name.
+        name: String,
+    },
     /// The scene refers to a B-rep the cache lacks (the cache was damaged).
     #[error("the cache lacks the B-rep of part '{0}'; re-import the file")]
     MissingBrep(String),
@@ -110,4 +119,81 @@ pub enum Error {
     /// The caller cancelled.
     #[error("cancelled")]
     Cancelled,
+}
+
+/// What kind of failure an [`Error`] is: the one classification every edge maps from — the
+/// daemon to a gRPC code, the CLI to an exit code — so the same failure looks the same embedded
+/// and through the daemon (`cadmesh_proto::convert::kind_to_code` / `code_to_kind` round-trip).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ErrorKind {
+    /// A request or option out of range, naming the field.
+    BadArgument,
+    /// A scene, part, chart or file that does not exist.
+    NotFound,
+    /// A path the caller may not read.
+    Denied,
+    /// An input that cannot be used as asked: not STEP, no geometry, a merge that would fold.
+    BadInput,
+    /// A budget (triangles, memory, size, queue) would be exceeded.
+    Exhausted,
+    /// A time budget ran out.
+    TooSlow,
+    /// The kernel, the mesher or a writer failed.
+    Failed,
+    /// The cache failed or is damaged.
+    Cache,
+    /// The caller cancelled, or went away.
+    Cancelled,
+}
+
+impl Error {
+    /// The kind of this failure.
+    pub fn kind(&self) -> ErrorKind {
+        use crate::kernel::KernelError;
+        use crate::source::SourceError;
+        match self {
+            Error::Source(SourceError::Io { source, .. })
+                if source.kind() == std::io::ErrorKind::NotFound =>
+            {
+                ErrorKind::NotFound
+            }
+            Error::Source(SourceError::Io { source, .. })
+                if source.kind() == std::io::ErrorKind::PermissionDenied =>
+            {
+                ErrorKind::Denied
+            }
+            Error::Source(_)
+            | Error::NoGeometry(_)
+            | Error::UnmergeableCharts { .. }
+            | Error::EmptyPart { .. } => ErrorKind::BadInput,
+            Error::Import { source, .. } => match source {
+                KernelError::Failed(_) => ErrorKind::BadInput,
+                KernelError::Cancelled => ErrorKind::Cancelled,
+                KernelError::TimedOut => ErrorKind::TooSlow,
+                KernelError::OutOfMemory { .. } => ErrorKind::Exhausted,
+            },
+            Error::Params(_) | Error::UvOptions(_) => ErrorKind::BadArgument,
+            Error::UnknownChart { .. } | Error::UnknownScene(_) | Error::UnknownPart { .. } => {
+                ErrorKind::NotFound
+            }
+            Error::Part { kind, .. } | Error::NothingMeshed { kind, .. } => match kind {
+                PartFailure::OverBudget | PartFailure::OutOfMemory => ErrorKind::Exhausted,
+                PartFailure::OverTime => ErrorKind::TooSlow,
+                PartFailure::Kernel => ErrorKind::Failed,
+            },
+            Error::Store(_) | Error::MissingBrep(_) => ErrorKind::Cache,
+            Error::Export(crate::export::ExportError::TooLarge(_)) => ErrorKind::Exhausted,
+            Error::Export(_) => ErrorKind::Failed,
+            Error::Cancelled => ErrorKind::Cancelled,
+        }
+    }
+}
+
+impl From<crate::select::UnknownPart> for Error {
+    fn from(e: crate::select::UnknownPart) -> Error {
+        Error::UnknownPart {
+            scene: e.scene,
+            part: e.part,
+        }
+    }
 }

@@ -27,6 +27,7 @@ pub mod kernel;
 pub mod names;
 pub mod progress;
 pub mod scene;
+pub mod schedule;
 pub mod select;
 pub mod source;
 pub mod stats;

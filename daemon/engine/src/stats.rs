@@ -4,6 +4,26 @@ use crate::scene::Scene;
 use crate::tessellation::TessellationParams;
 use cadmesh_geometry::mesh::Mesh;
 
+/// How big one part's mesh is: what statistics need, kept beside every cached mesh so that
+/// counting a scene never decodes its meshes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MeshCounts {
+    /// Triangles.
+    pub triangles: u64,
+    /// Vertices (points split at creases and seams).
+    pub vertices: u64,
+}
+
+impl MeshCounts {
+    /// The counts of `mesh`.
+    pub fn of(mesh: &Mesh) -> MeshCounts {
+        MeshCounts {
+            triangles: mesh.triangles.len() as u64,
+            vertices: mesh.vertex_points.len() as u64,
+        }
+    }
+}
+
 /// One part's counts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartStats {
@@ -36,15 +56,15 @@ pub struct Stats {
     pub per_part: Vec<PartStats>,
 }
 
-/// Counts for the prototypes `selected` of `scene`; `meshes[i]` is prototype i's mesh at its
-/// current parameters, if there is one.
-pub fn stats(scene: &Scene, selected: &[usize], meshes: &[Option<&Mesh>]) -> Stats {
+/// Counts for the prototypes `selected` of `scene`; `meshes[i]` is the size of prototype i's
+/// mesh at its current parameters, if there is one.
+pub fn stats(scene: &Scene, selected: &[usize], meshes: &[Option<MeshCounts>]) -> Stats {
     let counts = scene.instance_counts();
     let mut s = Stats::default();
     for &i in selected {
         let instances = counts[i];
         let (triangles, vertices) = match meshes.get(i).copied().flatten() {
-            Some(m) => (m.triangles.len() as u64, m.vertex_points.len() as u64),
+            Some(m) => (m.triangles, m.vertices),
             None => {
                 s.untessellated += 1;
                 (0, 0)

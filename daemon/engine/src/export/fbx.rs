@@ -29,8 +29,18 @@ const FOOTER_ID: [u8; 16] = [
 
 type W<S> = Writer<S>;
 
-fn err(e: impl std::fmt::Display) -> ExportError {
-    ExportError::Fbx(e.to_string())
+/// fbxcel's error as ours: its I/O failures (a full disk) and size limit keep their kind;
+/// the rest are the writer refusing a node we built wrong. (fbxcel's error is not `Send`, so it
+/// cannot travel as it is.)
+fn err(e: fbxcel::writer::v7400::binary::Error) -> ExportError {
+    use fbxcel::writer::v7400::binary::Error as Fbx;
+    match e {
+        Fbx::Io(e) => ExportError::Io(e),
+        Fbx::FileTooLarge(n) => ExportError::TooLarge(format!(
+            "the FBX file would be over {n} bytes, more than FBX 7.4 can address"
+        )),
+        other => ExportError::Fbx(other.to_string()),
+    }
 }
 
 /// Writes `scene` (resolved with centimetres as output unit) as FBX 7.4 binary to `out`.

@@ -48,7 +48,7 @@ pub enum ExportError {
     /// Writing failed.
     #[error("writing the output failed: {0}")]
     Io(#[from] std::io::Error),
-    /// The FBX writer refused.
+    /// The FBX writer refused a node (a bug of ours: the message is fbxcel's).
     #[error("FBX writer: {0}")]
     Fbx(String),
     /// The scene is too large for the format (glTF buffers are limited to 4 GiB).

@@ -38,6 +38,10 @@ impl Enc {
     pub fn u32(&mut self, v: u32) {
         self.buf.extend(v.to_le_bytes());
     }
+    /// Appends a u64.
+    pub fn u64(&mut self, v: u64) {
+        self.buf.extend(v.to_le_bytes());
+    }
     /// Appends an f32.
     pub fn f32(&mut self, v: f32) {
         self.buf.extend(v.to_le_bytes());
@@ -119,6 +123,10 @@ impl<'a> Dec<'a> {
     /// Reads a u32.
     pub fn u32(&mut self) -> Result<u32, Corrupt> {
         Ok(u32::from_le_bytes(self.array()?))
+    }
+    /// Reads a u64.
+    pub fn u64(&mut self) -> Result<u64, Corrupt> {
+        Ok(u64::from_le_bytes(self.array()?))
     }
     /// Reads an f32.
     pub fn f32(&mut self) -> Result<f32, Corrupt> {

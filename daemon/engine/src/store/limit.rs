@@ -145,6 +145,9 @@ impl Store {
         if let Some(kind) = kind {
             self.used.remove(used_key(kind, key))?;
         }
+        if matches!(kind, Some(Kind::Mesh)) {
+            self.mesh_counts.remove(key)?;
+        }
         self.shrink(freed);
         Ok(freed)
     }

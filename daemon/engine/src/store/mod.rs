@@ -4,6 +4,8 @@
 //! - `scenes`: scene id → scene record ([`records`]);
 //! - `breps`: B-rep key (content hash) → the kernel's B-rep bytes;
 //! - `meshes`: mesh revision ‖ B-rep key ‖ tessellation params ‖ UV settings → mesh record;
+//! - `mesh_counts`: the same key → the mesh's triangle and vertex counts (16 bytes), so that
+//!   statistics never decode meshes;
 //! - `used`: kind ‖ key → last use (ms since the epoch), kept only under a size limit
 //!   ([`limit`]).
 //!
@@ -21,6 +23,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use crate::scene::{BrepKey, Scene, SceneId};
+use crate::stats::MeshCounts;
 use crate::tessellation::TessellationParams;
 use crate::uv::UvSettings;
 use cadmesh_geometry::mesh::Mesh;
@@ -57,6 +60,7 @@ pub struct Store {
     scenes: sled::Tree,
     breps: sled::Tree,
     meshes: sled::Tree,
+    mesh_counts: sled::Tree,
     used: sled::Tree,
     limit: Arc<SizeLimit>,
     dir: PathBuf,
@@ -114,6 +118,7 @@ impl Store {
             scenes: db.open_tree("scenes")?,
             breps: db.open_tree("breps")?,
             meshes: db.open_tree("meshes")?,
+            mesh_counts: db.open_tree("mesh_counts")?,
             used: db.open_tree("used")?,
             db,
             limit: Arc::new(SizeLimit {
@@ -222,14 +227,19 @@ impl Store {
         Ok(())
     }
 
-    /// Replaces a stored scene's record (e.g. after per-part parameters changed).
-    pub fn update_scene(&self, scene: &Scene) -> Result<(), StoreError> {
-        self.insert(
-            &self.scenes,
-            scene.id.0.as_bytes(),
-            &records::encode_scene(scene),
-        )?;
-        self.touch(Kind::Scene, scene.id.0.as_bytes())
+    /// Replaces a stored scene's record (e.g. after per-part parameters changed). Returns
+    /// false, writing nothing, when the scene is not stored (deleted or evicted meanwhile: its
+    /// B-reps may be gone, so it must not come back). Holds the same lock as [`Store::put_scene`]
+    /// and [`Store::delete_scene`].
+    pub fn update_scene(&self, scene: &Scene) -> Result<bool, StoreError> {
+        let _writing = lock(&self.limit.trimming);
+        let key = scene.id.0.as_bytes();
+        if !self.scenes.contains_key(key)? {
+            return Ok(false);
+        }
+        self.insert(&self.scenes, key, &records::encode_scene(scene))?;
+        self.touch(Kind::Scene, key)?;
+        Ok(true)
     }
 
     /// All stored scenes.
@@ -291,6 +301,27 @@ impl Store {
         }
     }
 
+    /// The triangle and vertex counts of the cached mesh of B-rep `key` at `params` with `uv`.
+    /// A mesh cached before counts were kept is decoded once and its counts recorded.
+    pub fn mesh_counts(
+        &self,
+        key: &BrepKey,
+        params: &TessellationParams,
+        uv: &UvSettings,
+    ) -> Result<Option<MeshCounts>, StoreError> {
+        let k = Store::mesh_key(key, params, uv);
+        if let Some(bytes) = self.mesh_counts.get(&k)? {
+            return Ok(records::decode_counts(&bytes).ok());
+        }
+        let Some(mesh) = self.mesh(key, params, uv)? else {
+            return Ok(None);
+        };
+        let counts = MeshCounts::of(&mesh);
+        self.mesh_counts
+            .insert(&k, records::encode_counts(&counts))?;
+        Ok(Some(counts))
+    }
+
     /// Caches a mesh.
     pub fn put_mesh(
         &self,
@@ -301,6 +332,8 @@ impl Store {
     ) -> Result<(), StoreError> {
         let key = Store::mesh_key(key, params, uv);
         self.insert(&self.meshes, &key, &records::encode_mesh(mesh))?;
+        self.mesh_counts
+            .insert(&key, records::encode_counts(&MeshCounts::of(mesh)))?;
         self.touch(Kind::Mesh, &key)?;
         self.enforce_limit(None)?;
         Ok(())
@@ -399,6 +432,26 @@ mod tests {
             Some(mesh)
         );
         assert_eq!(store.scenes().unwrap().len(), 1);
+        assert_eq!(
+            store
+                .mesh_counts(&BrepKey([9; 32]), &Default::default(), &Default::default())
+                .unwrap(),
+            Some(MeshCounts {
+                triangles: 4,
+                vertices: 4
+            }),
+            "counts come from their own record"
+        );
+        // A cache written before counts were kept: they are made from the mesh, once.
+        store.mesh_counts.clear().unwrap();
+        assert_eq!(
+            store
+                .mesh_counts(&BrepKey([9; 32]), &Default::default(), &Default::default())
+                .unwrap()
+                .map(|c| c.triangles),
+            Some(4)
+        );
+        assert_eq!(store.mesh_counts.len(), 1);
     }
 
     fn scene_with(id: &str, brep: u8) -> Scene {
@@ -445,6 +498,7 @@ mod tests {
             "b's B-rep went with it"
         );
         assert_eq!(store.meshes.len(), 0, "meshes go before any scene");
+        assert_eq!(store.mesh_counts.len(), 0, "and their counts with them");
 
         // Reopening counts the same size; deleting frees what only that scene held.
         let size = store.size();
@@ -455,6 +509,26 @@ mod tests {
         assert_eq!(store.brep(&BrepKey([3; 32])).unwrap(), None);
         assert!(store.brep(&BrepKey([1; 32])).unwrap().is_some());
         assert!(store.size() < size - 3000);
+    }
+
+    #[test]
+    fn a_deleted_scene_is_not_written_back_by_an_update() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let s = scene();
+        store
+            .put_scene(&s, &[(BrepKey([9; 32]), vec![1, 2, 3])])
+            .unwrap();
+        assert!(store.update_scene(&s).unwrap());
+        assert!(store.delete_scene(&s.id).unwrap());
+        assert_eq!(
+            store.brep(&BrepKey([9; 32])).unwrap(),
+            None,
+            "orphan removed"
+        );
+        assert!(!store.update_scene(&s).unwrap(), "refused");
+        assert_eq!(store.scene(&s.id).unwrap(), None, "still deleted");
+        assert!(store.scenes().unwrap().is_empty());
     }
 
     #[test]

@@ -4,6 +4,7 @@
 use super::codec::{Corrupt, Dec, Enc};
 use crate::kernel::ShapeSummary;
 use crate::scene::{BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform};
+use crate::stats::MeshCounts;
 use crate::tessellation::{Chord, TessellationParams};
 use crate::uv::UvSettings;
 use cadmesh_geometry::mesh::Mesh;
@@ -422,4 +423,29 @@ pub fn decode_mesh(buf: &[u8]) -> Result<Mesh, Corrupt> {
         face_count,
         failed_faces,
     })
+}
+
+const COUNTS_MAGIC: &[u8; 4] = b"CMMC";
+const COUNTS_V1: u16 = 1;
+
+/// Encodes a mesh's counts (the `mesh_counts` record beside each mesh).
+pub fn encode_counts(c: &MeshCounts) -> Vec<u8> {
+    let mut e = Enc::record(COUNTS_MAGIC, COUNTS_V1);
+    e.u64(c.triangles);
+    e.u64(c.vertices);
+    e.buf
+}
+
+/// Decodes a mesh's counts.
+pub fn decode_counts(buf: &[u8]) -> Result<MeshCounts, Corrupt> {
+    let (mut d, version) = Dec::record(buf, COUNTS_MAGIC, "mesh counts")?;
+    if version != COUNTS_V1 {
+        return Err(d.corrupt(format!("unknown version {version}")));
+    }
+    let counts = MeshCounts {
+        triangles: d.u64()?,
+        vertices: d.u64()?,
+    };
+    d.finish()?;
+    Ok(counts)
 }
