@@ -1,5 +1,13 @@
 //! Translation between the API's messages and the engine's types, both ways. Nothing else
-//! happens here.
+//! happens here: [`codes`] maps kinds of failure to status codes and back, [`mesh_payload`]
+//! lays a mesh out for the wire, and this module translates scenes, parts, selectors,
+//! parameters, statistics and charts.
+
+pub mod codes;
+pub mod mesh_payload;
+
+pub use codes::{code_to_kind, kind_to_code};
+pub use mesh_payload::{mesh_from_payload, mesh_to_payload, PayloadError};
 
 use crate::v1 as pb;
 use cadmesh_engine::kernel::{ShapeSummary, SurfaceType};
@@ -9,7 +17,15 @@ use cadmesh_engine::scene::{
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::stats::{PartStats, Stats};
 use cadmesh_engine::tessellation::{Chord, TessellationParams};
-use tonic::Status;
+use cadmesh_engine::uv::{PartCharts, UvChange};
+use cadmesh_geometry::uv::metrics::ChartSummary;
+use cadmesh_geometry::uv::{UvEdits, UvMetrics};
+
+/// A request field out of range or missing; the message names the field. The daemon turns it
+/// into INVALID_ARGUMENT (in its `status.rs`, where every status is made).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct BadField(pub String);
 
 pub fn params_to_pb(p: &TessellationParams) -> pb::TessellationParams {
     pb::TessellationParams {
@@ -24,7 +40,7 @@ pub fn params_to_pb(p: &TessellationParams) -> pb::TessellationParams {
 
 /// The engine's parameters; unset fields take the defaults; out-of-range ones are
 /// INVALID_ARGUMENT naming the field.
-pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<TessellationParams, Status> {
+pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<TessellationParams, BadField> {
     let defaults = TessellationParams::default();
     let Some(p) = p else { return Ok(defaults) };
     let params = TessellationParams {
@@ -42,22 +58,20 @@ pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<Tessellation
     };
     params
         .validate()
-        .map_err(|e| Status::invalid_argument(format!("params.{e}")))?;
+        .map_err(|e| BadField(format!("params.{e}")))?;
     Ok(params)
 }
 
 /// The engine's selector; a missing one is INVALID_ARGUMENT.
-pub fn selector_from_pb(s: Option<&pb::Selector>, field: &str) -> Result<Selector, Status> {
+pub fn selector_from_pb(s: Option<&pb::Selector>, field: &str) -> Result<Selector, BadField> {
     use pb::selector::Kind;
     match s.and_then(|s| s.kind.as_ref()) {
         Some(Kind::Parts(ids)) if !ids.ids.is_empty() => Ok(Selector::Parts(ids.ids.clone())),
-        Some(Kind::Parts(_)) => Err(Status::invalid_argument(format!(
-            "{field}.parts: no part ids"
-        ))),
+        Some(Kind::Parts(_)) => Err(BadField(format!("{field}.parts: no part ids"))),
         Some(Kind::SameTypeAs(id)) => Ok(Selector::SameTypeAs(id.clone())),
         Some(Kind::SameMaterialAs(id)) => Ok(Selector::SameMaterialAs(id.clone())),
         Some(Kind::All(true)) => Ok(Selector::All),
-        Some(Kind::All(false)) | None => Err(Status::invalid_argument(format!(
+        Some(Kind::All(false)) | None => Err(BadField(format!(
             "{field}: choose parts, same_type_as, same_material_as or all"
         ))),
     }
@@ -257,28 +271,24 @@ pub fn stats_to_pb(s: &Scene, st: &Stats) -> pb::Stats {
     }
 }
 
-/// A part's charts for the API, with the part's chart edits.
-pub fn charts_to_pb(
-    part_id: &str,
-    mesh: &cadmesh_geometry::mesh::Mesh,
-    uv: &cadmesh_engine::uv::UvSettings,
-) -> pb::Charts {
-    use cadmesh_geometry::uv::metrics;
-    let m = metrics::measure(mesh, mesh.uv_resolution);
+/// A part's charts for the API.
+pub fn charts_to_pb(part_id: &str, c: &PartCharts) -> pb::Charts {
+    let m = &c.metrics;
     pb::Charts {
         part_id: part_id.to_owned(),
-        resolution: mesh.uv_resolution,
-        charts: metrics::charts(mesh)
-            .into_iter()
+        resolution: c.resolution,
+        charts: c
+            .charts
+            .iter()
             .map(|c| pb::Chart {
                 id: c.id,
-                faces: c.faces,
+                faces: c.faces.clone(),
                 triangles: c.triangles,
                 stretch: c.stretch,
                 area: c.area,
             })
             .collect(),
-        triangle_charts: mesh.triangle_charts.clone().unwrap_or_default(),
+        triangle_charts: c.triangle_charts.clone(),
         metrics: Some(pb::UvMetrics {
             charts: m.charts,
             stretch_l2: m.stretch_l2,
@@ -291,49 +301,106 @@ pub fn charts_to_pb(
             overlapping_pairs: m.overlapping_pairs,
             mirrored: m.mirrored,
         }),
-        merges: uv
+        merges: c
             .edits
             .merges
             .iter()
             .map(|g| pb::FaceGroup { faces: g.clone() })
             .collect(),
-        isolated: uv.edits.isolated.clone(),
+        isolated: c.edits.isolated.clone(),
     }
 }
 
-/// The engine's view of the API's chart metrics.
-pub fn uv_metrics_from_pb(m: &pb::UvMetrics) -> cadmesh_geometry::uv::UvMetrics {
-    cadmesh_geometry::uv::UvMetrics {
-        charts: m.charts,
-        stretch_l2: m.stretch_l2,
-        stretch_max: m.stretch_max,
-        angle_mean_deg: m.angle_mean_deg,
-        angle_max_deg: m.angle_max_deg,
-        utilization: m.utilization,
-        seam_ratio: m.seam_ratio,
-        flipped: m.flipped,
-        overlapping_pairs: m.overlapping_pairs,
-        mirrored: m.mirrored,
+/// The engine's view of a part's charts as the daemon described them; `part` is its prototype
+/// index in the client's scene.
+pub fn charts_from_pb(part: usize, c: &pb::Charts) -> PartCharts {
+    let m = c.metrics.unwrap_or_default();
+    PartCharts {
+        part,
+        resolution: c.resolution,
+        charts: c
+            .charts
+            .iter()
+            .map(|x| ChartSummary {
+                id: x.id,
+                faces: x.faces.clone(),
+                triangles: x.triangles,
+                stretch: x.stretch,
+                area: x.area,
+            })
+            .collect(),
+        metrics: UvMetrics {
+            charts: m.charts,
+            stretch_l2: m.stretch_l2,
+            stretch_max: m.stretch_max,
+            angle_mean_deg: m.angle_mean_deg,
+            angle_max_deg: m.angle_max_deg,
+            utilization: m.utilization,
+            seam_ratio: m.seam_ratio,
+            flipped: m.flipped,
+            overlapping_pairs: m.overlapping_pairs,
+            mirrored: m.mirrored,
+        },
+        triangle_charts: c.triangle_charts.clone(),
+        edits: UvEdits {
+            merges: c.merges.iter().map(|g| g.faces.clone()).collect(),
+            isolated: c.isolated.clone(),
+        },
     }
 }
 
-/// Applies the API's UV options to a part's settings (zero or unset fields keep theirs).
-pub fn apply_uv_options(o: &pb::UvOptions, s: &mut cadmesh_engine::uv::UvSettings) {
-    s.enabled = !o.disabled;
-    if o.max_stretch != 0.0 {
-        s.options.max_stretch = o.max_stretch;
+/// The API's UV options for a change (unset fields stay 0/unset: "keep the part's").
+pub fn uv_change_to_pb(c: &UvChange) -> pb::UvOptions {
+    pb::UvOptions {
+        max_stretch: c.max_stretch.unwrap_or(0.0),
+        resolution: c.resolution.unwrap_or(0),
+        padding: c.padding,
+        texel_density: c.texels_per_unit.unwrap_or(0.0),
+        lightmap_resolution: c.lightmap.unwrap_or(0),
+        disabled: c.enabled == Some(false),
     }
-    if o.resolution != 0 {
-        s.options.resolution = o.resolution;
+}
+
+/// The change the API's UV options ask for: zero or unset fields keep the part's; UVs are
+/// turned on unless `disabled`.
+pub fn uv_change_from_pb(o: &pb::UvOptions) -> UvChange {
+    let set = |x: f64| (x != 0.0).then_some(x);
+    UvChange {
+        enabled: Some(!o.disabled),
+        max_stretch: set(o.max_stretch),
+        resolution: (o.resolution != 0).then_some(o.resolution),
+        padding: o.padding,
+        texels_per_unit: set(o.texel_density),
+        lightmap: (o.lightmap_resolution != 0).then_some(o.lightmap_resolution),
     }
-    if let Some(p) = o.padding {
-        s.options.padding = p;
+}
+
+/// Counts for the parts a daemon reported, as the engine would have counted them in
+/// `scene` (parts it does not know are left out).
+pub fn stats_from_pb(scene: &Scene, parts: &[pb::PartStats]) -> Stats {
+    let mut s = Stats::default();
+    for p in parts {
+        let Some((i, proto)) = scene.prototype_by_id(&p.part_id) else {
+            continue;
+        };
+        s.parts += 1;
+        s.instances += p.instances;
+        s.triangles += p.triangles * p.instances as u64;
+        s.vertices += p.vertices * p.instances as u64;
+        if p.triangles == 0 {
+            s.untessellated += 1;
+        }
+        s.per_part.push(PartStats {
+            prototype: i,
+            instances: p.instances,
+            triangles: p.triangles,
+            vertices: p.vertices,
+            params: p
+                .params
+                .as_ref()
+                .and_then(|x| params_from_pb(Some(x)).ok())
+                .unwrap_or(proto.params),
+        });
     }
-    if o.texel_density != 0.0 {
-        s.options.texels_per_unit = Some(o.texel_density);
-    }
-    if o.lightmap_resolution != 0 {
-        let r = o.lightmap_resolution;
-        s.options.lightmap = Some((r, cadmesh_geometry::uv::lightmap_padding(r)));
-    }
+    s
 }
