@@ -96,6 +96,52 @@ enum Size {
     Text(String),
 }
 
+/// A setting that cannot be used; every variant names the setting or the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The config file cannot be read.
+    #[error("cannot read the config file {path}: {source}")]
+    ReadFile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The config file is not valid TOML for these settings (unknown keys included).
+    #[error("config file {path}: {source}")]
+    ParseFile {
+        /// The file.
+        path: PathBuf,
+        /// What the TOML reader said, naming the key.
+        source: Box<toml::de::Error>,
+    },
+    /// The token file cannot be read.
+    #[error("cannot read the token file {path}: {source}")]
+    ReadToken {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The token file holds no token.
+    #[error("the token file {0} is empty")]
+    EmptyToken(PathBuf),
+    /// A value out of range.
+    #[error("{setting}: {problem}")]
+    Invalid {
+        /// The flag, and where else it could have come from.
+        setting: String,
+        /// What is wrong with the value.
+        problem: String,
+    },
+    /// Settings that contradict each other or are incomplete.
+    #[error("{0}")]
+    Conflict(&'static str),
+    /// A public address with neither TLS nor a token.
+    #[error("refusing to listen on {0} without TLS or a token: only loopback addresses are served without either")]
+    Exposed(SocketAddr),
+}
+
 /// TLS identity files.
 #[derive(Debug, Clone)]
 pub struct Tls {
@@ -121,7 +167,7 @@ pub struct Settings {
 
 impl Settings {
     /// Flags and environment (`args`) over the config file over the defaults.
-    pub fn resolve(args: Args) -> Result<Settings, String> {
+    pub fn resolve(args: Args) -> Result<Settings, ConfigError> {
         let file = match &args.config {
             Some(path) => read_file(path)?,
             None => File::default(),
@@ -134,23 +180,25 @@ impl Settings {
             ),
             None => format!("--{flag}"),
         };
-        let size = |arg: Option<String>, file: Option<Size>, flag: &str| -> Result<_, String> {
-            match (arg, file) {
-                (Some(text), _) | (None, Some(Size::Text(text))) => parse_size(&text)
-                    .map(Some)
-                    .map_err(|e| format!("{}: {e}", origin(flag))),
-                (None, Some(Size::Bytes(n))) => Ok(Some(n)),
-                (None, None) => Ok(None),
+        let invalid = |flag: &str, problem: String| ConfigError::Invalid {
+            setting: origin(flag),
+            problem,
+        };
+        let size = |arg: Option<String>, file: Option<Size>, flag: &str| match (arg, file) {
+            (Some(text), _) | (None, Some(Size::Text(text))) => {
+                parse_size(&text).map(Some).map_err(|e| invalid(flag, e))
             }
+            (None, Some(Size::Bytes(n))) => Ok(Some(n)),
+            (None, None) => Ok(None),
         };
         let seconds = |value: Option<f64>, default: f64, flag: &str| {
             let secs = value.unwrap_or(default);
             if secs > 0.0 && secs.is_finite() {
                 Ok(Duration::from_secs_f64(secs))
             } else {
-                Err(format!(
-                    "{}: must be a positive number of seconds, got {secs}",
-                    origin(flag)
+                Err(invalid(
+                    flag,
+                    format!("must be a positive number of seconds, got {secs}"),
                 ))
             }
         };
@@ -158,7 +206,11 @@ impl Settings {
             args.token.or(file.token),
             args.token_file.or(file.token_file),
         ) {
-            (Some(_), Some(_)) => return Err("give the token or a token file, not both".into()),
+            (Some(_), Some(_)) => {
+                return Err(ConfigError::Conflict(
+                    "give the token or a token file, not both",
+                ))
+            }
             (Some(token), None) => Some(token),
             (None, Some(path)) => Some(read_token(&path)?),
             (None, None) => None,
@@ -169,7 +221,11 @@ impl Settings {
         ) {
             (Some(cert), Some(key)) => Some(Tls { cert, key }),
             (None, None) => None,
-            _ => return Err("TLS needs both a certificate (tls_cert) and a key (tls_key)".into()),
+            _ => {
+                return Err(ConfigError::Conflict(
+                    "TLS needs both a certificate (tls_cert) and a key (tls_key)",
+                ))
+            }
         };
         let settings = Settings {
             listen: args
@@ -213,31 +269,35 @@ impl Settings {
             )?,
         };
         if settings.workers == Some(0) {
-            return Err(format!("{}: must be at least 1", origin("workers")));
+            return Err(invalid("workers", "must be at least 1".into()));
         }
         if !settings.listen.ip().is_loopback() && settings.token.is_none() && settings.tls.is_none()
         {
-            return Err(format!(
-                "refusing to listen on {} without TLS or a token: only loopback addresses are served without either",
-                settings.listen
-            ));
+            return Err(ConfigError::Exposed(settings.listen));
         }
         Ok(settings)
     }
 }
 
-fn read_file(path: &Path) -> Result<File, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read the config file {}: {e}", path.display()))?;
-    toml::from_str(&text).map_err(|e| format!("config file {}: {e}", path.display()))
+fn read_file(path: &Path) -> Result<File, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::ReadFile {
+        path: path.to_owned(),
+        source,
+    })?;
+    toml::from_str(&text).map_err(|source| ConfigError::ParseFile {
+        path: path.to_owned(),
+        source: Box::new(source),
+    })
 }
 
-fn read_token(path: &Path) -> Result<String, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read the token file {}: {e}", path.display()))?;
+fn read_token(path: &Path) -> Result<String, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::ReadToken {
+        path: path.to_owned(),
+        source,
+    })?;
     let token = text.trim();
     if token.is_empty() {
-        return Err(format!("the token file {} is empty", path.display()));
+        return Err(ConfigError::EmptyToken(path.to_owned()));
     }
     Ok(token.to_owned())
 }
@@ -315,12 +375,18 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("cadmeshd.toml");
         std::fs::write(&path, "wokers = 3\n").unwrap();
-        let e = Settings::resolve(args(&["--config", path.to_str().unwrap()])).unwrap_err();
+        let e = Settings::resolve(args(&["--config", path.to_str().unwrap()]))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("wokers") && e.contains("cadmeshd.toml"), "{e}");
         std::fs::write(&path, "part_time_budget = -1\n").unwrap();
-        let e = Settings::resolve(args(&["--config", path.to_str().unwrap()])).unwrap_err();
+        let e = Settings::resolve(args(&["--config", path.to_str().unwrap()]))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("part_time_budget") && e.contains("-1"), "{e}");
-        let e = Settings::resolve(args(&["--listen", "0.0.0.0:50551"])).unwrap_err();
+        let e = Settings::resolve(args(&["--listen", "0.0.0.0:50551"]))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("without TLS or a token"), "{e}");
         assert!(Settings::resolve(args(&["--listen", "0.0.0.0:50551", "--token", "t"])).is_ok());
     }

@@ -8,6 +8,7 @@
 mod config;
 mod service;
 mod status;
+mod work;
 
 use cadmesh_engine::engine::Limits;
 use cadmesh_engine::store::{default_data_dir, Store};
@@ -49,12 +50,49 @@ fn main() {
     }
 }
 
-fn run(args: Args) -> Result<(), String> {
+/// Why the daemon could not start (or stopped serving); each names the setting or file.
+#[derive(Debug, thiserror::Error)]
+enum StartupError {
+    #[error(transparent)]
+    Config(#[from] config::ConfigError),
+    #[error("cannot read {path}: {source}")]
+    ReadTls {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Store(#[from] cadmesh_engine::store::StoreError),
+    #[error("--allow-dir {dir}: {source}")]
+    AllowDir {
+        dir: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot find my own binary for workers: {0}")]
+    OwnBinary(std::io::Error),
+    #[error("cannot start the async runtime: {0}")]
+    Runtime(std::io::Error),
+    #[error("cannot listen on {addr}: {source}")]
+    Listen {
+        addr: std::net::SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("server reflection: {0}")]
+    Reflection(#[from] tonic_reflection::server::Error),
+    #[error("TLS: {0}")]
+    Tls(tonic::transport::Error),
+    #[error("serving failed: {0}")]
+    Serve(tonic::transport::Error),
+}
+
+fn run(args: Args) -> Result<(), StartupError> {
     let settings = Settings::resolve(args)?;
     let tls = match &settings.tls {
         Some(tls) => {
             let read = |p: &std::path::Path| {
-                std::fs::read(p).map_err(|e| format!("cannot read {}: {e}", p.display()))
+                std::fs::read(p).map_err(|source| StartupError::ReadTls {
+                    path: p.to_owned(),
+                    source,
+                })
             };
             Some(
                 ServerTlsConfig::new()
@@ -64,17 +102,15 @@ fn run(args: Args) -> Result<(), String> {
         None => None,
     };
     let data_dir = settings.data_dir.clone().unwrap_or_else(default_data_dir);
-    let store =
-        Store::open_with_limit(&data_dir, settings.cache_size_limit).map_err(|e| e.to_string())?;
+    let store = Store::open_with_limit(&data_dir, settings.cache_size_limit)?;
     let mut allowed = Vec::new();
     for d in &settings.allow_dirs {
-        allowed.push(
-            d.canonicalize()
-                .map_err(|e| format!("--allow-dir {}: {e}", d.display()))?,
-        );
+        allowed.push(d.canonicalize().map_err(|source| StartupError::AllowDir {
+            dir: d.clone(),
+            source,
+        })?);
     }
-    let program = std::env::current_exe()
-        .map_err(|e| format!("cannot find my own binary for workers: {e}"))?;
+    let program = std::env::current_exe().map_err(StartupError::OwnBinary)?;
     let size = settings
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
@@ -100,24 +136,30 @@ fn run(args: Args) -> Result<(), String> {
         },
     );
 
-    let runtime = tokio::runtime::Runtime::new().map_err(|e| e.to_string())?;
+    let runtime = tokio::runtime::Runtime::new().map_err(StartupError::Runtime)?;
     runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(settings.listen)
             .await
-            .map_err(|e| format!("cannot listen on {}: {e}", settings.listen))?;
-        let local = listener.local_addr().map_err(|e| e.to_string())?;
+            .map_err(|source| StartupError::Listen {
+                addr: settings.listen,
+                source,
+            })?;
+        let local = listener
+            .local_addr()
+            .map_err(|source| StartupError::Listen {
+                addr: settings.listen,
+                source,
+            })?;
         let (health, health_service) = tonic_health::server::health_reporter();
         health.set_serving::<CadmeshServer<service::Service>>().await;
         let reflection_v1 = tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(cadmesh_proto::FILE_DESCRIPTOR_SET)
             .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-            .build_v1()
-            .map_err(|e| e.to_string())?;
+            .build_v1()?;
         let reflection_v1alpha = tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(cadmesh_proto::FILE_DESCRIPTOR_SET)
             .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-            .build_v1alpha()
-            .map_err(|e| e.to_string())?;
+            .build_v1alpha()?;
         let token = settings.token.clone();
         let auth = move |request: Request<()>| -> Result<Request<()>, Status> {
             let Some(token) = &token else { return Ok(request) };
@@ -147,7 +189,7 @@ fn run(args: Args) -> Result<(), String> {
         };
         let mut server = tonic::transport::Server::builder();
         if let Some(tls) = tls {
-            server = server.tls_config(tls).map_err(|e| format!("TLS: {e}"))?;
+            server = server.tls_config(tls).map_err(StartupError::Tls)?;
         }
         server
             .trace_fn(|request| tracing::info_span!("request", path = %request.uri().path()))
@@ -157,10 +199,10 @@ fn run(args: Args) -> Result<(), String> {
             .add_service(CadmeshServer::with_interceptor(service, auth))
             .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
             .await
-            .map_err(|e| e.to_string())?;
-        store.flush().map_err(|e| e.to_string())?;
+            .map_err(StartupError::Serve)?;
+        store.flush()?;
         info!("stopped; cache flushed");
-        Ok::<(), String>(())
+        Ok::<(), StartupError>(())
     })
 }
 

@@ -1,29 +1,28 @@
-//! The `cadmesh.v1.Cadmesh` service. Handlers stay thin: check the request, run the engine
-//! call on a blocking thread, translate the answer. The work itself is the engine's, shared
-//! with the CLI.
+//! The `cadmesh.v1.Cadmesh` service. Handlers stay thin: check and translate the request
+//! (`cadmesh_proto::convert`), run one engine call through [`work`](crate::work) (the blocking
+//! pool, progress, cancellation), translate the answer. Statuses come from
+//! [`status`](crate::status) only. The work itself is the engine's, shared with the CLI.
 
-use crate::status::status;
-use cadmesh_engine::engine::Imported;
+use crate::status::{self, status};
+use crate::work::{self, Out, Stream};
+use cadmesh_engine::engine::{ChartEdit, Imported};
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::names::Codepage;
-use cadmesh_engine::progress::{Progress, ProgressEvent};
+use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::{Scene, SceneId};
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::source::StepSource;
+use cadmesh_engine::stats::MeshCounts;
+use cadmesh_engine::uv::PartCharts;
 use cadmesh_engine::{Engine, Error};
 use cadmesh_proto::convert;
 use cadmesh_proto::v1 as pb;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
-use tracing::{info, info_span};
-
-/// Payload chunks: well under gRPC's default 4 MiB message limit.
-const CHUNK: usize = 64 * 1024;
+use tracing::info;
 
 /// What the service may do.
 #[derive(Debug, Clone)]
@@ -43,56 +42,68 @@ pub struct Service {
     importing: Arc<Mutex<HashMap<String, Arc<Mutex<()>>>>>,
 }
 
-type Stream<T> = ReceiverStream<Result<T, Status>>;
-
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// A progress that streams its events through `tx` and cancels the work as soon as the client
-/// has gone (the stream's receiver dropped). The watch holds only a weak sender: a strong one
-/// would keep the response stream open after the work ends, and the client would hang.
-fn streamed<T: Send + 'static>(
-    tx: &mpsc::Sender<Result<T, Status>>,
-    wrap: impl Fn(&ProgressEvent) -> T + Send + Sync + 'static,
-) -> Progress {
-    let watch = tx.downgrade();
-    let tx = tx.clone();
-    Progress::silent()
-        .cancelled_when(move || watch.upgrade().is_none_or(|tx| tx.is_closed()))
-        .reporting(move |e| {
-            let _ = tx.try_send(Ok(wrap(e)));
-        })
-}
-
-fn progress_pb(e: &ProgressEvent) -> pb::Progress {
-    pb::Progress {
-        phase: e.phase.clone(),
-        fraction: e.fraction,
-        done: 0,
-        total: 0,
-    }
-}
-
-fn codepage(label: &str) -> Result<ImportOptions, Status> {
+fn import_options(label: &str) -> Result<ImportOptions, Status> {
     if label.is_empty() {
         return Ok(ImportOptions::default());
     }
-    let codepage = Codepage::from_label(label).ok_or_else(|| {
-        Status::invalid_argument(format!("codepage: unknown code page '{label}'"))
-    })?;
+    let codepage = Codepage::from_label(label)
+        .ok_or_else(|| status::invalid(format!("codepage: unknown code page '{label}'")))?;
     Ok(ImportOptions {
         codepage: Some(codepage),
     })
 }
 
-/// Runs `work` on a blocking thread; its panics become INTERNAL, not a dead daemon.
-async fn blocking<T: Send + 'static>(
-    work: impl FnOnce() -> Result<T, Status> + Send + 'static,
-) -> Result<T, Status> {
-    tokio::task::spawn_blocking(work)
-        .await
-        .map_err(|e| Status::internal(format!("request failed: {e}")))?
+fn import_progress(p: pb::Progress) -> pb::ImportEvent {
+    pb::ImportEvent {
+        body: Some(pb::import_event::Body::Progress(p)),
+    }
+}
+
+fn tessellate_progress(p: pb::Progress) -> pb::TessellateEvent {
+    pb::TessellateEvent {
+        body: Some(pb::tessellate_event::Body::Progress(p)),
+    }
+}
+
+fn mesh_progress(p: pb::Progress) -> pb::MeshChunk {
+    pb::MeshChunk {
+        body: Some(pb::mesh_chunk::Body::Progress(p)),
+    }
+}
+
+fn file_progress(p: pb::Progress) -> pb::FileChunk {
+    pb::FileChunk {
+        body: Some(pb::file_chunk::Body::Progress(p)),
+    }
+}
+
+fn chart_edit(edit: &Option<pb::edit_charts_request::Edit>) -> Result<Option<ChartEdit>, Status> {
+    use pb::edit_charts_request::Edit;
+    Ok(match edit {
+        Some(Edit::Merge(ids)) if ids.ids.len() >= 2 => Some(ChartEdit::Merge(ids.ids.clone())),
+        Some(Edit::Merge(_)) => return Err(status::invalid("merge.ids: give at least two charts")),
+        Some(Edit::Split(ids)) if !ids.ids.is_empty() => Some(ChartEdit::Split(ids.ids.clone())),
+        Some(Edit::Split(_)) => return Err(status::invalid("split.ids: empty")),
+        Some(Edit::Reset(true)) => Some(ChartEdit::Reset),
+        Some(Edit::Reset(false)) | None => None,
+    })
+}
+
+/// An exported file's name: the source's stem and the format's extension.
+fn export_name(scene: &Scene, ext: &str) -> String {
+    let stem = Path::new(&scene.source_name)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| scene.id.0.clone());
+    let stem = stem
+        .strip_suffix(".step")
+        .or_else(|| stem.strip_suffix(".stp"))
+        .unwrap_or(&stem);
+    format!("{stem}.{ext}")
 }
 
 impl Service {
@@ -107,11 +118,11 @@ impl Service {
 
     fn allowed(&self, path: &str) -> Result<PathBuf, Status> {
         if path.is_empty() {
-            return Err(Status::invalid_argument("path: empty"));
+            return Err(status::invalid("path: empty"));
         }
         let canonical = Path::new(path)
             .canonicalize()
-            .map_err(|e| Status::not_found(format!("path: cannot open {path}: {e}")))?;
+            .map_err(|e| status::not_found(format!("path: cannot open {path}: {e}")))?;
         if self
             .policy
             .allowed_dirs
@@ -120,7 +131,7 @@ impl Service {
         {
             Ok(canonical)
         } else {
-            Err(Status::permission_denied(format!(
+            Err(status::denied(format!(
                 "path: {path} is outside the directories this server allows (start cadmeshd with --allow-dir, or upload the file)"
             )))
         }
@@ -150,78 +161,60 @@ impl Service {
         result
     }
 
-    /// Runs `load` (reading, gunzipping and hashing are blocking work too) and the import on a
-    /// blocking thread, streaming progress and then the result.
+    /// Reads the file with `load` (reading, gunzipping and hashing are blocking work too) and
+    /// imports it, streaming progress and then the result.
     fn import_stream(
         &self,
         load: impl FnOnce() -> Result<StepSource, Error> + Send + 'static,
         options: ImportOptions,
     ) -> Stream<pb::ImportEvent> {
-        let (tx, rx) = mpsc::channel(64);
         let this = self.clone();
-        tokio::task::spawn_blocking(move || {
-            let progress = streamed(&tx, |e| pb::ImportEvent {
-                body: Some(pb::import_event::Body::Progress(progress_pb(e))),
+        work::streaming(import_progress, move |progress, out| {
+            let source = load().map_err(status)?;
+            let _span = tracing::info_span!("import", file = %source.name).entered();
+            let imported = this.import(source, options, progress).map_err(status)?;
+            let triangles = this.triangle_counts(&imported.scene)?;
+            out.send(pb::ImportEvent {
+                body: Some(pb::import_event::Body::Result(pb::ImportResult {
+                    scene: Some(convert::scene_to_pb(&imported.scene, &triangles)),
+                    cached: imported.cached,
+                    seconds: imported.elapsed.as_secs_f64(),
+                })),
             });
-            let result = load().and_then(|s| {
-                let _span = info_span!("import", file = %s.name).entered();
-                this.import(s, options, &progress)
-            });
-            let message = result.map_err(status).map(|imported| {
-                let triangles = this.triangle_counts(&imported.scene);
-                pb::ImportEvent {
-                    body: Some(pb::import_event::Body::Result(pb::ImportResult {
-                        scene: Some(convert::scene_to_pb(&imported.scene, &triangles)),
-                        cached: imported.cached,
-                        seconds: imported.elapsed.as_secs_f64(),
-                    })),
-                }
-            });
-            let _ = tx.blocking_send(message);
-        });
-        ReceiverStream::new(rx)
+            Ok(())
+        })
     }
 
     fn scene(&self, id: &str) -> Result<Scene, Status> {
         if id.is_empty() {
-            return Err(Status::invalid_argument("scene_id: empty"));
+            return Err(status::invalid("scene_id: empty"));
         }
         self.engine.scene(&SceneId(id.to_owned())).map_err(status)
     }
 
-    /// Each prototype's triangle count at its current parameters, 0 when not tessellated.
-    fn triangle_counts(&self, scene: &Scene) -> Vec<u64> {
+    /// The scene and the index of part `part_id` in it.
+    fn part(&self, scene_id: &str, part_id: &str) -> Result<(Scene, usize), Status> {
+        let scene = self.scene(scene_id)?;
+        let i = Selector::Parts(vec![part_id.to_owned()])
+            .resolve(&scene)
+            .map_err(|e| status(e.into()))?[0];
+        Ok((scene, i))
+    }
+
+    /// Each prototype's triangle count at its current parameters (0 when not tessellated),
+    /// from the cache's count records.
+    fn triangle_counts(&self, scene: &Scene) -> Result<Vec<u64>, Status> {
         scene
             .prototypes
             .iter()
-            .map(|p| match self.engine.cached_mesh(p) {
-                Ok(Some(m)) => m.triangles.len() as u64,
-                _ => 0,
+            .map(|p| {
+                self.engine
+                    .mesh_counts(p)
+                    .map(|c| c.map_or(0, |c| c.triangles))
+                    .map_err(status)
             })
             .collect()
     }
-
-    fn resolve(scene: &Scene, selector: &Selector) -> Result<Vec<usize>, Status> {
-        selector
-            .resolve(scene)
-            .map_err(|e| Status::not_found(e.to_string()))
-    }
-}
-
-/// A header message, then `bytes` in chunks; stops when the client goes away.
-fn chunked<C: Send + 'static>(header: C, bytes: Vec<u8>, data: fn(Vec<u8>) -> C) -> Stream<C> {
-    let (tx, rx) = mpsc::channel(8);
-    tokio::spawn(async move {
-        if tx.send(Ok(header)).await.is_err() {
-            return;
-        }
-        for chunk in bytes.chunks(CHUNK) {
-            if tx.send(Ok(data(chunk.to_vec()))).await.is_err() {
-                return;
-            }
-        }
-    });
-    ReceiverStream::new(rx)
 }
 
 #[tonic::async_trait]
@@ -238,7 +231,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
     ) -> Result<Response<Self::ImportPathStream>, Status> {
         let r = request.into_inner();
         let path = self.allowed(&r.path)?;
-        let options = codepage(&r.codepage)?;
+        let options = import_options(&r.codepage)?;
         info!(path = %path.display(), "import by path");
         let load = move || StepSource::read(&path).map_err(Error::from);
         Ok(Response::new(self.import_stream(load, options)))
@@ -254,39 +247,35 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 body: Some(pb::upload_chunk::Body::Header(h)),
             }) => h,
             _ => {
-                return Err(Status::invalid_argument(
+                return Err(status::invalid(
                     "the first upload message must be the header",
                 ))
             }
         };
         if header.size > self.policy.max_upload {
-            return Err(Status::resource_exhausted(format!(
+            return Err(status::too_large(format!(
                 "upload of {} bytes exceeds this server's limit of {} bytes",
                 header.size, self.policy.max_upload
             )));
         }
-        let options = codepage(&header.codepage)?;
+        let options = import_options(&header.codepage)?;
         let mut data = Vec::with_capacity(header.size as usize);
         while let Some(chunk) = chunks.message().await? {
             match chunk.body {
                 Some(pb::upload_chunk::Body::Data(d)) => {
                     if (data.len() + d.len()) as u64 > header.size {
-                        return Err(Status::invalid_argument(format!(
+                        return Err(status::invalid(format!(
                             "upload is longer than the {} bytes its header announced",
                             header.size
                         )));
                     }
                     data.extend_from_slice(&d);
                 }
-                _ => {
-                    return Err(Status::invalid_argument(
-                        "only data may follow the upload header",
-                    ))
-                }
+                _ => return Err(status::invalid("only data may follow the upload header")),
             }
         }
         if data.len() as u64 != header.size {
-            return Err(Status::invalid_argument(format!(
+            return Err(status::invalid(format!(
                 "upload ended after {} of {} bytes",
                 data.len(),
                 header.size
@@ -307,12 +296,10 @@ impl pb::cadmesh_server::Cadmesh for Service {
     ) -> Result<Response<pb::Scene>, Status> {
         let this = self.clone();
         let id = request.into_inner().scene_id;
-        blocking(move || {
+        work::unary(move |_| {
             let scene = this.scene(&id)?;
-            Ok(Response::new(convert::scene_to_pb(
-                &scene,
-                &this.triangle_counts(&scene),
-            )))
+            let triangles = this.triangle_counts(&scene)?;
+            Ok(Response::new(convert::scene_to_pb(&scene, &triangles)))
         })
         .await
     }
@@ -320,13 +307,13 @@ impl pb::cadmesh_server::Cadmesh for Service {
     async fn get_part(&self, request: Request<pb::PartRef>) -> Result<Response<pb::Part>, Status> {
         let this = self.clone();
         let r = request.into_inner();
-        blocking(move || {
-            let scene = this.scene(&r.scene_id)?;
-            let i = Service::resolve(&scene, &Selector::Parts(vec![r.part_id.clone()]))?[0];
-            let triangles = match this.engine.cached_mesh(&scene.prototypes[i]) {
-                Ok(Some(m)) => m.triangles.len() as u64,
-                _ => 0,
-            };
+        work::unary(move |_| {
+            let (scene, i) = this.part(&r.scene_id, &r.part_id)?;
+            let triangles = this
+                .engine
+                .mesh_counts(&scene.prototypes[i])
+                .map_err(status)?
+                .map_or(0, |c| c.triangles);
             let instances = scene.instance_counts()[i];
             Ok(Response::new(convert::part_to_pb(
                 &scene, i, instances, triangles,
@@ -340,7 +327,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         _: Request<pb::ListScenesRequest>,
     ) -> Result<Response<pb::ListScenesResponse>, Status> {
         let this = self.clone();
-        blocking(move || {
+        work::unary(move |_| {
             let scenes = this.engine.store().scenes().map_err(|e| status(e.into()))?;
             Ok(Response::new(pb::ListScenesResponse {
                 scenes: scenes
@@ -363,16 +350,14 @@ impl pb::cadmesh_server::Cadmesh for Service {
     ) -> Result<Response<pb::DeleteSceneResponse>, Status> {
         let this = self.clone();
         let id = request.into_inner().scene_id;
-        blocking(move || {
+        work::unary(move |_| {
             let deleted = this
                 .engine
                 .store()
                 .delete_scene(&SceneId(id.clone()))
                 .map_err(|e| status(e.into()))?;
             if !deleted {
-                return Err(Status::not_found(format!(
-                    "no scene with id {id} in the cache"
-                )));
+                return Err(status(Error::UnknownScene(id)));
             }
             Ok(Response::new(pb::DeleteSceneResponse { deleted }))
         })
@@ -385,20 +370,14 @@ impl pb::cadmesh_server::Cadmesh for Service {
     ) -> Result<Response<pb::Stats>, Status> {
         let this = self.clone();
         let r = request.into_inner();
-        blocking(move || {
+        let selector = match &r.selector {
+            Some(s) => convert::selector_from_pb(Some(s), "selector").map_err(status::bad_field)?,
+            None => Selector::All,
+        };
+        work::unary(move |_| {
             let scene = this.scene(&r.scene_id)?;
-            let selector = match &r.selector {
-                Some(_) => convert::selector_from_pb(r.selector.as_ref(), "selector")?,
-                None => Selector::All,
-            };
-            let selected = Service::resolve(&scene, &selector)?;
-            // Decode only the selected parts' meshes: a mesh record can be megabytes.
-            let mut meshes = vec![None; scene.prototypes.len()];
-            for &i in &selected {
-                meshes[i] = this.engine.cached_mesh(&scene.prototypes[i]).ok().flatten();
-            }
-            let refs: Vec<_> = meshes.iter().map(Option::as_ref).collect();
-            let stats = cadmesh_engine::stats::stats(&scene, &selected, &refs);
+            let selected = selector.resolve(&scene).map_err(|e| status(e.into()))?;
+            let stats = this.engine.stats(&scene, &selected).map_err(status)?;
             Ok(Response::new(convert::stats_to_pb(&scene, &stats)))
         })
         .await
@@ -410,48 +389,41 @@ impl pb::cadmesh_server::Cadmesh for Service {
     ) -> Result<Response<Self::TessellateStream>, Status> {
         let r = request.into_inner();
         // No params: mesh each selected part at the parameters it already has.
-        let params = match &r.params {
-            Some(p) => Some(convert::params_from_pb(Some(p))?),
-            None => None,
-        };
-        let selector = convert::selector_from_pb(r.selector.as_ref(), "selector")?;
-        let mut scene = {
-            let this = self.clone();
-            let id = r.scene_id.clone();
-            blocking(move || this.scene(&id)).await?
-        };
-        let selected = Service::resolve(&scene, &selector)?;
-        let (tx, rx) = mpsc::channel(64);
+        let params = r
+            .params
+            .as_ref()
+            .map(|p| convert::params_from_pb(Some(p)))
+            .transpose()
+            .map_err(status::bad_field)?;
+        let uv = r.uv.as_ref().map(convert::uv_change_from_pb);
+        let selector = convert::selector_from_pb(r.selector.as_ref(), "selector")
+            .map_err(status::bad_field)?;
         let this = self.clone();
-        tokio::task::spawn_blocking(move || {
-            let _span =
-                info_span!("tessellate", scene = %scene.id, parts = selected.len()).entered();
-            let progress = streamed(&tx, |e| pb::TessellateEvent {
-                body: Some(pb::tessellate_event::Body::Progress(progress_pb(e))),
-            });
-            let parts_tx = tx.clone();
-            let on_part = move |done: usize, total: usize| {
-                let _ = parts_tx.try_send(Ok(pb::TessellateEvent {
-                    body: Some(pb::tessellate_event::Body::Progress(pb::Progress {
-                        phase: "parts".into(),
-                        fraction: done as f64 / total.max(1) as f64,
-                        done: done as u32,
-                        total: total as u32,
-                    })),
-                }));
-            };
-            let result = match params {
-                Some(params) => this.engine.set_params(&mut scene, Some(&selected), params),
-                None => Ok(()),
-            }
-            .and_then(|()| {
-                this.engine
-                    .meshes_of(&scene, Some(&selected), &progress, &on_part)
-            });
-            let message = result.map_err(status).map(|(meshes, report)| {
-                let refs: Vec<_> = meshes.iter().map(|m| m.as_deref()).collect();
-                let stats = cadmesh_engine::stats::stats(&scene, &selected, &refs);
-                pb::TessellateEvent {
+        Ok(Response::new(work::streaming(
+            tessellate_progress,
+            move |progress, out: &Out<pb::TessellateEvent>| {
+                let mut scene = this.scene(&r.scene_id)?;
+                let selected = selector.resolve(&scene).map_err(|e| status(e.into()))?;
+                let _span =
+                    tracing::info_span!("tessellate", scene = %scene.id, parts = selected.len())
+                        .entered();
+                let (meshes, report) = this
+                    .engine
+                    .tessellate(
+                        &mut scene,
+                        &selected,
+                        params,
+                        uv.as_ref(),
+                        progress,
+                        &|done, total| out.parts(done, total),
+                    )
+                    .map_err(status)?;
+                let counts: Vec<Option<MeshCounts>> = meshes
+                    .iter()
+                    .map(|m| m.as_deref().map(MeshCounts::of))
+                    .collect();
+                let stats = cadmesh_engine::stats::stats(&scene, &selected, &counts);
+                out.send(pb::TessellateEvent {
                     body: Some(pb::tessellate_event::Body::Result(pb::TessellateResult {
                         parts: stats
                             .per_part
@@ -460,12 +432,14 @@ impl pb::cadmesh_server::Cadmesh for Service {
                             .collect(),
                         failures: report.failures,
                         seconds: report.elapsed.as_secs_f64(),
+                        warnings: report.warnings,
+                        meshed: report.meshed as u32,
+                        cached: report.cached as u32,
                     })),
-                }
-            });
-            let _ = tx.blocking_send(message);
-        });
-        Ok(Response::new(ReceiverStream::new(rx)))
+                });
+                Ok(())
+            },
+        )))
     }
 
     async fn get_charts(
@@ -474,19 +448,16 @@ impl pb::cadmesh_server::Cadmesh for Service {
     ) -> Result<Response<pb::Charts>, Status> {
         let this = self.clone();
         let r = request.into_inner();
-        blocking(move || {
-            let mut scene = this.scene(&r.scene_id)?;
-            let i = Service::resolve(&scene, &Selector::Parts(vec![r.part_id.clone()]))?[0];
-            let _span = info_span!("charts", scene = %scene.id, part = %r.part_id).entered();
+        work::unary(move |progress| {
+            let (mut scene, i) = this.part(&r.scene_id, &r.part_id)?;
+            let _span =
+                tracing::info_span!("charts", scene = %scene.id, part = %r.part_id).entered();
             let mesh = this
                 .engine
-                .uv_mesh(&mut scene, i, &Progress::silent())
+                .charts(&mut scene, i, None, None, progress)
                 .map_err(status)?;
-            Ok(Response::new(convert::charts_to_pb(
-                &r.part_id,
-                &mesh,
-                &scene.prototypes[i].uv,
-            )))
+            let charts = PartCharts::of(i, &mesh, &scene.prototypes[i].uv);
+            Ok(Response::new(convert::charts_to_pb(&r.part_id, &charts)))
         })
         .await
     }
@@ -495,53 +466,20 @@ impl pb::cadmesh_server::Cadmesh for Service {
         &self,
         request: Request<pb::EditChartsRequest>,
     ) -> Result<Response<pb::Charts>, Status> {
-        use cadmesh_engine::engine::ChartEdit;
         let this = self.clone();
         let r = request.into_inner();
-        blocking(move || {
-            let mut scene = this.scene(&r.scene_id)?;
-            let i = Service::resolve(&scene, &Selector::Parts(vec![r.part_id.clone()]))?[0];
-            let _span = info_span!("edit_charts", scene = %scene.id, part = %r.part_id).entered();
-            if let Some(options) = &r.options {
-                this.engine
-                    .set_uv(&mut scene, Some(&[i]), |s| {
-                        convert::apply_uv_options(options, s)
-                    })
-                    .map_err(status)?;
-            }
-            use pb::edit_charts_request::Edit;
-            let edit = match &r.edit {
-                Some(Edit::Merge(ids)) if ids.ids.len() >= 2 => {
-                    Some(ChartEdit::Merge(ids.ids.clone()))
-                }
-                Some(Edit::Merge(_)) => {
-                    return Err(Status::invalid_argument(
-                        "merge.ids: give at least two charts",
-                    ))
-                }
-                Some(Edit::Split(ids)) if !ids.ids.is_empty() => {
-                    Some(ChartEdit::Split(ids.ids.clone()))
-                }
-                Some(Edit::Split(_)) => return Err(Status::invalid_argument("split.ids: empty")),
-                Some(Edit::Reset(true)) => Some(ChartEdit::Reset),
-                Some(Edit::Reset(false)) | None => None,
-            };
-            let mesh = match edit {
-                Some(edit) => this
-                    .engine
-                    .edit_charts(&mut scene, i, &edit, &Progress::silent())
-                    .map_err(status)?,
-                // Options only: they may just have turned the part's UVs off.
-                None => this
-                    .engine
-                    .part_mesh_now(&scene, i, &Progress::silent())
-                    .map_err(status)?,
-            };
-            Ok(Response::new(convert::charts_to_pb(
-                &r.part_id,
-                &mesh,
-                &scene.prototypes[i].uv,
-            )))
+        let edit = chart_edit(&r.edit)?;
+        let options = r.options.as_ref().map(convert::uv_change_from_pb);
+        work::unary(move |progress| {
+            let (mut scene, i) = this.part(&r.scene_id, &r.part_id)?;
+            let _span =
+                tracing::info_span!("edit_charts", scene = %scene.id, part = %r.part_id).entered();
+            let mesh = this
+                .engine
+                .charts(&mut scene, i, options.as_ref(), edit.as_ref(), progress)
+                .map_err(status)?;
+            let charts = PartCharts::of(i, &mesh, &scene.prototypes[i].uv);
+            Ok(Response::new(convert::charts_to_pb(&r.part_id, &charts)))
         })
         .await
     }
@@ -552,52 +490,24 @@ impl pb::cadmesh_server::Cadmesh for Service {
     ) -> Result<Response<Self::FetchMeshStream>, Status> {
         let this = self.clone();
         let r = request.into_inner();
-        let (header, bytes) = blocking(move || {
-            let scene = this.scene(&r.scene_id)?;
-            let selected = Service::resolve(&scene, &Selector::Parts(vec![r.part_id.clone()]))?;
-            let (meshes, report) = this
-                .engine
-                .meshes_of(&scene, Some(&selected), &Progress::silent(), &|_, _| {})
-                .map_err(status)?;
-            let mesh = meshes[selected[0]].clone().ok_or_else(|| {
-                Status::internal(
-                    report
-                        .failures
-                        .first()
-                        .cloned()
-                        .unwrap_or_else(|| "the part has no faces".into()),
-                )
-            })?;
-            let mut bytes =
-                Vec::with_capacity(mesh.vertex_points.len() * 24 + mesh.triangles.len() * 16);
-            for &p in &mesh.vertex_points {
-                mesh.points[p as usize]
-                    .iter()
-                    .for_each(|v| bytes.extend(v.to_le_bytes()));
-            }
-            for n in &mesh.normals {
-                n.iter().for_each(|v| bytes.extend(v.to_le_bytes()));
-            }
-            for t in &mesh.triangles {
-                t.iter().for_each(|v| bytes.extend(v.to_le_bytes()));
-            }
-            for f in &mesh.triangle_faces {
-                bytes.extend(f.to_le_bytes());
-            }
-            let header = pb::MeshHeader {
-                vertices: mesh.vertex_points.len() as u32,
-                triangles: mesh.triangles.len() as u32,
-                data_bytes: bytes.len() as u64,
-            };
-            Ok((header, bytes))
-        })
-        .await?;
-        let first = pb::MeshChunk {
-            body: Some(pb::mesh_chunk::Body::Header(header)),
-        };
-        Ok(Response::new(chunked(first, bytes, |d| pb::MeshChunk {
-            body: Some(pb::mesh_chunk::Body::Data(d)),
-        })))
+        Ok(Response::new(work::streaming(
+            mesh_progress,
+            move |progress, out: &Out<pb::MeshChunk>| {
+                let (scene, i) = this.part(&r.scene_id, &r.part_id)?;
+                let mesh = this
+                    .engine
+                    .part_mesh_now(&scene, i, progress)
+                    .map_err(status)?;
+                let (header, bytes) = convert::mesh_to_payload(&mesh);
+                let first = pb::MeshChunk {
+                    body: Some(pb::mesh_chunk::Body::Header(header)),
+                };
+                out.chunked(first, &bytes, |d| pb::MeshChunk {
+                    body: Some(pb::mesh_chunk::Body::Data(d)),
+                });
+                Ok(())
+            },
+        )))
     }
 
     async fn export(
@@ -608,46 +518,33 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let (format, ext) = match pb::Format::try_from(r.format) {
             Ok(pb::Format::Fbx) => (Format::Fbx, "fbx"),
             Ok(pb::Format::Glb) => (Format::Glb, "glb"),
-            _ => {
-                return Err(Status::invalid_argument(
-                    "format: choose FORMAT_FBX or FORMAT_GLB",
-                ))
-            }
+            _ => return Err(status::invalid("format: choose FORMAT_FBX or FORMAT_GLB")),
         };
         let this = self.clone();
-        let (header, bytes) = blocking(move || {
-            let scene = this.scene(&r.scene_id)?;
-            let _span = info_span!("export", scene = %scene.id, format = ext).entered();
-            let (meshes, _) = this
-                .engine
-                .meshes(&scene, &Progress::silent(), &|_, _| {})
-                .map_err(status)?;
-            let mut out = std::io::Cursor::new(Vec::new());
-            this.engine
-                .export(&scene, &meshes, format, &mut out)
-                .map_err(status)?;
-            let bytes = out.into_inner();
-            let stem = Path::new(&scene.source_name)
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| scene.id.0.clone());
-            let stem = stem
-                .strip_suffix(".step")
-                .or_else(|| stem.strip_suffix(".stp"))
-                .unwrap_or(&stem)
-                .to_owned();
-            let header = pb::FileHeader {
-                file_name: format!("{stem}.{ext}"),
-                size: bytes.len() as u64,
-            };
-            Ok((header, bytes))
-        })
-        .await?;
-        let first = pb::FileChunk {
-            body: Some(pb::file_chunk::Body::Header(header)),
-        };
-        Ok(Response::new(chunked(first, bytes, |d| pb::FileChunk {
-            body: Some(pb::file_chunk::Body::Data(d)),
-        })))
+        Ok(Response::new(work::streaming(
+            file_progress,
+            move |progress, out: &Out<pb::FileChunk>| {
+                let scene = this.scene(&r.scene_id)?;
+                let _span =
+                    tracing::info_span!("export", scene = %scene.id, format = ext).entered();
+                let mut file = std::io::Cursor::new(Vec::new());
+                this.engine
+                    .export_scene(&scene, format, &mut file, progress, &|done, total| {
+                        out.parts(done, total)
+                    })
+                    .map_err(status)?;
+                let bytes = file.into_inner();
+                let header = pb::FileChunk {
+                    body: Some(pb::file_chunk::Body::Header(pb::FileHeader {
+                        file_name: export_name(&scene, ext),
+                        size: bytes.len() as u64,
+                    })),
+                };
+                out.chunked(header, &bytes, |d| pb::FileChunk {
+                    body: Some(pb::file_chunk::Body::Data(d)),
+                });
+                Ok(())
+            },
+        )))
     }
 }

@@ -1,49 +1,50 @@
-//! The one mapping from engine errors to gRPC status codes.
+//! Every status the daemon sends is made here, and logged here once, in the span of its
+//! request: engine errors by their kind (`cadmesh_proto::convert::kind_to_code`, the same
+//! mapping the CLI reads back), and the handful of refusals that happen before the engine is
+//! asked (a bad field, a path outside the allowed directories, an upload too large).
 
-use cadmesh_engine::error::PartFailure;
-use cadmesh_engine::kernel::KernelError;
-use cadmesh_engine::source::SourceError;
 use cadmesh_engine::Error;
+use cadmesh_proto::convert::{kind_to_code, BadField};
 use tonic::{Code, Status};
 
-/// The status for an engine error: the code says what kind of failure it is, the message (the
-/// engine's, which names the file, part or field) says which. Logged once here, in the span
-/// of the request.
-pub fn status(e: Error) -> Status {
-    let code = match &e {
-        Error::Source(SourceError::Io { source, .. })
-            if source.kind() == std::io::ErrorKind::NotFound =>
-        {
-            Code::NotFound
-        }
-        Error::Source(SourceError::Io { .. }) => Code::Unavailable,
-        Error::Source(SourceError::NotStep { .. } | SourceError::Gzip { .. }) => {
-            Code::FailedPrecondition
-        }
-        Error::NoGeometry(_) => Code::FailedPrecondition,
-        Error::Import { source, .. } => kernel_code(source),
-        Error::Params(_) | Error::UvOptions(_) => Code::InvalidArgument,
-        Error::UnknownChart { .. } => Code::NotFound,
-        Error::UnmergeableCharts { .. } => Code::FailedPrecondition,
-        Error::Part { kind, .. } | Error::NothingMeshed { kind, .. } => match kind {
-            PartFailure::OverBudget | PartFailure::OutOfMemory => Code::ResourceExhausted,
-            PartFailure::OverTime => Code::DeadlineExceeded,
-            PartFailure::Kernel => Code::Internal,
-        },
-        Error::Store(_) | Error::MissingBrep(_) => Code::Internal,
-        Error::UnknownScene(_) | Error::UnknownPart { .. } => Code::NotFound,
-        Error::Export(_) => Code::Internal,
-        Error::Cancelled => Code::Cancelled,
-    };
-    tracing::warn!(?code, "{e}");
-    Status::new(code, e.to_string())
+fn logged(code: Code, message: String) -> Status {
+    tracing::warn!(?code, "{message}");
+    Status::new(code, message)
 }
 
-fn kernel_code(e: &KernelError) -> Code {
-    match e {
-        KernelError::Failed(_) => Code::FailedPrecondition,
-        KernelError::Cancelled => Code::Cancelled,
-        KernelError::TimedOut => Code::DeadlineExceeded,
-        KernelError::OutOfMemory { .. } => Code::ResourceExhausted,
-    }
+/// The status for an engine error: the code says what kind of failure it is, the message (the
+/// engine's, which names the file, part or field) says which.
+pub fn status(e: Error) -> Status {
+    logged(kind_to_code(e.kind()), e.to_string())
+}
+
+/// A request field out of range or missing.
+pub fn bad_field(e: BadField) -> Status {
+    logged(Code::InvalidArgument, e.0)
+}
+
+/// A request that is malformed in a way the message explains (naming the field).
+pub fn invalid(message: impl Into<String>) -> Status {
+    logged(Code::InvalidArgument, message.into())
+}
+
+/// A scene, part or file that does not exist.
+pub fn not_found(message: impl Into<String>) -> Status {
+    logged(Code::NotFound, message.into())
+}
+
+/// A path the daemon may not read.
+pub fn denied(message: impl Into<String>) -> Status {
+    logged(Code::PermissionDenied, message.into())
+}
+
+/// A request over one of the daemon's limits.
+pub fn too_large(message: impl Into<String>) -> Status {
+    logged(Code::ResourceExhausted, message.into())
+}
+
+/// Work that broke inside the daemon (a panic on a blocking thread): the request fails, the
+/// daemon does not.
+pub fn broken(message: impl Into<String>) -> Status {
+    logged(Code::Internal, message.into())
 }
