@@ -4,6 +4,7 @@ use cadmesh_engine::engine::Limits;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::names::Codepage;
 use cadmesh_engine::tessellation::{Chord, TessellationParams};
+use cadmesh_engine::uv::UvChange;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -251,34 +252,16 @@ pub struct UvArgs {
 }
 
 impl UvArgs {
-    /// Whether any UV flag was given.
-    pub fn any(&self) -> bool {
-        self.no_uv
-            || self.uv_resolution.is_some()
-            || self.uv_padding.is_some()
-            || self.max_stretch.is_some()
-            || self.texel_density.is_some()
-            || self.lightmap.is_some()
-    }
-
-    /// Applies the flags given to `s`.
-    pub fn apply(&self, s: &mut cadmesh_engine::uv::UvSettings) {
-        s.enabled = !self.no_uv;
-        let o = &mut s.options;
-        if let Some(r) = self.uv_resolution {
-            o.resolution = r;
-        }
-        if let Some(p) = self.uv_padding {
-            o.padding = p;
-        }
-        if let Some(x) = self.max_stretch {
-            o.max_stretch = x;
-        }
-        if self.texel_density.is_some() {
-            o.texels_per_unit = self.texel_density;
-        }
-        if let Some(r) = self.lightmap {
-            o.lightmap = Some((r, cadmesh_geometry::uv::lightmap_padding(r)));
+    /// The change the flags ask of each part's UV settings: on unless --no-uv, the other
+    /// options where given.
+    pub fn change(&self) -> UvChange {
+        UvChange {
+            enabled: Some(!self.no_uv),
+            max_stretch: self.max_stretch,
+            resolution: self.uv_resolution,
+            padding: self.uv_padding,
+            texels_per_unit: self.texel_density,
+            lightmap: self.lightmap,
         }
     }
 }

@@ -1,68 +1,46 @@
 //! `cadmesh inspect`: the assembly tree, parts, colours and triangle counts of a STEP file.
 
 use crate::args::InspectArgs;
-use crate::backend::Remote;
+use crate::client::{Client, PartChange};
 use crate::failure::Failure;
 use crate::ui::Ui;
 use cadmesh_engine::kernel::SurfaceType;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
-use cadmesh_engine::Engine;
 use serde_json::{json, Value};
 
-/// `inspect --server`: the daemon imports and meshes; the report is the embedded one.
-pub fn run_remote(remote: &mut Remote, args: &InspectArgs, ui: &Ui) -> Result<(), Failure> {
-    let params = if args.mesh.any() {
-        Some(args.mesh.params()?)
-    } else {
-        None
-    };
-    let codepage = args.import.codepage.clone().unwrap_or_default();
-    let (spinner, _) = ui.import(
-        &format!("{} on the daemon", args.input.display()),
-        &Progress::silent(),
-    );
-    let imported = remote.upload(&args.input, &codepage)?;
-    let scene = cadmesh_proto::convert::scene_from_pb(&imported.scene.unwrap_or_default());
-    let meshed = remote.tessellate(&scene.id.0, &Selector::All, params.as_ref())?;
-    spinner.finish_and_clear();
-    let triangles: Vec<usize> = scene
-        .prototypes
-        .iter()
-        .map(|p| {
-            meshed
-                .parts
-                .iter()
-                .find(|s| s.part_id == p.id.0)
-                .map_or(0, |s| s.triangles as usize)
-        })
-        .collect();
-    report(&scene, &triangles, &[], &meshed.failures, args.json, ui);
-    Ok(())
-}
-
-pub fn run(engine: &Engine, args: &InspectArgs, ui: &Ui, root: &Progress) -> Result<(), Failure> {
-    let params = args.mesh.params()?;
+/// `cadmesh inspect`: import, mesh every part (at the flags' parameters if given), report.
+pub fn run(
+    c: &mut dyn Client,
+    args: &InspectArgs,
+    ui: &Ui,
+    root: &Progress,
+) -> Result<(), Failure> {
     let options = args.import.options()?;
-    let shown = args.input.display().to_string();
-    let (bar, progress) = ui.import(&shown, root);
-    let imported = engine.import_file(&args.input, &options, &progress);
-    bar.finish_and_clear();
-    let mut scene = imported?.scene;
-    if args.mesh.any() {
-        engine.set_params(&mut scene, None, params)?;
-    }
+    let change = PartChange {
+        params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
+        uv: None,
+    };
+    let (spinner, progress) = ui.import(&args.input.display().to_string(), root);
+    let imported = c.import(&args.input, &options, &progress);
+    spinner.finish_and_clear();
+    let scene = imported?.scene;
     let bar = ui.parts(scene.prototypes.len(), "tessellating");
-    let on_part = |done: usize, _: usize| bar.set_position(done as u64);
-    let meshed = engine.meshes(&scene, root, &on_part);
+    let meshed = c.tessellate(&scene, &Selector::All, &change, root, &|done, _| {
+        bar.set_position(done as u64)
+    });
     bar.finish_and_clear();
-    let (_, r) = meshed?;
+    let meshed = meshed?;
+    let mut triangles = vec![0usize; scene.prototypes.len()];
+    for p in &meshed.stats.per_part {
+        triangles[p.prototype] = p.triangles as usize;
+    }
     report(
         &scene,
-        &r.triangles,
-        &r.warnings,
-        &r.failures,
+        &triangles,
+        &meshed.warnings,
+        &meshed.failures,
         args.json,
         ui,
     );

@@ -2,7 +2,7 @@
 //! command and maps failures to exit codes; the work itself is in `cadmesh-engine`.
 
 mod args;
-mod backend;
+mod client;
 mod convert;
 mod failure;
 mod inspect;
@@ -53,13 +53,8 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         _ => cadmesh_engine::engine::Limits::default(),
     };
     if let Some(url) = &cli.server {
-        let mut remote = backend::Remote::connect(url, cli.token.clone(), cli.ca_cert.as_deref())?;
-        return match &cli.command {
-            Command::Convert(a) => convert::run_remote(&mut remote, a, &ui),
-            Command::Inspect(a) => inspect::run_remote(&mut remote, a, &ui),
-            Command::Uv(a) => uvcmd::run_remote(&mut remote, a),
-            other => scene_command(&mut backend::Backend::Remote(Box::new(remote)), other, root),
-        };
+        let mut remote = client::Remote::connect(url, cli.token.clone(), cli.ca_cert.as_deref())?;
+        return dispatch(&mut remote, &cli.command, &ui, root);
     }
     let data_dir = cli.data_dir.clone().unwrap_or_else(default_data_dir);
     let store = Store::open(&data_dir)?;
@@ -79,30 +74,28 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
     } else {
         Arc::new(cadmesh_occt::OcctKernel::default())
     };
-    let engine = Engine::new(kernel, store, limits);
-    let result = match &cli.command {
-        Command::Convert(a) => convert::run(&engine, a, &ui, root),
-        Command::Inspect(a) => inspect::run(&engine, a, &ui, root),
-        Command::Uv(a) => uvcmd::run(&engine, a, &ui, root),
-        other => scene_command(&mut backend::Backend::Embedded(engine.clone()), other, root),
-    };
-    engine.store().flush()?;
+    let mut embedded = client::Embedded::new(Engine::new(kernel, store, limits));
+    let result = dispatch(&mut embedded, &cli.command, &ui, root);
+    embedded.engine().store().flush()?;
     result
 }
 
-fn scene_command(
-    b: &mut backend::Backend,
+/// Runs `command` over `c`, embedded or remote alike.
+fn dispatch(
+    c: &mut dyn client::Client,
     command: &Command,
+    ui: &ui::Ui,
     root: &Progress,
 ) -> Result<(), Failure> {
     match command {
-        Command::Import(a) => scenecmds::import(b, a, root),
-        Command::Scenes(a) => scenecmds::scenes(b, a),
-        Command::Stats(a) => scenecmds::stats(b, a),
-        Command::Retessellate(a) => scenecmds::retessellate(b, a, root),
-        Command::Convert(_) | Command::Inspect(_) | Command::Uv(_) | Command::Worker(_) => {
-            unreachable!("dispatched before")
-        }
+        Command::Convert(a) => convert::run(c, a, ui, root),
+        Command::Inspect(a) => inspect::run(c, a, ui, root),
+        Command::Uv(a) => uvcmd::run(c, a, ui, root),
+        Command::Import(a) => scenecmds::import(c, a, ui, root),
+        Command::Scenes(a) => scenecmds::scenes(c, a),
+        Command::Stats(a) => scenecmds::stats(c, a),
+        Command::Retessellate(a) => scenecmds::retessellate(c, a, ui, root),
+        Command::Worker(_) => unreachable!("the worker is dispatched before a client exists"),
     }
 }
 

@@ -1,56 +1,109 @@
-//! `import`, `scenes`, `stats`, `retessellate`: the same output embedded or with --server.
+//! `import`, `scenes`, `stats`, `retessellate`: scene commands over any [`Client`].
 
 use crate::args::{ImportCmdArgs, JsonArgs, RetessellateArgs, StatsArgs};
-use crate::backend::{Backend, PartLine};
+use crate::client::{Client, PartChange};
 use crate::failure::Failure;
+use crate::ui::Ui;
 use cadmesh_engine::progress::Progress;
+use cadmesh_engine::scene::Scene;
+use cadmesh_engine::select::Selector;
+use cadmesh_engine::stats::Stats;
+use serde_json::{json, Value};
 
-fn print_parts(parts: &[PartLine]) {
-    for p in parts {
+/// Each selected part's line: id, name, instances, triangles and vertices of one occurrence.
+fn parts_json(scene: &Scene, stats: &Stats) -> Vec<Value> {
+    stats
+        .per_part
+        .iter()
+        .map(|p| {
+            let proto = &scene.prototypes[p.prototype];
+            json!({"id": proto.id.0, "name": proto.name, "instances": p.instances, "triangles": p.triangles, "vertices": p.vertices})
+        })
+        .collect()
+}
+
+fn print_parts(scene: &Scene, stats: &Stats) {
+    for p in &stats.per_part {
+        let proto = &scene.prototypes[p.prototype];
         println!(
             "  {}  {}  ×{}  {} triangles, {} vertices",
-            p.id, p.name, p.instances, p.triangles, p.vertices
+            proto.id, proto.name, p.instances, p.triangles, p.vertices
         );
     }
 }
 
-pub fn import(b: &mut Backend, a: &ImportCmdArgs, progress: &Progress) -> Result<(), Failure> {
+/// Imports a file and meshes every part at its current parameters.
+pub fn import(
+    c: &mut dyn Client,
+    a: &ImportCmdArgs,
+    ui: &Ui,
+    root: &Progress,
+) -> Result<(), Failure> {
     let options = a.import.options()?;
-    let codepage = a.import.codepage.clone().unwrap_or_default();
-    let r = b.import(&a.input, &options, &codepage, progress)?;
+    let (spinner, progress) = ui.import(&a.input.display().to_string(), root);
+    let imported = c.import(&a.input, &options, &progress);
+    spinner.finish_and_clear();
+    let imported = imported?;
+    let scene = &imported.scene;
+    let bar = ui.parts(scene.prototypes.len(), "tessellating");
+    let meshed = c.tessellate(
+        scene,
+        &Selector::All,
+        &PartChange::default(),
+        root,
+        &|done, _| bar.set_position(done as u64),
+    );
+    bar.finish_and_clear();
+    let meshed = meshed?;
     if a.json {
-        println!("{}", r.json());
+        println!(
+            "{}",
+            json!({"scene_id": scene.id.0, "cached": imported.cached, "parts": parts_json(scene, &meshed.stats)})
+        );
     } else {
         println!(
             "scene {}{}",
-            r.scene_id,
-            if r.cached { " (from cache)" } else { "" }
+            scene.id,
+            if imported.cached { " (from cache)" } else { "" }
         );
-        print_parts(&r.parts);
+        print_parts(scene, &meshed.stats);
     }
     Ok(())
 }
 
-pub fn scenes(b: &mut Backend, a: &JsonArgs) -> Result<(), Failure> {
-    let scenes = b.scenes()?;
+/// Every scene in the cache.
+pub fn scenes(c: &mut dyn Client, a: &JsonArgs) -> Result<(), Failure> {
+    let scenes = c.scenes()?;
     if a.json {
         let list: Vec<_> = scenes
             .iter()
-            .map(|(id, file, parts, nodes)| serde_json::json!({"scene_id": id, "file": file, "parts": parts, "nodes": nodes}))
+            .map(|s| json!({"scene_id": s.id.0, "file": s.source_name, "parts": s.parts, "nodes": s.nodes}))
             .collect();
-        println!("{}", serde_json::json!({ "scenes": list }));
+        println!("{}", json!({ "scenes": list }));
     } else {
-        for (id, file, parts, nodes) in scenes {
-            println!("{id}  {file}  ({parts} parts, {nodes} nodes)");
+        for s in scenes {
+            println!(
+                "{}  {}  ({} parts, {} nodes)",
+                s.id, s.source_name, s.parts, s.nodes
+            );
         }
     }
     Ok(())
 }
 
-pub fn stats(b: &mut Backend, a: &StatsArgs) -> Result<(), Failure> {
-    let s = b.stats(&a.scene)?;
+/// Counts for a whole scene.
+pub fn stats(c: &mut dyn Client, a: &StatsArgs) -> Result<(), Failure> {
+    let scene = c.scene(&a.scene)?;
+    let s = c.stats(&scene, &Selector::All)?;
     if a.json {
-        println!("{}", s.json());
+        println!(
+            "{}",
+            json!({
+                "parts": s.parts, "instances": s.instances, "triangles": s.triangles,
+                "vertices": s.vertices, "untessellated": s.untessellated,
+                "per_part": parts_json(&scene, &s),
+            })
+        );
     } else {
         println!(
             "{} parts, {} instances, {} triangles, {} vertices{}",
@@ -64,29 +117,46 @@ pub fn stats(b: &mut Backend, a: &StatsArgs) -> Result<(), Failure> {
                 String::new()
             }
         );
-        print_parts(&s.per_part);
+        print_parts(&scene, &s);
     }
     Ok(())
 }
 
+/// Gives the selected parts new parameters (or keeps theirs) and meshes them.
 pub fn retessellate(
-    b: &mut Backend,
+    c: &mut dyn Client,
     a: &RetessellateArgs,
-    progress: &Progress,
+    ui: &Ui,
+    root: &Progress,
 ) -> Result<(), Failure> {
-    let params = if a.mesh.any() {
-        Some(a.mesh.params()?)
-    } else {
-        None
+    let change = PartChange {
+        params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
+        uv: None,
     };
-    let r = b.retessellate(&a.scene, &a.select.selector(), params, progress)?;
+    let scene = c.scene(&a.scene)?;
+    let bar = ui.parts(scene.prototypes.len(), "tessellating");
+    let r = c.tessellate(
+        &scene,
+        &a.select.selector(),
+        &change,
+        root,
+        &|done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64)
+        },
+    );
+    bar.finish_and_clear();
+    let r = r?;
     if a.json {
-        println!("{}", r.json());
+        println!(
+            "{}",
+            json!({"parts": parts_json(&scene, &r.stats), "failures": r.failures, "seconds": r.seconds})
+        );
     } else {
-        println!("{} part(s) in {:.2} s", r.parts.len(), r.seconds);
-        print_parts(&r.parts);
+        println!("{} part(s) in {:.2} s", r.stats.per_part.len(), r.seconds);
+        print_parts(&scene, &r.stats);
         for f in &r.failures {
-            eprintln!("warning: {f}");
+            ui.warn(f);
         }
     }
     Ok(())

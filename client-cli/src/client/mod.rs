@@ -1,0 +1,112 @@
+//! Where a command's work happens: [`Embedded`] runs the engine in this process, [`Remote`]
+//! asks a `cadmeshd`. Both implement [`Client`] and answer in the engine's own types (the remote
+//! side translates the wire once, through `cadmesh_proto::convert`), so each command is
+//! written once and prints through one code path whichever way it ran.
+//!
+//! Progress and Ctrl-C behave the same on both sides: every call takes the command's
+//! [`Progress`]; embedded, the engine checks it; remote, the call is dropped when it says stop
+//! (the daemon sees its client go and cancels the work) and the daemon's progress events are
+//! reported through it.
+
+mod embedded;
+mod remote;
+
+pub use embedded::Embedded;
+pub use remote::Remote;
+
+use crate::failure::Failure;
+use cadmesh_engine::engine::{ChartEdit, Imported};
+use cadmesh_engine::export::Format;
+use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::progress::Progress;
+use cadmesh_engine::scene::Scene;
+use cadmesh_engine::select::Selector;
+use cadmesh_engine::stats::Stats;
+use cadmesh_engine::store::SceneListing;
+use cadmesh_engine::tessellation::TessellationParams;
+use cadmesh_engine::uv::{PartCharts, UvChange};
+use cadmesh_geometry::mesh::Mesh;
+use std::path::Path;
+
+/// What to change on the selected parts before meshing them.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PartChange {
+    /// New tessellation parameters; `None` keeps each part's.
+    pub params: Option<TessellationParams>,
+    /// New UV settings; `None` keeps each part's.
+    pub uv: Option<UvChange>,
+}
+
+/// What meshing a selection did.
+#[derive(Debug, Clone, Default)]
+pub struct Tessellated {
+    /// Counts of the selected parts at their new settings.
+    pub stats: Stats,
+    /// Parts that could not be meshed, each message naming the part.
+    pub failures: Vec<String>,
+    /// Notes worth showing (faces the mesher gave up on), each naming the part.
+    pub warnings: Vec<String>,
+    /// Parts meshed now and parts taken from the cache.
+    pub meshed: usize,
+    /// See `meshed`.
+    pub cached: usize,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// `on_part(done, total)` as parts finish meshing.
+pub type OnPart<'a> = &'a (dyn Fn(usize, usize) + Sync);
+
+/// The operations the commands are made of.
+pub trait Client {
+    /// Imports `path` through the cache.
+    fn import(
+        &mut self,
+        path: &Path,
+        options: &ImportOptions,
+        progress: &Progress,
+    ) -> Result<Imported, Failure>;
+
+    /// Every scene in the cache.
+    fn scenes(&mut self) -> Result<Vec<SceneListing>, Failure>;
+
+    /// The scene with id `id`.
+    fn scene(&mut self, id: &str) -> Result<Scene, Failure>;
+
+    /// Applies `change` to the parts `selector` picks in `scene`, and meshes them (from the
+    /// cache where it can).
+    fn tessellate(
+        &mut self,
+        scene: &Scene,
+        selector: &Selector,
+        change: &PartChange,
+        progress: &Progress,
+        on_part: OnPart,
+    ) -> Result<Tessellated, Failure>;
+
+    /// Counts for the parts `selector` picks, at their current settings, without meshing.
+    fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure>;
+
+    /// Writes `scene` as `format` to `out`, each part at its own settings.
+    fn export(
+        &mut self,
+        scene: &Scene,
+        format: Format,
+        out: &mut std::fs::File,
+        progress: &Progress,
+    ) -> Result<(), Failure>;
+
+    /// Prototype `part`'s mesh at its current settings.
+    fn mesh(&mut self, scene: &Scene, part: usize, progress: &Progress) -> Result<Mesh, Failure>;
+
+    /// Prototype `part`'s charts, after applying `options` and then `edit` (a refused merge
+    /// changes nothing and fails). Asking for a part's charts turns its UVs on.
+    fn charts(
+        &mut self,
+        scene: &Scene,
+        part: usize,
+        options: Option<&UvChange>,
+        edit: Option<&ChartEdit>,
+        progress: &Progress,
+    ) -> Result<PartCharts, Failure>;
+}

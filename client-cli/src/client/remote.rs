@@ -1,0 +1,497 @@
+//! A `cadmeshd` over gRPC (plain or TLS, with an optional bearer token). Every answer is
+//! translated into engine types here, once.
+
+use super::{Client, OnPart, PartChange, Tessellated};
+use crate::failure::{
+    status_failure, Failure, EXIT_INTERRUPTED, EXIT_OUTPUT, EXIT_SERVER, EXIT_USAGE,
+};
+use cadmesh_engine::engine::{ChartEdit, Imported};
+use cadmesh_engine::export::Format;
+use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::progress::Progress;
+use cadmesh_engine::scene::Scene;
+use cadmesh_engine::select::Selector;
+use cadmesh_engine::stats::Stats;
+use cadmesh_engine::store::SceneListing;
+use cadmesh_engine::uv::{PartCharts, UvChange};
+use cadmesh_geometry::mesh::Mesh;
+use cadmesh_proto::convert;
+use cadmesh_proto::v1 as pb;
+use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
+use std::future::Future;
+use std::io::Write;
+use std::path::Path;
+use std::time::{Duration, Instant};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use tonic::Streaming;
+
+/// Upload chunks: well under gRPC's default 4 MiB message limit.
+const CHUNK: usize = 64 * 1024;
+/// How often a call checks whether the command was interrupted.
+const STOP_CHECK: Duration = Duration::from_millis(50);
+
+/// A [`Client`] talking to a cadmeshd.
+pub struct Remote {
+    rt: tokio::runtime::Runtime,
+    client: CadmeshClient<Channel>,
+    token: Option<String>,
+    url: String,
+}
+
+impl Remote {
+    /// Connects to `url`; `https://` URLs use TLS, trusting `ca_cert` (PEM) when given and the
+    /// public web roots otherwise.
+    pub fn connect(
+        url: &str,
+        token: Option<String>,
+        ca_cert: Option<&Path>,
+    ) -> Result<Remote, Failure> {
+        let unreachable = |e: &dyn std::fmt::Display| {
+            Failure::new(EXIT_SERVER, format!("cannot reach cadmeshd at {url}: {e}"))
+        };
+        let mut endpoint = Endpoint::from_shared(url.to_owned())
+            .map_err(|e| Failure::new(EXIT_USAGE, format!("--server {url}: not a URL ({e})")))?;
+        if url.starts_with("https://") {
+            let mut tls = ClientTlsConfig::new();
+            tls = match ca_cert {
+                Some(path) => {
+                    let pem = std::fs::read(path).map_err(|e| {
+                        Failure::new(EXIT_USAGE, format!("--ca-cert {}: {e}", path.display()))
+                    })?;
+                    tls.ca_certificate(Certificate::from_pem(pem))
+                }
+                None => tls.with_webpki_roots(),
+            };
+            endpoint = endpoint.tls_config(tls).map_err(|e| unreachable(&e))?;
+        } else if ca_cert.is_some() {
+            return Err(Failure::new(
+                EXIT_USAGE,
+                format!("--ca-cert is for TLS: use an https:// URL, not {url}"),
+            ));
+        }
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .map_err(|e| {
+                Failure::new(EXIT_SERVER, format!("cannot start the client runtime: {e}"))
+            })?;
+        let channel = rt
+            .block_on(endpoint.connect())
+            .map_err(|e| unreachable(&DisplayChain(&e)))?;
+        Ok(Remote {
+            rt,
+            client: CadmeshClient::new(channel),
+            token,
+            url: url.to_owned(),
+        })
+    }
+
+    fn request<T>(&self, message: T) -> tonic::Request<T> {
+        let mut request = tonic::Request::new(message);
+        if let Some(token) = &self.token {
+            if let Ok(value) = format!("Bearer {token}").parse() {
+                request.metadata_mut().insert("authorization", value);
+            }
+        }
+        request
+    }
+
+    /// Runs `call` until it ends or `progress` says stop; stopping drops the call, which
+    /// cancels it on the daemon (it sees its client go).
+    fn run<T>(
+        &self,
+        progress: &Progress,
+        call: impl Future<Output = Result<T, Failure>>,
+    ) -> Result<T, Failure> {
+        self.rt.block_on(async {
+            let stopped = async {
+                while !progress.should_stop() {
+                    tokio::time::sleep(STOP_CHECK).await;
+                }
+            };
+            tokio::select! {
+                result = call => result,
+                () = stopped => Err(Failure::new(
+                    EXIT_INTERRUPTED,
+                    format!("interrupted; {} cancels the work", self.url),
+                )),
+            }
+        })
+    }
+
+    /// Uploads `path` and waits for the import.
+    fn upload(
+        &self,
+        path: &Path,
+        codepage: &str,
+        progress: &Progress,
+    ) -> Result<pb::ImportResult, Failure> {
+        let data = std::fs::read(path).map_err(|e| {
+            Failure::new(
+                crate::failure::EXIT_INPUT,
+                format!("cannot read {}: {e}", path.display()),
+            )
+        })?;
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let header = pb::UploadChunk {
+            body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
+                file_name: name,
+                size: data.len() as u64,
+                codepage: codepage.to_owned(),
+            })),
+        };
+        let chunks = std::iter::once(header).chain(
+            data.chunks(CHUNK)
+                .map(|c| pb::UploadChunk {
+                    body: Some(pb::upload_chunk::Body::Data(c.to_vec())),
+                })
+                .collect::<Vec<_>>(),
+        );
+        let request = self.request(tokio_stream::iter(chunks));
+        let mut client = self.client.clone();
+        self.run(progress, async move {
+            let events = client
+                .import_upload(request)
+                .await
+                .map_err(status_failure)?
+                .into_inner();
+            until_result(events, progress, &|_, _| {}).await
+        })
+    }
+
+    fn scene_parts(scene: &Scene, part: usize) -> pb::PartRef {
+        pb::PartRef {
+            scene_id: scene.id.0.clone(),
+            part_id: scene.prototypes[part].id.0.clone(),
+        }
+    }
+}
+
+impl Client for Remote {
+    fn import(
+        &mut self,
+        path: &Path,
+        options: &ImportOptions,
+        progress: &Progress,
+    ) -> Result<Imported, Failure> {
+        let started = Instant::now();
+        let codepage = options.codepage.map_or("", |c| c.name());
+        let result = self.upload(path, codepage, progress)?;
+        let scene = result.scene.as_ref().ok_or_else(|| {
+            Failure::new(
+                EXIT_SERVER,
+                format!("{} answered an import without a scene", self.url),
+            )
+        })?;
+        Ok(Imported {
+            scene: convert::scene_from_pb(scene),
+            cached: result.cached,
+            elapsed: started.elapsed(),
+            // The daemon's workers keep the kernel's phases in its log.
+            phases: Vec::new(),
+        })
+    }
+
+    fn scenes(&mut self) -> Result<Vec<SceneListing>, Failure> {
+        let request = self.request(pb::ListScenesRequest {});
+        let mut client = self.client.clone();
+        let listed = self.run(&Progress::silent(), async move {
+            client.list_scenes(request).await.map_err(status_failure)
+        })?;
+        Ok(listed
+            .into_inner()
+            .scenes
+            .into_iter()
+            .map(|s| SceneListing {
+                id: cadmesh_engine::scene::SceneId(s.scene_id),
+                source_name: s.source_name,
+                parts: s.parts as usize,
+                nodes: s.nodes as usize,
+            })
+            .collect())
+    }
+
+    fn scene(&mut self, id: &str) -> Result<Scene, Failure> {
+        let request = self.request(pb::SceneRef {
+            scene_id: id.to_owned(),
+        });
+        let mut client = self.client.clone();
+        let scene = self.run(&Progress::silent(), async move {
+            client.get_scene(request).await.map_err(status_failure)
+        })?;
+        Ok(convert::scene_from_pb(&scene.into_inner()))
+    }
+
+    fn tessellate(
+        &mut self,
+        scene: &Scene,
+        selector: &Selector,
+        change: &PartChange,
+        progress: &Progress,
+        on_part: OnPart,
+    ) -> Result<Tessellated, Failure> {
+        let request = self.request(pb::TessellateRequest {
+            scene_id: scene.id.0.clone(),
+            selector: Some(convert::selector_to_pb(selector)),
+            params: change.params.as_ref().map(convert::params_to_pb),
+            uv: change.uv.as_ref().map(convert::uv_change_to_pb),
+        });
+        let mut client = self.client.clone();
+        let r = self.run(progress, async move {
+            let events = client
+                .tessellate(request)
+                .await
+                .map_err(status_failure)?
+                .into_inner();
+            until_result(events, progress, on_part).await
+        })?;
+        Ok(Tessellated {
+            stats: convert::stats_from_pb(scene, &r.parts),
+            failures: r.failures,
+            warnings: r.warnings,
+            meshed: r.meshed as usize,
+            cached: r.cached as usize,
+            seconds: r.seconds,
+        })
+    }
+
+    fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure> {
+        let request = self.request(pb::StatsRequest {
+            scene_id: scene.id.0.clone(),
+            selector: Some(convert::selector_to_pb(selector)),
+        });
+        let mut client = self.client.clone();
+        let s = self
+            .run(&Progress::silent(), async move {
+                client.get_stats(request).await.map_err(status_failure)
+            })?
+            .into_inner();
+        let mut stats = convert::stats_from_pb(scene, &s.per_part);
+        stats.untessellated = s.untessellated;
+        Ok(stats)
+    }
+
+    fn export(
+        &mut self,
+        scene: &Scene,
+        format: Format,
+        out: &mut std::fs::File,
+        progress: &Progress,
+    ) -> Result<(), Failure> {
+        let request = self.request(pb::ExportRequest {
+            scene_id: scene.id.0.clone(),
+            format: match format {
+                Format::Fbx => pb::Format::Fbx,
+                Format::Glb => pb::Format::Glb,
+            } as i32,
+        });
+        let mut client = self.client.clone();
+        let (header, bytes) = self.run(progress, async move {
+            let chunks = client
+                .export(request)
+                .await
+                .map_err(status_failure)?
+                .into_inner();
+            download(chunks, progress).await
+        })?;
+        if header.size != bytes.len() as u64 {
+            return Err(Failure::new(EXIT_SERVER, "the export stream ended early"));
+        }
+        out.write_all(&bytes)
+            .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write the output: {e}")))
+    }
+
+    fn mesh(&mut self, scene: &Scene, part: usize, progress: &Progress) -> Result<Mesh, Failure> {
+        let request = self.request(Self::scene_parts(scene, part));
+        let mut client = self.client.clone();
+        let (header, bytes) = self.run(progress, async move {
+            let chunks = client
+                .fetch_mesh(request)
+                .await
+                .map_err(status_failure)?
+                .into_inner();
+            download(chunks, progress).await
+        })?;
+        convert::mesh_from_payload(&header, &bytes)
+            .map_err(|e| Failure::new(EXIT_SERVER, format!("{}: {e}", self.url)))
+    }
+
+    fn charts(
+        &mut self,
+        scene: &Scene,
+        part: usize,
+        options: Option<&UvChange>,
+        edit: Option<&ChartEdit>,
+        progress: &Progress,
+    ) -> Result<PartCharts, Failure> {
+        use pb::edit_charts_request::Edit;
+        let at = Self::scene_parts(scene, part);
+        let mut client = self.client.clone();
+        let charts = if options.is_none() && edit.is_none() {
+            let request = self.request(at);
+            self.run(progress, async move {
+                client.get_charts(request).await.map_err(status_failure)
+            })?
+        } else {
+            let request = self.request(pb::EditChartsRequest {
+                scene_id: at.scene_id,
+                part_id: at.part_id,
+                edit: edit.map(|e| match e {
+                    ChartEdit::Merge(ids) => Edit::Merge(pb::ChartIds { ids: ids.clone() }),
+                    ChartEdit::Split(ids) => Edit::Split(pb::ChartIds { ids: ids.clone() }),
+                    ChartEdit::Reset => Edit::Reset(true),
+                }),
+                options: options.map(convert::uv_change_to_pb),
+            });
+            self.run(progress, async move {
+                client.edit_charts(request).await.map_err(status_failure)
+            })?
+        };
+        Ok(convert::charts_from_pb(part, &charts.into_inner()))
+    }
+}
+
+/// One message of a streamed answer: progress, or the result.
+enum Step<R> {
+    Progress(pb::Progress),
+    Result(R),
+    Nothing,
+}
+
+/// Answers that stream progress events and end with one result.
+trait Streamed {
+    type Result;
+    fn step(self) -> Step<Self::Result>;
+}
+
+impl Streamed for pb::ImportEvent {
+    type Result = pb::ImportResult;
+    fn step(self) -> Step<pb::ImportResult> {
+        use pb::import_event::Body;
+        match self.body {
+            Some(Body::Progress(p)) => Step::Progress(p),
+            Some(Body::Result(r)) => Step::Result(r),
+            None => Step::Nothing,
+        }
+    }
+}
+
+impl Streamed for pb::TessellateEvent {
+    type Result = pb::TessellateResult;
+    fn step(self) -> Step<pb::TessellateResult> {
+        use pb::tessellate_event::Body;
+        match self.body {
+            Some(Body::Progress(p)) => Step::Progress(p),
+            Some(Body::Result(r)) => Step::Result(r),
+            None => Step::Nothing,
+        }
+    }
+}
+
+/// Reports a daemon's progress event: part counts to `on_part`, phases to `progress`.
+fn relay(p: &pb::Progress, progress: &Progress, on_part: OnPart) {
+    if p.total > 0 {
+        on_part(p.done as usize, p.total as usize);
+    } else {
+        progress.report(&p.phase, p.fraction);
+    }
+}
+
+/// Reads `events` to their result, relaying progress.
+async fn until_result<E: Streamed>(
+    mut events: Streaming<E>,
+    progress: &Progress,
+    on_part: OnPart<'_>,
+) -> Result<E::Result, Failure> {
+    while let Some(e) = events.message().await.map_err(status_failure)? {
+        match e.step() {
+            Step::Progress(p) => relay(&p, progress, on_part),
+            Step::Result(r) => return Ok(r),
+            Step::Nothing => {}
+        }
+    }
+    Err(Failure::new(
+        EXIT_SERVER,
+        "the daemon ended the call without a result",
+    ))
+}
+
+/// One message of a download: progress, the header, or bytes.
+enum Piece<H> {
+    Progress(pb::Progress),
+    Header(H),
+    Data(Vec<u8>),
+    Nothing,
+}
+
+/// Answers that stream progress, then a header and the bytes in chunks.
+trait Download {
+    type Header;
+    fn piece(self) -> Piece<Self::Header>;
+}
+
+impl Download for pb::FileChunk {
+    type Header = pb::FileHeader;
+    fn piece(self) -> Piece<pb::FileHeader> {
+        use pb::file_chunk::Body;
+        match self.body {
+            Some(Body::Progress(p)) => Piece::Progress(p),
+            Some(Body::Header(h)) => Piece::Header(h),
+            Some(Body::Data(d)) => Piece::Data(d),
+            None => Piece::Nothing,
+        }
+    }
+}
+
+impl Download for pb::MeshChunk {
+    type Header = pb::MeshHeader;
+    fn piece(self) -> Piece<pb::MeshHeader> {
+        use pb::mesh_chunk::Body;
+        match self.body {
+            Some(Body::Progress(p)) => Piece::Progress(p),
+            Some(Body::Header(h)) => Piece::Header(h),
+            Some(Body::Data(d)) => Piece::Data(d),
+            None => Piece::Nothing,
+        }
+    }
+}
+
+/// Reads a download to its end: the header and every byte after it.
+async fn download<D: Download>(
+    mut chunks: Streaming<D>,
+    progress: &Progress,
+) -> Result<(D::Header, Vec<u8>), Failure> {
+    let mut header = None;
+    let mut bytes = Vec::new();
+    while let Some(c) = chunks.message().await.map_err(status_failure)? {
+        match c.piece() {
+            Piece::Progress(p) => relay(&p, progress, &|_, _| {}),
+            Piece::Header(h) => header = Some(h),
+            Piece::Data(d) => bytes.extend(d),
+            Piece::Nothing => {}
+        }
+    }
+    let header =
+        header.ok_or_else(|| Failure::new(EXIT_SERVER, "the download ended before its header"))?;
+    Ok((header, bytes))
+}
+
+/// An error with its sources ("transport error: tls handshake: invalid certificate"): tonic's
+/// top-level message alone says only "transport error".
+pub(crate) struct DisplayChain<'a>(pub &'a dyn std::error::Error);
+
+impl std::fmt::Display for DisplayChain<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)?;
+        let mut source = self.0.source();
+        while let Some(e) = source {
+            write!(f, ": {e}")?;
+            source = e.source();
+        }
+        Ok(())
+    }
+}
