@@ -39,6 +39,7 @@ async fn tessellate(
             angular_tolerance: angle,
             min_edge_length: 0.0,
         }),
+        uv: None,
     };
     let mut events = c.tessellate(request).await?.into_inner();
     let mut result = None;
@@ -219,6 +220,10 @@ async fn a_designer_tunes_one_part_and_exports() {
                 assert!(d.len() <= 64 * 1024);
                 bytes.extend(d)
             }
+            pb::file_chunk::Body::Progress(p) => {
+                assert!(header.is_none(), "progress comes before the file");
+                assert!(p.done <= p.total);
+            }
         }
     }
     let header = header.expect("header first");
@@ -328,6 +333,7 @@ async fn a_request_over_its_budget_fails_and_the_daemon_goes_on() {
             angular_tolerance: 1.0,
             min_edge_length: 0.0,
         }),
+        uv: None,
     };
     let started = std::time::Instant::now();
     let mut events = c.tessellate(request).await.unwrap().into_inner();

@@ -43,6 +43,7 @@ async fn tessellate_all(
             angular_tolerance: 20.0,
             min_edge_length: 0.0,
         }),
+        uv: None,
     };
     let mut events = c.tessellate(request).await?.into_inner();
     while let Some(e) = events.message().await? {

@@ -180,7 +180,9 @@ fn merging_two_adjacent_charts_gives_one_and_repacking_keeps_the_invariants() {
         "--merge",
         &bad,
     ]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    // A merge that would fold is an input that cannot be used as asked: exit 3 embedded, as
+    // FAILED_PRECONDITION (also 3) through the daemon.
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     assert!(stderr(&o).contains("nothing changed"), "{}", stderr(&o));
     let unchanged = uv_json(data.path(), &file, &["--part", &id]);
     assert_eq!(
