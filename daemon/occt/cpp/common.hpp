@@ -44,6 +44,12 @@ class SinkProgress : public Message_ProgressIndicator {
   std::atomic<bool> stopped_{false};
 };
 
+// Thrown when the progress said stop (cancelled, or a time budget ran out). The bridge's entry
+// points catch it and answer with `stopped = true` in their result, so Rust learns of a stop
+// from a flag, never from an error's text. Deliberately not a std::exception: nothing on the
+// way out may mistake it for a failure and catch it as one.
+struct Stopped {};
+
 // The message of an OCCT exception, with its type name when the message is empty.
 inline std::string failure_message(const Standard_Failure& e) {
   std::string msg = e.GetMessageString() ? e.GetMessageString() : "";

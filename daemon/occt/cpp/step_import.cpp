@@ -13,6 +13,11 @@
 #include <StepData_StepModel.hxx>
 #include <StepGeom_GeomRepContextAndGlobUnitAssCtxAndGlobUncertaintyAssCtx.hxx>
 #include <XSControl_WorkSession.hxx>
+#include <XSControl_TransferReader.hxx>
+#include <Interface_Check.hxx>
+#include <Interface_CheckIterator.hxx>
+#include <Interface_InterfaceModel.hxx>
+#include <TCollection_HAsciiString.hxx>
 #include <ShapeFix_Shape.hxx>
 #include <ShapeFix_Solid.hxx>
 #include <ShapeFix_Wire.hxx>
@@ -153,7 +158,7 @@ class Walker {
   // `label` is the referred shape (prototype or assembly); `occurrence` the reference label that
   // placed it, null for a root.
   void visit(const TDF_Label& label, const TDF_Label& occurrence, int parent, const TopLoc_Location& loc) {
-    if (progress_.should_stop()) throw std::runtime_error("cancelled");
+    if (progress_.should_stop()) throw Stopped{};
     XNode node;
     node.parent = parent;
     node.name = name_of(label);
@@ -221,14 +226,21 @@ class Walker {
         }
       }
     }
-    std::vector<std::string> errors(n);
+    std::vector<std::string> errors(n), notes(n);
     auto one = [&](int i) {
       if (progress_.should_stop()) return;
+      // Healing is a repair, not a requirement: a part it fails on is kept as the file has it.
       try {
         Handle(ShapeBuild_ReShape) history;
         const TopoDS_Shape healed = heal_shape(shapes_of_[i], precision_, history);
         if (!history.IsNull()) remap_face_colors(shapes_of_[i], healed, history, out_.prototypes[i].face_colors);
         shapes_of_[i] = healed;
+      } catch (const Standard_Failure& e) {
+        notes[i] = failure_message(e);
+      } catch (const std::exception& e) {
+        notes[i] = e.what();
+      }
+      try {
         out_.prototypes[i].brep = encode_shape(shapes_of_[i]);
         describe_shape(shapes_of_[i], out_.prototypes[i]);
       } catch (const Standard_Failure& e) {
@@ -241,9 +253,13 @@ class Walker {
     for (int i = 0; i < n; ++i) (shared[i] ? serial : parallel).push_back(i);
     OSD_Parallel::For(0, static_cast<int>(parallel.size()), [&](int k) { one(parallel[k]); });
     for (int i : serial) one(i);
-    if (progress_.should_stop()) throw std::runtime_error("cancelled");
+    if (progress_.should_stop()) throw Stopped{};
     for (int i = 0; i < n; ++i) {
-      if (!errors[i].empty()) throw std::runtime_error("part " + std::string(out_.prototypes[i].entry) + ": " + errors[i]);
+      std::string name;
+      for (uint16_t c : out_.prototypes[i].name) name.push_back(c < 0x80 ? static_cast<char>(c) : '?');
+      const std::string part = "part '" + name + "' (" + std::string(out_.prototypes[i].entry) + ")";
+      if (!errors[i].empty()) throw std::runtime_error(part + ": " + errors[i]);
+      if (!notes[i].empty()) out_.warnings.push_back(rust::String::lossy(part + ": shape healing failed (" + notes[i] + "); kept as the file has it"));
     }
   }
 
@@ -336,6 +352,38 @@ class Walker {
   double precision_ = 1e-7;
 };
 
+// The translator's messages about the file, one line each, naming the entity ("#1234
+// StepShape_AdvancedFace"); at most kMaxChecks per phase, then a count of the rest.
+constexpr int kMaxChecks = 40;
+
+void append_checks(const Interface_CheckIterator& checks, const Handle(Interface_InterfaceModel)& model,
+                   const char* phase, rust::Vec<rust::String>& out) {
+  int shown = 0, more = 0;
+  for (checks.Start(); checks.More(); checks.Next()) {
+    const Handle(Interface_Check)& check = checks.Value();
+    if (check.IsNull()) continue;
+    const int number = checks.Number();
+    std::string where = "file";
+    if (number > 0 && !model.IsNull() && number <= model->NbEntities()) {
+      const Handle(Standard_Transient) entity = model->Value(number);
+      const Handle(TCollection_HAsciiString) label = entity.IsNull() ? nullptr : model->StringLabel(entity);
+      where = label.IsNull() ? "entity " + std::to_string(number) : std::string(label->ToCString());
+      if (!entity.IsNull()) where += std::string(" ") + entity->DynamicType()->Name();
+    }
+    auto add = [&](const char* kind, Standard_CString text) {
+      if (shown < kMaxChecks) {
+        out.push_back(rust::String::lossy(std::string(phase) + ", " + where + ": " + kind + ": " + (text ? text : "")));
+        ++shown;
+      } else {
+        ++more;
+      }
+    };
+    for (int i = 1; i <= check->NbFails(); ++i) add("fail", check->CFail(i));
+    for (int i = 1; i <= check->NbWarnings(); ++i) add("warning", check->CWarning(i));
+  }
+  if (more > 0) out.push_back(rust::String::lossy(std::string(phase) + ": " + std::to_string(more) + " more messages"));
+}
+
 }  // namespace
 
 // The STEP translator reads its settings from process-wide statics (Interface_Static), which
@@ -348,7 +396,20 @@ static std::mutex& step_reader_mutex() {
   return m;
 }
 
+static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress);
+
 XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress) {
+  try {
+    return import_step(data, file_name, progress);
+  } catch (const Stopped&) {
+    XDocument stopped;
+    stopped.unit_to_meter = 0.001;
+    stopped.stopped = true;
+    return stopped;
+  }
+}
+
+static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress) {
   return guarded("STEP import", [&]() {
     std::lock_guard<std::mutex> one_reader(step_reader_mutex());
     const std::string name(file_name);
@@ -368,6 +429,7 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
     disable_transfer_healing();
 
     XDocument out;
+    out.stopped = false;
     auto t0 = std::chrono::steady_clock::now();
     auto lap = [&](const char* phase) {
       const auto t = std::chrono::steady_clock::now();
@@ -382,7 +444,8 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
     if (status != IFSelect_RetDone) {
       throw std::runtime_error("the STEP reader could not parse the file (status " + std::to_string(status) + ")");
     }
-    if (progress.should_stop()) throw std::runtime_error("cancelled");
+    if (progress.should_stop()) throw Stopped{};
+    append_checks(reader.ChangeReader().WS()->ModelCheckList(), reader.ChangeReader().WS()->Model(), "reading", out.warnings);
     lap("parse");
     const double precision = file_precision(reader.ChangeReader());
     TColStd_SequenceOfAsciiString lengths, angles, solid_angles;
@@ -395,7 +458,8 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
     {
       SinkProgress indicator(progress, "transfer");
       const bool ok = reader.Transfer(doc.get(), indicator.Start());
-      if (indicator.stopped()) throw std::runtime_error("cancelled");
+      if (indicator.stopped()) throw Stopped{};
+      append_checks(reader.ChangeReader().WS()->TransferReader()->LastCheckList(), reader.ChangeReader().WS()->Model(), "translation", out.warnings);
       if (!ok) throw std::runtime_error("the STEP file was read but no shape could be translated");
     }
 

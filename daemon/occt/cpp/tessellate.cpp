@@ -109,7 +109,20 @@ std::unique_ptr<XShape> decode_brep(rust::Slice<const uint8_t> brep) {
   });
 }
 
+static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const ProgressSink& progress);
+
 XPartMesh tessellate_shape(XShape& decoded, const XMeshParams& params, const ProgressSink& progress) {
+  try {
+    return mesh_shape(decoded, params, progress);
+  } catch (const Stopped&) {
+    XPartMesh stopped;
+    stopped.failed_faces = 0;
+    stopped.stopped = true;
+    return stopped;
+  }
+}
+
+static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const ProgressSink& progress) {
   return guarded("tessellation", [&]() {
     if (!(params.deflection > 0.0)) throw std::runtime_error("chord tolerance must be positive");
     if (!(params.angle > 0.0)) throw std::runtime_error("angular tolerance must be positive");
@@ -138,11 +151,12 @@ XPartMesh tessellate_shape(XShape& decoded, const XMeshParams& params, const Pro
     {
       SinkProgress indicator(progress, "mesh");
       BRepMesh_IncrementalMesh mesher(shape, mp, indicator.Start());
-      if (indicator.stopped()) throw std::runtime_error("cancelled");
+      if (indicator.stopped()) throw Stopped{};
     }
 
     XPartMesh out;
     out.failed_faces = 0;
+    out.stopped = false;
     TopTools_IndexedMapOfShape faces, edges;
     TopExp::MapShapes(shape, TopAbs_FACE, faces);
     TopExp::MapShapes(shape, TopAbs_EDGE, edges);

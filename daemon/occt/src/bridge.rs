@@ -73,6 +73,9 @@ pub(crate) mod ffi {
         /// Wall time of each phase (parse, transfer, walk, describe), for benchmarks and logs.
         phases: Vec<String>,
         phase_seconds: Vec<f64>,
+        /// The progress said stop (cancelled or out of time) and the import stopped: nothing
+        /// else here is meaningful.
+        stopped: bool,
     }
 
     #[derive(Debug, Clone, Copy)]
@@ -120,6 +123,9 @@ pub(crate) mod ffi {
         edges: Vec<XEdgeNodes>,
         /// Faces that BRepMesh could not triangulate.
         failed_faces: u32,
+        /// The progress said stop (cancelled or out of time) and meshing stopped: nothing else
+        /// here is meaningful.
+        stopped: bool,
     }
 
     /// One part of a generated fixture assembly.

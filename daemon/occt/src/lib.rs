@@ -63,17 +63,17 @@ pub fn occt_version() -> String {
     bridge::ffi::occt_version()
 }
 
-/// The bridge's error as a kernel error. C++ says "cancelled" whenever the progress asked it to
-/// stop; the progress knows whether that was the caller or the time budget.
-fn kernel_error(e: cxx::Exception, progress: &Progress) -> KernelError {
-    let msg = e.what();
-    if msg == "cancelled" || msg.ends_with(": cancelled") {
-        match progress.stop_reason() {
-            Some(StopReason::TimedOut) => KernelError::TimedOut,
-            _ => KernelError::Cancelled,
-        }
-    } else {
-        KernelError::Failed(msg.to_owned())
+/// The bridge's error as a kernel error: OCCT's (or the bridge's) message.
+fn kernel_error(e: cxx::Exception) -> KernelError {
+    KernelError::Failed(e.what().to_owned())
+}
+
+/// A result the bridge flagged as stopped: the progress said stop, and knows whether that was
+/// the caller or the time budget.
+fn stopped(progress: &Progress) -> KernelError {
+    match progress.stop_reason() {
+        Some(StopReason::TimedOut) => KernelError::TimedOut,
+        _ => KernelError::Cancelled,
     }
 }
 
@@ -85,8 +85,10 @@ impl Kernel for OcctKernel {
         progress: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
         let sink = ProgressSink::new(progress);
-        let doc = bridge::ffi::read_step(data, file_name, &sink)
-            .map_err(|e| kernel_error(e, progress))?;
+        let doc = bridge::ffi::read_step(data, file_name, &sink).map_err(kernel_error)?;
+        if doc.stopped {
+            return Err(stopped(progress));
+        }
         Ok(convert::document(doc))
     }
 
@@ -104,19 +106,26 @@ impl Kernel for OcctKernel {
             parallel: params.parallel,
         };
         progress.report("decode", 0.0);
-        let failed = |e| kernel_error(e, progress);
-        let Some(cache) = &self.shapes else {
-            let mut shape = bridge::ffi::decode_brep(brep).map_err(failed)?;
-            let mesh = bridge::ffi::tessellate_shape(shape.pin_mut(), &p, &sink).map_err(failed)?;
-            return Ok(convert::part_mesh(mesh));
+        let mesh = match &self.shapes {
+            None => {
+                let mut shape = bridge::ffi::decode_brep(brep).map_err(kernel_error)?;
+                bridge::ffi::tessellate_shape(shape.pin_mut(), &p, &sink).map_err(kernel_error)?
+            }
+            Some(cache) => {
+                let mut cached = cache.take_or_decode(brep).map_err(kernel_error)?;
+                let mesh = bridge::ffi::tessellate_shape(cached.shape.pin_mut(), &p, &sink);
+                // After a failure or a stop the shape may hold a half-built triangulation: not
+                // worth keeping.
+                if mesh.as_ref().is_ok_and(|m| !m.stopped) {
+                    cache.put_back(cached);
+                }
+                mesh.map_err(kernel_error)?
+            }
         };
-        let mut cached = cache.take_or_decode(brep).map_err(failed)?;
-        let mesh = bridge::ffi::tessellate_shape(cached.shape.pin_mut(), &p, &sink);
-        // After a failure the shape may hold a half-built triangulation: not worth keeping.
-        if mesh.is_ok() {
-            cache.put_back(cached);
+        if mesh.stopped {
+            return Err(stopped(progress));
         }
-        Ok(convert::part_mesh(mesh.map_err(failed)?))
+        Ok(convert::part_mesh(mesh))
     }
 
     fn version(&self) -> String {

@@ -28,6 +28,9 @@ pub struct WorkerCommand {
 
 /// How long a worker that overran its budget gets to stop by itself before it is killed.
 const GRACE: Duration = Duration::from_secs(2);
+/// How long a waiting request goes without looking at its worker's memory and its progress
+/// (cancelled, out of time), at most.
+const CHECK_EVERY: Duration = Duration::from_millis(50);
 
 /// A pool of worker processes implementing [`Kernel`]. Cheap to clone; thread-safe.
 #[derive(Clone)]
@@ -239,8 +242,9 @@ impl WorkerPool {
             }
         }
         let mut overran: Option<Instant> = None;
+        let mut memory_checked = Instant::now();
         loop {
-            match worker.frames.recv_timeout(Duration::from_millis(50)) {
+            match worker.frames.recv_timeout(CHECK_EVERY) {
                 Ok(Ok(Some(response))) if response.id == id => match response.body {
                     Some(response::Body::Progress(p)) => progress.report(&p.phase, p.fraction),
                     Some(body) => {
@@ -261,33 +265,37 @@ impl WorkerPool {
                         "the worker process {how} while {what}"
                     )));
                 }
-                Err(RecvTimeoutError::Timeout) => {
-                    if let Some(limit) = self.inner.memory_limit {
-                        let used = resident_bytes(worker.pid()).unwrap_or(0);
-                        if used > limit {
-                            self.discard(worker);
-                            return Err(KernelError::OutOfMemory {
-                                limit_mb: limit >> 20,
-                                used_mb: used >> 20,
-                            });
-                        }
-                    }
-                    match progress.stop_reason() {
-                        Some(StopReason::Cancelled) => {
-                            self.discard(worker);
-                            return Err(KernelError::Cancelled);
-                        }
-                        Some(StopReason::TimedOut) => {
-                            // The worker stops itself at the same budget; kill it if it cannot.
-                            let since = *overran.get_or_insert_with(Instant::now);
-                            if since.elapsed() > GRACE {
-                                self.discard(worker);
-                                return Err(KernelError::TimedOut);
-                            }
-                        }
-                        None => {}
+                Err(RecvTimeoutError::Timeout) => {}
+            }
+            // On every turn, whatever arrived: a worker that streams progress is watched as
+            // closely as a silent one. Memory is read from /proc at most every CHECK_EVERY.
+            if let Some(limit) = self.inner.memory_limit {
+                if memory_checked.elapsed() >= CHECK_EVERY {
+                    memory_checked = Instant::now();
+                    let used = resident_bytes(worker.pid()).unwrap_or(0);
+                    if used > limit {
+                        self.discard(worker);
+                        return Err(KernelError::OutOfMemory {
+                            limit_mb: limit >> 20,
+                            used_mb: used >> 20,
+                        });
                     }
                 }
+            }
+            match progress.stop_reason() {
+                Some(StopReason::Cancelled) => {
+                    self.discard(worker);
+                    return Err(KernelError::Cancelled);
+                }
+                Some(StopReason::TimedOut) => {
+                    // The worker stops itself at the same budget; kill it if it cannot.
+                    let since = *overran.get_or_insert_with(Instant::now);
+                    if since.elapsed() > GRACE {
+                        self.discard(worker);
+                        return Err(KernelError::TimedOut);
+                    }
+                }
+                None => {}
             }
         }
     }
