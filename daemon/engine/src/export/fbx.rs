@@ -43,6 +43,22 @@ fn err(e: fbxcel::writer::v7400::binary::Error) -> ExportError {
     }
 }
 
+/// The kinds of FBX object, each with its own id range.
+#[derive(Clone, Copy)]
+enum ObjectKind {
+    Geometry = 1,
+    Model = 2,
+    NodeAttribute = 3,
+    Material = 4,
+}
+
+/// The id of the `index`-th object of `kind`: the kind in the bits above 2^40, the index
+/// below, so ids of different kinds never meet (an index would need a trillion objects to
+/// reach the next kind) and none is 0, the scene root's.
+fn object_id(kind: ObjectKind, index: usize) -> i64 {
+    ((kind as i64) << 40) | (index as i64 & ((1 << 40) - 1))
+}
+
 /// Writes `scene` (resolved with centimetres as output unit) as FBX 7.4 binary to `out`.
 pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), ExportError> {
     let mut w = Writer::new(out, FbxVersion::V7_4).map_err(err)?;
@@ -52,10 +68,10 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
     node0(&mut w, "References", |_| Ok(()))?;
 
     // Object ids: stable per position, so the same scene writes the same file.
-    let geometry_id = |m: usize| 1_000_000 + m as i64;
-    let model_id = |n: usize| 2_000_000 + n as i64;
-    let attribute_id = |n: usize| 3_000_000 + n as i64;
-    let material_id = |m: usize| 4_000_000 + m as i64;
+    let geometry_id = |m: usize| object_id(ObjectKind::Geometry, m);
+    let model_id = |n: usize| object_id(ObjectKind::Model, n);
+    let attribute_id = |n: usize| object_id(ObjectKind::NodeAttribute, n);
+    let material_id = |m: usize| object_id(ObjectKind::Material, m);
     let null_nodes = scene.nodes.iter().filter(|n| n.mesh.is_none()).count();
 
     definitions(
@@ -597,6 +613,19 @@ pub fn decompose(t: &Transform) -> ([f64; 3], [f64; 3], [f64; 3]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn object_ids_of_different_kinds_never_collide() {
+        use ObjectKind::*;
+        let mut seen = std::collections::HashSet::new();
+        for kind in [Geometry, Model, NodeAttribute, Material] {
+            for index in [0, 1, 999_999, 1_000_000, 2_000_001, 3_999_999, 50_000_000] {
+                let id = object_id(kind, index);
+                assert!(id > 0);
+                assert!(seen.insert(id), "{id} twice");
+            }
+        }
+    }
 
     fn euler_xyz(deg: [f64; 3]) -> [[f64; 3]; 3] {
         let [x, y, z] = deg.map(f64::to_radians);
