@@ -43,7 +43,9 @@ pub fn exit_code(kind: ErrorKind) -> i32 {
     match kind {
         ErrorKind::BadArgument => EXIT_USAGE,
         ErrorKind::NotFound | ErrorKind::Denied | ErrorKind::BadInput => EXIT_INPUT,
-        ErrorKind::Exhausted | ErrorKind::TooSlow | ErrorKind::Failed => EXIT_CONVERT,
+        ErrorKind::Exhausted | ErrorKind::TooSlow | ErrorKind::Failed | ErrorKind::Superseded => {
+            EXIT_CONVERT
+        }
         ErrorKind::Cache => EXIT_CACHE,
         ErrorKind::Cancelled => EXIT_INTERRUPTED,
     }

@@ -18,8 +18,9 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// Starts `cadmeshd` on a free loopback port with two workers, `data` as its cache, and
-    /// the generated (and, when present, the shared) fixtures allowed; `extra` flags last.
+    /// Starts `cadmeshd` on a free loopback port with two workers (unless `extra` says
+    /// `--workers`), `data` as its cache, and the generated (and, when present, the shared)
+    /// fixtures allowed; `extra` flags last.
     pub fn start(data: &Path, extra: &[&str]) -> Daemon {
         let bin = crate::cadmesh_bin().with_file_name("cadmeshd");
         let log = data.join("cadmeshd.log");
@@ -27,9 +28,10 @@ impl Daemon {
         let mut allowed = vec![fixture("")];
         allowed.extend(shared_root());
         let mut command = Command::new(bin);
-        command
-            .args(["--listen", "127.0.0.1:0", "--workers", "2", "--data-dir"])
-            .arg(data);
+        command.args(["--listen", "127.0.0.1:0", "--data-dir"]).arg(data);
+        if !extra.contains(&"--workers") {
+            command.args(["--workers", "2"]);
+        }
         for dir in &allowed {
             command.arg("--allow-dir").arg(dir);
         }

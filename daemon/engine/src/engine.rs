@@ -7,6 +7,7 @@ use crate::import::{build_scene, ImportOptions};
 use crate::kernel::{Kernel, KernelError};
 use crate::progress::{Progress, StopReason};
 use crate::scene::Scene;
+use crate::schedule::{Class, Scheduler, Ticket};
 use crate::source::StepSource;
 use crate::stats::{self, MeshCounts, Stats};
 use crate::store::Store;
@@ -15,11 +16,10 @@ use crate::uv::{UvChange, UvSettings};
 use cadmesh_geometry::mesh::Mesh;
 use cadmesh_geometry::uv;
 use cadmesh_geometry::weld::weld_with_map;
-use rayon::prelude::*;
 use std::io::{Seek, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tracing::{info, info_span};
 
@@ -71,6 +71,8 @@ pub struct TessellationReport {
     pub failures: Vec<String>,
     /// Notes worth showing (failed faces, open shells).
     pub warnings: Vec<String>,
+    /// The UV step's time and work, summed over the parts meshed now.
+    pub uv: cadmesh_geometry::uv::UnwrapProfile,
     /// Wall time.
     pub elapsed: Duration,
 }
@@ -84,16 +86,46 @@ pub struct Engine {
     /// Serializes read-modify-write of scene records: two clients tuning different parts of one
     /// scene at once must both keep their changes.
     scene_writes: Arc<std::sync::Mutex<()>>,
+    /// Who runs next when more units of kernel work wait than there are slots.
+    scheduler: Scheduler,
 }
 
 impl Engine {
-    /// An engine over `kernel` and `store`.
+    /// An engine over `kernel` and `store`, running as many units of kernel work at once as
+    /// the machine has cores.
     pub fn new(kernel: Arc<dyn Kernel>, store: Store, limits: Limits) -> Engine {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+        Engine::with_scheduler(kernel, store, limits, Scheduler::new(cores, usize::MAX))
+    }
+
+    /// An engine whose kernel work takes turns through `scheduler` (its slots should match the
+    /// kernel's own parallelism, e.g. a worker pool's size).
+    pub fn with_scheduler(
+        kernel: Arc<dyn Kernel>,
+        store: Store,
+        limits: Limits,
+        scheduler: Scheduler,
+    ) -> Engine {
         Engine {
             kernel,
             store,
             limits,
             scene_writes: Arc::new(std::sync::Mutex::new(())),
+            scheduler,
+        }
+    }
+
+    /// The scheduler of kernel work.
+    pub fn scheduler(&self) -> &Scheduler {
+        &self.scheduler
+    }
+
+    /// Fails with [`Error::Superseded`] when the request `progress` works for was superseded
+    /// by a newer one with the same key.
+    fn check_current(&self, progress: &Progress) -> Result<()> {
+        match progress.ticket() {
+            Some(t) if self.scheduler.is_superseded(t) => Err(Error::Superseded),
+            _ => Ok(()),
         }
     }
 
@@ -138,10 +170,19 @@ impl Engine {
                 phases: Vec::new(),
             });
         }
+        // An import is one unit of bulk work, whoever asks.
+        let ticket = Ticket {
+            class: Class::Bulk,
+            ..progress.ticket().cloned().unwrap_or_default()
+        };
         let import_progress = progress.child(self.limits.import_time_budget);
         let doc = self
-            .kernel
-            .read_step(&source.data, &source.name, &import_progress)
+            .scheduler
+            .run(&ticket, progress, || {
+                self.kernel
+                    .read_step(&source.data, &source.name, &import_progress)
+            })
+            .map_err(Error::from)?
             .map_err(|e| match stop_error(&import_progress, e) {
                 KernelError::Cancelled => Error::Cancelled,
                 e => Error::Import {
@@ -255,6 +296,8 @@ impl Engine {
         progress: &Progress,
         on_part: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
+        // A request superseded while it waited to start changes nothing.
+        self.check_current(progress)?;
         if let Some(params) = params {
             self.set_params(scene, Some(selected), params)?;
         }
@@ -456,21 +499,43 @@ impl Engine {
             }
         }
         let total = chosen.iter().filter(|&&c| c).count();
-        let results: Vec<PartOutcome> = scene
-            .prototypes
-            .par_iter()
-            .zip(chosen.par_iter())
-            .map(|(proto, &chosen)| {
-                if !chosen {
-                    return PartOutcome::Empty;
-                }
-                let outcome = self.part_mesh(proto, progress);
-                on_part(done.fetch_add(1, Ordering::Relaxed) + 1, total);
-                outcome
+        // Parts are handed out to a few threads, each asking the scheduler for a slot per part
+        // (cached parts need none): the scheduler, not the order here, decides what runs
+        // while other requests wait too.
+        let todo: Vec<usize> = (0..scene.prototypes.len()).filter(|&i| chosen[i]).collect();
+        let next = AtomicUsize::new(0);
+        let outcomes: Vec<Mutex<Option<PartOutcome>>> = (0..scene.prototypes.len())
+            .map(|_| Mutex::new(None))
+            .collect();
+        let span = tracing::Span::current();
+        std::thread::scope(|threads| {
+            for _ in 0..self.scheduler.slots().min(todo.len()) {
+                threads.spawn(|| {
+                    let _span = span.clone().entered();
+                    while let Some(&i) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
+                        let outcome = self.part_mesh(&scene.prototypes[i], progress);
+                        *lock(&outcomes[i]) = Some(outcome);
+                        on_part(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                    }
+                });
+            }
+        });
+        let results: Vec<PartOutcome> = outcomes
+            .into_iter()
+            .map(|o| {
+                o.into_inner()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .unwrap_or(PartOutcome::Empty)
             })
             .collect();
         if progress.stop_reason() == Some(StopReason::Cancelled) {
             return Err(Error::Cancelled);
+        }
+        if results
+            .iter()
+            .any(|r| matches!(r, PartOutcome::Failed(Error::Superseded)))
+        {
+            return Err(Error::Superseded);
         }
 
         let mut report = TessellationReport::default();
@@ -478,7 +543,10 @@ impl Engine {
         let mut meshes = Vec::with_capacity(results.len());
         for (proto, outcome) in scene.prototypes.iter().zip(results) {
             match outcome {
-                PartOutcome::Mesh { mesh, cached } => {
+                PartOutcome::Mesh { mesh, cached, uv } => {
+                    if let Some(uv) = uv {
+                        report.uv.add(&uv);
+                    }
                     if cached {
                         report.cached += 1;
                     } else {
@@ -554,15 +622,9 @@ impl Engine {
         Ok(stats::stats(scene, selected, &counts))
     }
 
+    /// Prototype `proto`'s mesh at its settings: from the cache without waiting, else meshed
+    /// now in a scheduler slot ([`Engine::mesh_unit`]).
     fn part_mesh(&self, proto: &crate::scene::Prototype, progress: &Progress) -> PartOutcome {
-        let part_err = |kind: PartFailure, reason: String| {
-            PartOutcome::Failed(Error::Part {
-                id: proto.id.0.clone(),
-                name: proto.name.clone(),
-                kind,
-                reason,
-            })
-        };
         if proto.shape.faces() == 0 {
             return PartOutcome::Empty;
         }
@@ -571,38 +633,83 @@ impl Engine {
                 return PartOutcome::Mesh {
                     mesh: Arc::new(mesh),
                     cached: true,
+                    uv: None,
                 }
             }
             Ok(None) => {}
             Err(e) => return PartOutcome::Failed(e.into()),
         }
+        if progress.should_stop() {
+            return PartOutcome::Failed(Error::Cancelled);
+        }
         let kernel_params =
             match tessellation::resolve(&proto.params, &proto.shape, self.limits.triangle_budget) {
                 Ok(p) => p,
-                Err(e) => return part_err(PartFailure::OverBudget, e.to_string()),
+                Err(e) => return self.part_failed(proto, PartFailure::OverBudget, e.to_string()),
             };
+        let ticket = progress.ticket().cloned().unwrap_or_default();
+        match self.scheduler.run(&ticket, progress, || {
+            self.mesh_unit(proto, &kernel_params, progress)
+        }) {
+            Ok(outcome) => outcome,
+            Err(refusal) => PartOutcome::Failed(refusal.into()),
+        }
+    }
+
+    fn part_failed(
+        &self,
+        proto: &crate::scene::Prototype,
+        kind: PartFailure,
+        reason: String,
+    ) -> PartOutcome {
+        PartOutcome::Failed(Error::Part {
+            id: proto.id.0.clone(),
+            name: proto.name.clone(),
+            kind,
+            reason,
+        })
+    }
+
+    /// One unit of kernel work: mesh `proto` (the kernel's triangulation, welded, unwrapped)
+    /// and cache it. Runs in a scheduler slot.
+    fn mesh_unit(
+        &self,
+        proto: &crate::scene::Prototype,
+        kernel_params: &crate::kernel::KernelMeshParams,
+        progress: &Progress,
+    ) -> PartOutcome {
+        // Another request may have made this very mesh while this one waited.
+        if let Ok(Some(mesh)) = self.store.mesh(&proto.brep, &proto.params, &proto.uv) {
+            return PartOutcome::Mesh {
+                mesh: Arc::new(mesh),
+                cached: true,
+                uv: None,
+            };
+        }
         let brep = match self.store.brep(&proto.brep) {
             Ok(Some(b)) => b,
             Ok(None) => return PartOutcome::Failed(Error::MissingBrep(proto.name.clone())),
             Err(e) => return PartOutcome::Failed(e.into()),
         };
         let part_progress = progress.child(Some(self.limits.part_time_budget));
-        let raw = match self.kernel.tessellate(&brep, &kernel_params, &part_progress) {
+        let raw = match self.kernel.tessellate(&brep, kernel_params, &part_progress) {
             Ok(raw) => raw,
             Err(e) => {
                 return match stop_error(&part_progress, e) {
-                    KernelError::TimedOut => part_err(PartFailure::OverTime, format!(
+                    KernelError::TimedOut => self.part_failed(proto, PartFailure::OverTime, format!(
                         "meshing took longer than the {} s budget at chord tolerance {}; use a coarser tolerance",
                         self.limits.part_time_budget.as_secs_f64(),
                         kernel_params.deflection
                     )),
+                    KernelError::Cancelled => PartOutcome::Failed(Error::Cancelled),
                     e @ KernelError::OutOfMemory { .. } => {
-                        part_err(PartFailure::OutOfMemory, e.to_string())
+                        self.part_failed(proto, PartFailure::OutOfMemory, e.to_string())
                     }
-                    e => part_err(PartFailure::Kernel, e.to_string()),
+                    e => self.part_failed(proto, PartFailure::Kernel, e.to_string()),
                 }
             }
         };
+        let mut uv_profile = None;
         let (mut mesh, map) = weld_with_map(
             &raw,
             proto.params.angle_deg,
@@ -610,10 +717,27 @@ impl Engine {
         );
         if proto.uv.enabled && !mesh.triangles.is_empty() {
             let _span = info_span!("uv", part = %proto.id).entered();
-            let unwrapped = uv::unwrap(&raw, &mesh, &map, &proto.uv.options, &proto.uv.edits);
+            let stop = || part_progress.should_stop();
+            let Some(unwrapped) =
+                uv::unwrap(&raw, &mesh, &map, &proto.uv.options, &proto.uv.edits, &stop)
+            else {
+                return match part_progress.stop_reason() {
+                    Some(StopReason::TimedOut) => self.part_failed(
+                        proto,
+                        PartFailure::OverTime,
+                        format!(
+                            "making its UVs took longer than the {} s budget; try --no-uv for it",
+                            self.limits.part_time_budget.as_secs_f64()
+                        ),
+                    ),
+                    _ => PartOutcome::Failed(Error::Cancelled),
+                };
+            };
             for w in &unwrapped.warnings {
                 info!(part = %proto.id, name = %proto.name, "{w}");
             }
+            tracing::debug!(part = %proto.id, profile = ?unwrapped.profile, "unwrapped");
+            uv_profile = Some(unwrapped.profile);
             mesh = unwrapped.mesh;
         }
         if let Err(e) = self
@@ -625,6 +749,7 @@ impl Engine {
         PartOutcome::Mesh {
             mesh: Arc::new(mesh),
             cached: false,
+            uv: uv_profile,
         }
     }
 
@@ -663,7 +788,12 @@ pub enum ChartEdit {
 }
 
 enum PartOutcome {
-    Mesh { mesh: Arc<Mesh>, cached: bool },
+    Mesh {
+        mesh: Arc<Mesh>,
+        cached: bool,
+        /// Where the UV step's time went, when it ran.
+        uv: Option<cadmesh_geometry::uv::UnwrapProfile>,
+    },
     Empty,
     Failed(Error),
 }
@@ -676,4 +806,8 @@ fn stop_error(progress: &Progress, e: KernelError) -> KernelError {
         Some(StopReason::Cancelled) => KernelError::Cancelled,
         None => e,
     }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }

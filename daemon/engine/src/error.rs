@@ -119,6 +119,28 @@ pub enum Error {
     /// The caller cancelled.
     #[error("cancelled")]
     Cancelled,
+    /// A newer request for the same parts, from the same client, arrived while this one waited.
+    #[error("superseded by a newer request for the same parts")]
+    Superseded,
+    /// Too many bulk requests wait already.
+    #[error("the server is busy: {waiting} bulk requests are waiting (limit {limit}); retry in a few seconds")]
+    Busy {
+        /// Bulk requests admitted and not finished.
+        waiting: usize,
+        /// The limit.
+        limit: usize,
+    },
+}
+
+impl From<crate::schedule::Refusal> for Error {
+    fn from(r: crate::schedule::Refusal) -> Error {
+        use crate::schedule::Refusal;
+        match r {
+            Refusal::Superseded => Error::Superseded,
+            Refusal::Cancelled => Error::Cancelled,
+            Refusal::Busy { waiting, limit } => Error::Busy { waiting, limit },
+        }
+    }
 }
 
 /// What kind of failure an [`Error`] is: the one classification every edge maps from — the
@@ -134,7 +156,8 @@ pub enum ErrorKind {
     Denied,
     /// An input that cannot be used as asked: not STEP, no geometry, a merge that would fold.
     BadInput,
-    /// A budget (triangles, memory, size, queue) would be exceeded.
+    /// A budget (triangles, memory, size) would be exceeded, or the server's queue is full
+    /// (retry later).
     Exhausted,
     /// A time budget ran out.
     TooSlow,
@@ -144,6 +167,8 @@ pub enum ErrorKind {
     Cache,
     /// The caller cancelled, or went away.
     Cancelled,
+    /// A newer request from the same client made this one moot.
+    Superseded,
 }
 
 impl Error {
@@ -185,6 +210,8 @@ impl Error {
             Error::Export(crate::export::ExportError::TooLarge(_)) => ErrorKind::Exhausted,
             Error::Export(_) => ErrorKind::Failed,
             Error::Cancelled => ErrorKind::Cancelled,
+            Error::Superseded => ErrorKind::Superseded,
+            Error::Busy { .. } => ErrorKind::Exhausted,
         }
     }
 }

@@ -4,6 +4,7 @@
 //! Work stops when [`Progress::should_stop`] turns true, which happens when the caller cancels
 //! (a client went away, Ctrl-C) or the time budget runs out.
 
+use crate::schedule::Ticket;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -33,6 +34,8 @@ struct Inner {
     reporter: Option<Box<Reporter>>,
     /// Polled on every stop check: true means cancelled (e.g. the client's stream closed).
     cancel_when: Option<Box<Condition>>,
+    /// Who the work is for and how urgent it is, for the scheduler; inherited by children.
+    ticket: Option<Ticket>,
     // OCCT calls back thousands of times a second; only changes of ≥ 1 % or of phase go out.
     last: Mutex<(String, f64)>,
 }
@@ -65,6 +68,7 @@ impl Progress {
                 deadline: Mutex::new(None),
                 reporter,
                 cancel_when: None,
+                ticket: None,
                 last: Mutex::new((String::new(), -1.0)),
             }),
         }
@@ -80,6 +84,7 @@ impl Progress {
                 deadline: Mutex::new(budget.map(|b| Instant::now() + b)),
                 reporter: None,
                 cancel_when: None,
+                ticket: None,
                 last: Mutex::new((String::new(), -1.0)),
             }),
         }
@@ -94,6 +99,7 @@ impl Progress {
                 deadline: Mutex::new(None),
                 reporter: Some(Box::new(reporter)),
                 cancel_when: None,
+                ticket: None,
                 last: Mutex::new((String::new(), -1.0)),
             }),
         }
@@ -110,8 +116,33 @@ impl Progress {
                 deadline: Mutex::new(None),
                 reporter: None,
                 cancel_when: Some(Box::new(gone)),
+                ticket: None,
                 last: Mutex::new((String::new(), -1.0)),
             }),
+        }
+    }
+
+    /// A progress for work done under `ticket` (see [`crate::schedule`]); stops when this one
+    /// does and reports through it.
+    pub fn with_ticket(&self, ticket: Ticket) -> Progress {
+        Progress {
+            inner: Arc::new(Inner {
+                parent: Some(self.clone()),
+                cancelled: AtomicBool::new(false),
+                deadline: Mutex::new(None),
+                reporter: None,
+                cancel_when: None,
+                ticket: Some(ticket),
+                last: Mutex::new((String::new(), -1.0)),
+            }),
+        }
+    }
+
+    /// The ticket of the nearest progress (this one or an ancestor) that has one.
+    pub fn ticket(&self) -> Option<&Ticket> {
+        match &self.inner.ticket {
+            Some(t) => Some(t),
+            None => self.inner.parent.as_ref().and_then(Progress::ticket),
         }
     }
 

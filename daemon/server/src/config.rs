@@ -60,6 +60,10 @@ pub struct Args {
     /// Longest one STEP import may take, seconds [default: 600].
     #[arg(long, env = "CADMESH_IMPORT_BUDGET")]
     pub import_time_budget: Option<f64>,
+    /// Bulk requests (exports, imports, whole-scene tessellations) admitted at once; more are
+    /// refused with RESOURCE_EXHAUSTED and a retry hint [default: 16].
+    #[arg(long, env = "CADMESH_MAX_BULK")]
+    pub max_bulk_requests: Option<usize>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -86,6 +90,7 @@ struct File {
     cache_size_limit: Option<Size>,
     part_time_budget: Option<f64>,
     import_time_budget: Option<f64>,
+    max_bulk_requests: Option<usize>,
 }
 
 /// A size in a config file: bytes, or a string such as "20G".
@@ -163,6 +168,7 @@ pub struct Settings {
     pub cache_size_limit: Option<u64>,
     pub part_time_budget: Duration,
     pub import_time_budget: Duration,
+    pub max_bulk_requests: usize,
 }
 
 impl Settings {
@@ -267,7 +273,14 @@ impl Settings {
                 600.0,
                 "import-time-budget",
             )?,
+            max_bulk_requests: args
+                .max_bulk_requests
+                .or(file.max_bulk_requests)
+                .unwrap_or(16),
         };
+        if settings.max_bulk_requests == 0 {
+            return Err(invalid("max-bulk-requests", "must be at least 1".into()));
+        }
         if settings.workers == Some(0) {
             return Err(invalid("workers", "must be at least 1".into()));
         }

@@ -11,6 +11,7 @@ mod status;
 mod work;
 
 use cadmesh_engine::engine::Limits;
+use cadmesh_engine::schedule::Scheduler;
 use cadmesh_engine::store::{default_data_dir, Store};
 use cadmesh_engine::Engine;
 use cadmesh_proto::v1::cadmesh_server::CadmeshServer;
@@ -127,7 +128,10 @@ fn run(args: Args) -> Result<(), StartupError> {
         import_time_budget: Some(settings.import_time_budget),
         ..Limits::default()
     };
-    let engine = Engine::new(Arc::new(pool), store.clone(), limits);
+    // One slot per worker: a slot's unit of work uses at most one worker at a time.
+    let scheduler = Scheduler::new(size, settings.max_bulk_requests);
+    let engine = Engine::with_scheduler(Arc::new(pool), store.clone(), limits, scheduler.clone());
+    watch_scheduler(scheduler);
     let service = service::Service::new(
         engine,
         service::Policy {
@@ -204,6 +208,28 @@ fn run(args: Args) -> Result<(), StartupError> {
         info!("stopped; cache flushed");
         Ok::<(), StartupError>(())
     })
+}
+
+/// Logs what the scheduler does every few seconds while work waits: queue depths, waiting
+/// times, utilization (GetServerStatus gives the same at any time).
+fn watch_scheduler(scheduler: Scheduler) {
+    std::thread::spawn(move || loop {
+        std::thread::sleep(std::time::Duration::from_secs(10));
+        let s = scheduler.status();
+        if s.queued_interactive + s.queued_bulk > 0 {
+            info!(
+                busy = s.busy,
+                slots = s.slots,
+                queued_interactive = s.queued_interactive,
+                queued_bulk = s.queued_bulk,
+                bulk_requests = s.bulk_requests,
+                interactive_wait_p95 = s.interactive_wait_p95,
+                bulk_wait_p95 = s.bulk_wait_p95,
+                utilization = s.utilization,
+                "scheduler"
+            );
+        }
+    });
 }
 
 /// Compares secrets in time that does not depend on where they differ.

@@ -11,6 +11,7 @@ use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::names::Codepage;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::{Scene, SceneId};
+use cadmesh_engine::schedule::{Admission, Class, Ticket};
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::source::StepSource;
 use cadmesh_engine::stats::MeshCounts;
@@ -93,6 +94,41 @@ fn chart_edit(edit: &Option<pb::edit_charts_request::Edit>) -> Result<Option<Cha
     })
 }
 
+/// Tessellations of at most this many parts are interactive: a person picked them.
+const INTERACTIVE_PARTS: usize = 4;
+/// Longest client name taken from `x-cadmesh-client`.
+const CLIENT_NAME_MAX: usize = 128;
+
+/// Who sent `request`, for fair turns: its `x-cadmesh-client` metadata (a browser tab, an
+/// editor plug-in) when given, else its connection's address.
+fn client_of<T>(request: &Request<T>) -> Arc<str> {
+    let named = request
+        .metadata()
+        .get("x-cadmesh-client")
+        .and_then(|v| v.to_str().ok())
+        .map(|v| v.chars().take(CLIENT_NAME_MAX).collect::<String>())
+        .filter(|v| !v.is_empty());
+    match (named, request.remote_addr()) {
+        (Some(name), _) => name.into(),
+        (None, Some(addr)) => addr.to_string().into(),
+        (None, None) => "local".into(),
+    }
+}
+
+/// A selector in one canonical text, for supersede keys.
+fn selector_key(selector: &Selector) -> String {
+    match selector {
+        Selector::Parts(ids) => {
+            let mut ids = ids.clone();
+            ids.sort();
+            format!("parts:{}", ids.join(","))
+        }
+        Selector::SameTypeAs(id) => format!("type:{id}"),
+        Selector::SameMaterialAs(id) => format!("material:{id}"),
+        Selector::All => "all".into(),
+    }
+}
+
 /// An exported file's name: the source's stem and the format's extension.
 fn export_name(scene: &Scene, ext: &str) -> String {
     let stem = Path::new(&scene.source_name)
@@ -161,15 +197,31 @@ impl Service {
         result
     }
 
+    /// Admits a bulk request, or refuses it when the server's queue is full.
+    fn admit_bulk(&self) -> Result<Admission, Status> {
+        self.engine
+            .scheduler()
+            .admit(Class::Bulk)
+            .map_err(|r| status(r.into()))
+    }
+
     /// Reads the file with `load` (reading, gunzipping and hashing are blocking work too) and
     /// imports it, streaming progress and then the result.
     fn import_stream(
         &self,
         load: impl FnOnce() -> Result<StepSource, Error> + Send + 'static,
         options: ImportOptions,
-    ) -> Stream<pb::ImportEvent> {
+        client: Arc<str>,
+    ) -> Result<Stream<pb::ImportEvent>, Status> {
         let this = self.clone();
-        work::streaming(import_progress, move |progress, out| {
+        let admitted = self.admit_bulk()?;
+        Ok(work::streaming(import_progress, move |progress, out| {
+            let _admitted = admitted;
+            let progress = &progress.with_ticket(Ticket {
+                class: Class::Bulk,
+                client,
+                supersede: None,
+            });
             let source = load().map_err(status)?;
             let _span = tracing::info_span!("import", file = %source.name).entered();
             let imported = this.import(source, options, progress).map_err(status)?;
@@ -182,7 +234,7 @@ impl Service {
                 })),
             });
             Ok(())
-        })
+        }))
     }
 
     fn scene(&self, id: &str) -> Result<Scene, Status> {
@@ -229,18 +281,20 @@ impl pb::cadmesh_server::Cadmesh for Service {
         &self,
         request: Request<pb::ImportPathRequest>,
     ) -> Result<Response<Self::ImportPathStream>, Status> {
+        let client = client_of(&request);
         let r = request.into_inner();
         let path = self.allowed(&r.path)?;
         let options = import_options(&r.codepage)?;
         info!(path = %path.display(), "import by path");
         let load = move || StepSource::read(&path).map_err(Error::from);
-        Ok(Response::new(self.import_stream(load, options)))
+        Ok(Response::new(self.import_stream(load, options, client)?))
     }
 
     async fn import_upload(
         &self,
         request: Request<Streaming<pb::UploadChunk>>,
     ) -> Result<Response<Self::ImportUploadStream>, Status> {
+        let client = client_of(&request);
         let mut chunks = request.into_inner();
         let header = match chunks.message().await? {
             Some(pb::UploadChunk {
@@ -287,7 +341,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
             header.file_name
         };
         let load = move || StepSource::from_bytes(&name, data).map_err(Error::from);
-        Ok(Response::new(self.import_stream(load, options)))
+        Ok(Response::new(self.import_stream(load, options, client)?))
     }
 
     async fn get_scene(
@@ -387,6 +441,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         &self,
         request: Request<pb::TessellateRequest>,
     ) -> Result<Response<Self::TessellateStream>, Status> {
+        let client = client_of(&request);
         let r = request.into_inner();
         // No params: mesh each selected part at the parameters it already has.
         let params = r
@@ -398,12 +453,35 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let uv = r.uv.as_ref().map(convert::uv_change_from_pb);
         let selector = convert::selector_from_pb(r.selector.as_ref(), "selector")
             .map_err(status::bad_field)?;
+        // A change of parameters makes the same client's earlier change of the same parts moot
+        // (a slider being dragged): claimed now, in arrival order.
+        let supersede = (params.is_some() || uv.is_some()).then(|| {
+            self.engine.scheduler().claim(&format!(
+                "{client}\u{1f}{}\u{1f}{}",
+                r.scene_id,
+                selector_key(&selector)
+            ))
+        });
         let this = self.clone();
         Ok(Response::new(work::streaming(
             tessellate_progress,
             move |progress, out: &Out<pb::TessellateEvent>| {
                 let mut scene = this.scene(&r.scene_id)?;
                 let selected = selector.resolve(&scene).map_err(|e| status(e.into()))?;
+                let class = if selected.len() <= INTERACTIVE_PARTS {
+                    Class::Interactive
+                } else {
+                    Class::Bulk
+                };
+                let _admitted = match class {
+                    Class::Bulk => Some(this.admit_bulk()?),
+                    Class::Interactive => None,
+                };
+                let progress = &progress.with_ticket(Ticket {
+                    class,
+                    client,
+                    supersede,
+                });
                 let _span =
                     tracing::info_span!("tessellate", scene = %scene.id, parts = selected.len())
                         .entered();
@@ -447,8 +525,10 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<pb::PartRef>,
     ) -> Result<Response<pb::Charts>, Status> {
         let this = self.clone();
+        let ticket = Ticket::new(Class::Interactive, &client_of(&request));
         let r = request.into_inner();
         work::unary(move |progress| {
+            let progress = &progress.with_ticket(ticket);
             let (mut scene, i) = this.part(&r.scene_id, &r.part_id)?;
             let _span =
                 tracing::info_span!("charts", scene = %scene.id, part = %r.part_id).entered();
@@ -467,10 +547,12 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<pb::EditChartsRequest>,
     ) -> Result<Response<pb::Charts>, Status> {
         let this = self.clone();
+        let ticket = Ticket::new(Class::Interactive, &client_of(&request));
         let r = request.into_inner();
         let edit = chart_edit(&r.edit)?;
         let options = r.options.as_ref().map(convert::uv_change_from_pb);
         work::unary(move |progress| {
+            let progress = &progress.with_ticket(ticket);
             let (mut scene, i) = this.part(&r.scene_id, &r.part_id)?;
             let _span =
                 tracing::info_span!("edit_charts", scene = %scene.id, part = %r.part_id).entered();
@@ -489,10 +571,12 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<pb::PartRef>,
     ) -> Result<Response<Self::FetchMeshStream>, Status> {
         let this = self.clone();
+        let ticket = Ticket::new(Class::Interactive, &client_of(&request));
         let r = request.into_inner();
         Ok(Response::new(work::streaming(
             mesh_progress,
             move |progress, out: &Out<pb::MeshChunk>| {
+                let progress = &progress.with_ticket(ticket);
                 let (scene, i) = this.part(&r.scene_id, &r.part_id)?;
                 let mesh = this
                     .engine
@@ -514,6 +598,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         &self,
         request: Request<pb::ExportRequest>,
     ) -> Result<Response<Self::ExportStream>, Status> {
+        let ticket = Ticket::new(Class::Bulk, &client_of(&request));
         let r = request.into_inner();
         let (format, ext) = match pb::Format::try_from(r.format) {
             Ok(pb::Format::Fbx) => (Format::Fbx, "fbx"),
@@ -521,9 +606,12 @@ impl pb::cadmesh_server::Cadmesh for Service {
             _ => return Err(status::invalid("format: choose FORMAT_FBX or FORMAT_GLB")),
         };
         let this = self.clone();
+        let admitted = self.admit_bulk()?;
         Ok(Response::new(work::streaming(
             file_progress,
             move |progress, out: &Out<pb::FileChunk>| {
+                let _admitted = admitted;
+                let progress = &progress.with_ticket(ticket);
                 let scene = this.scene(&r.scene_id)?;
                 let _span =
                     tracing::info_span!("export", scene = %scene.id, format = ext).entered();
@@ -546,5 +634,41 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 Ok(())
             },
         )))
+    }
+
+    async fn get_server_status(
+        &self,
+        _: Request<pb::ServerStatusRequest>,
+    ) -> Result<Response<pb::ServerStatus>, Status> {
+        let this = self.clone();
+        work::unary(move |_| {
+            let s = this.engine.scheduler().status();
+            let scenes = this
+                .engine
+                .store()
+                .scenes()
+                .map_err(|e| status(e.into()))?
+                .len();
+            Ok(Response::new(pb::ServerStatus {
+                version: env!("CARGO_PKG_VERSION").to_owned(),
+                slots: s.slots as u32,
+                busy: s.busy as u32,
+                queued_interactive: s.queued_interactive as u32,
+                queued_bulk: s.queued_bulk as u32,
+                bulk_requests: s.bulk_requests as u32,
+                max_bulk_requests: s.max_bulk_requests as u32,
+                interactive_wait_p50: s.interactive_wait_p50,
+                interactive_wait_p95: s.interactive_wait_p95,
+                bulk_wait_p50: s.bulk_wait_p50,
+                bulk_wait_p95: s.bulk_wait_p95,
+                units_run: s.units_run,
+                superseded: s.superseded,
+                refused_busy: s.refused_busy,
+                utilization: s.utilization,
+                cache_bytes: this.engine.store().disk_bytes(),
+                scenes: scenes as u32,
+            }))
+        })
+        .await
     }
 }

@@ -15,7 +15,17 @@ fn logged(code: Code, message: String) -> Status {
 /// The status for an engine error: the code says what kind of failure it is, the message (the
 /// engine's, which names the file, part or field) says which.
 pub fn status(e: Error) -> Status {
-    logged(kind_to_code(e.kind()), e.to_string())
+    let busy = matches!(e, Error::Busy { .. });
+    let mut status = logged(kind_to_code(e.kind()), e.to_string());
+    if busy {
+        // How long a client should wait before trying again (gRPC has no standard field for
+        // it outside its retry policy; the message says it in words too).
+        status.metadata_mut().insert(
+            "retry-after-seconds",
+            tonic::metadata::MetadataValue::from_static("5"),
+        );
+    }
+    status
 }
 
 /// A request field out of range or missing.

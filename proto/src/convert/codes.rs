@@ -17,6 +17,7 @@ pub fn kind_to_code(kind: ErrorKind) -> Code {
         ErrorKind::Failed => Code::Internal,
         ErrorKind::Cache => Code::DataLoss,
         ErrorKind::Cancelled => Code::Cancelled,
+        ErrorKind::Superseded => Code::Aborted,
     }
 }
 
@@ -33,6 +34,7 @@ pub fn code_to_kind(code: Code) -> Option<ErrorKind> {
         Code::Internal => ErrorKind::Failed,
         Code::DataLoss => ErrorKind::Cache,
         Code::Cancelled => ErrorKind::Cancelled,
+        Code::Aborted => ErrorKind::Superseded,
         _ => return None,
     })
 }
@@ -54,6 +56,7 @@ mod tests {
             Failed,
             Cache,
             Cancelled,
+            Superseded,
         ];
         for kind in all {
             assert_eq!(code_to_kind(kind_to_code(kind)), Some(kind));

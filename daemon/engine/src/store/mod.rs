@@ -339,6 +339,11 @@ impl Store {
         Ok(())
     }
 
+    /// The cache's size on disk, bytes (sled's figure, which follows deletions with some lag).
+    pub fn disk_bytes(&self) -> u64 {
+        self.db.size_on_disk().unwrap_or(0)
+    }
+
     /// Writes everything to disk.
     pub fn flush(&self) -> Result<(), StoreError> {
         self.db.flush()?;

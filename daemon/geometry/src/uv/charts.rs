@@ -85,6 +85,8 @@ struct Ctx<'a> {
     face_triangles: Vec<Vec<u32>>,
     adjacent: Vec<Vec<Adjacent>>,
     profile: RefCell<UnwrapProfile>,
+    /// Asked between merge attempts: true ends the work early.
+    stop: &'a dyn Fn() -> bool,
 }
 
 /// A chart's geometry before flattening.
@@ -123,14 +125,18 @@ pub(super) fn build(
     map: &WeldMap,
     options: &UvOptions,
     edits: &UvEdits,
-) -> Built {
-    let ctx = Ctx::new(raw, mesh, map, options);
+    stop: &dyn Fn() -> bool,
+) -> Option<Built> {
+    let ctx = Ctx::new(raw, mesh, map, options, stop);
     let mut atlas = Atlas {
         charts: Vec::new(),
         chart_of_face: vec![None; raw.faces.len()],
     };
     let started = Instant::now();
     for (face, pieces) in ctx.face_pieces() {
+        if stop() {
+            return None;
+        }
         let mut flats = Vec::new();
         for piece in pieces {
             ctx.split_to_bound(piece, 0, &mut flats);
@@ -145,19 +151,28 @@ pub(super) fn build(
     let user_done = Instant::now();
     let isolated: HashSet<u32> = edits.isolated.iter().copied().collect();
     ctx.smooth_merges(&mut atlas, &isolated);
+    if stop() {
+        return None;
+    }
     let mut profile = ctx.profile.into_inner();
     profile.face_charts_seconds = (faces_done - started).as_secs_f64();
     profile.user_merge_seconds = (user_done - faces_done).as_secs_f64();
     profile.smooth_merge_seconds = user_done.elapsed().as_secs_f64();
-    Built {
+    Some(Built {
         charts: atlas.finish(),
         warnings,
         profile,
-    }
+    })
 }
 
 impl<'a> Ctx<'a> {
-    fn new(raw: &'a RawPartMesh, mesh: &'a Mesh, map: &'a WeldMap, options: &'a UvOptions) -> Self {
+    fn new(
+        raw: &'a RawPartMesh,
+        mesh: &'a Mesh,
+        map: &'a WeldMap,
+        options: &'a UvOptions,
+        stop: &'a dyn Fn() -> bool,
+    ) -> Self {
         let mut face_triangles: Vec<Vec<u32>> = vec![Vec::new(); raw.faces.len()];
         for (t, &f) in mesh.triangle_faces.iter().enumerate() {
             if let Some(list) = face_triangles.get_mut(f as usize) {
@@ -172,6 +187,7 @@ impl<'a> Ctx<'a> {
             adjacent: adjacency(raw, map, options.smooth_angle_deg),
             face_triangles,
             profile: RefCell::new(UnwrapProfile::default()),
+            stop,
         }
     }
 
@@ -340,6 +356,9 @@ impl<'a> Ctx<'a> {
             }
         }
         while let Some(cand) = heap.pop() {
+            if (self.stop)() {
+                return;
+            }
             let (a, b) = (cand.a, cand.b);
             if version[a] != cand.va || version[b] != cand.vb {
                 continue;

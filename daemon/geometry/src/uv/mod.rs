@@ -240,15 +240,17 @@ pub struct Unwrapped {
     pub profile: UnwrapProfile,
 }
 
-/// Makes UVs for `mesh`, welded from `raw` as `map` says.
+/// Makes UVs for `mesh`, welded from `raw` as `map` says. `stop` is asked between steps of
+/// the work (every face, every merge attempt); when it says true the unwrap ends with `None`.
 pub fn unwrap(
     raw: &RawPartMesh,
     mesh: &Mesh,
     map: &WeldMap,
     options: &UvOptions,
     edits: &UvEdits,
-) -> Unwrapped {
-    let built = charts::build(raw, mesh, map, options, edits);
+    stop: &dyn Fn() -> bool,
+) -> Option<Unwrapped> {
+    let built = charts::build(raw, mesh, map, options, edits, stop)?;
     let mut profile = built.profile;
     let packing_started = std::time::Instant::now();
     let layouts: Vec<Vec<glam::DVec2>> = built.charts.iter().map(|c| c.uv.clone()).collect();
@@ -311,11 +313,11 @@ pub fn unwrap(
         .as_ref()
         .map_or(options.resolution, |p| p.resolution);
     out.uv_resolution = resolution;
-    Unwrapped {
+    Some(Unwrapped {
         mesh: out,
         warnings: built.warnings,
         profile,
-    }
+    })
 }
 
 #[cfg(test)]
@@ -381,7 +383,9 @@ mod tests {
             &map,
             &UvOptions::default(),
             &UvEdits::default(),
+            &|| false,
         )
+        .expect("not stopped")
         .mesh;
         let uvs = out.uvs.as_ref().expect("uvs");
         let charts = out.triangle_charts.as_ref().expect("charts");
