@@ -155,6 +155,7 @@ pub fn run(
                     "meshed": meshed.meshed,
                     "cached": meshed.cached,
                     "peak_rss_bytes": tessellation_peak,
+                    "uv": uv_json(&meshed.uv),
                 },
                 "export": {
                     "seconds": export_time.as_secs_f64(),
@@ -176,5 +177,29 @@ pub fn run(
             export_time.as_secs_f64(),
         ));
         Ok(())
+    })
+}
+
+/// The UV step's profile in the `--json` report (summed over the parts meshed; times are CPU
+/// time on the threads that ran them, so they can exceed the wall time).
+fn uv_json(p: &cadmesh_geometry::uv::UnwrapProfile) -> serde_json::Value {
+    serde_json::json!({
+        "seconds": p.total_seconds(),
+        "face_charts_seconds": p.face_charts_seconds,
+        "user_merge_seconds": p.user_merge_seconds,
+        "smooth_merge_seconds": p.smooth_merge_seconds,
+        "pack_seconds": p.pack_seconds,
+        "geometry_seconds": p.geometry_seconds,
+        "validate_seconds": p.validate_seconds,
+        "lscm_seconds": p.lscm_seconds,
+        "lscm_solves": p.lscm_solves,
+        "cg_iterations": p.cg_iterations,
+        "merge_attempts": p.merge_attempts,
+        "merged_aligned": p.merged_aligned,
+        "merged_solved": p.merged_solved,
+        "refused_misfit": p.refused_misfit,
+        "refused_folded": p.refused_folded,
+        "refused_stretch": p.refused_stretch,
+        "refused_slender": p.refused_slender,
     })
 }

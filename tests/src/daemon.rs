@@ -28,7 +28,9 @@ impl Daemon {
         let mut allowed = vec![fixture("")];
         allowed.extend(shared_root());
         let mut command = Command::new(bin);
-        command.args(["--listen", "127.0.0.1:0", "--data-dir"]).arg(data);
+        command
+            .args(["--listen", "127.0.0.1:0", "--data-dir"])
+            .arg(data);
         if !extra.contains(&"--workers") {
             command.args(["--workers", "2"]);
         }

@@ -90,6 +90,7 @@ impl Client for Embedded {
             meshed: report.meshed,
             cached: report.cached,
             seconds: report.elapsed.as_secs_f64(),
+            uv: report.uv,
         })
     }
 

@@ -52,6 +52,8 @@ pub struct Tessellated {
     pub cached: usize,
     /// Wall time, seconds.
     pub seconds: f64,
+    /// Where the UV step's time went (embedded only: the daemon logs its own).
+    pub uv: cadmesh_geometry::uv::UnwrapProfile,
 }
 
 /// `on_part(done, total)` as parts finish meshing.

@@ -256,6 +256,7 @@ impl Client for Remote {
             meshed: r.meshed as usize,
             cached: r.cached as usize,
             seconds: r.seconds,
+            uv: Default::default(),
         })
     }
 

@@ -502,7 +502,9 @@ impl Engine {
         // Parts are handed out to a few threads, each asking the scheduler for a slot per part
         // (cached parts need none): the scheduler, not the order here, decides what runs
         // while other requests wait too.
-        let todo: Vec<usize> = (0..scene.prototypes.len()).filter(|&i| chosen[i]).collect();
+        // Largest first (by B-rep faces): a big part started last would finish alone.
+        let mut todo: Vec<usize> = (0..scene.prototypes.len()).filter(|&i| chosen[i]).collect();
+        todo.sort_by_key(|&i| std::cmp::Reverse(scene.prototypes[i].shape.faces()));
         let next = AtomicUsize::new(0);
         let outcomes: Vec<Mutex<Option<PartOutcome>>> = (0..scene.prototypes.len())
             .map(|_| Mutex::new(None))

@@ -10,16 +10,18 @@
 //!    first, while the merged chart stays within the stretch bound;
 //! 5. [`Atlas::finish`]: the charts in a stable order.
 
-use super::flatten::{lscm, ChartMesh};
+use super::flatten::{lscm, relax, ChartMesh};
 use super::geom::{area3, l2_stretch, segments_cross, signed_area};
+use super::pack::aspect;
 use super::{UnwrapProfile, UvEdits, UvOptions};
 use crate::mesh::Mesh;
 use crate::raw::{RawFace, RawPartMesh};
 use crate::weld::WeldMap;
 use glam::{DVec2, DVec3};
 use petgraph::unionfind::UnionFind;
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 use std::cell::RefCell;
-use std::collections::{BTreeSet, BinaryHeap, HashMap, HashSet};
+use std::collections::{BTreeSet, BinaryHeap};
 use std::time::Instant;
 
 /// A face is halved at most this many times (into at most 64 pieces) before its pieces are
@@ -37,6 +39,20 @@ const ALIGNED_EXACTLY: f64 = 1e-6;
 /// Shared edges that do not match rigidly within this fraction would have to be bent into each
 /// other, more stretch than the bound allows: the merge is not tried.
 const MAX_ALIGNMENT_MISFIT: f64 = 0.1;
+/// Charts under this fraction of the part's area after smooth merging join a neighbour across
+/// any edge where they can ([`Ctx::absorb_small`]).
+const SMALL_CHART: f64 = 0.005;
+/// A layout with an area-weighted L2 stretch this close to 1 is isometric (rounding aside).
+const ISOMETRIC: f64 = 1.0 + 1e-6;
+/// A merge may not make a chart more elongated than this (long side over short side of its
+/// tightest rectangle) unless one of its two charts already was: packed at one texel density
+/// with the rest of the part, a chart much thinner than it is long gets a width under a texel,
+/// and its triangles collapse (and flip) once rounded to f32.
+const MAX_CHART_ASPECT: f64 = 24.0;
+/// A merge relaxes the nodes this many steps from the seam (measured on plant-215: a band of 12
+/// rescued 33 of 1,040 merges that folded at 4, for a third of the time);
+/// the rest of each chart keeps its own layout.
+const RELAX_RINGS: [usize; 1] = [4];
 /// A texture triangle squashed to this fraction of its share of the chart's area (a
 /// millionfold) would flip once rounded to f32 in the atlas: the layout is refused.
 const MIN_TEXTURE_AREA_RATIO: f64 = 1e-6;
@@ -95,6 +111,8 @@ struct Geometry {
     corners: Vec<[u32; 3]>,
     /// Per chart node, its global face node (the first one united into it).
     nodes: Vec<u32>,
+    /// Per global face node of the chart's triangles, its chart node.
+    node_of: HashMap<u32, u32>,
     components: usize,
 }
 
@@ -151,6 +169,7 @@ pub(super) fn build(
     let user_done = Instant::now();
     let isolated: HashSet<u32> = edits.isolated.iter().copied().collect();
     ctx.smooth_merges(&mut atlas, &isolated);
+    ctx.absorb_small(&mut atlas, &isolated);
     if stop() {
         return None;
     }
@@ -402,6 +421,76 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    /// Step 4b. In: the charts after smooth merging. Out: charts that stayed small (a fillet
+    /// strip, a chamfer, a thread's flank: under [`SMALL_CHART`] of the part's area) joined to
+    /// a neighbour across any edge, longest shared edge first, when the merged chart still
+    /// flattens within the stretch bound. A small seam-bounded chart costs padding on every
+    /// side in the atlas, more than the texels it holds.
+    fn absorb_small(&self, atlas: &mut Atlas, isolated: &HashSet<u32>) {
+        let area = |f: &Flat| -> f64 {
+            f.geometry
+                .corners
+                .iter()
+                .map(|c| area3(c.map(|i| f.geometry.positions[i as usize])))
+                .sum()
+        };
+        let total: f64 = atlas.charts.iter().flatten().map(area).sum();
+        if total <= 0.0 {
+            return;
+        }
+        let mut sizes: Vec<(f64, usize)> = atlas
+            .charts
+            .iter()
+            .enumerate()
+            .filter_map(|(c, f)| Some((area(f.as_ref()?), c)))
+            .filter(|&(a, c)| a < SMALL_CHART * total && atlas.chart_of_face.contains(&Some(c)))
+            .collect();
+        sizes.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        for (_, c) in sizes {
+            if (self.stop)() {
+                return;
+            }
+            let Some(small) = &atlas.charts[c] else {
+                continue;
+            };
+            if area(small) >= SMALL_CHART * total {
+                continue;
+            }
+            let mut around: Vec<(usize, f64)> = self
+                .neighbours(atlas, c, isolated, false)
+                .into_iter()
+                .collect();
+            around.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+            for (o, _) in around {
+                let (Some(a), Some(b)) = (&atlas.charts[o], &atlas.charts[c]) else {
+                    continue;
+                };
+                if a.triangles.len() + b.triangles.len() > MAX_MERGED_TRIANGLES {
+                    continue;
+                }
+                self.profile.borrow_mut().merge_attempts += 1;
+                let Some(flat) = self.flatten_merged(a, b) else {
+                    continue;
+                };
+                if flat.stretch > self.options.max_stretch {
+                    self.profile.borrow_mut().refused_stretch += 1;
+                    continue;
+                }
+                {
+                    let mut p = self.profile.borrow_mut();
+                    if flat.solved {
+                        p.merged_solved += 1;
+                    } else {
+                        p.merged_aligned += 1;
+                    }
+                }
+                atlas.put(o, flat);
+                atlas.charts[c] = None;
+                break;
+            }
+        }
+    }
+
     /// Chart `c`'s neighbours across smooth edges (not through isolated faces), with the
     /// length of edge they share.
     fn smooth_neighbours(
@@ -410,7 +499,19 @@ impl<'a> Ctx<'a> {
         c: usize,
         isolated: &HashSet<u32>,
     ) -> HashMap<usize, f64> {
-        let mut shared: HashMap<usize, f64> = HashMap::new();
+        self.neighbours(atlas, c, isolated, true)
+    }
+
+    /// Chart `c`'s neighbours (across smooth edges only when `smooth`; never through isolated
+    /// faces), with the length of edge they share.
+    fn neighbours(
+        &self,
+        atlas: &Atlas,
+        c: usize,
+        isolated: &HashSet<u32>,
+        smooth: bool,
+    ) -> HashMap<usize, f64> {
+        let mut shared: HashMap<usize, f64> = HashMap::default();
         let Some(chart) = &atlas.charts[c] else {
             return shared;
         };
@@ -419,7 +520,7 @@ impl<'a> Ctx<'a> {
                 continue;
             }
             for adj in &self.adjacent[f as usize] {
-                if !adj.smooth || isolated.contains(&adj.other) {
+                if (smooth && !adj.smooth) || isolated.contains(&adj.other) {
                     continue;
                 }
                 if let Some(o) = atlas.chart_of_face[adj.other as usize] {
@@ -457,7 +558,7 @@ impl<'a> Ctx<'a> {
     }
 
     fn geometry_of(&self, tris: &[u32]) -> Geometry {
-        let mut local: HashMap<u32, usize> = HashMap::new();
+        let mut local: HashMap<u32, usize> = HashMap::default();
         let mut globals = Vec::new();
         for &t in tris {
             for g in self.map.triangle_nodes[t as usize] {
@@ -503,10 +604,12 @@ impl<'a> Ctx<'a> {
         split_pinched_nodes(&mut corners, &mut nodes);
         let positions = nodes.iter().map(|&g| self.position(g)).collect();
         let components = connected(nodes.len(), &corners).1;
+        let node_of = local.iter().map(|(&g, &i)| (g, compact[i])).collect();
         Geometry {
             positions,
             corners,
             nodes,
+            node_of,
             components,
         }
     }
@@ -523,6 +626,15 @@ impl<'a> Ctx<'a> {
                 return None;
             }
             uv.push(DVec2::from(*raw.uvs.get(i)?));
+        }
+        // The surface's metric, fitted: (u, v) mapped by A with AᵀA = G, where G best gives
+        // every edge its 3D length (Δuvᵀ G Δuv = |Δp|², least squares over the edges). On a
+        // surface of constant metric — a plane, a cylinder (G = diag(r², 1)), an extrusion
+        // along arc length — that is the isometric unrolling, so no solve is needed.
+        if let Some(a) = metric_fit(&uv, &g.positions, &g.corners) {
+            for p in &mut uv {
+                *p = a * *p;
+            }
         }
         let mut a2 = 0.0;
         let mut a3 = 0.0;
@@ -545,52 +657,186 @@ impl<'a> Ctx<'a> {
     /// Flattens triangles `tris` into one valid chart, or `None`. With `fallback`, the
     /// surface's own (u, v) is taken when the conformal map is not valid.
     fn flatten(&self, tris: &[u32], fallback: bool) -> Option<Flat> {
-        self.flatten_from(tris, fallback, None)
+        self.flatten_from(tris, fallback)
     }
 
-    /// Flattens the union of two flattened charts, starting from `a`'s layout with `b`'s laid
-    /// against it along their shared nodes: near the answer when the union unfolds well, so
-    /// the solver takes a few steps instead of thousands.
+    /// Flattens the union of two flattened charts. Their layouts are laid side by side by
+    /// the rigid motion that best matches their shared edges, found from those edges alone (a
+    /// misfit too large refuses the merge before anything is built); a union that already
+    /// unfolds is taken as it is; otherwise only a band of nodes around the seam is relaxed
+    /// ([`relax`]), wider if the first band folds. Far from the seam each chart keeps its own
+    /// layout, which was conformal already, so the work is proportional to the seam, not to
+    /// the charts.
     fn flatten_merged(&self, a: &Flat, b: &Flat) -> Option<Flat> {
+        let fit = self.seam_fit(a, b)?;
+        if fit.misfit > MAX_ALIGNMENT_MISFIT {
+            self.profile.borrow_mut().refused_misfit += 1;
+            return None;
+        }
         let tris: Vec<u32> = a.triangles.iter().chain(&b.triangles).copied().collect();
-        self.flatten_from(&tris, false, Some((a, b)))
-    }
-
-    fn flatten_from(
-        &self,
-        tris: &[u32],
-        fallback: bool,
-        parts: Option<(&Flat, &Flat)>,
-    ) -> Option<Flat> {
-        let geometry = self.geometry(tris);
+        let geometry = self.geometry(&tris);
         if geometry.components != 1 {
             return None;
         }
+        let (layout, seam) = fit.layout(a, b, &geometry);
         let flat = |geometry, uv, stretch, solved| Flat {
-            triangles: tris.to_vec(),
-            faces: self.faces_of(tris),
+            triangles: tris.clone(),
+            faces: self.faces_of(&tris),
             geometry,
             uv,
             stretch,
             solved,
         };
-        let merging = parts.is_some();
-        let warm = match parts {
-            Some((a, b)) => {
-                let (layout, misfit) = aligned(a, b, &geometry)?;
-                if misfit < ALIGNED_EXACTLY {
-                    if let Some(stretch) = self.valid_stretch(&geometry, &layout) {
-                        return Some(flat(geometry, layout, stretch, false));
+        let bound = MAX_CHART_ASPECT.max(aspect(&a.uv)).max(aspect(&b.uv));
+        let slender = |uv: &[DVec2]| aspect(uv) > bound;
+        if fit.misfit < ALIGNED_EXACTLY {
+            if slender(&layout) {
+                self.profile.borrow_mut().refused_slender += 1;
+                return None;
+            }
+            if let Some(stretch) = self.valid_stretch(&geometry, &layout) {
+                return Some(flat(geometry, layout, stretch, false));
+            }
+        }
+        for rings in RELAX_RINGS {
+            let Some(uv) = self.relax_seam(&geometry, &layout, &seam, rings) else {
+                continue;
+            };
+            if slender(&uv) {
+                self.profile.borrow_mut().refused_slender += 1;
+                return None;
+            }
+            if let Some(stretch) = self.valid_stretch(&geometry, &uv) {
+                return Some(flat(geometry, uv, stretch, true));
+            }
+        }
+        self.profile.borrow_mut().refused_folded += 1;
+        None
+    }
+
+    /// The rigid motion laying `b`'s layout onto `a`'s along the B-rep edges they share, from
+    /// the node pairs of those edges. `None` when they share fewer than two nodes.
+    fn seam_fit(&self, a: &Flat, b: &Flat) -> Option<RigidFit> {
+        let mut pairs = Vec::new();
+        for &f in &a.faces {
+            for adj in &self.adjacent[f as usize] {
+                if b.faces.binary_search(&adj.other).is_err() {
+                    continue;
+                }
+                for &(ga, gb) in &adj.pairs {
+                    let (na, nb) = (a.geometry.node_of.get(&ga), b.geometry.node_of.get(&gb));
+                    if let (Some(&na), Some(&nb)) = (na, nb) {
+                        pairs.push((a.uv[na as usize], b.uv[nb as usize]));
                     }
                 }
-                if misfit > MAX_ALIGNMENT_MISFIT {
-                    self.profile.borrow_mut().refused_misfit += 1;
-                    return None;
-                }
-                Some(layout)
             }
-            None => self.surface_uv(&geometry),
+        }
+        RigidFit::of(&pairs)
+    }
+
+    /// `layout` with the nodes within `rings` steps of the seam relaxed to a conformal fit, the
+    /// rest held; the whole chart solved (from `layout`) when the band covers it.
+    fn relax_seam(
+        &self,
+        g: &Geometry,
+        layout: &[DVec2],
+        seam: &[bool],
+        rings: usize,
+    ) -> Option<Vec<DVec2>> {
+        let n = g.positions.len();
+        let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for c in &g.corners {
+            for k in 0..3 {
+                neighbours[c[k] as usize].push(c[(k + 1) % 3]);
+                neighbours[c[k] as usize].push(c[(k + 2) % 3]);
+            }
+        }
+        let mut free = seam.to_vec();
+        let mut front: Vec<u32> = (0..n as u32).filter(|&i| seam[i as usize]).collect();
+        for _ in 0..rings {
+            let mut next = Vec::new();
+            for &i in &front {
+                for &j in &neighbours[i as usize] {
+                    if !free[j as usize] {
+                        free[j as usize] = true;
+                        next.push(j);
+                    }
+                }
+            }
+            front = next;
+        }
+        let started = Instant::now();
+        let mut iterations = 0;
+        // Fewer than two held nodes cannot hold the band's scale: solve the whole chart then.
+        let held = free.iter().filter(|&&f| !f).count();
+        let solved = if held < 2 {
+            let chart = ChartMesh {
+                positions: &g.positions,
+                triangles: &g.corners,
+            };
+            lscm(&chart, Some(layout), &mut iterations)
+        } else {
+            // The band's triangles, with the held nodes around it, as a chart of their own.
+            let mut local = vec![u32::MAX; n];
+            let mut nodes = Vec::new();
+            let mut corners = Vec::new();
+            for c in &g.corners {
+                if !c.iter().any(|&i| free[i as usize]) {
+                    continue;
+                }
+                corners.push(c.map(|i| {
+                    if local[i as usize] == u32::MAX {
+                        local[i as usize] = nodes.len() as u32;
+                        nodes.push(i);
+                    }
+                    local[i as usize]
+                }));
+            }
+            let positions: Vec<DVec3> = nodes.iter().map(|&i| g.positions[i as usize]).collect();
+            let start: Vec<DVec2> = nodes.iter().map(|&i| layout[i as usize]).collect();
+            let fixed: Vec<bool> = nodes.iter().map(|&i| !free[i as usize]).collect();
+            let chart = ChartMesh {
+                positions: &positions,
+                triangles: &corners,
+            };
+            relax(&chart, &start, &fixed, &mut iterations).map(|moved| {
+                let mut uv = layout.to_vec();
+                for (k, &i) in nodes.iter().enumerate() {
+                    uv[i as usize] = moved[k];
+                }
+                uv
+            })
         };
+        let mut p = self.profile.borrow_mut();
+        p.lscm_solves += 1;
+        p.cg_iterations += iterations;
+        p.lscm_seconds += started.elapsed().as_secs_f64();
+        solved
+    }
+
+    /// Flattens triangles `tris` (of one face) into one valid chart, or `None`: the
+    /// conformal map from the surface's own (u, v), or with `fallback` the (u, v) itself.
+    fn flatten_from(&self, tris: &[u32], fallback: bool) -> Option<Flat> {
+        let geometry = self.geometry(tris);
+        if geometry.components != 1 {
+            return None;
+        }
+        let warm = self.surface_uv(&geometry);
+        // A developable face's metric-fitted (u, v) is already its isometric layout.
+        if let Some(uv) = &warm {
+            if let Some(stretch) = self.valid_stretch(&geometry, uv) {
+                if stretch <= ISOMETRIC {
+                    return Some(Flat {
+                        triangles: tris.to_vec(),
+                        faces: self.faces_of(tris),
+                        geometry,
+                        uv: uv.clone(),
+                        stretch,
+                        solved: false,
+                    });
+                }
+            }
+        }
         let chart = ChartMesh {
             positions: &geometry.positions,
             triangles: &geometry.corners,
@@ -611,11 +857,15 @@ impl<'a> Ctx<'a> {
         }
         for (uv, solved) in candidates {
             if let Some(stretch) = self.valid_stretch(&geometry, &uv) {
-                return Some(flat(geometry, uv, stretch, solved));
+                return Some(Flat {
+                    triangles: tris.to_vec(),
+                    faces: self.faces_of(tris),
+                    geometry,
+                    uv,
+                    stretch,
+                    solved,
+                });
             }
-        }
-        if merging {
-            self.profile.borrow_mut().refused_folded += 1;
         }
         None
     }
@@ -635,7 +885,7 @@ impl<'a> Ctx<'a> {
             return vec![tris];
         }
         let (mut sets, _) = connected(g.nodes.len(), &g.corners);
-        let mut groups: HashMap<usize, Vec<u32>> = HashMap::new();
+        let mut groups: HashMap<usize, Vec<u32>> = HashMap::default();
         for (k, &t) in tris.iter().enumerate() {
             groups
                 .entry(sets.find_mut(g.corners[k][0] as usize))
@@ -679,6 +929,44 @@ impl Atlas {
     }
 }
 
+/// The linear map A (upper triangular, positive diagonal: it keeps orientation) with AᵀA = G,
+/// the symmetric metric that best turns `uv` edge vectors into the squared 3D lengths of the
+/// same edges of `positions`; `None` when the fit is not positive definite (a degenerate or
+/// folded parameterization). O(triangles).
+fn metric_fit(uv: &[DVec2], positions: &[DVec3], corners: &[[u32; 3]]) -> Option<glam::DMat2> {
+    // Normal equations of min Σ (a du² + 2b du dv + c dv² − |Δp|²)² over (a, b, c).
+    let mut m = [[0.0f64; 3]; 3];
+    let mut r = [0.0f64; 3];
+    for c in corners {
+        for k in 0..3 {
+            let (i, j) = (c[k] as usize, c[(k + 1) % 3] as usize);
+            let d = uv[j] - uv[i];
+            let row = [d.x * d.x, 2.0 * d.x * d.y, d.y * d.y];
+            let target = positions[j].distance_squared(positions[i]);
+            for x in 0..3 {
+                for y in 0..3 {
+                    m[x][y] += row[x] * row[y];
+                }
+                r[x] += row[x] * target;
+            }
+        }
+    }
+    let g = glam::DMat3::from_cols_array_2d(&m).transpose();
+    if g.determinant().abs() <= 1e-300 {
+        return None;
+    }
+    let [a, b, c] = (g.inverse() * glam::DVec3::from(r)).to_array();
+    // Cholesky of [a b; b c] = AᵀA with A = [s t; 0 w].
+    if !(a > 0.0 && a * c - b * b > 0.0) {
+        return None;
+    }
+    let s = a.sqrt();
+    let t = b / s;
+    let w = (c - t * t).sqrt();
+    (w > 0.0 && s.is_finite() && w.is_finite())
+        .then(|| glam::DMat2::from_cols(DVec2::new(s, 0.0), DVec2::new(t, w)))
+}
+
 /// Nodes `0..n` united through the triangles `corners`, and the number of connected pieces.
 fn connected(n: usize, corners: &[[u32; 3]]) -> (UnionFind<usize>, usize) {
     let mut sets = UnionFind::<usize>::new(n);
@@ -693,61 +981,84 @@ fn connected(n: usize, corners: &[[u32; 3]]) -> (UnionFind<usize>, usize) {
     (sets, pieces)
 }
 
-/// A start for flattening the union of `a` and `b` (triangles in that order in `union`): `a`'s
-/// layout, and `b`'s turned and moved onto it where they share nodes (a rigid fit: both are
-/// already at the surface's scale), and how far the shared nodes land from their partners
-/// relative to the shared stretch's size. `None` when they share fewer than two nodes.
-fn aligned(a: &Flat, b: &Flat, union: &Geometry) -> Option<(Vec<DVec2>, f64)> {
-    let n = union.nodes.len();
-    let mut from_a: Vec<Option<DVec2>> = vec![None; n];
-    let mut from_b: Vec<Option<DVec2>> = vec![None; n];
-    for (k, c) in union.corners.iter().enumerate() {
-        let (flat, local, slot) = if k < a.triangles.len() {
-            (a, k, &mut from_a)
-        } else {
-            (b, k - a.triangles.len(), &mut from_b)
-        };
-        for j in 0..3 {
-            let node = flat.geometry.corners[local][j] as usize;
-            slot[c[j] as usize] = Some(flat.uv[node]);
+/// The rigid motion (a rotation about `cb`, then `cb` moved to `ca`) that best lays a chart's
+/// shared nodes onto its neighbour's (2D Procrustes: the rotation is the angle of
+/// Σ conj(q − cb)·(p − ca) as complex numbers), and how far the shared nodes then land from
+/// their partners, relative to the shared stretch's size.
+struct RigidFit {
+    rotation: DVec2,
+    ca: DVec2,
+    cb: DVec2,
+    misfit: f64,
+}
+
+impl RigidFit {
+    /// The fit of pairs (position in `a`'s layout, position in `b`'s); `None` for fewer than two.
+    fn of(pairs: &[(DVec2, DVec2)]) -> Option<RigidFit> {
+        if pairs.len() < 2 {
+            return None;
         }
+        let m = pairs.len() as f64;
+        let ca = pairs.iter().map(|(p, _)| *p).sum::<DVec2>() / m;
+        let cb = pairs.iter().map(|(_, q)| *q).sum::<DVec2>() / m;
+        let mut turn = DVec2::ZERO;
+        for (p, q) in pairs {
+            let (x, y) = (*p - ca, *q - cb);
+            turn += DVec2::new(y.dot(x), y.perp_dot(x));
+        }
+        let mut fit = RigidFit {
+            rotation: DVec2::from_angle(turn.y.atan2(turn.x)),
+            ca,
+            cb,
+            misfit: 0.0,
+        };
+        let spread = pairs
+            .iter()
+            .map(|(p, _)| p.distance(ca))
+            .fold(0.0, f64::max)
+            .max(1e-300);
+        fit.misfit = pairs
+            .iter()
+            .map(|(p, q)| fit.place(*q).distance(*p))
+            .fold(0.0, f64::max)
+            / spread;
+        Some(fit)
     }
-    let pairs: Vec<(DVec2, DVec2)> = (0..n)
-        .filter_map(|u| Some((from_a[u]?, from_b[u]?)))
-        .collect();
-    if pairs.len() < 2 {
-        return None;
+
+    fn place(&self, q: DVec2) -> DVec2 {
+        self.rotation.rotate(q - self.cb) + self.ca
     }
-    let m = pairs.len() as f64;
-    let ca = pairs.iter().map(|(p, _)| *p).sum::<DVec2>() / m;
-    let cb = pairs.iter().map(|(_, q)| *q).sum::<DVec2>() / m;
-    // The rotation that best lays b's shared nodes on a's (2D Procrustes): the angle of
-    // Σ conj(q − cb)·(p − ca) as complex numbers.
-    let mut turn = DVec2::ZERO;
-    for (p, q) in &pairs {
-        let (x, y) = (*p - ca, *q - cb);
-        turn += DVec2::new(y.dot(x), y.perp_dot(x));
+
+    /// A layout of `union` (`a`'s triangles, then `b`'s): `a`'s layout, and `b`'s placed by the
+    /// fit; shared nodes take `a`'s position. Also which union nodes are on the seam (had a
+    /// position from both).
+    fn layout(&self, a: &Flat, b: &Flat, union: &Geometry) -> (Vec<DVec2>, Vec<bool>) {
+        let n = union.nodes.len();
+        let mut from_a: Vec<Option<DVec2>> = vec![None; n];
+        let mut from_b: Vec<Option<DVec2>> = vec![None; n];
+        for (k, c) in union.corners.iter().enumerate() {
+            let (flat, local, slot) = if k < a.triangles.len() {
+                (a, k, &mut from_a)
+            } else {
+                (b, k - a.triangles.len(), &mut from_b)
+            };
+            for j in 0..3 {
+                let node = flat.geometry.corners[local][j] as usize;
+                slot[c[j] as usize] = Some(flat.uv[node]);
+            }
+        }
+        let layout = (0..n)
+            .map(|u| match (from_a[u], from_b[u]) {
+                (Some(p), _) => p,
+                (None, Some(q)) => self.place(q),
+                (None, None) => self.ca,
+            })
+            .collect();
+        let seam = (0..n)
+            .map(|u| from_a[u].is_some() && from_b[u].is_some())
+            .collect();
+        (layout, seam)
     }
-    let rotation = DVec2::from_angle(turn.y.atan2(turn.x));
-    let place = |q: DVec2| rotation.rotate(q - cb) + ca;
-    let spread = pairs
-        .iter()
-        .map(|(p, _)| p.distance(ca))
-        .fold(0.0, f64::max)
-        .max(1e-300);
-    let misfit = pairs
-        .iter()
-        .map(|(p, q)| place(*q).distance(*p))
-        .fold(0.0, f64::max)
-        / spread;
-    let layout = (0..n)
-        .map(|u| match (from_a[u], from_b[u]) {
-            (Some(p), _) => p,
-            (None, Some(q)) => place(q),
-            (None, None) => ca,
-        })
-        .collect();
-    Some((layout, misfit))
 }
 
 /// Gives every fan of triangles around a node its own copy of the node, so that two parts of
@@ -776,7 +1087,7 @@ fn split_pinched_nodes(corners: &mut [[u32; 3]], nodes: &mut Vec<u32>) {
             }
         }
         let first = fans.find_mut(0);
-        let mut copies: HashMap<usize, u32> = HashMap::new();
+        let mut copies: HashMap<usize, u32> = HashMap::default();
         for (x, &(t, j)) in around.iter().enumerate() {
             let fan = fans.find_mut(x);
             if fan == first {
@@ -829,7 +1140,7 @@ fn valid_stretch(g: &Geometry, uv: &[DVec2]) -> Option<f64> {
 /// Whether two boundary edges of the chart cross in the plane (a chart laid over itself).
 /// A uniform grid of about one edge per cell keeps it near O(boundary edges).
 fn boundary_crosses(g: &Geometry, uv: &[DVec2]) -> bool {
-    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut count: HashMap<(u32, u32), u32> = HashMap::default();
     for c in &g.corners {
         for k in 0..3 {
             let (a, b) = (c[k], c[(k + 1) % 3]);
@@ -892,7 +1203,7 @@ fn boundary_crosses(g: &Geometry, uv: &[DVec2]) -> bool {
 /// Per face, the faces it shares a B-rep edge with: the node pairs along the edge, whether the
 /// surface is smooth across it (normals within `smooth_deg` at every pair), and its length.
 fn adjacency(raw: &RawPartMesh, map: &WeldMap, smooth_deg: f64) -> Vec<Vec<Adjacent>> {
-    let mut by_edge: HashMap<u32, Vec<usize>> = HashMap::new();
+    let mut by_edge: HashMap<u32, Vec<usize>> = HashMap::default();
     for (i, e) in raw.edges.iter().enumerate() {
         if (e.face as usize) < raw.faces.len() && !e.degenerated {
             by_edge.entry(e.edge).or_default().push(i);

@@ -34,26 +34,42 @@ struct Csr {
 }
 
 impl Csr {
-    fn from_triplets(n: usize, mut t: Vec<(u32, u32, f64)>) -> Csr {
-        t.sort_unstable_by_key(|&(r, c, _)| (r, c));
-        let mut starts = vec![0usize; n + 1];
-        let mut cols = Vec::with_capacity(t.len());
-        let mut vals: Vec<f64> = Vec::with_capacity(t.len());
-        let mut last: Option<(u32, u32)> = None;
-        for (r, c, v) in t {
-            if last == Some((r, c)) {
-                if let Some(x) = vals.last_mut() {
-                    *x += v;
-                }
-                continue;
-            }
-            last = Some((r, c));
-            starts[r as usize + 1] += 1;
-            cols.push(c);
-            vals.push(v);
+    /// The matrix summing triplets (row, column, value). Triplets are bucketed by row (a
+    /// counting sort), then each row's few entries sorted and summed: O(m + Σ k log k) for m
+    /// triplets and rows of k, where one global sort of all m cost a tenth of a conversion.
+    fn from_triplets(n: usize, t: Vec<(u32, u32, f64)>) -> Csr {
+        let mut bucket = vec![0usize; n + 1];
+        for &(r, _, _) in &t {
+            bucket[r as usize + 1] += 1;
         }
         for i in 0..n {
-            starts[i + 1] += starts[i];
+            bucket[i + 1] += bucket[i];
+        }
+        let mut fill = bucket.clone();
+        let mut by_row: Vec<(u32, f64)> = vec![(0, 0.0); t.len()];
+        for (r, c, v) in t {
+            by_row[fill[r as usize]] = (c, v);
+            fill[r as usize] += 1;
+        }
+        let mut starts = vec![0usize; n + 1];
+        let mut cols = Vec::with_capacity(by_row.len());
+        let mut vals: Vec<f64> = Vec::with_capacity(by_row.len());
+        for r in 0..n {
+            let row = &mut by_row[bucket[r]..bucket[r + 1]];
+            row.sort_unstable_by_key(|&(c, _)| c);
+            let mut last = None;
+            for &(c, v) in row.iter() {
+                if last == Some(c) {
+                    if let Some(x) = vals.last_mut() {
+                        *x += v;
+                    }
+                    continue;
+                }
+                last = Some(c);
+                cols.push(c);
+                vals.push(v);
+            }
+            starts[r + 1] = cols.len();
         }
         Csr { starts, cols, vals }
     }
@@ -79,14 +95,9 @@ impl Csr {
     }
 }
 
-/// The conformal flattening of `chart`, scaled so that its area equals the 3D area; `None`
-/// when the chart has no triangle with area or the solver does not converge. `iterations`
-/// counts the solver's steps.
-pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>, iterations: &mut u64) -> Option<Vec<DVec2>> {
+/// The LSCM normal matrix of `chart` (2 unknowns per node, u then v) and the chart's 3D area.
+fn assemble(chart: &ChartMesh) -> (Csr, f64) {
     let n = chart.positions.len();
-    if n < 3 {
-        return None;
-    }
     let mut triplets = Vec::with_capacity(chart.triangles.len() * 36);
     let mut area3 = 0.0;
     for t in chart.triangles {
@@ -128,10 +139,21 @@ pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>, iterations: &mut u64) -> 
             }
         }
     }
+    (Csr::from_triplets(2 * n, triplets), area3)
+}
+
+/// The conformal flattening of `chart`, scaled so that its area equals the 3D area; `None`
+/// when the chart has no triangle with area or the solver does not converge. `iterations`
+/// counts the solver's steps.
+pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>, iterations: &mut u64) -> Option<Vec<DVec2>> {
+    let n = chart.positions.len();
+    if n < 3 {
+        return None;
+    }
+    let (q, area3) = assemble(chart);
     if area3 <= 0.0 {
         return None;
     }
-    let q = Csr::from_triplets(2 * n, triplets);
 
     // Pins: two nodes far apart, where the warm start (or a straight line) puts them.
     let far = |from: usize| {
@@ -178,6 +200,46 @@ pub fn lscm(chart: &ChartMesh, warm: Option<&[DVec2]>, iterations: &mut u64) -> 
     }
     let s = (area3 / area2.abs()).sqrt();
     Some(uv.into_iter().map(|p| p * s).collect())
+}
+
+/// The conformal layout of `chart` with the nodes marked `fixed` held where `start` puts them,
+/// the others moved to minimize the energy, from `start`: a local relaxation (no pins chosen,
+/// no rescaling — the fixed nodes set position and scale). `None` when nothing is free, no
+/// triangle has area or the solver does not converge. O(iterations × chart size).
+pub fn relax(
+    chart: &ChartMesh,
+    start: &[DVec2],
+    fixed: &[bool],
+    iterations: &mut u64,
+) -> Option<Vec<DVec2>> {
+    let n = chart.positions.len();
+    if start.len() != n || fixed.len() != n || fixed.iter().all(|&f| f) || fixed.iter().all(|&f| !f)
+    {
+        return None;
+    }
+    let (q, area3) = assemble(chart);
+    if area3 <= 0.0 {
+        return None;
+    }
+    let mut x: Vec<f64> = start.iter().flat_map(|p| [p.x, p.y]).collect();
+    let pinned: Vec<bool> = fixed.iter().flat_map(|&f| [f, f]).collect();
+    if !conjugate_gradients(&q, &mut x, &pinned, iterations) {
+        return None;
+    }
+    let uv: Vec<DVec2> = (0..n).map(|i| DVec2::new(x[2 * i], x[2 * i + 1])).collect();
+    // Held nodes that do not pin position, turn and scale (fewer than two apart) leave the
+    // energy's trivial minimum open: everything shrunk onto them. A layout whose area drifted
+    // far from its start's is that, or close to it.
+    let area = |uv: &[DVec2]| -> f64 {
+        chart
+            .triangles
+            .iter()
+            .map(|t| signed_area(t.map(|i| uv[i as usize])))
+            .sum()
+    };
+    let (before, after) = (area(start), area(&uv));
+    let kept = before > 0.0 && after > 0.5 * before && after < 2.0 * before;
+    (kept && uv.iter().all(|p| p.is_finite())).then_some(uv)
 }
 
 /// Solves `Q x = 0` for the free entries of `x`, the pinned ones held, by Jacobi-preconditioned

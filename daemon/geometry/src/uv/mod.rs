@@ -27,6 +27,7 @@ pub mod raster;
 use crate::mesh::Mesh;
 use crate::raw::RawPartMesh;
 use crate::weld::WeldMap;
+use glam::DVec2;
 pub use metrics::UvMetrics;
 
 /// How UVs are made.
@@ -197,6 +198,8 @@ pub struct UnwrapProfile {
     pub refused_folded: u64,
     /// Merges refused after solving: over the stretch bound.
     pub refused_stretch: u64,
+    /// Merges refused as they would make a chart too thin to pack.
+    pub refused_slender: u64,
 }
 
 impl UnwrapProfile {
@@ -217,6 +220,7 @@ impl UnwrapProfile {
         self.refused_misfit += other.refused_misfit;
         self.refused_folded += other.refused_folded;
         self.refused_stretch += other.refused_stretch;
+        self.refused_slender += other.refused_slender;
     }
 
     /// All the time it accounts for.
@@ -238,6 +242,64 @@ pub struct Unwrapped {
     pub warnings: Vec<String>,
     /// Where the time went.
     pub profile: UnwrapProfile,
+}
+
+/// A chart's atlas positions (`atlas`, one per chart node) rounded to f32, with the triangles
+/// that rounding would flip repaired. A sliver that the mesher left (a thousandth of a texel,
+/// correctly laid out in f64) can come out with a non-positive area once its corners are
+/// rounded; moving one of its corners by an ulp or two, where that keeps every triangle around
+/// that corner positive, gives it back its orientation without changing anything visible.
+fn rounded(atlas: &[DVec2], corners: &[[u32; 3]]) -> Vec<[f32; 2]> {
+    let mut at: Vec<[f32; 2]> = atlas.iter().map(|p| p.as_vec2().to_array()).collect();
+    let area = |at: &[[f32; 2]], c: &[u32; 3]| -> f64 {
+        geom::signed_area(c.map(|i| glam::Vec2::from(at[i as usize]).as_dvec2()))
+    };
+    let flipped: Vec<usize> = (0..corners.len())
+        .filter(|&k| {
+            area(&at, &corners[k]) <= 0.0
+                && geom::signed_area(corners[k].map(|i| atlas[i as usize])) > 0.0
+        })
+        .collect();
+    if flipped.is_empty() {
+        return at;
+    }
+    let mut around: Vec<Vec<usize>> = vec![Vec::new(); at.len()];
+    for (k, c) in corners.iter().enumerate() {
+        for &n in c {
+            around[n as usize].push(k);
+        }
+    }
+    let nudged = |x: f32, steps: i32| f32::from_bits((x.to_bits() as i64 + steps as i64) as u32);
+    'triangle: for k in flipped {
+        for &n in &corners[k] {
+            let original = at[n as usize];
+            for steps in 1..=4 {
+                for (dx, dy) in [
+                    (1, 0),
+                    (-1, 0),
+                    (0, 1),
+                    (0, -1),
+                    (1, 1),
+                    (-1, -1),
+                    (1, -1),
+                    (-1, 1),
+                ] {
+                    at[n as usize] = [
+                        nudged(original[0], dx * steps),
+                        nudged(original[1], dy * steps),
+                    ];
+                    if around[n as usize]
+                        .iter()
+                        .all(|&t| area(&at, &corners[t]) > 0.0)
+                    {
+                        continue 'triangle;
+                    }
+                }
+            }
+            at[n as usize] = original;
+        }
+    }
+    at
 }
 
 /// Makes UVs for `mesh`, welded from `raw` as `map` says. `stop` is asked between steps of
@@ -279,6 +341,21 @@ pub fn unwrap(
     let mut index = std::collections::HashMap::new();
     let mut triangle_charts = vec![0u32; mesh.triangles.len()];
     for (c, chart) in built.charts.iter().enumerate() {
+        let placed = |pk: &Option<pack::Packing>| -> Vec<[f32; 2]> {
+            let atlas: Vec<DVec2> = chart
+                .uv
+                .iter()
+                .map(|&p| {
+                    pk.as_ref()
+                        .map_or(DVec2::ZERO, |pk| pk.placements[c].apply(p))
+                })
+                .collect();
+            rounded(&atlas, &chart.corners)
+        };
+        let (at, at1) = (
+            placed(&packing),
+            lightmap.as_ref().map(|_| placed(&lightmap)),
+        );
         for (k, &t) in chart.triangles.iter().enumerate() {
             triangle_charts[t as usize] = c as u32;
             let corners = chart.corners[k];
@@ -288,14 +365,8 @@ pub fn unwrap(
                     let v = out.vertex_points.len() as u32;
                     out.vertex_points.push(mesh.vertex_points[old as usize]);
                     out.normals.push(mesh.normals[old as usize]);
-                    let p = chart.uv[node as usize];
-                    let place = |pk: &Option<pack::Packing>| {
-                        pk.as_ref().map_or([0.0, 0.0], |pk| {
-                            pk.placements[c].apply(p).as_vec2().to_array()
-                        })
-                    };
-                    uvs.push(place(&packing));
-                    uvs1.push(place(&lightmap));
+                    uvs.push(at[node as usize]);
+                    uvs1.push(at1.as_ref().map_or([0.0, 0.0], |a| a[node as usize]));
                     v
                 });
                 out.triangles[t as usize][j] = v;

@@ -101,6 +101,18 @@ fn orient(points: &[DVec2]) -> Oriented {
     best
 }
 
+/// How elongated a chart's layout is: the long side of its tightest rectangle over the short
+/// side (1 for a square; infinite for a segment).
+pub(super) fn aspect(points: &[DVec2]) -> f64 {
+    let o = orient(points);
+    let (long, short) = (o.size[0].max(o.size[1]), o.size[0].min(o.size[1]));
+    if short > 0.0 {
+        long / short
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// A skyline: segments (x, y, width) covering the atlas width left to right.
 struct Skyline {
     width: u32,
