@@ -65,6 +65,9 @@ pub enum Command {
     /// A part's UV charts: list them with their quality, merge or split them, repack, draw
     /// the atlas.
     Uv(UvCmdArgs),
+    /// What a running cadmeshd is doing (with --server): its scheduler's slots, queues and
+    /// waiting times, its cache.
+    Status(JsonArgs),
     /// Serve OpenCascade requests on stdin/stdout (started by --isolate and by cadmeshd).
     #[command(hide = true)]
     Worker(WorkerArgs),

@@ -27,6 +27,8 @@ pub const EXIT_INTERRUPTED: i32 = 130;
 pub struct Failure {
     pub code: i32,
     pub message: String,
+    /// A daemon that refused the call as busy says when to try again.
+    pub retry_after: Option<std::time::Duration>,
 }
 
 impl Failure {
@@ -34,6 +36,7 @@ impl Failure {
         Failure {
             code,
             message: message.into(),
+            retry_after: None,
         }
     }
 }
@@ -89,5 +92,12 @@ pub fn status_failure(s: tonic::Status) -> Failure {
             _ => EXIT_CONVERT,
         },
     };
-    Failure::new(code, format!("{} ({:?})", s.message(), s.code()))
+    let mut failure = Failure::new(code, format!("{} ({:?})", s.message(), s.code()));
+    failure.retry_after = s
+        .metadata()
+        .get("retry-after-seconds")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok())
+        .map(std::time::Duration::from_secs);
+    failure
 }

@@ -93,6 +93,7 @@ fn dispatch(
         Command::Uv(a) => uvcmd::run(c, a, ui, root),
         Command::Import(a) => scenecmds::import(c, a, ui, root),
         Command::Scenes(a) => scenecmds::scenes(c, a),
+        Command::Status(a) => scenecmds::status(c, a),
         Command::Stats(a) => scenecmds::stats(c, a),
         Command::Retessellate(a) => scenecmds::retessellate(c, a, ui, root),
         Command::Worker(_) => unreachable!("the worker is dispatched before a client exists"),

@@ -161,3 +161,31 @@ pub fn retessellate(
     }
     Ok(())
 }
+
+/// What the daemon is doing.
+pub fn status(c: &mut dyn Client, a: &JsonArgs) -> Result<(), Failure> {
+    let s = c.status()?;
+    let q = &s.scheduler;
+    if a.json {
+        println!(
+            "{}",
+            json!({
+                "version": s.version, "slots": q.slots, "busy": q.busy,
+                "queued_interactive": q.queued_interactive, "queued_bulk": q.queued_bulk,
+                "bulk_requests": q.bulk_requests, "max_bulk_requests": q.max_bulk_requests,
+                "interactive_wait_p50": q.interactive_wait_p50, "interactive_wait_p95": q.interactive_wait_p95,
+                "bulk_wait_p50": q.bulk_wait_p50, "bulk_wait_p95": q.bulk_wait_p95,
+                "units_run": q.units_run, "superseded": q.superseded, "refused_busy": q.refused_busy,
+                "utilization": q.utilization, "cache_bytes": s.cache_bytes, "scenes": s.scenes,
+            })
+        );
+    } else {
+        println!(
+            "cadmeshd {}: {}/{} slots busy, {} interactive and {} bulk units waiting ({} of {} bulk requests admitted); waits p50/p95: interactive {:.2}/{:.2} s, bulk {:.2}/{:.2} s; {} units run, {} superseded, {} refused; utilization {:.0} %; cache {} scenes, {:.1} MB",
+            s.version, q.busy, q.slots, q.queued_interactive, q.queued_bulk, q.bulk_requests, q.max_bulk_requests,
+            q.interactive_wait_p50, q.interactive_wait_p95, q.bulk_wait_p50, q.bulk_wait_p95,
+            q.units_run, q.superseded, q.refused_busy, q.utilization * 100.0, s.scenes, s.cache_bytes as f64 / 1e6
+        );
+    }
+    Ok(())
+}

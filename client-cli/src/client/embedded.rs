@@ -44,6 +44,13 @@ impl Embedded {
 }
 
 impl Client for Embedded {
+    fn status(&mut self) -> Result<super::ServerStatus, Failure> {
+        Err(Failure::new(
+            crate::failure::EXIT_USAGE,
+            "status reports on a running cadmeshd: give --server URL",
+        ))
+    }
+
     fn import(
         &mut self,
         path: &Path,

@@ -56,6 +56,19 @@ pub struct Tessellated {
     pub uv: cadmesh_geometry::uv::UnwrapProfile,
 }
 
+/// What a daemon says it is doing.
+#[derive(Debug, Clone, Default)]
+pub struct ServerStatus {
+    /// Its version.
+    pub version: String,
+    /// Its scheduler: slots, queues, waiting times.
+    pub scheduler: cadmesh_engine::schedule::SchedulerStatus,
+    /// Its cache's size on disk, bytes, and its scenes.
+    pub cache_bytes: u64,
+    /// See `cache_bytes`.
+    pub scenes: u32,
+}
+
 /// `on_part(done, total)` as parts finish meshing.
 pub type OnPart<'a> = &'a (dyn Fn(usize, usize) + Sync);
 
@@ -100,6 +113,9 @@ pub trait Client {
 
     /// Prototype `part`'s mesh at its current settings.
     fn mesh(&mut self, scene: &Scene, part: usize, progress: &Progress) -> Result<Mesh, Failure>;
+
+    /// What the daemon is doing (only a daemon has a status: embedded, this is a usage error).
+    fn status(&mut self) -> Result<ServerStatus, Failure>;
 
     /// Prototype `part`'s charts, after applying `options` and then `edit` (a refused merge
     /// changes nothing and fails). Asking for a part's charts turns its UVs on.

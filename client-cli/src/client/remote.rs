@@ -29,6 +29,8 @@ use tonic::Streaming;
 const CHUNK: usize = 64 * 1024;
 /// How often a call checks whether the command was interrupted.
 const STOP_CHECK: Duration = Duration::from_millis(50);
+/// How long a command keeps retrying a call that a busy daemon refused, at most.
+const BUSY_PATIENCE: Duration = Duration::from_secs(600);
 
 /// A [`Client`] talking to a cadmeshd.
 pub struct Remote {
@@ -97,6 +99,33 @@ impl Remote {
         request
     }
 
+    /// [`Remote::run`] for calls a busy daemon may refuse: each refusal that says when to try
+    /// again is waited out (a note says so) and the call made anew, for up to
+    /// [`BUSY_PATIENCE`].
+    fn run_patiently<T, F: Future<Output = Result<T, Failure>>>(
+        &self,
+        progress: &Progress,
+        mut call: impl FnMut() -> F,
+    ) -> Result<T, Failure> {
+        let started = Instant::now();
+        loop {
+            match self.run(progress, call()) {
+                Err(f) if f.retry_after.is_some() && started.elapsed() < BUSY_PATIENCE => {
+                    let wait = f.retry_after.unwrap_or(STOP_CHECK);
+                    eprintln!("note: {}; trying again in {} s", f.message, wait.as_secs());
+                    let until = Instant::now() + wait;
+                    while Instant::now() < until {
+                        if progress.should_stop() {
+                            return Err(Failure::new(EXIT_INTERRUPTED, "interrupted"));
+                        }
+                        std::thread::sleep(STOP_CHECK);
+                    }
+                }
+                other => return other,
+            }
+        }
+    }
+
     /// Runs `call` until it ends or `progress` says stop; stopping drops the call, which
     /// cancels it on the daemon (it sees its client go).
     fn run<T>(
@@ -144,22 +173,22 @@ impl Remote {
                 codepage: codepage.to_owned(),
             })),
         };
-        let chunks = std::iter::once(header).chain(
-            data.chunks(CHUNK)
-                .map(|c| pb::UploadChunk {
-                    body: Some(pb::upload_chunk::Body::Data(c.to_vec())),
-                })
-                .collect::<Vec<_>>(),
-        );
-        let request = self.request(tokio_stream::iter(chunks));
-        let mut client = self.client.clone();
-        self.run(progress, async move {
-            let events = client
-                .import_upload(request)
-                .await
-                .map_err(status_failure)?
-                .into_inner();
-            until_result(events, progress, &|_, _| {}).await
+        let chunks: Vec<pb::UploadChunk> = std::iter::once(header)
+            .chain(data.chunks(CHUNK).map(|c| pb::UploadChunk {
+                body: Some(pb::upload_chunk::Body::Data(c.to_vec())),
+            }))
+            .collect();
+        self.run_patiently(progress, || {
+            let request = self.request(tokio_stream::iter(chunks.clone()));
+            let mut client = self.client.clone();
+            async move {
+                let events = client
+                    .import_upload(request)
+                    .await
+                    .map_err(status_failure)?
+                    .into_inner();
+                until_result(events, progress, &|_, _| {}).await
+            }
         })
     }
 
@@ -172,6 +201,40 @@ impl Remote {
 }
 
 impl Client for Remote {
+    fn status(&mut self) -> Result<super::ServerStatus, Failure> {
+        let request = self.request(pb::ServerStatusRequest {});
+        let mut client = self.client.clone();
+        let s = self
+            .run(&Progress::silent(), async move {
+                client
+                    .get_server_status(request)
+                    .await
+                    .map_err(status_failure)
+            })?
+            .into_inner();
+        Ok(super::ServerStatus {
+            version: s.version,
+            scheduler: cadmesh_engine::schedule::SchedulerStatus {
+                slots: s.slots as usize,
+                busy: s.busy as usize,
+                queued_interactive: s.queued_interactive as usize,
+                queued_bulk: s.queued_bulk as usize,
+                bulk_requests: s.bulk_requests as usize,
+                max_bulk_requests: s.max_bulk_requests as usize,
+                interactive_wait_p50: s.interactive_wait_p50,
+                interactive_wait_p95: s.interactive_wait_p95,
+                bulk_wait_p50: s.bulk_wait_p50,
+                bulk_wait_p95: s.bulk_wait_p95,
+                units_run: s.units_run,
+                superseded: s.superseded,
+                refused_busy: s.refused_busy,
+                utilization: s.utilization,
+            },
+            cache_bytes: s.cache_bytes,
+            scenes: s.scenes,
+        })
+    }
+
     fn import(
         &mut self,
         path: &Path,
@@ -234,20 +297,23 @@ impl Client for Remote {
         progress: &Progress,
         on_part: OnPart,
     ) -> Result<Tessellated, Failure> {
-        let request = self.request(pb::TessellateRequest {
+        let message = pb::TessellateRequest {
             scene_id: scene.id.0.clone(),
             selector: Some(convert::selector_to_pb(selector)),
             params: change.params.as_ref().map(convert::params_to_pb),
             uv: change.uv.as_ref().map(convert::uv_change_to_pb),
-        });
-        let mut client = self.client.clone();
-        let r = self.run(progress, async move {
-            let events = client
-                .tessellate(request)
-                .await
-                .map_err(status_failure)?
-                .into_inner();
-            until_result(events, progress, on_part).await
+        };
+        let r = self.run_patiently(progress, || {
+            let request = self.request(message.clone());
+            let mut client = self.client.clone();
+            async move {
+                let events = client
+                    .tessellate(request)
+                    .await
+                    .map_err(status_failure)?
+                    .into_inner();
+                until_result(events, progress, on_part).await
+            }
         })?;
         Ok(Tessellated {
             stats: convert::stats_from_pb(scene, &r.parts),
@@ -283,21 +349,24 @@ impl Client for Remote {
         out: &mut std::fs::File,
         progress: &Progress,
     ) -> Result<(), Failure> {
-        let request = self.request(pb::ExportRequest {
+        let message = pb::ExportRequest {
             scene_id: scene.id.0.clone(),
             format: match format {
                 Format::Fbx => pb::Format::Fbx,
                 Format::Glb => pb::Format::Glb,
             } as i32,
-        });
-        let mut client = self.client.clone();
-        let (header, bytes) = self.run(progress, async move {
-            let chunks = client
-                .export(request)
-                .await
-                .map_err(status_failure)?
-                .into_inner();
-            download(chunks, progress).await
+        };
+        let (header, bytes) = self.run_patiently(progress, || {
+            let request = self.request(message.clone());
+            let mut client = self.client.clone();
+            async move {
+                let chunks = client
+                    .export(request)
+                    .await
+                    .map_err(status_failure)?
+                    .into_inner();
+                download(chunks, progress).await
+            }
         })?;
         if header.size != bytes.len() as u64 {
             return Err(Failure::new(EXIT_SERVER, "the export stream ended early"));

@@ -720,9 +720,17 @@ impl Engine {
         if proto.uv.enabled && !mesh.triangles.is_empty() {
             let _span = info_span!("uv", part = %proto.id).entered();
             let stop = || part_progress.should_stop();
-            let Some(unwrapped) =
-                uv::unwrap(&raw, &mesh, &map, &proto.uv.options, &proto.uv.edits, &stop)
-            else {
+            // A plan only saves time: a cache that cannot give one means a full unwrap.
+            let plan = self.store.uv_plan(&proto.brep, &proto.uv).ok().flatten();
+            let Some(unwrapped) = uv::unwrap(
+                &raw,
+                &mesh,
+                &map,
+                &proto.uv.options,
+                &proto.uv.edits,
+                plan.as_deref(),
+                &stop,
+            ) else {
                 return match part_progress.stop_reason() {
                     Some(StopReason::TimedOut) => self.part_failed(
                         proto,
@@ -738,7 +746,15 @@ impl Engine {
             for w in &unwrapped.warnings {
                 info!(part = %proto.id, name = %proto.name, "{w}");
             }
-            tracing::debug!(part = %proto.id, profile = ?unwrapped.profile, "unwrapped");
+            tracing::debug!(part = %proto.id, replayed = plan.is_some(), profile = ?unwrapped.profile, "unwrapped");
+            if plan.is_none() {
+                if let Err(e) = self
+                    .store
+                    .put_uv_plan(&proto.brep, &proto.uv, &unwrapped.plan)
+                {
+                    info!(part = %proto.id, "chart plan not kept: {e}");
+                }
+            }
             uv_profile = Some(unwrapped.profile);
             mesh = unwrapped.mesh;
         }

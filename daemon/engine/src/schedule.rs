@@ -11,6 +11,10 @@
 //! - **Fairness between clients.** Within a class, clients take turns (round robin over the
 //!   clients with waiting units, each client's own units in arrival order), so one client's
 //!   flood delays another client by at most one unit per flooding client.
+//! - **A slot kept free while people edit.** With two slots or more, bulk work may not take
+//!   the last free slot while interactive work arrived within [`EDITING_WINDOW`]: an edit that
+//!   comes then starts at once instead of waiting for a unit of someone's export to end. Bulk
+//!   keeps the other slots, and the last one again once editing has paused.
 //! - **Bulk requests are units.** A whole-scene request queues one unit per part, so
 //!   interactive units run between them instead of waiting for the whole request.
 //! - **Superseded work is dropped.** A request may name a key (client, scene, parts): a newer
@@ -28,6 +32,8 @@ use std::time::{Duration, Instant};
 
 /// Interactive units granted in a row, at most, while bulk units wait.
 pub const INTERACTIVE_BURST: u32 = 3;
+/// How long after the last interactive unit arrived one slot stays kept for the next.
+pub const EDITING_WINDOW: Duration = Duration::from_secs(2);
 /// How often a waiting unit looks at its progress (cancelled, client gone).
 const WAIT_CHECK: Duration = Duration::from_millis(50);
 /// Waiting times kept per class for the status (the most recent).
@@ -188,6 +194,9 @@ struct State {
     bulk: Lane,
     /// Interactive grants in a row while bulk waited.
     burst: u32,
+    /// When interactive work last arrived, and the slots in all (for the editing reserve).
+    last_interactive: Option<Instant>,
+    slots: usize,
     /// Units granted a slot and not yet started by their thread: id → granted.
     granted: HashMap<u64, ()>,
     /// Units dropped as superseded, for their threads to find.
@@ -242,6 +251,7 @@ impl Scheduler {
             shared: Arc::new((
                 Mutex::new(State {
                     free: slots,
+                    slots,
                     ..State::default()
                 }),
                 Condvar::new(),
@@ -346,7 +356,10 @@ impl Scheduler {
             ticket: ticket.clone(),
         };
         match ticket.class {
-            Class::Interactive => state.interactive.push(waiting),
+            Class::Interactive => {
+                state.last_interactive = Some(Instant::now());
+                state.interactive.push(waiting);
+            }
             Class::Bulk => state.bulk.push(waiting),
         }
         Self::dispatch(&mut state);
@@ -375,6 +388,8 @@ impl Scheduler {
                 .wait_timeout(state, WAIT_CHECK)
                 .map(|(s, _)| s)
                 .unwrap_or_else(|p| p.into_inner().0);
+            // The editing reserve may have lapsed while nothing else happened.
+            Self::dispatch(&mut state);
         }
         let wait = since.elapsed().as_secs_f64();
         let history = match ticket.class {
@@ -410,6 +425,18 @@ impl Scheduler {
             let bulk_waits = state.bulk.len() > 0;
             let take_bulk =
                 bulk_waits && (state.interactive.len() == 0 || state.burst >= INTERACTIVE_BURST);
+            let editing = state
+                .last_interactive
+                .is_some_and(|t| t.elapsed() < EDITING_WINDOW);
+            if take_bulk
+                && state.interactive.len() == 0
+                && editing
+                && state.slots >= 2
+                && state.free == 1
+            {
+                // The last slot is kept for the next edit.
+                break;
+            }
             let next = if take_bulk {
                 state.burst = 0;
                 state.bulk.pop()
@@ -608,5 +635,71 @@ mod tests {
         drop(a);
         assert!(s.admit(Class::Bulk).is_ok());
         assert_eq!(s.status().refused_busy, 1);
+    }
+
+    #[test]
+    fn while_people_edit_bulk_leaves_a_slot_free() {
+        let s = Scheduler::new(2, 100);
+        // An edit just happened.
+        s.run(
+            &Ticket::new(Class::Interactive, "artist"),
+            &Progress::silent(),
+            || (),
+        )
+        .unwrap();
+        let running = Arc::new(AtomicUsize::new(0));
+        let most = Arc::new(AtomicUsize::new(0));
+        let threads: Vec<_> = (0..3)
+            .map(|_| {
+                let (s, running, most) = (s.clone(), running.clone(), most.clone());
+                std::thread::spawn(move || {
+                    s.run(
+                        &Ticket::new(Class::Bulk, "export"),
+                        &Progress::silent(),
+                        || {
+                            let now = running.fetch_add(1, Ordering::SeqCst) + 1;
+                            most.fetch_max(now, Ordering::SeqCst);
+                            std::thread::sleep(Duration::from_millis(100));
+                            running.fetch_sub(1, Ordering::SeqCst);
+                        },
+                    )
+                    .unwrap();
+                })
+            })
+            .collect();
+        for t in threads {
+            t.join().unwrap();
+        }
+        assert_eq!(
+            most.load(Ordering::SeqCst),
+            1,
+            "one slot stayed free for edits"
+        );
+        // Once editing has paused, bulk takes every slot again.
+        std::thread::sleep(EDITING_WINDOW);
+        let most = Arc::new(AtomicUsize::new(0));
+        let running = Arc::new(AtomicUsize::new(0));
+        let threads: Vec<_> = (0..2)
+            .map(|_| {
+                let (s, running, most) = (s.clone(), running.clone(), most.clone());
+                std::thread::spawn(move || {
+                    s.run(
+                        &Ticket::new(Class::Bulk, "export"),
+                        &Progress::silent(),
+                        || {
+                            let now = running.fetch_add(1, Ordering::SeqCst) + 1;
+                            most.fetch_max(now, Ordering::SeqCst);
+                            std::thread::sleep(Duration::from_millis(200));
+                            running.fetch_sub(1, Ordering::SeqCst);
+                        },
+                    )
+                    .unwrap();
+                })
+            })
+            .collect();
+        for t in threads {
+            t.join().unwrap();
+        }
+        assert_eq!(most.load(Ordering::SeqCst), 2);
     }
 }

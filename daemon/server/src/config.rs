@@ -61,7 +61,7 @@ pub struct Args {
     #[arg(long, env = "CADMESH_IMPORT_BUDGET")]
     pub import_time_budget: Option<f64>,
     /// Bulk requests (exports, imports, whole-scene tessellations) admitted at once; more are
-    /// refused with RESOURCE_EXHAUSTED and a retry hint [default: 16].
+    /// refused with RESOURCE_EXHAUSTED and a retry hint [default: 2 per worker, plus 2].
     #[arg(long, env = "CADMESH_MAX_BULK")]
     pub max_bulk_requests: Option<usize>,
 }
@@ -273,10 +273,12 @@ impl Settings {
                 600.0,
                 "import-time-budget",
             )?,
+            // Each admitted export holds its scene's meshes and file in memory while it runs;
+            // a few per worker keep the workers busy without piling memory up.
             max_bulk_requests: args
                 .max_bulk_requests
                 .or(file.max_bulk_requests)
-                .unwrap_or(16),
+                .unwrap_or_else(|| 2 * args.workers.or(file.workers).unwrap_or_else(cores) + 2),
         };
         if settings.max_bulk_requests == 0 {
             return Err(invalid("max-bulk-requests", "must be at least 1".into()));
@@ -343,6 +345,10 @@ fn parse_size(text: &str) -> Result<u64, String> {
         return Err(format!("'{text}' must be a positive size"));
     }
     Ok((value * scale as f64) as u64)
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get())
 }
 
 #[cfg(test)]

@@ -103,6 +103,14 @@ impl Store {
                 removed += 1;
             }
         }
+        for item in self.uv_plans.iter() {
+            let (key, _) = item?;
+            // Plan keys are B-rep key ‖ UV settings.
+            let brep = key.get(..32).and_then(|k| <[u8; 32]>::try_from(k).ok());
+            if brep.is_none_or(|b| !live.contains(&b)) {
+                self.uv_plans.remove(&key)?;
+            }
+        }
         for item in self.meshes.iter() {
             let (key, _) = item?;
             // Mesh keys are revision ‖ B-rep key ‖ parameters.

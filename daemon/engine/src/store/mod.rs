@@ -6,6 +6,8 @@
 //! - `meshes`: mesh revision ‖ B-rep key ‖ tessellation params ‖ UV settings → mesh record;
 //! - `mesh_counts`: the same key → the mesh's triangle and vertex counts (16 bytes), so that
 //!   statistics never decode meshes;
+//! - `uv_plans`: B-rep key ‖ UV settings → the chart merges its last full unwrap made, so that
+//!   another tessellation of the part replays them instead of searching again;
 //! - `used`: kind ‖ key → last use (ms since the epoch), kept only under a size limit
 //!   ([`limit`]).
 //!
@@ -61,6 +63,7 @@ pub struct Store {
     breps: sled::Tree,
     meshes: sled::Tree,
     mesh_counts: sled::Tree,
+    uv_plans: sled::Tree,
     used: sled::Tree,
     limit: Arc<SizeLimit>,
     dir: PathBuf,
@@ -119,6 +122,7 @@ impl Store {
             breps: db.open_tree("breps")?,
             meshes: db.open_tree("meshes")?,
             mesh_counts: db.open_tree("mesh_counts")?,
+            uv_plans: db.open_tree("uv_plans")?,
             used: db.open_tree("used")?,
             db,
             limit: Arc::new(SizeLimit {
@@ -320,6 +324,37 @@ impl Store {
         self.mesh_counts
             .insert(&k, records::encode_counts(&counts))?;
         Ok(Some(counts))
+    }
+
+    fn plan_key(key: &BrepKey, uv: &UvSettings) -> Vec<u8> {
+        let mut k = key.0.to_vec();
+        k.extend(uv.cache_key());
+        k
+    }
+
+    /// The chart plan (merges, in order) an earlier unwrap of B-rep `key` with `uv` made, if any.
+    /// A record that does not decode reads as none: a plan only saves time.
+    pub fn uv_plan(
+        &self,
+        key: &BrepKey,
+        uv: &UvSettings,
+    ) -> Result<Option<Vec<[u32; 2]>>, StoreError> {
+        Ok(self
+            .uv_plans
+            .get(Store::plan_key(key, uv))?
+            .and_then(|bytes| records::decode_plan(&bytes).ok()))
+    }
+
+    /// Keeps the chart plan of B-rep `key` with `uv`.
+    pub fn put_uv_plan(
+        &self,
+        key: &BrepKey,
+        uv: &UvSettings,
+        plan: &[[u32; 2]],
+    ) -> Result<(), StoreError> {
+        self.uv_plans
+            .insert(Store::plan_key(key, uv), records::encode_plan(plan))?;
+        Ok(())
     }
 
     /// Caches a mesh.

@@ -449,3 +449,32 @@ pub fn decode_counts(buf: &[u8]) -> Result<MeshCounts, Corrupt> {
     d.finish()?;
     Ok(counts)
 }
+
+const PLAN_MAGIC: &[u8; 4] = b"CMUP";
+const PLAN_V1: u16 = 1;
+
+/// Encodes a chart plan: the merges an unwrap made, in order, each as two B-rep faces.
+pub fn encode_plan(plan: &[[u32; 2]]) -> Vec<u8> {
+    let mut e = Enc::record(PLAN_MAGIC, PLAN_V1);
+    e.u32(plan.len() as u32);
+    for [a, b] in plan {
+        e.u32(*a);
+        e.u32(*b);
+    }
+    e.buf
+}
+
+/// Decodes a chart plan.
+pub fn decode_plan(buf: &[u8]) -> Result<Vec<[u32; 2]>, Corrupt> {
+    let (mut d, version) = Dec::record(buf, PLAN_MAGIC, "chart plan")?;
+    if version != PLAN_V1 {
+        return Err(d.corrupt(format!("unknown version {version}")));
+    }
+    let n = d.len(8)?;
+    let mut plan = Vec::with_capacity(n);
+    for _ in 0..n {
+        plan.push([d.u32()?, d.u32()?]);
+    }
+    d.finish()?;
+    Ok(plan)
+}

@@ -80,6 +80,8 @@ pub(super) struct Built {
     pub charts: Vec<Chart>,
     pub warnings: Vec<String>,
     pub profile: UnwrapProfile,
+    /// The merges made, in order: see [`Ctx::replay`].
+    pub plan: Vec<[u32; 2]>,
 }
 
 /// Faces that share a B-rep edge, and the node pairs along it.
@@ -101,6 +103,8 @@ struct Ctx<'a> {
     face_triangles: Vec<Vec<u32>>,
     adjacent: Vec<Vec<Adjacent>>,
     profile: RefCell<UnwrapProfile>,
+    /// The merges made (a face of each chart, in order): the plan for the next unwrap.
+    merges: RefCell<Vec<[u32; 2]>>,
     /// Asked between merge attempts: true ends the work early.
     stop: &'a dyn Fn() -> bool,
 }
@@ -143,6 +147,7 @@ pub(super) fn build(
     map: &WeldMap,
     options: &UvOptions,
     edits: &UvEdits,
+    plan: Option<&[[u32; 2]]>,
     stop: &dyn Fn() -> bool,
 ) -> Option<Built> {
     let ctx = Ctx::new(raw, mesh, map, options, stop);
@@ -168,11 +173,20 @@ pub(super) fn build(
     let warnings = ctx.user_merges(&mut atlas, &edits.merges);
     let user_done = Instant::now();
     let isolated: HashSet<u32> = edits.isolated.iter().copied().collect();
-    ctx.smooth_merges(&mut atlas, &isolated);
-    ctx.absorb_small(&mut atlas, &isolated);
+    match plan {
+        // The merges an earlier unwrap of this B-rep with these options made: only they are
+        // made again (a denser or coarser mesh of the same faces flattens alike), not the
+        // search for them.
+        Some(plan) => ctx.replay(&mut atlas, plan),
+        None => {
+            ctx.smooth_merges(&mut atlas, &isolated);
+            ctx.absorb_small(&mut atlas, &isolated);
+        }
+    }
     if stop() {
         return None;
     }
+    let plan = ctx.merges.take();
     let mut profile = ctx.profile.into_inner();
     profile.face_charts_seconds = (faces_done - started).as_secs_f64();
     profile.user_merge_seconds = (user_done - faces_done).as_secs_f64();
@@ -181,6 +195,7 @@ pub(super) fn build(
         charts: atlas.finish(),
         warnings,
         profile,
+        plan,
     })
 }
 
@@ -206,6 +221,7 @@ impl<'a> Ctx<'a> {
             adjacent: adjacency(raw, map, options.smooth_angle_deg),
             face_triangles,
             profile: RefCell::new(UnwrapProfile::default()),
+            merges: RefCell::new(Vec::new()),
             stop,
         }
     }
@@ -382,30 +398,9 @@ impl<'a> Ctx<'a> {
             if version[a] != cand.va || version[b] != cand.vb {
                 continue;
             }
-            let (Some(ca), Some(cb)) = (&atlas.charts[a], &atlas.charts[b]) else {
-                continue;
-            };
-            if ca.triangles.len() + cb.triangles.len() > MAX_MERGED_TRIANGLES {
+            if !self.try_merge(atlas, a, b) {
                 continue;
             }
-            self.profile.borrow_mut().merge_attempts += 1;
-            let Some(flat) = self.flatten_merged(ca, cb) else {
-                continue;
-            };
-            {
-                let mut p = self.profile.borrow_mut();
-                if flat.stretch > self.options.max_stretch {
-                    p.refused_stretch += 1;
-                    continue;
-                }
-                if flat.solved {
-                    p.merged_solved += 1;
-                } else {
-                    p.merged_aligned += 1;
-                }
-            }
-            atlas.put(a, flat);
-            atlas.charts[b] = None;
             version[a] += 1;
             version[b] += 1;
             for (o, length) in self.smooth_neighbours(atlas, a, isolated) {
@@ -419,6 +414,56 @@ impl<'a> Ctx<'a> {
                 });
             }
         }
+    }
+
+    /// Step 4, from a plan. In: the face-charts, and the merges an earlier unwrap made, in
+    /// its order (each as a face of either chart). Out: each merge made again where it is still
+    /// valid and within the bound at this tessellation; the rest stay apart.
+    fn replay(&self, atlas: &mut Atlas, plan: &[[u32; 2]]) {
+        for &[fa, fb] in plan {
+            if (self.stop)() {
+                return;
+            }
+            let chart = |f: u32| atlas.chart_of_face.get(f as usize).copied().flatten();
+            if let (Some(a), Some(b)) = (chart(fa), chart(fb)) {
+                if a != b {
+                    self.try_merge(atlas, a, b);
+                }
+            }
+        }
+    }
+
+    /// Merges chart `other` into chart `into` if the union flattens validly within the
+    /// stretch bound (and is not too large to try); records the merge for the plan. Returns
+    /// whether it merged.
+    fn try_merge(&self, atlas: &mut Atlas, into: usize, other: usize) -> bool {
+        let (Some(a), Some(b)) = (&atlas.charts[into], &atlas.charts[other]) else {
+            return false;
+        };
+        if a.triangles.len() + b.triangles.len() > MAX_MERGED_TRIANGLES {
+            return false;
+        }
+        let faces = [a.faces[0], b.faces[0]];
+        self.profile.borrow_mut().merge_attempts += 1;
+        let Some(flat) = self.flatten_merged(a, b) else {
+            return false;
+        };
+        {
+            let mut p = self.profile.borrow_mut();
+            if flat.stretch > self.options.max_stretch {
+                p.refused_stretch += 1;
+                return false;
+            }
+            if flat.solved {
+                p.merged_solved += 1;
+            } else {
+                p.merged_aligned += 1;
+            }
+        }
+        atlas.put(into, flat);
+        atlas.charts[other] = None;
+        self.merges.borrow_mut().push(faces);
+        true
     }
 
     /// Step 4b. In: the charts after smooth merging. Out: charts that stayed small (a fillet
@@ -462,31 +507,9 @@ impl<'a> Ctx<'a> {
                 .collect();
             around.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
             for (o, _) in around {
-                let (Some(a), Some(b)) = (&atlas.charts[o], &atlas.charts[c]) else {
-                    continue;
-                };
-                if a.triangles.len() + b.triangles.len() > MAX_MERGED_TRIANGLES {
-                    continue;
+                if self.try_merge(atlas, o, c) {
+                    break;
                 }
-                self.profile.borrow_mut().merge_attempts += 1;
-                let Some(flat) = self.flatten_merged(a, b) else {
-                    continue;
-                };
-                if flat.stretch > self.options.max_stretch {
-                    self.profile.borrow_mut().refused_stretch += 1;
-                    continue;
-                }
-                {
-                    let mut p = self.profile.borrow_mut();
-                    if flat.solved {
-                        p.merged_solved += 1;
-                    } else {
-                        p.merged_aligned += 1;
-                    }
-                }
-                atlas.put(o, flat);
-                atlas.charts[c] = None;
-                break;
             }
         }
     }

@@ -242,6 +242,9 @@ pub struct Unwrapped {
     pub warnings: Vec<String>,
     /// Where the time went.
     pub profile: UnwrapProfile,
+    /// The merges made, in order, each as a B-rep face of either chart: the `plan` to give
+    /// the next unwrap of another tessellation of this B-rep with the same options and edits.
+    pub plan: Vec<[u32; 2]>,
 }
 
 /// A chart's atlas positions (`atlas`, one per chart node) rounded to f32, with the triangles
@@ -302,17 +305,21 @@ fn rounded(atlas: &[DVec2], corners: &[[u32; 3]]) -> Vec<[f32; 2]> {
     at
 }
 
-/// Makes UVs for `mesh`, welded from `raw` as `map` says. `stop` is asked between steps of
-/// the work (every face, every merge attempt); when it says true the unwrap ends with `None`.
+/// Makes UVs for `mesh`, welded from `raw` as `map` says. `plan` is [`Unwrapped::plan`] of an
+/// earlier unwrap of the same B-rep with the same options and edits (another tessellation of
+/// it): given, its merges are made again instead of searched for, which costs a fraction.
+/// `stop` is asked between steps of the work (every face, every merge attempt); when it says
+/// true the unwrap ends with `None`.
 pub fn unwrap(
     raw: &RawPartMesh,
     mesh: &Mesh,
     map: &WeldMap,
     options: &UvOptions,
     edits: &UvEdits,
+    plan: Option<&[[u32; 2]]>,
     stop: &dyn Fn() -> bool,
 ) -> Option<Unwrapped> {
-    let built = charts::build(raw, mesh, map, options, edits, stop)?;
+    let built = charts::build(raw, mesh, map, options, edits, plan, stop)?;
     let mut profile = built.profile;
     let packing_started = std::time::Instant::now();
     let layouts: Vec<Vec<glam::DVec2>> = built.charts.iter().map(|c| c.uv.clone()).collect();
@@ -384,10 +391,12 @@ pub fn unwrap(
         .as_ref()
         .map_or(options.resolution, |p| p.resolution);
     out.uv_resolution = resolution;
+    let plan = built.plan;
     Some(Unwrapped {
         mesh: out,
         warnings: built.warnings,
         profile,
+        plan,
     })
 }
 
@@ -454,6 +463,7 @@ mod tests {
             &map,
             &UvOptions::default(),
             &UvEdits::default(),
+            None,
             &|| false,
         )
         .expect("not stopped")
@@ -482,5 +492,74 @@ mod tests {
         assert_eq!(summaries.len(), 3);
         let m = metrics::measure(&out, 1024);
         assert_eq!((m.flipped, m.overlapping_pairs, m.mirrored), (0, 0, 0));
+    }
+
+    /// Two unit squares side by side in one plane, each a face, sharing the edge x = 1.
+    fn two_coplanar_faces() -> RawPartMesh {
+        let left = face(
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [0.0, 1.0, 0.0],
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+        );
+        let right = face(
+            vec![
+                [1.0, 0.0, 0.0],
+                [2.0, 0.0, 0.0],
+                [2.0, 1.0, 0.0],
+                [1.0, 1.0, 0.0],
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+        );
+        RawPartMesh {
+            faces: vec![left, right],
+            edges: vec![
+                RawEdgeNodes {
+                    face: 0,
+                    edge: 0,
+                    degenerated: false,
+                    nodes: vec![1, 2],
+                },
+                RawEdgeNodes {
+                    face: 1,
+                    edge: 0,
+                    degenerated: false,
+                    nodes: vec![0, 3],
+                },
+            ],
+            failed_faces: 0,
+        }
+    }
+
+    #[test]
+    fn a_plan_replays_the_merges_of_an_earlier_unwrap() {
+        let raw = two_coplanar_faces();
+        let (mesh, map) = weld_with_map(&raw, 20.0, 1e-9);
+        let run = |plan: Option<&[[u32; 2]]>| {
+            unwrap(
+                &raw,
+                &mesh,
+                &map,
+                &UvOptions::default(),
+                &UvEdits::default(),
+                plan,
+                &|| false,
+            )
+            .expect("not stopped")
+        };
+        let fresh = run(None);
+        assert_eq!(metrics::charts(&fresh.mesh).len(), 1, "the two faces merge");
+        assert_eq!(fresh.plan.len(), 1);
+        let replayed = run(Some(&fresh.plan));
+        assert_eq!(metrics::charts(&replayed.mesh).len(), 1);
+        assert_eq!(
+            replayed.profile.merge_attempts, 1,
+            "only the planned merge is tried"
+        );
+        // An empty plan merges nothing: the plan, not a search, decides.
+        assert_eq!(metrics::charts(&run(Some(&[])).mesh).len(), 2);
     }
 }
