@@ -248,7 +248,7 @@ fn closed_solids_mesh_watertight_outward_and_true_to_volume() {
             )
             .unwrap();
         let (meshes, report) = e
-            .meshes(&imported.scene, &Progress::silent(), &|_, _| {})
+            .meshes(&imported.scene, &Progress::silent(), &|_, _, _| {})
             .unwrap();
         assert!(report.failures.is_empty(), "{:?}", report.failures);
         for (proto, mesh) in imported.scene.prototypes.iter().zip(&meshes) {
@@ -318,7 +318,8 @@ fn a_second_conversion_reads_nothing_but_the_cache() {
             .import_file(&file, &ImportOptions::default(), &Progress::silent())
             .unwrap();
         assert!(!a.cached);
-        e.meshes(&a.scene, &Progress::silent(), &|_, _| {}).unwrap();
+        e.meshes(&a.scene, &Progress::silent(), &|_, _, _| {})
+            .unwrap();
         e.store().flush().unwrap();
         a.scene
     };
@@ -332,7 +333,9 @@ fn a_second_conversion_reads_nothing_but_the_cache() {
         .unwrap();
     assert!(b.cached);
     assert_eq!(b.scene, first_scene, "same file, same ids");
-    let (_, report) = e.meshes(&b.scene, &Progress::silent(), &|_, _| {}).unwrap();
+    let (_, report) = e
+        .meshes(&b.scene, &Progress::silent(), &|_, _, _| {})
+        .unwrap();
     assert_eq!(report.cached, 4);
     assert_eq!(
         counting.reads.load(Ordering::SeqCst),
@@ -406,7 +409,7 @@ fn a_uv_layer_reaches_both_formats() {
         )
         .unwrap();
     let (meshes, _) = e
-        .meshes(&imported.scene, &Progress::silent(), &|_, _| {})
+        .meshes(&imported.scene, &Progress::silent(), &|_, _, _| {})
         .unwrap();
     let with_uv: Vec<_> = meshes
         .iter()

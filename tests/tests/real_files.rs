@@ -247,7 +247,7 @@ fn real_closed_solids_weld_watertight_and_outward() {
             .import_file(&step, &ImportOptions::default(), &Progress::silent())
             .unwrap();
         let (meshes, _) = engine
-            .meshes(&imported.scene, &Progress::silent(), &|_, _| {})
+            .meshes(&imported.scene, &Progress::silent(), &|_, _, _| {})
             .unwrap();
         for (proto, mesh) in imported.scene.prototypes.iter().zip(&meshes) {
             if proto.shape.solids == 0 {

@@ -32,7 +32,7 @@ fn workers_give_the_same_scene_and_meshes_as_in_process() {
             .import_file(&file, &ImportOptions::default(), &Progress::silent())
             .unwrap();
         let (meshes, report) = e
-            .meshes(&imported.scene, &Progress::silent(), &|_, _| {})
+            .meshes(&imported.scene, &Progress::silent(), &|_, _, _| {})
             .unwrap();
         assert!(report.failures.is_empty(), "{:?}", report.failures);
         let meshes: Vec<_> = meshes.into_iter().map(|m| (*m.unwrap()).clone()).collect();

@@ -84,7 +84,7 @@ impl Client for Embedded {
             change.params,
             change.uv.as_ref(),
             progress,
-            on_part,
+            &|done, total, _| on_part(done, total),
         )?;
         let counts: Vec<Option<MeshCounts>> = meshes
             .iter()
@@ -118,7 +118,7 @@ impl Client for Embedded {
         let mut buffered = std::io::BufWriter::new(out);
         let written = self
             .engine
-            .export_scene(&scene, format, &mut buffered, progress, &|_, _| {})
+            .export_scene(&scene, format, &mut buffered, progress, &|_, _, _| {})
             .and_then(|_| {
                 buffered
                     .flush()

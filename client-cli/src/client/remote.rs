@@ -274,6 +274,8 @@ impl Client for Remote {
                 source_name: s.source_name,
                 parts: s.parts as usize,
                 nodes: s.nodes as usize,
+                source_bytes: s.source_bytes,
+                imported_at: s.imported_at,
             })
             .collect())
     }
@@ -414,6 +416,7 @@ impl Client for Remote {
                     ChartEdit::Merge(ids) => Edit::Merge(pb::ChartIds { ids: ids.clone() }),
                     ChartEdit::Split(ids) => Edit::Split(pb::ChartIds { ids: ids.clone() }),
                     ChartEdit::Reset => Edit::Reset(true),
+                    ChartEdit::Set(edits) => Edit::Set(convert::uv_edits_to_pb(edits)),
                 }),
                 options: options.map(convert::uv_change_to_pb),
             });

@@ -191,13 +191,17 @@ impl Engine {
                 },
             })?;
         let phases = doc.phases.clone();
-        let (scene, breps) = build_scene(
+        let (mut scene, breps) = build_scene(
             id,
             &source.name,
             doc,
             options,
             TessellationParams::default(),
         )?;
+        scene.source_bytes = source.raw_bytes;
+        scene.imported_at = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
         self.store.put_scene(&scene, &breps)?;
         info!(
             parts = scene.prototypes.len(),
@@ -294,7 +298,7 @@ impl Engine {
         params: Option<TessellationParams>,
         uv: Option<&UvChange>,
         progress: &Progress,
-        on_part: &(dyn Fn(usize, usize) + Sync),
+        on_part: &(dyn Fn(usize, usize, usize) + Sync),
     ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
         // A request superseded while it waited to start changes nothing.
         self.check_current(progress)?;
@@ -340,14 +344,14 @@ impl Engine {
     }
 
     /// Writes `scene` as `format` to `out`, meshing (or taking from the cache) every part at
-    /// its own settings first; `on_part(done, total)` as parts are ready.
+    /// its own settings first; `on_part(done, total, part)` as parts are ready.
     pub fn export_scene(
         &self,
         scene: &Scene,
         format: Format,
         out: &mut (impl Write + Seek),
         progress: &Progress,
-        on_part: &(dyn Fn(usize, usize) + Sync),
+        on_part: &(dyn Fn(usize, usize, usize) + Sync),
     ) -> Result<TessellationReport> {
         let (meshes, report) = self.meshes(scene, progress, on_part)?;
         self.export(scene, &meshes, format, out)?;
@@ -463,18 +467,22 @@ impl Engine {
                 self.set_uv(scene, Some(&[part]), |s| s.edits = Default::default())?;
                 mesh_of(scene)
             }
+            ChartEdit::Set(edits) => {
+                self.set_uv(scene, Some(&[part]), |s| s.edits = edits.clone())?;
+                mesh_of(scene)
+            }
         }
     }
 
     /// The mesh of every prototype at its current parameters, from the cache or meshed now (in
     /// parallel). A part that fails is reported and left without a mesh; the call fails only
-    /// when no part could be meshed, or when cancelled. `on_part(done, total)` is called as
+    /// when no part could be meshed, or when cancelled. `on_part(done, total, part)` is called as
     /// parts finish.
     pub fn meshes(
         &self,
         scene: &Scene,
         progress: &Progress,
-        on_part: &(dyn Fn(usize, usize) + Sync),
+        on_part: &(dyn Fn(usize, usize, usize) + Sync),
     ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
         self.meshes_of(scene, None, progress, on_part)
     }
@@ -486,7 +494,7 @@ impl Engine {
         scene: &Scene,
         selection: Option<&[usize]>,
         progress: &Progress,
-        on_part: &(dyn Fn(usize, usize) + Sync),
+        on_part: &(dyn Fn(usize, usize, usize) + Sync),
     ) -> Result<(Vec<Option<Arc<Mesh>>>, TessellationReport)> {
         let started = Instant::now();
         let _span =
@@ -517,7 +525,7 @@ impl Engine {
                     while let Some(&i) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
                         let outcome = self.part_mesh(&scene.prototypes[i], progress);
                         *lock(&outcomes[i]) = Some(outcome);
-                        on_part(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                        on_part(done.fetch_add(1, Ordering::Relaxed) + 1, total, i);
                     }
                 });
             }
@@ -797,6 +805,8 @@ impl Engine {
 /// A user's change to a part's charts.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ChartEdit {
+    /// Make the part's edits exactly these (to undo earlier changes).
+    Set(cadmesh_geometry::uv::UvEdits),
     /// Make these charts one ("paint to merge").
     Merge(Vec<u32>),
     /// Give these charts back as one chart per B-rep face, never merged automatically.

@@ -139,6 +139,8 @@ pub fn build_scene(
         prototypes,
         materials,
         warnings,
+        source_bytes: 0,
+        imported_at: 0,
     };
     Ok((scene, breps))
 }

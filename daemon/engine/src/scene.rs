@@ -195,6 +195,10 @@ pub struct Scene {
     pub materials: Vec<Material>,
     /// Messages from the import worth showing.
     pub warnings: Vec<String>,
+    /// The source file's size, bytes (0 when not known).
+    pub source_bytes: u64,
+    /// When it was imported, seconds since the Unix epoch (0 when not known).
+    pub imported_at: u64,
 }
 
 impl Scene {

@@ -13,6 +13,8 @@ pub struct StepSource {
     pub data: Vec<u8>,
     /// BLAKE3 of `data`.
     pub hash: [u8; 32],
+    /// The file's size as it came (compressed or not), bytes.
+    pub raw_bytes: u64,
 }
 
 /// Why a source cannot be used.
@@ -61,6 +63,7 @@ impl StepSource {
 
     /// Checks and hashes bytes that came from elsewhere (an upload).
     pub fn from_bytes(name: &str, raw: Vec<u8>) -> Result<StepSource, SourceError> {
+        let raw_bytes = raw.len() as u64;
         let data = if raw.starts_with(&[0x1f, 0x8b]) {
             let mut out = Vec::with_capacity(raw.len() * 4);
             flate2::read::MultiGzDecoder::new(raw.as_slice())
@@ -85,6 +88,7 @@ impl StepSource {
             name: name.to_owned(),
             data,
             hash,
+            raw_bytes,
         })
     }
 }

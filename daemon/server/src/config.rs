@@ -60,6 +60,14 @@ pub struct Args {
     /// Longest one STEP import may take, seconds [default: 600].
     #[arg(long, env = "CADMESH_IMPORT_BUDGET")]
     pub import_time_budget: Option<f64>,
+    /// Origins (e.g. http://localhost:5173) whose pages may call this daemon from a browser
+    /// (CORS); off when none. The editor served by the daemon itself needs none.
+    #[arg(
+        long = "cors-origin",
+        env = "CADMESH_CORS_ORIGINS",
+        value_delimiter = ','
+    )]
+    pub cors_origins: Vec<String>,
     /// Bulk requests (exports, imports, whole-scene tessellations) admitted at once; more are
     /// refused with RESOURCE_EXHAUSTED and a retry hint [default: 2 per worker, plus 2].
     #[arg(long, env = "CADMESH_MAX_BULK")]
@@ -91,6 +99,7 @@ struct File {
     part_time_budget: Option<f64>,
     import_time_budget: Option<f64>,
     max_bulk_requests: Option<usize>,
+    cors_origins: Option<Vec<String>>,
 }
 
 /// A size in a config file: bytes, or a string such as "20G".
@@ -169,6 +178,7 @@ pub struct Settings {
     pub part_time_budget: Duration,
     pub import_time_budget: Duration,
     pub max_bulk_requests: usize,
+    pub cors_origins: Vec<String>,
 }
 
 impl Settings {
@@ -279,6 +289,13 @@ impl Settings {
                 .max_bulk_requests
                 .or(file.max_bulk_requests)
                 .unwrap_or_else(|| 2 * args.workers.or(file.workers).unwrap_or_else(cores) + 2),
+            cors_origins: Vec::new(),
+        };
+        let mut settings = settings;
+        settings.cors_origins = if args.cors_origins.is_empty() {
+            file.cors_origins.unwrap_or_default()
+        } else {
+            args.cors_origins
         };
         if settings.max_bulk_requests == 0 {
             return Err(invalid("max-bulk-requests", "must be at least 1".into()));

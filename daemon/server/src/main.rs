@@ -8,6 +8,9 @@
 mod config;
 mod service;
 mod status;
+mod uploads;
+mod watch;
+mod web;
 mod work;
 
 use cadmesh_engine::engine::Limits;
@@ -195,12 +198,36 @@ fn run(args: Args) -> Result<(), StartupError> {
         if let Some(tls) = tls {
             server = server.tls_config(tls).map_err(StartupError::Tls)?;
         }
-        server
-            .trace_fn(|request| tracing::info_span!("request", path = %request.uri().path()))
+        sweep_uploads(service.uploads().clone());
+        // gRPC, gRPC-web (HTTP/1.1 too, for browsers) and the editor's page on one address:
+        // whatever no service routes is a file of the page.
+        let api = tonic::service::interceptor::InterceptedService::new(
+            CadmeshServer::new(service)
+                .max_decoding_message_size(MAX_MESSAGE)
+                .max_encoding_message_size(MAX_MESSAGE),
+            auth,
+        );
+        let mut routes = tonic::service::Routes::builder();
+        routes
             .add_service(health_service)
             .add_service(reflection_v1)
             .add_service(reflection_v1alpha)
-            .add_service(CadmeshServer::with_interceptor(service, auth))
+            .add_service(api);
+        // gRPC-web is translated on the services' routes only: the layer refuses any other
+        // HTTP/1.1 request, and the page's GETs must reach the fallback.
+        let routes = tonic::service::Routes::from(
+            routes
+                .routes()
+                .into_axum_router()
+                .layer(tonic_web::GrpcWebLayer::new())
+                .fallback(web::serve),
+        );
+        let cors = (!settings.cors_origins.is_empty()).then(|| cors_layer(&settings.cors_origins));
+        server
+            .accept_http1(true)
+            .trace_fn(|request| tracing::info_span!("request", path = %request.uri().path()))
+            .layer(tower::util::option_layer(cors))
+            .add_routes(routes)
             .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
             .await
             .map_err(StartupError::Serve)?;
@@ -208,6 +235,49 @@ fn run(args: Args) -> Result<(), StartupError> {
         info!("stopped; cache flushed");
         Ok::<(), StartupError>(())
     })
+}
+
+/// The largest message either way: a 4 MiB `PutChunk` with its envelope.
+const MAX_MESSAGE: usize = 8 << 20;
+
+/// Removes abandoned uploads every few minutes.
+fn sweep_uploads(uploads: uploads::Uploads) {
+    std::thread::spawn(move || loop {
+        std::thread::sleep(std::time::Duration::from_secs(300));
+        uploads.sweep();
+    });
+}
+
+/// CORS for pages served from `origins` (another host serving the editor, a dev server): the
+/// gRPC-web headers in, the status headers out. Off unless --cors-origin names origins.
+fn cors_layer(origins: &[String]) -> tower_http::cors::CorsLayer {
+    use tower_http::cors::{AllowOrigin, CorsLayer};
+    let origins: Vec<axum::http::HeaderValue> =
+        origins.iter().filter_map(|o| o.parse().ok()).collect();
+    let headers = [
+        "content-type",
+        "x-grpc-web",
+        "x-user-agent",
+        "authorization",
+        "x-cadmesh-client",
+        "grpc-timeout",
+        "connect-protocol-version",
+    ];
+    let exposed = [
+        "grpc-status",
+        "grpc-message",
+        "grpc-status-details-bin",
+        "retry-after-seconds",
+    ];
+    CorsLayer::new()
+        .allow_origin(AllowOrigin::list(origins))
+        .allow_methods([
+            axum::http::Method::POST,
+            axum::http::Method::GET,
+            axum::http::Method::OPTIONS,
+        ])
+        .allow_headers(headers.map(axum::http::HeaderName::from_static))
+        .expose_headers(exposed.map(axum::http::HeaderName::from_static))
 }
 
 /// Logs what the scheduler does every few seconds while work waits: queue depths, waiting

@@ -4,6 +4,8 @@
 //! [`status`](crate::status) only. The work itself is the engine's, shared with the CLI.
 
 use crate::status::{self, status};
+use crate::uploads::{checked_id, Uploads};
+use crate::watch::Watchers;
 use crate::work::{self, Out, Stream};
 use cadmesh_engine::engine::{ChartEdit, Imported};
 use cadmesh_engine::export::Format;
@@ -41,6 +43,8 @@ pub struct Service {
     policy: Arc<Policy>,
     /// One gate per scene being imported, so that concurrent imports of one file run once.
     importing: Arc<Mutex<HashMap<String, Arc<Mutex<()>>>>>,
+    uploads: Uploads,
+    watchers: Watchers,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -90,6 +94,7 @@ fn chart_edit(edit: &Option<pb::edit_charts_request::Edit>) -> Result<Option<Cha
         Some(Edit::Split(ids)) if !ids.ids.is_empty() => Some(ChartEdit::Split(ids.ids.clone())),
         Some(Edit::Split(_)) => return Err(status::invalid("split.ids: empty")),
         Some(Edit::Reset(true)) => Some(ChartEdit::Reset),
+        Some(Edit::Set(e)) => Some(ChartEdit::Set(convert::uv_edits_from_pb(e))),
         Some(Edit::Reset(false)) | None => None,
     })
 }
@@ -145,11 +150,45 @@ fn export_name(scene: &Scene, ext: &str) -> String {
 impl Service {
     /// A service over `engine` with `policy`.
     pub fn new(engine: Engine, policy: Policy) -> Service {
+        let uploads = Uploads::new(engine.store().dir(), policy.max_upload);
         Service {
             engine,
             policy: Arc::new(policy),
             importing: Arc::new(Mutex::new(HashMap::new())),
+            uploads,
+            watchers: Watchers::default(),
         }
+    }
+
+    /// The resumable uploads (for their periodic sweep).
+    pub fn uploads(&self) -> &Uploads {
+        &self.uploads
+    }
+
+    /// Tells the scene's watchers that `parts` of it changed, as `client` asked.
+    fn publish_parts(&self, scene: &Scene, parts: &[usize], client: &str) {
+        let counts = scene.instance_counts();
+        let parts = parts
+            .iter()
+            .map(|&i| {
+                let triangles = self
+                    .engine
+                    .mesh_counts(&scene.prototypes[i])
+                    .ok()
+                    .flatten()
+                    .map_or(0, |c| c.triangles);
+                convert::part_to_pb(scene, i, counts[i], triangles)
+            })
+            .collect();
+        self.watchers.publish(
+            &scene.id.0,
+            pb::SceneEvent {
+                by_client: client.to_owned(),
+                body: Some(pb::scene_event::Body::PartsChanged(pb::PartsChanged {
+                    parts,
+                })),
+            },
+        );
     }
 
     fn allowed(&self, path: &str) -> Result<PathBuf, Status> {
@@ -171,6 +210,63 @@ impl Service {
                 "path: {path} is outside the directories this server allows (start cadmeshd with --allow-dir, or upload the file)"
             )))
         }
+    }
+
+    /// The STEP files and directories of `path` (inside an allowed directory), or the
+    /// allowed directories themselves for an empty path.
+    fn browse(&self, path: &str) -> Result<pb::BrowseFilesResponse, Status> {
+        let entry = |path: &Path, name: String| -> Option<pb::FileEntry> {
+            let meta = std::fs::metadata(path).ok()?;
+            let modified = meta
+                .modified()
+                .ok()
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                .map_or(0, |d| d.as_secs());
+            Some(pb::FileEntry {
+                name,
+                path: path.display().to_string(),
+                is_dir: meta.is_dir(),
+                size: if meta.is_dir() { 0 } else { meta.len() },
+                modified,
+            })
+        };
+        if path.is_empty() {
+            let entries = self
+                .policy
+                .allowed_dirs
+                .iter()
+                .filter_map(|d| entry(d, d.display().to_string()))
+                .collect();
+            return Ok(pb::BrowseFilesResponse {
+                path: String::new(),
+                entries,
+            });
+        }
+        let dir = self.allowed(path)?;
+        let listing = std::fs::read_dir(&dir)
+            .map_err(|e| status::not_found(format!("path: cannot list {path}: {e}")))?;
+        let mut entries: Vec<pb::FileEntry> = listing
+            .flatten()
+            .filter_map(|e| {
+                // Symbolic links are followed, and kept only if they stay inside.
+                let real = e.path().canonicalize().ok()?;
+                if !self.policy.allowed_dirs.iter().any(|d| real.starts_with(d)) {
+                    return None;
+                }
+                let name = e.file_name().to_string_lossy().into_owned();
+                let lower = name.to_ascii_lowercase();
+                let step = [".step", ".stp", ".step.gz", ".stp.gz"]
+                    .iter()
+                    .any(|ext| lower.ends_with(ext));
+                let shown = entry(&real, name)?;
+                (shown.is_dir || step).then_some(shown)
+            })
+            .collect();
+        entries.sort_by(|a, b| b.is_dir.cmp(&a.is_dir).then_with(|| a.name.cmp(&b.name)));
+        Ok(pb::BrowseFilesResponse {
+            path: dir.display().to_string(),
+            entries,
+        })
     }
 
     /// Imports through the per-scene gate: a second import of the same content waits for the
@@ -276,6 +372,104 @@ impl pb::cadmesh_server::Cadmesh for Service {
     type TessellateStream = Stream<pb::TessellateEvent>;
     type FetchMeshStream = Stream<pb::MeshChunk>;
     type ExportStream = Stream<pb::FileChunk>;
+    type FinishUploadStream = Stream<pb::ImportEvent>;
+    type WatchSceneStream = std::pin::Pin<
+        Box<dyn tokio_stream::Stream<Item = Result<pb::SceneEvent, Status>> + Send + 'static>,
+    >;
+
+    async fn begin_upload(
+        &self,
+        request: Request<pb::BeginUploadRequest>,
+    ) -> Result<Response<pb::UploadState>, Status> {
+        let r = request.into_inner();
+        import_options(&r.codepage)?;
+        let uploads = self.uploads.clone();
+        work::unary(move |_| {
+            let s = uploads.begin(&r.file_name, r.size, &r.codepage, &r.resume_id)?;
+            Ok(Response::new(pb::UploadState {
+                upload_id: s.id,
+                received: s.received,
+                size: s.size,
+            }))
+        })
+        .await
+    }
+
+    async fn put_chunk(
+        &self,
+        request: Request<pb::PutChunkRequest>,
+    ) -> Result<Response<pb::UploadState>, Status> {
+        let r = request.into_inner();
+        checked_id(&r.upload_id)?;
+        let uploads = self.uploads.clone();
+        work::unary(move |_| {
+            let s = uploads.put(&r.upload_id, r.offset, &r.data)?;
+            Ok(Response::new(pb::UploadState {
+                upload_id: s.id,
+                received: s.received,
+                size: s.size,
+            }))
+        })
+        .await
+    }
+
+    async fn finish_upload(
+        &self,
+        request: Request<pb::FinishUploadRequest>,
+    ) -> Result<Response<Self::FinishUploadStream>, Status> {
+        let client = client_of(&request);
+        let r = request.into_inner();
+        checked_id(&r.upload_id)?;
+        let uploads = self.uploads.clone();
+        let finished = work::unary(move |_| uploads.finish(&r.upload_id, &r.sha256)).await?;
+        let options = import_options(&finished.codepage)?;
+        let name = if finished.name.is_empty() {
+            "upload.step".to_owned()
+        } else {
+            finished.name
+        };
+        let data = finished.data;
+        let load = move || StepSource::from_bytes(&name, data).map_err(Error::from);
+        Ok(Response::new(self.import_stream(load, options, client)?))
+    }
+
+    async fn browse_files(
+        &self,
+        request: Request<pb::BrowseFilesRequest>,
+    ) -> Result<Response<pb::BrowseFilesResponse>, Status> {
+        let r = request.into_inner();
+        let this = self.clone();
+        work::unary(move |_| this.browse(&r.path).map(Response::new)).await
+    }
+
+    async fn watch_scene(
+        &self,
+        request: Request<pb::SceneRef>,
+    ) -> Result<Response<Self::WatchSceneStream>, Status> {
+        let id = request.into_inner().scene_id;
+        let this = self.clone();
+        let scene_id = id.clone();
+        work::unary(move |_| this.scene(&scene_id).map(|_| ())).await?;
+        let mut events = self.watchers.subscribe(&id);
+        let (tx, rx) = tokio::sync::mpsc::channel(crate::watch::BACKLOG);
+        tokio::spawn(async move {
+            use tokio::sync::broadcast::error::RecvError;
+            loop {
+                let event = match events.recv().await {
+                    Ok(e) => e,
+                    // A watcher that fell behind misses events, not the stream.
+                    Err(RecvError::Lagged(_)) => continue,
+                    Err(RecvError::Closed) => return,
+                };
+                let last = matches!(event.body, Some(pb::scene_event::Body::Deleted(_)));
+                if tx.send(Ok(event)).await.is_err() || last {
+                    return;
+                }
+            }
+        });
+        let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
+        Ok(Response::new(Box::pin(stream)))
+    }
 
     async fn import_path(
         &self,
@@ -391,6 +585,8 @@ impl pb::cadmesh_server::Cadmesh for Service {
                         source_name: s.source_name,
                         parts: s.parts as u32,
                         nodes: s.nodes as u32,
+                        source_bytes: s.source_bytes,
+                        imported_at: s.imported_at,
                     })
                     .collect(),
             }))
@@ -403,6 +599,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<pb::SceneRef>,
     ) -> Result<Response<pb::DeleteSceneResponse>, Status> {
         let this = self.clone();
+        let client = client_of(&request);
         let id = request.into_inner().scene_id;
         work::unary(move |_| {
             let deleted = this
@@ -413,6 +610,13 @@ impl pb::cadmesh_server::Cadmesh for Service {
             if !deleted {
                 return Err(status(Error::UnknownScene(id)));
             }
+            this.watchers.publish(
+                &id,
+                pb::SceneEvent {
+                    by_client: client.to_string(),
+                    body: Some(pb::scene_event::Body::Deleted(true)),
+                },
+            );
             Ok(Response::new(pb::DeleteSceneResponse { deleted }))
         })
         .await
@@ -463,11 +667,14 @@ impl pb::cadmesh_server::Cadmesh for Service {
             ))
         });
         let this = self.clone();
+        let changes = params.is_some() || uv.is_some();
         Ok(Response::new(work::streaming(
             tessellate_progress,
             move |progress, out: &Out<pb::TessellateEvent>| {
                 let mut scene = this.scene(&r.scene_id)?;
                 let selected = selector.resolve(&scene).map_err(|e| status(e.into()))?;
+                // Part ids by index, for progress (the engine holds the scene while it meshes).
+                let ids: Vec<String> = scene.prototypes.iter().map(|p| p.id.0.clone()).collect();
                 let class = if selected.len() <= INTERACTIVE_PARTS {
                     Class::Interactive
                 } else {
@@ -479,7 +686,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 };
                 let progress = &progress.with_ticket(Ticket {
                     class,
-                    client,
+                    client: client.clone(),
                     supersede,
                 });
                 let _span =
@@ -493,7 +700,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                         params,
                         uv.as_ref(),
                         progress,
-                        &|done, total| out.parts(done, total),
+                        &|done, total, part| out.parts(done, total, &ids[part]),
                     )
                     .map_err(status)?;
                 let counts: Vec<Option<MeshCounts>> = meshes
@@ -501,6 +708,9 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     .map(|m| m.as_deref().map(MeshCounts::of))
                     .collect();
                 let stats = cadmesh_engine::stats::stats(&scene, &selected, &counts);
+                if changes {
+                    this.publish_parts(&scene, &selected, &client);
+                }
                 out.send(pb::TessellateEvent {
                     body: Some(pb::tessellate_event::Body::Result(pb::TessellateResult {
                         parts: stats
@@ -547,7 +757,8 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<pb::EditChartsRequest>,
     ) -> Result<Response<pb::Charts>, Status> {
         let this = self.clone();
-        let ticket = Ticket::new(Class::Interactive, &client_of(&request));
+        let client = client_of(&request);
+        let ticket = Ticket::new(Class::Interactive, &client);
         let r = request.into_inner();
         let edit = chart_edit(&r.edit)?;
         let options = r.options.as_ref().map(convert::uv_change_from_pb);
@@ -560,6 +771,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 .engine
                 .charts(&mut scene, i, options.as_ref(), edit.as_ref(), progress)
                 .map_err(status)?;
+            this.publish_parts(&scene, &[i], &client);
             let charts = PartCharts::of(i, &mesh, &scene.prototypes[i].uv);
             Ok(Response::new(convert::charts_to_pb(&r.part_id, &charts)))
         })
@@ -617,8 +829,8 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     tracing::info_span!("export", scene = %scene.id, format = ext).entered();
                 let mut file = std::io::Cursor::new(Vec::new());
                 this.engine
-                    .export_scene(&scene, format, &mut file, progress, &|done, total| {
-                        out.parts(done, total)
+                    .export_scene(&scene, format, &mut file, progress, &|done, total, part| {
+                        out.parts(done, total, &scene.prototypes[part].id.0)
                     })
                     .map_err(status)?;
                 let bytes = file.into_inner();

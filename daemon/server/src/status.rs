@@ -48,6 +48,16 @@ pub fn denied(message: impl Into<String>) -> Status {
     logged(Code::PermissionDenied, message.into())
 }
 
+/// A request that does not fit the state it is made in (the message says what would).
+pub fn failed(message: impl Into<String>) -> Status {
+    logged(Code::FailedPrecondition, message.into())
+}
+
+/// Data that arrived damaged (an upload whose hash does not match).
+pub fn data_loss(message: impl Into<String>) -> Status {
+    logged(Code::DataLoss, message.into())
+}
+
 /// A request over one of the daemon's limits.
 pub fn too_large(message: impl Into<String>) -> Status {
     logged(Code::ResourceExhausted, message.into())

@@ -72,13 +72,15 @@ impl<T> Out<T> {
         self.tx.blocking_send(Ok(message)).is_ok()
     }
 
-    /// Reports `done` of `total` parts, without waiting (dropped if the client is behind).
-    pub fn parts(&self, done: usize, total: usize) {
+    /// Reports `done` of `total` parts, the last of them `part_id`, without waiting (dropped
+    /// if the client is behind).
+    pub fn parts(&self, done: usize, total: usize, part_id: &str) {
         let _ = self.tx.try_send(Ok((self.wrap)(pb::Progress {
             phase: "parts".into(),
             fraction: done as f64 / total.max(1) as f64,
             done: done as u32,
             total: total as u32,
+            part_id: part_id.to_owned(),
         })));
     }
 
@@ -133,6 +135,7 @@ fn watched<T: Send + 'static>(out: &Out<T>) -> Progress {
                 fraction: e.fraction,
                 done: 0,
                 total: 0,
+                part_id: String::new(),
             })));
         })
 }

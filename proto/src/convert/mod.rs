@@ -164,6 +164,8 @@ pub fn part_to_pb(s: &Scene, i: usize, instances: u32, triangles: u64) -> pb::Pa
         edges: p.shape.edges,
         area: p.shape.area,
         volume: p.shape.volume,
+        revision: cadmesh_engine::store::Store::mesh_revision(&p.brep, &p.params, &p.uv),
+        uv: p.uv.enabled,
     }
 }
 
@@ -245,6 +247,8 @@ pub fn scene_from_pb(s: &pb::Scene) -> Scene {
             })
             .collect(),
         warnings: s.warnings.clone(),
+        source_bytes: 0,
+        imported_at: 0,
     }
 }
 
@@ -308,6 +312,25 @@ pub fn charts_to_pb(part_id: &str, c: &PartCharts) -> pb::Charts {
             .map(|g| pb::FaceGroup { faces: g.clone() })
             .collect(),
         isolated: c.edits.isolated.clone(),
+    }
+}
+
+/// A part's chart edits as the API carries them (for `EditCharts.set`).
+pub fn uv_edits_to_pb(e: &UvEdits) -> pb::ChartEdits {
+    pb::ChartEdits {
+        merges: e
+            .merges
+            .iter()
+            .map(|g| pb::FaceGroup { faces: g.clone() })
+            .collect(),
+        isolated: e.isolated.clone(),
+    }
+}
+
+pub fn uv_edits_from_pb(e: &pb::ChartEdits) -> UvEdits {
+    UvEdits {
+        merges: e.merges.iter().map(|g| g.faces.clone()).collect(),
+        isolated: e.isolated.clone(),
     }
 }
 

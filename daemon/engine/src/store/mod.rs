@@ -87,6 +87,10 @@ pub struct SceneListing {
     pub parts: usize,
     /// Number of nodes.
     pub nodes: usize,
+    /// The source file's size, bytes (0 when not known).
+    pub source_bytes: u64,
+    /// When it was imported, seconds since the Unix epoch (0 when not known).
+    pub imported_at: u64,
 }
 
 impl Store {
@@ -257,6 +261,8 @@ impl Store {
                 source_name: s.source_name,
                 parts: s.prototypes.len(),
                 nodes: s.nodes.len(),
+                source_bytes: s.source_bytes,
+                imported_at: s.imported_at,
             });
         }
         Ok(out)
@@ -277,6 +283,13 @@ impl Store {
     /// A B-rep's bytes.
     pub fn brep(&self, key: &BrepKey) -> Result<Option<Vec<u8>>, StoreError> {
         Ok(self.breps.get(key.0)?.map(|v| v.to_vec()))
+    }
+
+    /// A short name for the mesh B-rep `key` gets at `params` with `uv`: it changes exactly
+    /// when that mesh would, so clients may cache meshes under it.
+    pub fn mesh_revision(key: &BrepKey, params: &TessellationParams, uv: &UvSettings) -> String {
+        let digest = blake3::hash(&Store::mesh_key(key, params, uv));
+        digest.to_hex()[..16].to_owned()
     }
 
     fn mesh_key(key: &BrepKey, params: &TessellationParams, uv: &UvSettings) -> Vec<u8> {
@@ -440,6 +453,8 @@ mod tests {
                 srgba: [1.0, 0.0, 0.0, 1.0],
             }],
             warnings: vec!["w".into()],
+            source_bytes: 1234,
+            imported_at: 1_700_000_000,
         }
     }
 

@@ -14,6 +14,8 @@ const SCENE_MAGIC: &[u8; 4] = b"CMSC";
 const SCENE_V1: u16 = 1;
 /// V2: per-prototype UV settings.
 const SCENE_V2: u16 = 2;
+/// V3: the source's size and the import time.
+const SCENE_V3: u16 = 3;
 const MESH_MAGIC: &[u8; 4] = b"CMME";
 const MESH_V1: u16 = 1;
 /// V2: lightmap UVs, chart per triangle, atlas resolution.
@@ -21,7 +23,7 @@ const MESH_V2: u16 = 2;
 
 /// Encodes a scene.
 pub fn encode_scene(s: &Scene) -> Vec<u8> {
-    let mut e = Enc::record(SCENE_MAGIC, SCENE_V2);
+    let mut e = Enc::record(SCENE_MAGIC, SCENE_V3);
     e.str(&s.id.0);
     e.str(&s.source_name);
     e.f64(s.unit_to_meter);
@@ -63,13 +65,15 @@ pub fn encode_scene(s: &Scene) -> Vec<u8> {
     for w in &s.warnings {
         e.str(w);
     }
+    e.u64(s.source_bytes);
+    e.u64(s.imported_at);
     e.buf
 }
 
 /// Decodes a scene.
 pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
     let (mut d, version) = Dec::record(buf, SCENE_MAGIC, "scene")?;
-    if version != SCENE_V1 && version != SCENE_V2 {
+    if !(SCENE_V1..=SCENE_V3).contains(&version) {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
     let id = SceneId(d.str()?);
@@ -138,6 +142,11 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
     for _ in 0..d.len(4)? {
         warnings.push(d.str()?);
     }
+    let (source_bytes, imported_at) = if version >= SCENE_V3 {
+        (d.u64()?, d.u64()?)
+    } else {
+        (0, 0)
+    };
     d.finish()?;
     // Indices are checked here so that nothing downstream can index out of bounds.
     let (n_nodes, n_protos, n_materials) = (nodes.len(), prototypes.len(), materials.len());
@@ -176,6 +185,8 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
         prototypes,
         materials,
         warnings,
+        source_bytes,
+        imported_at,
     })
 }
 
