@@ -22,8 +22,16 @@ echo "== cargo test" >&2
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 cargo test --workspace 2>&1 | tee "$log"
+# The browser editor as a person uses it: the real daemon just built, Chromium, the CLI.
+echo "== client-web: end-to-end (Chromium, cadmeshd, cadmesh)" >&2
+web_log="$(mktemp)"
+trap 'rm -f "$log" "$web_log"' EXIT
+(cd client-web && node --test --test-concurrency=1 --test-reporter=tap tests/e2e/) 2>&1 | tee "$web_log"
 # One closing line over all test binaries (cargo prints one per binary, the last often a doc-test
 # run with nothing in it).
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      /^SKIPPED / { s += 1 }
-     END { printf "tests: %d passed, %d failed, %d skipped\n", p - s, f, s }' "$log"
+     END { printf "rust tests: %d passed, %d failed, %d skipped\n", p - s, f, s }' "$log"
+awk '/^# pass / { p = $3 } /^# fail / { f = $3 } /^# skipped / { s = $3 }
+     END { printf "editor end-to-end: %d passed, %d failed, %d skipped\n", p, f, s }' "$web_log"
+echo "screenshots of the editor: $CARGO_TARGET_DIR/web-screenshots" >&2

@@ -17,6 +17,11 @@ function resumeKey(file: File): string {
   return `cadmesh.upload.${file.name}.${file.size}.${file.lastModified}`;
 }
 
+/** Whether an earlier upload of `file` stopped part-way (opening it again resumes it). */
+export function hasPendingUpload(file: File): boolean {
+  return localStorage.getItem(resumeKey(file)) !== null;
+}
+
 function hex(bytes: Uint8Array): string {
   return Array.from(bytes, (b) => b.toString(16).padStart(2, "0")).join("");
 }

@@ -16,7 +16,7 @@ import {
 } from "../api/client.js";
 import { cachedMesh, keepMesh } from "../api/cache.js";
 import { fetchMesh } from "../api/mesh.js";
-import { importPath, uploadFile } from "../api/upload.js";
+import { hasPendingUpload, importPath, uploadFile } from "../api/upload.js";
 import {
   Format,
   SelectorSchema,
@@ -300,6 +300,8 @@ export class Editor {
       void keepMesh(key, mesh);
     }
     if (this.scene !== scene || !this.assembly) return;
+    // A scene opened straight after its import counts no triangles yet: the mesh does.
+    part.triangles = BigInt(mesh.indices.length / 3);
     this.assembly.setMesh(i, mesh, part.revision);
     this.viewer.requestRender();
   }
@@ -841,7 +843,10 @@ export class Editor {
       };
     }
     byId<HTMLInputElement>("file").onchange = (e) => {
-      const file = (e.target as HTMLInputElement).files?.[0];
+      const input = e.target as HTMLInputElement;
+      const file = input.files?.[0];
+      // Cleared, so that picking the same file again (to resume it) is a change too.
+      input.value = "";
       if (file) {
         dialog.close();
         void this.upload(file);
@@ -879,6 +884,8 @@ export class Editor {
     );
     this.progress.done();
     if (result?.scene) await this.openScene(result.scene.sceneId);
+    else if (!abort.signal.aborted && hasPendingUpload(file))
+      toast(`Open ${file.name} again to resume: the daemon keeps what it received.`);
   }
 
   private async listScenes(): Promise<void> {
@@ -951,6 +958,8 @@ export class Editor {
     );
     this.progress.done();
     if (result?.scene) await this.openScene(result.scene.sceneId);
+    else if (!abort.signal.aborted && hasPendingUpload(file))
+      toast(`Open ${file.name} again to resume: the daemon keeps what it received.`);
   }
 
   // ---- hotkeys ---------------------------------------------------------------------------
@@ -1054,7 +1063,10 @@ export class Editor {
           triangles: Number(p.triangles),
           revision: p.revision,
         })) ?? [],
-      loaded: a ? a.parts.filter((p) => p.data).length : 0,
+      // Parts drawn at the revision the scene names (an older mesh on screen does not count).
+      loaded: a
+        ? a.parts.filter((p, i) => p.data && p.revision === this.scene?.parts[i]?.revision).length
+        : 0,
       selected: [...this.selection.selected],
       selectedPart:
         this.selectedPart() !== null ? this.scene!.parts[this.selectedPart()!].partId : null,
@@ -1077,9 +1089,15 @@ export class Editor {
     if (!a) return null;
     const box = a.bounds([node]);
     if (box.isEmpty()) return null;
-    const p = box.getCenter(new THREE.Vector3()).project(this.viewer.camera);
+    return this.onCanvas(box.getCenter(new THREE.Vector3()));
+  }
+
+  /** Client coordinates of world point `p`, or null when it is off the canvas or behind. */
+  private onCanvas(p: THREE.Vector3): { x: number; y: number } | null {
+    const q = p.clone().project(this.viewer.camera);
+    if (Math.abs(q.x) > 0.98 || Math.abs(q.y) > 0.98 || q.z > 1 || q.z < -1) return null;
     const r = byId("canvas").getBoundingClientRect();
-    return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
+    return { x: r.left + ((q.x + 1) / 2) * r.width, y: r.top + ((1 - q.y) / 2) * r.height };
   }
 
   pixelStats(): { distinct: number; covered: number } {
@@ -1122,24 +1140,28 @@ export class Editor {
     const part = this.chartsPart();
     const d = part !== null ? this.assembly?.parts[part].data : null;
     if (!d?.uvs || !d.charts) return null;
-    let best = -1;
-    let bestArea = 0;
     const uv = d.uvs;
     const corner = (t: number, k: number) => d.indices[t * 3 + k] * 2;
-    for (let t = 0; t < d.charts.length; t++) {
-      if (d.charts[t] !== chart) continue;
+    const area = (t: number) => {
       const [a, b, c] = [corner(t, 0), corner(t, 1), corner(t, 2)];
-      const area = Math.abs(
+      return Math.abs(
         (uv[b] - uv[a]) * (uv[c + 1] - uv[a + 1]) - (uv[c] - uv[a]) * (uv[b + 1] - uv[a + 1]),
       );
-      if (area > bestArea) [best, bestArea] = [t, area];
-    }
-    if (best < 0) return null;
-    const [a, b, c] = [corner(best, 0), corner(best, 1), corner(best, 2)];
-    const u = (uv[a] + uv[b] + uv[c]) / 3;
-    const v = (uv[a + 1] + uv[b + 1] + uv[c + 1]) / 3;
+    };
+    const mine = [];
+    for (let t = 0; t < d.charts.length; t++) if (d.charts[t] === chart) mine.push(t);
+    mine.sort((s, t) => area(t) - area(s));
     const r = byId("atlas").getBoundingClientRect();
-    return { x: r.left + u * r.width, y: r.top + (1 - v) * r.height };
+    // The centre of its largest triangle that a click (on a whole pixel) would find: a strip
+    // one pixel wide may have none.
+    for (const t of mine.slice(0, 32)) {
+      const [a, b, c] = [corner(t, 0), corner(t, 1), corner(t, 2)];
+      const x = Math.round(r.left + ((uv[a] + uv[b] + uv[c]) / 3) * r.width);
+      const y = Math.round(r.top + (1 - (uv[a + 1] + uv[b + 1] + uv[c + 1]) / 3) * r.height);
+      if (this.atlas.chartAt((x - r.left) / r.width, 1 - (y - r.top) / r.height) === chart)
+        return { x, y };
+    }
+    return null;
   }
 
   /** A point on a triangle of occurrence `node` whose B-rep face is `face`, as the pointer
@@ -1164,9 +1186,7 @@ export class Editor {
     }
     p.divideScalar(3);
     a.root.updateMatrixWorld(true);
-    p.applyMatrix4(a.worlds[node]).applyMatrix4(a.root.matrixWorld).project(this.viewer.camera);
-    const r = byId("canvas").getBoundingClientRect();
-    return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
+    return this.onCanvas(p.applyMatrix4(a.worlds[node]).applyMatrix4(a.root.matrixWorld));
   }
 }
 

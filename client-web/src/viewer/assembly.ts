@@ -249,6 +249,9 @@ export class Assembly {
 
   setDisplay(display: Display): void {
     this.display = display;
+    // Dark edges over shaded faces; light lines when they are all there is to see.
+    this.wire.color.set(display === "wire" ? 0xb8c4d4 : 0x1a2230);
+    this.wire.opacity = display === "wire" ? 0.8 : 0.55;
     this.refreshAll();
   }
 

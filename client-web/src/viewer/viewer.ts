@@ -125,8 +125,9 @@ export class Viewer {
   }
 
   /** Distinct colours (quantized) and the share of pixels that are not background, in the
-   *  frame drawn now: a blank or single-colour canvas shows here. */
+   *  frame drawn now without the grid: a canvas that shows no model shows here. */
   pixelStats(): { distinct: number; covered: number } {
+    this.grid.visible = false;
     this.renderNow();
     const gl = this.renderer.getContext();
     const w = gl.drawingBufferWidth;
@@ -141,6 +142,8 @@ export class Viewer {
       seen.add(((r >> 3) << 10) | ((g >> 3) << 5) | (b >> 3));
       if (Math.abs(r - bg[0]) + Math.abs(g - bg[1]) + Math.abs(b - bg[2]) > 24) covered++;
     }
+    this.grid.visible = true;
+    this.renderNow();
     return { distinct: seen.size, covered: covered / (px.length / 16) };
   }
 }

@@ -54,9 +54,10 @@ after(async () => {
 
 /** Uploads `file` through the page's file picker and waits for the scene to be drawn. */
 async function upload(file) {
+  const previous = (await probe(page)).scene;
   await page.click("#open");
   await page.setInputFiles("#file", file);
-  return waitLoaded(page);
+  return waitLoaded(page, { previous });
 }
 
 /** The part ids and triangle counts GetStats reports, read by the CLI. */
@@ -71,13 +72,20 @@ async function clickablePoint(partId) {
     const e = window.cadmesh;
     const p = e.probe();
     const scene = p.scene;
-    for (let node = 0; node < 10_000; node++) {
-      const at = e.screenPointOf(node);
-      if (!at) continue;
-      const hit = e.pickAt(at.x, at.y);
-      if (hit && hit.node === node && (!partId || hit.partId === partId))
-        return { node, ...at, scene };
-    }
+    // The centre of each occurrence's box first, then a triangle of each of its faces (the
+    // centre of a nut is its hole).
+    for (const faces of [false, true])
+      for (let node = 0; node < 10_000; node++) {
+        const points = faces
+          ? Array.from({ length: 64 }, (_, f) => e.screenPointOfFace(node, f))
+          : [e.screenPointOf(node)];
+        for (const at of points) {
+          if (!at) continue;
+          const hit = e.pickAt(at.x, at.y);
+          if (hit && hit.node === node && (!partId || hit.partId === partId))
+            return { node, ...at, scene };
+        }
+      }
     return null;
   }, partId ?? null);
 }
@@ -162,12 +170,14 @@ test("clicking a part in 3D selects its node in the tree, and the tree selects i
   assert.match(await page.textContent("#inspector"), /triangles/);
   await shot(page, "04-selected-in-3d");
 
-  // Another leaf, picked in the tree.
+  // Another leaf, picked in the tree (one whose row shows: its parents are open).
   const other = await page.evaluate((skip) => {
     const rows = [...document.querySelectorAll(".tree .item")];
     const leaf = rows.find(
       (r) =>
-        r.querySelector(".count")?.textContent?.startsWith("×") && Number(r.dataset.node) !== skip,
+        r.offsetParent !== null &&
+        r.querySelector(".count")?.textContent?.startsWith("×") &&
+        Number(r.dataset.node) !== skip,
     );
     return leaf ? Number(leaf.dataset.node) : null;
   }, at.node);
@@ -268,6 +278,8 @@ test("every part of the same type covers every instance", async () => {
   const stat = await stats(p0.scene);
   const many = [...stat.values()].sort((a, b) => b.instances - a.instances)[0];
   assert.ok(many.instances > 1);
+  await page.keyboard.press("Escape");
+  await page.keyboard.press("a");
   const at = await clickablePoint(many.id);
   assert.ok(at, `an occurrence of ${many.name} is visible`);
   await page.mouse.click(at.x, at.y);
@@ -305,6 +317,13 @@ async function adjacentCharts(partId) {
   }, partId);
 }
 
+/** A click with Shift held (the mouse API takes no modifiers; the keyboard holds them). */
+async function shiftClick({ x, y }) {
+  await page.keyboard.down("Shift");
+  await page.mouse.click(x, y);
+  await page.keyboard.up("Shift");
+}
+
 /** Paints chart `chart`: a click on one of its faces in 3D where one shows, else in the atlas. */
 async function paint(partId, chart) {
   const point = await page.evaluate(
@@ -329,7 +348,8 @@ async function paint(partId, chart) {
     { partId, chart },
   );
   assert.ok(point, `chart ${chart} can be clicked`);
-  await page.mouse.click(point.x, point.y, { modifiers: point.in3d ? [] : ["Shift"] });
+  if (point.in3d) await page.mouse.click(point.x, point.y);
+  else await shiftClick(point);
   return point.in3d === true;
 }
 
@@ -380,10 +400,8 @@ test("paint two adjacent charts and merge them; a merge that cannot flatten is r
   // Every chart at once cannot flatten (a closed solid): refused with the daemon's reason.
   const all = (await probe(page)).charts;
   const ids = await page.evaluate((id) => [...new Set(window.cadmesh.meshOf(id).charts)], part.id);
-  for (const c of ids) {
-    const q = await page.evaluate((c) => window.cadmesh.atlasPointOf(c), c);
-    await page.mouse.click(q.x, q.y, { modifiers: ["Shift"] });
-  }
+  for (const c of ids) await paint(part.id, c);
+  assert.equal((await probe(page)).paint.length, ids.length);
   await page.click("#merge");
   await page.waitForFunction(() =>
     [...document.querySelectorAll("#toasts > *")].some((t) => /flatten/.test(t.textContent)),
@@ -470,6 +488,11 @@ test("an interrupted upload resumes where the daemon is", { skip: !existsSync(tr
   await page.waitForFunction(() =>
     [...document.querySelectorAll("#toasts > .error")].some((t) => /trj6/.test(t.textContent)),
   );
+  await page.waitForFunction(() =>
+    [...document.querySelectorAll("#toasts > *")].some((t) =>
+      /again to resume/.test(t.textContent),
+    ),
+  );
   await shot(page, "19-upload-interrupted", { drawn: false });
   await page.waitForFunction(() => window.cadmesh.probe().online, null, { timeout: 20_000 });
   await page.unroute("**/cadmesh.v1.Cadmesh/PutChunk");
@@ -477,9 +500,10 @@ test("an interrupted upload resumes where the daemon is", { skip: !existsSync(tr
   page.on("request", (r) => {
     if (r.url().endsWith("/PutChunk")) offsets.push(r);
   });
+  const previous = (await probe(page)).scene;
   await page.click("#open");
   await page.setInputFiles("#file", trj6);
-  const p = await waitLoaded(page);
+  const p = await waitLoaded(page, { previous });
   const chunks = Math.ceil(readFileSync(trj6).length / (1 << 20));
   assert.equal(offsets.length, chunks - 2, `${chunks} chunks, 2 already there`);
   assert.equal(p.parts.length, 13, "MANIFEST: 13 protos");

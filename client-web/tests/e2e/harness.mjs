@@ -108,17 +108,42 @@ export async function openEditor(context, url) {
 
 export const probe = (page) => page.evaluate(() => window.cadmesh.probe());
 
-/** Waits until the page shows a scene with every part's mesh. */
-export async function waitLoaded(page, timeout = 180_000) {
-  await page.waitForFunction(
-    () => {
-      const p = window.cadmesh.probe();
-      return p.scene && p.parts.length > 0 && p.loaded === p.parts.length;
-    },
-    null,
-    { timeout, polling: 100 },
+/** Waits until the page shows a scene (other than `previous`, when given) with every part's
+ *  mesh. */
+export async function waitLoaded(page, { previous = null, timeout = 120_000 } = {}) {
+  await waitOrExplain(page, "the scene never finished loading", () =>
+    page.waitForFunction(
+      (previous) => {
+        const p = window.cadmesh.probe();
+        return p.scene && p.scene !== previous && p.parts.length > 0 && p.loaded === p.parts.length;
+      },
+      previous,
+      { timeout, polling: 100 },
+    ),
   );
   return probe(page);
+}
+
+/** Runs `wait`; when it fails, a screenshot, the toasts and the page's state explain why. */
+export async function waitOrExplain(page, what, wait) {
+  try {
+    return await wait();
+  } catch (e) {
+    mkdirSync(screenshots, { recursive: true });
+    const file = join(screenshots, `failed-${Date.now()}.png`);
+    await page.screenshot({ path: file }).catch(() => {});
+    const state = await probe(page).catch(() => null);
+    const said = await toasts(page).catch(() => []);
+    throw new Error(
+      `${what}: ${e.message}\n  toasts: ${JSON.stringify(said)}\n  state: ${JSON.stringify({
+        scene: state?.scene,
+        parts: state?.parts?.length,
+        loaded: state?.loaded,
+        online: state?.online,
+        events: state?.metrics?.events?.slice(-5),
+      })}\n  screenshot: ${file}`,
+    );
+  }
 }
 
 /** Saves a screenshot under `name`; with `drawn`, fails unless the 3D view shows a model. */
@@ -128,7 +153,7 @@ export async function shot(page, name, { drawn = true } = {}) {
   await page.screenshot({ path: join(screenshots, `${name}.png`) });
   if (!drawn) return;
   const px = await page.evaluate(() => window.cadmesh.pixelStats());
-  if (px.distinct < 16 || px.covered < 0.01) {
+  if (px.distinct < 3 || px.covered < 0.002) {
     throw new Error(
       `screenshot ${name}: the 3D view looks blank (${px.distinct} colours, ${(px.covered * 100).toFixed(1)} % covered)`,
     );
