@@ -958,8 +958,6 @@ export class Editor {
     );
     this.progress.done();
     if (result?.scene) await this.openScene(result.scene.sceneId);
-    else if (!abort.signal.aborted && hasPendingUpload(file))
-      toast(`Open ${file.name} again to resume: the daemon keeps what it received.`);
   }
 
   // ---- hotkeys ---------------------------------------------------------------------------
