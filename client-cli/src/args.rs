@@ -68,6 +68,9 @@ pub enum Command {
     /// What a running cadmeshd is doing (with --server): its scheduler's slots, queues and
     /// waiting times, its cache.
     Status(JsonArgs),
+    /// Follow a scene on a running cadmeshd (with --server): every change any client makes
+    /// to its parts, one line each (JSON lines with --json), until it is deleted or Ctrl-C.
+    Watch(WatchArgs),
     /// Serve OpenCascade requests on stdin/stdout (started by --isolate and by cadmeshd).
     #[command(hide = true)]
     Worker(WorkerArgs),
@@ -99,6 +102,16 @@ pub struct StatsArgs {
     /// The scene id (from `import` or `scenes`).
     pub scene: String,
     /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `cadmesh watch`.
+#[derive(Debug, Args)]
+pub struct WatchArgs {
+    /// The scene id.
+    pub scene: String,
+    /// Print one JSON object per change.
     #[arg(long)]
     pub json: bool,
 }

@@ -94,6 +94,7 @@ fn dispatch(
         Command::Import(a) => scenecmds::import(c, a, ui, root),
         Command::Scenes(a) => scenecmds::scenes(c, a),
         Command::Status(a) => scenecmds::status(c, a),
+        Command::Watch(a) => scenecmds::watch(c, a, root),
         Command::Stats(a) => scenecmds::stats(c, a),
         Command::Retessellate(a) => scenecmds::retessellate(c, a, ui, root),
         Command::Worker(_) => unreachable!("the worker is dispatched before a client exists"),

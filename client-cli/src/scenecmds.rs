@@ -1,7 +1,8 @@
-//! `import`, `scenes`, `stats`, `retessellate`: scene commands over any [`Client`].
+//! `import`, `scenes`, `stats`, `retessellate`, `status`, `watch`: scene commands over any
+//! [`Client`].
 
-use crate::args::{ImportCmdArgs, JsonArgs, RetessellateArgs, StatsArgs};
-use crate::client::{Client, PartChange};
+use crate::args::{ImportCmdArgs, JsonArgs, RetessellateArgs, StatsArgs, WatchArgs};
+use crate::client::{Client, PartChange, SceneChange, SceneChangeKind};
 use crate::failure::Failure;
 use crate::ui::Ui;
 use cadmesh_engine::progress::Progress;
@@ -188,4 +189,37 @@ pub fn status(c: &mut dyn Client, a: &JsonArgs) -> Result<(), Failure> {
         );
     }
     Ok(())
+}
+
+/// `cadmesh watch`: each change to the scene as it happens.
+pub fn watch(c: &mut dyn Client, a: &WatchArgs, root: &Progress) -> Result<(), Failure> {
+    let mut on_watching = || eprintln!("watching scene {} (Ctrl-C stops)", a.scene);
+    let mut on_change = |change: &SceneChange| {
+        let line = match (&change.kind, a.json) {
+            (SceneChangeKind::Parts(parts), true) => json!({
+                "event": "parts_changed", "by_client": change.by_client,
+                "parts": parts.iter().map(|p| json!({
+                    "id": p.id, "name": p.name, "revision": p.revision, "triangles": p.triangles,
+                })).collect::<Vec<_>>(),
+            })
+            .to_string(),
+            (SceneChangeKind::Deleted, true) => {
+                json!({"event": "deleted", "by_client": change.by_client}).to_string()
+            }
+            (SceneChangeKind::Parts(parts), false) => {
+                let names: Vec<String> = parts
+                    .iter()
+                    .map(|p| format!("{} ({} triangles)", p.name, p.triangles))
+                    .collect();
+                format!("{} changed {}", change.by_client, names.join(", "))
+            }
+            (SceneChangeKind::Deleted, false) => {
+                format!("{} deleted the scene", change.by_client)
+            }
+        };
+        println!("{line}");
+        // A pipe reader (jq, a script) sees each change as it comes.
+        let _ = std::io::Write::flush(&mut std::io::stdout());
+    };
+    c.watch(&a.scene, &mut on_watching, &mut on_change, root)
 }

@@ -51,6 +51,19 @@ impl Client for Embedded {
         ))
     }
 
+    fn watch(
+        &mut self,
+        _id: &str,
+        _on_watching: &mut dyn FnMut(),
+        _on_change: &mut dyn FnMut(&super::SceneChange),
+        _progress: &Progress,
+    ) -> Result<(), Failure> {
+        Err(Failure::new(
+            crate::failure::EXIT_USAGE,
+            "watch follows other clients' changes on a running cadmeshd: give --server URL",
+        ))
+    }
+
     fn import(
         &mut self,
         path: &Path,

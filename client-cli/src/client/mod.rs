@@ -69,6 +69,37 @@ pub struct ServerStatus {
     pub scenes: u32,
 }
 
+/// A change to a watched scene, made by some client of the daemon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneChange {
+    /// Who made it (its `x-cadmesh-client`, or its connection).
+    pub by_client: String,
+    /// What changed.
+    pub kind: SceneChangeKind,
+}
+
+/// See [`SceneChange`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum SceneChangeKind {
+    /// These parts have new meshes (their parameters or UVs changed).
+    Parts(Vec<ChangedPart>),
+    /// The scene was removed from the cache.
+    Deleted,
+}
+
+/// A part in a [`SceneChangeKind::Parts`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChangedPart {
+    /// The part's id.
+    pub id: String,
+    /// Its name.
+    pub name: String,
+    /// Its mesh's new revision.
+    pub revision: String,
+    /// Triangles of its new mesh.
+    pub triangles: u64,
+}
+
 /// `on_part(done, total)` as parts finish meshing.
 pub type OnPart<'a> = &'a (dyn Fn(usize, usize) + Sync);
 
@@ -116,6 +147,17 @@ pub trait Client {
 
     /// What the daemon is doing (only a daemon has a status: embedded, this is a usage error).
     fn status(&mut self) -> Result<ServerStatus, Failure>;
+
+    /// Follows scene `id`: `on_change` for each change other clients (or this one) make, until
+    /// the scene is deleted or `progress` says stop. Only a daemon has other clients:
+    /// embedded, this is a usage error. `on_watching` runs once the daemon listens for us.
+    fn watch(
+        &mut self,
+        id: &str,
+        on_watching: &mut dyn FnMut(),
+        on_change: &mut dyn FnMut(&SceneChange),
+        progress: &Progress,
+    ) -> Result<(), Failure>;
 
     /// Prototype `part`'s charts, after applying `options` and then `edit` (a refused merge
     /// changes nothing and fails). Asking for a part's charts turns its UVs on.

@@ -201,6 +201,50 @@ impl Remote {
 }
 
 impl Client for Remote {
+    fn watch(
+        &mut self,
+        id: &str,
+        on_watching: &mut dyn FnMut(),
+        on_change: &mut dyn FnMut(&super::SceneChange),
+        progress: &Progress,
+    ) -> Result<(), Failure> {
+        let request = self.request(pb::SceneRef {
+            scene_id: id.to_owned(),
+        });
+        let mut client = self.client.clone();
+        self.run(progress, async move {
+            let mut events = client
+                .watch_scene(request)
+                .await
+                .map_err(status_failure)?
+                .into_inner();
+            on_watching();
+            while let Some(e) = events.message().await.map_err(status_failure)? {
+                let kind = match e.body {
+                    Some(pb::scene_event::Body::PartsChanged(c)) => super::SceneChangeKind::Parts(
+                        c.parts
+                            .into_iter()
+                            .map(|p| super::ChangedPart {
+                                id: p.part_id,
+                                name: p.name,
+                                revision: p.revision,
+                                triangles: p.triangles,
+                            })
+                            .collect(),
+                    ),
+                    Some(pb::scene_event::Body::Deleted(_)) => super::SceneChangeKind::Deleted,
+                    // A newer daemon's event this client does not know.
+                    None => continue,
+                };
+                on_change(&super::SceneChange {
+                    by_client: e.by_client,
+                    kind,
+                });
+            }
+            Ok(())
+        })
+    }
+
     fn status(&mut self) -> Result<super::ServerStatus, Failure> {
         let request = self.request(pb::ServerStatusRequest {});
         let mut client = self.client.clone();

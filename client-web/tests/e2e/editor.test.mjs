@@ -377,9 +377,11 @@ test("paint two adjacent charts and merge them; a merge that cannot flatten is r
     await shot(page, "14-painted");
     const events = (await probe(page)).metrics.events.length;
     await page.click("#merge");
+    // Merged (the paint is used up) or refused (the page says so); the echo of our own
+    // change from WatchScene may come first and is neither.
     await page.waitForFunction((n) => {
       const p = window.cadmesh.probe();
-      return p.paint.length === 0 || p.metrics.events.length > n;
+      return p.paint.length === 0 || p.metrics.events.slice(n).some((e) => e.startsWith("refused"));
     }, events);
     const now = await probe(page);
     if (now.charts === charts - 1) {

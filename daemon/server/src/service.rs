@@ -195,20 +195,21 @@ impl Service {
         if path.is_empty() {
             return Err(status::invalid("path: empty"));
         }
-        let canonical = Path::new(path)
-            .canonicalize()
-            .map_err(|e| status::not_found(format!("path: cannot open {path}: {e}")))?;
-        if self
-            .policy
-            .allowed_dirs
-            .iter()
-            .any(|d| canonical.starts_with(d))
-        {
-            Ok(canonical)
-        } else {
-            Err(status::denied(format!(
+        let inside = |p: &Path| self.policy.allowed_dirs.iter().any(|d| p.starts_with(d));
+        let outside = || {
+            status::denied(format!(
                 "path: {path} is outside the directories this server allows (start cadmeshd with --allow-dir, or upload the file)"
-            )))
+            ))
+        };
+        match Path::new(path).canonicalize() {
+            Ok(canonical) if inside(&canonical) => Ok(canonical),
+            Ok(_) => Err(outside()),
+            // Whether a path outside exists is none of the client's business: only a missing
+            // path inside is NOT_FOUND.
+            Err(e) if inside(&lexically_normal(Path::new(path))) => {
+                Err(status::not_found(format!("path: cannot open {path}: {e}")))
+            }
+            Err(_) => Err(outside()),
         }
     }
 
@@ -883,4 +884,20 @@ impl pb::cadmesh_server::Cadmesh for Service {
         })
         .await
     }
+}
+
+/// `path` with `.` and `..` resolved by name alone (it may not exist, so no symlinks are
+/// followed); relative paths stay relative, and so never fall inside an allowed directory.
+fn lexically_normal(path: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for c in path.components() {
+        match c {
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            std::path::Component::CurDir => {}
+            other => out.push(other.as_os_str()),
+        }
+    }
+    out
 }

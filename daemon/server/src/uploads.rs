@@ -105,7 +105,7 @@ impl Uploads {
     ) -> Result<State, Status> {
         if size > self.max_bytes {
             return Err(status::too_large(format!(
-                "upload of {size} bytes exceeds this server's limit of {} bytes",
+                "{name}: {size} bytes exceed this server's upload limit of {} bytes (cadmeshd --max-upload-bytes)",
                 self.max_bytes
             )));
         }
@@ -219,14 +219,14 @@ impl Uploads {
         let mut u = lock(&upload);
         if offset != u.received {
             return Err(status::failed(format!(
-                "offset {offset}: the server holds {} bytes of upload {id}; send from there",
-                u.received
+                "offset {offset}: the server holds {} bytes of {} (upload {id}); send from there",
+                u.received, u.name
             )));
         }
         if u.received + data.len() as u64 > u.size {
             return Err(status::invalid(format!(
-                "data: the upload would be longer than the {} bytes announced",
-                u.size
+                "data: {} would be longer than the {} bytes announced",
+                u.name, u.size
             )));
         }
         let path = self.part(id);
@@ -253,17 +253,18 @@ impl Uploads {
         let u = lock(&upload);
         if u.received != u.size {
             return Err(status::failed(format!(
-                "upload {id} has {} of {} bytes: send the rest first",
-                u.received, u.size
+                "{} (upload {id}) has {} of {} bytes: send the rest first",
+                u.name, u.received, u.size
             )));
         }
         let digest = hex(&u.hasher.clone().finalize());
         let path = self.part(id);
         if !digest.eq_ignore_ascii_case(sha256.trim()) {
+            let name = u.name.clone();
             drop(u);
             self.remove(id);
             return Err(status::data_loss(format!(
-                "upload {id}: the bytes received hash to {digest}, not {sha256}; upload again"
+                "{name} (upload {id}): the bytes received hash to {digest}, not {sha256}; upload again"
             )));
         }
         let data = std::fs::read(&path).map_err(|e| io("cannot read", &path, e))?;
