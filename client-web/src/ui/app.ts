@@ -1055,6 +1055,7 @@ export class Editor {
     const camera = this.viewer.camera.position;
     return {
       scene: this.scene?.sceneId ?? null,
+      nodes: this.scene?.nodes.length ?? 0,
       parts:
         this.scene?.parts.map((p) => ({
           id: p.partId,
@@ -1075,6 +1076,8 @@ export class Editor {
       charts: this.charts?.metrics?.charts ?? null,
       paint: [...this.paintSet],
       drawCalls: this.viewer.drawCalls,
+      // GPU meshes: one per prototype and colour variant, each instanced per occurrence.
+      gpuMeshes: a ? a.parts.reduce((n, p) => n + p.variants.length, 0) : 0,
       online: this.online,
       metrics: this.metrics,
       undo: this.undoStack.size,
@@ -1100,6 +1103,12 @@ export class Editor {
 
   pixelStats(): { distinct: number; covered: number } {
     return this.viewer.pixelStats();
+  }
+
+  /** Milliseconds per frame over `frames` frames of a full orbit around the model, each
+   *  drawn and waited for (the benchmark's figure; the controls' own orbit draws the same). */
+  orbitFrameTimes(frames: number): number[] {
+    return this.viewer.orbitFrameTimes(frames);
   }
 
   /** What a click at client point (x, y) would hit. */
@@ -1162,27 +1171,35 @@ export class Editor {
     return null;
   }
 
-  /** A point on a triangle of occurrence `node` whose B-rep face is `face`, as the pointer
-   *  would click it (for tests that paint faces). */
-  screenPointOfFace(node: number, face: number): { x: number; y: number } | null {
+  /** The nodes that place part `partId`. */
+  occurrencesOf(partId: string): number[] {
+    const a = this.assembly;
+    const i = this.scene?.parts.findIndex((p) => p.partId === partId) ?? -1;
+    return a && i >= 0 ? a.occurrences.filter((n) => a.partOf[n] === i) : [];
+  }
+
+  /** The centre of the `rank`-th largest triangle of B-rep face `face` on occurrence `node`,
+   *  where the pointer would click it (for tests that paint faces); null when off screen. */
+  screenPointOfFace(node: number, face: number, rank = 0): { x: number; y: number } | null {
     const a = this.assembly;
     const part = a?.parts[a.partOf[node]];
     const data = part?.data;
     if (!a || !data) return null;
-    const t = data.faces.indexOf(face);
-    if (t < 0) return null;
-    const p = new THREE.Vector3();
-    for (let k = 0; k < 3; k++) {
+    const corner = (t: number, k: number) => {
       const v = data.indices[t * 3 + k];
-      p.add(
-        new THREE.Vector3(
-          data.positions[v * 3],
-          data.positions[v * 3 + 1],
-          data.positions[v * 3 + 2],
-        ),
-      );
-    }
-    p.divideScalar(3);
+      return new THREE.Vector3().fromArray(data.positions, v * 3);
+    };
+    const area = (t: number) =>
+      corner(t, 1)
+        .sub(corner(t, 0))
+        .cross(corner(t, 2).sub(corner(t, 0)))
+        .length();
+    const mine: number[] = [];
+    data.faces.forEach((f, t) => f === face && mine.push(t));
+    mine.sort((s, t) => area(t) - area(s));
+    const t = mine[rank];
+    if (t === undefined) return null;
+    const p = corner(t, 0).add(corner(t, 1)).add(corner(t, 2)).divideScalar(3);
     a.root.updateMatrixWorld(true);
     return this.onCanvas(p.applyMatrix4(a.worlds[node]).applyMatrix4(a.root.matrixWorld));
   }

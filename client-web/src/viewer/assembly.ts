@@ -174,7 +174,9 @@ export class Assembly {
     g.setIndex(new THREE.BufferAttribute(data.indices, 1));
     g.computeBoundingSphere();
     g.computeBoundingBox();
-    g.computeBoundsTree();
+    // Indirect: the BVH must not reorder the index, or triangle t would no longer be the one
+    // whose face and chart are data.faces[t] and data.charts[t] (picking and chart colours).
+    g.computeBoundsTree({ indirect: true });
     part.geometry = g;
     part.chartColors = data.charts ? chartAttribute(data) : null;
     for (const v of part.variants) {

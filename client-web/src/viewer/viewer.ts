@@ -119,6 +119,33 @@ export class Viewer {
     return this.assembly.pick(this.raycaster);
   }
 
+  /** Draws `frames` frames around the target (one turn), waiting for each to finish on the
+   *  GPU; the time of each in ms. The camera ends where it began. */
+  orbitFrameTimes(frames: number): number[] {
+    const gl = this.renderer.getContext();
+    const start = this.camera.position.clone();
+    const target = this.controls.target;
+    const offset = start.clone().sub(target);
+    const pixel = new Uint8Array(4);
+    const times: number[] = [];
+    for (let i = 1; i <= frames; i++) {
+      const t0 = performance.now();
+      const turned = offset
+        .clone()
+        .applyAxisAngle(new THREE.Vector3(0, 1, 0), (i / frames) * 2 * Math.PI);
+      this.camera.position.copy(target).add(turned);
+      this.camera.lookAt(target);
+      this.renderer.render(this.scene, this.camera);
+      // A one-pixel read waits for the frame to be drawn.
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+      times.push(performance.now() - t0);
+    }
+    this.camera.position.copy(start);
+    this.controls.update();
+    this.requestRender();
+    return times;
+  }
+
   /** Draw calls of the last frame. */
   get drawCalls(): number {
     return this.renderer.info.render.calls;

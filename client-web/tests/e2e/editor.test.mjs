@@ -75,7 +75,7 @@ async function clickablePoint(partId) {
     // The centre of each occurrence's box first, then a triangle of each of its faces (the
     // centre of a nut is its hole).
     for (const faces of [false, true])
-      for (let node = 0; node < 10_000; node++) {
+      for (let node = 0; node < p.nodes; node++) {
         const points = faces
           ? Array.from({ length: 64 }, (_, f) => e.screenPointOfFace(node, f))
           : [e.screenPointOf(node)];
@@ -152,6 +152,26 @@ test(
     assert.ok(
       drawn <= 5 * 2 + 2,
       `one instanced mesh per prototype and material: ${drawn} draw calls`,
+    );
+    // The page keeps the daemon's triangle order (face and chart per triangle line up with
+    // the index): UV seams split vertices, so no vertex may be shared by two charts.
+    const shared = await page.evaluate(() =>
+      window.cadmesh.probe().parts.map((p) => {
+        const m = window.cadmesh.meshOf(p.id);
+        const chartOf = new Map();
+        let n = 0;
+        m.indices.forEach((v, k) => {
+          const c = m.charts[Math.floor(k / 3)];
+          if (chartOf.has(v) && chartOf.get(v) !== c) n++;
+          chartOf.set(v, c);
+        });
+        return n;
+      }),
+    );
+    assert.deepEqual(
+      shared,
+      shared.map(() => 0),
+      "vertices shared across charts, per part",
     );
     await shot(page, "03-as1");
   },
@@ -324,29 +344,31 @@ async function shiftClick({ x, y }) {
   await page.keyboard.up("Shift");
 }
 
-/** Paints chart `chart`: a click on one of its faces in 3D where one shows, else in the atlas. */
-async function paint(partId, chart) {
-  const point = await page.evaluate(
+/** Where to click chart `chart` of `partId`: one of its faces in 3D where one shows (in3d),
+ *  else its place in the atlas; null when neither. */
+async function pointOfChart(partId, chart) {
+  return page.evaluate(
     ({ partId, chart }) => {
       const e = window.cadmesh;
       const m = e.meshOf(partId);
-      const nodes = [];
-      for (let n = 0; n < 10_000 && nodes.length < 64; n++) {
-        const p = e.screenPointOf(n);
-        if (p && e.pickAt(p.x, p.y)?.partId === partId) nodes.push(n);
-      }
       const faces = new Set(m.faces.filter((_, t) => m.charts[t] === chart));
-      for (const node of nodes)
-        for (const face of faces) {
-          const p = e.screenPointOfFace(node, face);
-          if (!p) continue;
-          const hit = e.pickAt(p.x, p.y);
-          if (hit && hit.partId === partId && hit.chart === chart) return { ...p, in3d: true };
-        }
+      for (const node of e.occurrencesOf(partId))
+        for (const face of faces)
+          for (let rank = 0; rank < 6; rank++) {
+            const p = e.screenPointOfFace(node, face, rank);
+            if (!p) continue;
+            const hit = e.pickAt(p.x, p.y);
+            if (hit && hit.partId === partId && hit.chart === chart) return { ...p, in3d: true };
+          }
       return e.atlasPointOf(chart);
     },
     { partId, chart },
   );
+}
+
+/** Paints chart `chart`: a click on one of its faces in 3D where one shows, else in the atlas. */
+async function paint(partId, chart) {
+  const point = await pointOfChart(partId, chart);
   assert.ok(point, `chart ${chart} can be clicked`);
   if (point.in3d) await page.mouse.click(point.x, point.y);
   else await shiftClick(point);
@@ -367,6 +389,11 @@ test("paint two adjacent charts and merge them; a merge that cannot flatten is r
   const charts = (await probe(page)).charts;
   const pairs = await adjacentCharts(part.id);
   assert.ok(pairs.length > 0, "the part has adjacent charts");
+  // Pairs whose charts both show in the 3D view first: those are painted there.
+  const shows = new Map();
+  for (const c of new Set(pairs.flat()))
+    shows.set(c, (await pointOfChart(part.id, c))?.in3d === true);
+  pairs.sort(([a, b], [c, d]) => shows.get(c) + shows.get(d) - shows.get(a) - shows.get(b));
   await page.keyboard.press("p");
   let merged = false;
   let in3d = 0;
