@@ -8,6 +8,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
 cd "$here/.."
 bash "$here/setup.sh" >/dev/null
+source "$here/env.sh"  # again: setup may have installed Node 20 for the editor
 bash "$here/web.sh"
 cargo build --release --quiet -p cadmesh-cli -p cadmesh-server
 shared="${CADMESH_SHARED_FIXTURES:-$(cd .. && pwd)/shared/fixtures/step}"

@@ -7,6 +7,7 @@ source "$here/env.sh"
 cd "$here/.."
 
 bash "$here/setup.sh"
+source "$here/env.sh"  # again: setup may have installed Node 20 for the editor
 cargo build --release --quiet -p cadmesh-cli
 bin="$CARGO_TARGET_DIR/release/cadmesh"
 mkdir -p out

@@ -7,6 +7,7 @@ source "$here/env.sh"
 cd "$here/.."
 
 bash "$here/setup.sh"
+source "$here/env.sh"  # again: setup may have installed Node 20 for the editor
 echo "== cargo fmt --check" >&2
 cargo fmt --all -- --check
 # The editor's page first: cadmeshd embeds client-web/dist, so clippy and the build need it.

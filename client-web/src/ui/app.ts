@@ -1017,6 +1017,8 @@ export class Editor {
           else this.selection.hideSelected();
           break;
         case "Escape":
+          // Running work first (the daemon cancels it too); else the paint and selection.
+          if (this.progress.cancelRunning()) break;
           this.paintSet.clear();
           if (this.painting) this.togglePaint();
           this.selection.clear();

@@ -23,7 +23,10 @@ export function el<K extends keyof HTMLElementTagNameMap>(
 /** A message in the corner for a few seconds (errors stay longer). */
 export function toast(message: string, error = false): void {
   const t = el("div", { class: error ? "toast error" : "toast", role: "status" }, message);
-  byId("toasts").append(t);
+  const box = byId("toasts");
+  box.append(t);
+  // A few at a time: a burst of edits must not wall off the view.
+  while (box.children.length > 4) box.firstElementChild?.remove();
   setTimeout(() => t.remove(), error ? 9000 : 4000);
 }
 
@@ -57,6 +60,13 @@ export class ProgressBox {
   done(): void {
     this.cancel = null;
     this.box.hidden = true;
+  }
+
+  /** Cancels the work shown, if any; whether there was some. */
+  cancelRunning(): boolean {
+    if (!this.cancel) return false;
+    this.cancel();
+    return true;
   }
 }
 
