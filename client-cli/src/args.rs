@@ -181,11 +181,20 @@ pub struct WorkerArgs {}
 /// `cadmesh convert`.
 #[derive(Debug, Args)]
 pub struct ConvertArgs {
-    /// The STEP file.
-    pub input: PathBuf,
-    /// The output file: .fbx (FBX 7.4 binary) or .glb (glTF 2.0 binary).
+    /// The STEP file(s). Several go into the directory --output names, in parallel.
+    #[arg(required = true, value_name = "IN")]
+    pub inputs: Vec<PathBuf>,
+    /// The output: a .fbx (FBX 7.4 binary) or .glb (glTF 2.0 binary) file for one input; a
+    /// directory (created if missing) for several inputs, or when it ends with `/`, or with
+    /// --format.
     #[arg(short, long, value_name = "OUT")]
     pub output: PathBuf,
+    /// Formats to write into the --output directory, e.g. `glb,fbx` [default: glb].
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub format: Vec<String>,
+    /// Inputs converted at once into a directory [default: one per core].
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
     #[command(flatten)]
     pub mesh: MeshArgs,
     #[command(flatten)]
@@ -198,6 +207,17 @@ pub struct ConvertArgs {
     /// Print a JSON report (counts, per-phase time and peak memory) on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+impl ConvertArgs {
+    /// Whether this converts into a directory (several inputs, `--format`, or an output that
+    /// is or looks like a directory) rather than to one file.
+    pub fn writes_directory(&self) -> bool {
+        self.inputs.len() > 1
+            || !self.format.is_empty()
+            || self.output.is_dir()
+            || self.output.as_os_str().to_string_lossy().ends_with('/')
+    }
 }
 
 /// `cadmesh inspect`.

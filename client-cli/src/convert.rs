@@ -1,4 +1,5 @@
-//! `cadmesh convert`: STEP in, FBX or GLB out, through the cache.
+//! `cadmesh convert`: STEP in, FBX or GLB out, through the cache (several inputs into a
+//! directory: `batch.rs`).
 
 use crate::args::ConvertArgs;
 use crate::client::{Client, PartChange};
@@ -13,7 +14,7 @@ use std::time::Instant;
 
 /// The output is written here first and renamed at the end, so that a failed conversion never
 /// leaves a half-written file under the requested name.
-fn partial_path(output: &Path) -> PathBuf {
+pub(crate) fn partial_path(output: &Path) -> PathBuf {
     let mut name = output
         .file_name()
         .map(|n| n.to_os_string())
@@ -30,7 +31,7 @@ fn peak_rss_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
-fn cannot_write(output: &Path, e: impl std::fmt::Display) -> Failure {
+pub(crate) fn cannot_write(output: &Path, e: impl std::fmt::Display) -> Failure {
     Failure::new(
         EXIT_OUTPUT,
         format!("cannot write {}: {e}", output.display()),
@@ -91,6 +92,10 @@ pub fn run(
     ui: &Ui,
     root: &Progress,
 ) -> Result<(), Failure> {
+    if args.writes_directory() {
+        return crate::batch::run(c, args, ui, root);
+    }
+    let input = &args.inputs[0];
     let format = output_format(args)?;
     let options = args.import.options()?;
     let change = PartChange {
@@ -100,9 +105,9 @@ pub fn run(
         uv: Some(args.uv.change()),
     };
     write_atomically(&args.output, |mut file| {
-        let shown = args.input.display().to_string();
+        let shown = input.display().to_string();
         let (spinner, progress) = ui.import(&shown, root);
-        let imported = c.import(&args.input, &options, &progress);
+        let imported = c.import(input, &options, &progress);
         spinner.finish_and_clear();
         let imported = imported?;
         let import_peak = peak_rss_bytes();

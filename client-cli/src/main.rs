@@ -2,6 +2,7 @@
 //! command and maps failures to exit codes; the work itself is in `cadmesh-engine`.
 
 mod args;
+mod batch;
 mod client;
 mod convert;
 mod failure;
@@ -58,7 +59,10 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
     }
     let data_dir = cli.data_dir.clone().unwrap_or_else(default_data_dir);
     let store = Store::open(&data_dir)?;
-    let kernel: Arc<dyn Kernel> = if cli.isolate {
+    // Several inputs at once import in worker processes: OCCT's STEP reader keeps global
+    // state and must not run twice at once in one process.
+    let batch = matches!(&cli.command, Command::Convert(a) if a.inputs.len() > 1);
+    let kernel: Arc<dyn Kernel> = if cli.isolate || batch {
         let program = std::env::current_exe().map_err(|e| {
             Failure::new(
                 failure::EXIT_CONVERT,

@@ -44,6 +44,10 @@ impl Embedded {
 }
 
 impl Client for Embedded {
+    fn fork(&self) -> Box<dyn Client + Send> {
+        Box::new(Embedded::new(self.engine.clone()))
+    }
+
     fn status(&mut self) -> Result<super::ServerStatus, Failure> {
         Err(Failure::new(
             crate::failure::EXIT_USAGE,

@@ -145,6 +145,10 @@ pub trait Client {
     /// Prototype `part`'s mesh at its current settings.
     fn mesh(&mut self, scene: &Scene, part: usize, progress: &Progress) -> Result<Mesh, Failure>;
 
+    /// Another client on the same engine or daemon, for a thread of its own (batch
+    /// conversions run several at once).
+    fn fork(&self) -> Box<dyn Client + Send>;
+
     /// What the daemon is doing (only a daemon has a status: embedded, this is a usage error).
     fn status(&mut self) -> Result<ServerStatus, Failure>;
 

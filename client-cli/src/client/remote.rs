@@ -34,7 +34,8 @@ const BUSY_PATIENCE: Duration = Duration::from_secs(600);
 
 /// A [`Client`] talking to a cadmeshd.
 pub struct Remote {
-    rt: tokio::runtime::Runtime,
+    /// Shared by forks (`block_on` may run on several threads at once).
+    rt: std::sync::Arc<tokio::runtime::Runtime>,
     client: CadmeshClient<Channel>,
     token: Option<String>,
     url: String,
@@ -82,7 +83,7 @@ impl Remote {
             .block_on(endpoint.connect())
             .map_err(|e| unreachable(&DisplayChain(&e)))?;
         Ok(Remote {
-            rt,
+            rt: std::sync::Arc::new(rt),
             client: CadmeshClient::new(channel),
             token,
             url: url.to_owned(),
@@ -201,6 +202,15 @@ impl Remote {
 }
 
 impl Client for Remote {
+    fn fork(&self) -> Box<dyn Client + Send> {
+        Box::new(Remote {
+            rt: self.rt.clone(),
+            client: self.client.clone(),
+            token: self.token.clone(),
+            url: self.url.clone(),
+        })
+    }
+
     fn watch(
         &mut self,
         id: &str,

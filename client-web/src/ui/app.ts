@@ -66,6 +66,8 @@ export class Editor {
   private paintSet = new Set<number>();
   private watchAbort: AbortController | null = null;
   private online = true;
+  /** The scene whose opening finished (meshes drawn, view framed, part selected). */
+  private opened: string | null = null;
   readonly metrics: Metrics = {
     loadStarted: performance.now(),
     sceneShown: 0,
@@ -196,6 +198,7 @@ export class Editor {
   async openScene(id: string, part: string | null = null, keepView = false): Promise<void> {
     const scene = await this.guarded("Opening the scene", () => this.api.getScene({ sceneId: id }));
     if (!scene) return;
+    this.opened = null;
     this.scene = scene;
     this.setEmpty(false);
     byId("scene-name").textContent = `${scene.sourceName} · ${scene.parts.length} parts`;
@@ -224,6 +227,7 @@ export class Editor {
     if (part) this.selectPart(part);
     void this.refreshStats();
     this.watch(id);
+    this.opened = id;
   }
 
   /** Every part's mesh at its own parameters: meshed by the daemon where needed (one
@@ -1058,6 +1062,7 @@ export class Editor {
     return {
       scene: this.scene?.sceneId ?? null,
       nodes: this.scene?.nodes.length ?? 0,
+      ready: this.scene !== null && this.opened === this.scene.sceneId,
       parts:
         this.scene?.parts.map((p) => ({
           id: p.partId,

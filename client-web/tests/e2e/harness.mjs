@@ -115,7 +115,7 @@ export async function waitLoaded(page, { previous = null, timeout = 120_000 } = 
     page.waitForFunction(
       (previous) => {
         const p = window.cadmesh.probe();
-        return p.scene && p.scene !== previous && p.parts.length > 0 && p.loaded === p.parts.length;
+        return p.ready && p.scene !== previous && p.parts.length > 0 && p.loaded === p.parts.length;
       },
       previous,
       { timeout, polling: 100 },

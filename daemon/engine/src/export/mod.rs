@@ -31,6 +31,14 @@ pub enum Format {
 }
 
 impl Format {
+    /// The file name extension it is written with.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Fbx => "fbx",
+            Format::Glb => "glb",
+        }
+    }
+
     /// The format a file name asks for by its extension.
     pub fn from_path(path: &Path) -> Option<Format> {
         let ext = path.extension()?.to_str()?.to_ascii_lowercase();
