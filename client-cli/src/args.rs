@@ -71,6 +71,15 @@ pub enum Command {
     /// Follow a scene on a running cadmeshd (with --server): every change any client makes
     /// to its parts, one line each (JSON lines with --json), until it is deleted or Ctrl-C.
     Watch(WatchArgs),
+    /// Queue conversion jobs on the farm (with --server, a daemon started with --nats): one
+    /// job per input, run by the farm nodes; prints the job ids.
+    Submit(SubmitArgs),
+    /// The farm's jobs and their states (--watch follows them as they change).
+    Jobs(JobsArgs),
+    /// One job: state, node, attempts, progress, outputs or the reason it failed.
+    Job(JobArgs),
+    /// Cancel a job: a queued one never runs, a running one stops on its node.
+    Cancel(JobArgs),
     /// Serve OpenCascade requests on stdin/stdout (started by --isolate and by cadmeshd).
     #[command(hide = true)]
     Worker(WorkerArgs),
@@ -101,6 +110,51 @@ pub struct JsonArgs {
 pub struct StatsArgs {
     /// The scene id (from `import` or `scenes`).
     pub scene: String,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `cadmesh submit`.
+#[derive(Debug, Args)]
+pub struct SubmitArgs {
+    /// STEP files the farm's nodes can read (inside the daemon's allowed directories).
+    #[arg(required = true, value_name = "IN")]
+    pub inputs: Vec<PathBuf>,
+    /// Directory for the outputs (inside an allowed directory).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Formats, e.g. `glb,fbx` [default: glb].
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub format: Vec<String>,
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+    #[command(flatten)]
+    pub uv: UvArgs,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `cadmesh jobs`.
+#[derive(Debug, Args)]
+pub struct JobsArgs {
+    /// Only jobs in this state (queued, running, done, failed, cancelled); repeatable.
+    #[arg(long = "state", value_name = "STATE")]
+    pub states: Vec<String>,
+    /// Keep printing each job as it changes (Ctrl-C stops).
+    #[arg(long)]
+    pub watch: bool,
+    /// Print JSON (one object per line with --watch).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `cadmesh job` and `cadmesh cancel`.
+#[derive(Debug, Args)]
+pub struct JobArgs {
+    /// The job id (from `submit` or `jobs`).
+    pub id: String,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

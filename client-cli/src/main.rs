@@ -7,6 +7,7 @@ mod client;
 mod convert;
 mod failure;
 mod inspect;
+mod jobcmds;
 mod scenecmds;
 mod ui;
 mod uvcmd;
@@ -50,6 +51,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         Command::Inspect(a) => a.mesh.limits()?,
         Command::Retessellate(a) => a.mesh.limits()?,
         Command::Uv(a) => a.mesh.limits()?,
+        Command::Submit(a) => a.mesh.limits()?,
         Command::Worker(a) => return worker(a),
         _ => cadmesh_engine::engine::Limits::default(),
     };
@@ -99,6 +101,10 @@ fn dispatch(
         Command::Scenes(a) => scenecmds::scenes(c, a),
         Command::Status(a) => scenecmds::status(c, a),
         Command::Watch(a) => scenecmds::watch(c, a, root),
+        Command::Submit(a) => jobcmds::submit(c, a),
+        Command::Jobs(a) => jobcmds::jobs(c, a, root),
+        Command::Job(a) => jobcmds::job(c, a),
+        Command::Cancel(a) => jobcmds::cancel(c, a),
         Command::Stats(a) => scenecmds::stats(c, a),
         Command::Retessellate(a) => scenecmds::retessellate(c, a, ui, root),
         Command::Worker(_) => unreachable!("the worker is dispatched before a client exists"),

@@ -44,6 +44,13 @@ impl Embedded {
 }
 
 impl Client for Embedded {
+    fn job_queue(&mut self) -> Result<&mut dyn super::JobQueue, Failure> {
+        Err(Failure::new(
+            crate::failure::EXIT_USAGE,
+            "jobs run on a farm: give --server URL (a cadmeshd started with --nats)",
+        ))
+    }
+
     fn fork(&self) -> Box<dyn Client + Send> {
         Box::new(Embedded::new(self.engine.clone()))
     }

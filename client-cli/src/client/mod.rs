@@ -100,6 +100,56 @@ pub struct ChangedPart {
     pub triangles: u64,
 }
 
+/// A farm job as the daemon reports it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Job {
+    pub id: String,
+    pub input: String,
+    pub out_dir: String,
+    /// "glb", "fbx".
+    pub formats: Vec<String>,
+    /// "queued", "running", "done", "failed", "cancelled".
+    pub state: String,
+    pub node: String,
+    pub attempts: u32,
+    pub phase: String,
+    pub fraction: f64,
+    pub outputs: Vec<String>,
+    pub parts: u32,
+    pub triangles: u64,
+    pub seconds: f64,
+    pub import_cached: bool,
+    pub error: String,
+    pub submitted_at: u64,
+    pub finished_at: u64,
+}
+
+/// What `submit` asks of the farm.
+#[derive(Debug, Clone)]
+pub struct JobRequest {
+    pub inputs: Vec<std::path::PathBuf>,
+    pub out_dir: std::path::PathBuf,
+    pub formats: Vec<Format>,
+    pub params: Option<TessellationParams>,
+    pub uv: UvChange,
+}
+
+/// The farm's queue, which only a daemon started with --nats has.
+pub trait JobQueue {
+    fn submit(&mut self, request: &JobRequest) -> Result<Vec<Job>, Failure>;
+    /// Jobs in `states` (all when empty).
+    fn jobs(&mut self, states: &[String]) -> Result<Vec<Job>, Failure>;
+    fn job(&mut self, id: &str) -> Result<Job, Failure>;
+    fn cancel(&mut self, id: &str) -> Result<Job, Failure>;
+    /// `on_job` for every job now, then for each change, until `progress` says stop.
+    fn watch_jobs(
+        &mut self,
+        states: &[String],
+        on_job: &mut dyn FnMut(&Job),
+        progress: &Progress,
+    ) -> Result<(), Failure>;
+}
+
 /// `on_part(done, total)` as parts finish meshing.
 pub type OnPart<'a> = &'a (dyn Fn(usize, usize) + Sync);
 
@@ -148,6 +198,9 @@ pub trait Client {
     /// Another client on the same engine or daemon, for a thread of its own (batch
     /// conversions run several at once).
     fn fork(&self) -> Box<dyn Client + Send>;
+
+    /// The farm's job queue (only a daemon has one: embedded, this is a usage error).
+    fn job_queue(&mut self) -> Result<&mut dyn JobQueue, Failure>;
 
     /// What the daemon is doing (only a daemon has a status: embedded, this is a usage error).
     fn status(&mut self) -> Result<ServerStatus, Failure>;

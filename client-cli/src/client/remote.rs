@@ -202,6 +202,10 @@ impl Remote {
 }
 
 impl Client for Remote {
+    fn job_queue(&mut self) -> Result<&mut dyn super::JobQueue, Failure> {
+        Ok(self)
+    }
+
     fn fork(&self) -> Box<dyn Client + Send> {
         Box::new(Remote {
             rt: self.rt.clone(),
@@ -620,5 +624,156 @@ impl std::fmt::Display for DisplayChain<'_> {
             source = e.source();
         }
         Ok(())
+    }
+}
+
+fn job_from_pb(j: pb::Job) -> super::Job {
+    let state = match pb::JobState::try_from(j.state) {
+        Ok(pb::JobState::Queued) => "queued",
+        Ok(pb::JobState::Running) => "running",
+        Ok(pb::JobState::Done) => "done",
+        Ok(pb::JobState::Failed) => "failed",
+        Ok(pb::JobState::Cancelled) => "cancelled",
+        _ => "unknown",
+    };
+    super::Job {
+        id: j.job_id,
+        input: j.input,
+        out_dir: j.out_dir,
+        formats: j
+            .formats
+            .iter()
+            .map(|&f| match pb::Format::try_from(f) {
+                Ok(pb::Format::Fbx) => "fbx".to_owned(),
+                Ok(pb::Format::Glb) => "glb".to_owned(),
+                _ => format!("format {f}"),
+            })
+            .collect(),
+        state: state.to_owned(),
+        node: j.node,
+        attempts: j.attempts,
+        phase: j.phase,
+        fraction: j.fraction,
+        outputs: j.outputs,
+        parts: j.parts,
+        triangles: j.triangles,
+        seconds: j.seconds,
+        import_cached: j.import_cached,
+        error: j.error,
+        submitted_at: j.submitted_at,
+        finished_at: j.finished_at,
+    }
+}
+
+fn states_to_pb(states: &[String]) -> Result<Vec<i32>, Failure> {
+    states
+        .iter()
+        .map(|s| match s.as_str() {
+            "queued" => Ok(pb::JobState::Queued as i32),
+            "running" => Ok(pb::JobState::Running as i32),
+            "done" => Ok(pb::JobState::Done as i32),
+            "failed" => Ok(pb::JobState::Failed as i32),
+            "cancelled" => Ok(pb::JobState::Cancelled as i32),
+            other => Err(Failure::new(
+                EXIT_USAGE,
+                format!("--state {other}: use queued, running, done, failed or cancelled"),
+            )),
+        })
+        .collect()
+}
+
+impl super::JobQueue for Remote {
+    fn submit(&mut self, r: &super::JobRequest) -> Result<Vec<super::Job>, Failure> {
+        let absolute = |p: &Path| {
+            std::path::absolute(p)
+                .unwrap_or_else(|_| p.to_path_buf())
+                .display()
+                .to_string()
+        };
+        let request = self.request(pb::SubmitJobRequest {
+            inputs: r.inputs.iter().map(|p| absolute(p)).collect(),
+            out_dir: absolute(&r.out_dir),
+            formats: r
+                .formats
+                .iter()
+                .map(|f| match f {
+                    Format::Fbx => pb::Format::Fbx as i32,
+                    Format::Glb => pb::Format::Glb as i32,
+                })
+                .collect(),
+            params: r.params.as_ref().map(convert::params_to_pb),
+            uv: Some(convert::uv_change_to_pb(&r.uv)),
+        });
+        let mut client = self.client.clone();
+        let jobs = self.run(&Progress::silent(), async move {
+            client.submit_job(request).await.map_err(status_failure)
+        })?;
+        Ok(jobs
+            .into_inner()
+            .jobs
+            .into_iter()
+            .map(job_from_pb)
+            .collect())
+    }
+
+    fn jobs(&mut self, states: &[String]) -> Result<Vec<super::Job>, Failure> {
+        let request = self.request(pb::ListJobsRequest {
+            states: states_to_pb(states)?,
+        });
+        let mut client = self.client.clone();
+        let jobs = self.run(&Progress::silent(), async move {
+            client.list_jobs(request).await.map_err(status_failure)
+        })?;
+        Ok(jobs
+            .into_inner()
+            .jobs
+            .into_iter()
+            .map(job_from_pb)
+            .collect())
+    }
+
+    fn job(&mut self, id: &str) -> Result<super::Job, Failure> {
+        let request = self.request(pb::JobRef {
+            job_id: id.to_owned(),
+        });
+        let mut client = self.client.clone();
+        let job = self.run(&Progress::silent(), async move {
+            client.get_job(request).await.map_err(status_failure)
+        })?;
+        Ok(job_from_pb(job.into_inner()))
+    }
+
+    fn cancel(&mut self, id: &str) -> Result<super::Job, Failure> {
+        let request = self.request(pb::JobRef {
+            job_id: id.to_owned(),
+        });
+        let mut client = self.client.clone();
+        let job = self.run(&Progress::silent(), async move {
+            client.cancel_job(request).await.map_err(status_failure)
+        })?;
+        Ok(job_from_pb(job.into_inner()))
+    }
+
+    fn watch_jobs(
+        &mut self,
+        states: &[String],
+        on_job: &mut dyn FnMut(&super::Job),
+        progress: &Progress,
+    ) -> Result<(), Failure> {
+        let request = self.request(pb::ListJobsRequest {
+            states: states_to_pb(states)?,
+        });
+        let mut client = self.client.clone();
+        self.run(progress, async move {
+            let mut jobs = client
+                .watch_jobs(request)
+                .await
+                .map_err(status_failure)?
+                .into_inner();
+            while let Some(j) = jobs.message().await.map_err(status_failure)? {
+                on_job(&job_from_pb(j));
+            }
+            Ok(())
+        })
     }
 }

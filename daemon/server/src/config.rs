@@ -72,6 +72,17 @@ pub struct Args {
     /// refused with RESOURCE_EXHAUSTED and a retry hint [default: 2 per worker, plus 2].
     #[arg(long, env = "CADMESH_MAX_BULK")]
     pub max_bulk_requests: Option<usize>,
+    /// NATS server with JetStream (e.g. nats://127.0.0.1:4222): turns on the Jobs API
+    /// (SubmitJob, ListJobs, ...), the queue and the job records living there.
+    #[arg(long, env = "CADMESH_NATS")]
+    pub nats: Option<String>,
+    /// Run queued jobs on this daemon (a farm node), as many at once as it has workers;
+    /// needs --nats.
+    #[arg(long, env = "CADMESH_FARM")]
+    pub farm: bool,
+    /// This node's name in job records [default: host name and process id].
+    #[arg(long, env = "CADMESH_NODE_NAME")]
+    pub node_name: Option<String>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -100,6 +111,9 @@ struct File {
     import_time_budget: Option<f64>,
     max_bulk_requests: Option<usize>,
     cors_origins: Option<Vec<String>>,
+    nats: Option<String>,
+    farm: Option<bool>,
+    node_name: Option<String>,
 }
 
 /// A size in a config file: bytes, or a string such as "20G".
@@ -179,6 +193,9 @@ pub struct Settings {
     pub import_time_budget: Duration,
     pub max_bulk_requests: usize,
     pub cors_origins: Vec<String>,
+    pub nats: Option<String>,
+    pub farm: bool,
+    pub node_name: String,
 }
 
 impl Settings {
@@ -290,6 +307,13 @@ impl Settings {
                 .or(file.max_bulk_requests)
                 .unwrap_or_else(|| 2 * args.workers.or(file.workers).unwrap_or_else(cores) + 2),
             cors_origins: Vec::new(),
+            nats: args.nats.clone().or(file.nats),
+            farm: args.farm || file.farm.unwrap_or(false),
+            node_name: args
+                .node_name
+                .clone()
+                .or(file.node_name)
+                .unwrap_or_else(default_node_name),
         };
         let mut settings = settings;
         settings.cors_origins = if args.cors_origins.is_empty() {
@@ -297,6 +321,11 @@ impl Settings {
         } else {
             args.cors_origins
         };
+        if settings.farm && settings.nats.is_none() {
+            return Err(ConfigError::Conflict(
+                "--farm takes jobs from a queue: give --nats nats://HOST:4222 too",
+            ));
+        }
         if settings.max_bulk_requests == 0 {
             return Err(invalid("max-bulk-requests", "must be at least 1".into()));
         }
@@ -366,6 +395,14 @@ fn parse_size(text: &str) -> Result<u64, String> {
 
 fn cores() -> usize {
     std::thread::available_parallelism().map_or(2, |n| n.get())
+}
+
+/// The host name and process id: unique among the nodes of one farm.
+fn default_node_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_owned())
+        .unwrap_or_else(|_| "node".to_owned());
+    format!("{host}-{}", std::process::id())
 }
 
 #[cfg(test)]

@@ -6,6 +6,8 @@
 //! `status.rs` maps errors, `service.rs` holds thin handlers over the engine.
 
 mod config;
+mod farm;
+mod jobs;
 mod service;
 mod status;
 mod uploads;
@@ -86,6 +88,8 @@ enum StartupError {
     Tls(tonic::transport::Error),
     #[error("serving failed: {0}")]
     Serve(tonic::transport::Error),
+    #[error("--nats: {0}")]
+    Nats(farm::FarmError),
 }
 
 fn run(args: Args) -> Result<(), StartupError> {
@@ -135,15 +139,28 @@ fn run(args: Args) -> Result<(), StartupError> {
     let scheduler = Scheduler::new(size, settings.max_bulk_requests);
     let engine = Engine::with_scheduler(Arc::new(pool), store.clone(), limits, scheduler.clone());
     watch_scheduler(scheduler);
+    let runtime = tokio::runtime::Runtime::new().map_err(StartupError::Runtime)?;
+    let farm = match &settings.nats {
+        Some(url) => Some(
+            runtime
+                .block_on(farm::Farm::connect(url))
+                .map_err(StartupError::Nats)?,
+        ),
+        None => None,
+    };
+    if let (Some(farm), true) = (&farm, settings.farm) {
+        let (farm, engine, node) = (farm.clone(), engine.clone(), settings.node_name.clone());
+        runtime.spawn(farm::node::run(farm, engine, node, size));
+    }
     let service = service::Service::new(
         engine,
         service::Policy {
             allowed_dirs: allowed,
             max_upload: settings.max_upload_bytes,
         },
+        farm,
     );
 
-    let runtime = tokio::runtime::Runtime::new().map_err(StartupError::Runtime)?;
     runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(settings.listen)
             .await

@@ -3,6 +3,7 @@
 //! pool, progress, cancellation), translate the answer. Statuses come from
 //! [`status`](crate::status) only. The work itself is the engine's, shared with the CLI.
 
+use crate::jobs;
 use crate::status::{self, status};
 use crate::uploads::{checked_id, Uploads};
 use crate::watch::Watchers;
@@ -45,6 +46,8 @@ pub struct Service {
     importing: Arc<Mutex<HashMap<String, Arc<Mutex<()>>>>>,
     uploads: Uploads,
     watchers: Watchers,
+    /// The job queue, with --nats.
+    farm: Option<crate::farm::Farm>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -149,7 +152,7 @@ fn export_name(scene: &Scene, ext: &str) -> String {
 
 impl Service {
     /// A service over `engine` with `policy`.
-    pub fn new(engine: Engine, policy: Policy) -> Service {
+    pub fn new(engine: Engine, policy: Policy, farm: Option<crate::farm::Farm>) -> Service {
         let uploads = Uploads::new(engine.store().dir(), policy.max_upload);
         Service {
             engine,
@@ -157,6 +160,7 @@ impl Service {
             importing: Arc::new(Mutex::new(HashMap::new())),
             uploads,
             watchers: Watchers::default(),
+            farm,
         }
     }
 
@@ -374,6 +378,61 @@ impl pb::cadmesh_server::Cadmesh for Service {
     type FetchMeshStream = Stream<pb::MeshChunk>;
     type ExportStream = Stream<pb::FileChunk>;
     type FinishUploadStream = Stream<pb::ImportEvent>;
+    type WatchJobsStream = std::pin::Pin<
+        Box<dyn tokio_stream::Stream<Item = Result<pb::Job, Status>> + Send + 'static>,
+    >;
+
+    async fn submit_job(
+        &self,
+        request: Request<pb::SubmitJobRequest>,
+    ) -> Result<Response<pb::SubmitJobResponse>, Status> {
+        let farm = jobs::need(&self.farm)?.clone();
+        let r = request.into_inner();
+        let this = self.clone();
+        let planned = work::unary(move |_| jobs::plan(&r, |p| this.allowed(p))).await?;
+        Ok(Response::new(jobs::submit(&farm, planned).await?))
+    }
+
+    async fn get_job(&self, request: Request<pb::JobRef>) -> Result<Response<pb::Job>, Status> {
+        let farm = jobs::need(&self.farm)?;
+        Ok(Response::new(
+            jobs::get(farm, &request.into_inner().job_id).await?,
+        ))
+    }
+
+    async fn list_jobs(
+        &self,
+        request: Request<pb::ListJobsRequest>,
+    ) -> Result<Response<pb::ListJobsResponse>, Status> {
+        let farm = jobs::need(&self.farm)?;
+        Ok(Response::new(
+            jobs::list(farm, &request.into_inner().states).await?,
+        ))
+    }
+
+    async fn watch_jobs(
+        &self,
+        request: Request<pb::ListJobsRequest>,
+    ) -> Result<Response<Self::WatchJobsStream>, Status> {
+        let farm = jobs::need(&self.farm)?;
+        let states = request.into_inner().states;
+        let changes = farm
+            .watch()
+            .await
+            .map_err(|e| status::unavailable(e.to_string()))?;
+        let stream = tokio_stream::StreamExt::filter_map(changes, move |job| {
+            jobs::wanted(&states, &job).then_some(Ok(job))
+        });
+        Ok(Response::new(Box::pin(stream)))
+    }
+
+    async fn cancel_job(&self, request: Request<pb::JobRef>) -> Result<Response<pb::Job>, Status> {
+        let farm = jobs::need(&self.farm)?;
+        Ok(Response::new(
+            jobs::cancel(farm, &request.into_inner().job_id).await?,
+        ))
+    }
+
     type WatchSceneStream = std::pin::Pin<
         Box<dyn tokio_stream::Stream<Item = Result<pb::SceneEvent, Status>> + Send + 'static>,
     >;

@@ -58,6 +58,11 @@ pub fn data_loss(message: impl Into<String>) -> Status {
     logged(Code::DataLoss, message.into())
 }
 
+/// A service the daemon depends on (the NATS server) cannot be reached; try again.
+pub fn unavailable(message: impl Into<String>) -> Status {
+    logged(Code::Unavailable, message.into())
+}
+
 /// A request over one of the daemon's limits.
 pub fn too_large(message: impl Into<String>) -> Status {
     logged(Code::ResourceExhausted, message.into())

@@ -1,0 +1,135 @@
+//! `submit`, `jobs`, `job`, `cancel`: the farm's queue over any [`Client`] (a daemon started
+//! with --nats; embedded, these are usage errors).
+
+use crate::args::{JobArgs, JobsArgs, SubmitArgs};
+use crate::client::{Client, Job, JobRequest};
+use crate::failure::{Failure, EXIT_USAGE};
+use cadmesh_engine::export::Format;
+use cadmesh_engine::progress::Progress;
+use serde_json::{json, Value};
+use std::path::Path;
+
+fn job_json(j: &Job) -> Value {
+    json!({
+        "id": j.id, "input": j.input, "out_dir": j.out_dir, "formats": j.formats,
+        "state": j.state, "node": j.node, "attempts": j.attempts,
+        "phase": j.phase, "fraction": j.fraction, "outputs": j.outputs,
+        "parts": j.parts, "triangles": j.triangles, "seconds": j.seconds,
+        "import_cached": j.import_cached, "error": j.error,
+        "submitted_at": j.submitted_at, "finished_at": j.finished_at,
+    })
+}
+
+/// One line a person reads.
+fn job_line(j: &Job) -> String {
+    let what = match j.state.as_str() {
+        "running" => format!(
+            "running on {} ({} {:.0} %, attempt {})",
+            j.node,
+            j.phase,
+            j.fraction * 100.0,
+            j.attempts
+        ),
+        "done" => format!(
+            "done on {} in {:.1} s: {} parts, {} triangles -> {}",
+            j.node,
+            j.seconds,
+            j.parts,
+            j.triangles,
+            j.outputs.join(", ")
+        ),
+        "failed" => format!("failed after {} attempt(s): {}", j.attempts, j.error),
+        "cancelled" => format!("cancelled ({})", j.error),
+        "queued" if j.attempts > 0 => format!("queued again after {} attempt(s)", j.attempts),
+        other => other.to_owned(),
+    };
+    format!("{}  {}  {what}", j.id, j.input)
+}
+
+pub fn submit(c: &mut dyn Client, a: &SubmitArgs) -> Result<(), Failure> {
+    let mut formats = Vec::new();
+    for f in if a.format.is_empty() {
+        vec!["glb".to_owned()]
+    } else {
+        a.format.clone()
+    } {
+        let format = Format::from_path(Path::new(&format!("x.{}", f.trim()))).ok_or_else(|| {
+            Failure::new(
+                EXIT_USAGE,
+                format!("--format {f}: unknown format; use glb, fbx or both"),
+            )
+        })?;
+        if !formats.contains(&format) {
+            formats.push(format);
+        }
+    }
+    let request = JobRequest {
+        inputs: a.inputs.clone(),
+        out_dir: a.out.clone(),
+        formats,
+        params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
+        uv: a.uv.change(),
+    };
+    let jobs = c.job_queue()?.submit(&request)?;
+    if a.json {
+        println!(
+            "{}",
+            json!({ "jobs": jobs.iter().map(job_json).collect::<Vec<_>>() })
+        );
+    } else {
+        for j in &jobs {
+            println!("{}", job_line(j));
+        }
+    }
+    Ok(())
+}
+
+pub fn jobs(c: &mut dyn Client, a: &JobsArgs, root: &Progress) -> Result<(), Failure> {
+    let queue = c.job_queue()?;
+    if a.watch {
+        return queue.watch_jobs(
+            &a.states,
+            &mut |j| {
+                if a.json {
+                    println!("{}", job_json(j));
+                } else {
+                    println!("{}", job_line(j));
+                }
+                let _ = std::io::Write::flush(&mut std::io::stdout());
+            },
+            root,
+        );
+    }
+    let jobs = queue.jobs(&a.states)?;
+    if a.json {
+        println!(
+            "{}",
+            json!({ "jobs": jobs.iter().map(job_json).collect::<Vec<_>>() })
+        );
+    } else {
+        for j in &jobs {
+            println!("{}", job_line(j));
+        }
+    }
+    Ok(())
+}
+
+pub fn job(c: &mut dyn Client, a: &JobArgs) -> Result<(), Failure> {
+    let j = c.job_queue()?.job(&a.id)?;
+    if a.json {
+        println!("{}", job_json(&j));
+    } else {
+        println!("{}", job_line(&j));
+    }
+    Ok(())
+}
+
+pub fn cancel(c: &mut dyn Client, a: &JobArgs) -> Result<(), Failure> {
+    let j = c.job_queue()?.cancel(&a.id)?;
+    if a.json {
+        println!("{}", job_json(&j));
+    } else {
+        println!("{}", job_line(&j));
+    }
+    Ok(())
+}

@@ -1,0 +1,174 @@
+//! One job's conversion on a node: import (from the node's cache when it has the content),
+//! mesh every part at the job's settings, write each format under a temporary name, sync,
+//! rename, sync the directory. Blocking: it runs on the blocking pool.
+
+use cadmesh_engine::engine::Engine;
+use cadmesh_engine::export::Format;
+use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::progress::Progress;
+use cadmesh_engine::uv::UvChange;
+use cadmesh_engine::Error;
+use cadmesh_proto::convert;
+use cadmesh_proto::v1 as pb;
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a finished conversion reports into the job's record.
+pub struct Converted {
+    pub outputs: Vec<String>,
+    pub parts: u32,
+    pub triangles: u64,
+    pub seconds: f64,
+    pub import_cached: bool,
+}
+
+/// A failed conversion: the message (naming the file, and the part when one is to blame),
+/// and whether trying again elsewhere could help.
+pub struct Failed {
+    pub message: String,
+    pub retry: bool,
+    pub cancelled: bool,
+}
+
+impl Failed {
+    fn of(input: &str, e: Error) -> Failed {
+        use cadmesh_engine::error::ErrorKind as K;
+        let kind = e.kind();
+        Failed {
+            message: format!("{input}: {e}"),
+            // The file or the request is at fault: the same on every node.
+            retry: !matches!(kind, K::BadArgument | K::NotFound | K::Denied | K::BadInput),
+            cancelled: kind == K::Cancelled,
+        }
+    }
+}
+
+/// `model.step.gz` → `model`.
+fn stem(input: &Path) -> String {
+    let name = input
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = name.strip_suffix(".gz").unwrap_or(&name).to_owned();
+    match name.rsplit_once('.') {
+        Some((stem, _)) if !stem.is_empty() => stem.to_owned(),
+        _ => name,
+    }
+}
+
+/// `<stem>-<hash of content, settings and format>.<ext>`: a redelivered job writes the same
+/// name, and jobs at other settings never overwrite each other.
+fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
+    let mut h = Sha256::new();
+    h.update(scene_id.as_bytes());
+    h.update(prost::Message::encode_to_vec(
+        &job.params.unwrap_or_default(),
+    ));
+    h.update(prost::Message::encode_to_vec(&job.uv.unwrap_or_default()));
+    h.update([u8::from(job.uv.is_some()), u8::from(job.params.is_some())]);
+    h.update((format as i32).to_le_bytes());
+    let hash: String = h.finalize()[..6]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    let ext = match format {
+        pb::Format::Fbx => "fbx",
+        _ => "glb",
+    };
+    format!("{}-{hash}.{ext}", stem(Path::new(&job.input)))
+}
+
+fn io_failure(path: &Path, e: std::io::Error) -> Failed {
+    Failed {
+        message: format!("cannot write {}: {e}", path.display()),
+        retry: true,
+        cancelled: false,
+    }
+}
+
+/// Runs `job` on `engine`; `node` names the temporary files (two nodes never share one).
+pub fn run(
+    engine: &Engine,
+    job: &pb::Job,
+    node: &str,
+    progress: &Progress,
+) -> Result<Converted, Failed> {
+    let started = Instant::now();
+    let input = Path::new(&job.input);
+    let imported = engine
+        .import_file(input, &ImportOptions::default(), progress)
+        .map_err(|e| Failed::of(&job.input, e))?;
+    let mut scene = imported.scene;
+    let params = match &job.params {
+        Some(p) => Some(convert::params_from_pb(Some(p)).map_err(|e| Failed {
+            message: format!("params: {e}"),
+            retry: false,
+            cancelled: false,
+        })?),
+        None => None,
+    };
+    let uv = match &job.uv {
+        Some(o) => convert::uv_change_from_pb(o),
+        None => UvChange {
+            enabled: Some(true),
+            ..Default::default()
+        },
+    };
+    let all: Vec<usize> = (0..scene.prototypes.len()).collect();
+    let (_, report) = engine
+        .tessellate(&mut scene, &all, params, Some(&uv), progress, &|_, _, _| {})
+        .map_err(|e| Failed::of(&job.input, e))?;
+    for f in &report.failures {
+        tracing::warn!(job = %job.job_id, "skipped {f}");
+    }
+    let counts = engine
+        .stats(&scene, &all)
+        .map_err(|e| Failed::of(&job.input, e))?;
+
+    let dir = PathBuf::from(&job.out_dir);
+    let mut written = Vec::new();
+    for &f in &job.formats {
+        let format = pb::Format::try_from(f).unwrap_or(pb::Format::Glb);
+        let final_path = dir.join(output_name(job, &scene.id.0, format));
+        let partial = dir.join(format!(
+            ".{}.partial-{node}",
+            final_path
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        ));
+        let engine_format = match format {
+            pb::Format::Fbx => Format::Fbx,
+            _ => Format::Glb,
+        };
+        let result = (|| {
+            let file = std::fs::File::create(&partial).map_err(|e| io_failure(&partial, e))?;
+            let mut out = std::io::BufWriter::new(file);
+            engine
+                .export_scene(&scene, engine_format, &mut out, progress, &|_, _, _| {})
+                .map_err(|e| Failed::of(&job.input, e))?;
+            let file = out
+                .into_inner()
+                .map_err(|e| io_failure(&partial, e.into_error()))?;
+            file.sync_all().map_err(|e| io_failure(&partial, e))?;
+            std::fs::rename(&partial, &final_path).map_err(|e| io_failure(&final_path, e))
+        })();
+        if let Err(e) = result {
+            let _ = std::fs::remove_file(&partial);
+            return Err(e);
+        }
+        written.push(final_path.display().to_string());
+    }
+    // The renames are durable before the job is acknowledged.
+    if let Ok(d) = std::fs::File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    Ok(Converted {
+        outputs: written,
+        parts: scene.prototypes.len() as u32,
+        triangles: counts.triangles,
+        seconds: started.elapsed().as_secs_f64(),
+        import_cached: imported.cached,
+    })
+}

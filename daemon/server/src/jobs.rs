@@ -1,0 +1,152 @@
+//! The Jobs API (SubmitJob, GetJob, ListJobs, WatchJobs, CancelJob) over the farm's records:
+//! check and translate, one farm call, translate back.
+
+use crate::farm::{self, Farm, FarmError};
+use crate::status;
+use cadmesh_proto::convert;
+use cadmesh_proto::v1 as pb;
+use sha2::{Digest, Sha256};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use tonic::Status;
+
+fn unavailable(e: FarmError) -> Status {
+    status::unavailable(e.to_string())
+}
+
+/// The farm, or the status that says how to get one.
+pub fn need(farm: &Option<Farm>) -> Result<&Farm, Status> {
+    farm.as_ref().ok_or_else(|| {
+        status::failed(
+            "--nats: this daemon has no job queue; start it with --nats nats://HOST:4222 (and nodes with --farm)",
+        )
+    })
+}
+
+/// A fresh job id: 16 hex digits from the time, a counter and the input.
+fn job_id(input: &str) -> String {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let mut h = Sha256::new();
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    h.update(nanos.to_le_bytes());
+    h.update(COUNTER.fetch_add(1, Ordering::Relaxed).to_le_bytes());
+    h.update(std::process::id().to_le_bytes());
+    h.update(input.as_bytes());
+    h.finalize()[..8]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The records `SubmitJob` creates, one per input, after checking everything: any bad field
+/// refuses the whole request and queues nothing.
+pub fn plan(
+    r: &pb::SubmitJobRequest,
+    allowed: impl Fn(&str) -> Result<PathBuf, Status>,
+) -> Result<Vec<pb::Job>, Status> {
+    if r.inputs.is_empty() {
+        return Err(status::invalid("inputs: give at least one STEP file"));
+    }
+    if r.formats.is_empty() {
+        return Err(status::invalid(
+            "formats: give at least one (FORMAT_GLB, FORMAT_FBX)",
+        ));
+    }
+    for &f in &r.formats {
+        if !matches!(
+            pb::Format::try_from(f),
+            Ok(pb::Format::Glb | pb::Format::Fbx)
+        ) {
+            return Err(status::invalid(format!(
+                "formats: unknown format {f}; use FORMAT_GLB or FORMAT_FBX"
+            )));
+        }
+    }
+    if r.params.is_some() {
+        let params = convert::params_from_pb(r.params.as_ref()).map_err(status::bad_field)?;
+        params
+            .validate()
+            .map_err(|e| status::invalid(format!("params: {e}")))?;
+    }
+    if r.out_dir.is_empty() {
+        return Err(status::invalid("out_dir: empty"));
+    }
+    let out_dir = allowed(&r.out_dir)?;
+    if !out_dir.is_dir() {
+        return Err(status::invalid(format!(
+            "out_dir: {} is not a directory",
+            r.out_dir
+        )));
+    }
+    let mut jobs = Vec::new();
+    for input in &r.inputs {
+        let path = allowed(input)?;
+        if !path.is_file() {
+            return Err(status::invalid(format!("inputs: {input} is not a file")));
+        }
+        jobs.push(pb::Job {
+            job_id: job_id(input),
+            input: path.display().to_string(),
+            out_dir: out_dir.display().to_string(),
+            formats: r.formats.clone(),
+            state: pb::JobState::Queued as i32,
+            submitted_at: farm::now(),
+            params: r.params,
+            uv: r.uv,
+            ..Default::default()
+        });
+    }
+    Ok(jobs)
+}
+
+/// Queues `jobs` (already checked).
+pub async fn submit(farm: &Farm, jobs: Vec<pb::Job>) -> Result<pb::SubmitJobResponse, Status> {
+    for job in &jobs {
+        farm.submit(job).await.map_err(unavailable)?;
+        tracing::info!(job = %job.job_id, input = %job.input, "job queued");
+    }
+    Ok(pb::SubmitJobResponse { jobs })
+}
+
+pub async fn get(farm: &Farm, id: &str) -> Result<pb::Job, Status> {
+    farm.get(id)
+        .await
+        .map_err(unavailable)?
+        .map(|(job, _)| job)
+        .ok_or_else(|| status::not_found(format!("job_id: no job {id}")))
+}
+
+/// Whether `job` passes the filter (empty: every state).
+pub fn wanted(states: &[i32], job: &pb::Job) -> bool {
+    states.is_empty() || states.contains(&job.state)
+}
+
+pub async fn list(farm: &Farm, states: &[i32]) -> Result<pb::ListJobsResponse, Status> {
+    let jobs = farm.list().await.map_err(unavailable)?;
+    Ok(pb::ListJobsResponse {
+        jobs: jobs.into_iter().filter(|j| wanted(states, j)).collect(),
+    })
+}
+
+/// Cancels job `id`: a queued job is cancelled at once (its queue message is dropped when a
+/// node receives it), a running one is asked to stop. Finished jobs stay as they are.
+pub async fn cancel(farm: &Farm, id: &str) -> Result<pb::Job, Status> {
+    let job = farm
+        .update(id, |j| {
+            if farm::finished(j.state) || j.cancel_requested {
+                return false;
+            }
+            j.cancel_requested = true;
+            if j.state == pb::JobState::Queued as i32 {
+                j.state = pb::JobState::Cancelled as i32;
+                j.error = "cancelled before it ran".to_owned();
+                j.finished_at = farm::now();
+            }
+            true
+        })
+        .await
+        .map_err(unavailable)?;
+    job.ok_or_else(|| status::not_found(format!("job_id: no job {id}")))
+}
