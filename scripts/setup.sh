@@ -14,6 +14,8 @@ command -v g++ >/dev/null || need_apt+=(g++)
 python3 -c "import venv, ensurepip" 2>/dev/null || need_apt+=(python3 python3-venv)
 command -v npm >/dev/null || need_apt+=(nodejs npm)
 command -v chromium >/dev/null || need_apt+=(chromium)
+# The farm's queue in the tests: Debian's NATS server (2.9, with JetStream).
+[ -x /usr/sbin/nats-server ] || command -v nats-server >/dev/null || need_apt+=(nats-server)
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: installing ${need_apt[*]}" >&2
   sudo_cmd=""

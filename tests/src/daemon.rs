@@ -101,6 +101,14 @@ impl Daemon {
     }
 }
 
+impl Daemon {
+    /// SIGKILL, as a crash or a power cut would: nothing is flushed.
+    pub fn kill(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
 impl Drop for Daemon {
     fn drop(&mut self) {
         let _ = self.child.kill();

@@ -87,6 +87,25 @@ fn io_failure(path: &Path, e: std::io::Error) -> Failed {
     }
 }
 
+/// Removes what other nodes left of `final_path` (a node killed while writing it): the
+/// output is in place now, so no partial file of it stays.
+fn remove_stale_partials(dir: &Path, final_path: &Path) {
+    let Some(name) = final_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+    else {
+        return;
+    };
+    let prefix = format!(".{name}.partial-");
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 /// Runs `job` on `engine`; `node` names the temporary files (two nodes never share one).
 pub fn run(
     engine: &Engine,
@@ -158,6 +177,7 @@ pub fn run(
             let _ = std::fs::remove_file(&partial);
             return Err(e);
         }
+        remove_stale_partials(&dir, &final_path);
         written.push(final_path.display().to_string());
     }
     // The renames are durable before the job is acknowledged.

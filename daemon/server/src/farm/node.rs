@@ -71,6 +71,23 @@ async fn ack(message: &jetstream::Message, kind: AckKind) {
     }
 }
 
+/// Applies `change` to job `id`'s record, retrying while NATS is unreachable (a restart): a
+/// finished job's record must not be lost to a blip, or the job would run again.
+async fn settle(farm: &Farm, id: &str, change: impl Fn(&mut pb::Job) -> bool) {
+    for attempt in 0..120 {
+        match farm.update(id, &change).await {
+            Ok(_) => return,
+            Err(e) => {
+                if attempt % 10 == 0 {
+                    tracing::warn!("recording job {id}: {e}; trying again");
+                }
+                tokio::time::sleep(Duration::from_millis(500)).await;
+            }
+        }
+    }
+    tracing::error!("could not record the end of job {id}: its next delivery runs it again");
+}
+
 async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Message) {
     let id = String::from_utf8_lossy(&message.payload).into_owned();
     let delivered = message.info().map_or(1, |i| i.delivered.max(1) as u32);
@@ -193,60 +210,56 @@ async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Me
         };
         match outcome {
             Ok(done) => {
-                let _ = farm
-                    .update(&id, |j| {
-                        j.state = pb::JobState::Done as i32;
-                        j.outputs = done.outputs.clone();
-                        j.parts = done.parts;
-                        j.triangles = done.triangles;
-                        j.seconds = done.seconds;
-                        j.import_cached = done.import_cached;
-                        j.phase = "done".to_owned();
-                        j.fraction = 1.0;
-                        j.error.clear();
-                        j.finished_at = now();
-                        true
-                    })
-                    .await;
+                settle(farm, &id, |j| {
+                    j.state = pb::JobState::Done as i32;
+                    j.outputs = done.outputs.clone();
+                    j.parts = done.parts;
+                    j.triangles = done.triangles;
+                    j.seconds = done.seconds;
+                    j.import_cached = done.import_cached;
+                    j.phase = "done".to_owned();
+                    j.fraction = 1.0;
+                    j.error.clear();
+                    j.finished_at = now();
+                    true
+                })
+                .await;
                 tracing::info!(seconds = done.seconds, "done");
                 ack(&message, AckKind::Ack).await;
             }
             Err(f) if f.cancelled => {
-                let _ = farm
-                    .update(&id, |j| {
-                        j.state = pb::JobState::Cancelled as i32;
-                        j.error = "cancelled while running".to_owned();
-                        j.finished_at = now();
-                        true
-                    })
-                    .await;
+                settle(farm, &id, |j| {
+                    j.state = pb::JobState::Cancelled as i32;
+                    j.error = "cancelled while running".to_owned();
+                    j.finished_at = now();
+                    true
+                })
+                .await;
                 ack(&message, AckKind::Ack).await;
             }
             Err(f) if f.retry && delivered < MAX_ATTEMPTS => {
                 tracing::warn!("attempt {delivered} failed, will retry: {}", f.message);
-                let _ = farm
-                    .update(&id, |j| {
-                        j.state = pb::JobState::Queued as i32;
-                        j.error = f.message.clone();
-                        true
-                    })
-                    .await;
+                settle(farm, &id, |j| {
+                    j.state = pb::JobState::Queued as i32;
+                    j.error = f.message.clone();
+                    true
+                })
+                .await;
                 ack(&message, AckKind::Nak(Some(Duration::from_secs(1)))).await;
             }
             Err(f) => {
                 tracing::warn!("failed: {}", f.message);
-                let _ = farm
-                    .update(&id, |j| {
-                        j.state = pb::JobState::Failed as i32;
-                        j.error = if f.retry {
-                            format!("gave up after {delivered} attempts: {}", f.message)
-                        } else {
-                            f.message.clone()
-                        };
-                        j.finished_at = now();
-                        true
-                    })
-                    .await;
+                settle(farm, &id, |j| {
+                    j.state = pb::JobState::Failed as i32;
+                    j.error = if f.retry {
+                        format!("gave up after {delivered} attempts: {}", f.message)
+                    } else {
+                        f.message.clone()
+                    };
+                    j.finished_at = now();
+                    true
+                })
+                .await;
                 ack(&message, AckKind::Term).await;
             }
         }

@@ -1,0 +1,369 @@
+//! The farm against real components: Debian's nats-server with JetStream on a loopback port
+//! and a temporary store, real `cadmeshd` processes as the API daemon and the farm nodes.
+
+use cadmesh_proto::v1 as pb;
+use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
+use cadmesh_tests::daemon::Daemon;
+use cadmesh_tests::nats::Nats;
+use cadmesh_tests::{fixture, readers, shared};
+use std::collections::HashSet;
+use std::path::Path;
+use std::time::{Duration, Instant};
+use tonic::transport::Channel;
+use tonic::Code;
+
+const GENERATED: [&str; 4] = [
+    "bracket_assembly.step",
+    "plate_with_holes.step",
+    "filleted_block.step",
+    "cross_drilled_pin.step",
+];
+
+fn node(dir: &Path, name: &str, nats: &Nats, workers: &str) -> Daemon {
+    let allow = dir.display().to_string();
+    Daemon::start(
+        &dir.join(name),
+        &[
+            "--nats",
+            &nats.url(),
+            "--farm",
+            "--node-name",
+            name,
+            "--workers",
+            workers,
+            "--allow-dir",
+            &allow,
+        ],
+    )
+}
+
+fn api(dir: &Path, nats: &Nats) -> Daemon {
+    let allow = dir.display().to_string();
+    Daemon::start(
+        &dir.join("api"),
+        &["--nats", &nats.url(), "--allow-dir", &allow],
+    )
+}
+
+async fn submit(
+    c: &mut CadmeshClient<Channel>,
+    inputs: &[String],
+    out: &Path,
+    relative: Option<f64>,
+) -> Result<Vec<pb::Job>, tonic::Status> {
+    let r = c
+        .submit_job(pb::SubmitJobRequest {
+            inputs: inputs.to_vec(),
+            out_dir: out.display().to_string(),
+            formats: vec![pb::Format::Glb as i32, pb::Format::Fbx as i32],
+            params: relative.map(|r| pb::TessellationParams {
+                chord: Some(pb::tessellation_params::Chord::Relative(r)),
+                angular_tolerance: 20.0,
+                min_edge_length: 0.0,
+            }),
+            uv: None,
+        })
+        .await?;
+    Ok(r.into_inner().jobs)
+}
+
+async fn job(c: &mut CadmeshClient<Channel>, id: &str) -> pb::Job {
+    c.get_job(pb::JobRef {
+        job_id: id.to_owned(),
+    })
+    .await
+    .expect("GetJob")
+    .into_inner()
+}
+
+/// Waits until `pred` holds for job `id`.
+async fn wait_for(
+    c: &mut CadmeshClient<Channel>,
+    id: &str,
+    limit: Duration,
+    pred: impl Fn(&pb::Job) -> bool,
+) -> pb::Job {
+    let started = Instant::now();
+    loop {
+        let j = job(c, id).await;
+        if pred(&j) {
+            return j;
+        }
+        assert!(started.elapsed() < limit, "job {id} still {j:?}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+fn finished(j: &pb::Job) -> bool {
+    matches!(
+        pb::JobState::try_from(j.state),
+        Ok(pb::JobState::Done | pb::JobState::Failed | pb::JobState::Cancelled)
+    )
+}
+
+fn done(j: &pb::Job) -> bool {
+    j.state == pb::JobState::Done as i32
+}
+
+/// Files in `dir` whose name says they are partial.
+fn partials(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("partial"))
+        .collect()
+}
+
+/// Copies `files` into `dir` (the farm's allowed directory) and returns their paths.
+fn stage(dir: &Path, files: &[std::path::PathBuf]) -> Vec<String> {
+    let inputs = dir.join("in");
+    std::fs::create_dir_all(&inputs).unwrap();
+    files
+        .iter()
+        .map(|f| {
+            let to = inputs.join(f.file_name().unwrap());
+            std::fs::copy(f, &to).unwrap();
+            to.display().to_string()
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn jobs_run_once_across_two_nodes_and_survive_a_nats_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let mut nats = Nats::start(&root);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut files: Vec<_> = GENERATED.iter().map(|n| fixture(n)).collect();
+    let test = "jobs_run_once_across_two_nodes_and_survive_a_nats_restart";
+    for rel in [
+        "assemblies/as1-oc-214.stp",
+        "assemblies/as1_motor.step",
+        "assemblies/trj6_pm4-ec-203.stp",
+    ] {
+        files.extend(shared(test, rel));
+    }
+    let inputs = stage(&root, &files);
+    let front = api(&root, &nats);
+    let b = node(&root, "B", &nats, "2");
+    let c_node = node(&root, "C", &nats, "2");
+    let mut c = front.client().await;
+
+    // Every input at two tolerances: jobs of one content at other settings never collide.
+    let mut jobs = submit(&mut c, &inputs, &out, Some(0.002)).await.unwrap();
+    // NATS goes away and comes back (JetStream on file storage) while jobs are queued.
+    nats.restart();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut again = None;
+    for _ in 0..100 {
+        match submit(&mut c, &inputs, &out, Some(0.004)).await {
+            Ok(j) => {
+                again = Some(j);
+                break;
+            }
+            Err(_) => tokio::time::sleep(Duration::from_millis(200)).await,
+        }
+    }
+    jobs.extend(again.expect("the API works again once NATS is back"));
+    assert_eq!(jobs.len(), inputs.len() * 2);
+
+    let mut nodes = HashSet::new();
+    let mut outputs = HashSet::new();
+    for j in &jobs {
+        let j = wait_for(&mut c, &j.job_id, Duration::from_secs(300), finished).await;
+        assert!(done(&j), "{j:?}");
+        assert_eq!(j.attempts, 1, "ran once: {j:?}");
+        assert_eq!(j.outputs.len(), 2, "{j:?}");
+        nodes.insert(j.node.clone());
+        for o in &j.outputs {
+            assert!(outputs.insert(o.clone()), "{o} written by two jobs");
+            assert!(Path::new(o).is_file(), "{o}");
+        }
+        // The record's counts are the file's.
+        let glb = j.outputs.iter().find(|o| o.ends_with(".glb")).unwrap();
+        let read = readers::glb(Path::new(glb));
+        let triangles: usize = read
+            .nodes
+            .iter()
+            .filter_map(|(_, m, _)| m.map(|m| read.mesh_triangles[m]))
+            .sum();
+        assert_eq!(triangles as u64, j.triangles, "{glb}");
+    }
+    assert_eq!(nodes.len(), 2, "both nodes took jobs: {nodes:?}");
+    assert!(partials(&out).is_empty(), "{:?}", partials(&out));
+    // Independent readers on one output of each kind.
+    let any_glb = outputs.iter().find(|o| o.ends_with(".glb")).unwrap();
+    if let Some(report) = readers::gltf_validator(test, Path::new(any_glb)) {
+        assert_eq!(report["errors"], 0, "{report}");
+    }
+    let any_fbx = outputs.iter().find(|o| o.ends_with(".fbx")).unwrap();
+    if let Some(u) = readers::ufbx(test, Path::new(any_fbx)) {
+        assert!(
+            !u["meshes"].as_array().unwrap().is_empty(),
+            "{any_fbx}: {u}"
+        );
+        assert!(u["meshes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|m| m["has_normals"] == true));
+    }
+    // A finished job's record is what ListJobs and the filter show.
+    let listed = c
+        .list_jobs(pb::ListJobsRequest {
+            states: vec![pb::JobState::Done as i32],
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(listed.jobs.len(), jobs.len());
+    drop((b, c_node));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_node_killed_mid_job_loses_nothing() {
+    let test = "a_node_killed_mid_job_loses_nothing";
+    let Some(slow) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let inputs = stage(&root, &[slow]);
+    let front = api(&root, &nats);
+    let mut c = front.client().await;
+    // Only B runs at first, so the job lands there.
+    let b = node(&root, "B", &nats, "1");
+    let jobs = submit(&mut c, &inputs, &out, None).await.unwrap();
+    let id = jobs[0].job_id.clone();
+    let running = wait_for(&mut c, &id, Duration::from_secs(60), |j| {
+        j.state == pb::JobState::Running as i32
+    })
+    .await;
+    assert_eq!(running.node, "B");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    b.kill();
+    let c_node = node(&root, "C", &nats, "1");
+    let j = wait_for(&mut c, &id, Duration::from_secs(120), finished).await;
+    assert!(done(&j), "{j:?}");
+    assert_eq!(j.node, "C");
+    assert_eq!(j.attempts, 2, "the second delivery finished it");
+    assert!(partials(&out).is_empty(), "{:?}", partials(&out));
+    drop(c_node);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn bad_files_fail_with_their_reason_cancel_works_and_bad_requests_get_codes() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let junk = root.join("notes.step");
+    std::fs::write(&junk, "not ISO 10303-21\n").unwrap();
+    let good = stage(&root, &[fixture("bracket_assembly.step")]);
+    let front = api(&root, &nats);
+    let mut c = front.client().await;
+
+    // Queued with no node running: cancelled before it runs, and it never does.
+    let queued = submit(&mut c, &good, &out, Some(0.003)).await.unwrap();
+    let cancelled = c
+        .cancel_job(pb::JobRef {
+            job_id: queued[0].job_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(cancelled.state, pb::JobState::Cancelled as i32);
+
+    let b = node(&root, "B", &nats, "1");
+    let bad = submit(&mut c, &[junk.display().to_string()], &out, None)
+        .await
+        .unwrap();
+    let ok = submit(&mut c, &good, &out, None).await.unwrap();
+    let failed = wait_for(&mut c, &bad[0].job_id, Duration::from_secs(60), finished).await;
+    assert_eq!(failed.state, pb::JobState::Failed as i32, "{failed:?}");
+    assert!(failed.error.contains("notes.step"), "{failed:?}");
+    assert!(failed.error.contains("not a STEP file"), "{failed:?}");
+    assert_eq!(failed.attempts, 1, "a bad file is not retried");
+    let fine = wait_for(&mut c, &ok[0].job_id, Duration::from_secs(60), finished).await;
+    assert!(done(&fine), "{fine:?}");
+    let never = job(&mut c, &queued[0].job_id).await;
+    assert_eq!(never.state, pb::JobState::Cancelled as i32);
+    assert!(never.outputs.is_empty());
+
+    // Bad requests, each with its code.
+    let inputs = good.clone();
+    let e = submit(&mut c, &[], &out, None).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    let e = submit(&mut c, &["/etc/passwd".into()], &out, None)
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+    let e = submit(&mut c, &inputs, Path::new("/tmp"), None)
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+    let e = c
+        .submit_job(pb::SubmitJobRequest {
+            inputs: inputs.clone(),
+            out_dir: out.display().to_string(),
+            formats: vec![77],
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    let e = c
+        .get_job(pb::JobRef {
+            job_id: "0000000000000000".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound, "{e:?}");
+    // A daemon without --nats says which flag it needs.
+    let plain = Daemon::start(&root.join("plain"), &[]);
+    let mut p = plain.client().await;
+    let e = p
+        .list_jobs(pb::ListJobsRequest::default())
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::FailedPrecondition, "{e:?}");
+    assert!(e.message().contains("--nats"), "{e:?}");
+    drop(b);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_running_job_stops_when_cancelled() {
+    let test = "a_running_job_stops_when_cancelled";
+    let Some(slow) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let inputs = stage(&root, &[slow]);
+    let front = api(&root, &nats);
+    let mut c = front.client().await;
+    let b = node(&root, "B", &nats, "1");
+    let jobs = submit(&mut c, &inputs, &out, None).await.unwrap();
+    let id = jobs[0].job_id.clone();
+    wait_for(&mut c, &id, Duration::from_secs(60), |j| {
+        j.state == pb::JobState::Running as i32
+    })
+    .await;
+    c.cancel_job(pb::JobRef { job_id: id.clone() })
+        .await
+        .unwrap();
+    // Cancelled, not done: the conversion (seconds long) stopped part-way.
+    let j = wait_for(&mut c, &id, Duration::from_secs(30), finished).await;
+    assert_eq!(j.state, pb::JobState::Cancelled as i32, "{j:?}");
+    assert!(j.outputs.is_empty());
+    assert!(partials(&out).is_empty(), "{:?}", partials(&out));
+    drop(b);
+}
