@@ -12,6 +12,9 @@ echo "== cargo fmt --check" >&2
 cargo fmt --all -- --check
 # The editor's page first: cadmeshd embeds client-web/dist, so clippy and the build need it.
 bash "$here/web.sh" --check
+echo "== client-blender: ruff format --check, ruff check" >&2
+"$CADMESH_VENV/bin/ruff" format --check --quiet client-blender
+"$CADMESH_VENV/bin/ruff" check --quiet client-blender
 if [ ! -f "$CARGO_TARGET_DIR/OCCT/lib/libTKernel.a" ]; then
   echo "== first build on this machine: OCCT 7.8.1 compiles once (about 30 minutes on 2 cores)" >&2
 fi

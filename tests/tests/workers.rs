@@ -39,7 +39,9 @@ fn workers_give_the_same_scene_and_meshes_as_in_process() {
         (imported.scene, meshes)
     };
     let (scene_a, meshes_a) = run(Arc::new(OcctKernel::default()));
-    let (scene_b, meshes_b) = run(Arc::new(pool(2)));
+    let (mut scene_b, meshes_b) = run(Arc::new(pool(2)));
+    // When each was imported is not what is compared.
+    scene_b.imported_at = scene_a.imported_at;
     assert_eq!(scene_a, scene_b);
     assert_eq!(meshes_a, meshes_b);
 }

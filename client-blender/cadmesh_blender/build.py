@@ -1,0 +1,125 @@
+"""A cadmesh scene as Blender data: empties for assemblies, one object per occurrence, one
+mesh datablock per prototype shared by its occurrences, Principled BSDF materials with the CAD
+colours (per face where the CAD has face colours), UV and lightmap layers, custom split
+normals, true size in metres, Z up (as the CAD file and Blender both have it)."""
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+SCENE_PROP = "cadmesh_scene"
+PART_PROP = "cadmesh_part"
+REVISION_PROP = "cadmesh_revision"
+
+
+def _linear(c: float) -> float:
+    return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+
+
+def material(scene_pb, index: int):
+    """The Blender material for scene material `index` (made once per name and colour)."""
+    m = scene_pb.materials[index]
+    rgba = list(m.srgba) + [1.0] * (4 - len(m.srgba))
+    name = m.name or f"cadmesh {index}"
+    key = f"{name} {rgba[0]:.3f} {rgba[1]:.3f} {rgba[2]:.3f} {rgba[3]:.3f}"
+    mat = bpy.data.materials.get(key)
+    if mat is None:
+        mat = bpy.data.materials.new(key)
+        mat.use_nodes = True
+        bsdf = mat.node_tree.nodes.get("Principled BSDF")
+        color = (_linear(rgba[0]), _linear(rgba[1]), _linear(rgba[2]), rgba[3])
+        if bsdf is not None:
+            bsdf.inputs["Base Color"].default_value = color
+            bsdf.inputs["Alpha"].default_value = rgba[3]
+        mat.diffuse_color = color
+        if rgba[3] < 1.0:
+            mat.blend_method = "BLEND"
+    return mat
+
+
+def fill_mesh(me, data, part_pb, scene_pb, unit: float):
+    """Puts `data` (payload.MeshData) into mesh `me`, replacing what it had; material slots:
+    the part's colour first, then each face colour."""
+    me.clear_geometry()
+    v, t = len(data.positions), len(data.indices)
+    me.vertices.add(v)
+    me.vertices.foreach_set("co", (data.positions * unit).astype(np.float32).ravel())
+    me.loops.add(t * 3)
+    me.loops.foreach_set("vertex_index", data.indices.astype(np.int32).ravel())
+    me.polygons.add(t)
+    me.polygons.foreach_set("loop_start", np.arange(0, t * 3, 3, dtype=np.int32))
+    me.polygons.foreach_set("loop_total", np.full(t, 3, dtype=np.int32))
+    me.polygons.foreach_set("use_smooth", np.ones(t, dtype=bool))
+
+    # Materials: slot 0 the part's own (or none), then the face colours it uses.
+    me.materials.clear()
+    slots = {}
+    base = part_pb.material
+    me.materials.append(material(scene_pb, base) if base >= 0 else None)
+    face_slot = np.zeros(
+        max(int(part_pb.faces), int(data.faces.max(initial=0)) + 1), dtype=np.int32
+    )
+    for f, m in enumerate(part_pb.face_materials):
+        if m >= 0 and m != base and f < len(face_slot):
+            if m not in slots:
+                slots[m] = len(me.materials)
+                me.materials.append(material(scene_pb, m))
+            face_slot[f] = slots[m]
+    me.polygons.foreach_set("material_index", face_slot[data.faces.astype(np.int64)])
+
+    corners = data.indices.astype(np.int64).ravel()
+    for name, uv in (("UVMap", data.uvs), ("Lightmap", data.lightmap)):
+        if uv is not None:
+            layer = me.uv_layers.new(name=name)
+            layer.data.foreach_set("uv", uv[corners].astype(np.float32).ravel())
+    me.update()
+    me.use_auto_smooth = True
+    me.normals_split_custom_set_from_vertices(data.normals.astype(np.float32))
+    me[PART_PROP] = part_pb.part_id
+    me[REVISION_PROP] = part_pb.revision
+
+
+def _matrix(node_pb, unit: float) -> Matrix:
+    t = list(node_pb.transform)
+    if len(t) != 12:
+        return Matrix.Identity(4)
+    return Matrix(
+        (
+            (t[0], t[1], t[2], t[3] * unit),
+            (t[4], t[5], t[6], t[7] * unit),
+            (t[8], t[9], t[10], t[11] * unit),
+            (0.0, 0.0, 0.0, 1.0),
+        )
+    )
+
+
+def build_scene(scene_pb, meshes: dict, collection):
+    """Objects for every node of `scene_pb` in `collection`; `meshes` maps part id to its
+    Blender mesh. Returns the root objects."""
+    unit = scene_pb.unit_to_meter or 0.001
+    parts = {p.part_id: p for p in scene_pb.parts}
+    made, roots = [], []
+    for i, n in enumerate(scene_pb.nodes):
+        name = n.name or n.product_name or f"node {i}"
+        data = meshes.get(n.part_id) if n.part_id else None
+        obj = bpy.data.objects.new(name, data)
+        if data is None:
+            obj.empty_display_type = "PLAIN_AXES"
+            obj.empty_display_size = 0.01
+        obj[SCENE_PROP] = scene_pb.scene_id
+        if n.part_id:
+            obj[PART_PROP] = n.part_id
+            part = parts.get(n.part_id)
+            # An occurrence coloured where its part is not: the colour on the object's slot.
+            if part is not None and part.material < 0 and n.material >= 0 and data is not None:
+                obj.material_slots[0].link = "OBJECT"
+                obj.material_slots[0].material = material(scene_pb, n.material)
+        collection.objects.link(obj)
+        if n.parent >= 0:
+            obj.parent = made[n.parent]
+        else:
+            roots.append(obj)
+        obj.matrix_parent_inverse = Matrix.Identity(4)
+        obj.matrix_basis = _matrix(n, unit)
+        made.append(obj)
+    return roots

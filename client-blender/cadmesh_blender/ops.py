@@ -1,0 +1,217 @@
+"""The add-on's operators: test the connection, import a CAD file through the daemon,
+re-tessellate parts in place."""
+
+import os
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+from bpy_extras.io_utils import ImportHelper
+from cadmesh.v1 import cadmesh_pb2 as pb
+
+from . import api, build
+
+CHORD_MODES = [
+    ("OWN", "Each part's own", "Keep each part's parameters (the defaults for a new file)"),
+    ("RELATIVE", "Relative", "Chord as a fraction of each part's size"),
+    ("ABSOLUTE", "Chord (mm)", "Chord tolerance in millimetres (model units)"),
+]
+
+
+def prefs(context):
+    return context.preferences.addons[__package__].preferences
+
+
+def connect(context) -> api.Daemon:
+    p = prefs(context)
+    return api.Daemon(p.server_url, p.token, p.ca_file)
+
+
+def params_of(op):
+    """The operator's tessellation fields as a message, or None to keep each part's own."""
+    if op.chord_mode == "OWN":
+        return None
+    params = pb.TessellationParams(angular_tolerance=op.angle)
+    if op.chord_mode == "RELATIVE":
+        params.relative = op.relative
+    else:
+        params.absolute = op.chord
+    return params
+
+
+class TessellationFields:
+    chord_mode: EnumProperty(name="Tolerance", items=CHORD_MODES, default="OWN")
+    relative: FloatProperty(name="Relative chord", default=0.002, min=1e-6, max=0.5, precision=4)
+    chord: FloatProperty(name="Chord (mm)", default=0.1, min=1e-6, precision=3)
+    angle: FloatProperty(name="Angle (°)", default=20.0, min=0.1, max=90.0)
+
+
+class CADMESH_OT_test_connection(bpy.types.Operator):
+    bl_idname = "cadmesh.test_connection"
+    bl_label = "Test connection"
+    bl_description = "Ask the daemon whether it answers, and its version"
+
+    def execute(self, context):
+        try:
+            d = connect(context)
+            version = d.health()
+            d.close()
+        except (api.DaemonError, OSError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"cadmeshd {version} answers at {prefs(context).server_url}")
+        return {"FINISHED"}
+
+
+def fetch_meshes(daemon, scene_pb, part_ids, wm):
+    """part id → MeshData for `part_ids`."""
+    out = {}
+    for k, pid in enumerate(part_ids):
+        out[pid] = daemon.mesh(scene_pb.scene_id, pid)
+        wm.progress_update(50 + 50 * (k + 1) // max(len(part_ids), 1))
+    return out
+
+
+class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFields):
+    """Import a STEP file through cadmeshd: its hierarchy, parts shared by their occurrences,
+    CAD colours, UVs"""
+
+    bl_idname = "import_scene.cadmesh"
+    bl_label = "Import CAD (cadmesh)"
+    bl_options = {"REGISTER", "UNDO", "PRESET"}
+
+    filename_ext = ".step"
+    filter_glob: StringProperty(default="*.step;*.stp;*.step.gz;*.stp.gz", options={"HIDDEN"})
+    uvs: BoolProperty(name="UVs", default=True)
+    uv_resolution: IntProperty(name="UV atlas", default=1024, min=64, max=16384)
+    lightmap: IntProperty(name="Lightmap atlas (0: none)", default=0, min=0, max=16384)
+
+    def execute(self, context):
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        daemon = None
+        try:
+            daemon = connect(context)
+            path = os.path.abspath(bpy.path.abspath(self.filepath))
+            if not os.path.isfile(path):
+                raise api.DaemonError(f"{path}: no such file")
+            imported = daemon.import_file(path, lambda ph, f: wm.progress_update(int(40 * f)))
+            scene_pb = imported.scene
+            uv = pb.UvOptions(
+                disabled=not self.uvs,
+                resolution=self.uv_resolution,
+                lightmap_resolution=self.lightmap,
+            )
+            result = daemon.tessellate(
+                scene_pb.scene_id, pb.Selector(all=True), params_of(self), uv
+            )
+            for f in result.failures:
+                self.report({"WARNING"}, f"skipped {f}")
+            scene_pb = daemon.scene(scene_pb.scene_id)
+            # A part that could not be meshed (reported above) has no mesh to fetch.
+            ids = [p.part_id for p in result.parts if p.triangles > 0]
+            datas = fetch_meshes(daemon, scene_pb, ids, wm)
+        except (api.DaemonError, OSError, ValueError) as e:
+            self.report({"ERROR"}, f"cadmesh: {e}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+            if daemon:
+                daemon.close()
+        # Everything arrived: only now is anything added to the file (a failure above leaves
+        # no half-built hierarchy behind).
+        unit = scene_pb.unit_to_meter or 0.001
+        parts = {p.part_id: p for p in scene_pb.parts}
+        meshes = {}
+        for pid, data in datas.items():
+            me = bpy.data.meshes.new(parts[pid].name or pid)
+            build.fill_mesh(me, data, parts[pid], scene_pb, unit)
+            meshes[pid] = me
+        collection = bpy.data.collections.new(os.path.basename(scene_pb.source_name or path))
+        context.scene.collection.children.link(collection)
+        collection[build.SCENE_PROP] = scene_pb.scene_id
+        build.build_scene(scene_pb, meshes, collection)
+        cached = " (from the daemon's cache)" if imported.cached else ""
+        self.report({"INFO"}, f"imported {len(scene_pb.nodes)} nodes, {len(meshes)} parts{cached}")
+        return {"FINISHED"}
+
+
+TARGETS = [
+    ("SELECTED", "Selected", "The parts of the selected objects"),
+    ("TYPE", "Same type", "Every part of the same type as the active object's"),
+    ("MATERIAL", "Same material", "Every part of the active object's colour"),
+    ("ALL", "All", "Every part of the scene"),
+]
+
+
+class CADMESH_OT_retessellate(bpy.types.Operator, TessellationFields):
+    """Re-tessellate parts through cadmeshd; only their meshes are replaced, in place"""
+
+    bl_idname = "cadmesh.retessellate"
+    bl_label = "Re-tessellate"
+    bl_options = {"REGISTER", "UNDO"}
+
+    target: EnumProperty(name="Apply to", items=TARGETS, default="SELECTED")
+
+    @classmethod
+    def poll(cls, context):
+        return any(build.PART_PROP in o for o in context.selected_objects)
+
+    def execute(self, context):
+        chosen = [o for o in context.selected_objects if build.PART_PROP in o]
+        active = context.active_object if context.active_object in chosen else chosen[0]
+        scene_id = active[build.SCENE_PROP]
+        part = active[build.PART_PROP]
+        if self.target == "SELECTED":
+            ids = sorted({o[build.PART_PROP] for o in chosen if o[build.SCENE_PROP] == scene_id})
+            selector = pb.Selector(parts=pb.PartIds(ids=ids))
+        elif self.target == "TYPE":
+            selector = pb.Selector(same_type_as=part)
+        elif self.target == "MATERIAL":
+            selector = pb.Selector(same_material_as=part)
+        else:
+            selector = pb.Selector(all=True)
+        params = params_of(self) or pb.TessellationParams(
+            relative=self.relative, angular_tolerance=self.angle
+        )
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        daemon = None
+        try:
+            daemon = connect(context)
+            result = daemon.tessellate(scene_id, selector, params)
+            scene_pb = daemon.scene(scene_id)
+            changed = [p.part_id for p in result.parts if p.triangles > 0]
+            datas = fetch_meshes(daemon, scene_pb, changed, wm)
+        except (api.DaemonError, ValueError) as e:
+            self.report({"ERROR"}, f"cadmesh: {e}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+            if daemon:
+                daemon.close()
+        unit = scene_pb.unit_to_meter or 0.001
+        parts = {p.part_id: p for p in scene_pb.parts}
+        replaced = 0
+        for me in bpy.data.meshes:
+            pid = me.get(build.PART_PROP)
+            if pid in datas and any(
+                o.get(build.SCENE_PROP) == scene_id for o in bpy.data.objects if o.data == me
+            ):
+                build.fill_mesh(me, datas[pid], parts[pid], scene_pb, unit)
+                replaced += 1
+        triangles = sum(p.triangles for p in result.parts)
+        self.report(
+            {"INFO"},
+            f"re-tessellated {len(changed)} part(s), {replaced} mesh(es) replaced, "
+            f"{triangles} triangles",
+        )
+        return {"FINISHED"}
+
+
+def menu_import(self, context):
+    self.layout.operator(
+        IMPORT_SCENE_OT_cadmesh.bl_idname, text="CAD (cadmesh daemon) (.step, .stp, .step.gz)"
+    )
+
+
+CLASSES = (CADMESH_OT_test_connection, IMPORT_SCENE_OT_cadmesh, CADMESH_OT_retessellate)

@@ -1,0 +1,110 @@
+"""Runs inside headless Blender (tests/tests/blender.rs starts it against a real cadmeshd):
+installs the built zip, imports the files given, re-tessellates, provokes the errors, and
+writes what it saw as JSON for the Rust side to check against the daemon.
+
+blender -b --factory-startup --python-exit-code 1 -P in_blender.py -- ZIP SERVER OUT.json FILE...
+"""
+
+import json
+import os
+import sys
+
+import bpy
+
+zip_path, server, out_path, *files = sys.argv[sys.argv.index("--") + 1 :]
+bpy.ops.preferences.addon_install(filepath=zip_path, overwrite=True)
+bpy.ops.preferences.addon_enable(module="cadmesh_blender")
+prefs = bpy.context.preferences.addons["cadmesh_blender"].preferences
+prefs.server_url = server
+assert bpy.ops.cadmesh.test_connection() == {"FINISHED"}
+report = {"imports": {}}
+
+
+def mesh_objects(objs):
+    return [o for o in objs if o.type == "MESH"]
+
+
+def local_bbox(me):
+    xs = [v.co for v in me.vertices]
+    lo = [min(c[i] for c in xs) for i in range(3)]
+    hi = [max(c[i] for c in xs) for i in range(3)]
+    return lo + hi
+
+
+for f in files:
+    before = set(bpy.data.objects)
+    assert bpy.ops.import_scene.cadmesh(filepath=f) == {"FINISHED"}
+    new = [o for o in bpy.data.objects if o not in before]
+    meshes = {o.data for o in mesh_objects(new)}
+    report["imports"][os.path.basename(f)] = {
+        "scene_id": new[0]["cadmesh_scene"],
+        "mesh_objects": len(mesh_objects(new)),
+        "empties": sum(1 for o in new if o.type == "EMPTY"),
+        "meshes": len(meshes),
+        "names": sorted(o.name for o in new),
+        "mesh_names": sorted(me.name for me in meshes),
+        "materials": sorted({m.name for me in meshes for m in me.materials if m}),
+        "uv_layers": sorted({layer.name for me in meshes for layer in me.uv_layers}),
+        "custom_normals": all(me.has_custom_normals for me in meshes),
+        "parts": {
+            me["cadmesh_part"]: {
+                "polygons": len(me.polygons),
+                "users": sum(1 for o in new if o.data == me),
+                "bbox": local_bbox(me),
+            }
+            for me in meshes
+        },
+    }
+
+# Re-tessellate one part of the first file finer: only its mesh changes, in place.
+first = report["imports"][os.path.basename(files[0])]
+objs = [
+    o for o in bpy.data.objects if o.get("cadmesh_scene") == first["scene_id"] and o.type == "MESH"
+]
+many = max(objs, key=lambda o: sum(1 for x in objs if x.data == o.data))
+before = {o.name: (len(o.data.polygons), tuple(o.matrix_world.col[3])) for o in objs}
+bpy.ops.object.select_all(action="DESELECT")
+many.select_set(True)
+bpy.context.view_layer.objects.active = many
+assert bpy.ops.cadmesh.retessellate(
+    target="SELECTED", chord_mode="RELATIVE", relative=0.0003, angle=8
+) == {"FINISHED"}
+after = {o.name: (len(o.data.polygons), tuple(o.matrix_world.col[3])) for o in objs}
+report["retessellate"] = {
+    "part": many["cadmesh_part"],
+    "changed": sorted({o["cadmesh_part"] for o in objs if after[o.name][0] != before[o.name][0]}),
+    "finer": len(many.data.polygons) > before[many.name][0],
+    "moved": [n for n in before if before[n][1] != after[n][1]],
+    "same_mesh_for_every_occurrence": len(
+        {o.data.name for o in objs if o["cadmesh_part"] == many["cadmesh_part"]}
+    )
+    == 1,
+}
+polys = {o.name: len(o.data.polygons) for o in objs}
+assert bpy.ops.cadmesh.retessellate(
+    target="TYPE", chord_mode="RELATIVE", relative=0.01, angle=30
+) == {"FINISHED"}
+report["same_type_changed"] = sorted(
+    {o["cadmesh_part"] for o in objs if len(o.data.polygons) != polys[o.name]}
+)
+
+# Errors are reports (RuntimeError from bpy.ops), and nothing half-built is left.
+junk = os.path.join(os.path.dirname(out_path), "notes.step")
+with open(junk, "w") as f:
+    f.write("not ISO 10303-21\n")
+count = len(bpy.data.objects)
+errors = {}
+try:
+    bpy.ops.import_scene.cadmesh(filepath=junk)
+except RuntimeError as e:
+    errors["not_step"] = str(e)
+prefs.server_url = "http://127.0.0.1:9"
+try:
+    bpy.ops.import_scene.cadmesh(filepath=files[0])
+except RuntimeError as e:
+    errors["daemon_down"] = str(e)
+report["errors"] = errors
+report["objects_unchanged_by_errors"] = len(bpy.data.objects) == count
+
+with open(out_path, "w") as f:
+    json.dump(report, f, indent=1)

@@ -1,0 +1,208 @@
+//! The Blender add-on in Debian's headless Blender against a real cadmeshd: installed from the
+//! built zip, importing generated and real assemblies, re-tessellating in place, reporting
+//! errors (`client-blender/tests/in_blender.py` does the Blender side).
+
+use cadmesh_proto::v1 as pb;
+use cadmesh_tests::daemon::Daemon;
+use cadmesh_tests::{fixture, shared, workspace};
+use std::path::Path;
+use std::process::Command;
+
+fn build_zip() -> String {
+    let out = Command::new("bash")
+        .arg(workspace().join("scripts/blender-addon.sh"))
+        .output()
+        .expect("run scripts/blender-addon.sh");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    stdout.lines().last().expect("the zip's path").to_owned()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_addon_imports_retessellates_and_reports_errors() {
+    let test = "the_addon_imports_retessellates_and_reports_errors";
+    if !Path::new("/usr/bin/blender").exists() {
+        assert!(std::env::var_os("CI").is_none(), "Blender is missing on CI");
+        println!("SKIPPED {test}: no /usr/bin/blender");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(&dir.path().join("data"), &[]);
+    let zip = build_zip();
+    let mut files = vec![fixture("bracket_assembly.step")];
+    files.extend(shared(test, "assemblies/as1-oc-214.stp"));
+    // Cyrillic names (cp1251 in the file): UTF-8 in Blender.
+    files.push(fixture("cp1251_named_part.step"));
+    let out = dir.path().join("report.json");
+    let url = daemon.url.clone();
+    let mut args: Vec<String> = vec![
+        "-b".into(),
+        "--factory-startup".into(),
+        "--python-exit-code".into(),
+        "1".into(),
+        "-P".into(),
+        workspace()
+            .join("client-blender/tests/in_blender.py")
+            .display()
+            .to_string(),
+        "--".into(),
+        zip,
+        url,
+        out.display().to_string(),
+    ];
+    args.extend(files.iter().map(|f| f.display().to_string()));
+    let run = tokio::task::spawn_blocking(move || {
+        Command::new("blender")
+            .args(&args)
+            .env("HOME", std::env::temp_dir())
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let log = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(run.status.success(), "blender failed:\n{log}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+
+    let mut c = daemon.client().await;
+    for f in &files {
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        let got = &report["imports"][&name];
+        let scene_id = got["scene_id"].as_str().unwrap();
+        let scene = c
+            .get_scene(pb::SceneRef {
+                scene_id: scene_id.to_owned(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let leaves = scene.nodes.iter().filter(|n| !n.part_id.is_empty()).count();
+        assert_eq!(
+            got["mesh_objects"], leaves,
+            "{name}: one object per occurrence"
+        );
+        assert_eq!(
+            got["meshes"],
+            scene.parts.len(),
+            "{name}: one mesh per prototype"
+        );
+        assert_eq!(
+            got["empties"],
+            scene.nodes.len() - leaves,
+            "{name}: an empty per assembly"
+        );
+        assert_eq!(got["uv_layers"], serde_json::json!(["UVMap"]), "{name}");
+        assert_eq!(got["custom_normals"], true, "{name}");
+        for p in &scene.parts {
+            let mine = &got["parts"][&p.part_id];
+            assert_eq!(
+                mine["users"], p.instances,
+                "{name}/{}: linked duplicates",
+                p.name
+            );
+            // True size in metres: the mesh's box lies in the B-rep's box (OCCT's, which may
+            // be loose around curves) scaled to metres, and fills most of it.
+            let bbox: Vec<f64> = mine["bbox"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let brep: Vec<f64> = p.bbox.iter().map(|x| x * scene.unit_to_meter).collect();
+            let diag = |b: &[f64]| {
+                ((b[3] - b[0]).powi(2) + (b[4] - b[1]).powi(2) + (b[5] - b[2]).powi(2)).sqrt()
+            };
+            let slack = 0.01 * diag(&brep) + 1e-6;
+            for k in 0..3 {
+                assert!(
+                    bbox[k] >= brep[k] - slack && bbox[k + 3] <= brep[k + 3] + slack,
+                    "{name}/{}: mesh box {bbox:?} outside the B-rep's {brep:?} (metres)",
+                    p.name
+                );
+            }
+            let fill = diag(&bbox) / diag(&brep);
+            assert!(
+                (0.5..=1.02).contains(&fill),
+                "{name}/{}: mesh box {bbox:?} vs B-rep box {brep:?} (metres)",
+                p.name
+            );
+        }
+        let names: Vec<&str> = got["mesh_names"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        for p in &scene.parts {
+            assert!(
+                names
+                    .iter()
+                    .any(|n| n.starts_with(&p.name[..p.name.len().min(60)])),
+                "{name}: {} in {names:?}",
+                p.name
+            );
+        }
+    }
+    let bracket = &report["imports"]["bracket_assembly.step"];
+    assert!(!bracket["materials"].as_array().unwrap().is_empty());
+    // Cyrillic names arrive as the daemon decoded them.
+    let cyr = &report["imports"]["cp1251_named_part.step"];
+    assert!(
+        cyr["names"].as_array().unwrap().iter().any(|n| n
+            .as_str()
+            .unwrap()
+            .chars()
+            .any(|c| ('а'..='я').contains(&c.to_lowercase().next().unwrap()))),
+        "{cyr}"
+    );
+
+    let r = &report["retessellate"];
+    assert_eq!(
+        r["changed"],
+        serde_json::json!([r["part"]]),
+        "only its mesh changed: {r}"
+    );
+    assert_eq!(r["finer"], true, "{r}");
+    assert_eq!(r["moved"], serde_json::json!([]), "no object moved: {r}");
+    assert_eq!(r["same_mesh_for_every_occurrence"], true);
+    // Same type: exactly what the daemon's selector picks (those whose meshes changed).
+    let picked = c
+        .get_stats(pb::StatsRequest {
+            scene_id: bracket["scene_id"].as_str().unwrap().to_owned(),
+            selector: Some(pb::Selector {
+                kind: Some(pb::selector::Kind::SameTypeAs(
+                    r["part"].as_str().unwrap().to_owned(),
+                )),
+            }),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut expected: Vec<String> = picked.per_part.iter().map(|p| p.part_id.clone()).collect();
+    expected.sort();
+    assert_eq!(report["same_type_changed"], serde_json::json!(expected));
+
+    let errors = &report["errors"];
+    assert!(
+        errors["not_step"].as_str().unwrap().contains("notes.step"),
+        "{errors}"
+    );
+    assert!(
+        errors["daemon_down"]
+            .as_str()
+            .unwrap()
+            .contains("cannot reach cadmeshd"),
+        "{errors}"
+    );
+    assert_eq!(report["objects_unchanged_by_errors"], true);
+    daemon.stop();
+}
