@@ -2,6 +2,7 @@
 re-tessellate parts in place."""
 
 import os
+import threading
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
@@ -62,13 +63,63 @@ class CADMESH_OT_test_connection(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def fetch_meshes(daemon, scene_pb, part_ids, wm):
+def fetch_meshes(daemon, scene_pb, part_ids, on_progress):
     """part id → MeshData for `part_ids`."""
     out = {}
     for k, pid in enumerate(part_ids):
         out[pid] = daemon.mesh(scene_pb.scene_id, pid)
-        wm.progress_update(50 + 50 * (k + 1) // max(len(part_ids), 1))
+        on_progress("meshes", (k + 1) / max(len(part_ids), 1))
     return out
+
+
+class Fetched:
+    """What an import brings from the daemon before anything is added to the file."""
+
+    def __init__(self, imported, scene_pb, datas, warnings):
+        self.imported, self.scene_pb, self.datas, self.warnings = (
+            imported,
+            scene_pb,
+            datas,
+            warnings,
+        )
+
+
+def fetch_scene(daemon, path, params, uv, on_progress) -> Fetched:
+    """Import, mesh at the options, and fetch every part's mesh (no Blender data touched: this
+    may run on a thread)."""
+    if not os.path.isfile(path):
+        raise api.DaemonError(f"{path}: no such file")
+    imported = daemon.import_file(path, lambda ph, f: on_progress(f"import: {ph}", f))
+    result = daemon.tessellate(
+        imported.scene.scene_id,
+        pb.Selector(all=True),
+        params,
+        uv,
+        lambda ph, f: on_progress(f"meshing: {ph}", f),
+    )
+    scene_pb = daemon.scene(imported.scene.scene_id)
+    # A part that could not be meshed (reported as a warning) has no mesh to fetch.
+    ids = [p.part_id for p in result.parts if p.triangles > 0]
+    datas = fetch_meshes(daemon, scene_pb, ids, on_progress)
+    return Fetched(imported, scene_pb, datas, [f"skipped {f}" for f in result.failures])
+
+
+def materialize(context, fetched: Fetched, path: str):
+    """Adds the fetched scene to the file: meshes, then its collection and objects."""
+    scene_pb = fetched.scene_pb
+    unit = scene_pb.unit_to_meter or 0.001
+    parts = {p.part_id: p for p in scene_pb.parts}
+    meshes = {}
+    for pid, data in fetched.datas.items():
+        me = bpy.data.meshes.new(parts[pid].name or pid)
+        build.fill_mesh(me, data, parts[pid], scene_pb, unit)
+        meshes[pid] = me
+    collection = bpy.data.collections.new(os.path.basename(scene_pb.source_name or path))
+    context.scene.collection.children.link(collection)
+    collection[build.SCENE_PROP] = scene_pb.scene_id
+    build.build_scene(scene_pb, meshes, collection)
+    cached = " (from the daemon's cache)" if fetched.imported.cached else ""
+    return f"imported {len(scene_pb.nodes)} nodes, {len(meshes)} parts{cached}"
 
 
 class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFields):
@@ -85,31 +136,36 @@ class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFiel
     uv_resolution: IntProperty(name="UV atlas", default=1024, min=64, max=16384)
     lightmap: IntProperty(name="Lightmap atlas (0: none)", default=0, min=0, max=16384)
 
+    def tessellation_options(self):
+        uv = pb.UvOptions(
+            disabled=not self.uvs,
+            resolution=self.uv_resolution,
+            lightmap_resolution=self.lightmap,
+        )
+        return params_of(self), uv
+
+    def finish(self, context, fetched: Fetched, path: str):
+        # Everything arrived: only now is anything added to the file (a failure before leaves
+        # no half-built hierarchy behind).
+        for w in fetched.warnings:
+            self.report({"WARNING"}, w)
+        self.report({"INFO"}, materialize(context, fetched, path))
+        return {"FINISHED"}
+
     def execute(self, context):
+        path = os.path.abspath(bpy.path.abspath(self.filepath))
+        if not bpy.app.background and context.window is not None:
+            return self.start_modal(context, path)
+        # Scripts and headless Blender: at once, with the window manager's progress.
         wm = context.window_manager
         wm.progress_begin(0, 100)
         daemon = None
         try:
             daemon = connect(context)
-            path = os.path.abspath(bpy.path.abspath(self.filepath))
-            if not os.path.isfile(path):
-                raise api.DaemonError(f"{path}: no such file")
-            imported = daemon.import_file(path, lambda ph, f: wm.progress_update(int(40 * f)))
-            scene_pb = imported.scene
-            uv = pb.UvOptions(
-                disabled=not self.uvs,
-                resolution=self.uv_resolution,
-                lightmap_resolution=self.lightmap,
+            params, uv = self.tessellation_options()
+            fetched = fetch_scene(
+                daemon, path, params, uv, lambda ph, f: wm.progress_update(int(100 * f))
             )
-            result = daemon.tessellate(
-                scene_pb.scene_id, pb.Selector(all=True), params_of(self), uv
-            )
-            for f in result.failures:
-                self.report({"WARNING"}, f"skipped {f}")
-            scene_pb = daemon.scene(scene_pb.scene_id)
-            # A part that could not be meshed (reported above) has no mesh to fetch.
-            ids = [p.part_id for p in result.parts if p.triangles > 0]
-            datas = fetch_meshes(daemon, scene_pb, ids, wm)
         except (api.DaemonError, OSError, ValueError) as e:
             self.report({"ERROR"}, f"cadmesh: {e}")
             return {"CANCELLED"}
@@ -117,22 +173,67 @@ class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFiel
             wm.progress_end()
             if daemon:
                 daemon.close()
-        # Everything arrived: only now is anything added to the file (a failure above leaves
-        # no half-built hierarchy behind).
-        unit = scene_pb.unit_to_meter or 0.001
-        parts = {p.part_id: p for p in scene_pb.parts}
-        meshes = {}
-        for pid, data in datas.items():
-            me = bpy.data.meshes.new(parts[pid].name or pid)
-            build.fill_mesh(me, data, parts[pid], scene_pb, unit)
-            meshes[pid] = me
-        collection = bpy.data.collections.new(os.path.basename(scene_pb.source_name or path))
-        context.scene.collection.children.link(collection)
-        collection[build.SCENE_PROP] = scene_pb.scene_id
-        build.build_scene(scene_pb, meshes, collection)
-        cached = " (from the daemon's cache)" if imported.cached else ""
-        self.report({"INFO"}, f"imported {len(scene_pb.nodes)} nodes, {len(meshes)} parts{cached}")
-        return {"FINISHED"}
+        return self.finish(context, fetched, path)
+
+    # From the UI: the daemon is asked on a thread, Blender stays responsive, the status bar
+    # shows the phase, and Esc cancels (closing the channel cancels the call on the daemon).
+    def start_modal(self, context, path):
+        try:
+            self._daemon = connect(context)
+        except (api.DaemonError, OSError) as e:
+            self.report({"ERROR"}, f"cadmesh: {e}")
+            return {"CANCELLED"}
+        self._path = path
+        self._state = {"phase": "starting", "fraction": 0.0, "done": False}
+        params, uv = self.tessellation_options()
+
+        def work():
+            try:
+                self._state["result"] = fetch_scene(self._daemon, path, params, uv, self._progress)
+            except (api.DaemonError, OSError, ValueError) as e:
+                self._state["error"] = str(e)
+            self._state["done"] = True
+
+        self._thread = threading.Thread(target=work, daemon=True)
+        self._thread.start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.progress_begin(0, 100)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def _progress(self, phase, fraction):
+        self._state["phase"], self._state["fraction"] = phase, fraction
+
+    def _stop_modal(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+        self._daemon.close()
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self._state["cancelled"] = True
+            self._daemon.close()
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        state = self._state
+        context.window_manager.progress_update(int(100 * state["fraction"]))
+        name = os.path.basename(self._path)
+        context.workspace.status_text_set(
+            f"cadmesh: {name}: {state['phase']} {100 * state['fraction']:.0f} % (Esc cancels)"
+        )
+        if not state["done"]:
+            return {"RUNNING_MODAL"}
+        self._stop_modal(context)
+        if state.get("cancelled"):
+            self.report({"WARNING"}, f"cadmesh: import of {name} cancelled")
+            return {"CANCELLED"}
+        if "error" in state:
+            self.report({"ERROR"}, f"cadmesh: {state['error']}")
+            return {"CANCELLED"}
+        return self.finish(context, state["result"], self._path)
 
 
 TARGETS = [
@@ -181,7 +282,9 @@ class CADMESH_OT_retessellate(bpy.types.Operator, TessellationFields):
             result = daemon.tessellate(scene_id, selector, params)
             scene_pb = daemon.scene(scene_id)
             changed = [p.part_id for p in result.parts if p.triangles > 0]
-            datas = fetch_meshes(daemon, scene_pb, changed, wm)
+            datas = fetch_meshes(
+                daemon, scene_pb, changed, lambda ph, f: wm.progress_update(int(100 * f))
+            )
         except (api.DaemonError, ValueError) as e:
             self.report({"ERROR"}, f"cadmesh: {e}")
             return {"CANCELLED"}

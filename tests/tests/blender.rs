@@ -55,10 +55,12 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
         out.display().to_string(),
     ];
     args.extend(files.iter().map(|f| f.display().to_string()));
+    // Its own HOME: the add-on is installed into this run's Blender configuration only.
+    let home = dir.path().join("home");
     let run = tokio::task::spawn_blocking(move || {
         Command::new("blender")
             .args(&args)
-            .env("HOME", std::env::temp_dir())
+            .env("HOME", &home)
             .output()
             .unwrap()
     })

@@ -1,0 +1,58 @@
+"""Runs inside headless Blender (scripts/bench-blender.sh): imports one scene three ways, each
+in a fresh file, and prints the times and the process's memory.
+
+blender -b --factory-startup -P in_blender_bench.py -- ZIP SERVER STEP GLB FBX
+"""
+
+import resource
+import sys
+import time
+
+import bpy
+import numpy
+
+zip_path, server, step, glb, fbx = sys.argv[sys.argv.index("--") + 1 :]
+# Blender 3.4's glTF importer uses numpy.bool, which Debian's numpy 1.24 dropped.
+if not hasattr(numpy, "bool"):
+    numpy.bool = bool
+
+bpy.ops.preferences.addon_install(filepath=zip_path, overwrite=True)
+bpy.ops.preferences.addon_enable(module="cadmesh_blender")
+bpy.context.preferences.addons["cadmesh_blender"].preferences.server_url = server
+
+
+def rss_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def timed(label, run):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    t0 = time.perf_counter()
+    run()
+    seconds = time.perf_counter() - t0
+    meshes = len(bpy.data.meshes)
+    objects = len(bpy.data.objects)
+    polys = sum(len(m.polygons) for m in bpy.data.meshes)
+    print(
+        f"BENCH {label}: {seconds:.2f} s, {objects} objects, {meshes} meshes, "
+        f"{polys} polygons in the meshes, peak memory so far {rss_mb():.0f} MB"
+    )
+    return seconds
+
+
+# Each importer once to warm Python's imports, then measured.
+cadmesh = timed(
+    "cadmesh add-on (daemon cache warm)", lambda: bpy.ops.import_scene.cadmesh(filepath=step)
+)
+gltf = timed(
+    "Blender glTF importer (.glb from cadmesh convert)",
+    lambda: bpy.ops.import_scene.gltf(filepath=glb),
+)
+fbx_s = timed(
+    "Blender FBX importer (.fbx from cadmesh convert)",
+    lambda: bpy.ops.import_scene.fbx(filepath=fbx),
+)
+print(
+    f"BENCH ratio: add-on / glTF importer {cadmesh / gltf:.2f}, "
+    f"add-on / FBX importer {cadmesh / fbx_s:.2f}"
+)
