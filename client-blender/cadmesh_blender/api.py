@@ -141,3 +141,17 @@ class Daemon:
 
     def stats(self, scene_id: str):
         return self._call(self.stub.GetStats, pb.StatsRequest(scene_id=scene_id))
+
+    def edit_charts(self, scene_id, part_id, merge=None, split=None, reset=False, options=None):
+        """Merges / splits / resets a part's charts (and repacks with `options`); the new
+        charts. A merge that cannot flatten is refused with the daemon's reason."""
+        request = pb.EditChartsRequest(scene_id=scene_id, part_id=part_id)
+        if merge is not None:
+            request.merge.ids.extend(merge)
+        elif split is not None:
+            request.split.ids.extend(split)
+        elif reset:
+            request.reset = True
+        if options is not None:
+            request.options.CopyFrom(options)
+        return self._call(self.stub.EditCharts, request)

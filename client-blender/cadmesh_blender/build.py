@@ -10,6 +10,7 @@ from mathutils import Matrix
 SCENE_PROP = "cadmesh_scene"
 PART_PROP = "cadmesh_part"
 REVISION_PROP = "cadmesh_revision"
+CHART_ATTR = "cadmesh_chart"
 
 
 def _linear(c: float) -> float:
@@ -72,6 +73,10 @@ def fill_mesh(me, data, part_pb, scene_pb, unit: float):
         if uv is not None:
             layer = me.uv_layers.new(name=name)
             layer.data.foreach_set("uv", uv[corners].astype(np.float32).ravel())
+    if data.charts is not None:
+        # Each polygon's UV chart, so that faces selected in Edit Mode name their charts.
+        attr = me.attributes.get(CHART_ATTR) or me.attributes.new(CHART_ATTR, "INT", "FACE")
+        attr.data.foreach_set("value", data.charts.astype(np.int32))
     me.update()
     me.use_auto_smooth = True
     me.normals_split_custom_set_from_vertices(data.normals.astype(np.float32))

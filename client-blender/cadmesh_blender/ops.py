@@ -5,6 +5,7 @@ import os
 import threading
 
 import bpy
+import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 from cadmesh.v1 import cadmesh_pb2 as pb
@@ -311,10 +312,98 @@ class CADMESH_OT_retessellate(bpy.types.Operator, TessellationFields):
         return {"FINISHED"}
 
 
+CHART_EDITS = [
+    ("MERGE", "Merge charts", "The charts of the selected faces become one"),
+    ("SPLIT", "Split chart", "The charts of the selected faces go back to their B-rep faces"),
+    ("RESET", "Reset UVs", "Forget this part's chart edits"),
+    ("REPACK", "Repack", "Pack the charts again at this atlas size and padding"),
+]
+
+
+class CADMESH_OT_edit_charts(bpy.types.Operator):
+    """Edit the UV charts of the active part through cadmeshd (select faces in Edit Mode)"""
+
+    bl_idname = "cadmesh.edit_charts"
+    bl_label = "Edit charts"
+    bl_options = {"REGISTER", "UNDO"}
+
+    edit: EnumProperty(name="Edit", items=CHART_EDITS, default="MERGE")
+    resolution: IntProperty(name="Atlas", default=1024, min=64, max=16384)
+    padding: IntProperty(name="Padding", default=4, min=0, max=64)
+
+    @classmethod
+    def poll(cls, context):
+        o = context.active_object
+        return o is not None and o.type == "MESH" and build.PART_PROP in o
+
+    def execute(self, context):
+        obj = context.active_object
+        me = obj.data
+        was_editing = obj.mode == "EDIT"
+        if was_editing:
+            bpy.ops.object.mode_set(mode="OBJECT")
+        try:
+            return self.run(context, obj, me)
+        finally:
+            if was_editing:
+                bpy.ops.object.mode_set(mode="EDIT")
+
+    def run(self, context, obj, me):
+        attr = me.attributes.get(build.CHART_ATTR)
+        if attr is None:
+            self.report({"ERROR"}, "cadmesh: this part has no UV charts (import it with UVs)")
+            return {"CANCELLED"}
+        charts = np.zeros(len(me.polygons), dtype=np.int32)
+        attr.data.foreach_get("value", charts)
+        chosen = np.zeros(len(me.polygons), dtype=bool)
+        me.polygons.foreach_get("select", chosen)
+        ids = sorted({int(c) for c in charts[chosen]})
+        if self.edit == "MERGE" and len(ids) < 2:
+            self.report({"ERROR"}, "cadmesh: select faces of at least two charts to merge")
+            return {"CANCELLED"}
+        if self.edit == "SPLIT" and not ids:
+            self.report({"ERROR"}, "cadmesh: select faces of the chart to split")
+            return {"CANCELLED"}
+        scene_id, part = obj[build.SCENE_PROP], obj[build.PART_PROP]
+        options = None
+        if self.edit == "REPACK":
+            options = pb.UvOptions(resolution=self.resolution)
+            options.padding.value = self.padding
+        daemon = None
+        try:
+            daemon = connect(context)
+            result = daemon.edit_charts(
+                scene_id,
+                part,
+                merge=ids if self.edit == "MERGE" else None,
+                split=ids if self.edit == "SPLIT" else None,
+                reset=self.edit == "RESET",
+                options=options,
+            )
+            scene_pb = daemon.scene(scene_id)
+            data = daemon.mesh(scene_id, part)
+        except (api.DaemonError, ValueError) as e:
+            # A refused merge changes nothing: the UVs stay as they were.
+            self.report({"ERROR"}, f"cadmesh: {e}")
+            return {"CANCELLED"}
+        finally:
+            if daemon:
+                daemon.close()
+        parts = {p.part_id: p for p in scene_pb.parts}
+        build.fill_mesh(me, data, parts[part], scene_pb, scene_pb.unit_to_meter or 0.001)
+        self.report({"INFO"}, f"{len(result.charts)} charts now")
+        return {"FINISHED"}
+
+
 def menu_import(self, context):
     self.layout.operator(
         IMPORT_SCENE_OT_cadmesh.bl_idname, text="CAD (cadmesh daemon) (.step, .stp, .step.gz)"
     )
 
 
-CLASSES = (CADMESH_OT_test_connection, IMPORT_SCENE_OT_cadmesh, CADMESH_OT_retessellate)
+CLASSES = (
+    CADMESH_OT_test_connection,
+    IMPORT_SCENE_OT_cadmesh,
+    CADMESH_OT_retessellate,
+    CADMESH_OT_edit_charts,
+)

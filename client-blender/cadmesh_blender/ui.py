@@ -65,6 +65,15 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
         ):
             op = col.operator("cadmesh.retessellate", text=text)
             op.target = target
+        layout.label(text="UV charts (select faces in Edit Mode):")
+        col = layout.column(align=True)
+        for edit, text in (
+            ("MERGE", "Merge charts"),
+            ("SPLIT", "Split chart"),
+            ("RESET", "Reset UVs"),
+            ("REPACK", "Repack"),
+        ):
+            col.operator("cadmesh.edit_charts", text=text).edit = edit
 
 
 CLASSES = (CadmeshPreferences, VIEW3D_PT_cadmesh)

@@ -10,6 +10,7 @@ import os
 import sys
 
 import bpy
+import numpy as np
 
 zip_path, server, out_path, *files = sys.argv[sys.argv.index("--") + 1 :]
 bpy.ops.preferences.addon_install(filepath=zip_path, overwrite=True)
@@ -87,6 +88,67 @@ assert bpy.ops.cadmesh.retessellate(
 report["same_type_changed"] = sorted(
     {o["cadmesh_part"] for o in objs if len(o.data.polygons) != polys[o.name]}
 )
+
+
+# Charts: merge two adjacent charts of one part (faces selected as in Edit Mode), then a
+# merge of every chart of a closed solid, which cannot flatten and is refused.
+def chart_state(me):
+    charts = np.zeros(len(me.polygons), dtype=np.int32)
+    me.attributes["cadmesh_chart"].data.foreach_get("value", charts)
+    uvs = np.zeros(len(me.loops) * 2, dtype=np.float32)
+    me.uv_layers["UVMap"].data.foreach_get("uv", uvs)
+    return charts, uvs
+
+
+def select_charts(obj, wanted):
+    charts, _ = chart_state(obj.data)
+    obj.data.polygons.foreach_set("select", np.isin(charts, list(wanted)))
+    bpy.ops.object.select_all(action="DESELECT")
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+
+
+plate = max(objs, key=lambda o: len(o.data.polygons) if o.data.users == 1 else 0)
+me = plate.data
+charts, uvs = chart_state(me)
+co = np.zeros(len(me.vertices) * 3, dtype=np.float32)
+me.vertices.foreach_get("co", co)
+co = np.round(co.reshape(-1, 3), 6)
+loops = np.zeros(len(me.loops), dtype=np.int32)
+me.loops.foreach_get("vertex_index", loops)
+points = {}
+for poly in range(len(me.polygons)):
+    for v in loops[poly * 3 : poly * 3 + 3]:
+        points.setdefault(tuple(co[v]), set()).add(int(charts[poly]))
+pairs = sorted({(a, b) for s in points.values() for a in s for b in s if a < b})
+merged = None
+refusals = []
+for a, b in pairs[:8]:
+    select_charts(plate, {a, b})
+    try:
+        assert bpy.ops.cadmesh.edit_charts(edit="MERGE") == {"FINISHED"}
+        merged = (a, b)
+        break
+    except RuntimeError as e:
+        refusals.append(str(e))
+after_charts, after_uvs = chart_state(plate.data)
+report["charts"] = {
+    "part": plate["cadmesh_part"],
+    "before": len(set(charts.tolist())),
+    "after": len(set(after_charts.tolist())),
+    "merged": merged,
+    "uvs_changed": bool(len(after_uvs) != len(uvs) or np.abs(after_uvs - uvs).max() > 0),
+    "refusals_before_a_merge": refusals,
+}
+select_charts(plate, set(after_charts.tolist()))
+_, kept = chart_state(plate.data)
+try:
+    bpy.ops.cadmesh.edit_charts(edit="MERGE")
+    report["charts"]["merge_all"] = "accepted"
+except RuntimeError as e:
+    report["charts"]["merge_all"] = str(e)
+_, now = chart_state(plate.data)
+report["charts"]["refused_kept_uvs"] = bool(len(now) == len(kept) and np.abs(now - kept).max() == 0)
 
 # Errors are reports (RuntimeError from bpy.ops), and nothing half-built is left.
 junk = os.path.join(os.path.dirname(out_path), "notes.step")

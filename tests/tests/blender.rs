@@ -193,6 +193,23 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
     expected.sort();
     assert_eq!(report["same_type_changed"], serde_json::json!(expected));
 
+    // Charts: one fewer after the merge (as GetCharts says), the UVs changed; merging every
+    // chart of a closed solid is refused with the daemon's reason and the UVs stay.
+    let charts = &report["charts"];
+    assert!(!charts["merged"].is_null(), "some adjacent pair merges: {charts}");
+    assert_eq!(charts["after"].as_u64().unwrap() + 1, charts["before"].as_u64().unwrap(), "{charts}");
+    assert_eq!(charts["uvs_changed"], true, "{charts}");
+    let now = c
+        .get_charts(pb::PartRef {
+            scene_id: bracket["scene_id"].as_str().unwrap().to_owned(),
+            part_id: charts["part"].as_str().unwrap().to_owned(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(now.charts.len() as u64, charts["after"].as_u64().unwrap());
+    assert!(charts["merge_all"].as_str().unwrap().contains("flatten"), "{charts}");
+    assert_eq!(charts["refused_kept_uvs"], true, "{charts}");
     let errors = &report["errors"];
     assert!(
         errors["not_step"].as_str().unwrap().contains("notes.step"),
