@@ -118,6 +118,8 @@ def materialize(context, fetched: Fetched, path: str):
     collection = bpy.data.collections.new(os.path.basename(scene_pb.source_name or path))
     context.scene.collection.children.link(collection)
     collection[build.SCENE_PROP] = scene_pb.scene_id
+    # Whether the daemon had the scene already (no STEP read), for scripts and tests.
+    collection["cadmesh_import_cached"] = fetched.imported.cached
     build.build_scene(scene_pb, meshes, collection)
     cached = " (from the daemon's cache)" if fetched.imported.cached else ""
     return f"imported {len(scene_pb.nodes)} nodes, {len(meshes)} parts{cached}"

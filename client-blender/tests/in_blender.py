@@ -37,8 +37,12 @@ for f in files:
     assert bpy.ops.import_scene.cadmesh(filepath=f) == {"FINISHED"}
     new = [o for o in bpy.data.objects if o not in before]
     meshes = {o.data for o in mesh_objects(new)}
+    collection = next(
+        c for c in bpy.data.collections if c.get("cadmesh_scene") == new[0]["cadmesh_scene"]
+    )
     report["imports"][os.path.basename(f)] = {
         "scene_id": new[0]["cadmesh_scene"],
+        "import_cached": bool(collection["cadmesh_import_cached"]),
         "mesh_objects": len(mesh_objects(new)),
         "empties": sum(1 for o in new if o.type == "EMPTY"),
         "meshes": len(meshes),

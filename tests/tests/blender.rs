@@ -22,23 +22,17 @@ fn build_zip() -> String {
     stdout.lines().last().expect("the zip's path").to_owned()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_addon_imports_retessellates_and_reports_errors() {
-    let test = "the_addon_imports_retessellates_and_reports_errors";
-    if !Path::new("/usr/bin/blender").exists() {
-        assert!(std::env::var_os("CI").is_none(), "Blender is missing on CI");
-        println!("SKIPPED {test}: no /usr/bin/blender");
-        return;
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(&dir.path().join("data"), &[]);
-    let zip = build_zip();
-    let mut files = vec![fixture("bracket_assembly.step")];
-    files.extend(shared(test, "assemblies/as1-oc-214.stp"));
-    // Cyrillic names (cp1251 in the file): UTF-8 in Blender.
-    files.push(fixture("cp1251_named_part.step"));
-    let out = dir.path().join("report.json");
-    let url = daemon.url.clone();
+/// Runs `client-blender/tests/in_blender.py` in headless Blender on `files`; its report.
+async fn run_blender(
+    url: &str,
+    zip: &str,
+    dir: &Path,
+    name: &str,
+    files: &[std::path::PathBuf],
+) -> serde_json::Value {
+    let work = dir.join(name);
+    std::fs::create_dir_all(&work).unwrap();
+    let out = work.join("report.json");
     let mut args: Vec<String> = vec![
         "-b".into(),
         "--factory-startup".into(),
@@ -50,13 +44,13 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
             .display()
             .to_string(),
         "--".into(),
-        zip,
-        url,
+        zip.to_owned(),
+        url.to_owned(),
         out.display().to_string(),
     ];
     args.extend(files.iter().map(|f| f.display().to_string()));
     // Its own HOME: the add-on is installed into this run's Blender configuration only.
-    let home = dir.path().join("home");
+    let home = work.join("home");
     let run = tokio::task::spawn_blocking(move || {
         Command::new("blender")
             .args(&args)
@@ -72,9 +66,39 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
         String::from_utf8_lossy(&run.stderr)
     );
     assert!(run.status.success(), "blender failed:\n{log}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap()
+}
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_addon_imports_retessellates_and_reports_errors() {
+    let test = "the_addon_imports_retessellates_and_reports_errors";
+    if !Path::new("/usr/bin/blender").exists() {
+        assert!(std::env::var_os("CI").is_none(), "Blender is missing on CI");
+        println!("SKIPPED {test}: no /usr/bin/blender");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(&dir.path().join("data"), &[]);
+    let zip = build_zip();
+    let mut files = vec![fixture("bracket_assembly.step")];
+    files.extend(shared(test, "assemblies/as1-oc-214.stp"));
+    // Cyrillic names (cp1251 in the file): UTF-8 in Blender.
+    files.push(fixture("cp1251_named_part.step"));
+    let report = run_blender(&daemon.url, &zip, dir.path(), "first", &files).await;
+    // A second Blender importing the same file: the daemon reads no STEP, same scene.
+    let again = run_blender(&daemon.url, &zip, dir.path(), "second", &files[..1]).await;
+    assert_eq!(
+        again["imports"]["bracket_assembly.step"]["scene_id"],
+        report["imports"]["bracket_assembly.step"]["scene_id"]
+    );
+    assert_eq!(
+        report["imports"]["bracket_assembly.step"]["import_cached"],
+        false
+    );
+    assert_eq!(
+        again["imports"]["bracket_assembly.step"]["import_cached"],
+        true
+    );
     let mut c = daemon.client().await;
     for f in &files {
         let name = f.file_name().unwrap().to_string_lossy().into_owned();
@@ -196,8 +220,15 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
     // Charts: one fewer after the merge (as GetCharts says), the UVs changed; merging every
     // chart of a closed solid is refused with the daemon's reason and the UVs stay.
     let charts = &report["charts"];
-    assert!(!charts["merged"].is_null(), "some adjacent pair merges: {charts}");
-    assert_eq!(charts["after"].as_u64().unwrap() + 1, charts["before"].as_u64().unwrap(), "{charts}");
+    assert!(
+        !charts["merged"].is_null(),
+        "some adjacent pair merges: {charts}"
+    );
+    assert_eq!(
+        charts["after"].as_u64().unwrap() + 1,
+        charts["before"].as_u64().unwrap(),
+        "{charts}"
+    );
     assert_eq!(charts["uvs_changed"], true, "{charts}");
     let now = c
         .get_charts(pb::PartRef {
@@ -207,8 +238,12 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
         .await
         .unwrap()
         .into_inner();
-    assert_eq!(now.charts.len() as u64, charts["after"].as_u64().unwrap());
-    assert!(charts["merge_all"].as_str().unwrap().contains("flatten"), "{charts}");
+    // The second Blender merged once more on the same part: the daemon has its result.
+    assert_eq!(now.charts.len() as u64, again["charts"]["after"].as_u64().unwrap());
+    assert!(
+        charts["merge_all"].as_str().unwrap().contains("flatten"),
+        "{charts}"
+    );
     assert_eq!(charts["refused_kept_uvs"], true, "{charts}");
     let errors = &report["errors"];
     assert!(
