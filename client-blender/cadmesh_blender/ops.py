@@ -3,6 +3,7 @@ re-tessellate parts in place."""
 
 import os
 import threading
+from concurrent.futures import ThreadPoolExecutor, as_completed
 
 import bpy
 import numpy as np
@@ -65,11 +66,14 @@ class CADMESH_OT_test_connection(bpy.types.Operator):
 
 
 def fetch_meshes(daemon, scene_pb, part_ids, on_progress):
-    """part id → MeshData for `part_ids`."""
+    """part id → MeshData for `part_ids`, several at a time (each is one FetchMesh; the
+    channel is shared, and the daemon answers cached meshes without waiting for a worker)."""
     out = {}
-    for k, pid in enumerate(part_ids):
-        out[pid] = daemon.mesh(scene_pb.scene_id, pid)
-        on_progress("meshes", (k + 1) / max(len(part_ids), 1))
+    with ThreadPoolExecutor(max_workers=8) as pool:
+        futures = {pool.submit(daemon.mesh, scene_pb.scene_id, pid): pid for pid in part_ids}
+        for k, f in enumerate(as_completed(futures)):
+            out[futures[f]] = f.result()
+            on_progress("meshes", (k + 1) / max(len(part_ids), 1))
     return out
 
 
