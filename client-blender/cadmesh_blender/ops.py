@@ -318,6 +318,54 @@ class CADMESH_OT_retessellate(bpy.types.Operator, TessellationFields):
         return {"FINISHED"}
 
 
+class CADMESH_OT_sync(bpy.types.Operator):
+    """Pull the parts other clients (the CLI, another Blender, the browser editor) changed
+    since this file got them: only meshes whose revision on the daemon differs are fetched"""
+
+    bl_idname = "cadmesh.sync"
+    bl_label = "Sync with cadmeshd"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        here = {}
+        for me in bpy.data.meshes:
+            users = [o for o in bpy.data.objects if o.data == me and build.SCENE_PROP in o]
+            if users and build.PART_PROP in me:
+                here.setdefault(users[0][build.SCENE_PROP], []).append(me)
+        if not here:
+            self.report({"INFO"}, "cadmesh: nothing imported through cadmesh in this file")
+            return {"CANCELLED"}
+        daemon = None
+        updated = 0
+        try:
+            daemon = connect(context)
+            for scene_id, meshes in here.items():
+                scene_pb = daemon.scene(scene_id)
+                parts = {p.part_id: p for p in scene_pb.parts}
+                stale = [
+                    me
+                    for me in meshes
+                    if me[build.PART_PROP] in parts
+                    and parts[me[build.PART_PROP]].revision != me.get(build.REVISION_PROP)
+                ]
+                datas = fetch_meshes(
+                    daemon, scene_pb, sorted({me[build.PART_PROP] for me in stale}), lambda *_: None
+                )
+                unit = scene_pb.unit_to_meter or 0.001
+                for me in stale:
+                    pid = me[build.PART_PROP]
+                    build.fill_mesh(me, datas[pid], parts[pid], scene_pb, unit)
+                    updated += 1
+        except (api.DaemonError, ValueError) as e:
+            self.report({"ERROR"}, f"cadmesh: {e}")
+            return {"CANCELLED"}
+        finally:
+            if daemon:
+                daemon.close()
+        self.report({"INFO"}, f"cadmesh: {updated} mesh(es) brought up to date")
+        return {"FINISHED"}
+
+
 CHART_EDITS = [
     ("MERGE", "Merge charts", "The charts of the selected faces become one"),
     ("SPLIT", "Split chart", "The charts of the selected faces go back to their B-rep faces"),
@@ -412,4 +460,5 @@ CLASSES = (
     IMPORT_SCENE_OT_cadmesh,
     CADMESH_OT_retessellate,
     CADMESH_OT_edit_charts,
+    CADMESH_OT_sync,
 )

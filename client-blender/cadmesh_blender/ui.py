@@ -65,6 +65,7 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
         ):
             op = col.operator("cadmesh.retessellate", text=text)
             op.target = target
+        layout.operator("cadmesh.sync", text="Sync (others' changes)")
         layout.label(text="UV charts (select faces in Edit Mode):")
         col = layout.column(align=True)
         for edit, text in (

@@ -154,6 +154,29 @@ except RuntimeError as e:
 _, now = chart_state(plate.data)
 report["charts"]["refused_kept_uvs"] = bool(len(now) == len(kept) and np.abs(now - kept).max() == 0)
 
+# Another client re-tessellates a part (here through the add-on's own API module, as the CLI
+# would): Sync pulls exactly that mesh.
+from cadmesh.v1 import cadmesh_pb2 as cm_pb  # noqa: E402
+
+from cadmesh_blender import api as cm_api  # noqa: E402
+
+other = cm_api.Daemon(server)
+victim = min(objs, key=lambda o: len(o.data.polygons))
+before_sync = {o.data.name: len(o.data.polygons) for o in objs}
+other.tessellate(
+    first["scene_id"],
+    cm_pb.Selector(parts=cm_pb.PartIds(ids=[victim["cadmesh_part"]])),
+    cm_pb.TessellationParams(relative=0.0002, angular_tolerance=5),
+)
+other.close()
+assert bpy.ops.cadmesh.sync() == {"FINISHED"}
+report["sync"] = {
+    "part": victim["cadmesh_part"],
+    "changed": sorted(
+        {o["cadmesh_part"] for o in objs if len(o.data.polygons) != before_sync[o.data.name]}
+    ),
+}
+
 # Errors are reports (RuntimeError from bpy.ops), and nothing half-built is left.
 junk = os.path.join(os.path.dirname(out_path), "notes.step")
 with open(junk, "w") as f:

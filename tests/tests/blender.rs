@@ -245,6 +245,9 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
         "{charts}"
     );
     assert_eq!(charts["refused_kept_uvs"], true, "{charts}");
+    // Sync after another client's change pulls that part's mesh and no other.
+    let sync = &report["sync"];
+    assert_eq!(sync["changed"], serde_json::json!([sync["part"]]), "{sync}");
     let errors = &report["errors"];
     assert!(
         errors["not_step"].as_str().unwrap().contains("notes.step"),
