@@ -135,7 +135,21 @@ async function benchOne(browser, file) {
       console.log(
         `  one-part update, apply -> drawn: median ${median(updates).toFixed(0)} ms, max ${Math.max(...updates).toFixed(0)} ms (${updates.length} edits)`,
       );
-    else console.log("  one-part update: no part visible to click");
+    else {
+      const why = await page.evaluate(() => {
+        const e = window.cadmesh;
+        const p = e.probe();
+        let onscreen = 0;
+        let hits = 0;
+        for (let n = 0; n < p.nodes; n++) {
+          const pt = e.screenPointOf(n);
+          if (pt) onscreen++;
+          if (pt && e.pickAt(pt.x, pt.y)) hits++;
+        }
+        return { nodes: p.nodes, ready: p.ready, onscreen, hits, camera: p.camera };
+      });
+      console.log(`  one-part update: no part visible to click (${JSON.stringify(why)})`);
+    }
     console.log(
       `  orbit, 1400x900, SwiftShader (CPU): median ${median(frames).toFixed(1)} ms/frame, p95 ${p95(frames).toFixed(1)} ms (${(1000 / median(frames)).toFixed(0)} fps)`,
     );

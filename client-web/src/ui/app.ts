@@ -1102,6 +1102,7 @@ export class Editor {
 
   /** Client coordinates of world point `p`, or null when it is off the canvas or behind. */
   private onCanvas(p: THREE.Vector3): { x: number; y: number } | null {
+    this.viewer.camera.updateMatrixWorld();
     const q = p.clone().project(this.viewer.camera);
     if (Math.abs(q.x) > 0.98 || Math.abs(q.y) > 0.98 || q.z > 1 || q.z < -1) return null;
     const r = byId("canvas").getBoundingClientRect();

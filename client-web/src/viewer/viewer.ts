@@ -115,6 +115,8 @@ export class Viewer {
       ((x - r.left) / r.width) * 2 - 1,
       -((y - r.top) / r.height) * 2 + 1,
     );
+    // The camera may have moved since the last frame (a fit, a focus): use where it is now.
+    this.camera.updateMatrixWorld();
     this.raycaster.setFromCamera(ndc, this.camera);
     return this.assembly.pick(this.raycaster);
   }
