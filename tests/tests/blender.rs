@@ -239,7 +239,10 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
         .unwrap()
         .into_inner();
     // The second Blender merged once more on the same part: the daemon has its result.
-    assert_eq!(now.charts.len() as u64, again["charts"]["after"].as_u64().unwrap());
+    assert_eq!(
+        now.charts.len() as u64,
+        again["charts"]["after"].as_u64().unwrap()
+    );
     assert!(
         charts["merge_all"].as_str().unwrap().contains("flatten"),
         "{charts}"

@@ -324,6 +324,11 @@ async fn bad_files_fail_with_their_reason_cancel_works_and_bad_requests_get_code
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::NotFound, "{e:?}");
+    let e = c
+        .cancel_job(pb::JobRef { job_id: "*".into() })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound, "not a wildcard: {e:?}");
     // A daemon without --nats says which flag it needs.
     let plain = Daemon::start(&root.join("plain"), &[]);
     let mut p = plain.client().await;

@@ -110,7 +110,16 @@ pub async fn submit(farm: &Farm, jobs: Vec<pb::Job>) -> Result<pb::SubmitJobResp
     Ok(pb::SubmitJobResponse { jobs })
 }
 
+/// Job ids are hex digits (so never a key-value wildcard or a path).
+fn checked(id: &str) -> Result<&str, Status> {
+    if id.is_empty() || id.len() > 64 || !id.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(status::not_found(format!("job_id: no job {id:?}")));
+    }
+    Ok(id)
+}
+
 pub async fn get(farm: &Farm, id: &str) -> Result<pb::Job, Status> {
+    let id = checked(id)?;
     farm.get(id)
         .await
         .map_err(unavailable)?
@@ -133,6 +142,7 @@ pub async fn list(farm: &Farm, states: &[i32]) -> Result<pb::ListJobsResponse, S
 /// Cancels job `id`: a queued job is cancelled at once (its queue message is dropped when a
 /// node receives it), a running one is asked to stop. Finished jobs stay as they are.
 pub async fn cancel(farm: &Farm, id: &str) -> Result<pb::Job, Status> {
+    let id = checked(id)?;
     let job = farm
         .update(id, |j| {
             if farm::finished(j.state) || j.cancel_requested {
