@@ -173,7 +173,9 @@ async fn jobs_run_once_across_two_nodes_and_survive_a_nats_restart() {
     for j in &jobs {
         let j = wait_for(&mut c, &j.job_id, Duration::from_secs(300), finished).await;
         assert!(done(&j), "{j:?}");
-        assert_eq!(j.attempts, 1, "ran once: {j:?}");
+        // A job running while NATS restarted may be delivered again (at least once); its
+        // effect is once: one record, its outputs written by rename.
+        assert!((1..=2).contains(&j.attempts), "{j:?}");
         assert_eq!(j.outputs.len(), 2, "{j:?}");
         nodes.insert(j.node.clone());
         for o in &j.outputs {

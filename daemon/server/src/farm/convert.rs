@@ -87,8 +87,10 @@ fn io_failure(path: &Path, e: std::io::Error) -> Failed {
     }
 }
 
-/// Removes what other nodes left of `final_path` (a node killed while writing it): the
-/// output is in place now, so no partial file of it stays.
+/// Removes what dead nodes left of `final_path` (a node killed while writing it): the output
+/// is in place now. Only partial files untouched for longer than the ack wait: a younger one
+/// may be another node's, running the same job after a redelivery, which must be allowed to
+/// finish (its rename then lands the same content).
 fn remove_stale_partials(dir: &Path, final_path: &Path) {
     let Some(name) = final_path
         .file_name()
@@ -99,7 +101,13 @@ fn remove_stale_partials(dir: &Path, final_path: &Path) {
     let prefix = format!(".{name}.partial-");
     if let Ok(entries) = std::fs::read_dir(dir) {
         for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&prefix) {
+            let stale = e
+                .metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age > super::ACK_WAIT);
+            if stale && e.file_name().to_string_lossy().starts_with(&prefix) {
                 let _ = std::fs::remove_file(e.path());
             }
         }

@@ -188,6 +188,9 @@ async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Me
                     }
                     let (phase, fraction) = shown.lock().map(|s| s.clone()).unwrap_or_default();
                     let now_record = farm.update(&id, |j| {
+                        if finished(j.state) {
+                            return false;
+                        }
                         j.phase = phase.clone();
                         j.fraction = fraction;
                         true
@@ -229,6 +232,9 @@ async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Me
             }
             Err(f) if f.cancelled => {
                 settle(farm, &id, |j| {
+                    if finished(j.state) {
+                        return false;
+                    }
                     j.state = pb::JobState::Cancelled as i32;
                     j.error = "cancelled while running".to_owned();
                     j.finished_at = now();
@@ -240,6 +246,9 @@ async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Me
             Err(f) if f.retry && delivered < MAX_ATTEMPTS => {
                 tracing::warn!("attempt {delivered} failed, will retry: {}", f.message);
                 settle(farm, &id, |j| {
+                    if finished(j.state) {
+                        return false;
+                    }
                     j.state = pb::JobState::Queued as i32;
                     j.error = f.message.clone();
                     true
@@ -250,6 +259,9 @@ async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Me
             Err(f) => {
                 tracing::warn!("failed: {}", f.message);
                 settle(farm, &id, |j| {
+                    if finished(j.state) {
+                        return false;
+                    }
                     j.state = pb::JobState::Failed as i32;
                     j.error = if f.retry {
                         format!("gave up after {delivered} attempts: {}", f.message)
