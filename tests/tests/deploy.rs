@@ -98,10 +98,11 @@ fn systemd_units_verify() {
             .arg(&copy)
             .output()
             .unwrap();
+        // What it finds wrong with a unit names the unit (notes about the host do not).
+        let said = String::from_utf8_lossy(&out.stderr);
         assert!(
-            out.status.success() && out.stderr.is_empty(),
-            "{unit}: {}",
-            String::from_utf8_lossy(&out.stderr)
+            out.status.success() && !said.contains(unit),
+            "{unit}: {said}"
         );
     }
     // The check can fail: a key cadmeshd does not know is refused, naming the file.
