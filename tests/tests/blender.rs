@@ -266,3 +266,71 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
     assert_eq!(report["objects_unchanged_by_errors"], true);
     daemon.stop();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_daemon_killed_mid_import_leaves_a_report_and_nothing_half_built() {
+    let test = "a_daemon_killed_mid_import_leaves_a_report_and_nothing_half_built";
+    if !Path::new("/usr/bin/blender").exists() {
+        assert!(std::env::var_os("CI").is_none(), "Blender is missing on CI");
+        println!("SKIPPED {test}: no /usr/bin/blender");
+        return;
+    }
+    // A file whose import and meshing take seconds, so the kill lands in the middle.
+    let Some(big) = shared(test, "large/plant-215.step.gz") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(&dir.path().join("data"), &[]);
+    let zip = build_zip();
+    let out = dir.path().join("interrupted.json");
+    let args = vec![
+        "-b".to_owned(),
+        "--factory-startup".into(),
+        "--python-exit-code".into(),
+        "1".into(),
+        "-P".into(),
+        workspace()
+            .join("client-blender/tests/in_blender_interrupted.py")
+            .display()
+            .to_string(),
+        "--".into(),
+        zip,
+        daemon.url.clone(),
+        out.display().to_string(),
+        big.display().to_string(),
+    ];
+    let home = dir.path().join("home");
+    let blender = Command::new("blender")
+        .args(&args)
+        .env("HOME", &home)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Once the add-on has started the import, the daemon dies.
+    let started = out.with_extension("json.started");
+    let t0 = std::time::Instant::now();
+    while !started.exists() {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(60),
+            "Blender never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    daemon.kill();
+    let status = tokio::task::spawn_blocking(move || {
+        let mut b = blender;
+        b.wait().unwrap()
+    })
+    .await
+    .unwrap();
+    assert!(status.success(), "blender exited with {status}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let error = report["error"]
+        .as_str()
+        .expect("the import reported an error");
+    assert!(error.contains("cadmesh"), "{error}");
+    assert_eq!(report["unchanged"], true, "nothing half-built: {report}");
+}
