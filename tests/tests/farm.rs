@@ -374,3 +374,35 @@ async fn a_running_job_stops_when_cancelled() {
     assert!(partials(&out).is_empty(), "{:?}", partials(&out));
     drop(b);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_node_takes_the_scene_another_node_imported() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let inputs = stage(&root, &[fixture("bracket_assembly.step")]);
+    let front = api(&root, &nats);
+    let mut c = front.client().await;
+    // Node B reads the STEP file and shares what it imported.
+    let b = node(&root, "B", &nats, "1");
+    let first = submit(&mut c, &inputs, &out, Some(0.002)).await.unwrap();
+    let first = wait_for(&mut c, &first[0].job_id, Duration::from_secs(60), finished).await;
+    assert!(done(&first), "{first:?}");
+    assert!(!first.import_cached && !first.scene_from_farm, "{first:?}");
+    b.stop();
+    // Node C, with an empty cache of its own, gets the same file at another tolerance.
+    let c_node = node(&root, "C", &nats, "1");
+    let second = submit(&mut c, &inputs, &out, Some(0.001)).await.unwrap();
+    let second = wait_for(&mut c, &second[0].job_id, Duration::from_secs(60), finished).await;
+    assert!(done(&second), "{second:?}");
+    assert_eq!(second.node, "C");
+    assert!(second.scene_from_farm, "no STEP read on C: {second:?}");
+    assert!(second.import_cached, "{second:?}");
+    assert!(
+        second.triangles > first.triangles,
+        "finer: {second:?} vs {first:?}"
+    );
+    drop(c_node);
+}

@@ -6,6 +6,9 @@ use cadmesh_engine::engine::Engine;
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
+use cadmesh_engine::scene::{BrepKey, Scene};
+use cadmesh_engine::source::StepSource;
+use cadmesh_engine::store::records;
 use cadmesh_engine::uv::UvChange;
 use cadmesh_engine::Error;
 use cadmesh_proto::convert;
@@ -21,6 +24,8 @@ pub struct Converted {
     pub triangles: u64,
     pub seconds: f64,
     pub import_cached: bool,
+    /// The scene came from another node through the object store (no STEP read here).
+    pub pulled: bool,
 }
 
 /// A failed conversion: the message (naming the file, and the part when one is to blame),
@@ -114,18 +119,97 @@ fn remove_stale_partials(dir: &Path, final_path: &Path) {
     }
 }
 
+/// How a conversion reaches the scenes other nodes shared (blocking calls into the farm).
+pub trait SceneShare {
+    fn fetch(&self, id: &str) -> Option<Vec<u8>>;
+    fn publish(&self, id: &str, bundle: Vec<u8>);
+}
+
+/// A scene and its B-reps as one object: `u32` scene record length, the record, `u32` B-rep
+/// count, then per B-rep its 32-byte key, `u64` length and bytes (little-endian).
+fn bundle(engine: &Engine, scene: &Scene) -> Result<Vec<u8>, String> {
+    let record = records::encode_scene(scene);
+    let mut out = Vec::new();
+    out.extend((record.len() as u32).to_le_bytes());
+    out.extend(&record);
+    let mut keys: Vec<BrepKey> = scene.prototypes.iter().map(|p| p.brep).collect();
+    keys.sort_by_key(|k| k.0);
+    keys.dedup();
+    out.extend((keys.len() as u32).to_le_bytes());
+    for key in keys {
+        let bytes = engine
+            .store()
+            .brep(&key)
+            .map_err(|e| e.to_string())?
+            .ok_or("a B-rep of the scene is not in the cache")?;
+        out.extend(key.0);
+        out.extend((bytes.len() as u64).to_le_bytes());
+        out.extend(bytes);
+    }
+    Ok(out)
+}
+
+/// The scene and B-reps of a bundle; None when it is not one.
+fn unbundle(b: &[u8]) -> Option<(Scene, Vec<(BrepKey, Vec<u8>)>)> {
+    let mut at = 0usize;
+    let mut take = |n: usize| -> Option<&[u8]> {
+        let s = b.get(at..at.checked_add(n)?)?;
+        at += n;
+        Some(s)
+    };
+    let len = u32::from_le_bytes(take(4)?.try_into().ok()?) as usize;
+    let scene = records::decode_scene(take(len)?).ok()?;
+    let count = u32::from_le_bytes(take(4)?.try_into().ok()?) as usize;
+    let mut breps = Vec::with_capacity(count.min(1 << 16));
+    for _ in 0..count {
+        let key = BrepKey(take(32)?.try_into().ok()?);
+        let n = u64::from_le_bytes(take(8)?.try_into().ok()?) as usize;
+        breps.push((key, take(n)?.to_vec()));
+    }
+    Some((scene, breps))
+}
+
 /// Runs `job` on `engine`; `node` names the temporary files (two nodes never share one).
 pub fn run(
     engine: &Engine,
     job: &pb::Job,
     node: &str,
     progress: &Progress,
+    share: &dyn SceneShare,
 ) -> Result<Converted, Failed> {
     let started = Instant::now();
     let input = Path::new(&job.input);
+    let source = StepSource::read(input).map_err(|e| Failed::of(&job.input, e.into()))?;
+    let options = ImportOptions::default();
+    let id = options.scene_id(&source.hash);
+    // Another node may have imported this content: take its scene and B-reps rather than
+    // read the STEP file again.
+    let mut pulled = false;
+    let local = engine
+        .store()
+        .scene(&id)
+        .map_err(|e| Failed::of(&job.input, e.into()))?;
+    if local.is_none() {
+        if let Some((scene, breps)) = share.fetch(&id.0).and_then(|b| unbundle(&b)) {
+            if scene.id == id {
+                engine
+                    .store()
+                    .put_scene(&scene, &breps)
+                    .map_err(|e| Failed::of(&job.input, e.into()))?;
+                pulled = true;
+            }
+        }
+    }
     let imported = engine
-        .import_file(input, &ImportOptions::default(), progress)
+        .import_source(source, &options, progress)
         .map_err(|e| Failed::of(&job.input, e))?;
+    if !imported.cached {
+        // Read here first: share it (best effort; a failure only costs others a re-read).
+        match bundle(engine, &imported.scene) {
+            Ok(b) => share.publish(&imported.scene.id.0, b),
+            Err(e) => tracing::warn!("sharing scene {}: {e}", imported.scene.id),
+        }
+    }
     let mut scene = imported.scene;
     let params = match &job.params {
         Some(p) => Some(convert::params_from_pb(Some(p)).map_err(|e| Failed {
@@ -198,5 +282,6 @@ pub fn run(
         triangles: counts.triangles,
         seconds: started.elapsed().as_secs_f64(),
         import_cached: imported.cached,
+        pulled,
     })
 }

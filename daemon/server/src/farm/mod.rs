@@ -17,7 +17,7 @@
 pub mod convert;
 pub mod node;
 
-use async_nats::jetstream::{self, consumer, kv, stream};
+use async_nats::jetstream::{self, consumer, kv, object_store, stream};
 use cadmesh_proto::v1 as pb;
 use futures_util::StreamExt;
 use prost::Message;
@@ -29,6 +29,8 @@ pub const STREAM: &str = "CADMESH_JOBS";
 pub const SUBJECT: &str = "cadmesh.jobs";
 /// The bucket of job records.
 pub const BUCKET: &str = "cadmesh-jobs";
+/// The object store where nodes share imported scenes (the scene record and its B-reps).
+pub const SCENES: &str = "cadmesh-scenes";
 /// The consumer every node pulls from.
 pub const CONSUMER: &str = "cadmesh-farm";
 /// Deliveries of one job before it is given up as failed (a file that crashes or hangs the
@@ -55,6 +57,7 @@ fn nats_error(what: impl Into<String>) -> impl FnOnce(String) -> FarmError {
 pub struct Farm {
     js: jetstream::Context,
     records: kv::Store,
+    scenes: object_store::ObjectStore,
 }
 
 impl Farm {
@@ -97,7 +100,23 @@ impl Farm {
             .get_key_value(BUCKET)
             .await
             .map_err(|e| nats_error(format!("opening bucket {BUCKET}"))(e.to_string()))?;
-        let farm = Farm { js, records };
+        let scenes = match js.get_object_store(SCENES).await {
+            Ok(store) => store,
+            Err(_) => {
+                js.create_object_store(object_store::Config {
+                    bucket: SCENES.to_owned(),
+                    storage: stream::StorageType::File,
+                    ..Default::default()
+                })
+                .await
+                .map_err(|e| nats_error(format!("creating object store {SCENES}"))(e.to_string()))?
+            }
+        };
+        let farm = Farm {
+            js,
+            records,
+            scenes,
+        };
         farm.consumer().await?;
         Ok(farm)
     }
@@ -212,6 +231,26 @@ impl Farm {
             let entry = entry.ok()?;
             pb::Job::decode(entry.value.as_ref()).ok()
         }))
+    }
+}
+
+impl Farm {
+    /// Publishes an imported scene (its bundle, see `convert.rs`) under its content address.
+    pub async fn share_scene(&self, id: &str, bundle: Vec<u8>) -> Result<(), FarmError> {
+        self.scenes
+            .put(format!("scene-{id}").as_str(), &mut bundle.as_slice())
+            .await
+            .map_err(|e| nats_error(format!("sharing scene {id}"))(e.to_string()))?;
+        Ok(())
+    }
+
+    /// The bundle another node shared for scene `id`, if any.
+    pub async fn shared_scene(&self, id: &str) -> Option<Vec<u8>> {
+        use tokio::io::AsyncReadExt;
+        let mut object = self.scenes.get(format!("scene-{id}")).await.ok()?;
+        let mut bytes = Vec::new();
+        object.read_to_end(&mut bytes).await.ok()?;
+        Some(bytes)
     }
 }
 

@@ -59,6 +59,24 @@ async fn next_message(farm: &Farm) -> Result<Option<jetstream::Message>, String>
     }
 }
 
+/// The farm's object store as the blocking conversion sees it.
+struct Share {
+    farm: Farm,
+    runtime: tokio::runtime::Handle,
+}
+
+impl convert::SceneShare for Share {
+    fn fetch(&self, id: &str) -> Option<Vec<u8>> {
+        self.runtime.block_on(self.farm.shared_scene(id))
+    }
+
+    fn publish(&self, id: &str, bundle: Vec<u8>) {
+        if let Err(e) = self.runtime.block_on(self.farm.share_scene(id, bundle)) {
+            tracing::warn!("{e}");
+        }
+    }
+}
+
 /// Acknowledges `message`, logging (not failing) when NATS is gone: the job's record is what
 /// counts, and a redelivery of a finished job is skipped.
 async fn ack(message: &jetstream::Message, kind: AckKind) {
@@ -173,7 +191,13 @@ async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Me
                 node.to_owned(),
                 progress.clone(),
             );
-            tokio::task::spawn_blocking(move || convert::run(&engine, &job, &node, &progress))
+            let share = Share {
+                farm: farm.clone(),
+                runtime: tokio::runtime::Handle::current(),
+            };
+            tokio::task::spawn_blocking(move || {
+                convert::run(&engine, &job, &node, &progress, &share)
+            })
         };
         tokio::pin!(work);
         let mut beat = tokio::time::interval(BEAT);
@@ -220,6 +244,7 @@ async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Me
                     j.triangles = done.triangles;
                     j.seconds = done.seconds;
                     j.import_cached = done.import_cached;
+                    j.scene_from_farm = done.pulled;
                     j.phase = "done".to_owned();
                     j.fraction = 1.0;
                     j.error.clear();
