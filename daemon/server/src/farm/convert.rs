@@ -149,8 +149,11 @@ fn bundle(engine: &Engine, scene: &Scene) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
+/// A scene and the B-reps it refers to.
+type SceneWithBreps = (Scene, Vec<(BrepKey, Vec<u8>)>);
+
 /// The scene and B-reps of a bundle; None when it is not one.
-fn unbundle(b: &[u8]) -> Option<(Scene, Vec<(BrepKey, Vec<u8>)>)> {
+fn unbundle(b: &[u8]) -> Option<SceneWithBreps> {
     let mut at = 0usize;
     let mut take = |n: usize| -> Option<&[u8]> {
         let s = b.get(at..at.checked_add(n)?)?;
