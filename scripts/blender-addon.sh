@@ -7,9 +7,11 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
 cd "$here/.."
-stage="$CARGO_TARGET_DIR/blender-addon"
-rm -rf "$stage"
-mkdir -p "$stage"
+# A staging directory of its own and a rename at the end: two builds at once (parallel tests)
+# never see each other's half-written files.
+mkdir -p "$CARGO_TARGET_DIR"
+stage="$(mktemp -d "$CARGO_TARGET_DIR/blender-addon.XXXXXX")"
+trap 'rm -rf "$stage"' EXIT
 cp -r client-blender/cadmesh_blender "$stage/"
 find "$stage" -name __pycache__ -prune -exec rm -rf {} +
 mkdir -p "$stage/cadmesh_blender/gen"
@@ -17,10 +19,10 @@ mkdir -p "$stage/cadmesh_blender/gen"
   --python_out="$stage/cadmesh_blender/gen" --grpc_python_out="$stage/cadmesh_blender/gen" \
   proto/cadmesh/v1/cadmesh.proto
 zip="$CARGO_TARGET_DIR/cadmesh-blender.zip"
-rm -f "$zip"
 (cd "$stage" && /usr/bin/python3 -c 'import sys, zipfile, pathlib
 with zipfile.ZipFile(sys.argv[1], "w", zipfile.ZIP_DEFLATED) as z:
     for p in sorted(pathlib.Path("cadmesh_blender").rglob("*")):
         if p.is_file():
-            z.write(p)' "$zip")
+            z.write(p)' "$stage/cadmesh-blender.zip")
+mv -f "$stage/cadmesh-blender.zip" "$zip"
 echo "$zip"
