@@ -20,21 +20,25 @@ const GENERATED: [&str; 4] = [
 ];
 
 fn node(dir: &Path, name: &str, nats: &Nats, workers: &str) -> Daemon {
+    node_with(dir, name, nats, workers, &[])
+}
+
+fn node_with(dir: &Path, name: &str, nats: &Nats, workers: &str, extra: &[&str]) -> Daemon {
     let allow = dir.display().to_string();
-    Daemon::start(
-        &dir.join(name),
-        &[
-            "--nats",
-            &nats.url(),
-            "--farm",
-            "--node-name",
-            name,
-            "--workers",
-            workers,
-            "--allow-dir",
-            &allow,
-        ],
-    )
+    let url = nats.url();
+    let mut args = vec![
+        "--nats",
+        url.as_str(),
+        "--farm",
+        "--node-name",
+        name,
+        "--workers",
+        workers,
+        "--allow-dir",
+        allow.as_str(),
+    ];
+    args.extend_from_slice(extra);
+    Daemon::start(&dir.join(name), &args)
 }
 
 fn api(dir: &Path, nats: &Nats) -> Daemon {
@@ -405,4 +409,40 @@ async fn a_node_takes_the_scene_another_node_imported() {
         "finer: {second:?} vs {first:?}"
     );
     drop(c_node);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_file_that_overruns_every_time_fails_after_the_attempt_limit() {
+    let test = "a_file_that_overruns_every_time_fails_after_the_attempt_limit";
+    let Some(slow) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let inputs = stage(&root, &[slow, fixture("bracket_assembly.step")]);
+    let front = api(&root, &nats);
+    let mut c = front.client().await;
+    // Nodes whose import budget the big file overruns on every attempt (as a file that hangs
+    // the kernel would), while the small one fits.
+    let b = node_with(&root, "B", &nats, "1", &["--import-time-budget", "0.6"]);
+    let c_node = node_with(&root, "C", &nats, "1", &["--import-time-budget", "0.6"]);
+    let jobs = submit(&mut c, &inputs, &out, None).await.unwrap();
+    let poison = wait_for(&mut c, &jobs[0].job_id, Duration::from_secs(120), finished).await;
+    assert_eq!(poison.state, pb::JobState::Failed as i32, "{poison:?}");
+    assert_eq!(poison.attempts, 3, "{poison:?}");
+    assert!(
+        poison.error.contains("gave up after 3 attempts"),
+        "{poison:?}"
+    );
+    assert!(
+        poison.error.contains("trj6_pm4-ec-203.stp"),
+        "names the file: {poison:?}"
+    );
+    let fine = wait_for(&mut c, &jobs[1].job_id, Duration::from_secs(60), finished).await;
+    assert!(done(&fine), "the other job is not held up: {fine:?}");
+    assert!(partials(&out).is_empty());
+    drop((b, c_node));
 }
