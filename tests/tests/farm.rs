@@ -419,7 +419,9 @@ async fn a_node_takes_the_scene_another_node_imported() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_file_that_overruns_every_time_fails_after_the_attempt_limit() {
     let test = "a_file_that_overruns_every_time_fails_after_the_attempt_limit";
-    let Some(slow) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
+    // plant-215's import takes seconds, the bracket's a tenth of one: a budget between them
+    // with room on both sides, also on a loaded machine.
+    let Some(slow) = shared(test, "large/plant-215.step.gz") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -432,8 +434,8 @@ async fn a_file_that_overruns_every_time_fails_after_the_attempt_limit() {
     let mut c = front.client().await;
     // Nodes whose import budget the big file overruns on every attempt (as a file that hangs
     // the kernel would), while the small one fits.
-    let b = node_with(&root, "B", &nats, "1", &["--import-time-budget", "0.6"]);
-    let c_node = node_with(&root, "C", &nats, "1", &["--import-time-budget", "0.6"]);
+    let b = node_with(&root, "B", &nats, "1", &["--import-time-budget", "1.5"]);
+    let c_node = node_with(&root, "C", &nats, "1", &["--import-time-budget", "1.5"]);
     let jobs = submit(&mut c, &inputs, &out, None).await.unwrap();
     let poison = wait_for(&mut c, &jobs[0].job_id, Duration::from_secs(120), finished).await;
     assert_eq!(poison.state, pb::JobState::Failed as i32, "{poison:?}");
@@ -443,7 +445,7 @@ async fn a_file_that_overruns_every_time_fails_after_the_attempt_limit() {
         "{poison:?}"
     );
     assert!(
-        poison.error.contains("trj6_pm4-ec-203.stp"),
+        poison.error.contains("plant-215.step.gz"),
         "names the file: {poison:?}"
     );
     let fine = wait_for(&mut c, &jobs[1].job_id, Duration::from_secs(60), finished).await;
