@@ -56,6 +56,11 @@ for f in files:
                 "polygons": len(me.polygons),
                 "users": sum(1 for o in new if o.data == me),
                 "bbox": local_bbox(me),
+                "slots": [m.name if m else None for m in me.materials],
+                "polygons_per_slot": np.bincount(
+                    np.array([p.material_index for p in me.polygons], dtype=np.int64),
+                    minlength=len(me.materials),
+                ).tolist(),
             }
             for me in meshes
         },

@@ -180,6 +180,44 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
     }
     let bracket = &report["imports"]["bracket_assembly.step"];
     assert!(!bracket["materials"].as_array().unwrap().is_empty());
+    // Face colours: a part whose B-rep has coloured faces gets a slot per colour, and the
+    // polygons of those faces use it (fixtures/README.md: the bearing block's red face).
+    let scene = c
+        .get_scene(pb::SceneRef {
+            scene_id: bracket["scene_id"].as_str().unwrap().to_owned(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let coloured: Vec<_> = scene
+        .parts
+        .iter()
+        .filter(|p| p.material >= 0)
+        .filter(|p| p.face_materials.iter().any(|&m| m >= 0 && m != p.material))
+        .collect();
+    assert!(
+        !coloured.is_empty(),
+        "the bracket has a part with face colours"
+    );
+    for p in coloured {
+        let mine = &bracket["parts"][&p.part_id];
+        let per_slot = mine["polygons_per_slot"].as_array().unwrap();
+        assert!(per_slot.len() >= 2, "{}: {mine}", p.name);
+        assert!(
+            per_slot[0].as_u64().unwrap() > 0 && per_slot[1].as_u64().unwrap() > 0,
+            "{}: {mine}",
+            p.name
+        );
+        let base = &scene.materials[p.material as usize].name;
+        assert!(
+            mine["slots"][0]
+                .as_str()
+                .unwrap()
+                .starts_with(base.as_str()),
+            "{}: {mine}",
+            p.name
+        );
+    }
     // Cyrillic names arrive as the daemon decoded them.
     let cyr = &report["imports"]["cp1251_named_part.step"];
     assert!(
