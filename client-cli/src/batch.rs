@@ -10,6 +10,7 @@ use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::select::Selector;
+use cadmesh_engine::source::file_stem;
 use std::collections::HashMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -37,12 +38,13 @@ struct Converted {
     skipped: Vec<String>,
 }
 
-fn formats(args: &ConvertArgs) -> Result<Vec<Format>, Failure> {
-    if args.format.is_empty() {
+/// The formats a `--format` list names, each once; .glb when it is empty.
+pub(crate) fn formats(list: &[String]) -> Result<Vec<Format>, Failure> {
+    if list.is_empty() {
         return Ok(vec![Format::Glb]);
     }
     let mut out = Vec::new();
-    for f in &args.format {
+    for f in list {
         let format = Format::from_path(Path::new(&format!("x.{}", f.trim()))).ok_or_else(|| {
             Failure::new(
                 EXIT_USAGE,
@@ -56,29 +58,13 @@ fn formats(args: &ConvertArgs) -> Result<Vec<Format>, Failure> {
     Ok(out)
 }
 
-/// `model.step.gz` → `model`: the name its outputs take.
-fn stem(input: &Path) -> String {
-    let name = input
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let name = name
-        .strip_suffix(".gz")
-        .or_else(|| name.strip_suffix(".GZ"))
-        .unwrap_or(&name);
-    match name.rsplit_once('.') {
-        Some((stem, _)) if !stem.is_empty() => stem.to_owned(),
-        _ => name.to_owned(),
-    }
-}
-
 /// Every input's outputs under `dir`; two inputs that would write the same file are refused
 /// before anything runs.
 fn plan(args: &ConvertArgs, formats: &[Format]) -> Result<Vec<Planned>, Failure> {
     let mut taken: HashMap<String, &Path> = HashMap::new();
     let mut planned = Vec::new();
     for input in &args.inputs {
-        let stem = stem(input);
+        let stem = file_stem(input);
         if let Some(other) = taken.insert(stem.clone(), input) {
             return Err(Failure::new(
                 EXIT_USAGE,
@@ -161,7 +147,7 @@ pub fn run(
     ui: &Ui,
     root: &Progress,
 ) -> Result<(), Failure> {
-    let formats = formats(args)?;
+    let formats = formats(&args.format)?;
     let options = args.import.options()?;
     let change = PartChange {
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
@@ -285,18 +271,4 @@ pub fn run(
         ));
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::stem;
-    use std::path::Path;
-
-    #[test]
-    fn outputs_are_named_after_the_input_without_its_extensions() {
-        assert_eq!(stem(Path::new("/a/plant-215.step.gz")), "plant-215");
-        assert_eq!(stem(Path::new("as1-oc-214.stp")), "as1-oc-214");
-        assert_eq!(stem(Path::new("noext")), "noext");
-        assert_eq!(stem(Path::new("v1.2.step")), "v1.2");
-    }
 }

@@ -3,11 +3,9 @@
 
 use crate::args::{JobArgs, JobsArgs, SubmitArgs};
 use crate::client::{Client, Job, JobRequest};
-use crate::failure::{Failure, EXIT_USAGE};
-use cadmesh_engine::export::Format;
+use crate::failure::Failure;
 use cadmesh_engine::progress::Progress;
 use serde_json::{json, Value};
-use std::path::Path;
 
 fn job_json(j: &Job) -> Value {
     json!({
@@ -46,41 +44,36 @@ fn job_line(j: &Job) -> String {
     format!("{}  {}  {what}", j.id, j.input)
 }
 
-pub fn submit(c: &mut dyn Client, a: &SubmitArgs) -> Result<(), Failure> {
-    let mut formats = Vec::new();
-    for f in if a.format.is_empty() {
-        vec!["glb".to_owned()]
+/// One job: a JSON object or a line.
+fn print_job(j: &Job, as_json: bool) {
+    if as_json {
+        println!("{}", job_json(j));
     } else {
-        a.format.clone()
-    } {
-        let format = Format::from_path(Path::new(&format!("x.{}", f.trim()))).ok_or_else(|| {
-            Failure::new(
-                EXIT_USAGE,
-                format!("--format {f}: unknown format; use glb, fbx or both"),
-            )
-        })?;
-        if !formats.contains(&format) {
-            formats.push(format);
-        }
+        println!("{}", job_line(j));
     }
-    let request = JobRequest {
-        inputs: a.inputs.clone(),
-        out_dir: a.out.clone(),
-        formats,
-        params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
-        uv: a.uv.change(),
-    };
-    let jobs = c.job_queue()?.submit(&request)?;
-    if a.json {
+}
+
+/// Jobs: `{"jobs": [...]}` or a line each.
+fn print_jobs(jobs: &[Job], as_json: bool) {
+    if as_json {
         println!(
             "{}",
             json!({ "jobs": jobs.iter().map(job_json).collect::<Vec<_>>() })
         );
     } else {
-        for j in &jobs {
-            println!("{}", job_line(j));
-        }
+        jobs.iter().for_each(|j| println!("{}", job_line(j)));
     }
+}
+
+pub fn submit(c: &mut dyn Client, a: &SubmitArgs) -> Result<(), Failure> {
+    let request = JobRequest {
+        inputs: a.inputs.clone(),
+        out_dir: a.out.clone(),
+        formats: crate::batch::formats(&a.format)?,
+        params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
+        uv: a.uv.change(),
+    };
+    print_jobs(&c.job_queue()?.submit(&request)?, a.json);
     Ok(())
 }
 
@@ -90,46 +83,22 @@ pub fn jobs(c: &mut dyn Client, a: &JobsArgs, root: &Progress) -> Result<(), Fai
         return queue.watch_jobs(
             &a.states,
             &mut |j| {
-                if a.json {
-                    println!("{}", job_json(j));
-                } else {
-                    println!("{}", job_line(j));
-                }
+                print_job(j, a.json);
                 let _ = std::io::Write::flush(&mut std::io::stdout());
             },
             root,
         );
     }
-    let jobs = queue.jobs(&a.states)?;
-    if a.json {
-        println!(
-            "{}",
-            json!({ "jobs": jobs.iter().map(job_json).collect::<Vec<_>>() })
-        );
-    } else {
-        for j in &jobs {
-            println!("{}", job_line(j));
-        }
-    }
+    print_jobs(&queue.jobs(&a.states)?, a.json);
     Ok(())
 }
 
 pub fn job(c: &mut dyn Client, a: &JobArgs) -> Result<(), Failure> {
-    let j = c.job_queue()?.job(&a.id)?;
-    if a.json {
-        println!("{}", job_json(&j));
-    } else {
-        println!("{}", job_line(&j));
-    }
+    print_job(&c.job_queue()?.job(&a.id)?, a.json);
     Ok(())
 }
 
 pub fn cancel(c: &mut dyn Client, a: &JobArgs) -> Result<(), Failure> {
-    let j = c.job_queue()?.cancel(&a.id)?;
-    if a.json {
-        println!("{}", job_json(&j));
-    } else {
-        println!("{}", job_line(&j));
-    }
+    print_job(&c.job_queue()?.cancel(&a.id)?, a.json);
     Ok(())
 }

@@ -46,6 +46,23 @@ pub enum SourceError {
     },
 }
 
+/// `model.step.gz` → `model`: the name a file's outputs take (without `.gz` and without its
+/// extension).
+pub fn file_stem(path: &Path) -> String {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = name
+        .strip_suffix(".gz")
+        .or_else(|| name.strip_suffix(".GZ"))
+        .unwrap_or(&name);
+    match name.rsplit_once('.') {
+        Some((stem, _)) if !stem.is_empty() => stem.to_owned(),
+        _ => name.to_owned(),
+    }
+}
+
 impl StepSource {
     /// Reads `path`, decompressing gzip (by magic number, whatever the extension).
     pub fn read(path: &Path) -> Result<StepSource, SourceError> {
@@ -111,6 +128,17 @@ fn looks_like_step(data: &[u8]) -> bool {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn outputs_are_named_after_the_input_without_its_extensions() {
+        assert_eq!(
+            super::file_stem(Path::new("/a/plant-215.step.gz")),
+            "plant-215"
+        );
+        assert_eq!(super::file_stem(Path::new("as1-oc-214.stp")), "as1-oc-214");
+        assert_eq!(super::file_stem(Path::new("noext")), "noext");
+        assert_eq!(super::file_stem(Path::new("v1.2.step")), "v1.2");
+    }
     use super::*;
     use std::io::Write;
 

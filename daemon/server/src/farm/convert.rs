@@ -7,7 +7,7 @@ use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::{BrepKey, Scene};
-use cadmesh_engine::source::StepSource;
+use cadmesh_engine::source::{file_stem, StepSource};
 use cadmesh_engine::store::records;
 use cadmesh_engine::uv::UvChange;
 use cadmesh_engine::Error;
@@ -49,19 +49,6 @@ impl Failed {
     }
 }
 
-/// `model.step.gz` → `model`.
-fn stem(input: &Path) -> String {
-    let name = input
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let name = name.strip_suffix(".gz").unwrap_or(&name).to_owned();
-    match name.rsplit_once('.') {
-        Some((stem, _)) if !stem.is_empty() => stem.to_owned(),
-        _ => name,
-    }
-}
-
 /// `<stem>-<hash of content, settings and format>.<ext>`: a redelivered job writes the same
 /// name, and jobs at other settings never overwrite each other.
 fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
@@ -81,7 +68,7 @@ fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
         pb::Format::Fbx => "fbx",
         _ => "glb",
     };
-    format!("{}-{hash}.{ext}", stem(Path::new(&job.input)))
+    format!("{}-{hash}.{ext}", file_stem(Path::new(&job.input)))
 }
 
 fn io_failure(path: &Path, e: std::io::Error) -> Failed {
