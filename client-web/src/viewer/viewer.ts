@@ -93,7 +93,10 @@ export class Viewer {
   frame(box: THREE.Box3): void {
     if (box.isEmpty()) return;
     const sphere = box.getBoundingSphere(new THREE.Sphere());
-    const fov = (this.camera.fov * Math.PI) / 180;
+    // The narrower of the two angles of view: a tall, narrow view must fit the model across.
+    const vertical = (this.camera.fov * Math.PI) / 180;
+    const horizontal = 2 * Math.atan(Math.tan(vertical / 2) * this.camera.aspect);
+    const fov = Math.min(vertical, horizontal);
     const distance = Math.max(sphere.radius, 1e-6) / Math.sin(fov / 2);
     const direction = this.camera.position.clone().sub(this.controls.target);
     if (direction.lengthSq() < 1e-12) direction.set(1, 0.8, 1.2);
