@@ -80,6 +80,8 @@ pub enum Command {
     Job(JobArgs),
     /// Cancel a job: a queued one never runs, a running one stops on its node.
     Cancel(JobArgs),
+    /// Download a done job's outputs from the farm's store (jobs submitted without --out).
+    Fetch(FetchArgs),
     /// Serve OpenCascade requests on stdin/stdout (started by --isolate and by cadmeshd).
     #[command(hide = true)]
     Worker(WorkerArgs),
@@ -118,12 +120,17 @@ pub struct StatsArgs {
 /// `cadmesh submit`.
 #[derive(Debug, Args)]
 pub struct SubmitArgs {
-    /// STEP files the farm's nodes can read (inside the daemon's allowed directories).
+    /// STEP files: paths the farm's nodes can read (inside the daemon's allowed directories),
+    /// or local files with --upload.
     #[arg(required = true, value_name = "IN")]
     pub inputs: Vec<PathBuf>,
-    /// Directory for the outputs (inside an allowed directory).
+    /// Upload the inputs to the farm's store (no shared filesystem needed).
+    #[arg(long)]
+    pub upload: bool,
+    /// Directory for the outputs on the nodes' storage (inside an allowed directory);
+    /// without it the outputs go to the farm's store, for `cadmesh fetch`.
     #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Formats, e.g. `glb,fbx` [default: glb].
     #[arg(long, value_delimiter = ',', value_name = "LIST")]
     pub format: Vec<String>,
@@ -131,6 +138,19 @@ pub struct SubmitArgs {
     pub mesh: MeshArgs,
     #[command(flatten)]
     pub uv: UvArgs,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `cadmesh fetch`.
+#[derive(Debug, Args)]
+pub struct FetchArgs {
+    /// The job id (from `submit` or `jobs`).
+    pub id: String,
+    /// Directory to write the outputs into [default: the current one].
+    #[arg(short, long, value_name = "DIR", default_value = ".")]
+    pub output: PathBuf,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

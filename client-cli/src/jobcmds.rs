@@ -1,7 +1,7 @@
 //! `submit`, `jobs`, `job`, `cancel`: the farm's queue over any [`Client`] (a daemon started
 //! with --nats; embedded, these are usage errors).
 
-use crate::args::{JobArgs, JobsArgs, SubmitArgs};
+use crate::args::{FetchArgs, JobArgs, JobsArgs, SubmitArgs};
 use crate::client::{Client, Job, JobRequest};
 use crate::failure::Failure;
 use cadmesh_engine::progress::Progress;
@@ -15,6 +15,7 @@ fn job_json(j: &Job) -> Value {
         "parts": j.parts, "triangles": j.triangles, "seconds": j.seconds,
         "import_cached": j.import_cached, "error": j.error,
         "submitted_at": j.submitted_at, "finished_at": j.finished_at,
+        "out_to_farm": j.out_to_farm,
     })
 }
 
@@ -65,15 +66,23 @@ fn print_jobs(jobs: &[Job], as_json: bool) {
     }
 }
 
-pub fn submit(c: &mut dyn Client, a: &SubmitArgs) -> Result<(), Failure> {
+pub fn submit(c: &mut dyn Client, a: &SubmitArgs, root: &Progress) -> Result<(), Failure> {
+    let queue = c.job_queue()?;
+    let mut uploaded = Vec::new();
+    if a.upload {
+        for input in &a.inputs {
+            uploaded.push(queue.put_file(input, root)?);
+        }
+    }
     let request = JobRequest {
-        inputs: a.inputs.clone(),
+        inputs: if a.upload { Vec::new() } else { a.inputs.clone() },
+        uploaded,
         out_dir: a.out.clone(),
         formats: crate::batch::formats(&a.format)?,
         params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
         uv: a.uv.change(),
     };
-    print_jobs(&c.job_queue()?.submit(&request)?, a.json);
+    print_jobs(&queue.submit(&request)?, a.json);
     Ok(())
 }
 
@@ -100,5 +109,41 @@ pub fn job(c: &mut dyn Client, a: &JobArgs) -> Result<(), Failure> {
 
 pub fn cancel(c: &mut dyn Client, a: &JobArgs) -> Result<(), Failure> {
     print_job(&c.job_queue()?.cancel(&a.id)?, a.json);
+    Ok(())
+}
+
+/// Downloads a done job's outputs from the farm's store into `a.output`.
+pub fn fetch(c: &mut dyn Client, a: &FetchArgs, root: &Progress) -> Result<(), Failure> {
+    let queue = c.job_queue()?;
+    let job = queue.job(&a.id)?;
+    if job.state != "done" {
+        return Err(Failure::new(
+            crate::failure::EXIT_INPUT,
+            format!("job {} is {}: only a done job has outputs", job.id, job.state),
+        ));
+    }
+    if !job.out_to_farm {
+        return Err(Failure::new(
+            crate::failure::EXIT_USAGE,
+            format!(
+                "job {} wrote its outputs to the nodes' storage, not the farm's store: {}",
+                job.id,
+                job.outputs.join(", ")
+            ),
+        ));
+    }
+    let mut files = Vec::new();
+    for name in &job.outputs {
+        let file_name = name.rsplit('/').next().unwrap_or(name);
+        let to = a.output.join(file_name);
+        let bytes = queue.fetch_file(name, &to, root)?;
+        if !a.json {
+            println!("{} ({bytes} bytes)", to.display());
+        }
+        files.push(json!({ "path": to.display().to_string(), "bytes": bytes }));
+    }
+    if a.json {
+        println!("{}", json!({ "job": job.id, "files": files }));
+    }
     Ok(())
 }

@@ -22,6 +22,11 @@ impl Daemon {
     /// `--workers`), `data` as its cache, and the generated (and, when present, the shared)
     /// fixtures allowed; `extra` flags last.
     pub fn start(data: &Path, extra: &[&str]) -> Daemon {
+        Daemon::start_with_env(data, extra, &[])
+    }
+
+    /// [`Daemon::start`] with `env` set for the daemon and its workers.
+    pub fn start_with_env(data: &Path, extra: &[&str], env: &[(&str, &str)]) -> Daemon {
         let bin = crate::cadmesh_bin().with_file_name("cadmeshd");
         let log = data.join("cadmeshd.log");
         std::fs::create_dir_all(data).expect("data dir");
@@ -41,6 +46,7 @@ impl Daemon {
             .args(extra)
             .env("CADMESH_LOG", "warn")
             .env("NO_COLOR", "1")
+            .envs(env.iter().copied())
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(&log).expect("daemon log file"))
             .spawn()

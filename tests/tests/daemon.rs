@@ -472,7 +472,7 @@ async fn upload(
         body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
             file_name: name.into(),
             size: data.len() as u64,
-            codepage: String::new(),
+            ..Default::default()
         })),
     }];
     chunks.extend(data.chunks(64 * 1024).map(|d| pb::UploadChunk {

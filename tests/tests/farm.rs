@@ -5,7 +5,7 @@ use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
 use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::nats::Nats;
-use cadmesh_tests::{fixture, readers, shared};
+use cadmesh_tests::{fixture, readers, run, shared, stderr};
 use std::collections::HashSet;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -66,6 +66,7 @@ async fn submit(
                 min_edge_length: 0.0,
             }),
             uv: None,
+            ..Default::default()
         })
         .await?;
     Ok(r.into_inner().jobs)
@@ -452,4 +453,189 @@ async fn a_file_that_overruns_every_time_fails_after_the_attempt_limit() {
     assert!(done(&fine), "the other job is not held up: {fine:?}");
     assert!(partials(&out).is_empty());
     drop((b, c_node));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn uploaded_inputs_and_stored_outputs_need_no_shared_filesystem() {
+    let test = "uploaded_inputs_and_stored_outputs_need_no_shared_filesystem";
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    // The client's files live where no daemon may read: they reach the nodes only through
+    // the farm's store, and come back the same way.
+    let client_side = tempfile::tempdir().unwrap();
+    let input = client_side.path().join("bracket_assembly.step");
+    std::fs::copy(fixture("bracket_assembly.step"), &input).unwrap();
+    let front = api(&root, &nats);
+    let b = node(&root, "B", &nats, "1");
+    let url = front.url.clone();
+    let input_arg = input.display().to_string();
+    let submitted = tokio::task::spawn_blocking(move || {
+        run(&[
+            "--server", &url, "submit", &input_arg, "--upload", "--format", "glb,fbx", "--json",
+        ])
+    })
+    .await
+    .unwrap();
+    assert!(submitted.status.success(), "{}", stderr(&submitted));
+    let listed: serde_json::Value = serde_json::from_slice(&submitted.stdout).unwrap();
+    let id = listed["jobs"][0]["id"].as_str().unwrap().to_owned();
+    assert!(listed["jobs"][0]["out_to_farm"].as_bool().unwrap());
+    let mut c = front.client().await;
+    let j = wait_for(&mut c, &id, Duration::from_secs(60), finished).await;
+    assert!(done(&j), "{j:?}");
+    assert!(j.input.starts_with("inputs/") && j.input.ends_with("/bracket_assembly.step"));
+    assert_eq!(j.outputs.len(), 2, "{j:?}");
+    assert!(j.outputs.iter().all(|o| o.starts_with("outputs/bracket_assembly-")));
+
+    let fetched_dir = client_side.path().join("fetched");
+    std::fs::create_dir_all(&fetched_dir).unwrap();
+    let (url, to) = (front.url.clone(), fetched_dir.display().to_string());
+    let fetched = tokio::task::spawn_blocking(move || {
+        run(&["--server", &url, "fetch", &id, "-o", &to, "--json"])
+    })
+    .await
+    .unwrap();
+    assert!(fetched.status.success(), "{}", stderr(&fetched));
+    let files: serde_json::Value = serde_json::from_slice(&fetched.stdout).unwrap();
+    assert_eq!(files["files"].as_array().unwrap().len(), 2, "{files}");
+    let fetched_path = |ext: &str| {
+        let name = j.outputs.iter().find(|o| o.ends_with(ext)).unwrap();
+        fetched_dir.join(name.trim_start_matches("outputs/"))
+    };
+    let glb = fetched_path(".glb");
+    let read = readers::glb(&glb);
+    let triangles: usize = read
+        .nodes
+        .iter()
+        .filter_map(|(_, m, _)| m.map(|m| read.mesh_triangles[m]))
+        .sum();
+    assert_eq!(triangles as u64, j.triangles, "{}", glb.display());
+    if let Some(report) = readers::gltf_validator(test, &glb) {
+        assert_eq!(report["errors"], 0, "{report}");
+    }
+    let fbx = fetched_path(".fbx");
+    assert!(fbx.is_file(), "{}", fbx.display());
+    if let Some(u) = readers::ufbx(test, &fbx) {
+        assert!(!u["meshes"].as_array().unwrap().is_empty(), "{u}");
+    }
+    assert!(
+        !std::fs::read_dir(&fetched_dir)
+            .unwrap()
+            .any(|e| e.unwrap().file_name().to_string_lossy().contains("partial")),
+        "no partial file left"
+    );
+    // The node kept nothing of the job in its scratch directory.
+    let scratch = root.join("B").join("farm");
+    let left: Vec<_> = std::fs::read_dir(&scratch)
+        .map(|d| d.map(|e| e.unwrap().file_name()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "{left:?}");
+
+    // An upload whose bytes do not hash as announced stores nothing; unknown names are
+    // NOT_FOUND; a directory and the store at once is refused.
+    let header = |sha256: &str| pb::UploadChunk {
+        body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
+            file_name: "lies.step".into(),
+            size: 4,
+            sha256: sha256.into(),
+            ..Default::default()
+        })),
+    };
+    let data = pb::UploadChunk {
+        body: Some(pb::upload_chunk::Body::Data(b"ISO-".to_vec())),
+    };
+    let wrong = "0".repeat(64);
+    let e = c
+        .put_farm_file(tokio_stream::iter(vec![header(&wrong), data.clone()]))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::DataLoss, "{e:?}");
+    let e = c
+        .put_farm_file(tokio_stream::iter(vec![header("abc"), data]))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    let lies = format!("inputs/{wrong}/lies.step");
+    let e = c
+        .fetch_farm_file(pb::FarmFile {
+            name: lies.clone(),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound, "nothing was stored: {e:?}");
+    let request = |uploaded: Vec<String>, out_dir: &str, out_to_farm: bool| pb::SubmitJobRequest {
+        uploaded,
+        out_dir: out_dir.into(),
+        out_to_farm,
+        formats: vec![pb::Format::Glb as i32],
+        ..Default::default()
+    };
+    let e = c
+        .submit_job(request(vec![lies], "", true))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound, "{e:?}");
+    let e = c
+        .submit_job(request(vec!["../../etc/passwd".into()], "", true))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    let e = c
+        .submit_job(request(j.outputs.clone(), &root.display().to_string(), true))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    drop(b);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_file_that_crashes_the_worker_every_time_fails_after_the_attempt_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let inputs = stage(&root, &[fixture("bracket_assembly.step")]);
+    let poison = root.join("in").join("crashes-the-kernel.step");
+    std::fs::copy(fixture("plate_with_holes.step"), &poison).unwrap();
+    let front = api(&root, &nats);
+    let mut c = front.client().await;
+    // The nodes' workers abort (SIGABRT) reading that file, as a kernel crash would.
+    let crash = [("CADMESH_FAULT_CRASH_READING", "crashes-the-kernel")];
+    let allow = root.display().to_string();
+    let nodes: Vec<Daemon> = ["B", "C"]
+        .iter()
+        .map(|name| {
+            let url = nats.url();
+            let args = [
+                "--nats", &url, "--farm", "--node-name", name, "--workers", "1", "--allow-dir",
+                &allow,
+            ];
+            Daemon::start_with_env(&root.join(name), &args, &crash)
+        })
+        .collect();
+    let jobs = submit(
+        &mut c,
+        &[poison.display().to_string(), inputs[0].clone()],
+        &out,
+        None,
+    )
+    .await
+    .unwrap();
+    let failed = wait_for(&mut c, &jobs[0].job_id, Duration::from_secs(120), finished).await;
+    assert_eq!(failed.state, pb::JobState::Failed as i32, "{failed:?}");
+    assert_eq!(failed.attempts, 3, "{failed:?}");
+    assert!(failed.error.contains("gave up after 3 attempts"), "{failed:?}");
+    assert!(failed.error.contains("crashes-the-kernel.step"), "{failed:?}");
+    assert!(failed.error.contains("crashed (signal 6)"), "{failed:?}");
+    let fine = wait_for(&mut c, &jobs[1].job_id, Duration::from_secs(60), finished).await;
+    assert!(done(&fine), "the other job is not held up: {fine:?}");
+    // The nodes live on and take new work.
+    let again = submit(&mut c, &inputs, &out, Some(0.002)).await.unwrap();
+    let again = wait_for(&mut c, &again[0].job_id, Duration::from_secs(60), finished).await;
+    assert!(done(&again), "{again:?}");
+    assert!(partials(&out).is_empty());
+    drop(nodes);
 }

@@ -122,13 +122,19 @@ pub struct Job {
     pub error: String,
     pub submitted_at: u64,
     pub finished_at: u64,
+    /// The outputs are in the farm's store (`outputs` are its names).
+    pub out_to_farm: bool,
 }
 
 /// What `submit` asks of the farm.
 #[derive(Debug, Clone)]
 pub struct JobRequest {
+    /// Paths on the nodes' storage.
     pub inputs: Vec<std::path::PathBuf>,
-    pub out_dir: std::path::PathBuf,
+    /// Names of files stored with [`JobQueue::put_file`].
+    pub uploaded: Vec<String>,
+    /// None: the outputs go to the farm's store.
+    pub out_dir: Option<std::path::PathBuf>,
     pub formats: Vec<Format>,
     pub params: Option<TessellationParams>,
     pub uv: UvChange,
@@ -141,6 +147,16 @@ pub trait JobQueue {
     fn jobs(&mut self, states: &[String]) -> Result<Vec<Job>, Failure>;
     fn job(&mut self, id: &str) -> Result<Job, Failure>;
     fn cancel(&mut self, id: &str) -> Result<Job, Failure>;
+    /// Stores local file `path` in the farm's store; its name there.
+    fn put_file(&mut self, path: &std::path::Path, progress: &Progress) -> Result<String, Failure>;
+    /// Copies stored file `name` to `to` (written under a temporary name, then renamed);
+    /// its size.
+    fn fetch_file(
+        &mut self,
+        name: &str,
+        to: &std::path::Path,
+        progress: &Progress,
+    ) -> Result<u64, Failure>;
     /// `on_job` for every job now, then for each change, until `progress` says stop.
     fn watch_jobs(
         &mut self,

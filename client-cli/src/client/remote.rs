@@ -172,6 +172,7 @@ impl Remote {
                 file_name: name,
                 size: data.len() as u64,
                 codepage: codepage.to_owned(),
+                sha256: String::new(),
             })),
         };
         let chunks: Vec<pb::UploadChunk> = std::iter::once(header)
@@ -662,6 +663,7 @@ fn job_from_pb(j: pb::Job) -> super::Job {
         error: j.error,
         submitted_at: j.submitted_at,
         finished_at: j.finished_at,
+        out_to_farm: j.out_to_farm,
     }
 }
 
@@ -692,7 +694,9 @@ impl super::JobQueue for Remote {
         };
         let request = self.request(pb::SubmitJobRequest {
             inputs: r.inputs.iter().map(|p| absolute(p)).collect(),
-            out_dir: absolute(&r.out_dir),
+            uploaded: r.uploaded.clone(),
+            out_dir: r.out_dir.as_deref().map(absolute).unwrap_or_default(),
+            out_to_farm: r.out_dir.is_none(),
             formats: r
                 .formats
                 .iter()
@@ -754,6 +758,87 @@ impl super::JobQueue for Remote {
         Ok(job_from_pb(job.into_inner()))
     }
 
+    fn put_file(&mut self, path: &Path, progress: &Progress) -> Result<String, Failure> {
+        let unreadable = |e: std::io::Error| {
+            Failure::new(
+                crate::failure::EXIT_INPUT,
+                format!("cannot read {}: {e}", path.display()),
+            )
+        };
+        // Hashed first: the daemon stores the file only if its bytes hash to this.
+        let (size, sha256) = sha256_of(path).map_err(unreadable)?;
+        let header = pb::UploadChunk {
+            body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
+                file_name: path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                size,
+                codepage: String::new(),
+                sha256,
+            })),
+        };
+        let mut file = std::fs::File::open(path).map_err(unreadable)?;
+        let chunks = std::iter::once(header).chain(std::iter::from_fn(move || {
+            let mut buffer = vec![0u8; CHUNK];
+            // A read error ends the stream early; the daemon then says how many bytes came.
+            let n = std::io::Read::read(&mut file, &mut buffer).ok()?;
+            (n > 0).then(|| {
+                buffer.truncate(n);
+                pb::UploadChunk {
+                    body: Some(pb::upload_chunk::Body::Data(buffer)),
+                }
+            })
+        }));
+        let request = self.request(tokio_stream::iter(chunks));
+        let mut client = self.client.clone();
+        let stored = self.run(progress, async move {
+            client.put_farm_file(request).await.map_err(status_failure)
+        })?;
+        Ok(stored.into_inner().name)
+    }
+
+    fn fetch_file(&mut self, name: &str, to: &Path, progress: &Progress) -> Result<u64, Failure> {
+        let request = self.request(pb::FarmFile {
+            name: name.to_owned(),
+            ..Default::default()
+        });
+        let mut client = self.client.clone();
+        let partial = to.with_extension("partial");
+        let unwritable = |p: &Path, e: std::io::Error| {
+            Failure::new(
+                crate::failure::EXIT_OUTPUT,
+                format!("cannot write {}: {e}", p.display()),
+            )
+        };
+        let mut file = std::fs::File::create(&partial).map_err(|e| unwritable(&partial, e))?;
+        let written = self.run(progress, async {
+            let mut chunks = client
+                .fetch_farm_file(request)
+                .await
+                .map_err(status_failure)?
+                .into_inner();
+            let mut written = 0u64;
+            while let Some(chunk) = chunks.message().await.map_err(status_failure)? {
+                if let Some(pb::file_chunk::Body::Data(d)) = chunk.body {
+                    std::io::Write::write_all(&mut file, &d)
+                        .map_err(|e| unwritable(&partial, e))?;
+                    written += d.len() as u64;
+                }
+            }
+            Ok(written)
+        });
+        let finished = written.and_then(|n| {
+            file.sync_all().map_err(|e| unwritable(&partial, e))?;
+            std::fs::rename(&partial, to).map_err(|e| unwritable(to, e))?;
+            Ok(n)
+        });
+        if finished.is_err() {
+            let _ = std::fs::remove_file(&partial);
+        }
+        finished
+    }
+
     fn watch_jobs(
         &mut self,
         states: &[String],
@@ -776,4 +861,14 @@ impl super::JobQueue for Remote {
             Ok(())
         })
     }
+}
+
+/// The size and SHA-256 (hex) of the file at `path`.
+fn sha256_of(path: &Path) -> std::io::Result<(u64, String)> {
+    use sha2::{Digest, Sha256};
+    let mut file = std::fs::File::open(path)?;
+    let mut hasher = Sha256::new();
+    let size = std::io::copy(&mut file, &mut hasher)?;
+    let hash = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    Ok((size, hash))
 }

@@ -193,6 +193,7 @@ impl Error {
             | Error::EmptyPart { .. } => ErrorKind::BadInput,
             Error::Import { source, .. } => match source {
                 KernelError::Failed(_) => ErrorKind::BadInput,
+                KernelError::Crashed(_) => ErrorKind::Failed,
                 KernelError::Cancelled => ErrorKind::Cancelled,
                 KernelError::TimedOut => ErrorKind::TooSlow,
                 KernelError::OutOfMemory { .. } => ErrorKind::Exhausted,

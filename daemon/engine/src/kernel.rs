@@ -39,6 +39,10 @@ pub enum KernelError {
     /// The kernel raised an error; the message is its own.
     #[error("{0}")]
     Failed(String),
+    /// The process doing the work died (a crash in the kernel): the same input may fare
+    /// better on another attempt, unlike a file the kernel refuses.
+    #[error("{0}")]
+    Crashed(String),
     /// The caller cancelled the work.
     #[error("cancelled")]
     Cancelled,

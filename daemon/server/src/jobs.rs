@@ -2,6 +2,7 @@
 //! check and translate, one farm call, translate back.
 
 use crate::farm::{self, Farm, FarmError};
+use crate::farm_files;
 use crate::status;
 use cadmesh_proto::convert;
 use cadmesh_proto::v1 as pb;
@@ -46,8 +47,10 @@ pub fn plan(
     r: &pb::SubmitJobRequest,
     allowed: impl Fn(&str) -> Result<PathBuf, Status>,
 ) -> Result<Vec<pb::Job>, Status> {
-    if r.inputs.is_empty() {
-        return Err(status::invalid("inputs: give at least one STEP file"));
+    if r.inputs.is_empty() && r.uploaded.is_empty() {
+        return Err(status::invalid(
+            "inputs: give at least one STEP file (a path, or an uploaded farm file)",
+        ));
     }
     if r.formats.is_empty() {
         return Err(status::invalid(
@@ -70,39 +73,67 @@ pub fn plan(
             .validate()
             .map_err(|e| status::invalid(format!("params: {e}")))?;
     }
-    if r.out_dir.is_empty() {
-        return Err(status::invalid("out_dir: empty"));
-    }
-    let out_dir = allowed(&r.out_dir)?;
-    if !out_dir.is_dir() {
-        return Err(status::invalid(format!(
-            "out_dir: {} is not a directory",
-            r.out_dir
-        )));
-    }
+    let out_dir = match (r.out_to_farm, r.out_dir.is_empty()) {
+        (true, true) => String::new(),
+        (true, false) => {
+            return Err(status::invalid(
+                "out_dir: give a directory or out_to_farm, not both",
+            ))
+        }
+        (false, true) => {
+            return Err(status::invalid(
+                "out_dir: empty (give a directory, or out_to_farm to write to the farm's store)",
+            ))
+        }
+        (false, false) => {
+            let dir = allowed(&r.out_dir)?;
+            if !dir.is_dir() {
+                return Err(status::invalid(format!(
+                    "out_dir: {} is not a directory",
+                    r.out_dir
+                )));
+            }
+            dir.display().to_string()
+        }
+    };
+    let job = |input: String, input_object: String| pb::Job {
+        job_id: job_id(&input),
+        input,
+        input_object,
+        out_dir: out_dir.clone(),
+        out_to_farm: r.out_to_farm,
+        formats: r.formats.clone(),
+        state: pb::JobState::Queued as i32,
+        submitted_at: farm::now(),
+        params: r.params,
+        uv: r.uv,
+        ..Default::default()
+    };
     let mut jobs = Vec::new();
     for input in &r.inputs {
         let path = allowed(input)?;
         if !path.is_file() {
             return Err(status::invalid(format!("inputs: {input} is not a file")));
         }
-        jobs.push(pb::Job {
-            job_id: job_id(input),
-            input: path.display().to_string(),
-            out_dir: out_dir.display().to_string(),
-            formats: r.formats.clone(),
-            state: pb::JobState::Queued as i32,
-            submitted_at: farm::now(),
-            params: r.params,
-            uv: r.uv,
-            ..Default::default()
-        });
+        jobs.push(job(path.display().to_string(), String::new()));
+    }
+    for name in &r.uploaded {
+        if !name.starts_with("inputs/") || farm_files::file_name_of(name).is_none() {
+            return Err(status::invalid(format!(
+                "uploaded: {name:?} is not an uploaded input's name (inputs/<sha256>/<name>, from PutFarmFile)"
+            )));
+        }
+        jobs.push(job(name.clone(), name.clone()));
     }
     Ok(jobs)
 }
 
-/// Queues `jobs` (already checked).
+/// Queues `jobs` (already checked), once every uploaded input is known to be in the store:
+/// a missing one queues nothing.
 pub async fn submit(farm: &Farm, jobs: Vec<pb::Job>) -> Result<pb::SubmitJobResponse, Status> {
+    for job in jobs.iter().filter(|j| !j.input_object.is_empty()) {
+        farm_files::size(farm, &job.input_object, "uploaded").await?;
+    }
     for job in &jobs {
         farm.submit(job).await.map_err(unavailable)?;
         tracing::info!(job = %job.job_id, input = %job.input, "job queued");

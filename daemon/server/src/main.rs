@@ -7,6 +7,7 @@
 
 mod config;
 mod farm;
+mod farm_files;
 mod jobs;
 mod service;
 mod status;

@@ -5,6 +5,7 @@
 
 use crate::jobs;
 use crate::status::{self, status};
+use crate::farm_files;
 use crate::uploads::{checked_id, Uploads};
 use crate::watch::Watchers;
 use crate::work::{self, Out, Stream};
@@ -430,6 +431,30 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let farm = jobs::need(&self.farm)?;
         Ok(Response::new(
             jobs::cancel(farm, &request.into_inner().job_id).await?,
+        ))
+    }
+
+    async fn put_farm_file(
+        &self,
+        request: Request<Streaming<pb::UploadChunk>>,
+    ) -> Result<Response<pb::FarmFile>, Status> {
+        let farm = jobs::need(&self.farm)?;
+        let scratch = farm_files::scratch_dir(self.engine.store().dir());
+        let stored =
+            farm_files::put(farm, request.into_inner(), &scratch, self.policy.max_upload).await?;
+        Ok(Response::new(stored))
+    }
+
+    type FetchFarmFileStream =
+        tokio_stream::wrappers::ReceiverStream<Result<pb::FileChunk, Status>>;
+
+    async fn fetch_farm_file(
+        &self,
+        request: Request<pb::FarmFile>,
+    ) -> Result<Response<Self::FetchFarmFileStream>, Status> {
+        let farm = jobs::need(&self.farm)?;
+        Ok(Response::new(
+            farm_files::fetch(farm, &request.into_inner().name).await?,
         ))
     }
 

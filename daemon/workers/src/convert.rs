@@ -197,8 +197,8 @@ pub(crate) fn error_to_wire(e: &KernelError) -> p::ErrorReport {
         KernelError::Failed(m) => (0, m.clone()),
         KernelError::Cancelled => (1, String::new()),
         KernelError::TimedOut => (2, String::new()),
-        // Only the pool raises it, never a worker; carried as a plain failure just in case.
-        KernelError::OutOfMemory { .. } => (0, e.to_string()),
+        // Only the pool raises these, never a worker; carried as plain failures just in case.
+        KernelError::OutOfMemory { .. } | KernelError::Crashed(_) => (0, e.to_string()),
     };
     p::ErrorReport { kind, message }
 }

@@ -236,7 +236,7 @@ impl WorkerPool {
             worker = self.acquire()?;
             if let Err(e) = protocol::write_frame(&mut worker.stdin, &request) {
                 let how = self.discard(worker);
-                return Err(KernelError::Failed(format!(
+                return Err(KernelError::Crashed(format!(
                     "the worker {how} before {what} could start: {e}"
                 )));
             }
@@ -261,7 +261,7 @@ impl WorkerPool {
                 Ok(Ok(Some(_))) => {} // a stale answer to a request abandoned earlier
                 Ok(Ok(None)) | Ok(Err(_)) | Err(RecvTimeoutError::Disconnected) => {
                     let how = self.discard(worker);
-                    return Err(KernelError::Failed(format!(
+                    return Err(KernelError::Crashed(format!(
                         "the worker process {how} while {what}"
                     )));
                 }

@@ -36,6 +36,7 @@ pub fn serve(
         }
         let body = match request.body {
             Some(request::Body::ReadStep(r)) => {
+                crash_if_told(&r.file_name);
                 match kernel.read_step(&r.data, &r.file_name, &progress) {
                     Ok(doc) => response::Body::Document(convert::document_to_wire(&doc)),
                     Err(e) => response::Body::Error(convert::error_to_wire(&e)),
@@ -67,6 +68,21 @@ pub fn serve(
         )?;
     }
     Ok(())
+}
+
+/// Fault injection for the crash tests: a worker whose environment has
+/// `CADMESH_FAULT_CRASH_READING=<text>` aborts (SIGABRT, the way a kernel crash ends it) when
+/// asked to read a file whose name contains `<text>`. Real files that crash OCCT every time
+/// are rare and get fixed upstream; the pool, the daemon and the farm must be tested against
+/// the crash itself, in the real process.
+fn crash_if_told(file_name: &str) {
+    if let Some(text) = std::env::var_os("CADMESH_FAULT_CRASH_READING") {
+        let text = text.to_string_lossy();
+        if !text.is_empty() && file_name.contains(text.as_ref()) {
+            eprintln!("cadmesh worker: CADMESH_FAULT_CRASH_READING matches {file_name}: aborting");
+            std::process::abort();
+        }
+    }
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {

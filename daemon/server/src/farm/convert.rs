@@ -106,10 +106,59 @@ fn remove_stale_partials(dir: &Path, final_path: &Path) {
     }
 }
 
-/// How a conversion reaches the scenes other nodes shared (blocking calls into the farm).
-pub trait SceneShare {
-    fn fetch(&self, id: &str) -> Option<Vec<u8>>;
-    fn publish(&self, id: &str, bundle: Vec<u8>);
+/// How a conversion reaches the farm's object stores (blocking calls): the scenes other nodes
+/// shared, uploaded inputs, outputs written to the store.
+pub trait FarmStores {
+    fn fetch_scene(&self, id: &str) -> Option<Vec<u8>>;
+    fn publish_scene(&self, id: &str, bundle: Vec<u8>);
+    /// Copies stored file `name` to `to`.
+    fn fetch_file(&self, name: &str, to: &Path) -> Result<(), String>;
+    /// Stores the file at `from` as `name`; returns once it is durable.
+    fn store_file(&self, name: &str, from: &Path) -> Result<(), String>;
+}
+
+/// Where a job's input is read from: the path it names, or a private copy of its uploaded
+/// file (removed when dropped).
+struct Input {
+    path: PathBuf,
+    copy_dir: Option<PathBuf>,
+}
+
+impl Drop for Input {
+    fn drop(&mut self) {
+        if let Some(dir) = &self.copy_dir {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+}
+
+fn input(job: &pb::Job, node: &str, scratch: &Path, stores: &dyn FarmStores) -> Result<Input, Failed> {
+    if job.input_object.is_empty() {
+        return Ok(Input {
+            path: PathBuf::from(&job.input),
+            copy_dir: None,
+        });
+    }
+    let file_name = crate::farm_files::file_name_of(&job.input_object).ok_or_else(|| Failed {
+        message: format!("{}: not an uploaded input's name", job.input_object),
+        retry: false,
+        cancelled: false,
+    })?;
+    // One directory per job and node, so the file keeps its own name (the scene's name).
+    let dir = scratch.join(format!("{}-{node}", job.job_id));
+    std::fs::create_dir_all(&dir).map_err(|e| io_failure(&dir, e))?;
+    let copy = Input {
+        path: dir.join(file_name),
+        copy_dir: Some(dir),
+    };
+    stores
+        .fetch_file(&job.input_object, &copy.path)
+        .map_err(|message| Failed {
+            message,
+            retry: true,
+            cancelled: false,
+        })?;
+    Ok(copy)
 }
 
 /// A scene and its B-reps as one object: `u32` scene record length, the record, `u32` B-rep
@@ -159,17 +208,19 @@ fn unbundle(b: &[u8]) -> Option<SceneWithBreps> {
     Some((scene, breps))
 }
 
-/// Runs `job` on `engine`; `node` names the temporary files (two nodes never share one).
+/// Runs `job` on `engine`; `node` names the temporary files (two nodes never share one),
+/// which are kept in `scratch` when the input or the outputs are in the farm's store.
 pub fn run(
     engine: &Engine,
     job: &pb::Job,
     node: &str,
     progress: &Progress,
-    share: &dyn SceneShare,
+    stores: &dyn FarmStores,
+    scratch: &Path,
 ) -> Result<Converted, Failed> {
     let started = Instant::now();
-    let input = Path::new(&job.input);
-    let source = StepSource::read(input).map_err(|e| Failed::of(&job.input, e.into()))?;
+    let input = input(job, node, scratch, stores)?;
+    let source = StepSource::read(&input.path).map_err(|e| Failed::of(&job.input, e.into()))?;
     let options = ImportOptions::default();
     let id = options.scene_id(&source.hash);
     // Another node may have imported this content: take its scene and B-reps rather than
@@ -180,7 +231,7 @@ pub fn run(
         .scene(&id)
         .map_err(|e| Failed::of(&job.input, e.into()))?;
     if local.is_none() {
-        if let Some((scene, breps)) = share.fetch(&id.0).and_then(|b| unbundle(&b)) {
+        if let Some((scene, breps)) = stores.fetch_scene(&id.0).and_then(|b| unbundle(&b)) {
             if scene.id == id {
                 engine
                     .store()
@@ -196,7 +247,7 @@ pub fn run(
     if !imported.cached {
         // Read here first: share it (best effort; a failure only costs others a re-read).
         match bundle(engine, &imported.scene) {
-            Ok(b) => share.publish(&imported.scene.id.0, b),
+            Ok(b) => stores.publish_scene(&imported.scene.id.0, b),
             Err(e) => tracing::warn!("sharing scene {}: {e}", imported.scene.id),
         }
     }
@@ -227,7 +278,14 @@ pub fn run(
         .stats(&scene, &all)
         .map_err(|e| Failed::of(&job.input, e))?;
 
-    let dir = PathBuf::from(&job.out_dir);
+    // Outputs for the store are written here first, then stored.
+    let dir = if job.out_to_farm {
+        let dir = scratch.join(format!("{}-{node}-out", job.job_id));
+        std::fs::create_dir_all(&dir).map_err(|e| io_failure(&dir, e))?;
+        dir
+    } else {
+        PathBuf::from(&job.out_dir)
+    };
     let mut written = Vec::new();
     for &f in &job.formats {
         let format = pb::Format::try_from(f).unwrap_or(pb::Format::Glb);
@@ -259,8 +317,23 @@ pub fn run(
             let _ = std::fs::remove_file(&partial);
             return Err(e);
         }
+        if job.out_to_farm {
+            let name = crate::farm_files::output_name(&output_name(job, &scene.id.0, format));
+            let stored = stores.store_file(&name, &final_path);
+            let _ = std::fs::remove_file(&final_path);
+            stored.map_err(|message| Failed {
+                message,
+                retry: true,
+                cancelled: false,
+            })?;
+            written.push(name);
+            continue;
+        }
         remove_stale_partials(&dir, &final_path);
         written.push(final_path.display().to_string());
+    }
+    if job.out_to_farm {
+        let _ = std::fs::remove_dir_all(&dir);
     }
     // The renames are durable before the job is acknowledged.
     if let Ok(d) = std::fs::File::open(&dir) {

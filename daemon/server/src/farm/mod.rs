@@ -31,6 +31,9 @@ pub const SUBJECT: &str = "cadmesh.jobs";
 pub const BUCKET: &str = "cadmesh-jobs";
 /// The object store where nodes share imported scenes (the scene record and its B-reps).
 pub const SCENES: &str = "cadmesh-scenes";
+/// The object store of files: inputs uploaded with `PutFarmFile` (`inputs/<sha256>/<name>`)
+/// and outputs of jobs that write to the store (`outputs/<name>`).
+pub const FILES: &str = "cadmesh-files";
 /// The consumer every node pulls from.
 pub const CONSUMER: &str = "cadmesh-farm";
 /// Deliveries of one job before it is given up as failed (a file that crashes or hangs the
@@ -58,6 +61,24 @@ pub struct Farm {
     js: jetstream::Context,
     records: kv::Store,
     scenes: object_store::ObjectStore,
+    files: object_store::ObjectStore,
+}
+
+/// Object store `bucket`, created (file storage) when it does not exist yet.
+async fn object_store_named(
+    js: &jetstream::Context,
+    bucket: &str,
+) -> Result<object_store::ObjectStore, FarmError> {
+    if let Ok(store) = js.get_object_store(bucket).await {
+        return Ok(store);
+    }
+    js.create_object_store(object_store::Config {
+        bucket: bucket.to_owned(),
+        storage: stream::StorageType::File,
+        ..Default::default()
+    })
+    .await
+    .map_err(|e| nats_error(format!("creating object store {bucket}"))(e.to_string()))
 }
 
 impl Farm {
@@ -100,22 +121,13 @@ impl Farm {
             .get_key_value(BUCKET)
             .await
             .map_err(|e| nats_error(format!("opening bucket {BUCKET}"))(e.to_string()))?;
-        let scenes = match js.get_object_store(SCENES).await {
-            Ok(store) => store,
-            Err(_) => {
-                js.create_object_store(object_store::Config {
-                    bucket: SCENES.to_owned(),
-                    storage: stream::StorageType::File,
-                    ..Default::default()
-                })
-                .await
-                .map_err(|e| nats_error(format!("creating object store {SCENES}"))(e.to_string()))?
-            }
-        };
+        let scenes = object_store_named(&js, SCENES).await?;
+        let files = object_store_named(&js, FILES).await?;
         let farm = Farm {
             js,
             records,
             scenes,
+            files,
         };
         farm.consumer().await?;
         Ok(farm)
@@ -251,6 +263,65 @@ impl Farm {
         let mut bytes = Vec::new();
         object.read_to_end(&mut bytes).await.ok()?;
         Some(bytes)
+    }
+}
+
+impl Farm {
+    /// Stores the file at `path` as `name` in the files store; returns once JetStream has
+    /// stored every chunk and the object's description (readers see the whole object or none).
+    pub async fn put_file(&self, name: &str, path: &std::path::Path) -> Result<u64, FarmError> {
+        let what = || format!("storing {name}");
+        let mut file = tokio::fs::File::open(path)
+            .await
+            .map_err(|e| nats_error(what())(format!("{}: {e}", path.display())))?;
+        let info = self
+            .files
+            .put(name, &mut file)
+            .await
+            .map_err(|e| nats_error(what())(e.to_string()))?;
+        Ok(info.size as u64)
+    }
+
+    /// The size of stored file `name`, or None when there is none.
+    pub async fn file_size(&self, name: &str) -> Result<Option<u64>, FarmError> {
+        match self.files.info(name).await {
+            Ok(info) if !info.deleted => Ok(Some(info.size as u64)),
+            Ok(_) => Ok(None),
+            Err(e) if e.kind() == object_store::InfoErrorKind::NotFound => Ok(None),
+            Err(e) => Err(nats_error(format!("looking up {name}"))(e.to_string())),
+        }
+    }
+
+    /// Stored file `name` to read (its digest is checked at the end), or None.
+    pub async fn open_file(&self, name: &str) -> Result<Option<object_store::Object>, FarmError> {
+        match self.files.get(name).await {
+            Ok(object) => Ok(Some(object)),
+            Err(e) if e.kind() == object_store::GetErrorKind::NotFound => Ok(None),
+            Err(e) => Err(nats_error(format!("reading {name}"))(e.to_string())),
+        }
+    }
+
+    /// Copies stored file `name` to `path` (written under a temporary name and renamed).
+    pub async fn fetch_file(&self, name: &str, path: &std::path::Path) -> Result<(), FarmError> {
+        let what = || format!("fetching {name}");
+        let mut object = self
+            .open_file(name)
+            .await?
+            .ok_or_else(|| nats_error(what())("no such file in the farm's store".to_owned()))?;
+        let partial = path.with_extension("partial");
+        let mut file = tokio::fs::File::create(&partial)
+            .await
+            .map_err(|e| nats_error(what())(format!("{}: {e}", partial.display())))?;
+        let copied = tokio::io::copy(&mut object, &mut file).await;
+        let synced = match copied {
+            Ok(_) => file.sync_all().await,
+            Err(e) => Err(e),
+        };
+        if let Err(e) = synced.and(tokio::fs::rename(&partial, path).await) {
+            let _ = tokio::fs::remove_file(&partial).await;
+            return Err(nats_error(what())(e.to_string()));
+        }
+        Ok(())
     }
 }
 

@@ -59,21 +59,34 @@ async fn next_message(farm: &Farm) -> Result<Option<jetstream::Message>, String>
     }
 }
 
-/// The farm's object store as the blocking conversion sees it.
-struct Share {
+/// The farm's object stores as the blocking conversion sees them.
+struct Stores {
     farm: Farm,
     runtime: tokio::runtime::Handle,
 }
 
-impl convert::SceneShare for Share {
-    fn fetch(&self, id: &str) -> Option<Vec<u8>> {
+impl convert::FarmStores for Stores {
+    fn fetch_scene(&self, id: &str) -> Option<Vec<u8>> {
         self.runtime.block_on(self.farm.shared_scene(id))
     }
 
-    fn publish(&self, id: &str, bundle: Vec<u8>) {
+    fn publish_scene(&self, id: &str, bundle: Vec<u8>) {
         if let Err(e) = self.runtime.block_on(self.farm.share_scene(id, bundle)) {
             tracing::warn!("{e}");
         }
+    }
+
+    fn fetch_file(&self, name: &str, to: &std::path::Path) -> Result<(), String> {
+        self.runtime
+            .block_on(self.farm.fetch_file(name, to))
+            .map_err(|e| e.to_string())
+    }
+
+    fn store_file(&self, name: &str, from: &std::path::Path) -> Result<(), String> {
+        self.runtime
+            .block_on(self.farm.put_file(name, from))
+            .map(|_| ())
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -191,12 +204,13 @@ async fn handle(farm: &Farm, engine: &Engine, node: &str, message: jetstream::Me
                 node.to_owned(),
                 progress.clone(),
             );
-            let share = Share {
+            let stores = Stores {
                 farm: farm.clone(),
                 runtime: tokio::runtime::Handle::current(),
             };
+            let scratch = crate::farm_files::scratch_dir(engine.store().dir());
             tokio::task::spawn_blocking(move || {
-                convert::run(&engine, &job, &node, &progress, &share)
+                convert::run(&engine, &job, &node, &progress, &stores, &scratch)
             })
         };
         tokio::pin!(work);
