@@ -11,4 +11,4 @@ bash "$here/web.sh"
 cargo build --release --quiet -p cadmesh-cli -p cadmesh-server
 shared="${CADMESH_SHARED_FIXTURES:-$(cd .. && pwd)/shared/fixtures/step}"
 PATH="$PATH:/usr/sbin" python3 "$here/bench/farm_bench.py" "$CARGO_TARGET_DIR/release" \
-  "$shared/assemblies" fixtures/bracket_assembly.step
+  "$shared/assemblies" fixtures/bracket_assembly.step "$shared/large/plant-215.step.gz"

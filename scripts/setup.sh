@@ -21,6 +21,9 @@ command -v systemd-analyze >/dev/null || need_apt+=(systemd)
 # The Blender add-on: Debian's Blender 3.4 (system Python 3.11) with gRPC, and grpcio-tools
 # to generate its stubs.
 command -v blender >/dev/null || need_apt+=(blender)
+# A virtual X display, for the add-on's test in Blender's whole window (modal import, Esc,
+# the sidebar's screenshots).
+command -v xvfb-run >/dev/null || need_apt+=(xvfb xauth)
 /usr/bin/python3 -c "import grpc, numpy" 2>/dev/null || need_apt+=(python3-grpcio python3-numpy)
 /usr/bin/python3 -c "import grpc_tools.protoc" 2>/dev/null || need_apt+=(python3-grpc-tools)
 if [ ${#need_apt[@]} -gt 0 ]; then

@@ -30,10 +30,12 @@ _CLASSES = ui.CLASSES + ops.CLASSES
 def register():
     for c in _CLASSES:
         bpy.utils.register_class(c)
+    bpy.types.Scene.cadmesh = bpy.props.PointerProperty(type=ui.CadmeshSidebarSettings)
     bpy.types.TOPBAR_MT_file_import.append(ops.menu_import)
 
 
 def unregister():
     bpy.types.TOPBAR_MT_file_import.remove(ops.menu_import)
+    del bpy.types.Scene.cadmesh
     for c in reversed(_CLASSES):
         bpy.utils.unregister_class(c)

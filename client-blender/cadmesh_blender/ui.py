@@ -5,7 +5,7 @@ import os
 import bpy
 from bpy.props import StringProperty
 
-from . import build
+from . import build, ops
 
 
 class CadmeshPreferences(bpy.types.AddonPreferences):
@@ -37,6 +37,10 @@ class CadmeshPreferences(bpy.types.AddonPreferences):
         col.operator("cadmesh.test_connection")
 
 
+class CadmeshSidebarSettings(bpy.types.PropertyGroup, ops.TessellationFields):
+    """The sidebar's tessellation fields (per Blender scene), given to its buttons."""
+
+
 class VIEW3D_PT_cadmesh(bpy.types.Panel):
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
@@ -56,6 +60,16 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
         box.label(text=f"Instances here: {users}")
         if me is not None and hasattr(me, "polygons"):
             box.label(text=f"Triangles: {len(me.polygons):,}")
+        settings = context.scene.cadmesh
+        col = layout.column(align=True)
+        col.label(text="Tolerance:")
+        col.prop(settings, "chord_mode", text="")
+        if settings.chord_mode == "RELATIVE":
+            col.prop(settings, "relative")
+        elif settings.chord_mode == "ABSOLUTE":
+            col.prop(settings, "chord")
+        if settings.chord_mode != "OWN":
+            col.prop(settings, "angle")
         col = layout.column(align=True)
         for target, text in (
             ("SELECTED", "Re-tessellate selected"),
@@ -65,6 +79,8 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
         ):
             op = col.operator("cadmesh.retessellate", text=text)
             op.target = target
+            for field in ("chord_mode", "relative", "chord", "angle"):
+                setattr(op, field, getattr(settings, field))
         layout.operator("cadmesh.sync", text="Sync (others' changes)")
         layout.label(text="UV charts (select faces in Edit Mode):")
         col = layout.column(align=True)
@@ -77,4 +93,4 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
             col.operator("cadmesh.edit_charts", text=text).edit = edit
 
 
-CLASSES = (CadmeshPreferences, VIEW3D_PT_cadmesh)
+CLASSES = (CadmeshPreferences, CadmeshSidebarSettings, VIEW3D_PT_cadmesh)

@@ -2,9 +2,11 @@
 cadmeshd processes on this machine. Prints, for one farm node and for two: the wall time and
 jobs per minute of 20 conversions (the assemblies of ../shared, cycled, each at its own
 tolerance so every job really meshes), the time from submit to the first output in place; and
-the queue's overhead per job: a tiny fixture through the farm against `cadmesh convert` alone.
+the queue's overhead per job: a tiny fixture through the farm against `cadmesh convert` alone;
+the same conversions through the farm's object store (`submit --upload`, `fetch`) against paths;
+and how long a running job takes to stop after `cancel`.
 
-Usage: python farm_bench.py TARGET_DIR ASSEMBLY_DIR FIXTURE
+Usage: python farm_bench.py TARGET_DIR ASSEMBLY_DIR FIXTURE SLOW_FILE
 """
 import json
 import os
@@ -79,8 +81,84 @@ def run_round(bin_dir, root, nats_url, inputs, nodes, tag):
             p.wait()
 
 
+def start_farm(bin_dir, root, nats_url, tag):
+    api, url = start_daemon(bin_dir, os.path.join(root, f"api-{tag}"),
+                            ["--nats", nats_url, "--allow-dir", root])
+    node, _ = start_daemon(bin_dir, os.path.join(root, f"node-{tag}"),
+                           ["--nats", nats_url, "--farm", "--node-name", tag, "--allow-dir", root])
+    return [api, node], url
+
+
+def wait_finished(bin_dir, url, job_id):
+    while True:
+        j = cli(bin_dir, url, "job", job_id, "--json")
+        if j["state"] in ("done", "failed", "cancelled"):
+            return j
+        time.sleep(0.05)
+
+
+def through_store(bin_dir, root, nats_url, staged):
+    """Each assembly once by path and once uploaded (outputs fetched back), one node."""
+    procs, url = start_farm(bin_dir, root, nats_url, "store")
+    try:
+        out = os.path.join(root, "out-store")
+        os.makedirs(out)
+        for f in staged:
+            # By path first; then the same file uploaded, at another tolerance (the import is
+            # then cached, so the difference is not the store's cost: the upload and the fetch
+            # are timed on their own).
+            t0 = time.monotonic()
+            job_id = cli(bin_dir, url, "submit", f, "--out", out, "--format", "glb", "--relative",
+                         "0.0031", "--json")["jobs"][0]["id"]
+            wait_finished(bin_dir, url, job_id)
+            by_path = time.monotonic() - t0
+            t0 = time.monotonic()
+            job_id = cli(bin_dir, url, "submit", f, "--upload", "--format", "glb", "--relative",
+                         "0.0032", "--json")["jobs"][0]["id"]
+            upload = time.monotonic() - t0
+            j = wait_finished(bin_dir, url, job_id)
+            t0 = time.monotonic()
+            cli(bin_dir, url, "fetch", job_id, "-o", out, "--json")
+            fetch = time.monotonic() - t0
+            size = os.path.getsize(f) / 1e6
+            glb = os.path.getsize(os.path.join(out, j["outputs"][0].split("/")[-1])) / 1e6
+            print(f"  {os.path.basename(f)} ({size:.1f} MB in, {glb:.1f} MB out): by path "
+                  f"{by_path:.2f} s; through the store: submit with upload {upload:.2f} s, "
+                  f"fetch {fetch:.2f} s ({j['state']})")
+    finally:
+        for p in procs:
+            p.terminate()
+            p.wait()
+
+
+def cancel_latency(bin_dir, root, nats_url, slow):
+    """Seconds from `cancel` to the record saying cancelled, for a job mid-conversion."""
+    procs, url = start_farm(bin_dir, root, nats_url, "cancel")
+    slow = shutil.copy(slow, root)
+    try:
+        out = os.path.join(root, "out-cancel")
+        os.makedirs(out)
+        waits = []
+        for i in range(3):
+            job_id = cli(bin_dir, url, "submit", slow, "--out", out, "--format", "glb",
+                         "--relative", str(0.004 + i * 1e-5), "--json")["jobs"][0]["id"]
+            while cli(bin_dir, url, "job", job_id, "--json")["state"] != "running":
+                time.sleep(0.05)
+            time.sleep(0.5)
+            t0 = time.monotonic()
+            cli(bin_dir, url, "cancel", job_id, "--json")
+            j = wait_finished(bin_dir, url, job_id)
+            waits.append((time.monotonic() - t0, j["state"]))
+        shown = ", ".join(f"{w:.2f} s ({state})" for w, state in waits)
+        print(f"  cancel of a running {os.path.basename(slow)} job, to its record saying so: {shown}")
+    finally:
+        for p in procs:
+            p.terminate()
+            p.wait()
+
+
 def main():
-    bin_dir, assemblies, fixture = sys.argv[1:4]
+    bin_dir, assemblies, fixture, slow = sys.argv[1:5]
     files = sorted(os.path.join(assemblies, f) for f in os.listdir(assemblies))
     root = tempfile.mkdtemp(prefix="cadmesh-farm-bench-")
     try:
@@ -119,6 +197,8 @@ def main():
             alone = (time.monotonic() - t0) / 10
             print(f"  queue overhead: {os.path.basename(fixture)} through the farm {wall / 10:.2f} s per job "
                   f"(node time {busy / 10:.2f} s) vs `cadmesh convert` alone {alone:.2f} s")
+            through_store(bin_dir, root, url, staged)
+            cancel_latency(bin_dir, root, url, slow)
         finally:
             nats.terminate()
             nats.wait()

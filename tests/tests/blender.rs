@@ -372,3 +372,142 @@ async fn a_daemon_killed_mid_import_leaves_a_report_and_nothing_half_built() {
     assert!(error.contains("cadmesh"), "{error}");
     assert_eq!(report["unchanged"], true, "nothing half-built: {report}");
 }
+
+/// Where the window's screenshots go: `$CADMESH_SCREENSHOTS`, else the target directory's
+/// `blender-screenshots` (kept after the run, to look at).
+fn screenshot_dir() -> std::path::PathBuf {
+    let dir = std::env::var_os("CADMESH_SCREENSHOTS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::env::var_os("CARGO_TARGET_DIR")
+                .map(std::path::PathBuf::from)
+                .unwrap_or_else(|| workspace().join("target"))
+                .join("blender-screenshots")
+        });
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn in_blenders_window_the_import_is_modal_esc_cancels_it_and_the_sidebar_shows_the_part() {
+    let test = "in_blenders_window_the_import_is_modal_esc_cancels_it_and_the_sidebar_shows_the_part";
+    let have = |p: &str| Path::new(p).exists();
+    if !have("/usr/bin/blender") || !have("/usr/bin/xvfb-run") {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "Blender or xvfb-run is missing on CI"
+        );
+        println!("SKIPPED {test}: no /usr/bin/blender or /usr/bin/xvfb-run");
+        return;
+    }
+    // An import that takes seconds, to press Esc in the middle of.
+    let Some(big) = shared(test, "large/plant-215.step.gz") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(&dir.path().join("data"), &[]);
+    let zip = build_zip();
+    let shots = screenshot_dir();
+    let small = fixture("bracket_assembly.step");
+    let args: Vec<String> = [
+        "-a",
+        "-s",
+        "-screen 0 1600x900x24",
+        "blender",
+        "--factory-startup",
+        "--enable-event-simulate",
+        "--python-exit-code",
+        "1",
+        "-P",
+        &workspace()
+            .join("client-blender/tests/in_blender_ui.py")
+            .display()
+            .to_string(),
+        "--",
+        &zip,
+        &daemon.url,
+        &shots.display().to_string(),
+        &small.display().to_string(),
+        &big.display().to_string(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let home = dir.path().join("home");
+    let run = tokio::task::spawn_blocking(move || {
+        Command::new("xvfb-run")
+            .args(&args)
+            .env("HOME", &home)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let log = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(run.status.success(), "blender failed:\n{log}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(shots.join("report.json")).unwrap())
+            .unwrap();
+    assert!(report.get("error").is_none(), "{report}\n{log}");
+    assert_eq!(report["finished"], true, "{report}");
+    // The import ran modally, and Esc left nothing in the file...
+    assert_eq!(
+        report["steps"][0]["big_import_started"],
+        serde_json::json!(["RUNNING_MODAL"])
+    );
+    assert_eq!(report["after_cancel"]["collections"], 0, "{report}");
+    assert_eq!(report["after_cancel"]["objects"], 0, "{report}");
+    // ...and stopped the daemon's work: the import was cancelled, nothing stored.
+    assert!(
+        daemon
+            .wait_for_log(
+                &["code=Cancelled"],
+                std::time::Duration::from_secs(10)
+            )
+            .is_some(),
+        "the daemon's import was not cancelled: {}",
+        std::fs::read_to_string(&daemon.log).unwrap_or_default()
+    );
+    let mut c = daemon.client().await;
+    let scenes = c
+        .list_scenes(pb::ListScenesRequest {})
+        .await
+        .unwrap()
+        .into_inner()
+        .scenes;
+    assert!(
+        scenes.iter().all(|s| !s.source_name.contains("plant-215")),
+        "{scenes:?}"
+    );
+    // The small file, imported from the window to the end: every node an object.
+    assert_eq!(report["small_import"]["collections"], 1, "{report}");
+    let scene_id = &scenes
+        .iter()
+        .find(|s| s.source_name.contains("bracket_assembly"))
+        .expect("the bracket's scene")
+        .scene_id;
+    let scene = c
+        .get_scene(pb::SceneRef {
+            scene_id: scene_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(report["small_import"]["objects"], scene.nodes.len());
+    // The sidebar's fields re-tessellated the selected part finer.
+    let r = &report["retessellated"];
+    assert!(r["after"].as_u64() > r["before"].as_u64(), "{report}");
+    for name in [
+        "importing.png",
+        "sidebar.png",
+        "sidebar-fields.png",
+        "sidebar-finer.png",
+    ] {
+        let png = std::fs::read(shots.join(name)).unwrap();
+        assert!(png.starts_with(b"\x89PNG") && png.len() > 20_000, "{name}");
+    }
+}
