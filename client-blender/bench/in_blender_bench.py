@@ -40,19 +40,33 @@ def timed(label, run):
     return seconds
 
 
-# Each importer once to warm Python's imports, then measured.
-cadmesh = timed(
-    "cadmesh add-on (daemon cache warm)", lambda: bpy.ops.import_scene.cadmesh(filepath=step)
-)
-gltf = timed(
-    "Blender glTF importer (.glb from cadmesh convert)",
-    lambda: bpy.ops.import_scene.gltf(filepath=glb),
-)
-fbx_s = timed(
-    "Blender FBX importer (.fbx from cadmesh convert)",
-    lambda: bpy.ops.import_scene.fbx(filepath=fbx),
-)
+# A first round warms Python's imports and the daemon's channel; then ROUNDS rounds, the three
+# importers taking turns, each figure the median of its rounds (one run each is too noisy to
+# compare: two single runs here gave ratios of 1.18 and 0.93).
+ROUNDS = 3
+IMPORTERS = [
+    ("cadmesh add-on (daemon cache warm)", lambda: bpy.ops.import_scene.cadmesh(filepath=step)),
+    (
+        "Blender glTF importer (.glb from cadmesh convert)",
+        lambda: bpy.ops.import_scene.gltf(filepath=glb),
+    ),
+    (
+        "Blender FBX importer (.fbx from cadmesh convert)",
+        lambda: bpy.ops.import_scene.fbx(filepath=fbx),
+    ),
+]
+for label, run in IMPORTERS:
+    timed(f"warm-up {label}", run)
+times = {label: [] for label, _ in IMPORTERS}
+for _ in range(ROUNDS):
+    for label, run in IMPORTERS:
+        times[label].append(timed(label, run))
+median = {label: sorted(t)[len(t) // 2] for label, t in times.items()}
+for label, t in times.items():
+    shown = ", ".join(f"{x:.2f}" for x in t)
+    print(f"BENCH median of {ROUNDS}: {label}: {median[label]:.2f} s ({shown})")
+cadmesh, gltf, fbx_s = (median[label] for label, _ in IMPORTERS)
 print(
-    f"BENCH ratio: add-on / glTF importer {cadmesh / gltf:.2f}, "
-    f"add-on / FBX importer {cadmesh / fbx_s:.2f}"
+    f"BENCH ratio of medians: add-on / glTF importer {cadmesh / gltf:.2f}, "
+    f"add-on / FBX importer {cadmesh / fbx_s:.2f}; peak memory {rss_mb():.0f} MB"
 )

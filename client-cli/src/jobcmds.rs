@@ -75,7 +75,11 @@ pub fn submit(c: &mut dyn Client, a: &SubmitArgs, root: &Progress) -> Result<(),
         }
     }
     let request = JobRequest {
-        inputs: if a.upload { Vec::new() } else { a.inputs.clone() },
+        inputs: if a.upload {
+            Vec::new()
+        } else {
+            a.inputs.clone()
+        },
         uploaded,
         out_dir: a.out.clone(),
         formats: crate::batch::formats(&a.format)?,
@@ -119,7 +123,10 @@ pub fn fetch(c: &mut dyn Client, a: &FetchArgs, root: &Progress) -> Result<(), F
     if job.state != "done" {
         return Err(Failure::new(
             crate::failure::EXIT_INPUT,
-            format!("job {} is {}: only a done job has outputs", job.id, job.state),
+            format!(
+                "job {} is {}: only a done job has outputs",
+                job.id, job.state
+            ),
         ));
     }
     if !job.out_to_farm {

@@ -390,7 +390,8 @@ fn screenshot_dir() -> std::path::PathBuf {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn in_blenders_window_the_import_is_modal_esc_cancels_it_and_the_sidebar_shows_the_part() {
-    let test = "in_blenders_window_the_import_is_modal_esc_cancels_it_and_the_sidebar_shows_the_part";
+    let test =
+        "in_blenders_window_the_import_is_modal_esc_cancels_it_and_the_sidebar_shows_the_part";
     let have = |p: &str| Path::new(p).exists();
     if !have("/usr/bin/blender") || !have("/usr/bin/xvfb-run") {
         assert!(
@@ -450,8 +451,7 @@ async fn in_blenders_window_the_import_is_modal_esc_cancels_it_and_the_sidebar_s
     );
     assert!(run.status.success(), "blender failed:\n{log}");
     let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(shots.join("report.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(shots.join("report.json")).unwrap()).unwrap();
     assert!(report.get("error").is_none(), "{report}\n{log}");
     assert_eq!(report["finished"], true, "{report}");
     // The import ran modally, and Esc left nothing in the file...
@@ -464,10 +464,7 @@ async fn in_blenders_window_the_import_is_modal_esc_cancels_it_and_the_sidebar_s
     // ...and stopped the daemon's work: the import was cancelled, nothing stored.
     assert!(
         daemon
-            .wait_for_log(
-                &["code=Cancelled"],
-                std::time::Duration::from_secs(10)
-            )
+            .wait_for_log(&["code=Cancelled"], std::time::Duration::from_secs(10))
             .is_some(),
         "the daemon's import was not cancelled: {}",
         std::fs::read_to_string(&daemon.log).unwrap_or_default()

@@ -142,10 +142,14 @@ async fn jobs_run_once_across_two_nodes_and_survive_a_nats_restart() {
     std::fs::create_dir_all(&out).unwrap();
     let mut files: Vec<_> = GENERATED.iter().map(|n| fixture(n)).collect();
     let test = "jobs_run_once_across_two_nodes_and_survive_a_nats_restart";
+    // With ../shared: 10 inputs at three tolerances, 30 jobs.
     for rel in [
         "assemblies/as1-oc-214.stp",
         "assemblies/as1_motor.step",
         "assemblies/trj6_pm4-ec-203.stp",
+        "assemblies/as1-tu-203.stp",
+        "assemblies/dm1-id-214.stp",
+        "assemblies/Hall_Effect_XY_Endstop.step",
     ] {
         files.extend(shared(test, rel));
     }
@@ -158,7 +162,7 @@ async fn jobs_run_once_across_two_nodes_and_survive_a_nats_restart() {
     tokio::time::sleep(Duration::from_secs(1)).await;
     let mut c = front.client().await;
 
-    // Every input at two tolerances: jobs of one content at other settings never collide.
+    // Every input at three tolerances: jobs of one content at other settings never collide.
     let mut jobs = submit(&mut c, &inputs, &out, Some(0.002)).await.unwrap();
     // NATS goes away and comes back (JetStream on file storage) while jobs are queued.
     nats.restart();
@@ -174,7 +178,8 @@ async fn jobs_run_once_across_two_nodes_and_survive_a_nats_restart() {
         }
     }
     jobs.extend(again.expect("the API works again once NATS is back"));
-    assert_eq!(jobs.len(), inputs.len() * 2);
+    jobs.extend(submit(&mut c, &inputs, &out, Some(0.003)).await.unwrap());
+    assert_eq!(jobs.len(), inputs.len() * 3);
 
     let mut nodes = HashSet::new();
     let mut outputs = HashSet::new();
@@ -486,7 +491,10 @@ async fn uploaded_inputs_and_stored_outputs_need_no_shared_filesystem() {
     assert!(done(&j), "{j:?}");
     assert!(j.input.starts_with("inputs/") && j.input.ends_with("/bracket_assembly.step"));
     assert_eq!(j.outputs.len(), 2, "{j:?}");
-    assert!(j.outputs.iter().all(|o| o.starts_with("outputs/bracket_assembly-")));
+    assert!(j
+        .outputs
+        .iter()
+        .all(|o| o.starts_with("outputs/bracket_assembly-")));
 
     let fetched_dir = client_side.path().join("fetched");
     std::fs::create_dir_all(&fetched_dir).unwrap();
@@ -520,9 +528,11 @@ async fn uploaded_inputs_and_stored_outputs_need_no_shared_filesystem() {
         assert!(!u["meshes"].as_array().unwrap().is_empty(), "{u}");
     }
     assert!(
-        !std::fs::read_dir(&fetched_dir)
+        !std::fs::read_dir(&fetched_dir).unwrap().any(|e| e
             .unwrap()
-            .any(|e| e.unwrap().file_name().to_string_lossy().contains("partial")),
+            .file_name()
+            .to_string_lossy()
+            .contains("partial")),
         "no partial file left"
     );
     // The node kept nothing of the job in its scratch directory.
@@ -583,7 +593,11 @@ async fn uploaded_inputs_and_stored_outputs_need_no_shared_filesystem() {
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
     let e = c
-        .submit_job(request(j.outputs.clone(), &root.display().to_string(), true))
+        .submit_job(request(
+            j.outputs.clone(),
+            &root.display().to_string(),
+            true,
+        ))
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
@@ -610,7 +624,14 @@ async fn a_file_that_crashes_the_worker_every_time_fails_after_the_attempt_limit
         .map(|name| {
             let url = nats.url();
             let args = [
-                "--nats", &url, "--farm", "--node-name", name, "--workers", "1", "--allow-dir",
+                "--nats",
+                &url,
+                "--farm",
+                "--node-name",
+                name,
+                "--workers",
+                "1",
+                "--allow-dir",
                 &allow,
             ];
             Daemon::start_with_env(&root.join(name), &args, &crash)
@@ -627,8 +648,14 @@ async fn a_file_that_crashes_the_worker_every_time_fails_after_the_attempt_limit
     let failed = wait_for(&mut c, &jobs[0].job_id, Duration::from_secs(120), finished).await;
     assert_eq!(failed.state, pb::JobState::Failed as i32, "{failed:?}");
     assert_eq!(failed.attempts, 3, "{failed:?}");
-    assert!(failed.error.contains("gave up after 3 attempts"), "{failed:?}");
-    assert!(failed.error.contains("crashes-the-kernel.step"), "{failed:?}");
+    assert!(
+        failed.error.contains("gave up after 3 attempts"),
+        "{failed:?}"
+    );
+    assert!(
+        failed.error.contains("crashes-the-kernel.step"),
+        "{failed:?}"
+    );
     assert!(failed.error.contains("crashed (signal 6)"), "{failed:?}");
     let fine = wait_for(&mut c, &jobs[1].job_id, Duration::from_secs(60), finished).await;
     assert!(done(&fine), "the other job is not held up: {fine:?}");

@@ -188,7 +188,10 @@ pub async fn fetch(
     let name = name.to_owned();
     tokio::spawn(async move {
         let header = pb::FileChunk {
-            body: Some(pb::file_chunk::Body::Header(pb::FileHeader { file_name, size })),
+            body: Some(pb::file_chunk::Body::Header(pb::FileHeader {
+                file_name,
+                size,
+            })),
         };
         if tx.send(Ok(header)).await.is_err() {
             return;

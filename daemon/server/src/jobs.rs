@@ -73,29 +73,28 @@ pub fn plan(
             .validate()
             .map_err(|e| status::invalid(format!("params: {e}")))?;
     }
-    let out_dir = match (r.out_to_farm, r.out_dir.is_empty()) {
-        (true, true) => String::new(),
-        (true, false) => {
-            return Err(status::invalid(
-                "out_dir: give a directory or out_to_farm, not both",
-            ))
-        }
-        (false, true) => {
-            return Err(status::invalid(
-                "out_dir: empty (give a directory, or out_to_farm to write to the farm's store)",
-            ))
-        }
-        (false, false) => {
-            let dir = allowed(&r.out_dir)?;
-            if !dir.is_dir() {
-                return Err(status::invalid(format!(
-                    "out_dir: {} is not a directory",
-                    r.out_dir
-                )));
+    let out_dir =
+        match (r.out_to_farm, r.out_dir.is_empty()) {
+            (true, true) => String::new(),
+            (true, false) => {
+                return Err(status::invalid(
+                    "out_dir: give a directory or out_to_farm, not both",
+                ))
             }
-            dir.display().to_string()
-        }
-    };
+            (false, true) => return Err(status::invalid(
+                "out_dir: empty (give a directory, or out_to_farm to write to the farm's store)",
+            )),
+            (false, false) => {
+                let dir = allowed(&r.out_dir)?;
+                if !dir.is_dir() {
+                    return Err(status::invalid(format!(
+                        "out_dir: {} is not a directory",
+                        r.out_dir
+                    )));
+                }
+                dir.display().to_string()
+            }
+        };
     let job = |input: String, input_object: String| pb::Job {
         job_id: job_id(&input),
         input,

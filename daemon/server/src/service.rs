@@ -3,9 +3,9 @@
 //! pool, progress, cancellation), translate the answer. Statuses come from
 //! [`status`](crate::status) only. The work itself is the engine's, shared with the CLI.
 
+use crate::farm_files;
 use crate::jobs;
 use crate::status::{self, status};
-use crate::farm_files;
 use crate::uploads::{checked_id, Uploads};
 use crate::watch::Watchers;
 use crate::work::{self, Out, Stream};

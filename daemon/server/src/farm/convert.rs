@@ -132,7 +132,12 @@ impl Drop for Input {
     }
 }
 
-fn input(job: &pb::Job, node: &str, scratch: &Path, stores: &dyn FarmStores) -> Result<Input, Failed> {
+fn input(
+    job: &pb::Job,
+    node: &str,
+    scratch: &Path,
+    stores: &dyn FarmStores,
+) -> Result<Input, Failed> {
     if job.input_object.is_empty() {
         return Ok(Input {
             path: PathBuf::from(&job.input),
