@@ -54,6 +54,10 @@ pub enum Command {
     Convert(ConvertArgs),
     /// Show a STEP file's assembly tree, parts, colours and triangle counts.
     Inspect(InspectArgs),
+    /// Measure the mesh against the exact surfaces: per part the faces within the chord
+    /// tolerance, the largest chord error (sampled inside every triangle and along its
+    /// edges) and the largest normal deviation.
+    Check(CheckArgs),
     /// Import a STEP file into the cache and mesh it at each part's current parameters.
     Import(ImportCmdArgs),
     /// List the scenes in the cache.
@@ -300,6 +304,23 @@ pub struct InspectArgs {
     /// The STEP file.
     pub input: PathBuf,
     /// Print JSON instead of a tree.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+    #[command(flatten)]
+    pub import: ImportArgs,
+}
+
+/// `cadmesh check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The STEP file.
+    pub input: PathBuf,
+    /// Only this part (an id from `inspect --json`); repeatable.
+    #[arg(long = "part", value_name = "ID")]
+    pub parts: Vec<String>,
+    /// Print JSON.
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]

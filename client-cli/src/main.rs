@@ -3,6 +3,7 @@
 
 mod args;
 mod batch;
+mod check;
 mod client;
 mod convert;
 mod failure;
@@ -49,6 +50,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
     let limits = match &cli.command {
         Command::Convert(a) => a.mesh.limits()?,
         Command::Inspect(a) => a.mesh.limits()?,
+        Command::Check(a) => a.mesh.limits()?,
         Command::Retessellate(a) => a.mesh.limits()?,
         Command::Uv(a) => a.mesh.limits()?,
         Command::Submit(a) => a.mesh.limits()?,
@@ -96,6 +98,7 @@ fn dispatch(
     match command {
         Command::Convert(a) => convert::run(c, a, ui, root),
         Command::Inspect(a) => inspect::run(c, a, ui, root),
+        Command::Check(a) => check::run(c, a, ui, root),
         Command::Uv(a) => uvcmd::run(c, a, ui, root),
         Command::Import(a) => scenecmds::import(c, a, ui, root),
         Command::Scenes(a) => scenecmds::scenes(c, a),

@@ -41,6 +41,7 @@ fn main() {
 const CPP_SOURCES: &[&str] = &[
     "brep.cpp",
     "fixtures.cpp",
+    "measure.cpp",
     "step_import.cpp",
     "tessellate.cpp",
 ];

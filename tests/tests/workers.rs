@@ -58,6 +58,7 @@ fn slow_job() -> (Vec<u8>, KernelMeshParams) {
         angle: 0.01,
         min_size: 0.0,
         parallel: false,
+        measure: false,
     };
     (doc.prototypes[0].brep.clone(), params)
 }
@@ -94,7 +95,7 @@ fn a_killed_worker_fails_its_request_and_is_replaced() {
         .unwrap();
     assert!(killed.success());
     match job.join().unwrap() {
-        Err(KernelError::Failed(msg)) => assert!(
+        Err(KernelError::Crashed(msg)) => assert!(
             msg.contains("worker process") && msg.contains("signal 9"),
             "{msg}"
         ),

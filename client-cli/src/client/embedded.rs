@@ -3,7 +3,7 @@
 
 use super::{Client, OnPart, PartChange, Tessellated};
 use crate::failure::{Failure, EXIT_OUTPUT};
-use cadmesh_engine::engine::{ChartEdit, Imported};
+use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
 use cadmesh_engine::export::{ExportError, Format};
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
@@ -11,6 +11,7 @@ use cadmesh_engine::scene::{Scene, SceneId};
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::stats::{self, MeshCounts, Stats};
 use cadmesh_engine::store::SceneListing;
+use cadmesh_engine::tessellation::TessellationParams;
 use cadmesh_engine::uv::{PartCharts, UvChange};
 use cadmesh_engine::{Engine, Error};
 use cadmesh_geometry::mesh::Mesh;
@@ -123,6 +124,18 @@ impl Client for Embedded {
             seconds: report.elapsed.as_secs_f64(),
             uv: report.uv,
         })
+    }
+
+    fn check(
+        &mut self,
+        scene: &Scene,
+        selector: &Selector,
+        params: Option<&TessellationParams>,
+        progress: &Progress,
+    ) -> Result<MeshCheck, Failure> {
+        let scene = self.fresh(scene)?;
+        let selected = Self::selected(&scene, selector)?;
+        Ok(self.engine.check(&scene, &selected, params, progress)?)
     }
 
     fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure> {

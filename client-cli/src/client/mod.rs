@@ -15,7 +15,7 @@ pub use embedded::Embedded;
 pub use remote::Remote;
 
 use crate::failure::Failure;
-use cadmesh_engine::engine::{ChartEdit, Imported};
+use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
@@ -195,6 +195,16 @@ pub trait Client {
         progress: &Progress,
         on_part: OnPart,
     ) -> Result<Tessellated, Failure>;
+
+    /// Meshes the parts `selector` picks afresh (at `params`, or each at its own) and
+    /// measures them against their exact surfaces; changes and caches nothing.
+    fn check(
+        &mut self,
+        scene: &Scene,
+        selector: &Selector,
+        params: Option<&TessellationParams>,
+        progress: &Progress,
+    ) -> Result<MeshCheck, Failure>;
 
     /// Counts for the parts `selector` picks, at their current settings, without meshing.
     fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure>;

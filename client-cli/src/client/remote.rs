@@ -5,7 +5,7 @@ use super::{Client, OnPart, PartChange, Tessellated};
 use crate::failure::{
     status_failure, Failure, EXIT_INTERRUPTED, EXIT_OUTPUT, EXIT_SERVER, EXIT_USAGE,
 };
-use cadmesh_engine::engine::{ChartEdit, Imported};
+use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
@@ -13,6 +13,7 @@ use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::stats::Stats;
 use cadmesh_engine::store::SceneListing;
+use cadmesh_engine::tessellation::TessellationParams;
 use cadmesh_engine::uv::{PartCharts, UvChange};
 use cadmesh_geometry::mesh::Mesh;
 use cadmesh_proto::convert;
@@ -387,6 +388,33 @@ impl Client for Remote {
         })
     }
 
+    fn check(
+        &mut self,
+        scene: &Scene,
+        selector: &Selector,
+        params: Option<&TessellationParams>,
+        progress: &Progress,
+    ) -> Result<MeshCheck, Failure> {
+        let message = pb::CheckMeshRequest {
+            scene_id: scene.id.0.clone(),
+            selector: Some(convert::selector_to_pb(selector)),
+            params: params.map(convert::params_to_pb),
+        };
+        let r = self.run_patiently(progress, || {
+            let request = self.request(message.clone());
+            let mut client = self.client.clone();
+            async move {
+                let events = client
+                    .check_mesh(request)
+                    .await
+                    .map_err(status_failure)?
+                    .into_inner();
+                until_result(events, progress, &|_, _| {}).await
+            }
+        })?;
+        Ok(convert::check_from_pb(r))
+    }
+
     fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure> {
         let request = self.request(pb::StatsRequest {
             scene_id: scene.id.0.clone(),
@@ -504,6 +532,18 @@ impl Streamed for pb::ImportEvent {
     type Result = pb::ImportResult;
     fn step(self) -> Step<pb::ImportResult> {
         use pb::import_event::Body;
+        match self.body {
+            Some(Body::Progress(p)) => Step::Progress(p),
+            Some(Body::Result(r)) => Step::Result(r),
+            None => Step::Nothing,
+        }
+    }
+}
+
+impl Streamed for pb::CheckMeshEvent {
+    type Result = pb::MeshCheck;
+    fn step(self) -> Step<pb::MeshCheck> {
+        use pb::check_mesh_event::Body;
         match self.body {
             Some(Body::Progress(p)) => Step::Progress(p),
             Some(Body::Result(r)) => Step::Result(r),

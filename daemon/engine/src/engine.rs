@@ -23,6 +23,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tracing::{info, info_span};
 
+mod check;
+pub use check::{MeshCheck, PartCheck};
+
 /// Limits that keep one request from running away.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {

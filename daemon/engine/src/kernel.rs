@@ -168,6 +168,8 @@ pub struct KernelMeshParams {
     pub min_size: f64,
     /// Mesh faces on several threads.
     pub parallel: bool,
+    /// Also measure every face against its surface ([`RawPartMesh::checks`]).
+    pub measure: bool,
 }
 
 /// Surface types of B-rep faces, numbered as OCCT's `GeomAbs_SurfaceType`.
@@ -230,4 +232,4 @@ impl SurfaceType {
     }
 }
 
-pub use cadmesh_geometry::raw::{RawEdgeNodes, RawFace, RawPartMesh};
+pub use cadmesh_geometry::raw::{FaceCheck, RawEdgeNodes, RawFace, RawPartMesh};

@@ -171,6 +171,7 @@ pub fn resolve(
         angle: params.angle_deg.to_radians(),
         min_size: params.min_edge,
         parallel: true,
+        measure: false,
     })
 }
 

@@ -65,6 +65,15 @@ pub struct RawEdgeNodes {
     pub nodes: Vec<u32>,
 }
 
+/// One face's triangles measured against its exact surface (by the kernel, which has it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceCheck {
+    /// The largest distance from the triangles to the surface, model units.
+    pub chord_error: f64,
+    /// The largest angle between a triangle's normal and the surface's normal under it, degrees.
+    pub normal_deviation_deg: f64,
+}
+
 /// Per-face triangulations of one part, plus what is needed to weld them.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RawPartMesh {
@@ -74,4 +83,7 @@ pub struct RawPartMesh {
     pub edges: Vec<RawEdgeNodes>,
     /// Faces the kernel could not triangulate.
     pub failed_faces: u32,
+    /// When the kernel was asked to measure: per face, its check, None for a face without
+    /// triangles. Empty otherwise.
+    pub checks: Vec<Option<FaceCheck>>,
 }

@@ -2,6 +2,7 @@
 // weld faces into one crack-free mesh.
 #include "bridge.hpp"
 #include "brep.hpp"
+#include "measure.hpp"
 
 #include <BRepLib_ToolTriangulatedShape.hxx>
 #include <BRepMesh_IncrementalMesh.hxx>
@@ -171,9 +172,19 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
         empty.reversed = face.Orientation() == TopAbs_REVERSED;
         out.faces.push_back(std::move(empty));
         out.failed_faces += 1;
+        if (params.measure) {
+          // No triangles: the face is a hole, whatever the tolerance.
+          out.chord_errors.push_back(-1.0);
+          out.normal_deviations.push_back(-1.0);
+        }
         continue;
       }
       out.faces.push_back(face_mesh(face, tri, loc));
+      if (params.measure) {
+        const FaceCheck check = measure_face(face, tri, loc, params.deflection);
+        out.chord_errors.push_back(check.chord_error);
+        out.normal_deviations.push_back(check.normal_deviation_deg);
+      }
       for (TopExp_Explorer ex(face, TopAbs_EDGE); ex.More(); ex.Next()) {
         const TopoDS_Edge edge = TopoDS::Edge(ex.Current());
         const Handle(Poly_PolygonOnTriangulation) & poly = BRep_Tool::PolygonOnTriangulation(edge, tri, loc);

@@ -87,6 +87,8 @@ pub(crate) mod ffi {
         /// Smallest element size in model units; 0 lets OCCT choose.
         min_size: f64,
         parallel: bool,
+        /// Measure each face's chord error and normal deviation against its surface.
+        measure: bool,
     }
 
     /// The triangulation of one B-rep face, in the part's frame.
@@ -123,6 +125,11 @@ pub(crate) mod ffi {
         edges: Vec<XEdgeNodes>,
         /// Faces that BRepMesh could not triangulate.
         failed_faces: u32,
+        /// With `measure`, per face: the largest distance from its triangles to its surface
+        /// (model units) and the largest angle between a triangle's and the surface's normal
+        /// (degrees); -1 for a face without triangles. Empty without `measure`.
+        chord_errors: Vec<f64>,
+        normal_deviations: Vec<f64>,
         /// The progress said stop (cancelled or out of time) and meshing stopped: nothing else
         /// here is meaningful.
         stopped: bool,

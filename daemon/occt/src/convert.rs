@@ -2,8 +2,8 @@
 
 use crate::bridge::ffi;
 use cadmesh_engine::kernel::{
-    ImportedDocument, ImportedNode, ImportedPrototype, RawEdgeNodes, RawFace, RawPartMesh,
-    ShapeSummary, Srgba,
+    FaceCheck, ImportedDocument, ImportedNode, ImportedPrototype, RawEdgeNodes, RawFace,
+    RawPartMesh, ShapeSummary, Srgba,
 };
 
 fn index(i: i32) -> Option<usize> {
@@ -88,5 +88,16 @@ pub(crate) fn part_mesh(mesh: ffi::XPartMesh) -> RawPartMesh {
             })
             .collect(),
         failed_faces: mesh.failed_faces,
+        checks: mesh
+            .chord_errors
+            .iter()
+            .zip(&mesh.normal_deviations)
+            .map(|(&chord_error, &normal_deviation_deg)| {
+                (chord_error >= 0.0).then_some(FaceCheck {
+                    chord_error,
+                    normal_deviation_deg,
+                })
+            })
+            .collect(),
     }
 }

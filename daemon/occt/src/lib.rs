@@ -104,6 +104,7 @@ impl Kernel for OcctKernel {
             angle: params.angle,
             min_size: params.min_size,
             parallel: params.parallel,
+            measure: params.measure,
         };
         progress.report("decode", 0.0);
         let mesh = match &self.shapes {

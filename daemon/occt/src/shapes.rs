@@ -136,6 +136,7 @@ mod tests {
             angle: 0.35,
             min_size: 0.0,
             parallel: false,
+            measure: false,
         };
         let triangles = |kernel: &OcctKernel, deflection| -> usize {
             let mesh = kernel

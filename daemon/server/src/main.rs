@@ -241,12 +241,16 @@ fn run(args: Args) -> Result<(), StartupError> {
                 .fallback(web::serve),
         );
         let cors = (!settings.cors_origins.is_empty()).then(|| cors_layer(&settings.cors_origins));
+        // TCP_NODELAY on every connection: without it a small answer (a unary reply, a mesh's
+        // header) waits for the client's delayed ACK, 40 ms a call (measured: GetPart took
+        // 44 ms median from Python's gRPC, 0.9 ms at best).
+        let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
         server
             .accept_http1(true)
             .trace_fn(|request| tracing::info_span!("request", path = %request.uri().path()))
             .layer(tower::util::option_layer(cors))
             .add_routes(routes)
-            .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
+            .serve_with_incoming_shutdown(incoming, shutdown)
             .await
             .map_err(StartupError::Serve)?;
         store.flush()?;

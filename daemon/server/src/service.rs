@@ -78,6 +78,12 @@ fn tessellate_progress(p: pb::Progress) -> pb::TessellateEvent {
     }
 }
 
+fn check_progress(p: pb::Progress) -> pb::CheckMeshEvent {
+    pb::CheckMeshEvent {
+        body: Some(pb::check_mesh_event::Body::Progress(p)),
+    }
+}
+
 fn mesh_progress(p: pb::Progress) -> pb::MeshChunk {
     pb::MeshChunk {
         body: Some(pb::mesh_chunk::Body::Progress(p)),
@@ -724,6 +730,53 @@ impl pb::cadmesh_server::Cadmesh for Service {
             Ok(Response::new(convert::stats_to_pb(&scene, &stats)))
         })
         .await
+    }
+
+    type CheckMeshStream = Stream<pb::CheckMeshEvent>;
+
+    async fn check_mesh(
+        &self,
+        request: Request<pb::CheckMeshRequest>,
+    ) -> Result<Response<Self::CheckMeshStream>, Status> {
+        let ticket = Ticket::new(Class::Bulk, &client_of(&request));
+        let r = request.into_inner();
+        let params = r
+            .params
+            .as_ref()
+            .map(|p| convert::params_from_pb(Some(p)))
+            .transpose()
+            .map_err(status::bad_field)?;
+        if let Some(p) = &params {
+            p.validate()
+                .map_err(|e| status::invalid(format!("params: {e}")))?;
+        }
+        let selector = match &r.selector {
+            Some(s) => convert::selector_from_pb(Some(s), "selector").map_err(status::bad_field)?,
+            None => Selector::All,
+        };
+        let this = self.clone();
+        let admitted = self.admit_bulk()?;
+        Ok(Response::new(work::streaming(
+            check_progress,
+            move |progress, out: &Out<pb::CheckMeshEvent>| {
+                let _admitted = admitted;
+                let progress = &progress.with_ticket(ticket);
+                let scene = this.scene(&r.scene_id)?;
+                let selected = selector.resolve(&scene).map_err(|e| status(e.into()))?;
+                let _span = tracing::info_span!("check", scene = %scene.id, parts = selected.len())
+                    .entered();
+                let checked = this
+                    .engine
+                    .check(&scene, &selected, params.as_ref(), progress)
+                    .map_err(status)?;
+                out.send(pb::CheckMeshEvent {
+                    body: Some(pb::check_mesh_event::Body::Result(convert::check_to_pb(
+                        &checked,
+                    ))),
+                });
+                Ok(())
+            },
+        )))
     }
 
     async fn tessellate(

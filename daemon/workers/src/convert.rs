@@ -3,8 +3,8 @@
 
 use crate::protocol as p;
 use cadmesh_engine::kernel::{
-    ImportedDocument, ImportedNode, ImportedPrototype, KernelError, RawEdgeNodes, RawFace,
-    RawPartMesh, ShapeSummary, Srgba,
+    FaceCheck, ImportedDocument, ImportedNode, ImportedPrototype, KernelError, RawEdgeNodes,
+    RawFace, RawPartMesh, ShapeSummary, Srgba,
 };
 
 fn opt(i: Option<usize>) -> u32 {
@@ -159,6 +159,16 @@ pub(crate) fn mesh_to_wire(m: &RawPartMesh) -> p::PartMesh {
             })
             .collect(),
         failed_faces: m.failed_faces,
+        chord_errors: m
+            .checks
+            .iter()
+            .map(|c| c.map_or(-1.0, |c| c.chord_error))
+            .collect(),
+        normal_deviations: m
+            .checks
+            .iter()
+            .map(|c| c.map_or(-1.0, |c| c.normal_deviation_deg))
+            .collect(),
     }
 }
 
@@ -189,6 +199,17 @@ pub(crate) fn mesh_from_wire(m: p::PartMesh) -> Result<RawPartMesh, KernelError>
             })
             .collect(),
         failed_faces: m.failed_faces,
+        checks: m
+            .chord_errors
+            .iter()
+            .zip(&m.normal_deviations)
+            .map(|(&chord_error, &normal_deviation_deg)| {
+                (chord_error >= 0.0).then_some(FaceCheck {
+                    chord_error,
+                    normal_deviation_deg,
+                })
+            })
+            .collect(),
     })
 }
 
@@ -263,8 +284,18 @@ mod tests {
                 nodes: vec![0, 1],
             }],
             failed_faces: 0,
+            checks: vec![Some(FaceCheck {
+                chord_error: 0.25,
+                normal_deviation_deg: 3.5,
+            })],
         };
         assert_eq!(mesh_from_wire(mesh_to_wire(&mesh)).unwrap(), mesh);
+        // A face without triangles stays unmeasured across the wire.
+        let holed = RawPartMesh {
+            checks: vec![None],
+            ..mesh.clone()
+        };
+        assert_eq!(mesh_from_wire(mesh_to_wire(&holed)).unwrap(), holed);
         let mut broken = mesh_to_wire(&mesh);
         broken.faces[0].positions.pop();
         assert!(mesh_from_wire(broken).is_err());

@@ -343,6 +343,7 @@ impl Kernel for WorkerPool {
             angle: params.angle,
             min_size: params.min_size,
             parallel: params.parallel,
+            measure: params.measure,
         });
         match self.call("tessellating", body, progress)? {
             response::Body::PartMesh(m) => convert::mesh_from_wire(m),

@@ -95,6 +95,9 @@ pub struct Tessellate {
     /// Mesh faces on several threads.
     #[prost(bool, tag = "5")]
     pub parallel: bool,
+    /// Measure every face against its surface.
+    #[prost(bool, tag = "6")]
+    pub measure: bool,
 }
 
 /// A worker's answer.
@@ -236,6 +239,11 @@ pub struct PartMesh {
     pub edges: Vec<EdgeNodes>,
     #[prost(uint32, tag = "3")]
     pub failed_faces: u32,
+    /// Per face when measured, -1 for a face without triangles.
+    #[prost(double, repeated, tag = "4")]
+    pub chord_errors: Vec<f64>,
+    #[prost(double, repeated, tag = "5")]
+    pub normal_deviations: Vec<f64>,
 }
 
 /// One face's triangulation, arrays flattened.

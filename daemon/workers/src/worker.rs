@@ -48,6 +48,7 @@ pub fn serve(
                     angle: t.angle,
                     min_size: t.min_size,
                     parallel: t.parallel,
+                    measure: t.measure,
                 };
                 match kernel.tessellate(&t.brep, &params, &progress) {
                     Ok(mesh) => response::Body::PartMesh(convert::mesh_to_wire(&mesh)),

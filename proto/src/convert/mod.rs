@@ -1,11 +1,13 @@
 //! Translation between the API's messages and the engine's types, both ways. Nothing else
 //! happens here: [`codes`] maps kinds of failure to status codes and back, [`mesh_payload`]
-//! lays a mesh out for the wire, and this module translates scenes, parts, selectors,
-//! parameters, statistics and charts.
+//! lays a mesh out for the wire, [`check`] carries measured mesh quality, and this module
+//! translates scenes, parts, selectors, parameters, statistics and charts.
 
+pub mod check;
 pub mod codes;
 pub mod mesh_payload;
 
+pub use check::{check_from_pb, check_to_pb};
 pub use codes::{code_to_kind, kind_to_code};
 pub use mesh_payload::{mesh_from_payload, mesh_to_payload, PayloadError};
 

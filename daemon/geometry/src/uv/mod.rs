@@ -449,6 +449,7 @@ mod tests {
                 nodes: vec![0, 1],
             }],
             failed_faces: 0,
+            checks: Vec::new(),
         }
     }
 
@@ -531,6 +532,7 @@ mod tests {
                 },
             ],
             failed_faces: 0,
+            checks: Vec::new(),
         }
     }
 

@@ -1,0 +1,199 @@
+//! `cadmesh check`: the chord error measured in the kernel agrees with an independent
+//! measurement, embedded and through the daemon alike.
+
+use cadmesh_tests::daemon::Daemon;
+use cadmesh_tests::{convert, fixture, path, run, shared, stderr};
+use serde_json::Value;
+use std::path::Path;
+
+fn check_json(args: &[&str]) -> Value {
+    let mut all = args.to_vec();
+    all.extend(["--json"]);
+    let out = run(&all);
+    assert!(out.status.success(), "{}", stderr(&out));
+    serde_json::from_slice(&out.stdout).expect("check --json prints JSON")
+}
+
+fn part<'a>(report: &'a Value, name: &str) -> &'a Value {
+    report["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .unwrap_or_else(|| panic!("no part {name} in {report}"))
+}
+
+/// The sphere through `points` by least squares: |p|² = 2 c·p + (r² − |c|²), linear in
+/// (c, r² − |c|²); the normal equations solved by Gaussian elimination.
+fn fit_sphere(points: &[[f64; 3]]) -> ([f64; 3], f64) {
+    let mut m = [[0.0f64; 5]; 4];
+    for p in points {
+        let row = [2.0 * p[0], 2.0 * p[1], 2.0 * p[2], 1.0];
+        let rhs = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+        for i in 0..4 {
+            for j in 0..4 {
+                m[i][j] += row[i] * row[j];
+            }
+            m[i][4] += row[i] * rhs;
+        }
+    }
+    for col in 0..4 {
+        let pivot = (col..4)
+            .max_by(|&a, &b| m[a][col].abs().total_cmp(&m[b][col].abs()))
+            .unwrap();
+        m.swap(col, pivot);
+        for row in 0..4 {
+            if row != col {
+                let f = m[row][col] / m[col][col];
+                let pivot_row = m[col];
+                for (x, p) in m[row][col..].iter_mut().zip(&pivot_row[col..]) {
+                    *x -= f * p;
+                }
+            }
+        }
+    }
+    let x: Vec<f64> = (0..4).map(|i| m[i][4] / m[i][i]).collect();
+    let c = [x[0], x[1], x[2]];
+    let r = (x[3] + c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+    (c, r)
+}
+
+/// The largest distance to the fitted sphere over the same seven samples per triangle the
+/// kernel's measurer takes (centre, edge midpoints, halfway to each corner), in the glb's
+/// metres, of the mesh named `name`.
+fn sphere_chord_error(glb: &Path, name: &str) -> f64 {
+    let (doc, buffers, _) = gltf::import(glb).unwrap();
+    let mesh = doc
+        .meshes()
+        .find(|m| m.name() == Some(name))
+        .unwrap_or_else(|| panic!("no mesh {name} in {}", glb.display()));
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    for p in mesh.primitives() {
+        let reader = p.reader(|b| Some(&buffers[b.index()]));
+        let base = positions.len() as u32;
+        positions.extend(reader.read_positions().unwrap().map(|q| q.map(f64::from)));
+        let idx: Vec<u32> = reader.read_indices().unwrap().into_u32().collect();
+        triangles.extend(
+            idx.chunks(3)
+                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
+        );
+    }
+    let (c, r) = fit_sphere(&positions);
+    let samples = [
+        [1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0],
+        [0.5, 0.5, 0.0],
+        [0.0, 0.5, 0.5],
+        [0.5, 0.0, 0.5],
+        [2.0 / 3.0, 1.0 / 6.0, 1.0 / 6.0],
+        [1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0],
+        [1.0 / 6.0, 1.0 / 6.0, 2.0 / 3.0],
+    ];
+    let mut worst = 0.0f64;
+    for t in &triangles {
+        let [a, b, d] = t.map(|i| positions[i as usize]);
+        for w in &samples {
+            let q: Vec<f64> = (0..3)
+                .map(|k| w[0] * a[k] + w[1] * b[k] + w[2] * d[k] - c[k])
+                .collect();
+            let distance = ((q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt() - r).abs();
+            worst = worst.max(distance);
+        }
+    }
+    worst
+}
+
+#[test]
+fn the_measured_chord_error_of_a_sphere_is_what_an_independent_fit_finds() {
+    let test = "the_measured_chord_error_of_a_sphere_is_what_an_independent_fit_finds";
+    // trj6's "Sphere" part: one spherical face (fixtures MANIFEST), where BRepMesh's own
+    // deflection check at its nodes lets the error between them grow past the tolerance.
+    let Some(trj6) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let report = check_json(&["--data-dir", path(&data), "check", path(&trj6)]);
+    let sphere = part(&report, "Sphere");
+    assert_eq!(sphere["faces"], 1, "{sphere}");
+    let ours = sphere["max_chord_error"].as_f64().unwrap();
+    let glb = dir.path().join("trj6.glb");
+    let out = convert(&data, &trj6, &glb, &["--no-uv"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // The glb is in metres, the check in the file's millimetres.
+    let independent = sphere_chord_error(&glb, "Sphere") * 1000.0;
+    assert!(
+        (ours - independent).abs() <= 0.02 * independent,
+        "measured {ours} mm, the sphere fit says {independent} mm"
+    );
+    // Known today: BRepMesh alone misses the tolerance on this face (what issue 13's
+    // refinement is for); the check says so rather than trusting the mesher.
+    let tolerance = sphere["chord_tolerance"].as_f64().unwrap();
+    assert!(ours > tolerance, "{sphere}");
+    assert_eq!(sphere["faces_within"], 0, "{sphere}");
+    assert!(report["faces_within_fraction"].as_f64().unwrap() < 1.0);
+}
+
+#[test]
+fn check_reports_every_part_and_agrees_embedded_and_through_the_daemon() {
+    let dir = tempfile::tempdir().unwrap();
+    let bracket = fixture("bracket_assembly.step");
+    let data = dir.path().join("data");
+    let embedded = check_json(&["--data-dir", path(&data), "check", path(&bracket)]);
+    let parts = embedded["parts"].as_array().unwrap();
+    assert_eq!(parts.len(), 4, "one entry per prototype: {embedded}");
+    for p in parts {
+        let (error, tolerance) = (
+            p["max_chord_error"].as_f64().unwrap(),
+            p["chord_tolerance"].as_f64().unwrap(),
+        );
+        // Planes and cylinders at the default tolerance: every face within, no holes, and a
+        // real (non-zero) error on the curved parts.
+        assert!(error <= tolerance, "{p}");
+        assert_eq!(p["faces_within"], p["faces"], "{p}");
+        assert_eq!(p["failed_faces"], 0, "{p}");
+        assert!(
+            p["max_normal_deviation_deg"].as_f64().unwrap() < 90.0,
+            "{p}"
+        );
+    }
+    assert_eq!(embedded["faces_within_fraction"], 1.0);
+    let block = part(&embedded, "Bearing block");
+    assert!(block["max_chord_error"].as_f64().unwrap() > 0.0, "{block}");
+
+    // A finer tolerance: a smaller error, more triangles; one part only with --part.
+    let id = block["id"].as_str().unwrap();
+    let fine = check_json(&[
+        "--data-dir",
+        path(&data),
+        "check",
+        path(&bracket),
+        "--part",
+        id,
+        "--relative",
+        "0.0002",
+    ]);
+    assert_eq!(fine["parts"].as_array().unwrap().len(), 1, "{fine}");
+    let fine_block = &fine["parts"][0];
+    assert!(
+        fine_block["max_chord_error"].as_f64() < block["max_chord_error"].as_f64(),
+        "{fine_block} vs {block}"
+    );
+    assert!(fine_block["triangles"].as_u64() > block["triangles"].as_u64());
+
+    // Through a daemon: the same report.
+    let daemon = Daemon::start(&dir.path().join("daemon"), &[]);
+    let remote = check_json(&["--server", &daemon.url, "check", path(&bracket)]);
+    assert_eq!(remote, embedded);
+    // An unknown part is an input error naming it.
+    let out = run(&[
+        "--data-dir",
+        path(&data),
+        "check",
+        path(&bracket),
+        "--part",
+        "no-such-part",
+    ]);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    assert!(stderr(&out).contains("no-such-part"), "{}", stderr(&out));
+}
