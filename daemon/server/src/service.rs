@@ -324,7 +324,6 @@ impl Service {
         let this = self.clone();
         let admitted = self.admit_bulk()?;
         Ok(work::streaming(import_progress, move |progress, out| {
-            let _admitted = admitted;
             let progress = &progress.with_ticket(Ticket {
                 class: Class::Bulk,
                 client,
@@ -334,6 +333,9 @@ impl Service {
             let _span = tracing::info_span!("import", file = %source.name).entered();
             let imported = this.import(source, options, progress).map_err(status)?;
             let triangles = this.triangle_counts(&imported.scene)?;
+            // The work is done before the answer goes out: a client that sends its next bulk
+            // request the moment it has this one's answer is not refused as busy by it.
+            drop(admitted);
             out.send(pb::ImportEvent {
                 body: Some(pb::import_event::Body::Result(pb::ImportResult {
                     scene: Some(convert::scene_to_pb(&imported.scene, &triangles)),
@@ -759,7 +761,6 @@ impl pb::cadmesh_server::Cadmesh for Service {
         Ok(Response::new(work::streaming(
             check_progress,
             move |progress, out: &Out<pb::CheckMeshEvent>| {
-                let _admitted = admitted;
                 let progress = &progress.with_ticket(ticket);
                 let scene = this.scene(&r.scene_id)?;
                 let selected = selector.resolve(&scene).map_err(|e| status(e.into()))?;
@@ -769,6 +770,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     .engine
                     .check(&scene, &selected, params.as_ref(), progress)
                     .map_err(status)?;
+                drop(admitted); // before the answer, as in `import_stream`
                 out.send(pb::CheckMeshEvent {
                     body: Some(pb::check_mesh_event::Body::Result(convert::check_to_pb(
                         &checked,
@@ -818,7 +820,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 } else {
                     Class::Bulk
                 };
-                let _admitted = match class {
+                let admitted = match class {
                     Class::Bulk => Some(this.admit_bulk()?),
                     Class::Interactive => None,
                 };
@@ -849,6 +851,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 if changes {
                     this.publish_parts(&scene, &selected, &client);
                 }
+                drop(admitted); // before the answer, as in `import_stream`
                 out.send(pb::TessellateEvent {
                     body: Some(pb::tessellate_event::Body::Result(pb::TessellateResult {
                         parts: stats
@@ -960,7 +963,6 @@ impl pb::cadmesh_server::Cadmesh for Service {
         Ok(Response::new(work::streaming(
             file_progress,
             move |progress, out: &Out<pb::FileChunk>| {
-                let _admitted = admitted;
                 let progress = &progress.with_ticket(ticket);
                 let scene = this.scene(&r.scene_id)?;
                 let _span =
@@ -972,6 +974,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     })
                     .map_err(status)?;
                 let bytes = file.into_inner();
+                drop(admitted); // before the bytes go out, as in `import_stream`
                 let header = pb::FileChunk {
                     body: Some(pb::file_chunk::Body::Header(pb::FileHeader {
                         file_name: export_name(&scene, ext),
