@@ -52,6 +52,9 @@ fn to_json(c: &MeshCheck) -> serde_json::Value {
             "angle_tolerance_deg": p.angle_tolerance_deg,
             "worst_face": p.worst_face,
             "triangles": p.triangles,
+            "faces_within_unrefined": p.faces_within_unrefined,
+            "triangles_unrefined": p.triangles_unrefined,
+            "refinements": p.refinements,
         })).collect::<Vec<_>>(),
     })
 }

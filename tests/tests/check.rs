@@ -104,10 +104,11 @@ fn sphere_chord_error(glb: &Path, name: &str) -> f64 {
 }
 
 #[test]
-fn the_measured_chord_error_of_a_sphere_is_what_an_independent_fit_finds() {
-    let test = "the_measured_chord_error_of_a_sphere_is_what_an_independent_fit_finds";
-    // trj6's "Sphere" part: one spherical face (fixtures MANIFEST), where BRepMesh's own
-    // deflection check at its nodes lets the error between them grow past the tolerance.
+fn a_sphere_brepmesh_leaves_over_its_tolerance_is_refined_and_measured_as_an_independent_fit_finds()
+{
+    let test = "a_sphere_brepmesh_leaves_over_its_tolerance_is_refined_and_measured_as_an_independent_fit_finds";
+    // trj6's "Sphere" part: one spherical face, where BRepMesh's own deflection check at its
+    // nodes lets the error between them grow to twice the tolerance.
     let Some(trj6) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
         return;
     };
@@ -126,12 +127,19 @@ fn the_measured_chord_error_of_a_sphere_is_what_an_independent_fit_finds() {
         (ours - independent).abs() <= 0.02 * independent,
         "measured {ours} mm, the sphere fit says {independent} mm"
     );
-    // Known today: BRepMesh alone misses the tolerance on this face (what issue 13's
-    // refinement is for); the check says so rather than trusting the mesher.
+    // BRepMesh alone misses the tolerance on this face (its own check is at its nodes); the
+    // part was meshed again at a finer chord until the measured error was within, and what
+    // convert wrote is that mesh.
     let tolerance = sphere["chord_tolerance"].as_f64().unwrap();
-    assert!(ours > tolerance, "{sphere}");
-    assert_eq!(sphere["faces_within"], 0, "{sphere}");
-    assert!(report["faces_within_fraction"].as_f64().unwrap() < 1.0);
+    assert_eq!(sphere["faces_within_unrefined"], 0, "{sphere}");
+    assert!(sphere["refinements"].as_u64().unwrap() >= 1, "{sphere}");
+    assert!(ours <= tolerance, "{sphere}");
+    assert_eq!(sphere["faces_within"], 1, "{sphere}");
+    assert!(
+        sphere["triangles"].as_u64() > sphere["triangles_unrefined"].as_u64(),
+        "{sphere}"
+    );
+    assert_eq!(report["faces_within_fraction"], 1.0, "{report}");
 }
 
 #[test]

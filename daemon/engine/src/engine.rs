@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 use tracing::{info, info_span};
 
 mod check;
+mod refine;
 pub use check::{MeshCheck, PartCheck};
 
 /// Limits that keep one request from running away.
@@ -571,6 +572,12 @@ impl Engine {
                             proto.name, proto.id, mesh.failed_faces, mesh.face_count
                         ));
                     }
+                    if mesh.faces_over_tolerance > 0 {
+                        report.warnings.push(format!(
+                            "part '{}' ({}): {} of {} faces stay over the chord tolerance after refining (its triangle bound was reached)",
+                            proto.name, proto.id, mesh.faces_over_tolerance, mesh.face_count
+                        ));
+                    }
                     report.triangles.push(mesh.triangle_count());
                     meshes.push(Some(mesh));
                 }
@@ -705,8 +712,8 @@ impl Engine {
             Err(e) => return PartOutcome::Failed(e.into()),
         };
         let part_progress = progress.child(Some(self.limits.part_time_budget));
-        let raw = match self.kernel.tessellate(&brep, kernel_params, &part_progress) {
-            Ok(raw) => raw,
+        let refined = match self.mesh_to_tolerance(&brep, kernel_params, &part_progress) {
+            Ok(refined) => refined,
             Err(e) => {
                 return match stop_error(&part_progress, e) {
                     KernelError::TimedOut => self.part_failed(proto, PartFailure::OverTime, format!(
@@ -722,12 +729,21 @@ impl Engine {
                 }
             }
         };
+        if refined.rounds > 0 {
+            info!(
+                part = %proto.id, name = %proto.name, rounds = refined.rounds,
+                chord = refined.chord, tolerance = kernel_params.deflection,
+                faces_over = refined.faces_over, "refined to the chord tolerance"
+            );
+        }
+        let raw = refined.raw;
         let mut uv_profile = None;
         let (mut mesh, map) = weld_with_map(
             &raw,
             proto.params.angle_deg,
             kernel_params.deflection.max(1e-9),
         );
+        mesh.faces_over_tolerance = refined.faces_over as u32;
         if proto.uv.enabled && !mesh.triangles.is_empty() {
             let _span = info_span!("uv", part = %proto.id).entered();
             let stop = || part_progress.should_stop();

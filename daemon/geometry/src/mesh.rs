@@ -34,6 +34,8 @@ pub struct Mesh {
     pub face_count: u32,
     /// Faces the kernel could not triangulate.
     pub failed_faces: u32,
+    /// Faces whose measured chord error is still over the tolerance (refinement hit a bound).
+    pub faces_over_tolerance: u32,
 }
 
 /// Counts that say whether a mesh is sound.

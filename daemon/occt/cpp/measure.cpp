@@ -3,10 +3,11 @@
 // every sample is projected onto the exact surface with OCCT's local extremum search
 // (Extrema_GenLocateExtPS), started from the sample's own (u, v), which the triangulation
 // carries per node. The local search can settle on the wrong point where that (u, v) is a poor
-// guess — next to a pole, whose node has an arbitrary u — so a sample found farther than half
-// the tolerance is projected again globally (GeomAPI_ProjectPointOnSurf over the face's
-// parameter range) and the nearer answer kept. Every answer is a distance to a point of the
-// surface, so the report never understates the error.
+// guess — next to a pole, whose node has an arbitrary u — so a sample found farther than the
+// tolerance is projected again globally (GeomAPI_ProjectPointOnSurf over the face's parameter
+// range) and the nearer answer kept: a face is called over the tolerance only when both say
+// so. Every answer is a distance to a point of the surface, so the report never understates
+// the error.
 //
 // Both normals are taken in the surface's own orientation (the triangulation's winding follows
 // du x dv): the face's orientation in the solid flips both alike, so it is left out.
@@ -18,6 +19,7 @@
 #include <GeomAPI_ProjectPointOnSurf.hxx>
 #include <Extrema_GenLocateExtPS.hxx>
 #include <Extrema_POnSurf.hxx>
+#include <gp_Pln.hxx>
 #include <gp_Vec.hxx>
 
 #include <algorithm>
@@ -37,6 +39,32 @@ constexpr double kSamples[7][3] = {
 
 constexpr double kPi = 3.14159265358979323846;
 
+double degrees_between(const gp_Vec& a, const gp_Vec& b) {
+  return std::acos(std::clamp(a.Dot(b), -1.0, 1.0)) * 180.0 / kPi;
+}
+
+// A plane needs no projection: a triangle between nodes lies no farther from it than its
+// farthest corner, and the plane's normal is one vector. Most faces of mechanical parts are
+// planes, so this is most of the measuring saved.
+FaceCheck measure_plane(const gp_Pln& plane, const Handle(Poly_Triangulation) & tri, const gp_Trsf& trsf) {
+  FaceCheck out;
+  const gp_Vec normal(plane.Axis().Direction());
+  for (int i = 1; i <= tri->NbNodes(); ++i) {
+    out.chord_error = std::max(out.chord_error, plane.Distance(tri->Node(i).Transformed(trsf)));
+  }
+  for (int t = 1; t <= tri->NbTriangles(); ++t) {
+    int n[3];
+    tri->Triangle(t).Get(n[0], n[1], n[2]);
+    const gp_Pnt p0 = tri->Node(n[0]).Transformed(trsf);
+    gp_Vec facet = gp_Vec(p0, tri->Node(n[1]).Transformed(trsf))
+                       .Crossed(gp_Vec(p0, tri->Node(n[2]).Transformed(trsf)));
+    if (facet.SquareMagnitude() < 1e-30) continue;
+    facet.Normalize();
+    out.normal_deviation_deg = std::max(out.normal_deviation_deg, degrees_between(normal, facet));
+  }
+  return out;
+}
+
 }  // namespace
 
 FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation) & tri,
@@ -46,6 +74,8 @@ FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation)
   // The adaptor evaluates in the part's frame (with the face's location), where the
   // transformed nodes are.
   BRepAdaptor_Surface surface(face, Standard_True);
+  const gp_Trsf trsf = loc.Transformation();
+  if (surface.GetType() == GeomAbs_Plane) return measure_plane(surface.Plane(), tri, trsf);
   Extrema_GenLocateExtPS search(surface);
   // Made on first use: most faces never need it.
   std::unique_ptr<GeomAPI_ProjectPointOnSurf> global;
@@ -62,7 +92,6 @@ FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation)
       global->LowerDistanceParameters(u, v);
     }
   };
-  const gp_Trsf trsf = loc.Transformation();
   for (int t = 1; t <= tri->NbTriangles(); ++t) {
     int n[3];
     tri->Triangle(t).Get(n[0], n[1], n[2]);
@@ -90,7 +119,7 @@ FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation)
           search.Point().Parameter(u, v);
         }
       }
-      if (distance > 0.5 * tolerance) project_globally(q, u, v, distance);
+      if (distance > tolerance) project_globally(q, u, v, distance);
       out.chord_error = std::max(out.chord_error, distance);
       if (!has_normal) continue;
       gp_Pnt s;
@@ -100,8 +129,7 @@ FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation)
       // At a pole or an apex the surface has no normal: nothing to compare there.
       if (normal.SquareMagnitude() < 1e-30) continue;
       normal.Normalize();
-      const double cosine = std::clamp(normal.Dot(facet), -1.0, 1.0);
-      out.normal_deviation_deg = std::max(out.normal_deviation_deg, std::acos(cosine) * 180.0 / kPi);
+      out.normal_deviation_deg = std::max(out.normal_deviation_deg, degrees_between(normal, facet));
     }
   }
   return out;

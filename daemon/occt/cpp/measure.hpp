@@ -18,7 +18,7 @@ struct FaceCheck {
 // three points between centre and corners) and projects each sample onto the face's surface
 // from the (u, v) mixed the same way (a local search: the sample lies close to that point).
 // `tolerance` (the chord tolerance meshing was given) only decides which samples deserve a
-// second, global projection.
+// second, global projection (those the local search finds beyond it).
 FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation) & tri,
                        const TopLoc_Location& loc, double tolerance);
 

@@ -20,6 +20,9 @@ pub fn check_to_pb(c: &MeshCheck) -> pb::MeshCheck {
                 angle_tolerance_deg: p.angle_tolerance_deg,
                 worst_face: p.worst_face.map_or(-1, |f| f as i32),
                 triangles: p.triangles,
+                faces_within_unrefined: p.faces_within_unrefined,
+                triangles_unrefined: p.triangles_unrefined,
+                refinements: p.refinements,
             })
             .collect(),
         faces_within_fraction: c.faces_within_fraction(),
@@ -43,6 +46,9 @@ pub fn check_from_pb(c: pb::MeshCheck) -> MeshCheck {
                 angle_tolerance_deg: p.angle_tolerance_deg,
                 worst_face: u32::try_from(p.worst_face).ok(),
                 triangles: p.triangles,
+                faces_within_unrefined: p.faces_within_unrefined,
+                triangles_unrefined: p.triangles_unrefined,
+                refinements: p.refinements,
             })
             .collect(),
     }

@@ -47,6 +47,7 @@ pub fn mesh_to_payload(mesh: &Mesh) -> (pb::MeshHeader, Vec<u8>) {
         uv_resolution: mesh.uv_resolution,
         face_count: mesh.face_count,
         failed_faces: mesh.failed_faces,
+        faces_over_tolerance: mesh.faces_over_tolerance,
     };
     (header, bytes)
 }
@@ -109,6 +110,7 @@ pub fn mesh_from_payload(h: &pb::MeshHeader, data: &[u8]) -> Result<Mesh, Payloa
         triangle_faces: faces,
         face_count: h.face_count,
         failed_faces: h.failed_faces,
+        faces_over_tolerance: h.faces_over_tolerance,
     })
 }
 

@@ -1,12 +1,13 @@
-//! Mesh quality, measured rather than trusted: each part is meshed afresh at its parameters by
-//! the kernel, which also measures every face's triangles against the exact surface — the
-//! chord error sampled inside the triangles and along their edges, not only at the nodes where
-//! BRepMesh checks its deflection, and the deviation of the triangles' normals. Nothing is
-//! cached: a check is a measurement of what meshing gives now.
+//! Mesh quality, measured rather than trusted: each part is meshed afresh at its parameters,
+//! as meshing does (refined to the chord tolerance, `refine.rs`), by the kernel, which also
+//! measures every face's triangles against the exact surface — the chord error sampled inside
+//! the triangles and along their edges, not only at the nodes where BRepMesh checks its
+//! deflection, and the deviation of the triangles' normals. The report also says what the
+//! mesher alone gave (before refining). Nothing is cached: a check is a measurement of what
+//! meshing gives now.
 
 use super::{lock, Engine};
 use crate::error::{Error, PartFailure, Result};
-use crate::kernel::KernelMeshParams;
 use crate::progress::{Progress, StopReason};
 use crate::scene::{Prototype, Scene};
 use crate::tessellation::{self, TessellationParams};
@@ -42,6 +43,12 @@ pub struct PartCheck {
     pub worst_face: Option<u32>,
     /// Triangles of the measured mesh (before welding).
     pub triangles: u64,
+    /// The mesher alone, before refining: faces within the tolerance...
+    pub faces_within_unrefined: u32,
+    /// ...and triangles.
+    pub triangles_unrefined: u64,
+    /// Meshing runs after the first, to bring faces within the tolerance.
+    pub refinements: u32,
 }
 
 /// Measured quality of some parts of a scene.
@@ -128,26 +135,22 @@ impl Engine {
         let kernel_params =
             tessellation::resolve(params, &proto.shape, self.limits.triangle_budget)
                 .map_err(|e| failed(PartFailure::OverBudget, e.to_string()))?;
-        let kernel_params = KernelMeshParams {
-            measure: true,
-            ..kernel_params
-        };
         let brep = self
             .store
             .brep(&proto.brep)?
             .ok_or_else(|| Error::MissingBrep(proto.name.clone()))?;
         let ticket = progress.ticket().cloned().unwrap_or_default();
-        let raw = self
+        let refined = self
             .scheduler
             .run(&ticket, progress, || {
                 let part_progress = progress.child(Some(self.limits.part_time_budget));
-                self.kernel
-                    .tessellate(&brep, &kernel_params, &part_progress)
+                self.mesh_to_tolerance(&brep, &kernel_params, &part_progress)
             })?
             .map_err(|e| match e {
                 crate::kernel::KernelError::Cancelled => Error::Cancelled,
                 e => failed(PartFailure::Kernel, e.to_string()),
             })?;
+        let raw = &refined.raw;
         if raw.checks.len() != raw.faces.len() {
             return Err(failed(
                 PartFailure::Kernel,
@@ -167,6 +170,9 @@ impl Engine {
             angle_tolerance_deg: params.angle_deg,
             worst_face: None,
             triangles: raw.faces.iter().map(|f| f.triangles.len() as u64).sum(),
+            faces_within_unrefined: 0,
+            triangles_unrefined: refined.first_triangles as u64,
+            refinements: refined.rounds as u32,
         };
         for (face, c) in raw.checks.iter().enumerate() {
             let Some(c) = c else {
@@ -183,6 +189,8 @@ impl Engine {
             check.max_normal_deviation_deg =
                 check.max_normal_deviation_deg.max(c.normal_deviation_deg);
         }
+        let measured = raw.faces.len() - check.failed_faces as usize;
+        check.faces_within_unrefined = measured.saturating_sub(refined.first_faces_over) as u32;
         Ok(check)
     }
 }

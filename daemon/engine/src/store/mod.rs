@@ -31,8 +31,9 @@ use crate::uv::UvSettings;
 use cadmesh_geometry::mesh::Mesh;
 use std::path::{Path, PathBuf};
 
-/// Bumped whenever welding or meshing changes what a mesh holds for the same parameters.
-const MESH_REVISION: u8 = 2;
+/// Bumped whenever welding or meshing changes what a mesh holds for the same parameters
+/// (3: meshes are measured and refined to their chord tolerance).
+const MESH_REVISION: u8 = 3;
 
 /// A store failure.
 #[derive(Debug, thiserror::Error)]

@@ -20,6 +20,8 @@ const MESH_MAGIC: &[u8; 4] = b"CMME";
 const MESH_V1: u16 = 1;
 /// V2: lightmap UVs, chart per triangle, atlas resolution.
 const MESH_V2: u16 = 2;
+/// V3 appends the faces still over the chord tolerance after refinement.
+const MESH_V3: u16 = 3;
 
 /// Encodes a scene.
 pub fn encode_scene(s: &Scene) -> Vec<u8> {
@@ -311,7 +313,7 @@ fn decode_params(d: &mut Dec<'_>) -> Result<TessellationParams, Corrupt> {
 
 /// Encodes a mesh.
 pub fn encode_mesh(m: &Mesh) -> Vec<u8> {
-    let mut e = Enc::record(MESH_MAGIC, MESH_V2);
+    let mut e = Enc::record(MESH_MAGIC, MESH_V3);
     e.u32(m.face_count);
     e.u32(m.failed_faces);
     e.len(m.points.len());
@@ -354,13 +356,14 @@ pub fn encode_mesh(m: &Mesh) -> Vec<u8> {
         None => e.u8(0),
     }
     e.u32(m.uv_resolution);
+    e.u32(m.faces_over_tolerance);
     e.buf
 }
 
 /// Decodes a mesh, checking that every index is in range.
 pub fn decode_mesh(buf: &[u8]) -> Result<Mesh, Corrupt> {
     let (mut d, version) = Dec::record(buf, MESH_MAGIC, "mesh")?;
-    if version != MESH_V1 && version != MESH_V2 {
+    if !(MESH_V1..=MESH_V3).contains(&version) {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
     let face_count = d.u32()?;
@@ -420,6 +423,7 @@ pub fn decode_mesh(buf: &[u8]) -> Result<Mesh, Corrupt> {
         }
         uv_resolution = d.u32()?;
     }
+    let faces_over_tolerance = if version >= MESH_V3 { d.u32()? } else { 0 };
     d.finish()?;
     Ok(Mesh {
         points,
@@ -433,6 +437,7 @@ pub fn decode_mesh(buf: &[u8]) -> Result<Mesh, Corrupt> {
         triangle_faces,
         face_count,
         failed_faces,
+        faces_over_tolerance,
     })
 }
 

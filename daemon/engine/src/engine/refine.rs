@@ -1,0 +1,102 @@
+//! Meshing that keeps its promise: the kernel measures every face it meshed against the exact
+//! surface (see `check.rs`), and a part with a face over the chord tolerance is meshed again,
+//! whole, at a chord scaled down by how far over it was, until every face is within or a bound
+//! is hit. The whole part, not the face alone: one meshing run discretizes each shared edge
+//! once for both of its faces, so the weld stays crack-free without stitching.
+
+use super::Engine;
+use crate::kernel::{KernelError, KernelMeshParams, RawPartMesh};
+use crate::progress::Progress;
+
+/// Meshing runs after the first, at most.
+const ROUNDS: usize = 3;
+/// A re-mesh aims this far inside the tolerance (the error does not scale exactly with the
+/// chord asked for).
+const MARGIN: f64 = 0.95;
+/// Never ask for less than this fraction of the first chord, nor let a refinement grow the
+/// part past this many times its first triangle count.
+const MIN_CHORD_FRACTION: f64 = 0.1;
+const MAX_GROWTH: usize = 8;
+
+/// A measured mesh and what refining it took.
+pub(super) struct Refined {
+    pub raw: RawPartMesh,
+    /// The chord the final mesh was made at (the tolerance itself when no refinement ran).
+    pub chord: f64,
+    /// Meshing runs after the first.
+    pub rounds: usize,
+    /// Faces (with triangles) still over the tolerance when a bound stopped the refinement.
+    pub faces_over: usize,
+    /// The first meshing's faces over the tolerance: the mesher alone.
+    pub first_faces_over: usize,
+    /// The first meshing's triangles.
+    pub first_triangles: usize,
+}
+
+/// Faces over `tolerance` and the worst ratio of error to tolerance (faces without triangles
+/// are holes, not errors: a refinement cannot fill them).
+fn over(raw: &RawPartMesh, tolerance: f64) -> (usize, f64) {
+    let ratios = raw
+        .checks
+        .iter()
+        .flatten()
+        .map(|c| c.chord_error / tolerance);
+    ratios.fold((0, 0.0), |(n, worst), r| {
+        (n + usize::from(r > 1.0 + 1e-6), f64::max(worst, r))
+    })
+}
+
+fn triangles(raw: &RawPartMesh) -> usize {
+    raw.faces.iter().map(|f| f.triangles.len()).sum()
+}
+
+impl Engine {
+    /// Meshes `brep` at `params` (measured), refining as the module says.
+    pub(super) fn mesh_to_tolerance(
+        &self,
+        brep: &[u8],
+        params: &KernelMeshParams,
+        progress: &Progress,
+    ) -> Result<Refined, KernelError> {
+        let tolerance = params.deflection;
+        let measured = KernelMeshParams {
+            measure: true,
+            ..*params
+        };
+        let mut raw = self.kernel.tessellate(brep, &measured, progress)?;
+        let (mut faces_over, mut worst_ratio) = over(&raw, tolerance);
+        let first_triangles = triangles(&raw);
+        let first_faces_over = faces_over;
+        let mut chord = tolerance;
+        let mut rounds = 0;
+        while faces_over > 0 && rounds < ROUNDS {
+            let next = (chord * MARGIN / worst_ratio).max(tolerance * MIN_CHORD_FRACTION);
+            if next >= chord {
+                break;
+            }
+            let finer = self.kernel.tessellate(
+                brep,
+                &KernelMeshParams {
+                    deflection: next,
+                    ..measured
+                },
+                progress,
+            )?;
+            if triangles(&finer) > first_triangles.max(1) * MAX_GROWTH {
+                break;
+            }
+            rounds += 1;
+            chord = next;
+            (faces_over, worst_ratio) = over(&finer, tolerance);
+            raw = finer;
+        }
+        Ok(Refined {
+            raw,
+            chord,
+            rounds,
+            faces_over,
+            first_faces_over,
+            first_triangles,
+        })
+    }
+}
