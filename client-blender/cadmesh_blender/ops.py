@@ -138,7 +138,9 @@ class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFiel
     bl_options = {"REGISTER", "UNDO", "PRESET"}
 
     filename_ext = ".step"
-    filter_glob: StringProperty(default="*.step;*.stp;*.step.gz;*.stp.gz", options={"HIDDEN"})
+    filter_glob: StringProperty(
+        default="*.step;*.stp;*.step.gz;*.stp.gz;*.igs;*.iges;*.brep", options={"HIDDEN"}
+    )
     uvs: BoolProperty(name="UVs", default=True)
     uv_resolution: IntProperty(name="UV atlas", default=1024, min=64, max=16384)
     lightmap: IntProperty(name="Lightmap atlas (0: none)", default=0, min=0, max=16384)

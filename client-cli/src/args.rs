@@ -50,7 +50,8 @@ pub struct Cli {
 /// What to do.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Convert a STEP file (.step, .stp, optionally .gz) to .fbx or .glb (chosen by OUT's extension).
+    /// Convert a CAD file (STEP .step/.stp, IGES .igs/.iges, OCCT .brep; optionally .gz, told by
+    /// content) to .fbx or .glb (chosen by OUT's extension).
     Convert(ConvertArgs),
     /// Show a STEP file's assembly tree, parts, colours and triangle counts.
     Inspect(InspectArgs),

@@ -574,7 +574,7 @@ impl Engine {
                     }
                     if mesh.faces_over_tolerance > 0 {
                         report.warnings.push(format!(
-                            "part '{}' ({}): {} of {} faces stay over the chord tolerance after refining (its triangle bound was reached)",
+                            "part '{}' ({}): {} of {} faces stay over the chord tolerance (a finer chord did not bring them within, or would cost too many triangles)",
                             proto.name, proto.id, mesh.faces_over_tolerance, mesh.face_count
                         ));
                     }

@@ -1,15 +1,40 @@
-//! Reading a STEP source: plain or gzip-compressed, checked and content-hashed before any
-//! kernel sees it.
+//! Reading a CAD source — STEP, IGES or OCCT's BREP, plain or gzip-compressed — recognised by
+//! its content (not its extension), checked and content-hashed before any kernel sees it.
 
 use std::io::Read;
 use std::path::Path;
 
-/// A STEP file's bytes, decompressed, with its content hash.
+/// The formats a source may be in, told apart by content.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CadFormat {
+    /// ISO 10303-21 (STEP AP203, AP214, AP242).
+    Step,
+    /// IGES 5.x: fixed 80-column records, the section letter in column 73.
+    Iges,
+    /// OCCT's own B-rep text (BRepTools), one shape.
+    Brep,
+}
+
+impl CadFormat {
+    /// Its name in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            CadFormat::Step => "STEP",
+            CadFormat::Iges => "IGES",
+            CadFormat::Brep => "BREP",
+        }
+    }
+}
+
+/// A CAD file's bytes, decompressed, with its format and content hash. (Named for the format
+/// it first read; STEP, IGES and BREP all arrive as one.)
 #[derive(Debug, Clone)]
 pub struct StepSource {
     /// The file name (for messages and as the scene's display name).
     pub name: String,
-    /// The STEP text (ISO 10303-21), decompressed.
+    /// What the content is.
+    pub format: CadFormat,
+    /// The file's text, decompressed.
     pub data: Vec<u8>,
     /// BLAKE3 of `data`.
     pub hash: [u8; 32],
@@ -36,8 +61,8 @@ pub enum SourceError {
         /// What flate2 said.
         source: std::io::Error,
     },
-    /// The file is not ISO 10303-21.
-    #[error("{path} is not a STEP file: it does not start with \"ISO-10303-21;\" (starts with {start:?})")]
+    /// The file is none of the formats read.
+    #[error("{path} is not a STEP file (nor IGES or BREP): it does not start with \"ISO-10303-21;\", an IGES start record or a BREP header (starts with {start:?})")]
     NotStep {
         /// The file.
         path: String,
@@ -93,21 +118,45 @@ impl StepSource {
         } else {
             raw
         };
-        if !looks_like_step(&data) {
+        let Some(format) = detect(&data) else {
             let start: String = String::from_utf8_lossy(&data[..data.len().min(24)]).into_owned();
             return Err(SourceError::NotStep {
                 path: name.to_owned(),
                 start,
             });
-        }
+        };
         let hash = *blake3::hash(&data).as_bytes();
         Ok(StepSource {
             name: name.to_owned(),
+            format,
             data,
             hash,
             raw_bytes,
         })
     }
+}
+
+/// The format of `data`, by content; None for none of them.
+pub fn detect(data: &[u8]) -> Option<CadFormat> {
+    if looks_like_step(data) {
+        return Some(CadFormat::Step);
+    }
+    let text = data.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(data);
+    let trimmed = text.trim_ascii_start();
+    if trimmed.starts_with(b"DBRep_DrawableShape") || trimmed.starts_with(b"CASCADE Topology V") {
+        return Some(CadFormat::Brep);
+    }
+    // IGES: the first record is 80 columns (72 of data, the section letter, a 7-digit sequence
+    // number), from the Start section ('S') — or the Global one in files without a start.
+    let first = text.split(|&b| b == b'\n').next().unwrap_or_default();
+    let first = first.strip_suffix(b"\r").unwrap_or(first);
+    let iges = first.len() >= 80
+        && matches!(first[72], b'S' | b'G')
+        && first[73..80]
+            .iter()
+            .all(|b| b.is_ascii_digit() || *b == b' ')
+        && first[73..80].iter().any(u8::is_ascii_digit);
+    iges.then_some(CadFormat::Iges)
 }
 
 /// ISO 10303-21 files open with "ISO-10303-21;" after an optional BOM, blanks and comments.
@@ -149,6 +198,25 @@ mod tests {
             b"\xEF\xBB\xBF/* hi */\nISO-10303-21;\nHEADER;".to_vec(),
         );
         assert!(s.is_ok());
+    }
+
+    #[test]
+    fn iges_and_brep_are_told_by_their_content() {
+        let mut iges = format!("{:<72}S{:>7}\r\n", "a start record", 1).into_bytes();
+        iges.extend(format!("{:<72}G{:>7}\n", ",,", 1).as_bytes());
+        assert_eq!(super::detect(&iges), Some(super::CadFormat::Iges));
+        let brep = b"\nDBRep_DrawableShape\n\nCASCADE Topology V1, (c) Matra-Datavision\n";
+        assert_eq!(super::detect(brep), Some(super::CadFormat::Brep));
+        assert_eq!(
+            super::detect(b"ISO-10303-21;\n"),
+            Some(super::CadFormat::Step)
+        );
+        // Short lines, or no sequence number in columns 74-80, are not IGES.
+        assert_eq!(super::detect(b"S      1\n"), None);
+        let no_number = format!("{:<72}S{:>7}\n", "x", "abc");
+        assert_eq!(super::detect(no_number.as_bytes()), None);
+        let source = StepSource::from_bytes("part.igs", iges).unwrap();
+        assert_eq!(source.format, super::CadFormat::Iges);
     }
 
     #[test]

@@ -26,6 +26,14 @@
 #include <TopExp_Explorer.hxx>
 #include <Quantity_ColorRGBA.hxx>
 #include <STEPCAFControl_Reader.hxx>
+#include <IGESCAFControl_Reader.hxx>
+#include <IGESData_GlobalSection.hxx>
+#include <IGESData_IGESModel.hxx>
+#include <BRepTools.hxx>
+#include <BRep_Builder.hxx>
+#include <TDataStd_Name.hxx>
+#include <TCollection_ExtendedString.hxx>
+#include <TCollection_HAsciiString.hxx>
 #include <STEPControl_Reader.hxx>
 #include <Standard_Version.hxx>
 #include <TColStd_SequenceOfAsciiString.hxx>
@@ -46,7 +54,14 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
+#include <cctype>
+#include <filesystem>
+#include <fstream>
+#include <functional>
 #include <mutex>
+#include <string_view>
+#include <unistd.h>
 #include <vector>
 #include <chrono>
 #include <map>
@@ -409,61 +424,175 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const 
   }
 }
 
+namespace {
+
+enum class CadFormat { Step, Iges, Brep };
+
+// The same test as the Rust side's `source::detect` (which has already refused anything else):
+// a BREP header, an IGES record with its section letter in column 73, else STEP.
+CadFormat detect_format(rust::Slice<const uint8_t> data) {
+  const std::string_view text(reinterpret_cast<const char*>(data.data()), std::min<size_t>(data.size(), 4096));
+  size_t at = text.rfind("\xEF\xBB\xBF", 0) == 0 ? 3 : 0;
+  while (at < text.size() && std::isspace(static_cast<unsigned char>(text[at]))) ++at;
+  const std::string_view rest = text.substr(at);
+  if (rest.rfind("DBRep_DrawableShape", 0) == 0 || rest.rfind("CASCADE Topology V", 0) == 0) return CadFormat::Brep;
+  const std::string_view first = text.substr(0, text.find('\n'));
+  if (first.size() >= 80 && (first[72] == 'S' || first[72] == 'G')) return CadFormat::Iges;
+  return CadFormat::Step;
+}
+
+// What a reader leaves for the common part of an import: the translator's precision.
+struct Read {
+  double precision = 1e-7;
+};
+
+// `lap(phase)` marks the end of a phase (parse, transfer) for the document's timings.
+using Lap = std::function<void(const char*)>;
+
+Read read_step_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, const std::string& name,
+                    const ProgressSink& progress, XDocument& out, const Lap& lap) {
+  STEPCAFControl_Reader reader;
+  reader.SetColorMode(Standard_True);
+  reader.SetNameMode(Standard_True);
+  reader.SetLayerMode(Standard_True);
+  reader.SetPropsMode(Standard_False);
+  // Names arrive byte for byte (ISO 8859-1 maps each byte to the same code point); the Rust
+  // side decides between UTF-8 and a Windows code page. \X2\ escapes are decoded by OCCT.
+  Interface_Static::SetCVal("read.step.codepage", "iso8859-1");
+  // AP242 files may carry tessellated-only bodies; without this they would import empty.
+  Interface_Static::SetIVal("read.step.tessellated", 1);
+  // Shape healing runs later, per part and in parallel (heal_shape); during the transfer it is
+  // serial and took 1.3 s of a 1.9 s translation on a 215-part plant. An operator sequence
+  // that names no operator makes the translator's ShapeProcess step a no-op.
+  disable_transfer_healing();
+  progress.report(0.0, "parse");
+  MemoryBuf buf(data.data(), data.size());
+  std::istream in(&buf);
+  const IFSelect_ReturnStatus status = reader.ReadStream(name.c_str(), in);
+  if (status != IFSelect_RetDone) {
+    throw std::runtime_error("the STEP reader could not parse the file (status " + std::to_string(status) + ")");
+  }
+  if (progress.should_stop()) throw Stopped{};
+  append_checks(reader.ChangeReader().WS()->ModelCheckList(), reader.ChangeReader().WS()->Model(), "reading", out.warnings);
+  lap("parse");
+  Read read;
+  read.precision = file_precision(reader.ChangeReader());
+  TColStd_SequenceOfAsciiString lengths, angles, solid_angles;
+  reader.ChangeReader().FileUnits(lengths, angles, solid_angles);
+  if (lengths.Length() > 0) out.file_unit = lengths.First().ToCString();
+  SinkProgress indicator(progress, "transfer");
+  const bool ok = reader.Transfer(doc.get(), indicator.Start());
+  if (indicator.stopped()) throw Stopped{};
+  append_checks(reader.ChangeReader().WS()->TransferReader()->LastCheckList(), reader.ChangeReader().WS()->Model(), "translation", out.warnings);
+  if (!ok) throw std::runtime_error("the STEP file was read but no shape could be translated");
+  lap("transfer");
+  return read;
+}
+
+// A file of our own for readers that take only a path (OCCT's IGES reader has no stream
+// input); removed when done.
+class TempFile {
+ public:
+  TempFile(rust::Slice<const uint8_t> data, const std::string& suffix) {
+    static std::atomic<unsigned> counter{0};
+    path_ = (std::filesystem::temp_directory_path() /
+             ("cadmesh-" + std::to_string(::getpid()) + "-" + std::to_string(counter++) + suffix))
+                .string();
+    std::ofstream file(path_, std::ios::binary);
+    file.write(reinterpret_cast<const char*>(data.data()), static_cast<std::streamsize>(data.size()));
+    if (!file) throw std::runtime_error("cannot write a temporary copy of the file to " + path_);
+  }
+  ~TempFile() {
+    std::error_code ignored;
+    std::filesystem::remove(path_, ignored);
+  }
+  TempFile(const TempFile&) = delete;
+  TempFile& operator=(const TempFile&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+Read read_iges_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, const ProgressSink& progress,
+                    XDocument& out, const Lap& lap) {
+  IGESCAFControl_Reader reader;
+  reader.SetColorMode(Standard_True);
+  reader.SetNameMode(Standard_True);
+  reader.SetLayerMode(Standard_True);
+  progress.report(0.0, "parse");
+  const TempFile copy(data, ".igs");
+  const IFSelect_ReturnStatus status = reader.ReadFile(copy.path().c_str());
+  if (status != IFSelect_RetDone) {
+    throw std::runtime_error("the IGES reader could not parse the file (status " + std::to_string(status) + ")");
+  }
+  if (progress.should_stop()) throw Stopped{};
+  append_checks(reader.WS()->ModelCheckList(), reader.WS()->Model(), "reading", out.warnings);
+  lap("parse");
+  Read read;
+  Handle(IGESData_IGESModel) model = Handle(IGESData_IGESModel)::DownCast(reader.WS()->Model());
+  if (!model.IsNull()) {
+    const IGESData_GlobalSection& global = model->GlobalSection();
+    // The file's resolution, in its own unit; the document's unit is set from the same section.
+    if (global.Resolution() > 0.0) read.precision = std::max(global.Resolution() * global.UnitValue() / 0.001, 1e-7);
+    if (global.UnitName()) out.file_unit = global.UnitName()->ToCString();
+  }
+  SinkProgress indicator(progress, "transfer");
+  const bool ok = reader.Transfer(doc.get(), indicator.Start());
+  if (indicator.stopped()) throw Stopped{};
+  append_checks(reader.WS()->TransferReader()->LastCheckList(), reader.WS()->Model(), "translation", out.warnings);
+  if (!ok) throw std::runtime_error("the IGES file was read but no shape could be translated");
+  lap("transfer");
+  return read;
+}
+
+Read read_brep_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, const std::string& name,
+                    const ProgressSink& progress, const Lap& lap) {
+  progress.report(0.0, "parse");
+  MemoryBuf buf(data.data(), data.size());
+  std::istream in(&buf);
+  TopoDS_Shape shape;
+  BRep_Builder builder;
+  BRepTools::Read(shape, in, builder);
+  if (shape.IsNull()) throw std::runtime_error("the BREP reader found no shape in the file");
+  if (progress.should_stop()) throw Stopped{};
+  // One part, named after the file; BREP carries no names, colours or units (OCCT writes
+  // millimetres by convention).
+  Handle(XCAFDoc_ShapeTool) shapes = XCAFDoc_DocumentTool::ShapeTool(doc.get()->Main());
+  const TDF_Label label = shapes->AddShape(shape, Standard_False);
+  std::string stem = name.substr(0, name.rfind('.'));
+  if (stem.empty()) stem = name;
+  TDataStd_Name::Set(label, TCollection_ExtendedString(stem.c_str(), Standard_True));
+  XCAFDoc_DocumentTool::SetLengthUnit(doc.get(), 0.001);
+  lap("parse");
+  return Read{};
+}
+
+}  // namespace
+
 static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress) {
-  return guarded("STEP import", [&]() {
+  const CadFormat format = detect_format(data);
+  const char* what = format == CadFormat::Iges ? "IGES import" : format == CadFormat::Brep ? "BREP import" : "STEP import";
+  return guarded(what, [&]() {
+    // The translators keep their settings in process-wide statics: one reader at a time.
     std::lock_guard<std::mutex> one_reader(step_reader_mutex());
     const std::string name(file_name);
-    STEPCAFControl_Reader reader;
-    reader.SetColorMode(Standard_True);
-    reader.SetNameMode(Standard_True);
-    reader.SetLayerMode(Standard_True);
-    reader.SetPropsMode(Standard_False);
-    // Names arrive byte for byte (ISO 8859-1 maps each byte to the same code point); the Rust
-    // side decides between UTF-8 and a Windows code page. \X2\ escapes are decoded by OCCT.
-    Interface_Static::SetCVal("read.step.codepage", "iso8859-1");
-    // AP242 files may carry tessellated-only bodies; without this they would import empty.
-    Interface_Static::SetIVal("read.step.tessellated", 1);
-    // Shape healing runs later, per part and in parallel (heal_shape); during the transfer it is
-    // serial and took 1.3 s of a 1.9 s translation on a 215-part plant. An operator sequence
-    // that names no operator makes the translator's ShapeProcess step a no-op.
-    disable_transfer_healing();
-
     XDocument out;
     out.stopped = false;
     auto t0 = std::chrono::steady_clock::now();
-    auto lap = [&](const char* phase) {
+    const Lap lap = [&](const char* phase) {
       const auto t = std::chrono::steady_clock::now();
       out.phases.push_back(rust::String(phase));
       out.phase_seconds.push_back(std::chrono::duration<double>(t - t0).count());
       t0 = t;
     };
-    progress.report(0.0, "parse");
-    MemoryBuf buf(data.data(), data.size());
-    std::istream in(&buf);
-    const IFSelect_ReturnStatus status = reader.ReadStream(name.c_str(), in);
-    if (status != IFSelect_RetDone) {
-      throw std::runtime_error("the STEP reader could not parse the file (status " + std::to_string(status) + ")");
-    }
-    if (progress.should_stop()) throw Stopped{};
-    append_checks(reader.ChangeReader().WS()->ModelCheckList(), reader.ChangeReader().WS()->Model(), "reading", out.warnings);
-    lap("parse");
-    const double precision = file_precision(reader.ChangeReader());
-    TColStd_SequenceOfAsciiString lengths, angles, solid_angles;
-    reader.ChangeReader().FileUnits(lengths, angles, solid_angles);
-    if (lengths.Length() > 0) {
-      out.file_unit = lengths.First().ToCString();
-    }
-
     ScopedDocument doc;
-    {
-      SinkProgress indicator(progress, "transfer");
-      const bool ok = reader.Transfer(doc.get(), indicator.Start());
-      if (indicator.stopped()) throw Stopped{};
-      append_checks(reader.ChangeReader().WS()->TransferReader()->LastCheckList(), reader.ChangeReader().WS()->Model(), "translation", out.warnings);
-      if (!ok) throw std::runtime_error("the STEP file was read but no shape could be translated");
+    Read read;
+    switch (format) {
+      case CadFormat::Step: read = read_step_into(doc, data, name, progress, out, lap); break;
+      case CadFormat::Iges: read = read_iges_into(doc, data, progress, out, lap); break;
+      case CadFormat::Brep: read = read_brep_into(doc, data, name, progress, lap); break;
     }
-
-    lap("transfer");
     Standard_Real unit = 0.001;
     if (!XCAFDoc_DocumentTool::GetLengthUnit(doc.get(), unit, UnitsMethods_LengthUnit_Meter)) unit = 0.001;
     out.unit_to_meter = unit;
@@ -473,7 +602,7 @@ static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_nam
     walker.run();
     progress.report(0.0, "describe");
     lap("walk");
-    walker.describe_prototypes(precision);
+    walker.describe_prototypes(read.precision);
     lap("describe");
     return out;
   });

@@ -17,6 +17,8 @@ const MARGIN: f64 = 0.95;
 /// part past this many times its first triangle count.
 const MIN_CHORD_FRACTION: f64 = 0.1;
 const MAX_GROWTH: usize = 8;
+/// A round must bring the worst error below this fraction of what it was, or it is undone.
+const CONVERGING: f64 = 0.7;
 
 /// A measured mesh and what refining it took.
 pub(super) struct Refined {
@@ -85,9 +87,16 @@ impl Engine {
             if triangles(&finer) > first_triangles.max(1) * MAX_GROWTH {
                 break;
             }
+            let (finer_over, finer_worst) = over(&finer, tolerance);
+            // An error that a finer chord does not shrink is not the chord's (a face whose
+            // triangulation strays from its surface, as on some IGES B-splines): the finer
+            // mesh would only cost triangles.
+            if finer_worst > CONVERGING * worst_ratio {
+                break;
+            }
             rounds += 1;
             chord = next;
-            (faces_over, worst_ratio) = over(&finer, tolerance);
+            (faces_over, worst_ratio) = (finer_over, finer_worst);
             raw = finer;
         }
         Ok(Refined {
