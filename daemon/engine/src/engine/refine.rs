@@ -17,8 +17,11 @@ const MARGIN: f64 = 0.95;
 /// part past this many times its first triangle count.
 const MIN_CHORD_FRACTION: f64 = 0.1;
 const MAX_GROWTH: usize = 8;
-/// A round must bring the worst error below this fraction of what it was, or it is undone.
-const CONVERGING: f64 = 0.7;
+/// Far over the tolerance, a round must bring the worst error below this fraction of what it
+/// was, or it is undone.
+const CONVERGING: f64 = 0.98;
+/// How far over the tolerance (as a ratio) an error must be for [`CONVERGING`] to apply.
+const FAR_OVER: f64 = 2.5;
 
 /// A measured mesh and what refining it took.
 pub(super) struct Refined {
@@ -88,10 +91,11 @@ impl Engine {
                 break;
             }
             let (finer_over, finer_worst) = over(&finer, tolerance);
-            // An error that a finer chord does not shrink is not the chord's (a face whose
-            // triangulation strays from its surface, as on some IGES B-splines): the finer
-            // mesh would only cost triangles.
-            if finer_worst > CONVERGING * worst_ratio {
+            // Far over the tolerance, an error that a finer chord does not shrink is not the
+            // chord's (a face whose triangulation strays from its surface, as on an IGES
+            // B-spline of as1_motor): the finer mesh would only cost triangles. Near the
+            // tolerance the mesher's error moves in steps, and the rounds go on.
+            if worst_ratio > FAR_OVER && finer_worst > CONVERGING * worst_ratio {
                 break;
             }
             rounds += 1;
