@@ -4,6 +4,7 @@
 //! subprocesses installed by `scripts/setup.sh`).
 
 pub mod daemon;
+pub mod mutate;
 pub mod nats;
 pub mod readers;
 

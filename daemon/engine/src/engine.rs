@@ -665,6 +665,9 @@ impl Engine {
         let kernel_params =
             match tessellation::resolve(&proto.params, &proto.shape, self.limits.triangle_budget) {
                 Ok(p) => p,
+                Err(e @ tessellation::ParamsError::BadShape { .. }) => {
+                    return self.part_failed(proto, PartFailure::BadGeometry, e.to_string())
+                }
                 Err(e) => return self.part_failed(proto, PartFailure::OverBudget, e.to_string()),
             };
         let ticket = progress.ticket().cloned().unwrap_or_default();

@@ -23,6 +23,8 @@ pub enum PartFailure {
     Kernel,
     /// Meshing needed more memory than allowed.
     OutOfMemory,
+    /// The part's geometry is damaged (sizes or areas out of any believable range).
+    BadGeometry,
 }
 
 /// What can go wrong in the engine.
@@ -206,6 +208,7 @@ impl Error {
                 PartFailure::OverBudget | PartFailure::OutOfMemory => ErrorKind::Exhausted,
                 PartFailure::OverTime => ErrorKind::TooSlow,
                 PartFailure::Kernel => ErrorKind::Failed,
+                PartFailure::BadGeometry => ErrorKind::BadInput,
             },
             Error::Store(_) | Error::MissingBrep(_) => ErrorKind::Cache,
             Error::Export(crate::export::ExportError::TooLarge(_)) => ErrorKind::Exhausted,

@@ -61,6 +61,16 @@ pub enum SourceError {
         /// What flate2 said.
         source: std::io::Error,
     },
+    /// The file is gzip and expands far beyond what a CAD file compresses to.
+    #[error("{path} expands past {limit} bytes, {ratio}x its compressed size (CAD files compress about 4-10x): refused as a likely gzip bomb")]
+    Expands {
+        /// The file.
+        path: String,
+        /// The most it may expand to, bytes.
+        limit: u64,
+        /// That limit over the compressed size.
+        ratio: u64,
+    },
     /// The file is none of the formats read.
     #[error("{path} is not a STEP file (nor IGES or BREP): it does not start with \"ISO-10303-21;\", an IGES start record or a BREP header (starts with {start:?})")]
     NotStep {
@@ -107,13 +117,22 @@ impl StepSource {
     pub fn from_bytes(name: &str, raw: Vec<u8>) -> Result<StepSource, SourceError> {
         let raw_bytes = raw.len() as u64;
         let data = if raw.starts_with(&[0x1f, 0x8b]) {
+            let limit = expanded_limit(raw_bytes);
             let mut out = Vec::with_capacity(raw.len() * 4);
             flate2::read::MultiGzDecoder::new(raw.as_slice())
+                .take(limit + 1)
                 .read_to_end(&mut out)
                 .map_err(|source| SourceError::Gzip {
                     path: name.to_owned(),
                     source,
                 })?;
+            if out.len() as u64 > limit {
+                return Err(SourceError::Expands {
+                    path: name.to_owned(),
+                    limit,
+                    ratio: limit / raw_bytes.max(1),
+                });
+            }
             out
         } else {
             raw
@@ -134,6 +153,12 @@ impl StepSource {
             raw_bytes,
         })
     }
+}
+
+/// The most a gzip file of `compressed` bytes may expand to: 100 times its size (real CAD files
+/// compress 4-10x; plant-1435 is 4.8x), and never less than 64 MiB.
+pub fn expanded_limit(compressed: u64) -> u64 {
+    compressed.saturating_mul(100).max(64 << 20)
 }
 
 /// The format of `data`, by content; None for none of them.
@@ -198,6 +223,21 @@ mod tests {
             b"\xEF\xBB\xBF/* hi */\nISO-10303-21;\nHEADER;".to_vec(),
         );
         assert!(s.is_ok());
+    }
+
+    #[test]
+    fn a_gzip_bomb_is_refused_before_it_fills_memory() {
+        use std::io::Write;
+        let mut z = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        z.write_all(b"ISO-10303-21;\n").unwrap();
+        let zeros = vec![0u8; 1 << 20];
+        for _ in 0..80 {
+            z.write_all(&zeros).unwrap();
+        }
+        let bomb = z.finish().unwrap();
+        let err = StepSource::from_bytes("bomb.step.gz", bomb).unwrap_err();
+        assert!(matches!(err, SourceError::Expands { .. }), "{err}");
+        assert!(err.to_string().contains("bomb.step.gz"), "{err}");
     }
 
     #[test]

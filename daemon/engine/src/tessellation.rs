@@ -55,6 +55,18 @@ pub enum ParamsError {
         /// What was given.
         value: f64,
     },
+    /// The part's shape summary cannot be a real part's: its size or area is not finite, or its
+    /// area is out of all proportion to its size (damaged numbers in the file).
+    #[error(
+        "its geometry is damaged: size {size}, surface area {area} (numbers out of range in the \
+         file?); it cannot be meshed"
+    )]
+    BadShape {
+        /// The part's bounding-box diagonal, model units.
+        size: f64,
+        /// Its surface area, model units squared.
+        area: f64,
+    },
     /// The tolerance is so fine for this part that meshing would exceed the triangle budget.
     #[error(
         "chord tolerance {deflection} is too fine for a part of size {size:.1}: about {estimate} \
@@ -156,6 +168,12 @@ pub fn resolve(
     triangle_budget: u64,
 ) -> Result<KernelMeshParams, ParamsError> {
     params.validate()?;
+    let (size, area) = (shape.diagonal(), shape.area.max(shape.curved_area));
+    // A surface a million times the square of its box's diagonal is no solid's (a sheet folded
+    // that tightly would be a block of material); such numbers come from damaged files.
+    if !size.is_finite() || !area.is_finite() || area > 1e6 * size * size {
+        return Err(ParamsError::BadShape { size, area });
+    }
     let deflection = params.deflection_for(shape);
     let estimate = estimate_triangles(shape, deflection);
     if estimate > triangle_budget {

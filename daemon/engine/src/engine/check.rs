@@ -133,8 +133,14 @@ impl Engine {
             reason,
         };
         let kernel_params =
-            tessellation::resolve(params, &proto.shape, self.limits.triangle_budget)
-                .map_err(|e| failed(PartFailure::OverBudget, e.to_string()))?;
+            tessellation::resolve(params, &proto.shape, self.limits.triangle_budget).map_err(
+                |e| match e {
+                    tessellation::ParamsError::BadShape { .. } => {
+                        failed(PartFailure::BadGeometry, e.to_string())
+                    }
+                    e => failed(PartFailure::OverBudget, e.to_string()),
+                },
+            )?;
         let brep = self
             .store
             .brep(&proto.brep)?

@@ -131,6 +131,10 @@ impl Skyline {
 
     /// The lowest top (then leftmost) position for a w × h rectangle: (x, y).
     fn find(&self, w: u32, h: u32) -> Option<(u32, u32)> {
+        // Larger than the atlas: nowhere (and the sums below stay within u32).
+        if w > self.width || h > self.height {
+            return None;
+        }
         let mut best: Option<(u32, u32, u32)> = None; // (top, x, y)
         for i in 0..self.segments.len() {
             let x = self.segments[i].0;
@@ -215,8 +219,10 @@ fn try_pack(
     let mut spots = vec![(0, 0, false); charts.len()];
     for &i in order {
         let c = &charts[i];
-        let w = (c.size[0] * scale).ceil() as u32 + 2 * padding;
-        let h = (c.size[1] * scale).ceil() as u32 + 2 * padding;
+        // Saturating: a chart of damaged geometry can be wider than any atlas (the cast
+        // saturates at u32::MAX); it then fits nowhere, and packing says so.
+        let w = ((c.size[0] * scale).ceil() as u32).saturating_add(2 * padding);
+        let h = ((c.size[1] * scale).ceil() as u32).saturating_add(2 * padding);
         let upright = sky.find(w, h).map(|(x, y)| (y + h, x, y, false));
         let turned = sky.find(h, w).map(|(x, y)| (y + w, x, y, true));
         let choice = match (upright, turned) {
