@@ -76,7 +76,11 @@ impl Engine {
         let mut rounds = 0;
         while faces_over > 0 && rounds < ROUNDS {
             let next = (chord * MARGIN / worst_ratio).max(tolerance * MIN_CHORD_FRACTION);
-            if next >= chord {
+            // Triangles grow about as the chord shrinks: a round that would pass the growth
+            // bound or the engine's triangle budget is not run.
+            let expected = first_triangles as f64 * tolerance / next;
+            let bound = (first_triangles.max(1) * MAX_GROWTH) as f64;
+            if next >= chord || expected > bound || expected > self.limits.triangle_budget as f64 {
                 break;
             }
             let finer = self.kernel.tessellate(
@@ -87,7 +91,10 @@ impl Engine {
                 },
                 progress,
             )?;
-            if triangles(&finer) > first_triangles.max(1) * MAX_GROWTH {
+            let made = triangles(&finer);
+            if made > first_triangles.max(1) * MAX_GROWTH
+                || made as u64 > self.limits.triangle_budget
+            {
                 break;
             }
             let (finer_over, finer_worst) = over(&finer, tolerance);
