@@ -308,6 +308,15 @@ async fn bad_files_fail_with_their_reason_cancel_works_and_bad_requests_get_code
     assert_eq!(failed.attempts, 1, "a bad file is not retried");
     let fine = wait_for(&mut c, &ok[0].job_id, Duration::from_secs(60), finished).await;
     assert!(done(&fine), "{fine:?}");
+    // A real hostile file from defects/ (it crashed a STEP parser): its reason, named.
+    let test = "bad_files_fail_with_their_reason_cancel_works_and_bad_requests_get_codes";
+    if let Some(defect) = shared(test, "defects/select_segfault_210e3.stp") {
+        let staged = stage(&root, &[defect]);
+        let hostile = submit(&mut c, &staged, &out, None).await.unwrap();
+        let j = wait_for(&mut c, &hostile[0].job_id, Duration::from_secs(120), finished).await;
+        assert_eq!(j.state, pb::JobState::Failed as i32, "{j:?}");
+        assert!(j.error.contains("select_segfault_210e3.stp"), "{j:?}");
+    }
     let never = job(&mut c, &queued[0].job_id).await;
     assert_eq!(never.state, pb::JobState::Cancelled as i32);
     assert!(never.outputs.is_empty());
