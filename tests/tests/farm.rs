@@ -313,7 +313,13 @@ async fn bad_files_fail_with_their_reason_cancel_works_and_bad_requests_get_code
     if let Some(defect) = shared(test, "defects/select_segfault_210e3.stp") {
         let staged = stage(&root, &[defect]);
         let hostile = submit(&mut c, &staged, &out, None).await.unwrap();
-        let j = wait_for(&mut c, &hostile[0].job_id, Duration::from_secs(120), finished).await;
+        let j = wait_for(
+            &mut c,
+            &hostile[0].job_id,
+            Duration::from_secs(120),
+            finished,
+        )
+        .await;
         assert_eq!(j.state, pb::JobState::Failed as i32, "{j:?}");
         assert!(j.error.contains("select_segfault_210e3.stp"), "{j:?}");
     }
