@@ -96,7 +96,10 @@ pub async fn put(
     tokio::fs::create_dir_all(scratch)
         .await
         .map_err(|e| status::broken(format!("{}: {e}", scratch.display())))?;
-    let spool = scratch.join(format!("upload-{}.part", &sha256[..16]));
+    // Unique per upload: two clients may send the same content at once.
+    static UPLOADS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = UPLOADS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let spool = scratch.join(format!("upload-{}-{n}.part", &sha256[..16]));
     let result = spool_and_store(farm, &mut chunks, &header, &sha256, &name, &spool).await;
     let _ = tokio::fs::remove_file(&spool).await;
     result?;
