@@ -32,7 +32,8 @@ pub struct Args {
     #[arg(long, env = "CADMESH_WORKERS")]
     pub workers: Option<usize>,
     /// Resident-memory limit of each worker, e.g. 8G: a request whose worker grows past it
-    /// fails with RESOURCE_EXHAUSTED and the worker is replaced [default: no limit].
+    /// fails with RESOURCE_EXHAUSTED and the worker is replaced [default: three quarters of
+    /// the machine's (or the container's) memory shared by the workers, at least 512M].
     #[arg(long, env = "CADMESH_WORKER_MEMORY")]
     pub worker_memory_limit: Option<String>,
     /// Bearer token every call must carry ("authorization: Bearer TOKEN").

@@ -9,6 +9,7 @@ mod config;
 mod farm;
 mod farm_files;
 mod jobs;
+mod memory;
 mod service;
 mod status;
 mod uploads;
@@ -123,13 +124,17 @@ fn run(args: Args) -> Result<(), StartupError> {
     let size = settings
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    // Unset: a share of the machine's memory, so a hostile file cannot take the machine.
+    let worker_memory = settings
+        .worker_memory_limit
+        .or_else(|| memory::default_worker_limit(size));
     let pool = WorkerPool::with_memory_limit(
         WorkerCommand {
             program,
             args: vec!["worker".to_owned()],
         },
         size,
-        settings.worker_memory_limit,
+        worker_memory,
     );
     let limits = Limits {
         part_time_budget: settings.part_time_budget,
@@ -200,6 +205,7 @@ fn run(args: Args) -> Result<(), StartupError> {
             %local,
             data_dir = %data_dir.display(),
             workers = size,
+            worker_memory_mb = worker_memory.map(|b| b >> 20),
             tls = tls.is_some(),
             cache_limit = settings.cache_size_limit,
             "serving"
