@@ -5,11 +5,7 @@
 # Usage: scripts/bench-blender.sh [STEP]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-source "$here/env.sh"
-cd "$here/.."
-bash "$here/setup.sh" >/dev/null
-source "$here/env.sh"
-bash "$here/web.sh"
+source "$here/prepare.sh"
 cargo build --release --quiet -p cadmesh-cli -p cadmesh-server
 step="$(realpath "${1:-../shared/fixtures/step/large/plant-215.step.gz}")"
 zip="$(bash "$here/blender-addon.sh" | tail -1)"

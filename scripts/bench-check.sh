@@ -6,11 +6,7 @@
 # totals. Needs ../shared/fixtures (or CADMESH_SHARED_FIXTURES) for the real files.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-source "$here/env.sh"
-cd "$here/.."
-bash "$here/setup.sh" >/dev/null
-source "$here/env.sh"
-bash "$here/web.sh" >/dev/null
+source "$here/prepare.sh"
 cargo build --release --quiet -p cadmesh-cli
 shared="${CADMESH_SHARED_FIXTURES:-$(cd .. && pwd)/shared/fixtures/step}"
 work="$(mktemp -d)"

@@ -3,11 +3,7 @@
 # the queue's overhead per job. Needs ../shared/fixtures (or CADMESH_SHARED_FIXTURES).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-source "$here/env.sh"
-cd "$here/.."
-bash "$here/setup.sh" >/dev/null
-source "$here/env.sh"
-bash "$here/web.sh"
+source "$here/prepare.sh"
 cargo build --release --quiet -p cadmesh-cli -p cadmesh-server
 shared="${CADMESH_SHARED_FIXTURES:-$(cd .. && pwd)/shared/fixtures/step}"
 PATH="$PATH:/usr/sbin" python3 "$here/bench/farm_bench.py" "$CARGO_TARGET_DIR/release" \

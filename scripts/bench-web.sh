@@ -5,11 +5,7 @@
 # Usage: scripts/bench-web.sh [STEP...]   (default plant-215 and plant-1435 from ../shared)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-source "$here/env.sh"
-cd "$here/.."
-bash "$here/setup.sh" >/dev/null
-source "$here/env.sh"  # again: setup may have installed Node 20 for the editor
-bash "$here/web.sh"
+source "$here/prepare.sh"
 cargo build --release --quiet -p cadmesh-cli -p cadmesh-server
 shared="${CADMESH_SHARED_FIXTURES:-$(cd .. && pwd)/shared/fixtures/step}"
 if [ $# -eq 0 ]; then

@@ -5,11 +5,7 @@
 # export. Prints the figures.      bash scripts/crash.sh [ROUNDS] [SEED]   (default 50 and 1)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-source "$here/env.sh"
-cd "$here/.."
-bash "$here/setup.sh" >/dev/null
-source "$here/env.sh"
-bash "$here/web.sh" >/dev/null
+source "$here/prepare.sh"
 cargo build --quiet -p cadmesh-cli -p cadmesh-server
 CADMESH_CRASH_ROUNDS="${1:-50}" CADMESH_CRASH_SEED="${2:-1}" \
   cargo test --quiet -p cadmesh-tests --test crash -- --ignored --nocapture crash_campaign 2>&1 |

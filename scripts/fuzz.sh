@@ -6,11 +6,7 @@
 #   bash scripts/fuzz.sh [SEED] [PER_KIND]     (default 1 and 20: about 3,000 cases)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-source "$here/env.sh"
-cd "$here/.."
-bash "$here/setup.sh" >/dev/null
-source "$here/env.sh"
-bash "$here/web.sh" >/dev/null
+source "$here/prepare.sh"
 cargo build --release --quiet -p cadmesh-cli -p cadmesh-server
 CADMESH_BIN="$CARGO_TARGET_DIR/release/cadmesh" CADMESH_FUZZ_SEED="${1:-1}" CADMESH_FUZZ_PER_KIND="${2:-20}" \
   cargo test --release --quiet -p cadmesh-tests --test hostile -- --ignored --nocapture fuzz_campaign 2>&1 |

@@ -126,3 +126,33 @@ impl Drop for Daemon {
         let _ = self.child.wait();
     }
 }
+
+/// Imports `data` as file `name` through `ImportUpload`: the header, then 64 KiB chunks; the
+/// result, or the status the daemon answered.
+pub async fn upload(
+    c: &mut CadmeshClient<Channel>,
+    name: &str,
+    data: &[u8],
+) -> Result<cadmesh_proto::v1::ImportResult, tonic::Status> {
+    use cadmesh_proto::v1 as pb;
+    let mut chunks = vec![pb::UploadChunk {
+        body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
+            file_name: name.into(),
+            size: data.len() as u64,
+            ..Default::default()
+        })),
+    }];
+    chunks.extend(data.chunks(64 * 1024).map(|d| pb::UploadChunk {
+        body: Some(pb::upload_chunk::Body::Data(d.to_vec())),
+    }));
+    let mut events = c
+        .import_upload(tokio_stream::iter(chunks))
+        .await?
+        .into_inner();
+    while let Some(e) = events.message().await? {
+        if let Some(pb::import_event::Body::Result(r)) = e.body {
+            return Ok(r);
+        }
+    }
+    Err(tonic::Status::unknown("the stream ended without a result"))
+}

@@ -22,6 +22,31 @@ fn build_zip() -> String {
     stdout.lines().last().expect("the zip's path").to_owned()
 }
 
+/// Runs `program` with `args` and `home` as its HOME (Blender installs the add-on into that
+/// run's configuration only), off the async threads; its output, after asserting it succeeded.
+async fn run_with_home(
+    program: &'static str,
+    args: Vec<String>,
+    home: std::path::PathBuf,
+) -> String {
+    let run = tokio::task::spawn_blocking(move || {
+        Command::new(program)
+            .args(&args)
+            .env("HOME", &home)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let log = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(run.status.success(), "blender failed:\n{log}");
+    log
+}
+
 /// Runs `client-blender/tests/in_blender.py` in headless Blender on `files`; its report.
 async fn run_blender(
     url: &str,
@@ -49,23 +74,7 @@ async fn run_blender(
         out.display().to_string(),
     ];
     args.extend(files.iter().map(|f| f.display().to_string()));
-    // Its own HOME: the add-on is installed into this run's Blender configuration only.
-    let home = work.join("home");
-    let run = tokio::task::spawn_blocking(move || {
-        Command::new("blender")
-            .args(&args)
-            .env("HOME", &home)
-            .output()
-            .unwrap()
-    })
-    .await
-    .unwrap();
-    let log = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    assert!(run.status.success(), "blender failed:\n{log}");
+    run_with_home("blender", args, work.join("home")).await;
     serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap()
 }
 
@@ -434,22 +443,7 @@ async fn in_blenders_window_the_import_is_modal_esc_cancels_it_and_the_sidebar_s
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let home = dir.path().join("home");
-    let run = tokio::task::spawn_blocking(move || {
-        Command::new("xvfb-run")
-            .args(&args)
-            .env("HOME", &home)
-            .output()
-            .unwrap()
-    })
-    .await
-    .unwrap();
-    let log = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    assert!(run.status.success(), "blender failed:\n{log}");
+    let log = run_with_home("xvfb-run", args, dir.path().join("home")).await;
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(shots.join("report.json")).unwrap()).unwrap();
     assert!(report.get("error").is_none(), "{report}\n{log}");

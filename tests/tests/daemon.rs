@@ -3,7 +3,7 @@
 
 use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
-use cadmesh_tests::daemon::Daemon;
+use cadmesh_tests::daemon::{upload, Daemon};
 use cadmesh_tests::fixture;
 use std::path::Path;
 use std::time::Duration;
@@ -463,41 +463,12 @@ fn the_cli_drives_a_daemon_as_it_works_embedded() {
     daemon.stop();
 }
 
-async fn upload(
-    c: &mut CadmeshClient<Channel>,
-    name: &str,
-    data: Vec<u8>,
-) -> Result<pb::ImportResult, tonic::Status> {
-    let mut chunks = vec![pb::UploadChunk {
-        body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
-            file_name: name.into(),
-            size: data.len() as u64,
-            ..Default::default()
-        })),
-    }];
-    chunks.extend(data.chunks(64 * 1024).map(|d| pb::UploadChunk {
-        body: Some(pb::upload_chunk::Body::Data(d.to_vec())),
-    }));
-    let mut events = c
-        .import_upload(tokio_stream::iter(chunks))
-        .await?
-        .into_inner();
-    while let Some(e) = events.message().await? {
-        if let Some(pb::import_event::Body::Result(r)) = e.body {
-            return Ok(r);
-        }
-    }
-    panic!("no result");
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_uploads_get_precise_codes_and_good_ones_import() {
     let data = tempfile::tempdir().unwrap();
     let daemon = Daemon::start(data.path(), &["--max-upload-bytes", "100000"]);
     let mut c = daemon.client().await;
-    let err = upload(&mut c, "model.obj", b"v 0 0 0\n".to_vec())
-        .await
-        .unwrap_err();
+    let err = upload(&mut c, "model.obj", b"v 0 0 0\n").await.unwrap_err();
     assert_eq!(err.code(), tonic::Code::FailedPrecondition);
     assert!(
         err.message().contains("model.obj is not a STEP file"),
@@ -505,12 +476,12 @@ async fn bad_uploads_get_precise_codes_and_good_ones_import() {
         err.message()
     );
     let big = std::fs::read(fixture("bracket_assembly.step")).unwrap();
-    let err = upload(&mut c, "bracket_assembly.step", big)
+    let err = upload(&mut c, "bracket_assembly.step", &big)
         .await
         .unwrap_err();
     assert_eq!(err.code(), tonic::Code::ResourceExhausted, "{err:?}");
     let plate = std::fs::read(fixture("plate_with_holes.step")).unwrap();
-    let ok = upload(&mut c, "plate_with_holes.step", plate)
+    let ok = upload(&mut c, "plate_with_holes.step", &plate)
         .await
         .unwrap();
     assert_eq!(ok.scene.unwrap().parts[0].name, "Plate 120x80 with holes");

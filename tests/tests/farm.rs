@@ -7,7 +7,7 @@ use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::nats::Nats;
 use cadmesh_tests::{fixture, readers, run, shared, stderr};
 use std::collections::HashSet;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use tonic::transport::Channel;
 use tonic::Code;
@@ -19,11 +19,34 @@ const GENERATED: [&str; 4] = [
     "cross_drilled_pin.step",
 ];
 
+/// A temporary root (canonical, as the daemons see it), a NATS server with JetStream on it,
+/// and an empty `out` directory in it. Keep the first value alive: it removes the root.
+fn cluster() -> (tempfile::TempDir, PathBuf, Nats, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    (dir, root, nats, out)
+}
+
 fn node(dir: &Path, name: &str, nats: &Nats, workers: &str) -> Daemon {
     node_with(dir, name, nats, workers, &[])
 }
 
 fn node_with(dir: &Path, name: &str, nats: &Nats, workers: &str, extra: &[&str]) -> Daemon {
+    node_env(dir, name, nats, workers, extra, &[])
+}
+
+/// A farm node with `env` set for it and its workers.
+fn node_env(
+    dir: &Path,
+    name: &str,
+    nats: &Nats,
+    workers: &str,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> Daemon {
     let allow = dir.display().to_string();
     let url = nats.url();
     let mut args = vec![
@@ -38,7 +61,7 @@ fn node_with(dir: &Path, name: &str, nats: &Nats, workers: &str, extra: &[&str])
         allow.as_str(),
     ];
     args.extend_from_slice(extra);
-    Daemon::start(&dir.join(name), &args)
+    Daemon::start_with_env(&dir.join(name), &args, env)
 }
 
 fn api(dir: &Path, nats: &Nats) -> Daemon {
@@ -135,11 +158,7 @@ fn stage(dir: &Path, files: &[std::path::PathBuf]) -> Vec<String> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn jobs_run_once_across_two_nodes_and_survive_a_nats_restart() {
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().canonicalize().unwrap();
-    let mut nats = Nats::start(&root);
-    let out = root.join("out");
-    std::fs::create_dir_all(&out).unwrap();
+    let (_dir, root, mut nats, out) = cluster();
     let mut files: Vec<_> = GENERATED.iter().map(|n| fixture(n)).collect();
     let test = "jobs_run_once_across_two_nodes_and_survive_a_nats_restart";
     // With ../shared: 10 inputs at three tolerances, 30 jobs.
@@ -244,11 +263,7 @@ async fn a_node_killed_mid_job_loses_nothing() {
     let Some(slow) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
         return;
     };
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().canonicalize().unwrap();
-    let nats = Nats::start(&root);
-    let out = root.join("out");
-    std::fs::create_dir_all(&out).unwrap();
+    let (_dir, root, nats, out) = cluster();
     let inputs = stage(&root, &[slow]);
     let front = api(&root, &nats);
     let mut c = front.client().await;
@@ -274,11 +289,7 @@ async fn a_node_killed_mid_job_loses_nothing() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn bad_files_fail_with_their_reason_cancel_works_and_bad_requests_get_codes() {
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().canonicalize().unwrap();
-    let nats = Nats::start(&root);
-    let out = root.join("out");
-    std::fs::create_dir_all(&out).unwrap();
+    let (_dir, root, nats, out) = cluster();
     let junk = root.join("notes.step");
     std::fs::write(&junk, "not ISO 10303-21\n").unwrap();
     let good = stage(&root, &[fixture("bracket_assembly.step")]);
@@ -379,11 +390,7 @@ async fn a_running_job_stops_when_cancelled() {
     let Some(slow) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
         return;
     };
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().canonicalize().unwrap();
-    let nats = Nats::start(&root);
-    let out = root.join("out");
-    std::fs::create_dir_all(&out).unwrap();
+    let (_dir, root, nats, out) = cluster();
     let inputs = stage(&root, &[slow]);
     let front = api(&root, &nats);
     let mut c = front.client().await;
@@ -407,11 +414,7 @@ async fn a_running_job_stops_when_cancelled() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_node_takes_the_scene_another_node_imported() {
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().canonicalize().unwrap();
-    let nats = Nats::start(&root);
-    let out = root.join("out");
-    std::fs::create_dir_all(&out).unwrap();
+    let (_dir, root, nats, out) = cluster();
     let inputs = stage(&root, &[fixture("bracket_assembly.step")]);
     let front = api(&root, &nats);
     let mut c = front.client().await;
@@ -445,11 +448,7 @@ async fn a_file_that_overruns_every_time_fails_after_the_attempt_limit() {
     let Some(slow) = shared(test, "large/plant-215.step.gz") else {
         return;
     };
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().canonicalize().unwrap();
-    let nats = Nats::start(&root);
-    let out = root.join("out");
-    std::fs::create_dir_all(&out).unwrap();
+    let (_dir, root, nats, out) = cluster();
     let inputs = stage(&root, &[slow, fixture("bracket_assembly.step")]);
     let front = api(&root, &nats);
     let mut c = front.client().await;
@@ -621,11 +620,7 @@ async fn uploaded_inputs_and_stored_outputs_need_no_shared_filesystem() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_file_that_crashes_the_worker_every_time_fails_after_the_attempt_limit() {
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().canonicalize().unwrap();
-    let nats = Nats::start(&root);
-    let out = root.join("out");
-    std::fs::create_dir_all(&out).unwrap();
+    let (_dir, root, nats, out) = cluster();
     let inputs = stage(&root, &[fixture("bracket_assembly.step")]);
     let poison = root.join("in").join("crashes-the-kernel.step");
     std::fs::copy(fixture("plate_with_holes.step"), &poison).unwrap();
@@ -633,24 +628,9 @@ async fn a_file_that_crashes_the_worker_every_time_fails_after_the_attempt_limit
     let mut c = front.client().await;
     // The nodes' workers abort (SIGABRT) reading that file, as a kernel crash would.
     let crash = [("CADMESH_FAULT_CRASH_READING", "crashes-the-kernel")];
-    let allow = root.display().to_string();
     let nodes: Vec<Daemon> = ["B", "C"]
         .iter()
-        .map(|name| {
-            let url = nats.url();
-            let args = [
-                "--nats",
-                &url,
-                "--farm",
-                "--node-name",
-                name,
-                "--workers",
-                "1",
-                "--allow-dir",
-                &allow,
-            ];
-            Daemon::start_with_env(&root.join(name), &args, &crash)
-        })
+        .map(|name| node_env(&root, name, &nats, "1", &[], &crash))
         .collect();
     let jobs = submit(
         &mut c,

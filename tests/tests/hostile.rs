@@ -7,13 +7,11 @@
 //! runs a seeded few hundred; `scripts/fuzz.sh` runs thousands and prints the counts.
 
 use cadmesh_proto::v1 as pb;
-use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
-use cadmesh_tests::daemon::Daemon;
+use cadmesh_tests::daemon::{upload, Daemon};
 use cadmesh_tests::mutate::{self, Case};
 use cadmesh_tests::{fixture, shared_root};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
-use tonic::transport::Channel;
 use tonic::Code;
 
 const GENERATED: [&str; 5] = [
@@ -23,32 +21,6 @@ const GENERATED: [&str; 5] = [
     "cross_drilled_pin.step",
     "cp1251_named_part.step",
 ];
-
-async fn upload(
-    c: &mut CadmeshClient<Channel>,
-    case: &Case,
-) -> Result<pb::ImportResult, tonic::Status> {
-    let mut chunks = vec![pb::UploadChunk {
-        body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
-            file_name: case.name.clone(),
-            size: case.data.len() as u64,
-            ..Default::default()
-        })),
-    }];
-    chunks.extend(case.data.chunks(64 * 1024).map(|d| pb::UploadChunk {
-        body: Some(pb::upload_chunk::Body::Data(d.to_vec())),
-    }));
-    let mut events = c
-        .import_upload(tokio_stream::iter(chunks))
-        .await?
-        .into_inner();
-    while let Some(e) = events.message().await? {
-        if let Some(pb::import_event::Body::Result(r)) = e.body {
-            return Ok(r);
-        }
-    }
-    Err(tonic::Status::unknown("the stream ended without a result"))
-}
 
 /// The daemon's worker processes (its children).
 fn workers_of(pid: u32) -> usize {
@@ -71,7 +43,7 @@ async fn campaign(daemon: &Daemon, cases: &[Case], budget: Duration) -> Tally {
     let mut tally = Tally::default();
     for case in cases {
         let started = Instant::now();
-        let outcome = tokio::time::timeout(budget, upload(&mut c, case)).await;
+        let outcome = tokio::time::timeout(budget, upload(&mut c, &case.name, &case.data)).await;
         let took = started.elapsed();
         let what = format!("{} of {}", case.label, case.name);
         let key = match outcome {

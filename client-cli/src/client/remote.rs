@@ -668,6 +668,10 @@ impl std::fmt::Display for DisplayChain<'_> {
     }
 }
 
+fn jobs_from_pb(jobs: Vec<pb::Job>) -> Vec<super::Job> {
+    jobs.into_iter().map(job_from_pb).collect()
+}
+
 fn job_from_pb(j: pb::Job) -> super::Job {
     let state = match pb::JobState::try_from(j.state) {
         Ok(pb::JobState::Queued) => "queued",
@@ -752,12 +756,7 @@ impl super::JobQueue for Remote {
         let jobs = self.run(&Progress::silent(), async move {
             client.submit_job(request).await.map_err(status_failure)
         })?;
-        Ok(jobs
-            .into_inner()
-            .jobs
-            .into_iter()
-            .map(job_from_pb)
-            .collect())
+        Ok(jobs_from_pb(jobs.into_inner().jobs))
     }
 
     fn jobs(&mut self, states: &[String]) -> Result<Vec<super::Job>, Failure> {
@@ -768,12 +767,7 @@ impl super::JobQueue for Remote {
         let jobs = self.run(&Progress::silent(), async move {
             client.list_jobs(request).await.map_err(status_failure)
         })?;
-        Ok(jobs
-            .into_inner()
-            .jobs
-            .into_iter()
-            .map(job_from_pb)
-            .collect())
+        Ok(jobs_from_pb(jobs.into_inner().jobs))
     }
 
     fn job(&mut self, id: &str) -> Result<super::Job, Failure> {

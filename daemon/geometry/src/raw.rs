@@ -74,6 +74,23 @@ pub struct FaceCheck {
     pub normal_deviation_deg: f64,
 }
 
+impl FaceCheck {
+    /// Per face, from the two arrays kernels and wires carry (chord errors and normal
+    /// deviations, -1 for a face without triangles).
+    pub fn from_arrays(chord_errors: &[f64], normal_deviations: &[f64]) -> Vec<Option<FaceCheck>> {
+        chord_errors
+            .iter()
+            .zip(normal_deviations)
+            .map(|(&chord_error, &normal_deviation_deg)| {
+                (chord_error >= 0.0).then_some(FaceCheck {
+                    chord_error,
+                    normal_deviation_deg,
+                })
+            })
+            .collect()
+    }
+}
+
 /// Per-face triangulations of one part, plus what is needed to weld them.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RawPartMesh {

@@ -88,16 +88,6 @@ pub(crate) fn part_mesh(mesh: ffi::XPartMesh) -> RawPartMesh {
             })
             .collect(),
         failed_faces: mesh.failed_faces,
-        checks: mesh
-            .chord_errors
-            .iter()
-            .zip(&mesh.normal_deviations)
-            .map(|(&chord_error, &normal_deviation_deg)| {
-                (chord_error >= 0.0).then_some(FaceCheck {
-                    chord_error,
-                    normal_deviation_deg,
-                })
-            })
-            .collect(),
+        checks: FaceCheck::from_arrays(&mesh.chord_errors, &mesh.normal_deviations),
     }
 }

@@ -5,6 +5,7 @@
 
 use crate::farm::Farm;
 use crate::status;
+use crate::upload_stream::UploadStream;
 use cadmesh_proto::v1 as pb;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -60,20 +61,12 @@ fn hex(bytes: &[u8]) -> String {
 /// then the bytes) as an input.
 pub async fn put(
     farm: &Farm,
-    mut chunks: Streaming<pb::UploadChunk>,
+    chunks: Streaming<pb::UploadChunk>,
     scratch: &Path,
     max_bytes: u64,
 ) -> Result<pb::FarmFile, Status> {
-    let header = match chunks.message().await? {
-        Some(pb::UploadChunk {
-            body: Some(pb::upload_chunk::Body::Header(h)),
-        }) => h,
-        _ => {
-            return Err(status::invalid(
-                "the first upload message must be the header",
-            ))
-        }
-    };
+    let mut upload = UploadStream::open(chunks, max_bytes).await?;
+    let header = upload.header.clone();
     if !plain_file_name(&header.file_name) {
         return Err(status::invalid(format!(
             "file_name: {:?} is not a plain file name",
@@ -86,12 +79,6 @@ pub async fn put(
             "sha256: give the content's SHA-256 as 64 hex digits",
         ));
     }
-    if header.size > max_bytes {
-        return Err(status::too_large(format!(
-            "upload of {} bytes exceeds this server's limit of {max_bytes} bytes",
-            header.size
-        )));
-    }
     let name = input_name(&sha256, &header.file_name);
     tokio::fs::create_dir_all(scratch)
         .await
@@ -100,7 +87,7 @@ pub async fn put(
     static UPLOADS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = UPLOADS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let spool = scratch.join(format!("upload-{}-{n}.part", &sha256[..16]));
-    let result = spool_and_store(farm, &mut chunks, &header, &sha256, &name, &spool).await;
+    let result = spool_and_store(farm, &mut upload, &sha256, &name, &spool).await;
     let _ = tokio::fs::remove_file(&spool).await;
     result?;
     tracing::info!(file = %name, bytes = header.size, "farm file stored");
@@ -113,8 +100,7 @@ pub async fn put(
 
 async fn spool_and_store(
     farm: &Farm,
-    chunks: &mut Streaming<pb::UploadChunk>,
-    header: &pb::UploadHeader,
+    upload: &mut UploadStream,
     sha256: &str,
     name: &str,
     spool: &Path,
@@ -122,32 +108,15 @@ async fn spool_and_store(
     let io = |e: std::io::Error| status::broken(format!("{}: {e}", spool.display()));
     let mut file = tokio::fs::File::create(spool).await.map_err(io)?;
     let mut hasher = Sha256::new();
-    let mut received = 0u64;
-    while let Some(chunk) = chunks.message().await? {
-        let Some(pb::upload_chunk::Body::Data(data)) = chunk.body else {
-            return Err(status::invalid("only data may follow the upload header"));
-        };
-        received += data.len() as u64;
-        if received > header.size {
-            return Err(status::invalid(format!(
-                "upload is longer than the {} bytes its header announced",
-                header.size
-            )));
-        }
+    while let Some(data) = upload.next().await? {
         hasher.update(&data);
         file.write_all(&data).await.map_err(io)?;
-    }
-    if received != header.size {
-        return Err(status::invalid(format!(
-            "upload ended after {received} of {} bytes",
-            header.size
-        )));
     }
     let got = hex(&hasher.finalize());
     if got != sha256 {
         return Err(status::data_loss(format!(
             "sha256: {} hashes to {got}, not {sha256} as announced (changed while uploading?)",
-            header.file_name
+            upload.header.file_name
         )));
     }
     file.flush().await.map_err(io)?;

@@ -12,6 +12,7 @@ mod jobs;
 mod memory;
 mod service;
 mod status;
+mod upload_stream;
 mod uploads;
 mod watch;
 mod web;

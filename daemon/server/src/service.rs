@@ -6,6 +6,7 @@
 use crate::farm_files;
 use crate::jobs;
 use crate::status::{self, status};
+use crate::upload_stream::UploadStream;
 use crate::uploads::{checked_id, Uploads};
 use crate::watch::Watchers;
 use crate::work::{self, Out, Stream};
@@ -582,46 +583,13 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<Streaming<pb::UploadChunk>>,
     ) -> Result<Response<Self::ImportUploadStream>, Status> {
         let client = client_of(&request);
-        let mut chunks = request.into_inner();
-        let header = match chunks.message().await? {
-            Some(pb::UploadChunk {
-                body: Some(pb::upload_chunk::Body::Header(h)),
-            }) => h,
-            _ => {
-                return Err(status::invalid(
-                    "the first upload message must be the header",
-                ))
-            }
-        };
-        if header.size > self.policy.max_upload {
-            return Err(status::too_large(format!(
-                "upload of {} bytes exceeds this server's limit of {} bytes",
-                header.size, self.policy.max_upload
-            )));
+        let mut upload = UploadStream::open(request.into_inner(), self.policy.max_upload).await?;
+        let options = import_options(&upload.header.codepage)?;
+        let mut data = Vec::with_capacity(upload.header.size as usize);
+        while let Some(d) = upload.next().await? {
+            data.extend_from_slice(&d);
         }
-        let options = import_options(&header.codepage)?;
-        let mut data = Vec::with_capacity(header.size as usize);
-        while let Some(chunk) = chunks.message().await? {
-            match chunk.body {
-                Some(pb::upload_chunk::Body::Data(d)) => {
-                    if (data.len() + d.len()) as u64 > header.size {
-                        return Err(status::invalid(format!(
-                            "upload is longer than the {} bytes its header announced",
-                            header.size
-                        )));
-                    }
-                    data.extend_from_slice(&d);
-                }
-                _ => return Err(status::invalid("only data may follow the upload header")),
-            }
-        }
-        if data.len() as u64 != header.size {
-            return Err(status::invalid(format!(
-                "upload ended after {} of {} bytes",
-                data.len(),
-                header.size
-            )));
-        }
+        let header = upload.header;
         let name = if header.file_name.is_empty() {
             "upload.step".to_owned()
         } else {

@@ -199,17 +199,7 @@ pub(crate) fn mesh_from_wire(m: p::PartMesh) -> Result<RawPartMesh, KernelError>
             })
             .collect(),
         failed_faces: m.failed_faces,
-        checks: m
-            .chord_errors
-            .iter()
-            .zip(&m.normal_deviations)
-            .map(|(&chord_error, &normal_deviation_deg)| {
-                (chord_error >= 0.0).then_some(FaceCheck {
-                    chord_error,
-                    normal_deviation_deg,
-                })
-            })
-            .collect(),
+        checks: FaceCheck::from_arrays(&m.chord_errors, &m.normal_deviations),
     })
 }
 
