@@ -23,6 +23,7 @@ mod geom;
 pub mod metrics;
 mod pack;
 pub mod raster;
+pub mod transfer;
 
 use crate::mesh::Mesh;
 use crate::raw::RawPartMesh;
@@ -322,7 +323,14 @@ pub fn unwrap(
     let built = charts::build(raw, mesh, map, options, edits, plan, stop)?;
     let mut profile = built.profile;
     let packing_started = std::time::Instant::now();
-    let layouts: Vec<Vec<glam::DVec2>> = built.charts.iter().map(|c| c.uv.clone()).collect();
+    let layouts: Vec<pack::ChartShape> = built
+        .charts
+        .iter()
+        .map(|c| pack::ChartShape {
+            points: &c.uv,
+            triangles: &c.corners,
+        })
+        .collect();
     let packing = pack::pack(
         &layouts,
         options.resolution,

@@ -1,0 +1,412 @@
+//! The shape packer: each chart rasterized (every texel any of its triangles touches), grown by
+//! the padding, and placed at the lowest, then leftmost, spot of an occupancy bitmap where it
+//! overlaps nothing, in whichever of its four quarter turns ends lowest.
+//!
+//! A chart is held as runs of set texels per row, the atlas as one bit per texel. Testing a
+//! spot walks the chart's runs; a run that hits a set texel says how far right the chart must
+//! move at least (past that texel, to the next free one), so the search jumps across occupied
+//! stretches instead of trying every column, and a row whose longest free stretch is shorter
+//! than the chart's widest run is passed over at once.
+
+use super::{ChartShape, Oriented, Packer, Packing};
+use glam::DVec2;
+
+/// The largest atlas this packer handles (its bitmap is resolution² bits: 2 MiB at 4096);
+/// larger atlases keep the skyline's rectangles.
+pub(super) const LARGEST: u32 = 4096;
+
+/// How far past the exact triangle a texel still counts as touched, in texels: UVs are rounded
+/// to f32 after packing, and a corner that moves by an ulp must not reach an unmarked texel.
+const MARGIN: f64 = 1e-3;
+
+/// One chart, rasterized in one quarter turn: runs `[start, end)` of set texels per row.
+struct Mask {
+    width: u32,
+    height: u32,
+    /// Runs of row `r` are `runs[row_start[r]..row_start[r + 1]]`.
+    row_start: Vec<u32>,
+    runs: Vec<(u32, u32)>,
+    /// The row with the longest run, and that run's length.
+    widest: (u32, u32),
+    /// Quarter turns from the chart's tightest frame.
+    quarter_turns: u32,
+}
+
+impl Mask {
+    fn row(&self, r: u32) -> &[(u32, u32)] {
+        &self.runs[self.row_start[r as usize] as usize..self.row_start[r as usize + 1] as usize]
+    }
+
+    /// From a `width × height` grid of texels, row-major, turned by `quarter_turns`.
+    fn from_grid(grid: &[bool], width: u32, height: u32, quarter_turns: u32) -> Mask {
+        let (w, h) = if quarter_turns % 2 == 1 {
+            (height, width)
+        } else {
+            (width, height)
+        };
+        // The source texel of turned texel (x, y): the inverse of the quarter turns of
+        // `bitmap::placement`'s continuous map.
+        let source = |x: u32, y: u32| -> usize {
+            let (i, j) = match quarter_turns % 4 {
+                0 => (x, y),
+                1 => (y, height - 1 - x),
+                2 => (width - 1 - x, height - 1 - y),
+                _ => (width - 1 - y, x),
+            };
+            (j * width + i) as usize
+        };
+        let mut row_start = Vec::with_capacity(h as usize + 1);
+        let mut runs = Vec::new();
+        let mut widest = (0, 0);
+        for y in 0..h {
+            row_start.push(runs.len() as u32);
+            let mut x = 0;
+            while x < w {
+                if !grid[source(x, y)] {
+                    x += 1;
+                    continue;
+                }
+                let start = x;
+                while x < w && grid[source(x, y)] {
+                    x += 1;
+                }
+                runs.push((start, x));
+                if x - start > widest.1 {
+                    widest = (y, x - start);
+                }
+            }
+        }
+        row_start.push(runs.len() as u32);
+        Mask {
+            width: w,
+            height: h,
+            row_start,
+            runs,
+            widest,
+            quarter_turns,
+        }
+    }
+}
+
+/// Marks every texel of the `width × height` grid that triangle `p` (texel units) touches,
+/// with [`MARGIN`]: no separating axis among the texel's two and the triangle's three edge
+/// normals.
+fn rasterize(p: [DVec2; 3], grid: &mut [bool], width: u32, height: u32) {
+    let mut p = p;
+    let area = (p[1] - p[0]).perp_dot(p[2] - p[0]);
+    if !area.is_finite() {
+        return;
+    }
+    if area < 0.0 {
+        p.swap(1, 2);
+    }
+    let lo = p[0].min(p[1]).min(p[2]) - MARGIN;
+    let hi = p[0].max(p[1]).max(p[2]) + MARGIN;
+    let clamp = |v: f64, n: u32| (v.max(0.0) as u32).min(n);
+    let (x0, x1) = (clamp(lo.x.floor(), width), clamp(hi.x.ceil(), width));
+    let (y0, y1) = (clamp(lo.y.floor(), height), clamp(hi.y.ceil(), height));
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let (bx0, by0) = (x as f64 - MARGIN, y as f64 - MARGIN);
+            let (bx1, by1) = (x as f64 + 1.0 + MARGIN, y as f64 + 1.0 + MARGIN);
+            let touches = (0..3).all(|k| {
+                let (a, b) = (p[k], p[(k + 1) % 3]);
+                [(bx0, by0), (bx1, by0), (bx0, by1), (bx1, by1)]
+                    .iter()
+                    .any(|&(cx, cy)| (b - a).perp_dot(DVec2::new(cx, cy) - a) >= 0.0)
+            });
+            if touches {
+                grid[(y * width + x) as usize] = true;
+            }
+        }
+    }
+}
+
+/// Grows the set texels of a row-major grid by `radius` texels in x and y (a square).
+fn dilate(grid: &mut [bool], width: u32, height: u32, radius: u32) {
+    if radius == 0 {
+        return;
+    }
+    let (w, h, r) = (width as usize, height as usize, radius as usize);
+    let mut out = vec![false; grid.len()];
+    // Along rows, then along columns: a running count of set texels in the window.
+    for y in 0..h {
+        let row = &grid[y * w..(y + 1) * w];
+        let mut count = row[..r.min(w)].iter().filter(|&&v| v).count();
+        for x in 0..w {
+            if x + r < w && row[x + r] {
+                count += 1;
+            }
+            out[y * w + x] = count > 0;
+            if x >= r && row[x - r] {
+                count -= 1;
+            }
+        }
+    }
+    for x in 0..w {
+        let mut count = (0..r.min(h)).filter(|&y| out[y * w + x]).count();
+        for y in 0..h {
+            if y + r < h && out[(y + r) * w + x] {
+                count += 1;
+            }
+            grid[y * w + x] = count > 0;
+            if y >= r && out[(y - r) * w + x] {
+                count -= 1;
+            }
+        }
+    }
+}
+
+/// The four quarter turns of one chart at `scale` texels per unit, grown by `padding`; `None`
+/// when the chart is larger than a `resolution` atlas in every turn.
+fn masks(
+    chart: &ChartShape<'_>,
+    o: &Oriented,
+    scale: f64,
+    padding: u32,
+    resolution: u32,
+) -> Option<[Mask; 4]> {
+    let pad = padding as f64;
+    let extent = |size: f64| -> Option<u32> {
+        let texels = (size * scale).floor() + 1.0 + 2.0 * pad;
+        (texels.is_finite() && texels <= resolution as f64).then_some(texels as u32)
+    };
+    let (width, height) = (extent(o.size[0])?, extent(o.size[1])?);
+    let mut grid = vec![false; width as usize * height as usize];
+    let local: Vec<DVec2> = chart
+        .points
+        .iter()
+        .map(|&p| o.local(p) * scale + pad)
+        .collect();
+    for t in chart.triangles {
+        rasterize(t.map(|i| local[i as usize]), &mut grid, width, height);
+    }
+    dilate(&mut grid, width, height, padding);
+    Some([0, 1, 2, 3].map(|k| Mask::from_grid(&grid, width, height, k)))
+}
+
+/// Where the lower corner of the chart's turned rectangle lands, in texels, when the mask's
+/// texel (0, 0) is at `spot`.
+fn corner(mask: &Mask, o: &Oriented, scale: f64, padding: u32, spot: (u32, u32)) -> DVec2 {
+    let (pad, (w0, h0)) = (padding as f64, (o.size[0] * scale, o.size[1] * scale));
+    // The grid before the turn.
+    let (gw, gh) = if mask.quarter_turns % 2 == 1 {
+        (mask.height as f64, mask.width as f64)
+    } else {
+        (mask.width as f64, mask.height as f64)
+    };
+    let inside = match mask.quarter_turns % 4 {
+        0 => DVec2::new(pad, pad),
+        1 => DVec2::new(gh - pad - h0, pad),
+        2 => DVec2::new(gw - pad - w0, gh - pad - h0),
+        _ => DVec2::new(pad, gw - pad - w0),
+    };
+    DVec2::new(spot.0 as f64, spot.1 as f64) + inside
+}
+
+/// The atlas: one bit per texel, set where a chart (grown by the padding) is.
+struct Occupancy {
+    resolution: u32,
+    words_per_row: usize,
+    bits: Vec<u64>,
+    /// Per row, the longest run of free texels.
+    longest_free: Vec<u32>,
+}
+
+impl Occupancy {
+    fn new(resolution: u32) -> Occupancy {
+        let words_per_row = resolution.div_ceil(64) as usize;
+        Occupancy {
+            resolution,
+            words_per_row,
+            bits: vec![0; words_per_row * resolution as usize],
+            longest_free: vec![resolution; resolution as usize],
+        }
+    }
+
+    fn row(&self, y: u32) -> &[u64] {
+        let start = y as usize * self.words_per_row;
+        &self.bits[start..start + self.words_per_row]
+    }
+
+    /// The first column at or after `x` whose bit is `set`, or the resolution.
+    fn next(&self, y: u32, x: u32, set: bool) -> u32 {
+        if x >= self.resolution {
+            return self.resolution;
+        }
+        let row = self.row(y);
+        let mut word = x as usize / 64;
+        let flip = if set { 0 } else { u64::MAX };
+        let mut bits = (row[word] ^ flip) & (u64::MAX << (x % 64));
+        loop {
+            if bits != 0 {
+                let found = word as u32 * 64 + bits.trailing_zeros();
+                return found.min(self.resolution);
+            }
+            word += 1;
+            if word == row.len() {
+                return self.resolution;
+            }
+            bits = row[word] ^ flip;
+        }
+    }
+
+    /// Does row `y` have every texel of `[start, end)` free? If not, the first set one.
+    fn free(&self, y: u32, start: u32, end: u32) -> Result<(), u32> {
+        let hit = self.next(y, start, true);
+        if hit >= end {
+            Ok(())
+        } else {
+            Err(hit)
+        }
+    }
+
+    /// The lowest, then leftmost, spot for `mask` whose top is below `below`.
+    fn find(&self, mask: &Mask, below: u32) -> Option<(u32, u32)> {
+        let r = self.resolution;
+        if mask.width > r || mask.height > r {
+            return None;
+        }
+        let (widest_row, widest_len) = mask.widest;
+        // The row that refused the last spot is tried first at the next one.
+        let mut first = widest_row;
+        'y: for y in 0..=r - mask.height {
+            if y + mask.height >= below {
+                return None;
+            }
+            if self.longest_free[(y + widest_row) as usize] < widest_len {
+                continue;
+            }
+            let mut x = 0;
+            'x: while x + mask.width <= r {
+                for row in std::iter::once(first).chain(0..mask.height) {
+                    for &(a, b) in mask.row(row) {
+                        if let Err(hit) = self.free(y + row, x + a, x + b) {
+                            // The run covers `hit` from every x up to `hit - a`: move it past,
+                            // to start on the next free texel.
+                            let next_free = self.next(y + row, hit, false);
+                            if next_free >= r {
+                                continue 'y;
+                            }
+                            x = next_free - a;
+                            first = row;
+                            continue 'x;
+                        }
+                    }
+                }
+                return Some((x, y));
+            }
+        }
+        None
+    }
+
+    fn place(&mut self, mask: &Mask, (x, y): (u32, u32)) {
+        for row in 0..mask.height {
+            let at = (y + row) as usize * self.words_per_row;
+            for &(a, b) in mask.row(row) {
+                let (mut start, end) = (x + a, x + b);
+                // A word at a time: the part of the run in each word it crosses.
+                while start < end {
+                    let in_word = start % 64;
+                    let count = (64 - in_word).min(end - start);
+                    let ones = if count == 64 {
+                        u64::MAX
+                    } else {
+                        ((1u64 << count) - 1) << in_word
+                    };
+                    self.bits[at + start as usize / 64] |= ones;
+                    start += count;
+                }
+            }
+            self.longest_free[(y + row) as usize] = self.longest_free_in(y + row);
+        }
+    }
+
+    fn longest_free_in(&self, y: u32) -> u32 {
+        let mut longest = 0;
+        let mut x = self.next(y, 0, false);
+        while x < self.resolution {
+            let end = self.next(y, x, true);
+            longest = longest.max(end - x);
+            x = self.next(y, end, false);
+        }
+        longest
+    }
+}
+
+/// Packs at `scale` texels per unit into a `resolution`² atlas; `None` if a chart does not fit.
+pub(super) fn pack(
+    charts: &[ChartShape<'_>],
+    oriented: &[Oriented],
+    scale: f64,
+    resolution: u32,
+    padding: u32,
+) -> Option<Packing> {
+    let mut all: Vec<[Mask; 4]> = Vec::with_capacity(charts.len());
+    for (chart, o) in charts.iter().zip(oriented) {
+        all.push(masks(chart, o, scale, padding, resolution)?);
+    }
+    // Largest first, by the perimeter of the rectangle: long strips go early, while there is
+    // room for them.
+    let mut order: Vec<usize> = (0..charts.len()).collect();
+    order.sort_by_key(|&c| std::cmp::Reverse(all[c][0].width + all[c][0].height));
+    let mut atlas = Occupancy::new(resolution);
+    let mut spots = vec![(0usize, (0u32, 0u32)); charts.len()];
+    for &c in &order {
+        let mut best: Option<(usize, (u32, u32))> = None;
+        let mut below = u32::MAX;
+        for (k, mask) in all[c].iter().enumerate() {
+            if let Some(spot) = atlas.find(mask, below) {
+                below = spot.1 + mask.height;
+                best = Some((k, spot));
+            }
+        }
+        let (k, spot) = best?;
+        atlas.place(&all[c][k], spot);
+        spots[c] = (k, spot);
+    }
+    let placements = spots
+        .iter()
+        .enumerate()
+        .map(|(c, &(k, spot))| {
+            let mask = &all[c][k];
+            let o = &oriented[c];
+            o.placement(
+                mask.quarter_turns,
+                scale,
+                corner(mask, o, scale, padding, spot),
+                resolution,
+            )
+        })
+        .collect();
+    Some(Packing {
+        resolution,
+        texels_per_unit: scale,
+        placements,
+        packer: Packer::Bitmap,
+    })
+}
+
+/// In a `resolution`² atlas, at the largest scale above `floor` (the skyline's) at which the
+/// shapes fit, found by bisection up to half again; `None` when none above it fits.
+pub(super) fn pack_fitted(
+    charts: &[ChartShape<'_>],
+    oriented: &[Oriented],
+    floor: f64,
+    resolution: u32,
+    padding: u32,
+) -> Option<Packing> {
+    let (mut lo, mut hi) = (floor, floor * 1.5);
+    let mut best = None;
+    for _ in 0..6 {
+        let mid = (lo + hi) / 2.0;
+        match pack(charts, oriented, mid, resolution, padding) {
+            Some(p) => {
+                best = Some(p);
+                lo = mid;
+            }
+            None => hi = mid,
+        }
+    }
+    best
+}
