@@ -2,6 +2,7 @@
 
 use cadmesh_engine::engine::Limits;
 use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::names::Codepage;
 use cadmesh_engine::tessellation::{Chord, TessellationParams};
 use cadmesh_engine::uv::UvChange;
@@ -280,6 +281,8 @@ pub struct ConvertArgs {
     pub import: ImportArgs,
     #[command(flatten)]
     pub uv: UvArgs,
+    #[command(flatten)]
+    pub lods: LodArgs,
     /// Fail when any part cannot be tessellated (default: skip it with a warning).
     #[arg(long)]
     pub strict: bool,
@@ -439,6 +442,49 @@ pub struct ImportArgs {
     /// Code page of names that are not UTF-8 (e.g. cp1251, cp1252) [default: detected].
     #[arg(long, value_name = "CP")]
     pub codepage: Option<String>,
+}
+
+/// Levels of detail.
+#[derive(Debug, Args, Clone, Default)]
+pub struct LodArgs {
+    /// Levels of detail to write, LOD0 included (2 to 8): each further level is meshed again
+    /// from the B-rep at twice the chord of the one before, with LOD0's UVs [default: 1].
+    #[arg(long, value_name = "N")]
+    pub lods: Option<u32>,
+    /// Chord factor of each level after LOD0 instead of doubling, increasing, e.g. `3,9`.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "LIST",
+        allow_negative_numbers = true
+    )]
+    pub lod_factors: Vec<f64>,
+}
+
+impl LodArgs {
+    /// The chain asked for; `None` for one level.
+    pub fn chain(&self) -> Result<Option<LodChain>, BadArgument> {
+        let factors = &self.lod_factors;
+        let bad = |e: cadmesh_engine::tessellation::ParamsError| {
+            BadArgument(format!("--{}", flag_for(&e.to_string())))
+        };
+        if !factors.is_empty() {
+            if let Some(n) = self.lods.filter(|&n| n as usize != factors.len() + 1) {
+                return Err(BadArgument(format!(
+                    "--lods {n} disagrees with --lod-factors, which gives {} levels",
+                    factors.len() + 1
+                )));
+            }
+            return LodChain::from_factors(factors.clone())
+                .map(Some)
+                .map_err(bad);
+        }
+        match self.lods {
+            Some(0) => Err(BadArgument("--lods must be at least 1".to_owned())),
+            Some(n) if n > 1 => LodChain::doubling(n).map(Some).map_err(bad),
+            _ => Ok(None),
+        }
+    }
 }
 
 /// A checked argument problem, reported with exit code 2.

@@ -98,6 +98,7 @@ pub fn run(
     let input = &args.inputs[0];
     let format = output_format(args)?;
     let options = args.import.options()?;
+    let lods = args.lods.chain()?;
     let change = PartChange {
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
         // UVs are on unless this command says --no-uv (an earlier --no-uv does not stick);
@@ -129,7 +130,7 @@ pub fn run(
         report_failures(ui, &meshed.failures, args.strict)?;
 
         let started = Instant::now();
-        c.export(scene, format, &mut file, root)?;
+        let lod_triangles = c.export(scene, format, lods.as_ref(), &mut file, root)?;
         file.sync_all().map_err(|e| cannot_write(&args.output, e))?;
         let export_time = started.elapsed();
 
@@ -164,10 +165,18 @@ pub fn run(
                 },
                 "export": {
                     "seconds": export_time.as_secs_f64(),
+                    "lod_triangles": lod_triangles,
                     "peak_rss_bytes": peak_rss_bytes(),
                 },
             });
             println!("{summary}");
+        }
+        if !lod_triangles.is_empty() {
+            let per_level: Vec<String> = lod_triangles.iter().map(u64::to_string).collect();
+            ui.note(&format!(
+                "levels of detail, triangles per level (each part once): {}",
+                per_level.join(" / ")
+            ));
         }
         ui.note(&format!(
             "wrote {}: {} nodes, {} meshes, {} triangles in the scene (import {:.2} s{}, tessellation {:.2} s, {} part(s) from cache, export {:.2} s)",

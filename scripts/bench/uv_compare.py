@@ -82,6 +82,7 @@ def main(cadmesh, resolution, padding, files):
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     totals = {"cadmesh": [], "xatlas": []}
+    labels = []
     times = {"cadmesh": 0.0, "xatlas": 0.0}
     for step in files:
         with tempfile.TemporaryDirectory() as tmp:
@@ -109,6 +110,7 @@ def main(cadmesh, resolution, padding, files):
                 file_x += xt
                 totals["cadmesh"].append((m_ours, area))
                 totals["xatlas"].append((m_x, area))
+                labels.append(f"{os.path.basename(step)}: {name}")
                 label = f"{os.path.basename(step)}: {name}"[:60]
                 lines.append(f"| {label} | cadmesh | {row(name, m_ours, '')} |")
                 lines.append(f"| | xatlas | {row(name, m_x, f'{xt:.2f} s')} |")
@@ -127,6 +129,21 @@ def main(cadmesh, resolution, padding, files):
             f"{np.mean([m['utilization'] for m, _ in parts]) * 100:.1f}% | {np.mean([m['seam_ratio'] for m, _ in parts]):.2f} | "
             f"{sum(m['flipped'] for m, _ in parts)} | {sum(m['overlapping_pairs'] for m, _ in parts)} | "
             f"{sum(m['mirrored'] for m, _ in parts)} | {times[tool]:.2f} s |")
+    # Per part, where cadmesh loses to xatlas: more charts, or less of the atlas used (by more
+    # than half a percentage point: the ruler's own rounding).
+    losses = []
+    for label, (ours, _), (theirs, _) in zip(labels, totals["cadmesh"], totals["xatlas"]):
+        why = []
+        if ours["charts"] > theirs["charts"]:
+            why.append(f"charts {ours['charts']} vs {theirs['charts']}")
+        if ours["utilization"] < theirs["utilization"] - 0.005:
+            why.append(f"utilization {ours['utilization'] * 100:.1f}% vs {theirs['utilization'] * 100:.1f}%")
+        if why:
+            losses.append(f"- {label}: {', '.join(why)}")
+    lines.append("")
+    lines.append(f"cadmesh loses to xatlas on {len(losses)} of {len(labels)} parts:" if losses
+                 else f"cadmesh loses to xatlas on none of the {len(labels)} parts.")
+    lines.extend(losses)
     print("\n".join(lines))
 
 

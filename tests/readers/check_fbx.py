@@ -1,6 +1,7 @@
 """Reads an FBX file with ufbx (an independent reader) and prints what it found as JSON:
 nodes with names, parents, meshes and materials; meshes with triangle counts and instance
-counts; materials with colours; the file's unit and axes."""
+counts; materials with colours; LOD groups with their levels and children; the file's unit and
+axes."""
 import json
 import sys
 
@@ -48,12 +49,22 @@ def main(path):
         prop = hold(hold(m.fbx).diffuse_color)
         c = prop.value_vec4 if prop.has_value else None
         materials.append({"name": m.name, "diffuse": [c.x, c.y, c.z] if c is not None else None})
+    lod_groups = []
+    for g in hold(list(scene.lod_groups)):
+        instances = hold(list(g.instances))
+        lod_groups.append({
+            "name": g.name,
+            "relative_distances": bool(g.relative_distances),
+            "levels": [hold(lv).distance for lv in hold(list(g.lod_levels))],
+            "children": [[hold(c).name for c in hold(list(hold(n).children))] for n in instances],
+        })
     settings = hold(scene.settings)
     axes = hold(settings.axes)
     print(json.dumps({
         "nodes": nodes,
         "meshes": meshes,
         "materials": materials,
+        "lod_groups": lod_groups,
         "unit_meters": settings.unit_meters,
         "up": int(axes.up),
         "front": int(axes.front),

@@ -6,6 +6,7 @@ use crate::failure::{Failure, EXIT_OUTPUT};
 use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
 use cadmesh_engine::export::{ExportError, Format};
 use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::{Scene, SceneId};
 use cadmesh_engine::select::Selector;
@@ -148,18 +149,20 @@ impl Client for Embedded {
         &mut self,
         scene: &Scene,
         format: Format,
+        lods: Option<&LodChain>,
         out: &mut std::fs::File,
         progress: &Progress,
-    ) -> Result<(), Failure> {
+    ) -> Result<Vec<u64>, Failure> {
         let scene = self.fresh(scene)?;
         let mut buffered = std::io::BufWriter::new(out);
         let written = self
             .engine
-            .export_scene(&scene, format, &mut buffered, progress, &|_, _, _| {})
-            .and_then(|_| {
+            .export_scene(&scene, format, lods, &mut buffered, progress, &|_, _, _| {})
+            .and_then(|report| {
                 buffered
                     .flush()
-                    .map_err(|e| Error::Export(ExportError::Io(e)))
+                    .map_err(|e| Error::Export(ExportError::Io(e)))?;
+                Ok(report.lod_triangles)
             });
         match written {
             // Writing here is writing the command's output file.

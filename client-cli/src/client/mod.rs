@@ -18,6 +18,7 @@ use crate::failure::Failure;
 use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
@@ -209,14 +210,17 @@ pub trait Client {
     /// Counts for the parts `selector` picks, at their current settings, without meshing.
     fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure>;
 
-    /// Writes `scene` as `format` to `out`, each part at its own settings.
+    /// Writes `scene` as `format` to `out`, each part at its own settings, with the levels of
+    /// detail of `lods` after LOD0. Answers the triangles per level (LOD0 first, each part
+    /// once) when there are levels.
     fn export(
         &mut self,
         scene: &Scene,
         format: Format,
+        lods: Option<&LodChain>,
         out: &mut std::fs::File,
         progress: &Progress,
-    ) -> Result<(), Failure>;
+    ) -> Result<Vec<u64>, Failure>;
 
     /// Prototype `part`'s mesh at its current settings.
     fn mesh(&mut self, scene: &Scene, part: usize, progress: &Progress) -> Result<Mesh, Failure>;

@@ -8,6 +8,7 @@ use crate::failure::{
 use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
@@ -435,15 +436,19 @@ impl Client for Remote {
         &mut self,
         scene: &Scene,
         format: Format,
+        lods: Option<&LodChain>,
         out: &mut std::fs::File,
         progress: &Progress,
-    ) -> Result<(), Failure> {
+    ) -> Result<Vec<u64>, Failure> {
+        let (lods, lod_factors) = convert::lod_chain_to_pb(lods);
         let message = pb::ExportRequest {
             scene_id: scene.id.0.clone(),
             format: match format {
                 Format::Fbx => pb::Format::Fbx,
                 Format::Glb => pb::Format::Glb,
             } as i32,
+            lods,
+            lod_factors,
         };
         let (header, bytes) = self.run_patiently(progress, || {
             let request = self.request(message.clone());
@@ -461,7 +466,8 @@ impl Client for Remote {
             return Err(Failure::new(EXIT_SERVER, "the export stream ended early"));
         }
         out.write_all(&bytes)
-            .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write the output: {e}")))
+            .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write the output: {e}")))?;
+        Ok(header.lod_triangles)
     }
 
     fn mesh(&mut self, scene: &Scene, part: usize, progress: &Progress) -> Result<Mesh, Failure> {

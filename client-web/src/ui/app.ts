@@ -552,9 +552,10 @@ export class Editor {
     this.progress.start("Exporting…", () => abort.abort());
     const parts: Uint8Array[] = [];
     let name = "scene";
+    const lods = Number((byId("export-lods") as HTMLSelectElement).value);
     await this.guarded("Export", async () => {
       for await (const c of this.api.export(
-        { sceneId: scene.sceneId, format },
+        { sceneId: scene.sceneId, format, lods },
         { signal: abort.signal },
       )) {
         if (c.body.case === "progress") {

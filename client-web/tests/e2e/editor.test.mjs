@@ -466,6 +466,27 @@ test("the .glb download is valid glTF and what the CLI exports from the same cac
   assert.equal((await probe(page)).scene, p.scene);
 });
 
+test("with 3 LODs picked, the .glb holds MSFT_lod levels and equals the CLI's --lods 3", async () => {
+  await page.selectOption("#export-lods", "3");
+  await shot(page, "export-lods");
+  const [download] = await Promise.all([page.waitForEvent("download"), page.click("#export-glb")]);
+  const path = join(tempDir("glb-lods").dir, download.suggestedFilename());
+  await download.saveAs(path);
+  await page.selectOption("#export-lods", "1");
+  const bytes = readFileSync(path);
+  const validator = await import(join(process.env.CADMESH_GLTF_VALIDATOR ?? "", "index.js"));
+  const report = await validator.validateBytes(new Uint8Array(bytes));
+  assert.equal(report.issues.numErrors, 0, JSON.stringify(report.issues.messages.slice(0, 5)));
+  const json = JSON.parse(bytes.subarray(20, 20 + bytes.readUInt32LE(12)).toString("utf8"));
+  assert.deepEqual(json.extensionsUsed, ["MSFT_lod"]);
+  const withLods = json.nodes.filter((n) => n.extensions?.MSFT_lod);
+  assert.ok(withLods.length > 0, "no node has levels");
+  for (const n of withLods) assert.equal(n.extensions.MSFT_lod.ids.length, 2);
+  const cliOut = join(tempDir("glb-lods-cli").dir, "cli.glb");
+  await cli(daemon.url, ["convert", haveShared ? as1 : bracket, "-o", cliOut, "--lods", "3"]);
+  assert.ok(bytes.equals(readFileSync(cliOut)), "the page downloads exactly what the CLI writes");
+});
+
 test("a second browser sees the first one's change without reloading", async () => {
   const p = await probe(page);
   const other = await browser.newContext({ viewport: { width: 1000, height: 700 } });

@@ -5,6 +5,7 @@ use crate::error::{Error, PartFailure, Result};
 use crate::export::{self, ExportScene, Format};
 use crate::import::{build_scene, ImportOptions};
 use crate::kernel::{Kernel, KernelError};
+use crate::lod::LodChain;
 use crate::progress::{Progress, StopReason};
 use crate::scene::Scene;
 use crate::schedule::{Class, Scheduler, Ticket};
@@ -24,8 +25,10 @@ use std::time::{Duration, Instant};
 use tracing::{info, info_span};
 
 mod check;
+mod lod;
 mod refine;
 pub use check::{MeshCheck, PartCheck};
+pub use lod::Lods;
 
 /// Limits that keep one request from running away.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,6 +80,8 @@ pub struct TessellationReport {
     pub warnings: Vec<String>,
     /// The UV step's time and work, summed over the parts meshed now.
     pub uv: cadmesh_geometry::uv::UnwrapProfile,
+    /// With levels of detail: triangles per level, LOD0 first, each prototype once.
+    pub lod_triangles: Vec<u64>,
     /// Wall time.
     pub elapsed: Duration,
 }
@@ -348,17 +353,28 @@ impl Engine {
     }
 
     /// Writes `scene` as `format` to `out`, meshing (or taking from the cache) every part at
-    /// its own settings first; `on_part(done, total, part)` as parts are ready.
+    /// its own settings first, and with `lods` the levels of that chain after LOD0;
+    /// `on_part(done, total, part)` as parts are ready (level after level).
     pub fn export_scene(
         &self,
         scene: &Scene,
         format: Format,
+        lods: Option<&LodChain>,
         out: &mut (impl Write + Seek),
         progress: &Progress,
         on_part: &(dyn Fn(usize, usize, usize) + Sync),
     ) -> Result<TessellationReport> {
-        let (meshes, report) = self.meshes(scene, progress, on_part)?;
-        self.export(scene, &meshes, format, out)?;
+        let (meshes, mut report) = self.meshes(scene, progress, on_part)?;
+        let levels = match lods.filter(|c| c.is_chain()) {
+            Some(chain) => {
+                let levels = self.lods(scene, &meshes, chain, progress, on_part)?;
+                report.warnings.extend(levels.failures.iter().cloned());
+                report.lod_triangles = levels.triangles.clone();
+                Some(levels)
+            }
+            None => None,
+        };
+        self.export(scene, &meshes, levels.as_ref(), format, out)?;
         Ok(report)
     }
 
@@ -503,45 +519,16 @@ impl Engine {
         let started = Instant::now();
         let _span =
             info_span!("tessellate", scene = %scene.id, parts = scene.prototypes.len()).entered();
-        let done = AtomicUsize::new(0);
         let mut chosen = vec![selection.is_none(); scene.prototypes.len()];
         for &i in selection.unwrap_or(&[]) {
             if let Some(c) = chosen.get_mut(i) {
                 *c = true;
             }
         }
-        let total = chosen.iter().filter(|&&c| c).count();
-        // Parts are handed out to a few threads, each asking the scheduler for a slot per part
-        // (cached parts need none): the scheduler, not the order here, decides what runs
-        // while other requests wait too.
-        // Largest first (by B-rep faces): a big part started last would finish alone.
-        let mut todo: Vec<usize> = (0..scene.prototypes.len()).filter(|&i| chosen[i]).collect();
-        todo.sort_by_key(|&i| std::cmp::Reverse(scene.prototypes[i].shape.faces()));
-        let next = AtomicUsize::new(0);
-        let outcomes: Vec<Mutex<Option<PartOutcome>>> = (0..scene.prototypes.len())
-            .map(|_| Mutex::new(None))
-            .collect();
-        let span = tracing::Span::current();
-        std::thread::scope(|threads| {
-            for _ in 0..self.scheduler.slots().min(todo.len()) {
-                threads.spawn(|| {
-                    let _span = span.clone().entered();
-                    while let Some(&i) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
-                        let outcome = self.part_mesh(&scene.prototypes[i], progress);
-                        *lock(&outcomes[i]) = Some(outcome);
-                        on_part(done.fetch_add(1, Ordering::Relaxed) + 1, total, i);
-                    }
-                });
-            }
+        let todo: Vec<usize> = (0..scene.prototypes.len()).filter(|&i| chosen[i]).collect();
+        let results = self.for_parts(scene, &todo, on_part, &|i| {
+            self.part_mesh(&scene.prototypes[i], progress)
         });
-        let results: Vec<PartOutcome> = outcomes
-            .into_iter()
-            .map(|o| {
-                o.into_inner()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .unwrap_or(PartOutcome::Empty)
-            })
-            .collect();
         if progress.stop_reason() == Some(StopReason::Cancelled) {
             return Err(Error::Cancelled);
         }
@@ -615,6 +602,46 @@ impl Engine {
             "tessellated"
         );
         Ok((meshes, report))
+    }
+
+    /// `mesh(i)` for each prototype `i` of `todo`, on a few threads; the others come back
+    /// `Empty`. Parts are handed out largest first (by B-rep faces: a big part started last
+    /// would finish alone), and each asks the scheduler for a slot when it needs the kernel
+    /// (cached parts need none): the scheduler, not the order here, decides what runs while
+    /// other requests wait too. `on_part(done, total, part)` as parts finish.
+    fn for_parts(
+        &self,
+        scene: &Scene,
+        todo: &[usize],
+        on_part: &(dyn Fn(usize, usize, usize) + Sync),
+        mesh: &(dyn Fn(usize) -> PartOutcome + Sync),
+    ) -> Vec<PartOutcome> {
+        let mut todo = todo.to_vec();
+        todo.sort_by_key(|&i| std::cmp::Reverse(scene.prototypes[i].shape.faces()));
+        let (next, done) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let outcomes: Vec<Mutex<Option<PartOutcome>>> = (0..scene.prototypes.len())
+            .map(|_| Mutex::new(None))
+            .collect();
+        let span = tracing::Span::current();
+        std::thread::scope(|threads| {
+            for _ in 0..self.scheduler.slots().min(todo.len()) {
+                threads.spawn(|| {
+                    let _span = span.clone().entered();
+                    while let Some(&i) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
+                        *lock(&outcomes[i]) = Some(mesh(i));
+                        on_part(done.fetch_add(1, Ordering::Relaxed) + 1, todo.len(), i);
+                    }
+                });
+            }
+        });
+        outcomes
+            .into_iter()
+            .map(|o| {
+                o.into_inner()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .unwrap_or(PartOutcome::Empty)
+            })
+            .collect()
     }
 
     /// The cached mesh of a prototype at its current parameters, without meshing.
@@ -801,22 +828,24 @@ impl Engine {
         }
     }
 
-    /// Writes `scene` with `meshes` (from [`Engine::meshes`]) as `format` to `out`.
+    /// Writes `scene` with `meshes` (from [`Engine::meshes`]) and their levels of detail
+    /// `lods` (from [`Engine::lods`]) as `format` to `out`.
     pub fn export(
         &self,
         scene: &Scene,
         meshes: &[Option<Arc<Mesh>>],
+        lods: Option<&Lods>,
         format: Format,
         out: &mut (impl Write + Seek),
     ) -> Result<()> {
         let _span = info_span!("export", scene = %scene.id, ?format).entered();
         match format {
             Format::Glb => {
-                let resolved = ExportScene::new(scene, meshes, 1.0);
+                let resolved = ExportScene::new(scene, meshes, lods, 1.0);
                 export::gltf::write_glb(&resolved, out)?;
             }
             Format::Fbx => {
-                let resolved = ExportScene::new(scene, meshes, 0.01);
+                let resolved = ExportScene::new(scene, meshes, lods, 0.01);
                 export::fbx::write_fbx(&resolved, out)?;
             }
         }

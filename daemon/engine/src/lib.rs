@@ -24,6 +24,7 @@ pub mod error;
 pub mod export;
 pub mod import;
 pub mod kernel;
+pub mod lod;
 pub mod names;
 pub mod progress;
 pub mod scene;

@@ -926,6 +926,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
             Ok(pb::Format::Glb) => (Format::Glb, "glb"),
             _ => return Err(status::invalid("format: choose FORMAT_FBX or FORMAT_GLB")),
         };
+        let lods = convert::lod_chain_from_pb(r.lods, &r.lod_factors).map_err(status::bad_field)?;
         let this = self.clone();
         let admitted = self.admit_bulk()?;
         Ok(Response::new(work::streaming(
@@ -936,10 +937,16 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 let _span =
                     tracing::info_span!("export", scene = %scene.id, format = ext).entered();
                 let mut file = std::io::Cursor::new(Vec::new());
-                this.engine
-                    .export_scene(&scene, format, &mut file, progress, &|done, total, part| {
-                        out.parts(done, total, &scene.prototypes[part].id.0)
-                    })
+                let report = this
+                    .engine
+                    .export_scene(
+                        &scene,
+                        format,
+                        lods.as_ref(),
+                        &mut file,
+                        progress,
+                        &|done, total, part| out.parts(done, total, &scene.prototypes[part].id.0),
+                    )
                     .map_err(status)?;
                 let bytes = file.into_inner();
                 drop(admitted); // before the bytes go out, as in `import_stream`
@@ -947,6 +954,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     body: Some(pb::file_chunk::Body::Header(pb::FileHeader {
                         file_name: export_name(&scene, ext),
                         size: bytes.len() as u64,
+                        lod_triangles: report.lod_triangles,
                     })),
                 };
                 out.chunked(header, &bytes, |d| pb::FileChunk {

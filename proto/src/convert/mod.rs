@@ -13,6 +13,7 @@ pub use mesh_payload::{mesh_from_payload, mesh_to_payload, PayloadError};
 
 use crate::v1 as pb;
 use cadmesh_engine::kernel::{ShapeSummary, SurfaceType};
+use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::scene::{
     BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform,
 };
@@ -62,6 +63,35 @@ pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<Tessellation
         .validate()
         .map_err(|e| BadField(format!("params.{e}")))?;
     Ok(params)
+}
+
+/// The chain of levels of detail an export asks for (`ExportRequest.lods` and
+/// `.lod_factors`); `None` for one level. Out-of-range values are INVALID_ARGUMENT.
+pub fn lod_chain_from_pb(lods: u32, factors: &[f64]) -> Result<Option<LodChain>, BadField> {
+    let bad = |e: cadmesh_engine::tessellation::ParamsError| BadField(e.to_string());
+    if !factors.is_empty() {
+        if lods != 0 && lods as usize != factors.len() + 1 {
+            return Err(BadField(format!(
+                "lods: {lods} levels, but lod_factors gives {} (one per level after LOD0)",
+                factors.len() + 1
+            )));
+        }
+        return LodChain::from_factors(factors.to_vec())
+            .map(Some)
+            .map_err(bad);
+    }
+    if lods <= 1 {
+        return Ok(None);
+    }
+    LodChain::doubling(lods).map(Some).map_err(bad)
+}
+
+/// An export's `lods` and `lod_factors` for `chain`.
+pub fn lod_chain_to_pb(chain: Option<&LodChain>) -> (u32, Vec<f64>) {
+    match chain {
+        Some(c) if c.is_chain() => (c.levels() as u32, c.factors().to_vec()),
+        _ => (0, Vec::new()),
+    }
 }
 
 /// The engine's selector; a missing one is INVALID_ARGUMENT.

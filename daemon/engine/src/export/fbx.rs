@@ -10,8 +10,9 @@
 //! Transforms are `Lcl Translation`, `Lcl Rotation` (degrees, Euler XYZ: X applied first) and
 //! `Lcl Scaling` (-1 on X for a mirrored placement).
 
-use super::{ExportError, ExportScene};
+use super::{ExportError, ExportScene, OutMesh};
 use crate::scene::Transform;
+use cadmesh_geometry::mesh::Mesh;
 use fbxcel::low::v7400::ArrayAttributeEncoding;
 use fbxcel::low::FbxVersion;
 use fbxcel::writer::v7400::binary::{FbxFooter, Writer};
@@ -67,32 +68,83 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
     documents(&mut w)?;
     node0(&mut w, "References", |_| Ok(()))?;
 
-    // Object ids: stable per position, so the same scene writes the same file.
-    let geometry_id = |m: usize| object_id(ObjectKind::Geometry, m);
+    // Object ids: stable per position, so the same scene writes the same file. Geometries are
+    // numbered mesh by mesh, level by level; the models of levels (`<node>_LOD<k>`) after the
+    // scene's nodes, and a LodGroup's attribute takes its node's number.
+    let mut first_geometry = Vec::with_capacity(scene.meshes.len());
+    let mut geometries = 0;
+    for m in &scene.meshes {
+        first_geometry.push(geometries);
+        geometries += 1 + m.lods.len();
+    }
+    let geometry_id =
+        |m: usize, level: usize| object_id(ObjectKind::Geometry, first_geometry[m] + level);
     let model_id = |n: usize| object_id(ObjectKind::Model, n);
     let attribute_id = |n: usize| object_id(ObjectKind::NodeAttribute, n);
     let material_id = |m: usize| object_id(ObjectKind::Material, m);
+    let lod_group = |n: &super::OutNode| -> Option<&OutMesh> {
+        let (m, _) = n.mesh.as_ref()?;
+        let out = &scene.meshes[*m];
+        (!out.lods.is_empty()).then_some(out)
+    };
+    // Per node with levels: the model number of its LOD0.
+    let mut level_models = vec![None; scene.nodes.len()];
+    let mut next_model = scene.nodes.len();
+    for (i, n) in scene.nodes.iter().enumerate() {
+        if let Some(out) = lod_group(n) {
+            level_models[i] = Some(next_model);
+            next_model += 1 + out.lods.len();
+        }
+    }
+    let groups = level_models.iter().flatten().count();
     let null_nodes = scene.nodes.iter().filter(|n| n.mesh.is_none()).count();
 
     definitions(
         &mut w,
         &[
             ("GlobalSettings", 1),
-            ("Model", scene.nodes.len()),
-            ("Geometry", scene.meshes.len()),
+            ("Model", next_model),
+            ("Geometry", geometries),
             ("Material", scene.materials.len()),
-            ("NodeAttribute", null_nodes),
+            ("NodeAttribute", null_nodes + groups),
         ],
     )?;
 
     node0(&mut w, "Objects", |w| {
         for (i, m) in scene.meshes.iter().enumerate() {
-            geometry(w, geometry_id(i), &m.name, m, scene.scale)?;
+            geometry(
+                w,
+                geometry_id(i, 0),
+                &m.name,
+                &m.mesh,
+                &m.triangle_slots,
+                scene.scale,
+            )?;
+            for (k, level) in m.lods.iter().enumerate() {
+                let name = format!("{}_LOD{}", m.name, k + 1);
+                geometry(
+                    w,
+                    geometry_id(i, k + 1),
+                    &name,
+                    &level.mesh,
+                    &level.triangle_slots,
+                    scene.scale,
+                )?;
+            }
         }
         for (i, m) in scene.materials.iter().enumerate() {
             material(w, material_id(i), &m.name, m.linear)?;
         }
         for (i, n) in scene.nodes.iter().enumerate() {
+            if let (Some(out), Some(first)) = (lod_group(n), level_models[i]) {
+                lod_group_attribute(w, attribute_id(i), &n.name, &out.screen_coverage)?;
+                model(w, model_id(i), &n.name, false, &n.transform)?;
+                for k in 0..=out.lods.len() {
+                    let name = format!("{}_LOD{k}", n.name);
+                    model(w, model_id(first + k), &name, true, &Transform::IDENTITY)?;
+                }
+                continue;
+            }
             if n.mesh.is_none() {
                 let mut a = w.new_node("NodeAttribute").map_err(err)?;
                 a.append_i64(attribute_id(i)).map_err(err)?;
@@ -111,14 +163,25 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
         for (i, n) in scene.nodes.iter().enumerate() {
             let parent = n.parent.map_or(0, model_id);
             connect(w, model_id(i), parent)?;
-            match &n.mesh {
-                Some((m, materials)) => {
-                    connect(w, geometry_id(*m), model_id(i))?;
+            match (&n.mesh, level_models[i]) {
+                (Some((m, materials)), Some(first)) => {
+                    connect(w, attribute_id(i), model_id(i))?;
+                    for k in 0..=scene.meshes[*m].lods.len() {
+                        let level = model_id(first + k);
+                        connect(w, level, model_id(i))?;
+                        connect(w, geometry_id(*m, k), level)?;
+                        for &mat in materials {
+                            connect(w, material_id(mat), level)?;
+                        }
+                    }
+                }
+                (Some((m, materials)), None) => {
+                    connect(w, geometry_id(*m, 0), model_id(i))?;
                     for &mat in materials {
                         connect(w, material_id(mat), model_id(i))?;
                     }
                 }
-                None => connect(w, attribute_id(i), model_id(i))?,
+                (None, _) => connect(w, attribute_id(i), model_id(i))?,
             }
         }
         Ok(())
@@ -130,6 +193,60 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
     };
     w.finalize_and_flush(&footer).map_err(err)?;
     Ok(())
+}
+
+/// A LodGroup attribute, as Maya and the FBX SDK write it: the thresholds are screen
+/// percentages (`ThresholdsUsedAsPercentage`), `Level<k>` the share of the screen below which
+/// level k + 1 takes over: the smallest coverage of level k, `screen_coverage[k]`, × 100
+/// (Unreal's screen size in percent).
+fn lod_group_attribute<S: Write + Seek>(
+    w: &mut W<S>,
+    id: i64,
+    name: &str,
+    screen_coverage: &[f64],
+) -> Result<(), ExportError> {
+    let mut a = w.new_node("NodeAttribute").map_err(err)?;
+    a.append_i64(id).map_err(err)?;
+    a.append_string_direct(&object_name(name, "NodeAttribute"))
+        .map_err(err)?;
+    a.append_string_direct("LodGroup").map_err(err)?;
+    node0(w, "Properties70", |w| {
+        prop(w, "MinMaxDistance", "bool", "", "", Prop::Int(0))?;
+        prop(w, "WorldSpace", "bool", "", "", Prop::Int(0))?;
+        prop(
+            w,
+            "ThresholdsUsedAsPercentage",
+            "bool",
+            "",
+            "",
+            Prop::Int(1),
+        )?;
+        let levels = screen_coverage.len();
+        for k in 0..levels.saturating_sub(1) {
+            let percent = screen_coverage[k] * 100.0;
+            prop(
+                w,
+                &format!("Thresholds|Level{k}"),
+                "Distance",
+                "",
+                "",
+                Prop::Double(percent),
+            )?;
+        }
+        for k in 0..levels {
+            prop(
+                w,
+                &format!("DisplayLevels|Level{k}"),
+                "enum",
+                "",
+                "",
+                Prop::Int(0),
+            )?;
+        }
+        Ok(())
+    })?;
+    leaf_str(w, "TypeFlags", "LodGroup")?;
+    w.close_node().map_err(err)
 }
 
 /// "Name\0\x01Class": how FBX binary spells an object's name and class in one string.
@@ -349,10 +466,10 @@ fn geometry<S: Write + Seek>(
     w: &mut W<S>,
     id: i64,
     name: &str,
-    m: &super::OutMesh,
+    mesh: &Mesh,
+    triangle_slots: &[u32],
     scale: f64,
 ) -> Result<(), ExportError> {
-    let mesh = &m.mesh;
     let zlib = Some(ArrayAttributeEncoding::Zlib);
     let mut a = w.new_node("Geometry").map_err(err)?;
     a.append_i64(id).map_err(err)?;
@@ -413,7 +530,7 @@ fn geometry<S: Write + Seek>(
     leaf_str(w, "ReferenceInformationType", "IndexToDirect")?;
     w.new_node("Materials")
         .map_err(err)?
-        .append_arr_i32_from_iter(zlib, m.triangle_slots.iter().map(|&s| s as i32))
+        .append_arr_i32_from_iter(zlib, triangle_slots.iter().map(|&s| s as i32))
         .map_err(err)?;
     w.close_node().map_err(err)?;
     w.close_node().map_err(err)?;

@@ -8,6 +8,7 @@
 
 use super::{ExportError, ExportScene};
 use crate::scene::Transform;
+use cadmesh_geometry::mesh::Mesh;
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::io::Write;
@@ -21,90 +22,55 @@ const UNSIGNED_INT: u32 = 5125;
 /// Writes `scene` (resolved with metres as output unit) as a .glb to `out`.
 pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), ExportError> {
     let mut buf = Builder::default();
-    // Accessors per output mesh: (position, normal, uv, per-slot indices).
-    let mut geometry = Vec::with_capacity(scene.meshes.len());
-    for m in &scene.meshes {
-        let mesh = &m.mesh;
-        let scale = scene.scale as f32;
-        let positions: Vec<[f32; 3]> = mesh
-            .vertex_points
-            .iter()
-            .map(|&p| mesh.points[p as usize].map(|c| c * scale))
-            .collect();
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in &positions {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
-        let position = buf.accessor(
-            bytes_f32(positions.iter().flatten()),
-            ARRAY_BUFFER,
-            FLOAT,
-            positions.len(),
-            "VEC3",
-            Some((lo.to_vec(), hi.to_vec())),
-        );
-        let normal = buf.accessor(
-            bytes_f32(mesh.normals.iter().flatten()),
-            ARRAY_BUFFER,
-            FLOAT,
-            mesh.normals.len(),
-            "VEC3",
-            None,
-        );
-        // glTF puts the texture origin top-left, ours (and FBX's) is bottom-left.
-        let mut uv_accessor = |uvs: &Vec<[f32; 2]>| {
-            let flipped: Vec<f32> = uvs.iter().flat_map(|p| [p[0], 1.0 - p[1]]).collect();
-            buf.accessor(
-                bytes_f32(flipped.iter()),
-                ARRAY_BUFFER,
-                FLOAT,
-                uvs.len(),
-                "VEC2",
-                None,
-            )
-        };
-        let uv = mesh.uvs.as_ref().map(&mut uv_accessor);
-        let uv1 = mesh.lightmap_uvs.as_ref().map(&mut uv_accessor);
-        let small = mesh.vertex_points.len() < 65_536;
-        let mut indices = Vec::with_capacity(m.slot_count as usize);
-        for slot in 0..m.slot_count {
-            let tris = mesh
-                .triangles
-                .iter()
-                .zip(&m.triangle_slots)
-                .filter(|(_, &s)| s == slot);
-            let flat: Vec<u32> = tris.flat_map(|(t, _)| t.iter().copied()).collect();
-            let (bytes, kind) = if small {
-                (
-                    flat.iter()
-                        .flat_map(|&i| (i as u16).to_le_bytes())
-                        .collect(),
-                    UNSIGNED_SHORT,
-                )
-            } else {
-                (
-                    flat.iter().flat_map(|&i| i.to_le_bytes()).collect(),
-                    UNSIGNED_INT,
-                )
-            };
-            indices.push(buf.accessor(
-                bytes,
-                ELEMENT_ARRAY_BUFFER,
-                kind,
-                flat.len(),
-                "SCALAR",
-                None,
-            ));
-        }
-        geometry.push((position, normal, uv, uv1, indices));
-    }
+    // Accessors per output mesh and level (LOD0 first).
+    let geometry: Vec<Vec<Accessors>> = scene
+        .meshes
+        .iter()
+        .map(|m| {
+            std::iter::once((&m.mesh, &m.triangle_slots))
+                .chain(m.lods.iter().map(|l| (&l.mesh, &l.triangle_slots)))
+                .map(|(mesh, slots)| accessors(&mut buf, mesh, slots, m.slot_count, scene.scale))
+                .collect()
+        })
+        .collect();
+    let mut lods_used = false;
 
     let mut gltf_meshes: Vec<Value> = Vec::new();
-    let mut mesh_index: HashMap<(usize, Vec<usize>), usize> = HashMap::new();
+    // One glTF mesh per (mesh, level, per-slot materials).
+    let mut mesh_index: HashMap<(usize, usize, Vec<usize>), usize> = HashMap::new();
+    let mut gltf_mesh = |m: usize, level: usize, materials: &[usize]| -> usize {
+        *mesh_index
+            .entry((m, level, materials.to_vec()))
+            .or_insert_with(|| {
+                let g = &geometry[m][level];
+                let primitives: Vec<Value> = g
+                    .indices
+                    .iter()
+                    .zip(materials)
+                    .map(|(ix, mat)| {
+                        let mut attributes =
+                            json!({ "POSITION": g.position, "NORMAL": g.normal });
+                        if let Some(uv) = g.uv {
+                            attributes["TEXCOORD_0"] = json!(uv);
+                        }
+                        if let Some(uv1) = g.uv1 {
+                            attributes["TEXCOORD_1"] = json!(uv1);
+                        }
+                        json!({ "attributes": attributes, "indices": ix, "material": mat, "mode": 4 })
+                    })
+                    .collect();
+                let name = &scene.meshes[m].name;
+                let name = if level == 0 {
+                    name.clone()
+                } else {
+                    format!("{name}_LOD{level}")
+                };
+                gltf_meshes.push(json!({ "name": name, "primitives": primitives }));
+                gltf_meshes.len() - 1
+            })
+    };
+    // The nodes of levels after LOD0: outside the scene's tree, reached through MSFT_lod.
+    let mut lod_nodes: Vec<Value> = Vec::new();
     let mut nodes = Vec::with_capacity(scene.nodes.len());
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); scene.nodes.len()];
     for (i, n) in scene.nodes.iter().enumerate() {
@@ -120,31 +86,30 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
         }
         write_transform(&mut node, &n.transform);
         if let Some((m, materials)) = &n.mesh {
-            let key = (*m, materials.clone());
-            let index = *mesh_index.entry(key).or_insert_with(|| {
-                let (position, normal, uv, uv1, indices) = &geometry[*m];
-                let primitives: Vec<Value> = indices
-                    .iter()
-                    .zip(materials)
-                    .map(|(ix, mat)| {
-                        let mut attributes = json!({ "POSITION": position, "NORMAL": normal });
-                        if let Some(uv) = uv {
-                            attributes["TEXCOORD_0"] = json!(uv);
-                        }
-                        if let Some(uv1) = uv1 {
-                            attributes["TEXCOORD_1"] = json!(uv1);
-                        }
-                        json!({ "attributes": attributes, "indices": ix, "material": mat, "mode": 4 })
-                    })
-                    .collect();
-                gltf_meshes.push(json!({ "name": scene.meshes[*m].name, "primitives": primitives }));
-                gltf_meshes.len() - 1
-            });
-            node.insert("mesh".into(), json!(index));
+            node.insert("mesh".into(), json!(gltf_mesh(*m, 0, materials)));
+            let out = &scene.meshes[*m];
+            if !out.lods.is_empty() {
+                lods_used = true;
+                let mut ids = Vec::with_capacity(out.lods.len());
+                for level in 1..=out.lods.len() {
+                    let mut lod = serde_json::Map::new();
+                    lod.insert("name".into(), json!(format!("{}_LOD{level}", n.name)));
+                    write_transform(&mut lod, &n.transform);
+                    lod.insert("mesh".into(), json!(gltf_mesh(*m, level, materials)));
+                    ids.push(scene.nodes.len() + lod_nodes.len());
+                    lod_nodes.push(Value::Object(lod));
+                }
+                node.insert("extensions".into(), json!({ "MSFT_lod": { "ids": ids } }));
+                node.insert(
+                    "extras".into(),
+                    json!({ "MSFT_screencoverage": out.screen_coverage }),
+                );
+            }
         }
         nodes.push(Value::Object(node));
     }
 
+    nodes.extend(lod_nodes);
     let roots: Vec<usize> = (0..scene.nodes.len())
         .filter(|&i| scene.nodes[i].parent.is_none())
         .collect();
@@ -184,6 +149,9 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
         "scenes": [{ "name": scene.name, "nodes": roots }],
         "nodes": nodes,
     });
+    if lods_used {
+        doc["extensionsUsed"] = json!(["MSFT_lod"]);
+    }
     if !gltf_meshes.is_empty() {
         doc["meshes"] = json!(gltf_meshes);
         doc["materials"] = json!(materials);
@@ -209,6 +177,109 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
         out.write_all(&bin)?;
     }
     Ok(())
+}
+
+/// The accessors of one mesh (one level of one output mesh).
+struct Accessors {
+    position: usize,
+    normal: usize,
+    uv: Option<usize>,
+    uv1: Option<usize>,
+    /// Per slot.
+    indices: Vec<usize>,
+}
+
+/// Writes `mesh` (model units, scaled by `scale`) into `buf`: positions, normals, UV sets and
+/// one index list per slot.
+fn accessors(
+    buf: &mut Builder,
+    mesh: &Mesh,
+    triangle_slots: &[u32],
+    slot_count: u32,
+    scale: f64,
+) -> Accessors {
+    let scale = scale as f32;
+    let positions: Vec<[f32; 3]> = mesh
+        .vertex_points
+        .iter()
+        .map(|&p| mesh.points[p as usize].map(|c| c * scale))
+        .collect();
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in &positions {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let position = buf.accessor(
+        bytes_f32(positions.iter().flatten()),
+        ARRAY_BUFFER,
+        FLOAT,
+        positions.len(),
+        "VEC3",
+        Some((lo.to_vec(), hi.to_vec())),
+    );
+    let normal = buf.accessor(
+        bytes_f32(mesh.normals.iter().flatten()),
+        ARRAY_BUFFER,
+        FLOAT,
+        mesh.normals.len(),
+        "VEC3",
+        None,
+    );
+    // glTF puts the texture origin top-left, ours (and FBX's) is bottom-left.
+    let mut uv_accessor = |uvs: &Vec<[f32; 2]>| {
+        let flipped: Vec<f32> = uvs.iter().flat_map(|p| [p[0], 1.0 - p[1]]).collect();
+        buf.accessor(
+            bytes_f32(flipped.iter()),
+            ARRAY_BUFFER,
+            FLOAT,
+            uvs.len(),
+            "VEC2",
+            None,
+        )
+    };
+    let uv = mesh.uvs.as_ref().map(&mut uv_accessor);
+    let uv1 = mesh.lightmap_uvs.as_ref().map(&mut uv_accessor);
+    let small = mesh.vertex_points.len() < 65_536;
+    let mut indices = Vec::with_capacity(slot_count as usize);
+    for slot in 0..slot_count {
+        let tris = mesh
+            .triangles
+            .iter()
+            .zip(triangle_slots)
+            .filter(|(_, &s)| s == slot);
+        let flat: Vec<u32> = tris.flat_map(|(t, _)| t.iter().copied()).collect();
+        let (bytes, kind) = if small {
+            (
+                flat.iter()
+                    .flat_map(|&i| (i as u16).to_le_bytes())
+                    .collect(),
+                UNSIGNED_SHORT,
+            )
+        } else {
+            (
+                flat.iter().flat_map(|&i| i.to_le_bytes()).collect(),
+                UNSIGNED_INT,
+            )
+        };
+        indices.push(buf.accessor(
+            bytes,
+            ELEMENT_ARRAY_BUFFER,
+            kind,
+            flat.len(),
+            "SCALAR",
+            None,
+        ));
+    }
+    Accessors {
+        position,
+        normal,
+        uv,
+        uv1,
+        indices,
+    }
 }
 
 fn write_transform(node: &mut serde_json::Map<String, Value>, t: &Transform) {

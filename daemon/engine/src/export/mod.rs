@@ -15,6 +15,7 @@
 pub mod fbx;
 pub mod gltf;
 
+use crate::engine::Lods;
 use crate::scene::{Material, Scene, Transform};
 use cadmesh_geometry::mesh::Mesh;
 use std::collections::HashMap;
@@ -92,8 +93,22 @@ pub struct OutMesh {
     pub mesh: Arc<Mesh>,
     /// Per triangle, its slot.
     pub triangle_slots: Vec<u32>,
-    /// Number of slots.
+    /// Number of slots (the same for every level).
     pub slot_count: u32,
+    /// Levels of detail after this mesh (LOD1, LOD2, …); empty without a chain.
+    pub lods: Vec<OutLevel>,
+    /// With levels: per level, LOD0 first, the smallest share of the screen's height the part
+    /// covers while that level shows (the last is 0). See [`crate::lod`].
+    pub screen_coverage: Vec<f64>,
+}
+
+/// One level of detail of an [`OutMesh`]: its mesh and its triangles' slots.
+#[derive(Debug, Clone)]
+pub struct OutLevel {
+    /// The level's mesh, in model units.
+    pub mesh: Arc<Mesh>,
+    /// Per triangle, its slot (slots as LOD0's).
+    pub triangle_slots: Vec<u32>,
 }
 
 /// One node of the output tree.
@@ -126,8 +141,14 @@ pub struct ExportScene {
 
 impl ExportScene {
     /// Resolves `scene` with `meshes[i]` the mesh of prototype `i` (None or empty: not shown),
-    /// for output units of `meters_per_unit` metres.
-    pub fn new(scene: &Scene, meshes: &[Option<Arc<Mesh>>], meters_per_unit: f64) -> ExportScene {
+    /// and with `lods` its levels of detail after that, for output units of `meters_per_unit`
+    /// metres.
+    pub fn new(
+        scene: &Scene,
+        meshes: &[Option<Arc<Mesh>>],
+        lods: Option<&Lods>,
+        meters_per_unit: f64,
+    ) -> ExportScene {
         let scale = scene.unit_to_meter / meters_per_unit;
         let mut materials = Materials::new(&scene.materials);
 
@@ -144,22 +165,40 @@ impl ExportScene {
             }
             let mut slot_materials: Vec<Option<u32>> = Vec::new();
             let mut slot_of: HashMap<Option<u32>, u32> = HashMap::new();
-            let triangle_slots = mesh
-                .triangle_faces
-                .iter()
-                .map(|&f| {
-                    let m = proto
-                        .face_materials
-                        .get(f as usize)
-                        .copied()
-                        .flatten()
-                        .or(proto.material);
-                    *slot_of.entry(m).or_insert_with(|| {
-                        slot_materials.push(m);
-                        slot_materials.len() as u32 - 1
+            // Slots by the faces' materials, shared by every level (the faces are the same).
+            let mut slots = |mesh: &Mesh| -> Vec<u32> {
+                mesh.triangle_faces
+                    .iter()
+                    .map(|&f| {
+                        let m = proto
+                            .face_materials
+                            .get(f as usize)
+                            .copied()
+                            .flatten()
+                            .or(proto.material);
+                        *slot_of.entry(m).or_insert_with(|| {
+                            slot_materials.push(m);
+                            slot_materials.len() as u32 - 1
+                        })
                     })
+                    .collect()
+            };
+            let triangle_slots = slots(&mesh);
+            let levels: Vec<OutLevel> = lods
+                .into_iter()
+                .flat_map(|l| &l.levels)
+                .filter_map(|level| level.get(i).cloned().flatten())
+                .map(|mesh| OutLevel {
+                    triangle_slots: slots(&mesh),
+                    mesh,
                 })
                 .collect();
+            let screen_coverage = match lods {
+                Some(l) if !levels.is_empty() => l
+                    .chain
+                    .screen_coverage(&proto.params, proto.shape.diagonal()),
+                _ => Vec::new(),
+            };
             mesh_of_proto[i] = Some((out_meshes.len(), slot_materials.clone()));
             out_meshes.push(OutMesh {
                 name: if proto.name.is_empty() {
@@ -170,6 +209,8 @@ impl ExportScene {
                 mesh,
                 triangle_slots,
                 slot_count: slot_materials.len() as u32,
+                lods: levels,
+                screen_coverage,
             });
         }
 

@@ -301,6 +301,56 @@ impl Store {
         k
     }
 
+    /// The key of a level of detail: meshed at `level`, with the UVs of the mesh at `base`
+    /// (so never the key of a mesh unwrapped at `level` itself).
+    fn lod_key(
+        key: &BrepKey,
+        base: &TessellationParams,
+        level: &TessellationParams,
+        uv: &UvSettings,
+    ) -> Vec<u8> {
+        let mut k = Store::mesh_key(key, level, uv);
+        k.extend_from_slice(b"lod-of");
+        k.extend(base.cache_key());
+        k
+    }
+
+    /// A level of detail of B-rep `key` (see [`crate::lod`]): meshed at `level`, UVs from the
+    /// mesh at `base` with `uv`; if cached.
+    pub fn lod_mesh(
+        &self,
+        key: &BrepKey,
+        base: &TessellationParams,
+        level: &TessellationParams,
+        uv: &UvSettings,
+    ) -> Result<Option<Mesh>, StoreError> {
+        let key = Store::lod_key(key, base, level, uv);
+        match self.meshes.get(&key)? {
+            Some(bytes) => {
+                let mesh = records::decode_mesh(&bytes)?;
+                self.touch(Kind::Mesh, &key)?;
+                Ok(Some(mesh))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// Stores a level of detail (see [`Store::lod_mesh`]).
+    pub fn put_lod_mesh(
+        &self,
+        key: &BrepKey,
+        base: &TessellationParams,
+        level: &TessellationParams,
+        uv: &UvSettings,
+        mesh: &Mesh,
+    ) -> Result<(), StoreError> {
+        let key = Store::lod_key(key, base, level, uv);
+        self.insert(&self.meshes, &key, &records::encode_mesh(mesh))?;
+        self.touch(Kind::Mesh, &key)?;
+        self.enforce_limit(None)?;
+        Ok(())
+    }
+
     /// The mesh of B-rep `key` at `params` with `uv`, if cached.
     pub fn mesh(
         &self,
@@ -595,6 +645,84 @@ mod tests {
         let mut s = scene();
         s.prototypes[0].face_materials[1] = Some(9);
         assert!(records::decode_scene(&records::encode_scene(&s)).is_err());
+    }
+
+    /// Every record decoder on a few thousand damaged copies of a valid record (bytes flipped,
+    /// cut, repeated, lengths and counts set huge): each is decoded or refused as corrupt,
+    /// never a panic or a huge allocation, and what decodes keeps every index in range.
+    #[test]
+    fn damaged_records_decode_or_are_refused() {
+        let mut mesh = Mesh::unit_tetrahedron();
+        mesh.uvs = Some(vec![[0.5, 0.5]; mesh.vertex_points.len()]);
+        mesh.lightmap_uvs = mesh.uvs.clone();
+        mesh.triangle_charts = Some(vec![0; mesh.triangles.len()]);
+        let records: [(&str, Vec<u8>, fn(&[u8]) -> bool); 4] = [
+            ("scene", records::encode_scene(&scene()), |b| {
+                records::decode_scene(b).is_ok_and(|s| {
+                    s.nodes.iter().all(|n| {
+                        n.prototype.is_none_or(|p| (p as usize) < s.prototypes.len())
+                    })
+                })
+            }),
+            ("mesh", records::encode_mesh(&mesh), |b| {
+                records::decode_mesh(b).is_ok_and(|m| {
+                    m.triangles
+                        .iter()
+                        .flatten()
+                        .all(|&v| (v as usize) < m.vertex_points.len())
+                })
+            }),
+            (
+                "counts",
+                records::encode_counts(&MeshCounts::of(&mesh)),
+                |b| records::decode_counts(b).is_ok(),
+            ),
+            ("plan", records::encode_plan(&[[1, 2], [3, 4]]), |b| {
+                records::decode_plan(b).is_ok()
+            }),
+        ];
+        // xorshift: the same damage every run.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = |n: usize| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % n.max(1) as u64) as usize
+        };
+        for (what, good, decodes) in &records {
+            assert!(decodes(good), "the valid {what} record decodes");
+            let mut refused = 0;
+            for round in 0..1500 {
+                let mut bad = good.clone();
+                match round % 5 {
+                    0 => {
+                        let i = next(bad.len());
+                        bad[i] ^= 1 << next(8);
+                    }
+                    1 => bad.truncate(next(bad.len())),
+                    2 => {
+                        let (i, len) = (next(bad.len()), next(16));
+                        let piece: Vec<u8> = bad[i..(i + len).min(bad.len())].to_vec();
+                        bad.splice(i..i, piece);
+                    }
+                    // A length or count set huge: four bytes of 0xff somewhere.
+                    3 => {
+                        let i = next(bad.len().saturating_sub(4));
+                        bad[i..i + 4].copy_from_slice(&[0xff; 4]);
+                    }
+                    _ => {
+                        for _ in 0..1 + next(6) {
+                            let i = next(bad.len());
+                            bad[i] = next(256) as u8;
+                        }
+                    }
+                }
+                if !decodes(&bad) {
+                    refused += 1;
+                }
+            }
+            assert!(refused > 0, "no damaged {what} record was refused");
+        }
     }
 
     #[test]

@@ -310,7 +310,14 @@ pub fn run(
             let file = std::fs::File::create(&partial).map_err(|e| io_failure(&partial, e))?;
             let mut out = std::io::BufWriter::new(file);
             engine
-                .export_scene(&scene, engine_format, &mut out, progress, &|_, _, _| {})
+                .export_scene(
+                    &scene,
+                    engine_format,
+                    None,
+                    &mut out,
+                    progress,
+                    &|_, _, _| {},
+                )
                 .map_err(|e| Failed::of(&job.input, e))?;
             let file = out
                 .into_inner()

@@ -28,6 +28,10 @@ struct Mask {
     runs: Vec<(u32, u32)>,
     /// The row with the longest run, and that run's length.
     widest: (u32, u32),
+    /// Texels set.
+    area: u64,
+    /// The longest runs of the first and the last row.
+    ends: (u32, u32),
     /// Quarter turns from the chart's tightest frame.
     quarter_turns: u32,
 }
@@ -37,88 +41,124 @@ impl Mask {
         &self.runs[self.row_start[r as usize] as usize..self.row_start[r as usize + 1] as usize]
     }
 
-    /// From a `width × height` grid of texels, row-major, turned by `quarter_turns`.
+    /// From a `width × height` grid of texels, row-major, in quarter turn `quarter_turns`.
     fn from_grid(grid: &[bool], width: u32, height: u32, quarter_turns: u32) -> Mask {
-        let (w, h) = if quarter_turns % 2 == 1 {
-            (height, width)
-        } else {
-            (width, height)
-        };
-        // The source texel of turned texel (x, y): the inverse of the quarter turns of
-        // `bitmap::placement`'s continuous map.
-        let source = |x: u32, y: u32| -> usize {
-            let (i, j) = match quarter_turns % 4 {
-                0 => (x, y),
-                1 => (y, height - 1 - x),
-                2 => (width - 1 - x, height - 1 - y),
-                _ => (width - 1 - y, x),
-            };
-            (j * width + i) as usize
-        };
-        let mut row_start = Vec::with_capacity(h as usize + 1);
+        let mut row_start = Vec::with_capacity(height as usize + 1);
         let mut runs = Vec::new();
         let mut widest = (0, 0);
-        for y in 0..h {
+        let mut area = 0;
+        for (y, row) in grid.chunks(width as usize).enumerate() {
             row_start.push(runs.len() as u32);
             let mut x = 0;
-            while x < w {
-                if !grid[source(x, y)] {
+            while x < row.len() {
+                if !row[x] {
                     x += 1;
                     continue;
                 }
                 let start = x;
-                while x < w && grid[source(x, y)] {
+                while x < row.len() && row[x] {
                     x += 1;
                 }
-                runs.push((start, x));
-                if x - start > widest.1 {
-                    widest = (y, x - start);
+                runs.push((start as u32, x as u32));
+                area += (x - start) as u64;
+                if (x - start) as u32 > widest.1 {
+                    widest = (y as u32, (x - start) as u32);
                 }
             }
         }
         row_start.push(runs.len() as u32);
-        Mask {
-            width: w,
-            height: h,
+        let mut mask = Mask {
+            width,
+            height,
             row_start,
             runs,
             widest,
+            area,
+            ends: (0, 0),
             quarter_turns,
+        };
+        mask.ends = mask.end_runs();
+        mask
+    }
+
+    /// This mask turned by half a turn: rows in reverse order, each mirrored.
+    fn half_turn(&self) -> Mask {
+        let mut row_start = Vec::with_capacity(self.row_start.len());
+        let mut runs = Vec::with_capacity(self.runs.len());
+        for r in (0..self.height).rev() {
+            row_start.push(runs.len() as u32);
+            runs.extend(
+                self.row(r)
+                    .iter()
+                    .rev()
+                    .map(|&(a, b)| (self.width - b, self.width - a)),
+            );
         }
+        row_start.push(runs.len() as u32);
+        Mask {
+            width: self.width,
+            height: self.height,
+            row_start,
+            runs,
+            widest: (self.height - 1 - self.widest.0, self.widest.1),
+            area: self.area,
+            ends: (self.ends.1, self.ends.0),
+            quarter_turns: (self.quarter_turns + 2) % 4,
+        }
+    }
+
+    /// The longest run of the first row and of the last.
+    fn end_runs(&self) -> (u32, u32) {
+        let longest = |r: u32| self.row(r).iter().map(|&(a, b)| b - a).max().unwrap_or(0);
+        (longest(0), longest(self.height.saturating_sub(1)))
+    }
+
+    /// Whether both cover the same texels (a chart symmetric under half a turn gives the same
+    /// mask twice, which need not be searched twice).
+    fn same_shape(&self, other: &Mask) -> bool {
+        self.width == other.width
+            && self.height == other.height
+            && self.runs == other.runs
+            && self.row_start == other.row_start
     }
 }
 
 /// Marks every texel of the `width × height` grid that triangle `p` (texel units) touches,
-/// with [`MARGIN`]: no separating axis among the texel's two and the triangle's three edge
-/// normals.
+/// with [`MARGIN`], a row at a time: within a row's band the triangle is a convex polygon,
+/// and the texels it touches are those over that polygon's extent in x.
 fn rasterize(p: [DVec2; 3], grid: &mut [bool], width: u32, height: u32) {
-    let mut p = p;
-    let area = (p[1] - p[0]).perp_dot(p[2] - p[0]);
-    if !area.is_finite() {
+    if p.iter().any(|q| !q.is_finite()) {
         return;
     }
-    if area < 0.0 {
-        p.swap(1, 2);
-    }
-    let lo = p[0].min(p[1]).min(p[2]) - MARGIN;
-    let hi = p[0].max(p[1]).max(p[2]) + MARGIN;
+    let lo_y = p[0].y.min(p[1].y).min(p[2].y) - MARGIN;
+    let hi_y = p[0].y.max(p[1].y).max(p[2].y) + MARGIN;
     let clamp = |v: f64, n: u32| (v.max(0.0) as u32).min(n);
-    let (x0, x1) = (clamp(lo.x.floor(), width), clamp(hi.x.ceil(), width));
-    let (y0, y1) = (clamp(lo.y.floor(), height), clamp(hi.y.ceil(), height));
-    for y in y0..y1 {
-        for x in x0..x1 {
-            let (bx0, by0) = (x as f64 - MARGIN, y as f64 - MARGIN);
-            let (bx1, by1) = (x as f64 + 1.0 + MARGIN, y as f64 + 1.0 + MARGIN);
-            let touches = (0..3).all(|k| {
-                let (a, b) = (p[k], p[(k + 1) % 3]);
-                [(bx0, by0), (bx1, by0), (bx0, by1), (bx1, by1)]
-                    .iter()
-                    .any(|&(cx, cy)| (b - a).perp_dot(DVec2::new(cx, cy) - a) >= 0.0)
-            });
-            if touches {
-                grid[(y * width + x) as usize] = true;
+    for y in clamp(lo_y.floor(), height)..clamp(hi_y.ceil(), height) {
+        let (band_lo, band_hi) = (y as f64 - MARGIN, y as f64 + 1.0 + MARGIN);
+        let (mut x_lo, mut x_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut extend = |x: f64| {
+            x_lo = x_lo.min(x);
+            x_hi = x_hi.max(x);
+        };
+        for k in 0..3 {
+            let (a, b) = (p[k], p[(k + 1) % 3]);
+            if (band_lo..=band_hi).contains(&a.y) {
+                extend(a.x);
+            }
+            // Where the edge crosses the band's two sides.
+            for line in [band_lo, band_hi] {
+                if (a.y - line) * (b.y - line) < 0.0 {
+                    extend(a.x + (b.x - a.x) * (line - a.y) / (b.y - a.y));
+                }
             }
         }
+        if x_lo > x_hi {
+            continue;
+        }
+        let start = clamp((x_lo - 1.0 - MARGIN).ceil(), width);
+        let end = clamp((x_hi + MARGIN).floor() + 1.0, width);
+        let row = y as usize * width as usize;
+        grid[row + start as usize..row + end.max(start) as usize].fill(true);
     }
 }
 
@@ -157,15 +197,15 @@ fn dilate(grid: &mut [bool], width: u32, height: u32, radius: u32) {
     }
 }
 
-/// The four quarter turns of one chart at `scale` texels per unit, grown by `padding`; `None`
-/// when the chart is larger than a `resolution` atlas in every turn.
+/// The distinct quarter turns of one chart at `scale` texels per unit, grown by `padding`;
+/// `None` when the chart is larger than a `resolution` atlas.
 fn masks(
     chart: &ChartShape<'_>,
     o: &Oriented,
     scale: f64,
     padding: u32,
     resolution: u32,
-) -> Option<[Mask; 4]> {
+) -> Option<Vec<Mask>> {
     let pad = padding as f64;
     let extent = |size: f64| -> Option<u32> {
         let texels = (size * scale).floor() + 1.0 + 2.0 * pad;
@@ -182,7 +222,26 @@ fn masks(
         rasterize(t.map(|i| local[i as usize]), &mut grid, width, height);
     }
     dilate(&mut grid, width, height, padding);
-    Some([0, 1, 2, 3].map(|k| Mask::from_grid(&grid, width, height, k)))
+    // A quarter turn counter-clockwise: turned texel (x, y) is texel (y, height − 1 − x).
+    let mut turned = vec![false; grid.len()];
+    for y in 0..width as usize {
+        for x in 0..height as usize {
+            turned[y * height as usize + x] = grid[(height as usize - 1 - x) * width as usize + y];
+        }
+    }
+    let upright = Mask::from_grid(&grid, width, height, 0);
+    let quarter = Mask::from_grid(&turned, height, width, 1);
+    let mut all = vec![upright.half_turn(), quarter.half_turn()];
+    all.insert(0, quarter);
+    all.insert(0, upright);
+    // Turns that cover the same texels as an earlier one are not searched again.
+    let mut distinct: Vec<Mask> = Vec::with_capacity(4);
+    for m in all {
+        if !distinct.iter().any(|d| d.same_shape(&m)) {
+            distinct.push(m);
+        }
+    }
+    Some(distinct)
 }
 
 /// Where the lower corner of the chart's turned rectangle lands, in texels, when the mask's
@@ -274,7 +333,10 @@ impl Occupancy {
             if y + mask.height >= below {
                 return None;
             }
-            if self.longest_free[(y + widest_row) as usize] < widest_len {
+            if self.longest_free[(y + widest_row) as usize] < widest_len
+                || self.longest_free[y as usize] < mask.ends.0
+                || self.longest_free[(y + mask.height - 1) as usize] < mask.ends.1
+            {
                 continue;
             }
             let mut x = 0;
@@ -342,7 +404,7 @@ pub(super) fn pack(
     resolution: u32,
     padding: u32,
 ) -> Option<Packing> {
-    let mut all: Vec<[Mask; 4]> = Vec::with_capacity(charts.len());
+    let mut all: Vec<Vec<Mask>> = Vec::with_capacity(charts.len());
     for (chart, o) in charts.iter().zip(oriented) {
         all.push(masks(chart, o, scale, padding, resolution)?);
     }
@@ -388,7 +450,8 @@ pub(super) fn pack(
 }
 
 /// In a `resolution`² atlas, at the largest scale above `floor` (the skyline's) at which the
-/// shapes fit, found by bisection up to half again; `None` when none above it fits.
+/// shapes fit; `None` when none above it does. The scale is bisected between `floor` and the
+/// one at which the shapes' texels would fill the whole atlas.
 pub(super) fn pack_fitted(
     charts: &[ChartShape<'_>],
     oriented: &[Oriented],
@@ -396,9 +459,18 @@ pub(super) fn pack_fitted(
     resolution: u32,
     padding: u32,
 ) -> Option<Packing> {
-    let (mut lo, mut hi) = (floor, floor * 1.5);
+    let covered: u64 = charts
+        .iter()
+        .zip(oriented)
+        .map(|(c, o)| masks(c, o, floor, padding, resolution).map_or(0, |m| m[0].area))
+        .sum();
+    let atlas = f64::from(resolution) * f64::from(resolution);
+    if covered == 0 {
+        return None;
+    }
+    let (mut lo, mut hi) = (floor, floor * (atlas / covered as f64).sqrt().min(2.0));
     let mut best = None;
-    for _ in 0..6 {
+    for _ in 0..STEPS {
         let mid = (lo + hi) / 2.0;
         match pack(charts, oriented, mid, resolution, padding) {
             Some(p) => {
@@ -410,3 +482,6 @@ pub(super) fn pack_fitted(
     }
     best
 }
+
+/// Bisection steps of [`pack_fitted`]: the scale is found to 1/32 of its range.
+const STEPS: usize = 5;

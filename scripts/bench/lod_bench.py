@@ -1,0 +1,91 @@
+"""Levels of detail, measured (scripts/bench-lods.sh): for each STEP file, cold conversions
+with one level and with three (LOD1 and LOD2 at 2× and 4× the chord, the default doubling),
+the time the levels add against LOD0's tessellation, triangles per level, each level's worst
+measured chord error (`cadmesh check` at the level's parameters) and the UV difference
+between levels at the nodes they share with LOD0.
+
+Usage: python lod_bench.py CADMESH FILE...
+"""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+here = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(here, "../../tests/readers"))
+import uv_metrics  # noqa: E402
+
+# LOD0's defaults and the chain's rule (daemon/engine/src/lod.rs): chord × f, angle × f ≤ 60°.
+RELATIVE, ANGLE, FACTORS = 0.002, 20.0, [1.0, 2.0, 4.0]
+
+
+def convert(cadmesh, step, out, extra):
+    with tempfile.TemporaryDirectory() as data:
+        r = subprocess.run([cadmesh, "--quiet", "--data-dir", data, "convert", step, "-o", out, "--json", *extra],
+                           check=True, capture_output=True, text=True)
+        return json.loads(r.stdout)
+
+
+def worst_chord(cadmesh, step, factor):
+    with tempfile.TemporaryDirectory() as data:
+        r = subprocess.run([cadmesh, "--quiet", "--data-dir", data, "check", step, "--json",
+                            "--relative", str(RELATIVE * factor),
+                            "--angular-tolerance", str(min(ANGLE * factor, 60.0))],
+                           check=True, capture_output=True, text=True)
+        parts = json.loads(r.stdout)["parts"]
+        ratios = [p["max_chord_error"] / p["chord_tolerance"] for p in parts if p["chord_tolerance"] > 0]
+        within = sum(p["faces_within"] for p in parts) / max(sum(p["faces"] for p in parts), 1)
+        return max(ratios, default=0.0), within
+
+
+def uv_difference(glb, resolution):
+    """Max and mean distance, texels, from each level node to the nearest LOD0 UV at the same
+    position (micrometre), over every mesh with levels."""
+    meshes = {name: (v, uv) for name, v, uv, _ in uv_metrics.glb_meshes(glb)}
+    diffs = []
+    for name, (v0, uv0) in meshes.items():
+        if name.endswith(("_LOD1", "_LOD2")) or f"{name}_LOD1" not in meshes:
+            continue
+        at = {}
+        for p, uv in zip(np.round(v0 * 1e6).astype(np.int64), uv0):
+            at.setdefault(tuple(p), []).append(uv)
+        for level in ("_LOD1", "_LOD2"):
+            v, uv = meshes[name + level]
+            for p, q in zip(np.round(v * 1e6).astype(np.int64), uv):
+                c = at.get(tuple(p))
+                if c:
+                    diffs.append(min(np.hypot(*(np.array(c) - q).T)) * resolution)
+    if not diffs:
+        return 0.0, 0.0, 0
+    return float(np.max(diffs)), float(np.mean(diffs)), len(diffs)
+
+
+def main(cadmesh, files):
+    for step in files:
+        with tempfile.TemporaryDirectory() as tmp:
+            one = convert(cadmesh, step, os.path.join(tmp, "one.glb"), [])
+            glb = os.path.join(tmp, "three.glb")
+            three = convert(cadmesh, step, glb, ["--lods", "3"])
+            lod0 = one["tessellation"]["seconds"]
+            added = three["export"]["seconds"] - one["export"]["seconds"]
+            print(f"## {os.path.basename(step)}\n")
+            print(f"- LOD0 tessellation (with UVs): {lod0:.2f} s; levels 1 and 2 add {added:.2f} s "
+                  f"= {added / lod0:.2f}× of it (export phase, cold cache, one run each)")
+            print(f"- convert, one level: {one['import']['seconds'] + lod0 + one['export']['seconds']:.2f} s; "
+                  f"three levels: {three['import']['seconds'] + three['tessellation']['seconds'] + three['export']['seconds']:.2f} s")
+            mx, mean, n = uv_difference(glb, 1024)
+            print(f"- UVs of LOD1/LOD2 at the {n} nodes they share with LOD0: max {mx:.4f} texels, "
+                  f"mean {mean:.5f} (1024² atlas)\n")
+            print("| level | chord factor | triangles | worst chord error / tolerance | faces within |")
+            print("|---|---|---|---|---|")
+            for k, f in enumerate(FACTORS):
+                worst, within = worst_chord(cadmesh, step, f)
+                print(f"| LOD{k} | {f:g}× | {three['export']['lod_triangles'][k]} | {worst:.2f} | {within * 100:.2f}% |")
+            print()
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2:])
