@@ -660,7 +660,8 @@ mod tests {
             ("scene", records::encode_scene(&scene()), |b| {
                 records::decode_scene(b).is_ok_and(|s| {
                     s.nodes.iter().all(|n| {
-                        n.prototype.is_none_or(|p| (p as usize) < s.prototypes.len())
+                        n.prototype
+                            .is_none_or(|p| (p as usize) < s.prototypes.len())
                     })
                 })
             }),

@@ -410,35 +410,3 @@ mod tests {
         assert!(pack(&shapes, 0, 2, Some(1.0)).is_none());
     }
 }
-
-#[cfg(test)]
-mod speed_probe {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn probe() {
-        // 600 charts: rings, squares and strips of random sizes.
-        let mut rng = 12345u64;
-        let mut next = || {
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
-            (rng % 10_000) as f64 / 10_000.0
-        };
-        let mut charts = Vec::new();
-        for i in 0..600 {
-            let s = 0.2 + 3.0 * next().powi(3);
-            let w = s * (0.2 + next());
-            let pts: Vec<DVec2> = [[0.0, 0.0], [s, 0.0], [s, w], [0.0, w]].map(DVec2::from).to_vec();
-            let tris = vec![[0, 1, 2], [0, 2, 3]];
-            charts.push((pts, tris, i));
-        }
-        let shapes: Vec<ChartShape> = charts.iter().map(|c| ChartShape { points: &c.0, triangles: &c.1 }).collect();
-        let t = std::time::Instant::now();
-        let oriented: Vec<Oriented> = shapes.iter().map(|c| orient(c.points)).collect();
-        let r = skyline::pack_fitted(&oriented, 1024, 4).unwrap();
-        let t1 = t.elapsed();
-        let p = pack(&shapes, 1024, 4, None).unwrap();
-        eprintln!("skyline {:?} scale {}, total {:?} scale {} {:?}", t1, r.texels_per_unit, t.elapsed(), p.texels_per_unit, p.packer);
-    }
-}
