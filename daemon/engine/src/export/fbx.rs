@@ -222,8 +222,12 @@ fn lod_group_attribute<S: Write + Seek>(
             Prop::Int(1),
         )?;
         let levels = screen_coverage.len();
-        for k in 0..levels.saturating_sub(1) {
-            let percent = screen_coverage[k] * 100.0;
+        for (k, coverage) in screen_coverage
+            .iter()
+            .take(levels.saturating_sub(1))
+            .enumerate()
+        {
+            let percent = coverage * 100.0;
             prop(
                 w,
                 &format!("Thresholds|Level{k}"),

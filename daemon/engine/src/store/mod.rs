@@ -656,7 +656,9 @@ mod tests {
         mesh.uvs = Some(vec![[0.5, 0.5]; mesh.vertex_points.len()]);
         mesh.lightmap_uvs = mesh.uvs.clone();
         mesh.triangle_charts = Some(vec![0; mesh.triangles.len()]);
-        let records: [(&str, Vec<u8>, fn(&[u8]) -> bool); 4] = [
+        // (record type, a valid record, whether a decode of damaged bytes is sound)
+        type Case = (&'static str, Vec<u8>, fn(&[u8]) -> bool);
+        let records: [Case; 4] = [
             ("scene", records::encode_scene(&scene()), |b| {
                 records::decode_scene(b).is_ok_and(|s| {
                     s.nodes.iter().all(|n| {

@@ -207,7 +207,7 @@ pub fn pack(
             let rectangles = skyline::pack_at(&oriented, scale, padding)?;
             // The shapes may fit the next smaller atlas.
             let smaller = rectangles.resolution / 2;
-            if smaller >= 64 && smaller <= bitmap::LARGEST {
+            if (64..=bitmap::LARGEST).contains(&smaller) {
                 if let Some(p) = bitmap::pack(charts, &oriented, scale, smaller, padding) {
                     return Some(p);
                 }
