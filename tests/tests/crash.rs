@@ -87,6 +87,7 @@ async fn churn(mut c: CadmeshClient<Channel>, files: Vec<PathBuf>, seed: u64) {
                     .export(pb::ExportRequest {
                         scene_id: s.scene_id.clone(),
                         format: pb::Format::Glb as i32,
+                        ..Default::default()
                     })
                     .await;
                 drain(export).await;
@@ -136,6 +137,7 @@ async fn verify(c: &mut CadmeshClient<Channel>, round: usize) -> Found {
             .export(pb::ExportRequest {
                 scene_id: s.scene_id.clone(),
                 format: pb::Format::Glb as i32,
+                ..Default::default()
             })
             .await;
         let mut stream = match export {

@@ -207,6 +207,7 @@ async fn a_designer_tunes_one_part_and_exports() {
         .export(pb::ExportRequest {
             scene_id: id.clone(),
             format: pb::Format::Glb as i32,
+            ..Default::default()
         })
         .await
         .unwrap()

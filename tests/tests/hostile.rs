@@ -105,6 +105,7 @@ async fn campaign(daemon: &Daemon, cases: &[Case], budget: Duration) -> Tally {
             .export(pb::ExportRequest {
                 scene_id: s.scene_id.clone(),
                 format: pb::Format::Glb as i32,
+                ..Default::default()
             })
             .await
         {

@@ -173,6 +173,7 @@ async fn a_client_that_leaves_an_export_cancels_its_meshing() {
             .export(pb::ExportRequest {
                 scene_id: scene.scene_id.clone(),
                 format: pb::Format::Glb as i32,
+                ..Default::default()
             })
             .await
             .unwrap()

@@ -74,6 +74,7 @@ async fn start_export(
         .export(pb::ExportRequest {
             scene_id: scene.to_owned(),
             format: pb::Format::Glb as i32,
+            ..Default::default()
         })
         .await
         .unwrap()
@@ -227,6 +228,7 @@ async fn bulk_requests_beyond_the_limit_are_refused_with_a_retry_hint() {
         .export(pb::ExportRequest {
             scene_id: bracket.scene_id.clone(),
             format: pb::Format::Glb as i32,
+            ..Default::default()
         })
         .await
         .unwrap_err();

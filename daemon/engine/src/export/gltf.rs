@@ -47,6 +47,7 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
                     .indices
                     .iter()
                     .zip(materials)
+                    .filter_map(|(ix, mat)| Some(((*ix)?, mat)))
                     .map(|(ix, mat)| {
                         let mut attributes =
                             json!({ "POSITION": g.position, "NORMAL": g.normal });
@@ -104,6 +105,12 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
                     "extras".into(),
                     json!({ "MSFT_screencoverage": out.screen_coverage }),
                 );
+            }
+        }
+        if n.hidden {
+            let extras = node.entry("extras").or_insert_with(|| json!({}));
+            if let Some(e) = extras.as_object_mut() {
+                e.insert("cadmesh_hidden".into(), json!(true));
             }
         }
         nodes.push(Value::Object(node));
@@ -185,8 +192,8 @@ struct Accessors {
     normal: usize,
     uv: Option<usize>,
     uv1: Option<usize>,
-    /// Per slot.
-    indices: Vec<usize>,
+    /// Per slot (none for a slot without triangles).
+    indices: Vec<Option<usize>>,
 }
 
 /// Writes `mesh` (model units, scaled by `scale`) into `buf`: positions, normals, UV sets and
@@ -264,14 +271,18 @@ fn accessors(
                 UNSIGNED_INT,
             )
         };
-        indices.push(buf.accessor(
-            bytes,
-            ELEMENT_ARRAY_BUFFER,
-            kind,
-            flat.len(),
-            "SCALAR",
-            None,
-        ));
+        // A slot this level has no triangles in (a face a coarser level lost) gets no
+        // primitive: glTF accessors hold at least one element.
+        indices.push((!flat.is_empty()).then(|| {
+            buf.accessor(
+                bytes,
+                ELEMENT_ARRAY_BUFFER,
+                kind,
+                flat.len(),
+                "SCALAR",
+                None,
+            )
+        }));
     }
     Accessors {
         position,
