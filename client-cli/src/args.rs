@@ -1,6 +1,7 @@
 //! Command-line arguments as parsed (clap), and their checked meaning for the engine.
 
-use cadmesh_engine::engine::Limits;
+use cadmesh_engine::engine::{ExportOptions, Limits};
+use cadmesh_engine::hidden::{HiddenMode, HiddenOptions};
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::names::Codepage;
@@ -144,6 +145,8 @@ pub struct SubmitArgs {
     pub mesh: MeshArgs,
     #[command(flatten)]
     pub uv: UvArgs,
+    #[command(flatten)]
+    pub export: ExportArgs,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -282,7 +285,7 @@ pub struct ConvertArgs {
     #[command(flatten)]
     pub uv: UvArgs,
     #[command(flatten)]
-    pub lods: LodArgs,
+    pub export: ExportArgs,
     /// Fail when any part cannot be tessellated (default: skip it with a warning).
     #[arg(long)]
     pub strict: bool,
@@ -444,9 +447,9 @@ pub struct ImportArgs {
     pub codepage: Option<String>,
 }
 
-/// Levels of detail.
+/// What an export makes beyond LOD0: levels of detail, hidden-geometry removal.
 #[derive(Debug, Args, Clone, Default)]
-pub struct LodArgs {
+pub struct ExportArgs {
     /// Levels of detail to write, LOD0 included (2 to 8): each further level is meshed again
     /// from the B-rep at twice the chord of the one before, with LOD0's UVs [default: 1].
     #[arg(long, value_name = "N")]
@@ -459,11 +462,64 @@ pub struct LodArgs {
         allow_negative_numbers = true
     )]
     pub lod_factors: Vec<f64>,
+    /// Leave out what no view from outside the assembly reaches: `parts` (occurrences),
+    /// `faces` (those, and B-rep faces hidden in every occurrence of their part) or `off`.
+    #[arg(long, value_name = "WHAT", default_value = "off", value_parser = ["off", "parts", "faces"])]
+    pub remove_hidden: String,
+    /// With --remove-hidden: `remove` what is hidden, or `tag` it (kept, named in the report
+    /// and marked `cadmesh_hidden` in the file) for review.
+    #[arg(long, value_name = "ACTION", default_value = "remove", value_parser = ["remove", "tag"])]
+    pub hidden: String,
+    /// With --remove-hidden: view directions spread over the sphere (1 to 16384) [default: 128].
+    #[arg(long, value_name = "N")]
+    pub hidden_directions: Option<u32>,
+    /// With --remove-hidden: rays across the assembly per direction (2 to 4096); a gap of
+    /// 2/N of the assembly's diagonal is always crossed [default: 256].
+    #[arg(long, value_name = "N")]
+    pub hidden_rays: Option<u32>,
 }
 
-impl LodArgs {
+impl ExportArgs {
+    /// The export options asked for.
+    pub fn options(&self) -> Result<ExportOptions, BadArgument> {
+        Ok(ExportOptions {
+            lods: self.chain()?,
+            hidden: self.hidden()?,
+        })
+    }
+
+    fn hidden(&self) -> Result<HiddenOptions, BadArgument> {
+        let mode = match self.remove_hidden.as_str() {
+            "parts" => HiddenMode::Parts,
+            "faces" => HiddenMode::Faces,
+            _ => HiddenMode::Off,
+        };
+        let defaults = HiddenOptions::default();
+        let options = HiddenOptions {
+            mode,
+            tag_only: self.hidden == "tag",
+            directions: self.hidden_directions.unwrap_or(defaults.directions),
+            rays_across: self.hidden_rays.unwrap_or(defaults.rays_across),
+        };
+        if mode == HiddenMode::Off
+            && (options.tag_only || self.hidden_directions.is_some() || self.hidden_rays.is_some())
+        {
+            return Err(BadArgument(
+                "--hidden, --hidden-directions and --hidden-rays go with --remove-hidden parts|faces"
+                    .to_owned(),
+            ));
+        }
+        options.validate().map_err(|e| {
+            BadArgument(
+                e.replace("hidden directions", "--hidden-directions")
+                    .replace("hidden rays across", "--hidden-rays"),
+            )
+        })?;
+        Ok(options)
+    }
+
     /// The chain asked for; `None` for one level.
-    pub fn chain(&self) -> Result<Option<LodChain>, BadArgument> {
+    fn chain(&self) -> Result<Option<LodChain>, BadArgument> {
         let factors = &self.lod_factors;
         let bad = |e: cadmesh_engine::tessellation::ParamsError| {
             BadArgument(format!("--{}", flag_for(&e.to_string())))

@@ -6,9 +6,9 @@ use crate::client::{Client, PartChange};
 use crate::convert::{cannot_write, partial_path};
 use crate::failure::{Failure, EXIT_CONVERT, EXIT_INTERRUPTED, EXIT_USAGE};
 use crate::ui::Ui;
+use cadmesh_engine::engine::ExportOptions;
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
-use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::source::file_stem;
@@ -96,7 +96,7 @@ fn convert_one(
     job: &Planned,
     options: &ImportOptions,
     change: &PartChange,
-    lods: Option<&LodChain>,
+    export: &ExportOptions,
     strict: bool,
     progress: &Progress,
 ) -> Result<Converted, Failure> {
@@ -121,7 +121,7 @@ fn convert_one(
             ));
         }
         for ((format, output), (_, file)) in job.outputs.iter().zip(partials.iter_mut()) {
-            c.export(scene, *format, lods, file, progress)?;
+            c.export(scene, *format, export, file, progress)?;
             file.sync_all().map_err(|e| cannot_write(output, e))?;
         }
         for ((_, output), (partial, _)) in job.outputs.iter().zip(&partials) {
@@ -151,7 +151,7 @@ pub fn run(
 ) -> Result<(), Failure> {
     let formats = formats(&args.format)?;
     let options = args.import.options()?;
-    let lods = args.lods.chain()?;
+    let export = args.export.options()?;
     let change = PartChange {
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
         uv: Some(args.uv.change()),
@@ -181,7 +181,7 @@ pub fn run(
             job,
             &options,
             &change,
-            lods.as_ref(),
+            &export,
             args.strict,
             &root.child(None),
         );

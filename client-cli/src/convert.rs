@@ -6,6 +6,7 @@ use crate::client::{Client, PartChange};
 use crate::failure::{Failure, EXIT_CONVERT, EXIT_OUTPUT, EXIT_USAGE};
 use crate::ui::Ui;
 use cadmesh_engine::export::Format;
+use cadmesh_engine::hidden::{HiddenMode, HiddenReport};
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::select::Selector;
 use std::fs::File;
@@ -98,7 +99,7 @@ pub fn run(
     let input = &args.inputs[0];
     let format = output_format(args)?;
     let options = args.import.options()?;
-    let lods = args.lods.chain()?;
+    let export = args.export.options()?;
     let change = PartChange {
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
         // UVs are on unless this command says --no-uv (an earlier --no-uv does not stick);
@@ -130,7 +131,8 @@ pub fn run(
         report_failures(ui, &meshed.failures, args.strict)?;
 
         let started = Instant::now();
-        let lod_triangles = c.export(scene, format, lods.as_ref(), &mut file, root)?;
+        let exported = c.export(scene, format, &export, &mut file, root)?;
+        let lod_triangles = &exported.lod_triangles;
         file.sync_all().map_err(|e| cannot_write(&args.output, e))?;
         let export_time = started.elapsed();
 
@@ -166,10 +168,14 @@ pub fn run(
                 "export": {
                     "seconds": export_time.as_secs_f64(),
                     "lod_triangles": lod_triangles,
+                    "hidden": exported.hidden.as_ref().map(hidden_json),
                     "peak_rss_bytes": peak_rss_bytes(),
                 },
             });
             println!("{summary}");
+        }
+        if let Some(h) = &exported.hidden {
+            ui.note(&hidden_summary(h));
         }
         if !lod_triangles.is_empty() {
             let per_level: Vec<String> = lod_triangles.iter().map(u64::to_string).collect();
@@ -192,6 +198,65 @@ pub fn run(
         ));
         Ok(())
     })
+}
+
+/// Hidden-geometry removal's report in the `--json` report.
+fn hidden_json(h: &HiddenReport) -> serde_json::Value {
+    serde_json::json!({
+        "mode": match h.mode {
+            HiddenMode::Off => "off",
+            HiddenMode::Parts => "parts",
+            HiddenMode::Faces => "faces",
+        },
+        "tagged_only": h.tag_only,
+        "occurrences_before": h.occurrences_before,
+        "hidden_occurrences": h.occurrences,
+        "hidden_faces": h.faces,
+        "triangles_before": h.triangles_before,
+        "triangles_after": h.triangles_after,
+        "rays": h.rays,
+        "seconds": h.elapsed.as_secs_f64(),
+    })
+}
+
+/// One line for the terminal: what was hidden, and the first few names.
+fn hidden_summary(h: &HiddenReport) -> String {
+    const SHOWN: usize = 5;
+    let mut names: Vec<&str> = h
+        .occurrences
+        .iter()
+        .take(SHOWN)
+        .map(String::as_str)
+        .collect();
+    if h.occurrences.len() > SHOWN {
+        names.push("…");
+    }
+    format!(
+        "hidden geometry: {} of {} occurrence(s){}{} {} ({} rays, {:.2} s){}",
+        h.occurrences.len(),
+        h.occurrences_before,
+        if h.mode == HiddenMode::Faces {
+            format!(" and {} face(s)", h.faces)
+        } else {
+            String::new()
+        },
+        if h.tag_only { "," } else { ";" },
+        if h.tag_only {
+            "tagged cadmesh_hidden, kept".to_owned()
+        } else {
+            format!(
+                "triangles drawn {} -> {}",
+                h.triangles_before, h.triangles_after
+            )
+        },
+        h.rays,
+        h.elapsed.as_secs_f64(),
+        if names.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", names.join(", "))
+        },
+    )
 }
 
 /// The UV step's profile in the `--json` report (summed over the parts meshed; times are CPU

@@ -85,6 +85,7 @@ pub fn submit(c: &mut dyn Client, a: &SubmitArgs, root: &Progress) -> Result<(),
         formats: crate::batch::formats(&a.format)?,
         params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
         uv: a.uv.change(),
+        export: a.export.options()?,
     };
     print_jobs(&queue.submit(&request)?, a.json);
     Ok(())

@@ -43,6 +43,8 @@ def main(path):
             "parent": None if parent is None or parent.is_root else parent.name,
             "mesh": mesh.name if mesh is not None else None,
             "materials": [m.name for m in hold(list(n.materials))],
+            # hidden-geometry removal's tag (a user property), false when absent
+            "cadmesh_hidden": bool(hold(n.props).find_bool("cadmesh_hidden", False)),
         })
     materials = []
     for m in hold(list(scene.materials)):

@@ -232,6 +232,24 @@ fn script(name: &str) -> PathBuf {
     crate::workspace().join("tests/readers").join(name)
 }
 
+/// The JSON chunk of a .glb, as written.
+pub fn glb_json(file: &Path) -> Value {
+    let bytes = std::fs::read(file).expect("read the .glb");
+    let len = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes")) as usize;
+    serde_json::from_slice(&bytes[20..20 + len]).expect("the JSON chunk parses")
+}
+
+/// trimesh's depth images of two .glb files from 26 directions, compared (see
+/// `tests/readers/visible_depth.py`); None when not installed.
+pub fn visible_depth(test: &str, before: &Path, after: &Path) -> Option<Value> {
+    let Some(py) = python() else {
+        return missing_tool(test, "trimesh (Python venv)");
+    };
+    let mut cmd = Command::new(py);
+    cmd.arg(script("visible_depth.py")).arg(before).arg(after);
+    Some(run_json(cmd, "visible_depth"))
+}
+
 /// ufbx's reading of an FBX file (see `tests/readers/check_fbx.py`); None when not installed.
 pub fn ufbx(test: &str, file: &Path) -> Option<Value> {
     let Some(py) = python() else {

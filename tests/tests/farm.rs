@@ -412,6 +412,78 @@ async fn a_running_job_stops_when_cancelled() {
     drop(b);
 }
 
+/// A job asks for levels of detail and hidden-geometry removal; the node's outputs have both,
+/// and its output names differ from a plain job's on the same file.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_job_with_levels_and_hidden_removal_writes_both() {
+    let (_dir, root, nats, out) = cluster();
+    let inputs = stage(&root, &[fixture("enclosures.step")]);
+    let front = api(&root, &nats);
+    let _node = node(&root, "A", &nats, "1");
+    let mut c = front.client().await;
+    let plain = submit(&mut c, &inputs, &out, None).await.unwrap();
+    let asked = c
+        .submit_job(pb::SubmitJobRequest {
+            inputs: inputs.clone(),
+            out_dir: out.display().to_string(),
+            formats: vec![pb::Format::Glb as i32],
+            lods: 2,
+            hidden: Some(pb::HiddenOptions {
+                mode: pb::HiddenMode::Parts as i32,
+                ..Default::default()
+            }),
+            ..Default::default()
+        })
+        .await
+        .expect("SubmitJob")
+        .into_inner()
+        .jobs;
+    let plain = wait_for(&mut c, &plain[0].job_id, Duration::from_secs(120), finished).await;
+    let asked = wait_for(&mut c, &asked[0].job_id, Duration::from_secs(120), finished).await;
+    assert!(done(&plain) && done(&asked), "{plain:?} {asked:?}");
+    let glb = |j: &pb::Job| {
+        j.outputs
+            .iter()
+            .find(|o| o.ends_with(".glb"))
+            .unwrap()
+            .clone()
+    };
+    assert_ne!(glb(&plain), glb(&asked));
+    let json = readers::glb_json(Path::new(&glb(&asked)));
+    assert_eq!(json["extensionsUsed"], serde_json::json!(["MSFT_lod"]));
+    let names: Vec<&str> = json["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|n| n["name"].as_str())
+        .collect();
+    assert!(
+        !names.iter().any(|n| n.contains("Hidden block")),
+        "{names:?}"
+    );
+    assert!(
+        names.iter().any(|n| n.contains("Block behind window")),
+        "{names:?}"
+    );
+    // A bad option is refused at submission, naming the field.
+    let bad = c
+        .submit_job(pb::SubmitJobRequest {
+            inputs,
+            out_dir: out.display().to_string(),
+            formats: vec![pb::Format::Glb as i32],
+            hidden: Some(pb::HiddenOptions {
+                mode: pb::HiddenMode::Parts as i32,
+                rays_across: 1,
+                ..Default::default()
+            }),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(bad.code(), Code::InvalidArgument, "{bad:?}");
+    assert!(bad.message().contains("hidden"), "{bad:?}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_node_takes_the_scene_another_node_imported() {
     let (_dir, root, nats, out) = cluster();

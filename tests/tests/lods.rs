@@ -2,17 +2,11 @@
 //! level, with LOD0's UVs; written as glTF `MSFT_lod` and FBX `LodGroup`, read back by the
 //! Khronos validator, the `gltf` crate and ufbx.
 
-use cadmesh_tests::{convert, fixture, path, readers, run, stderr};
+use cadmesh_tests::readers::{self, glb_json};
+use cadmesh_tests::{convert, fixture, path, run, stderr};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::Path;
-
-/// The JSON chunk of a .glb.
-fn glb_json(file: &Path) -> Value {
-    let bytes = std::fs::read(file).expect("read the .glb");
-    let len = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes")) as usize;
-    serde_json::from_slice(&bytes[20..20 + len]).expect("the JSON chunk parses")
-}
 
 /// One glTF mesh's triangles: positions (metres), the first UV set, corner indices.
 struct Level {
@@ -175,7 +169,7 @@ fn glb_levels_are_coarser_closed_and_keep_lod0_s_uvs() {
     );
 
     if let Some(report) = readers::gltf_validator("glb_levels", &out) {
-        assert_eq!(report["issues"]["numErrors"], 0, "{report}");
+        assert_eq!(report["errors"], 0, "{report}");
     }
 }
 

@@ -1,12 +1,11 @@
 //! The engine in this process: the cache in `--data-dir`, OCCT in-process or in worker
 //! processes (`--isolate`).
 
-use super::{Client, OnPart, PartChange, Tessellated};
+use super::{Client, Exported, OnPart, PartChange, Tessellated};
 use crate::failure::{Failure, EXIT_OUTPUT};
-use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
+use cadmesh_engine::engine::{ChartEdit, ExportOptions, Imported, MeshCheck};
 use cadmesh_engine::export::{ExportError, Format};
 use cadmesh_engine::import::ImportOptions;
-use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::{Scene, SceneId};
 use cadmesh_engine::select::Selector;
@@ -149,20 +148,30 @@ impl Client for Embedded {
         &mut self,
         scene: &Scene,
         format: Format,
-        lods: Option<&LodChain>,
+        options: &ExportOptions,
         out: &mut std::fs::File,
         progress: &Progress,
-    ) -> Result<Vec<u64>, Failure> {
+    ) -> Result<Exported, Failure> {
         let scene = self.fresh(scene)?;
         let mut buffered = std::io::BufWriter::new(out);
         let written = self
             .engine
-            .export_scene(&scene, format, lods, &mut buffered, progress, &|_, _, _| {})
+            .export_scene(
+                &scene,
+                format,
+                options,
+                &mut buffered,
+                progress,
+                &|_, _, _| {},
+            )
             .and_then(|report| {
                 buffered
                     .flush()
                     .map_err(|e| Error::Export(ExportError::Io(e)))?;
-                Ok(report.lod_triangles)
+                Ok(Exported {
+                    lod_triangles: report.lod_triangles,
+                    hidden: report.hidden,
+                })
             });
         match written {
             // Writing here is writing the command's output file.

@@ -15,10 +15,10 @@ pub use embedded::Embedded;
 pub use remote::Remote;
 
 use crate::failure::Failure;
-use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
+use cadmesh_engine::engine::{ChartEdit, ExportOptions, Imported, MeshCheck};
 use cadmesh_engine::export::Format;
+use cadmesh_engine::hidden::HiddenReport;
 use cadmesh_engine::import::ImportOptions;
-use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
@@ -139,6 +139,17 @@ pub struct JobRequest {
     pub formats: Vec<Format>,
     pub params: Option<TessellationParams>,
     pub uv: UvChange,
+    /// Levels of detail, hidden-geometry removal.
+    pub export: ExportOptions,
+}
+
+/// What an export did beyond writing the file.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Exported {
+    /// With levels of detail: triangles per level, LOD0 first, each part once.
+    pub lod_triangles: Vec<u64>,
+    /// With hidden-geometry removal: what it found.
+    pub hidden: Option<HiddenReport>,
 }
 
 /// The farm's queue, which only a daemon started with --nats has.
@@ -210,17 +221,16 @@ pub trait Client {
     /// Counts for the parts `selector` picks, at their current settings, without meshing.
     fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure>;
 
-    /// Writes `scene` as `format` to `out`, each part at its own settings, with the levels of
-    /// detail of `lods` after LOD0. Answers the triangles per level (LOD0 first, each part
-    /// once) when there are levels.
+    /// Writes `scene` as `format` to `out`, each part at its own settings, with what
+    /// `options` ask for beyond LOD0 (levels of detail, hidden-geometry removal).
     fn export(
         &mut self,
         scene: &Scene,
         format: Format,
-        lods: Option<&LodChain>,
+        options: &ExportOptions,
         out: &mut std::fs::File,
         progress: &Progress,
-    ) -> Result<Vec<u64>, Failure>;
+    ) -> Result<Exported, Failure>;
 
     /// Prototype `part`'s mesh at its current settings.
     fn mesh(&mut self, scene: &Scene, part: usize, progress: &Progress) -> Result<Mesh, Failure>;

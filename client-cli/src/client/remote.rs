@@ -1,14 +1,13 @@
 //! A `cadmeshd` over gRPC (plain or TLS, with an optional bearer token). Every answer is
 //! translated into engine types here, once.
 
-use super::{Client, OnPart, PartChange, Tessellated};
+use super::{Client, Exported, OnPart, PartChange, Tessellated};
 use crate::failure::{
     status_failure, Failure, EXIT_INTERRUPTED, EXIT_OUTPUT, EXIT_SERVER, EXIT_USAGE,
 };
-use cadmesh_engine::engine::{ChartEdit, Imported, MeshCheck};
+use cadmesh_engine::engine::{ChartEdit, ExportOptions, Imported, MeshCheck};
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
-use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
@@ -436,11 +435,11 @@ impl Client for Remote {
         &mut self,
         scene: &Scene,
         format: Format,
-        lods: Option<&LodChain>,
+        options: &ExportOptions,
         out: &mut std::fs::File,
         progress: &Progress,
-    ) -> Result<Vec<u64>, Failure> {
-        let (lods, lod_factors) = convert::lod_chain_to_pb(lods);
+    ) -> Result<Exported, Failure> {
+        let (lods, lod_factors) = convert::lod_chain_to_pb(options.lods.as_ref());
         let message = pb::ExportRequest {
             scene_id: scene.id.0.clone(),
             format: match format {
@@ -449,6 +448,7 @@ impl Client for Remote {
             } as i32,
             lods,
             lod_factors,
+            hidden: convert::hidden_to_pb(&options.hidden),
         };
         let (header, bytes) = self.run_patiently(progress, || {
             let request = self.request(message.clone());
@@ -467,7 +467,13 @@ impl Client for Remote {
         }
         out.write_all(&bytes)
             .map_err(|e| Failure::new(EXIT_OUTPUT, format!("cannot write the output: {e}")))?;
-        Ok(header.lod_triangles)
+        Ok(Exported {
+            hidden: header
+                .hidden
+                .as_ref()
+                .map(|h| convert::hidden_report_from_pb(h, options.hidden.mode)),
+            lod_triangles: header.lod_triangles,
+        })
     }
 
     fn mesh(&mut self, scene: &Scene, part: usize, progress: &Progress) -> Result<Mesh, Failure> {
@@ -742,6 +748,7 @@ impl super::JobQueue for Remote {
                 .display()
                 .to_string()
         };
+        let (lods, lod_factors) = convert::lod_chain_to_pb(r.export.lods.as_ref());
         let request = self.request(pb::SubmitJobRequest {
             inputs: r.inputs.iter().map(|p| absolute(p)).collect(),
             uploaded: r.uploaded.clone(),
@@ -757,6 +764,9 @@ impl super::JobQueue for Remote {
                 .collect(),
             params: r.params.as_ref().map(convert::params_to_pb),
             uv: Some(convert::uv_change_to_pb(&r.uv)),
+            lods,
+            lod_factors,
+            hidden: convert::hidden_to_pb(&r.export.hidden),
         });
         let mut client = self.client.clone();
         let jobs = self.run(&Progress::silent(), async move {

@@ -19,6 +19,7 @@ import { fetchMesh } from "../api/mesh.js";
 import { hasPendingUpload, importPath, uploadFile } from "../api/upload.js";
 import {
   Format,
+  HiddenMode,
   SelectorSchema,
   TessellationParamsSchema,
   UvOptionsSchema,
@@ -553,9 +554,13 @@ export class Editor {
     const parts: Uint8Array[] = [];
     let name = "scene";
     const lods = Number((byId("export-lods") as HTMLSelectElement).value);
+    const hiddenChoice = (byId("export-hidden") as HTMLSelectElement).value;
+    const mode = { parts: HiddenMode.PARTS, faces: HiddenMode.FACES }[hiddenChoice];
+    const hidden = mode === undefined ? undefined : { mode };
+    let left = "";
     await this.guarded("Export", async () => {
       for await (const c of this.api.export(
-        { sceneId: scene.sceneId, format, lods },
+        { sceneId: scene.sceneId, format, lods, hidden },
         { signal: abort.signal },
       )) {
         if (c.body.case === "progress") {
@@ -564,8 +569,11 @@ export class Editor {
             `Exporting: ${p.done} of ${p.total} parts`,
             p.done / Math.max(p.total, 1),
           );
-        } else if (c.body.case === "header") name = c.body.value.fileName;
-        else if (c.body.case === "data") parts.push(c.body.value);
+        } else if (c.body.case === "header") {
+          name = c.body.value.fileName;
+          const h = c.body.value.hidden;
+          if (h) left = ` ${h.occurrences.length} hidden part(s) and ${h.faces} face(s) left out.`;
+        } else if (c.body.case === "data") parts.push(c.body.value);
       }
       const url = URL.createObjectURL(new Blob(parts as BlobPart[]));
       const a = el("a", { href: url, download: name });
@@ -573,7 +581,7 @@ export class Editor {
       a.click();
       a.remove();
       setTimeout(() => URL.revokeObjectURL(url), 60_000);
-      toast(`Exported ${name}.`);
+      toast(`Exported ${name}.${left}`);
     });
     this.progress.done();
   }

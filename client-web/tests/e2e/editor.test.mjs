@@ -487,6 +487,33 @@ test("with 3 LODs picked, the .glb holds MSFT_lod levels and equals the CLI's --
   assert.ok(bytes.equals(readFileSync(cliOut)), "the page downloads exactly what the CLI writes");
 });
 
+test("with hidden parts dropped, the .glb equals the CLI's --remove-hidden parts", async () => {
+  await page.selectOption("#export-hidden", "parts");
+  await shot(page, "export-hidden");
+  const [download] = await Promise.all([page.waitForEvent("download"), page.click("#export-glb")]);
+  const path = join(tempDir("glb-hidden").dir, download.suggestedFilename());
+  await download.saveAs(path);
+  await page.selectOption("#export-hidden", "off");
+  const bytes = readFileSync(path);
+  const validator = await import(join(process.env.CADMESH_GLTF_VALIDATOR ?? "", "index.js"));
+  const report = await validator.validateBytes(new Uint8Array(bytes));
+  assert.equal(report.issues.numErrors, 0, JSON.stringify(report.issues.messages.slice(0, 5)));
+  const cliOut = join(tempDir("glb-hidden-cli").dir, "cli.glb");
+  await cli(daemon.url, [
+    "convert",
+    haveShared ? as1 : bracket,
+    "-o",
+    cliOut,
+    "--remove-hidden",
+    "parts",
+  ]);
+  assert.ok(bytes.equals(readFileSync(cliOut)), "the page downloads exactly what the CLI writes");
+  // The toast says what went.
+  await page.waitForFunction(() =>
+    [...document.querySelectorAll("#toasts > *")].some((t) => /hidden part/.test(t.textContent)),
+  );
+});
+
 test("a second browser sees the first one's change without reloading", async () => {
   const p = await probe(page);
   const other = await browser.newContext({ viewport: { width: 1000, height: 700 } });

@@ -82,8 +82,19 @@ pub struct TessellationReport {
     pub uv: cadmesh_geometry::uv::UnwrapProfile,
     /// With levels of detail: triangles per level, LOD0 first, each prototype once.
     pub lod_triangles: Vec<u64>,
+    /// With hidden-geometry removal: what it found.
+    pub hidden: Option<crate::hidden::HiddenReport>,
     /// Wall time.
     pub elapsed: Duration,
+}
+
+/// What an export makes beyond each part's LOD0.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExportOptions {
+    /// Levels of detail after LOD0.
+    pub lods: Option<LodChain>,
+    /// Hidden-geometry removal.
+    pub hidden: crate::hidden::HiddenOptions,
 }
 
 /// The engine: a kernel plus the cache.
@@ -353,28 +364,75 @@ impl Engine {
     }
 
     /// Writes `scene` as `format` to `out`, meshing (or taking from the cache) every part at
-    /// its own settings first, and with `lods` the levels of that chain after LOD0;
-    /// `on_part(done, total, part)` as parts are ready (level after level).
+    /// its own settings first; then, as `options` ask, hidden geometry found and removed (or
+    /// tagged) and the levels of detail after LOD0 made. `on_part(done, total, part)` as parts
+    /// are ready (level after level).
     pub fn export_scene(
         &self,
         scene: &Scene,
         format: Format,
-        lods: Option<&LodChain>,
+        options: &ExportOptions,
         out: &mut (impl Write + Seek),
         progress: &Progress,
         on_part: &(dyn Fn(usize, usize, usize) + Sync),
     ) -> Result<TessellationReport> {
-        let (meshes, mut report) = self.meshes(scene, progress, on_part)?;
-        let levels = match lods.filter(|c| c.is_chain()) {
+        options.hidden.validate().map_err(Error::InvalidOption)?;
+        let (mut meshes, mut report) = self.meshes(scene, progress, on_part)?;
+        let hidden = if options.hidden.is_on() {
+            let _span =
+                info_span!("hidden", scene = %scene.id, mode = ?options.hidden.mode).entered();
+            progress.report("hidden", 0.0);
+            let stop = || progress.should_stop();
+            let threads = self.scheduler.slots();
+            let found = crate::hidden::find(scene, &meshes, &options.hidden, threads, &stop)
+                .ok_or(Error::Cancelled)?;
+            let r = &found.report;
+            info!(
+                hidden = r.occurrences.len(),
+                of = r.occurrences_before,
+                faces = r.faces,
+                rays = r.rays,
+                elapsed_ms = r.elapsed.as_millis() as u64,
+                "hidden geometry"
+            );
+            report.hidden = Some(found.report.clone());
+            Some(found)
+        } else {
+            None
+        };
+        let removing = hidden.as_ref().filter(|h| !h.report.tag_only);
+        let pruned = removing.map(|h| crate::hidden::prune(scene, &meshes, h));
+        let scene = match pruned {
+            Some((pruned, kept)) => {
+                meshes = kept;
+                std::borrow::Cow::Owned(pruned)
+            }
+            None => std::borrow::Cow::Borrowed(scene),
+        };
+        let mut levels = match options.lods.as_ref().filter(|c| c.is_chain()) {
             Some(chain) => {
-                let levels = self.lods(scene, &meshes, chain, progress, on_part)?;
+                let levels = self.lods(&scene, &meshes, chain, progress, on_part)?;
                 report.warnings.extend(levels.failures.iter().cloned());
-                report.lod_triangles = levels.triangles.clone();
                 Some(levels)
             }
             None => None,
         };
-        self.export(scene, &meshes, levels.as_ref(), format, out)?;
+        // Faces go after the levels are made: each level's UVs come from a whole LOD0.
+        if let Some(h) = removing {
+            crate::hidden::drop_faces(&mut meshes, h);
+            for level in levels.iter_mut().flat_map(|l| l.levels.iter_mut()) {
+                crate::hidden::drop_faces(level, h);
+            }
+        }
+        if let Some(l) = &mut levels {
+            l.recount(&meshes);
+            report.lod_triangles = l.triangles.clone();
+        }
+        let tags = hidden
+            .as_ref()
+            .filter(|h| h.report.tag_only)
+            .map(|h| h.nodes.as_slice());
+        self.export(&scene, &meshes, levels.as_ref(), tags, format, out)?;
         Ok(report)
     }
 
@@ -835,19 +893,22 @@ impl Engine {
         scene: &Scene,
         meshes: &[Option<Arc<Mesh>>],
         lods: Option<&Lods>,
+        hidden_tags: Option<&[bool]>,
         format: Format,
         out: &mut (impl Write + Seek),
     ) -> Result<()> {
         let _span = info_span!("export", scene = %scene.id, ?format).entered();
+        let meters_per_unit = match format {
+            Format::Glb => 1.0,
+            Format::Fbx => 0.01,
+        };
+        let mut resolved = ExportScene::new(scene, meshes, lods, meters_per_unit);
+        if let Some(tags) = hidden_tags {
+            resolved.tag_hidden(tags);
+        }
         match format {
-            Format::Glb => {
-                let resolved = ExportScene::new(scene, meshes, lods, 1.0);
-                export::gltf::write_glb(&resolved, out)?;
-            }
-            Format::Fbx => {
-                let resolved = ExportScene::new(scene, meshes, lods, 0.01);
-                export::fbx::write_fbx(&resolved, out)?;
-            }
+            Format::Glb => export::gltf::write_glb(&resolved, out)?,
+            Format::Fbx => export::fbx::write_fbx(&resolved, out)?,
         }
         Ok(())
     }

@@ -118,6 +118,9 @@ pub enum Error {
     /// Writing the output failed.
     #[error(transparent)]
     Export(#[from] ExportError),
+    /// An export option out of range (the message names it).
+    #[error("{0}")]
+    InvalidOption(String),
     /// The caller cancelled.
     #[error("cancelled")]
     Cancelled,
@@ -200,7 +203,9 @@ impl Error {
                 KernelError::TimedOut => ErrorKind::TooSlow,
                 KernelError::OutOfMemory { .. } => ErrorKind::Exhausted,
             },
-            Error::Params(_) | Error::UvOptions(_) => ErrorKind::BadArgument,
+            Error::Params(_) | Error::UvOptions(_) | Error::InvalidOption(_) => {
+                ErrorKind::BadArgument
+            }
             Error::UnknownChart { .. } | Error::UnknownScene(_) | Error::UnknownPart { .. } => {
                 ErrorKind::NotFound
             }

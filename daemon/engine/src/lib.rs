@@ -22,6 +22,7 @@
 pub mod engine;
 pub mod error;
 pub mod export;
+pub mod hidden;
 pub mod import;
 pub mod kernel;
 pub mod lod;

@@ -5,7 +5,8 @@
 //! - [`weld`]: per-face triangulations → one crack-free [`mesh::Mesh`] with crease-aware normals;
 //! - [`uv`]: texture coordinates from the B-rep's faces — charts, conformal flattening, packing —
 //!   and [`uv::metrics`], their quality measured as the literature and xatlas measure it;
-//! - [`mesh`]: the part mesh type and its topology checks.
+//! - [`mesh`]: the part mesh type and its topology checks;
+//! - [`visibility`]: which occurrences and faces of an assembly rays from outside meet.
 //!
 //! ```
 //! use cadmesh_geometry::mesh::Mesh;
@@ -18,7 +19,8 @@
 //! **Boundary**: no I/O, no store, no RPC, no FFI, no thread pool: every function takes its
 //! inputs as values or slices and returns values; callers choose where and how in parallel it
 //! runs. The crate graph enforces it (`tests/tests/crate_graph.rs`): this crate depends only on
-//! small math crates (`glam`'s vectors, `petgraph`'s union-find) and `thiserror`.
+//! small math crates (`glam`'s vectors, `petgraph`'s union-find, `bvh`'s bounding volume
+//! hierarchy over `nalgebra` points) and `thiserror`.
 //! **Units**: lengths in model units (whatever the kernel produced; the scene knows the metres
 //! per unit), right-handed, triangles counter-clockwise seen from outside.
 #![deny(missing_docs)]
@@ -26,4 +28,5 @@
 pub mod mesh;
 pub mod raw;
 pub mod uv;
+pub mod visibility;
 pub mod weld;

@@ -132,6 +132,56 @@ impl Mesh {
         }
         check
     }
+
+    /// The mesh without the triangles of the B-rep faces `drop` marks (`drop[f]`; faces past
+    /// its end are kept), its vertices and points renumbered so none is left unused. Charts,
+    /// UVs and the face numbering stay as they were: what remains maps onto the same texture.
+    pub fn without_faces(&self, drop: &[bool]) -> Mesh {
+        let dropped = |f: u32| drop.get(f as usize).copied().unwrap_or(false);
+        let mut vertex_map = vec![u32::MAX; self.vertex_points.len()];
+        let mut point_map = vec![u32::MAX; self.points.len()];
+        let mut out = Mesh {
+            uvs: self.uvs.as_ref().map(|_| Vec::new()),
+            lightmap_uvs: self.lightmap_uvs.as_ref().map(|_| Vec::new()),
+            triangle_charts: self.triangle_charts.as_ref().map(|_| Vec::new()),
+            uv_resolution: self.uv_resolution,
+            face_count: self.face_count,
+            failed_faces: self.failed_faces,
+            faces_over_tolerance: self.faces_over_tolerance,
+            ..Mesh::default()
+        };
+        for (t, (tri, &face)) in self.triangles.iter().zip(&self.triangle_faces).enumerate() {
+            if dropped(face) {
+                continue;
+            }
+            let corners = tri.map(|v| {
+                let v = v as usize;
+                if vertex_map[v] == u32::MAX {
+                    let p = self.vertex_points[v] as usize;
+                    if point_map[p] == u32::MAX {
+                        point_map[p] = out.points.len() as u32;
+                        out.points.push(self.points[p]);
+                    }
+                    vertex_map[v] = out.vertex_points.len() as u32;
+                    out.vertex_points.push(point_map[p]);
+                    out.normals.push(self.normals[v]);
+                    if let (Some(to), Some(from)) = (&mut out.uvs, &self.uvs) {
+                        to.push(from[v]);
+                    }
+                    if let (Some(to), Some(from)) = (&mut out.lightmap_uvs, &self.lightmap_uvs) {
+                        to.push(from[v]);
+                    }
+                }
+                vertex_map[v]
+            });
+            out.triangles.push(corners);
+            out.triangle_faces.push(face);
+            if let (Some(to), Some(from)) = (&mut out.triangle_charts, &self.triangle_charts) {
+                to.push(from[t]);
+            }
+        }
+        out
+    }
 }
 
 impl Mesh {
@@ -162,6 +212,37 @@ mod tests {
     use super::Mesh;
     fn tetrahedron() -> Mesh {
         Mesh::unit_tetrahedron()
+    }
+
+    #[test]
+    fn dropping_faces_keeps_the_rest_and_no_unused_vertex() {
+        let mut m = tetrahedron();
+        m.uvs = Some(
+            (0..m.vertex_points.len())
+                .map(|v| [v as f32, 0.0])
+                .collect(),
+        );
+        m.triangle_charts = Some((0..m.triangles.len() as u32).collect());
+        let kept = m.without_faces(&[true, false]);
+        assert_eq!(kept.triangles.len(), m.triangles.len() - 1);
+        assert_eq!(kept.triangle_faces, m.triangle_faces[1..]);
+        assert_eq!(kept.triangle_charts.as_deref(), Some(&[1, 2, 3][..]));
+        assert_eq!(kept.face_count, m.face_count);
+        for (t, tri) in kept.triangles.iter().enumerate() {
+            let before = m.triangles[t + 1];
+            for k in 0..3 {
+                let (v, w) = (tri[k] as usize, before[k] as usize);
+                assert_eq!(
+                    kept.points[kept.vertex_points[v] as usize],
+                    m.points[m.vertex_points[w] as usize]
+                );
+                assert_eq!(kept.uvs.as_ref().unwrap()[v], m.uvs.as_ref().unwrap()[w]);
+            }
+        }
+        let used: std::collections::HashSet<u32> =
+            kept.triangles.iter().flatten().copied().collect();
+        assert_eq!(used.len(), kept.vertex_points.len());
+        assert!(m.without_faces(&[true; 4]).triangles.is_empty());
     }
 
     #[test]

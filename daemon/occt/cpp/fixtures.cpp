@@ -89,7 +89,22 @@ TopoDS_Shape screw() {
   return fuse(head, shank);
 }
 
+// A closed 100 mm housing with 4 mm walls (a solid with an inner void shell); `opening`
+// "window" cuts a 20 x 20 mm window through the middle of its +x wall, "slot" a 60 x 6 mm slot
+// near the top of that wall, through which the floor is seen only looking steeply down.
+TopoDS_Shape housing(const std::string& opening) {
+  TopoDS_Shape s = cut(BRepPrimAPI_MakeBox(100.0, 100.0, 100.0).Shape(),
+                       BRepPrimAPI_MakeBox(gp_Pnt(4.0, 4.0, 4.0), 92.0, 92.0, 92.0).Shape());
+  if (opening == "window") s = cut(s, BRepPrimAPI_MakeBox(gp_Pnt(94.0, 40.0, 40.0), 10.0, 20.0, 20.0).Shape());
+  if (opening == "slot") s = cut(s, BRepPrimAPI_MakeBox(gp_Pnt(94.0, 20.0, 86.0), 10.0, 60.0, 6.0).Shape());
+  return s;
+}
+
 TopoDS_Shape make(const std::string& kind) {
+  if (kind == "housing") return housing("");
+  if (kind == "housing_window") return housing("window");
+  if (kind == "housing_slot") return housing("slot");
+  if (kind == "block") return BRepPrimAPI_MakeBox(30.0, 30.0, 16.0).Shape();
   if (kind == "plate") return plate();
   if (kind == "filleted_block") return filleted_block();
   if (kind == "cross_pin") return cross_pin();

@@ -107,6 +107,34 @@ pub fn write_all(dir: &Path) -> Result<Vec<PathBuf>, String> {
     )?;
     written.push(assembly);
 
+    // Hidden-geometry removal's cases: three closed housings side by side, each with a block
+    // inside; the first is sealed (its block cannot be seen), the second has a window in
+    // front of its block, the third only a slot high in its wall through which its block is
+    // seen looking steeply down.
+    let enclosures = dir.join("enclosures.step");
+    write(
+        &enclosures,
+        "Enclosure test rig",
+        &[],
+        vec![
+            part("housing", "Sealed housing", grey, NO_COLOR),
+            part("housing_window", "Housing with window", grey, NO_COLOR),
+            part("housing_slot", "Housing with slot", grey, NO_COLOR),
+            part("block", "Hidden block", orange, NO_COLOR),
+            part("block", "Block behind window", orange, NO_COLOR),
+            part("block", "Block below slot", orange, NO_COLOR),
+        ],
+        vec![
+            at(0, -1, [0.0, 0.0, 0.0], 0.0),
+            at(1, -1, [0.0, 150.0, 0.0], 0.0),
+            at(2, -1, [0.0, 300.0, 0.0], 0.0),
+            at(3, -1, [35.0, 35.0, 42.0], 0.0),
+            at(4, -1, [35.0, 185.0, 42.0], 0.0),
+            at(5, -1, [30.0, 320.0, 4.0], 0.0),
+        ],
+    )?;
+    written.push(enclosures);
+
     // The plate again, its name as raw CP1251 bytes as some CAD systems write them undeclared.
     let cp1251 = dir.join("cp1251_named_part.step");
     let ascii_name = "CP1251 PLACEHOLDER";

@@ -164,6 +164,7 @@ pub async fn fetch(
                 file_name,
                 size,
                 lod_triangles: Vec::new(),
+                hidden: None,
             })),
         };
         if tx.send(Ok(header)).await.is_err() {

@@ -67,6 +67,8 @@ pub fn plan(
             )));
         }
     }
+    convert::export_options_from_pb(r.lods, &r.lod_factors, r.hidden.as_ref())
+        .map_err(status::bad_field)?;
     if r.params.is_some() {
         let params = convert::params_from_pb(r.params.as_ref()).map_err(status::bad_field)?;
         params
@@ -106,6 +108,9 @@ pub fn plan(
         submitted_at: farm::now(),
         params: r.params,
         uv: r.uv,
+        lods: r.lods,
+        lod_factors: r.lod_factors.clone(),
+        hidden: r.hidden,
         ..Default::default()
     };
     let mut jobs = Vec::new();

@@ -926,7 +926,8 @@ impl pb::cadmesh_server::Cadmesh for Service {
             Ok(pb::Format::Glb) => (Format::Glb, "glb"),
             _ => return Err(status::invalid("format: choose FORMAT_FBX or FORMAT_GLB")),
         };
-        let lods = convert::lod_chain_from_pb(r.lods, &r.lod_factors).map_err(status::bad_field)?;
+        let options = convert::export_options_from_pb(r.lods, &r.lod_factors, r.hidden.as_ref())
+            .map_err(status::bad_field)?;
         let this = self.clone();
         let admitted = self.admit_bulk()?;
         Ok(Response::new(work::streaming(
@@ -942,7 +943,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     .export_scene(
                         &scene,
                         format,
-                        lods.as_ref(),
+                        &options,
                         &mut file,
                         progress,
                         &|done, total, part| out.parts(done, total, &scene.prototypes[part].id.0),
@@ -955,6 +956,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                         file_name: export_name(&scene, ext),
                         size: bytes.len() as u64,
                         lod_triangles: report.lod_triangles,
+                        hidden: report.hidden.as_ref().map(convert::hidden_report_to_pb),
                     })),
                 };
                 out.chunked(header, &bytes, |d| pb::FileChunk {

@@ -5,13 +5,16 @@
 
 pub mod check;
 pub mod codes;
+pub mod hidden;
 pub mod mesh_payload;
 
 pub use check::{check_from_pb, check_to_pb};
 pub use codes::{code_to_kind, kind_to_code};
+pub use hidden::{hidden_from_pb, hidden_report_from_pb, hidden_report_to_pb, hidden_to_pb};
 pub use mesh_payload::{mesh_from_payload, mesh_to_payload, PayloadError};
 
 use crate::v1 as pb;
+use cadmesh_engine::engine::ExportOptions;
 use cadmesh_engine::kernel::{ShapeSummary, SurfaceType};
 use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::scene::{
@@ -92,6 +95,19 @@ pub fn lod_chain_to_pb(chain: Option<&LodChain>) -> (u32, Vec<f64>) {
         Some(c) if c.is_chain() => (c.levels() as u32, c.factors().to_vec()),
         _ => (0, Vec::new()),
     }
+}
+
+/// What an export (or a farm job) asks for beyond LOD0: its levels and hidden-geometry
+/// removal. Out-of-range values are INVALID_ARGUMENT naming the field.
+pub fn export_options_from_pb(
+    lods: u32,
+    factors: &[f64],
+    hidden: Option<&pb::HiddenOptions>,
+) -> Result<ExportOptions, BadField> {
+    Ok(ExportOptions {
+        lods: lod_chain_from_pb(lods, factors)?,
+        hidden: hidden_from_pb(hidden)?,
+    })
 }
 
 /// The engine's selector; a missing one is INVALID_ARGUMENT.

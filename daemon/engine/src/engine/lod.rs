@@ -28,6 +28,26 @@ pub struct Lods {
     pub failures: Vec<String>,
 }
 
+impl Lods {
+    /// [`Lods::triangles`] again, for `lod0` and the levels as they are now (after hidden
+    /// faces left them).
+    pub fn recount(&mut self, lod0: &[Option<Arc<Mesh>>]) {
+        self.triangles = std::iter::once(lod0)
+            .chain(self.levels.iter().map(Vec::as_slice))
+            .map(triangles_in)
+            .collect();
+    }
+}
+
+/// Triangles over `meshes`, each once.
+fn triangles_in(meshes: &[Option<Arc<Mesh>>]) -> u64 {
+    meshes
+        .iter()
+        .flatten()
+        .map(|m| m.triangle_count() as u64)
+        .sum()
+}
+
 impl Engine {
     /// The levels of `chain` after LOD0 for every part of `scene` that has a LOD0 mesh in
     /// `lod0` (from [`Engine::meshes`]); from the cache or meshed now, in parallel.
@@ -44,17 +64,10 @@ impl Engine {
         let todo: Vec<usize> = (0..scene.prototypes.len())
             .filter(|&i| lod0.get(i).is_some_and(Option::is_some))
             .collect();
-        let count = |meshes: &[Option<Arc<Mesh>>]| -> u64 {
-            meshes
-                .iter()
-                .flatten()
-                .map(|m| m.triangle_count() as u64)
-                .sum()
-        };
         let mut lods = Lods {
             chain: chain.clone(),
             levels: Vec::new(),
-            triangles: vec![count(lod0)],
+            triangles: vec![triangles_in(lod0)],
             failures: Vec::new(),
         };
         for level in 1..chain.levels() {
@@ -89,7 +102,7 @@ impl Engine {
                     }
                 });
             }
-            lods.triangles.push(count(&meshes));
+            lods.triangles.push(triangles_in(&meshes));
             lods.levels.push(meshes);
         }
         info!(triangles = ?lods.triangles, failed = lods.failures.len(), "levels of detail");

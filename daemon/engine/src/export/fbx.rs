@@ -138,10 +138,17 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
         for (i, n) in scene.nodes.iter().enumerate() {
             if let (Some(out), Some(first)) = (lod_group(n), level_models[i]) {
                 lod_group_attribute(w, attribute_id(i), &n.name, &out.screen_coverage)?;
-                model(w, model_id(i), &n.name, false, &n.transform)?;
+                model(w, model_id(i), &n.name, false, n.hidden, &n.transform)?;
                 for k in 0..=out.lods.len() {
                     let name = format!("{}_LOD{k}", n.name);
-                    model(w, model_id(first + k), &name, true, &Transform::IDENTITY)?;
+                    model(
+                        w,
+                        model_id(first + k),
+                        &name,
+                        true,
+                        false,
+                        &Transform::IDENTITY,
+                    )?;
                 }
                 continue;
             }
@@ -154,7 +161,14 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
                 leaf_str(w, "TypeFlags", "Null")?;
                 w.close_node().map_err(err)?;
             }
-            model(w, model_id(i), &n.name, n.mesh.is_some(), &n.transform)?;
+            model(
+                w,
+                model_id(i),
+                &n.name,
+                n.mesh.is_some(),
+                n.hidden,
+                &n.transform,
+            )?;
         }
         Ok(())
     })?;
@@ -639,6 +653,7 @@ fn model<S: Write + Seek>(
     id: i64,
     name: &str,
     is_mesh: bool,
+    hidden: bool,
     t: &Transform,
 ) -> Result<(), ExportError> {
     let mut a = w.new_node("Model").map_err(err)?;
@@ -683,7 +698,12 @@ fn model<S: Write + Seek>(
             "",
             "A",
             Prop::Vec3(scaling),
-        )
+        )?;
+        if hidden {
+            // A user property, as the editors show them: hidden-geometry removal's tag.
+            prop(w, "cadmesh_hidden", "bool", "", "A+U", Prop::Int(1))?;
+        }
+        Ok(())
     })?;
     w.new_node("Shading")
         .map_err(err)?

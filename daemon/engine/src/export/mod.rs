@@ -122,6 +122,9 @@ pub struct OutNode {
     pub transform: Transform,
     /// The mesh it shows, with the material of each slot.
     pub mesh: Option<(usize, Vec<usize>)>,
+    /// Hidden-geometry removal found it hidden and was asked only to tag it: written as
+    /// `cadmesh_hidden` (glTF node extras, an FBX user property).
+    pub hidden: bool,
 }
 
 /// A scene resolved for writing: units, axes, sharing and materials decided.
@@ -246,6 +249,7 @@ impl ExportScene {
                     parent: n.parent.map(|p| p as usize),
                     transform,
                     mesh,
+                    hidden: false,
                 }
             })
             .collect();
@@ -256,6 +260,15 @@ impl ExportScene {
             nodes,
             meshes: out_meshes,
             materials: materials.used,
+        }
+    }
+}
+
+impl ExportScene {
+    /// Marks the nodes `hidden[i]` says are hidden (node indices are the scene's).
+    pub fn tag_hidden(&mut self, hidden: &[bool]) {
+        for (node, &h) in self.nodes.iter_mut().zip(hidden) {
+            node.hidden = h;
         }
     }
 }

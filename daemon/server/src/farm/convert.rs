@@ -59,6 +59,17 @@ fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
     ));
     h.update(prost::Message::encode_to_vec(&job.uv.unwrap_or_default()));
     h.update([u8::from(job.uv.is_some()), u8::from(job.params.is_some())]);
+    // Levels and hidden-geometry removal change the file; a job without them names its
+    // outputs as before.
+    if job.lods > 1 || !job.lod_factors.is_empty() {
+        h.update(job.lods.to_le_bytes());
+        for f in &job.lod_factors {
+            h.update(f.to_le_bytes());
+        }
+    }
+    if let Some(hidden) = job.hidden.as_ref().filter(|h| h.mode != 0) {
+        h.update(prost::Message::encode_to_vec(hidden));
+    }
     h.update((format as i32).to_le_bytes());
     let hash: String = h.finalize()[..6]
         .iter()
@@ -265,6 +276,12 @@ pub fn run(
         })?),
         None => None,
     };
+    let options = convert::export_options_from_pb(job.lods, &job.lod_factors, job.hidden.as_ref())
+        .map_err(|e| Failed {
+            message: e.to_string(),
+            retry: false,
+            cancelled: false,
+        })?;
     let uv = match &job.uv {
         Some(o) => convert::uv_change_from_pb(o),
         None => UvChange {
@@ -313,7 +330,7 @@ pub fn run(
                 .export_scene(
                     &scene,
                     engine_format,
-                    None,
+                    &options,
                     &mut out,
                     progress,
                     &|_, _, _| {},

@@ -1,0 +1,529 @@
+//! Which occurrences of an assembly, and which of their B-rep faces, can be seen from outside
+//! it: the measure behind hidden-geometry removal.
+//!
+//! Rays come from outside the assembly's bounding sphere, in parallel sheets, one sheet per
+//! view direction (directions spread evenly over the sphere, a Fibonacci lattice), each sheet
+//! a square grid covering the sphere's disc; the first triangle a ray meets is seen. Openings
+//! count as they should: a ray through a hole or a pipe's end meets what lies inside. Triangles
+//! are hit from their front only, so an open sheet seen from behind hides nothing — which can
+//! only keep more, never remove something visible. What no ray meets may still be visible
+//! through a gap narrower than the grid's spacing or at a direction between the samples: the
+//! spacing and the direction count are the caller's (the defaults find a gap of 1 % of the
+//! assembly's size).
+//!
+//! The search structure is the `bvh` crate's; [`RayScene::look`] takes a slice of the
+//! directions, so a caller may spread them over threads and [`Seen::merge`] the results.
+
+use crate::mesh::Mesh;
+use bvh::aabb::{Aabb, Bounded};
+use bvh::bounding_hierarchy::BHShape;
+use bvh::bvh::Bvh;
+use bvh::ray::Ray;
+use glam::DVec3;
+use nalgebra::{Point3, Vector3};
+
+/// One occurrence: a part's mesh (part frame) and where it is.
+#[derive(Debug, Clone, Copy)]
+pub struct Occurrence<'a> {
+    /// The part's mesh, in its own frame.
+    pub mesh: &'a Mesh,
+    /// Part frame to world, row-major 3 × 4.
+    pub transform: [f64; 12],
+}
+
+/// What the rays met.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seen {
+    /// Per occurrence, whether any ray met it.
+    pub occurrences: Vec<bool>,
+    /// Per occurrence, per B-rep face of its part, whether any ray met it.
+    pub faces: Vec<Vec<bool>>,
+    /// Rays cast.
+    pub rays: u64,
+}
+
+impl Seen {
+    /// Adds what `other` (the same scene, other directions) saw.
+    pub fn merge(&mut self, other: &Seen) {
+        for (a, b) in self.occurrences.iter_mut().zip(&other.occurrences) {
+            *a |= *b;
+        }
+        for (fa, fb) in self.faces.iter_mut().zip(&other.faces) {
+            for (a, b) in fa.iter_mut().zip(fb) {
+                *a |= *b;
+            }
+        }
+        self.rays += other.rays;
+    }
+}
+
+/// One triangle of the assembly, in world space.
+struct Triangle {
+    corners: [Point3<f64>; 3],
+    occurrence: u32,
+    face: u32,
+    node: usize,
+}
+
+impl Bounded<f64, 3> for Triangle {
+    fn aabb(&self) -> Aabb<f64, 3> {
+        let [a, b, c] = self.corners;
+        Aabb::with_bounds(a.inf(&b).inf(&c), a.sup(&b).sup(&c))
+    }
+}
+
+impl BHShape<f64, 3> for Triangle {
+    fn set_bh_node_index(&mut self, node: usize) {
+        self.node = node;
+    }
+
+    fn bh_node_index(&self) -> usize {
+        self.node
+    }
+}
+
+/// The assembly's triangles in world space, ready for rays.
+pub struct RayScene {
+    triangles: Vec<Triangle>,
+    tree: Bvh<f64, 3>,
+    centre: DVec3,
+    radius: f64,
+    /// Per occurrence, its part's B-rep face count.
+    face_counts: Vec<usize>,
+}
+
+impl RayScene {
+    /// The triangles of `occurrences`, placed, with their search structure.
+    pub fn new(occurrences: &[Occurrence<'_>]) -> RayScene {
+        let mut triangles = Vec::new();
+        let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+        for (o, occ) in occurrences.iter().enumerate() {
+            let m = occ.transform;
+            let place = |p: [f32; 3]| {
+                let p = [p[0] as f64, p[1] as f64, p[2] as f64];
+                let row = |r: usize| {
+                    m[r * 4] * p[0] + m[r * 4 + 1] * p[1] + m[r * 4 + 2] * p[2] + m[r * 4 + 3]
+                };
+                DVec3::new(row(0), row(1), row(2))
+            };
+            let world: Vec<DVec3> = occ.mesh.points.iter().map(|&p| place(p)).collect();
+            for p in &world {
+                lo = lo.min(*p);
+                hi = hi.max(*p);
+            }
+            // A mirroring placement turns the winding over; renderers (glTF says so) turn it
+            // back, so the front is the front in the world too.
+            let det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8])
+                + m[2] * (m[4] * m[9] - m[5] * m[8]);
+            for (t, &face) in occ.mesh.triangles.iter().zip(&occ.mesh.triangle_faces) {
+                let corner = |v: u32| {
+                    let p = world[occ.mesh.vertex_points[v as usize] as usize];
+                    Point3::new(p.x, p.y, p.z)
+                };
+                let t = if det < 0.0 { [t[0], t[2], t[1]] } else { *t };
+                triangles.push(Triangle {
+                    corners: [corner(t[0]), corner(t[1]), corner(t[2])],
+                    occurrence: o as u32,
+                    face,
+                    node: 0,
+                });
+            }
+        }
+        let tree = Bvh::build(&mut triangles);
+        let (centre, radius) = if lo.x.is_finite() {
+            (
+                (lo + hi) / 2.0,
+                ((hi - lo).length() / 2.0).max(f64::MIN_POSITIVE),
+            )
+        } else {
+            (DVec3::ZERO, 1.0)
+        };
+        RayScene {
+            triangles,
+            tree,
+            centre,
+            radius,
+            face_counts: occurrences
+                .iter()
+                .map(|o| o.mesh.face_count as usize)
+                .collect(),
+        }
+    }
+
+    /// `count` directions spread evenly over the sphere (a Fibonacci lattice).
+    pub fn directions(count: usize) -> Vec<DVec3> {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        (0..count)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f64 + 0.5) / count as f64;
+                let r = (1.0 - z * z).max(0.0).sqrt();
+                let a = golden * i as f64;
+                DVec3::new(r * a.cos(), r * a.sin(), z)
+            })
+            .collect()
+    }
+
+    /// The grid spacing, in model units, of `rays_across` rays across the assembly.
+    pub fn spacing(&self, rays_across: u32) -> f64 {
+        2.0 * self.radius / rays_across.max(1) as f64
+    }
+
+    /// What sheets of `rays_across` × `rays_across` rays from each of `directions` (the way
+    /// the rays travel) meet first.
+    pub fn look(&self, directions: &[DVec3], rays_across: u32) -> Seen {
+        let mut seen = Seen {
+            occurrences: vec![false; self.face_counts.len()],
+            faces: self.face_counts.iter().map(|&n| vec![false; n]).collect(),
+            rays: 0,
+        };
+        let n = rays_across.max(1);
+        for &d in directions {
+            let d = d.normalize();
+            let (u, v) = d.any_orthonormal_pair();
+            let start = self.centre - d * (2.0 * self.radius);
+            for i in 0..n {
+                for j in 0..n {
+                    let a = -self.radius + (i as f64 + 0.5) * self.spacing(n);
+                    let b = -self.radius + (j as f64 + 0.5) * self.spacing(n);
+                    if a * a + b * b > self.radius * self.radius {
+                        continue;
+                    }
+                    let o = start + u * a + v * b;
+                    seen.rays += 1;
+                    if let Some((occurrence, face)) = self.first_hit(o, d) {
+                        seen.occurrences[occurrence as usize] = true;
+                        if let Some(f) = seen.faces[occurrence as usize].get_mut(face as usize) {
+                            *f = true;
+                        }
+                    }
+                }
+            }
+        }
+        seen
+    }
+
+    /// The occurrence and face a ray from `origin` along `direction` meets first (from the
+    /// front of a triangle).
+    fn first_hit(&self, origin: DVec3, direction: DVec3) -> Option<(u32, u32)> {
+        let ray = Ray::new(
+            Point3::new(origin.x, origin.y, origin.z),
+            Vector3::new(direction.x, direction.y, direction.z),
+        );
+        // Leaves come nearest box first (a best-first walk: a box's entry distance is never
+        // more than its children's), so once a box starts beyond the nearest hit so far,
+        // nothing after it can be nearer.
+        let mut best: Option<(f64, &Triangle)> = None;
+        for t in self.tree.nearest_traverse_iterator(&ray, &self.triangles) {
+            if let Some((d, _)) = best {
+                let entry = ray
+                    .intersection_slice_for_aabb(&t.aabb())
+                    .map_or(f64::INFINITY, |(entry, _)| entry);
+                if entry > d {
+                    break;
+                }
+            }
+            let [a, b, c] = &t.corners;
+            let hit = ray.intersects_triangle(a, b, c);
+            if hit.distance.is_finite() && best.is_none_or(|(d, _)| hit.distance < d) {
+                best = Some((hit.distance, t));
+            }
+        }
+        best.map(|(_, t)| (t.occurrence, t.face))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A mesh from corner positions and counter-clockwise (from outside) triangles, one B-rep
+    /// face per triangle pair.
+    fn mesh(points: Vec<[f32; 3]>, triangles: Vec<[u32; 3]>) -> Mesh {
+        let n = points.len() as u32;
+        Mesh {
+            vertex_points: (0..n).collect(),
+            normals: vec![[0.0, 0.0, 1.0]; n as usize],
+            triangle_faces: (0..triangles.len() as u32).map(|t| t / 2).collect(),
+            face_count: triangles.len().div_ceil(2) as u32,
+            points,
+            triangles,
+            ..Mesh::default()
+        }
+    }
+
+    /// An axis-aligned box from `lo` to `hi`, outward, six faces.
+    fn cuboid(lo: [f32; 3], hi: [f32; 3]) -> Mesh {
+        let c = |i: usize| -> [f32; 3] {
+            [
+                if i & 1 == 0 { lo[0] } else { hi[0] },
+                if i & 2 == 0 { lo[1] } else { hi[1] },
+                if i & 4 == 0 { lo[2] } else { hi[2] },
+            ]
+        };
+        let points = (0..8).map(c).collect();
+        let quads = [
+            [0, 2, 3, 1], // z = lo
+            [4, 5, 7, 6], // z = hi
+            [0, 1, 5, 4], // y = lo
+            [2, 6, 7, 3], // y = hi
+            [0, 4, 6, 2], // x = lo
+            [1, 3, 7, 5], // x = hi
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|q: &[u32; 4]| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        mesh(points, triangles)
+    }
+
+    /// A closed hollow box: the outer walls facing out and, 0.1 inside, the inner walls
+    /// facing in (towards the cavity). With `hole`, a square opening of that half-width
+    /// through the +x wall, centred.
+    fn shell(half: f32, hole: Option<f32>) -> Mesh {
+        let outer = cuboid([-half; 3], [half; 3]);
+        let inner = cuboid([-half + 0.1; 3], [half - 0.1; 3]);
+        let mut points = outer.points.clone();
+        let mut triangles = Vec::new();
+        let skip_x_hi = |q: usize| hole.is_some() && q == 5;
+        for (q, t) in outer.triangles.chunks(2).enumerate() {
+            if !skip_x_hi(q) {
+                triangles.extend_from_slice(t);
+            }
+        }
+        for (q, t) in inner.triangles.chunks(2).enumerate() {
+            if !skip_x_hi(q) {
+                // Reversed: the cavity's walls face into it.
+                triangles.extend(t.iter().map(|t| [t[0] + 8, t[2] + 8, t[1] + 8]));
+            }
+        }
+        points.extend(inner.points);
+        if let Some(h) = hole {
+            // The +x wall as a frame around the hole, on the outside (facing +x) only: the
+            // ring the rays meet; the hole itself is open.
+            let x = half;
+            let ring = [
+                [-half, half, h, half],
+                [-half, half, -half, -h],
+                [-half, -h, -h, h],
+                [h, half, -h, h],
+            ];
+            for [y0, y1, z0, z1] in ring {
+                let base = points.len() as u32;
+                points.extend([[x, y0, z0], [x, y1, z0], [x, y1, z1], [x, y0, z1]]);
+                triangles.push([base, base + 1, base + 2]);
+                triangles.push([base, base + 2, base + 3]);
+            }
+        }
+        mesh(points, triangles)
+    }
+
+    const IDENTITY: [f64; 12] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+
+    fn seen(occurrences: &[Occurrence<'_>], directions: usize, rays: u32) -> Seen {
+        let scene = RayScene::new(occurrences);
+        scene.look(&RayScene::directions(directions), rays)
+    }
+
+    #[test]
+    fn a_part_inside_a_closed_box_is_not_seen() {
+        let (box_, part) = (shell(1.0, None), cuboid([-0.3; 3], [0.3; 3]));
+        let s = seen(
+            &[
+                Occurrence {
+                    mesh: &box_,
+                    transform: IDENTITY,
+                },
+                Occurrence {
+                    mesh: &part,
+                    transform: IDENTITY,
+                },
+            ],
+            32,
+            48,
+        );
+        assert_eq!(s.occurrences, vec![true, false]);
+        // The box's outer faces are all seen; the cavity's walls are not.
+        assert!(s.faces[0][..6].iter().all(|&f| f), "{:?}", s.faces[0]);
+        assert!(s.faces[0][6..].iter().all(|&f| !f), "{:?}", s.faces[0]);
+    }
+
+    #[test]
+    fn a_hole_in_the_box_shows_the_part_inside() {
+        let (box_, part) = (shell(1.0, Some(0.4)), cuboid([-0.3; 3], [0.3; 3]));
+        let s = seen(
+            &[
+                Occurrence {
+                    mesh: &box_,
+                    transform: IDENTITY,
+                },
+                Occurrence {
+                    mesh: &part,
+                    transform: IDENTITY,
+                },
+            ],
+            32,
+            48,
+        );
+        assert_eq!(s.occurrences, vec![true, true]);
+        // Through the hole in +x only the part's +x face shows.
+        assert!(s.faces[1][5], "{:?}", s.faces[1]);
+        assert!(!s.faces[1][4], "{:?}", s.faces[1]);
+    }
+
+    #[test]
+    fn a_part_seen_only_askew_through_a_small_hole_is_seen() {
+        // A hole 0.1 wide (3 % of the assembly's size) in the +x wall, and a part high up
+        // inside: no ray along x reaches it through the hole, only rays coming up at an angle.
+        let box_ = shell(1.0, Some(0.05));
+        let part = cuboid([-0.2, 0.5, -0.2], [0.2, 0.85, 0.2]);
+        let occurrences = [
+            Occurrence {
+                mesh: &box_,
+                transform: IDENTITY,
+            },
+            Occurrence {
+                mesh: &part,
+                transform: IDENTITY,
+            },
+        ];
+        let scene = RayScene::new(&occurrences);
+        let along_x = scene.look(&[DVec3::NEG_X], 96);
+        assert_eq!(along_x.occurrences, vec![true, false]);
+        assert_eq!(seen(&occurrences, 96, 96).occurrences, vec![true, true]);
+    }
+
+    #[test]
+    fn the_first_hit_is_the_nearest_of_all_triangles() {
+        // A soup of random triangles and random rays: the walk that stops early finds what
+        // testing every triangle finds.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut points = Vec::new();
+        let mut triangles = Vec::new();
+        for t in 0..400u32 {
+            let c = [next() * 4.0 - 2.0, next() * 4.0 - 2.0, next() * 4.0 - 2.0];
+            for _ in 0..3 {
+                points.push(c.map(|x| (x + next() * 0.6 - 0.3) as f32));
+            }
+            triangles.push([3 * t, 3 * t + 1, 3 * t + 2]);
+        }
+        let soup = mesh(points, triangles);
+        let occurrences = [Occurrence {
+            mesh: &soup,
+            transform: IDENTITY,
+        }];
+        let scene = RayScene::new(&occurrences);
+        let mut hits = 0;
+        for _ in 0..2000 {
+            let origin = DVec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * 8.0;
+            let towards = (DVec3::new(next(), next(), next()) - 0.5) * 4.0;
+            let d = (towards - origin).normalize();
+            let ray = Ray::new(
+                Point3::new(origin.x, origin.y, origin.z),
+                Vector3::new(d.x, d.y, d.z),
+            );
+            let brute = scene
+                .triangles
+                .iter()
+                .map(|t| {
+                    (
+                        ray.intersects_triangle(&t.corners[0], &t.corners[1], &t.corners[2])
+                            .distance,
+                        t.face,
+                    )
+                })
+                .filter(|(d, _)| d.is_finite())
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(_, f)| (0, f));
+            assert_eq!(scene.first_hit(origin, d), brute);
+            hits += usize::from(brute.is_some());
+        }
+        assert!(hits > 300, "only {hits} rays hit anything");
+    }
+
+    #[test]
+    fn a_mirrored_part_is_seen_from_its_front() {
+        let part = cuboid([-0.3; 3], [0.3; 3]);
+        let mut mirror = IDENTITY;
+        mirror[0] = -1.0;
+        let occurrences = [Occurrence {
+            mesh: &part,
+            transform: mirror,
+        }];
+        // Rays going −x meet the face at world x = +0.3 first: the part's x = −0.3 face (4).
+        let s = RayScene::new(&occurrences).look(&[DVec3::NEG_X], 32);
+        assert_eq!(
+            s.faces[0],
+            [false, false, false, false, true, false],
+            "{:?}",
+            s.faces[0]
+        );
+    }
+
+    #[test]
+    fn a_placement_moves_a_part_out_of_the_box() {
+        let (box_, part) = (shell(1.0, None), cuboid([-0.3; 3], [0.3; 3]));
+        let mut moved = IDENTITY;
+        moved[3] = 3.0;
+        let s = seen(
+            &[
+                Occurrence {
+                    mesh: &box_,
+                    transform: IDENTITY,
+                },
+                Occurrence {
+                    mesh: &part,
+                    transform: moved,
+                },
+            ],
+            16,
+            48,
+        );
+        assert_eq!(s.occurrences, vec![true, true]);
+    }
+
+    #[test]
+    fn halves_of_the_directions_merge_to_the_whole() {
+        let (box_, part) = (shell(1.0, Some(0.4)), cuboid([-0.3; 3], [0.3; 3]));
+        let occurrences = [
+            Occurrence {
+                mesh: &box_,
+                transform: IDENTITY,
+            },
+            Occurrence {
+                mesh: &part,
+                transform: IDENTITY,
+            },
+        ];
+        let scene = RayScene::new(&occurrences);
+        let all = RayScene::directions(20);
+        let whole = scene.look(&all, 32);
+        let mut halves = scene.look(&all[..10], 32);
+        halves.merge(&scene.look(&all[10..], 32));
+        assert_eq!(halves, whole);
+    }
+
+    #[test]
+    fn directions_cover_the_sphere() {
+        let d = RayScene::directions(100);
+        assert!(d.iter().all(|v| (v.length() - 1.0).abs() < 1e-12));
+        let mean: DVec3 = d.iter().copied().sum::<DVec3>() / 100.0;
+        assert!(mean.length() < 0.02, "{mean}");
+        // Every axis direction has a sample within 15°.
+        for axis in [
+            DVec3::X,
+            DVec3::NEG_X,
+            DVec3::Y,
+            DVec3::NEG_Y,
+            DVec3::Z,
+            DVec3::NEG_Z,
+        ] {
+            assert!(d.iter().any(|v| v.dot(axis) > 15f64.to_radians().cos()));
+        }
+    }
+}
