@@ -493,6 +493,10 @@ test("with hidden parts dropped, the .glb equals the CLI's --remove-hidden parts
   const [download] = await Promise.all([page.waitForEvent("download"), page.click("#export-glb")]);
   const path = join(tempDir("glb-hidden").dir, download.suggestedFilename());
   await download.saveAs(path);
+  // The toast says what went (before it fades).
+  await page.waitForFunction(() =>
+    [...document.querySelectorAll("#toasts > *")].some((t) => /hidden part/.test(t.textContent)),
+  );
   await page.selectOption("#export-hidden", "off");
   const bytes = readFileSync(path);
   const validator = await import(join(process.env.CADMESH_GLTF_VALIDATOR ?? "", "index.js"));
@@ -508,10 +512,6 @@ test("with hidden parts dropped, the .glb equals the CLI's --remove-hidden parts
     "parts",
   ]);
   assert.ok(bytes.equals(readFileSync(cliOut)), "the page downloads exactly what the CLI writes");
-  // The toast says what went.
-  await page.waitForFunction(() =>
-    [...document.querySelectorAll("#toasts > *")].some((t) => /hidden part/.test(t.textContent)),
-  );
 });
 
 test("a second browser sees the first one's change without reloading", async () => {
