@@ -133,6 +133,23 @@ pub fn convert(data: &Path, input: &Path, output: &Path, extra: &[&str]) -> Outp
     run(&args)
 }
 
+/// `cadmesh convert` of a generated fixture with each of `cases`' extra arguments must be
+/// refused as bad usage (exit 2), the message naming the case's flag, and write nothing.
+pub fn assert_convert_refuses(cases: &[(Vec<&str>, &str)]) {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let step = fixture("plate_with_holes.step");
+    let out = tmp.path().join("x.glb");
+    for (args, flag) in cases {
+        let mut all = vec!["--data-dir", path(tmp.path()), "convert", path(&step)];
+        all.extend(["-o", path(&out)]);
+        all.extend(args);
+        let o = run(&all);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(flag), "{args:?}: {}", stderr(&o));
+        assert!(!out.exists());
+    }
+}
+
 /// The element of JSON array `items` whose `key` equals `name`.
 pub fn find<'a>(items: &'a serde_json::Value, key: &str, name: &str) -> &'a serde_json::Value {
     items

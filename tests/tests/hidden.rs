@@ -5,7 +5,7 @@
 
 use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::readers::{self, glb_json};
-use cadmesh_tests::{convert, fixture, path, run, shared, stderr};
+use cadmesh_tests::{assert_convert_refuses, convert, fixture, path, run, shared, stderr};
 use serde_json::Value;
 use std::path::Path;
 
@@ -176,10 +176,7 @@ fn the_daemon_removes_the_same_as_the_embedded_engine() {
 
 #[test]
 fn bad_hidden_options_name_the_flag() {
-    let tmp = tempfile::tempdir().unwrap();
-    let step = fixture("plate_with_holes.step");
-    let out = tmp.path().join("x.glb");
-    for (args, flag) in [
+    assert_convert_refuses(&[
         (vec!["--hidden", "tag"], "--remove-hidden"),
         (vec!["--remove-hidden", "all"], "--remove-hidden"),
         (
@@ -190,15 +187,7 @@ fn bad_hidden_options_name_the_flag() {
             vec!["--remove-hidden", "parts", "--hidden-directions", "0"],
             "--hidden-directions",
         ),
-    ] {
-        let mut all = vec!["--data-dir", path(tmp.path()), "convert", path(&step)];
-        all.extend(["-o", path(&out)]);
-        all.extend(&args);
-        let o = run(&all);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-        assert!(stderr(&o).contains(flag), "{args:?}: {}", stderr(&o));
-        assert!(!out.exists());
-    }
+    ]);
 }
 
 /// A real motor assembly: what removal takes out is never visible, and it reports it.

@@ -3,7 +3,7 @@
 //! Khronos validator, the `gltf` crate and ufbx.
 
 use cadmesh_tests::readers::{self, glb_json};
-use cadmesh_tests::{convert, fixture, path, run, stderr};
+use cadmesh_tests::{assert_convert_refuses, convert, fixture, stderr};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::Path;
@@ -240,21 +240,10 @@ fn fbx_levels_are_lod_groups_that_ufbx_reads() {
 
 #[test]
 fn bad_level_options_name_the_flag() {
-    let tmp = tempfile::tempdir().unwrap();
-    let step = fixture("plate_with_holes.step");
-    let out = tmp.path().join("x.glb");
-    for (args, flag) in [
+    assert_convert_refuses(&[
         (vec!["--lods", "9"], "--lods"),
         (vec!["--lods", "0"], "--lods"),
         (vec!["--lod-factors", "2,1.5"], "--lod-factors"),
         (vec!["--lods", "4", "--lod-factors", "2"], "--lods"),
-    ] {
-        let mut all = vec!["--data-dir", path(tmp.path()), "convert", path(&step)];
-        all.extend(["-o", path(&out)]);
-        all.extend(&args);
-        let o = run(&all);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-        assert!(stderr(&o).contains(flag), "{args:?}: {}", stderr(&o));
-        assert!(!out.exists());
-    }
+    ]);
 }
