@@ -6,6 +6,7 @@
 //! - [`uv`]: texture coordinates from the B-rep's faces — charts, conformal flattening, packing —
 //!   and [`uv::metrics`], their quality measured as the literature and xatlas measure it;
 //! - [`mesh`]: the part mesh type and its topology checks;
+//! - [`combine`]: placed copies of meshes combined into one (merging parts);
 //! - [`visibility`]: which occurrences and faces of an assembly rays from outside meet.
 //!
 //! ```
@@ -25,6 +26,7 @@
 //! per unit), right-handed, triangles counter-clockwise seen from outside.
 #![deny(missing_docs)]
 
+pub mod combine;
 pub mod mesh;
 pub mod raw;
 pub mod uv;

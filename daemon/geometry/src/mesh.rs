@@ -138,6 +138,12 @@ impl Mesh {
     /// UVs and the face numbering stay as they were: what remains maps onto the same texture.
     pub fn without_faces(&self, drop: &[bool]) -> Mesh {
         let dropped = |f: u32| drop.get(f as usize).copied().unwrap_or(false);
+        self.subset(|t| !dropped(self.triangle_faces[t]))
+    }
+
+    /// The triangles `keep(t)` says yes to, with only the points and vertices they use
+    /// (compacted, in order of first use); everything per triangle kept in step.
+    pub fn subset(&self, keep: impl Fn(usize) -> bool) -> Mesh {
         let mut vertex_map = vec![u32::MAX; self.vertex_points.len()];
         let mut point_map = vec![u32::MAX; self.points.len()];
         let mut out = Mesh {
@@ -151,7 +157,7 @@ impl Mesh {
             ..Mesh::default()
         };
         for (t, (tri, &face)) in self.triangles.iter().zip(&self.triangle_faces).enumerate() {
-            if dropped(face) {
+            if !keep(t) {
                 continue;
             }
             let corners = tri.map(|v| {

@@ -23,6 +23,7 @@ mod geom;
 pub mod metrics;
 mod pack;
 pub mod raster;
+pub mod repack;
 pub mod transfer;
 
 use crate::mesh::Mesh;
