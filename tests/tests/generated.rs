@@ -437,8 +437,15 @@ fn a_uv_layer_reaches_both_formats() {
     let glb = out.path().join("uv.glb");
     for (path, format) in [(&fbx, Format::Fbx), (&glb, Format::Glb)] {
         let mut file = std::fs::File::create(path).unwrap();
-        e.export(&imported.scene, &with_uv, None, None, format, &mut file)
-            .unwrap();
+        e.export(
+            &imported.scene,
+            &with_uv,
+            None,
+            &Default::default(),
+            format,
+            &mut file,
+        )
+        .unwrap();
     }
     let (doc, buffers, _) = gltf::import(&glb).unwrap();
     for mesh in doc.meshes() {

@@ -2,6 +2,7 @@
 //! tessellate through the cache, export — over any [`Kernel`].
 
 use crate::error::{Error, PartFailure, Result};
+use crate::export::structure::{StructureOptions, StructureReport};
 use crate::export::{self, ExportScene, Format};
 use crate::import::{build_scene, ImportOptions};
 use crate::kernel::{Kernel, KernelError};
@@ -84,6 +85,8 @@ pub struct TessellationReport {
     pub lod_triangles: Vec<u64>,
     /// With hidden-geometry removal: what it found.
     pub hidden: Option<crate::hidden::HiddenReport>,
+    /// With splitting, flattening or merging: what the output's structure became.
+    pub structure: Option<StructureReport>,
     /// Wall time.
     pub elapsed: Duration,
 }
@@ -95,6 +98,18 @@ pub struct ExportOptions {
     pub lods: Option<LodChain>,
     /// Hidden-geometry removal.
     pub hidden: crate::hidden::HiddenOptions,
+    /// Faces split by colour, the hierarchy flattened, parts merged.
+    pub structure: StructureOptions,
+}
+
+/// What changes between the resolved scene and the file: hidden nodes tagged, the structure
+/// reshaped.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Reshape<'a> {
+    /// Per scene node, whether hidden-geometry removal tags it.
+    pub hidden_tags: Option<&'a [bool]>,
+    /// Split, flatten, merge.
+    pub structure: StructureOptions,
 }
 
 /// The engine: a kernel plus the cache.
@@ -377,6 +392,7 @@ impl Engine {
         on_part: &(dyn Fn(usize, usize, usize) + Sync),
     ) -> Result<TessellationReport> {
         options.hidden.validate().map_err(Error::InvalidOption)?;
+        options.structure.validate().map_err(Error::InvalidOption)?;
         let (mut meshes, mut report) = self.meshes(scene, progress, on_part)?;
         let hidden = if options.hidden.is_on() {
             let _span =
@@ -432,7 +448,11 @@ impl Engine {
             .as_ref()
             .filter(|h| h.report.tag_only)
             .map(|h| h.nodes.as_slice());
-        self.export(&scene, &meshes, levels.as_ref(), tags, format, out)?;
+        let reshape = Reshape {
+            hidden_tags: tags,
+            structure: options.structure,
+        };
+        report.structure = self.export(&scene, &meshes, levels.as_ref(), &reshape, format, out)?;
         Ok(report)
     }
 
@@ -887,30 +907,42 @@ impl Engine {
     }
 
     /// Writes `scene` with `meshes` (from [`Engine::meshes`]) and their levels of detail
-    /// `lods` (from [`Engine::lods`]) as `format` to `out`.
+    /// `lods` (from [`Engine::lods`]) as `format` to `out`, tagged and restructured as
+    /// `reshape` says; with a structure step, its report.
     pub fn export(
         &self,
         scene: &Scene,
         meshes: &[Option<Arc<Mesh>>],
         lods: Option<&Lods>,
-        hidden_tags: Option<&[bool]>,
+        reshape: &Reshape,
         format: Format,
         out: &mut (impl Write + Seek),
-    ) -> Result<()> {
+    ) -> Result<Option<StructureReport>> {
         let _span = info_span!("export", scene = %scene.id, ?format).entered();
         let meters_per_unit = match format {
             Format::Glb => 1.0,
             Format::Fbx => 0.01,
         };
         let mut resolved = ExportScene::new(scene, meshes, lods, meters_per_unit);
-        if let Some(tags) = hidden_tags {
+        if let Some(tags) = reshape.hidden_tags {
             resolved.tag_hidden(tags);
         }
+        let structure = reshape.structure.is_on().then(|| {
+            let _span = info_span!("structure", options = ?reshape.structure).entered();
+            let r = resolved.restructure(&reshape.structure);
+            info!(
+                draw_calls = ?r.draw_calls,
+                nodes = ?r.nodes,
+                triangles = ?r.triangles,
+                "structure"
+            );
+            r
+        });
         match format {
             Format::Glb => export::gltf::write_glb(&resolved, out)?,
             Format::Fbx => export::fbx::write_fbx(&resolved, out)?,
         }
-        Ok(())
+        Ok(structure)
     }
 }
 

@@ -14,6 +14,7 @@
 
 pub mod fbx;
 pub mod gltf;
+pub mod structure;
 
 use crate::engine::Lods;
 use crate::scene::{Material, Scene, Transform};
@@ -100,6 +101,31 @@ pub struct OutMesh {
     /// With levels: per level, LOD0 first, the smallest share of the screen's height the part
     /// covers while that level shows (the last is 0). See [`crate::lod`].
     pub screen_coverage: Vec<f64>,
+    /// How its UVs were packed, for packing them again when parts merge.
+    pub atlas: Atlas,
+}
+
+/// How a mesh's UVs were packed (the resolution is the mesh's own `uv_resolution`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Atlas {
+    /// Empty texels around each chart.
+    pub padding: u32,
+    /// The lightmap set's atlas size and padding, when it has one.
+    pub lightmap: Option<(u32, u32)>,
+}
+
+impl Atlas {
+    /// An atlas that satisfies both: the larger padding, the larger lightmap (only when both
+    /// have one: a merged mesh has a set only when every part had it).
+    pub fn wider(&self, other: &Atlas) -> Atlas {
+        Atlas {
+            padding: self.padding.max(other.padding),
+            lightmap: self
+                .lightmap
+                .zip(other.lightmap)
+                .map(|((r, p), (r2, p2))| (r.max(r2), p.max(p2))),
+        }
+    }
 }
 
 /// One level of detail of an [`OutMesh`]: its mesh and its triangles' slots.
@@ -214,6 +240,10 @@ impl ExportScene {
                 slot_count: slot_materials.len() as u32,
                 lods: levels,
                 screen_coverage,
+                atlas: Atlas {
+                    padding: proto.uv.options.padding,
+                    lightmap: proto.uv.options.lightmap,
+                },
             });
         }
 
