@@ -11,6 +11,6 @@ source "$here/prepare.sh"
 cargo build --release --quiet -p cadmesh-cli
 shared="${CADMESH_SHARED_FIXTURES:-$(cd .. && pwd)/shared/fixtures/step}"
 if [ $# -eq 0 ]; then
-  set -- "$shared/plant-215.step.gz" "$shared/plant-1435.step.gz"
+  set -- "$shared/large/plant-215.step.gz" "$shared/large/plant-1435.step.gz"
 fi
 "$CADMESH_VENV/bin/python" "$here/bench/hidden_bench.py" "$CARGO_TARGET_DIR/release/cadmesh" "$@"
