@@ -1,6 +1,7 @@
 //! Command-line arguments as parsed (clap), and their checked meaning for the engine.
 
 use cadmesh_engine::engine::{ExportOptions, Limits};
+use cadmesh_engine::export::structure::{Merge, StructureOptions};
 use cadmesh_engine::hidden::{HiddenMode, HiddenOptions};
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::lod::LodChain;
@@ -447,7 +448,7 @@ pub struct ImportArgs {
     pub codepage: Option<String>,
 }
 
-/// What an export makes beyond LOD0: levels of detail, hidden-geometry removal.
+/// What an export makes beyond LOD0: levels of detail, hidden-geometry removal, structure.
 #[derive(Debug, Args, Clone, Default)]
 pub struct ExportArgs {
     /// Levels of detail to write, LOD0 included (2 to 8): each further level is meshed again
@@ -477,6 +478,21 @@ pub struct ExportArgs {
     /// 2/N of the assembly's diagonal is always crossed [default: 256].
     #[arg(long, value_name = "N")]
     pub hidden_rays: Option<u32>,
+    /// Merge parts: `by-material` (one mesh per material per group: the fewest draw calls),
+    /// `all` (one mesh per group, a slot per material) or `off`. Merged UV charts are packed
+    /// again into one atlas at one texel density.
+    #[arg(long, value_name = "HOW", default_value = "off", value_parser = ["off", "by-material", "all"])]
+    pub merge: String,
+    /// With --merge: the tree depth whose nodes are the groups (0: the whole scene; 1: each
+    /// top-level sub-assembly) [default: 0].
+    #[arg(long, value_name = "N")]
+    pub merge_depth: Option<u32>,
+    /// No hierarchy: every occurrence directly under one root, at its world placement.
+    #[arg(long)]
+    pub flatten: bool,
+    /// A part whose faces have different colours becomes one mesh per colour.
+    #[arg(long)]
+    pub split_by_face_colour: bool,
 }
 
 impl ExportArgs {
@@ -485,7 +501,31 @@ impl ExportArgs {
         Ok(ExportOptions {
             lods: self.chain()?,
             hidden: self.hidden()?,
+            structure: self.structure()?,
         })
+    }
+
+    fn structure(&self) -> Result<StructureOptions, BadArgument> {
+        let merge = match self.merge.as_str() {
+            "by-material" => Merge::ByMaterial,
+            "all" => Merge::All,
+            _ => Merge::Off,
+        };
+        if merge == Merge::Off && self.merge_depth.is_some() {
+            return Err(BadArgument(
+                "--merge-depth goes with --merge by-material|all".to_owned(),
+            ));
+        }
+        let options = StructureOptions {
+            merge,
+            merge_depth: self.merge_depth.unwrap_or(0),
+            flatten: self.flatten,
+            split_by_face_colour: self.split_by_face_colour,
+        };
+        options
+            .validate()
+            .map_err(|e| BadArgument(format!("--merge-depth: {e}")))?;
+        Ok(options)
     }
 
     fn hidden(&self) -> Result<HiddenOptions, BadArgument> {

@@ -5,6 +5,7 @@ use crate::args::ConvertArgs;
 use crate::client::{Client, PartChange};
 use crate::failure::{Failure, EXIT_CONVERT, EXIT_OUTPUT, EXIT_USAGE};
 use crate::ui::Ui;
+use cadmesh_engine::export::structure::StructureReport;
 use cadmesh_engine::export::Format;
 use cadmesh_engine::hidden::{HiddenMode, HiddenReport};
 use cadmesh_engine::progress::Progress;
@@ -169,6 +170,7 @@ pub fn run(
                     "seconds": export_time.as_secs_f64(),
                     "lod_triangles": lod_triangles,
                     "hidden": exported.hidden.as_ref().map(hidden_json),
+                    "structure": exported.structure.as_ref().map(structure_json),
                     "peak_rss_bytes": peak_rss_bytes(),
                 },
             });
@@ -176,6 +178,19 @@ pub fn run(
         }
         if let Some(h) = &exported.hidden {
             ui.note(&hidden_summary(h));
+        }
+        if let Some(s) = &exported.structure {
+            ui.note(&format!(
+                "structure: draw calls {} -> {}, nodes {} -> {}, meshes {} -> {}, triangles drawn {} -> {}",
+                s.draw_calls[0],
+                s.draw_calls[1],
+                s.nodes[0],
+                s.nodes[1],
+                s.meshes[0],
+                s.meshes[1],
+                s.triangles[0],
+                s.triangles[1],
+            ));
         }
         if !lod_triangles.is_empty() {
             let per_level: Vec<String> = lod_triangles.iter().map(u64::to_string).collect();
@@ -197,6 +212,16 @@ pub fn run(
             export_time.as_secs_f64(),
         ));
         Ok(())
+    })
+}
+
+/// The structure step's report in the `--json` report: each count before and after.
+fn structure_json(s: &StructureReport) -> serde_json::Value {
+    serde_json::json!({
+        "nodes": s.nodes,
+        "meshes": s.meshes,
+        "draw_calls": s.draw_calls,
+        "triangles": s.triangles,
     })
 }
 

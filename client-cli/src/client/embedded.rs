@@ -171,6 +171,7 @@ impl Client for Embedded {
                 Ok(Exported {
                     lod_triangles: report.lod_triangles,
                     hidden: report.hidden,
+                    structure: report.structure,
                 })
             });
         match written {

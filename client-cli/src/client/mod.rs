@@ -16,6 +16,7 @@ pub use remote::Remote;
 
 use crate::failure::Failure;
 use cadmesh_engine::engine::{ChartEdit, ExportOptions, Imported, MeshCheck};
+use cadmesh_engine::export::structure::StructureReport;
 use cadmesh_engine::export::Format;
 use cadmesh_engine::hidden::HiddenReport;
 use cadmesh_engine::import::ImportOptions;
@@ -150,6 +151,8 @@ pub struct Exported {
     pub lod_triangles: Vec<u64>,
     /// With hidden-geometry removal: what it found.
     pub hidden: Option<HiddenReport>,
+    /// With a structure step: what it changed.
+    pub structure: Option<StructureReport>,
 }
 
 /// The farm's queue, which only a daemon started with --nats has.

@@ -449,6 +449,7 @@ impl Client for Remote {
             lods,
             lod_factors,
             hidden: convert::hidden_to_pb(&options.hidden),
+            structure: convert::structure_to_pb(&options.structure),
         };
         let (header, bytes) = self.run_patiently(progress, || {
             let request = self.request(message.clone());
@@ -473,6 +474,10 @@ impl Client for Remote {
                 .as_ref()
                 .map(|h| convert::hidden_report_from_pb(h, options.hidden.mode)),
             lod_triangles: header.lod_triangles,
+            structure: header
+                .structure
+                .as_ref()
+                .map(convert::structure_report_from_pb),
         })
     }
 
@@ -767,6 +772,7 @@ impl super::JobQueue for Remote {
             lods,
             lod_factors,
             hidden: convert::hidden_to_pb(&r.export.hidden),
+            structure: convert::structure_to_pb(&r.export.structure),
         });
         let mut client = self.client.clone();
         let jobs = self.run(&Progress::silent(), async move {

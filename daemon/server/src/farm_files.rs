@@ -163,8 +163,7 @@ pub async fn fetch(
             body: Some(pb::file_chunk::Body::Header(pb::FileHeader {
                 file_name,
                 size,
-                lod_triangles: Vec::new(),
-                hidden: None,
+                ..Default::default()
             })),
         };
         if tx.send(Ok(header)).await.is_err() {

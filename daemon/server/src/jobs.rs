@@ -67,8 +67,13 @@ pub fn plan(
             )));
         }
     }
-    convert::export_options_from_pb(r.lods, &r.lod_factors, r.hidden.as_ref())
-        .map_err(status::bad_field)?;
+    convert::export_options_from_pb(
+        r.lods,
+        &r.lod_factors,
+        r.hidden.as_ref(),
+        r.structure.as_ref(),
+    )
+    .map_err(status::bad_field)?;
     if r.params.is_some() {
         let params = convert::params_from_pb(r.params.as_ref()).map_err(status::bad_field)?;
         params
@@ -111,6 +116,7 @@ pub fn plan(
         lods: r.lods,
         lod_factors: r.lod_factors.clone(),
         hidden: r.hidden,
+        structure: r.structure,
         ..Default::default()
     };
     let mut jobs = Vec::new();

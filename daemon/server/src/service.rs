@@ -926,8 +926,13 @@ impl pb::cadmesh_server::Cadmesh for Service {
             Ok(pb::Format::Glb) => (Format::Glb, "glb"),
             _ => return Err(status::invalid("format: choose FORMAT_FBX or FORMAT_GLB")),
         };
-        let options = convert::export_options_from_pb(r.lods, &r.lod_factors, r.hidden.as_ref())
-            .map_err(status::bad_field)?;
+        let options = convert::export_options_from_pb(
+            r.lods,
+            &r.lod_factors,
+            r.hidden.as_ref(),
+            r.structure.as_ref(),
+        )
+        .map_err(status::bad_field)?;
         let this = self.clone();
         let admitted = self.admit_bulk()?;
         Ok(Response::new(work::streaming(
@@ -957,6 +962,10 @@ impl pb::cadmesh_server::Cadmesh for Service {
                         size: bytes.len() as u64,
                         lod_triangles: report.lod_triangles,
                         hidden: report.hidden.as_ref().map(convert::hidden_report_to_pb),
+                        structure: report
+                            .structure
+                            .as_ref()
+                            .map(convert::structure_report_to_pb),
                     })),
                 };
                 out.chunked(header, &bytes, |d| pb::FileChunk {

@@ -7,11 +7,15 @@ pub mod check;
 pub mod codes;
 pub mod hidden;
 pub mod mesh_payload;
+pub mod structure;
 
 pub use check::{check_from_pb, check_to_pb};
 pub use codes::{code_to_kind, kind_to_code};
 pub use hidden::{hidden_from_pb, hidden_report_from_pb, hidden_report_to_pb, hidden_to_pb};
 pub use mesh_payload::{mesh_from_payload, mesh_to_payload, PayloadError};
+pub use structure::{
+    structure_from_pb, structure_report_from_pb, structure_report_to_pb, structure_to_pb,
+};
 
 use crate::v1 as pb;
 use cadmesh_engine::engine::ExportOptions;
@@ -97,16 +101,18 @@ pub fn lod_chain_to_pb(chain: Option<&LodChain>) -> (u32, Vec<f64>) {
     }
 }
 
-/// What an export (or a farm job) asks for beyond LOD0: its levels and hidden-geometry
-/// removal. Out-of-range values are INVALID_ARGUMENT naming the field.
+/// What an export (or a farm job) asks for beyond LOD0: its levels, hidden-geometry removal
+/// and structure. Out-of-range values are INVALID_ARGUMENT naming the field.
 pub fn export_options_from_pb(
     lods: u32,
     factors: &[f64],
     hidden: Option<&pb::HiddenOptions>,
+    structure: Option<&pb::StructureOptions>,
 ) -> Result<ExportOptions, BadField> {
     Ok(ExportOptions {
         lods: lod_chain_from_pb(lods, factors)?,
         hidden: hidden_from_pb(hidden)?,
+        structure: structure_from_pb(structure)?,
     })
 }
 

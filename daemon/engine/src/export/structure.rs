@@ -137,7 +137,7 @@ impl ExportScene {
         for n in &self.nodes {
             let t = match n.parent {
                 Some(p) => world[p].then_after(&n.transform),
-                None => n.transform.clone(),
+                None => n.transform,
             };
             world.push(t);
         }
@@ -230,9 +230,9 @@ impl ExportScene {
             }
         }
         let mut members: HashMap<usize, Vec<usize>> = HashMap::new();
-        for i in 0..n {
-            if let (Some(g), Some(_)) = (group[i], &self.nodes[i].mesh) {
-                members.entry(g).or_default().push(i);
+        for (i, (g, node)) in group.iter().zip(&self.nodes).enumerate() {
+            if let (Some(g), Some(_)) = (g, &node.mesh) {
+                members.entry(*g).or_default().push(i);
             }
         }
         // A group's descendants go: their meshes are in the group's now.

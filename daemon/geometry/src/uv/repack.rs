@@ -37,7 +37,7 @@ pub fn repack(mesh: &Mesh, uvs: &[[f32; 2]], resolution: u32, padding: u32) -> O
         triangles_of[c as usize].push(t);
     }
     // Each chart with its own vertex numbering, in model units.
-    let mut layouts: Vec<(usize, f64, Vec<DVec2>, Vec<[u32; 3]>)> = Vec::new();
+    let mut layouts: Vec<ChartLayout> = Vec::new();
     for (c, triangles) in triangles_of.iter().enumerate() {
         if triangles.is_empty() {
             continue;
@@ -67,26 +67,45 @@ pub fn repack(mesh: &Mesh, uvs: &[[f32; 2]], resolution: u32, padding: u32) -> O
         for p in &mut points {
             *p *= to_layout;
         }
-        layouts.push((c, to_layout, points, corners));
+        layouts.push(ChartLayout {
+            chart: c,
+            to_layout,
+            points,
+            corners,
+        });
     }
     if layouts.is_empty() {
         return None;
     }
     let shapes: Vec<ChartShape> = layouts
         .iter()
-        .map(|(_, _, points, triangles)| ChartShape { points, triangles })
+        .map(|l| ChartShape {
+            points: &l.points,
+            triangles: &l.corners,
+        })
         .collect();
     let packing = pack::pack(&shapes, resolution, padding, None)
         .or_else(|| pack::pack(&shapes, resolution, 0, None))?;
     let mut maps = vec![None; count];
-    for ((c, to_layout, _, _), placement) in layouts.iter().zip(&packing.placements) {
-        maps[*c] = Some((*to_layout, *placement));
+    for (l, placement) in layouts.iter().zip(&packing.placements) {
+        maps[l.chart] = Some((l.to_layout, *placement));
     }
     Some(Repacking {
         maps,
         resolution: packing.resolution,
         texels_per_unit: packing.texels_per_unit,
     })
+}
+
+/// One chart of the mesh as the packer takes it.
+struct ChartLayout {
+    chart: usize,
+    /// Model units per old UV unit.
+    to_layout: f64,
+    /// The chart's vertices, model units.
+    points: Vec<DVec2>,
+    /// Its triangles over `points`.
+    corners: Vec<[u32; 3]>,
 }
 
 impl Repacking {

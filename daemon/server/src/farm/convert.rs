@@ -59,7 +59,7 @@ fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
     ));
     h.update(prost::Message::encode_to_vec(&job.uv.unwrap_or_default()));
     h.update([u8::from(job.uv.is_some()), u8::from(job.params.is_some())]);
-    // Levels and hidden-geometry removal change the file; a job without them names its
+    // Levels, hidden-geometry removal and the structure step change the file; a job without them names its
     // outputs as before.
     if job.lods > 1 || !job.lod_factors.is_empty() {
         h.update(job.lods.to_le_bytes());
@@ -69,6 +69,10 @@ fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
     }
     if let Some(hidden) = job.hidden.as_ref().filter(|h| h.mode != 0) {
         h.update(prost::Message::encode_to_vec(hidden));
+    }
+    if let Some(structure) = job.structure.as_ref().filter(|s| **s != Default::default()) {
+        h.update(b"structure");
+        h.update(prost::Message::encode_to_vec(structure));
     }
     h.update((format as i32).to_le_bytes());
     let hash: String = h.finalize()[..6]
@@ -276,12 +280,17 @@ pub fn run(
         })?),
         None => None,
     };
-    let options = convert::export_options_from_pb(job.lods, &job.lod_factors, job.hidden.as_ref())
-        .map_err(|e| Failed {
-            message: e.to_string(),
-            retry: false,
-            cancelled: false,
-        })?;
+    let options = convert::export_options_from_pb(
+        job.lods,
+        &job.lod_factors,
+        job.hidden.as_ref(),
+        job.structure.as_ref(),
+    )
+    .map_err(|e| Failed {
+        message: e.to_string(),
+        retry: false,
+        cancelled: false,
+    })?;
     let uv = match &job.uv {
         Some(o) => convert::uv_change_from_pb(o),
         None => UvChange {
