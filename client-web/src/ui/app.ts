@@ -20,6 +20,7 @@ import { hasPendingUpload, importPath, uploadFile } from "../api/upload.js";
 import {
   Format,
   HiddenMode,
+  MergeMode,
   SelectorSchema,
   TessellationParamsSchema,
   UvOptionsSchema,
@@ -557,10 +558,14 @@ export class Editor {
     const hiddenChoice = (byId("export-hidden") as HTMLSelectElement).value;
     const mode = { parts: HiddenMode.PARTS, faces: HiddenMode.FACES }[hiddenChoice];
     const hidden = mode === undefined ? undefined : { mode };
+    const mergeChoice = (byId("export-merge") as HTMLSelectElement).value;
+    const merge = { "by-material": MergeMode.BY_MATERIAL, all: MergeMode.ALL }[mergeChoice];
+    const structure =
+      mergeChoice === "flatten" ? { flatten: true } : merge === undefined ? undefined : { merge };
     let left = "";
     await this.guarded("Export", async () => {
       for await (const c of this.api.export(
-        { sceneId: scene.sceneId, format, lods, hidden },
+        { sceneId: scene.sceneId, format, lods, hidden, structure },
         { signal: abort.signal },
       )) {
         if (c.body.case === "progress") {
@@ -573,6 +578,8 @@ export class Editor {
           name = c.body.value.fileName;
           const h = c.body.value.hidden;
           if (h) left = ` ${h.occurrences.length} hidden part(s) and ${h.faces} face(s) left out.`;
+          const s = c.body.value.structure;
+          if (s) left += ` Draw calls ${s.drawCallsBefore} → ${s.drawCallsAfter}.`;
         } else if (c.body.case === "data") parts.push(c.body.value);
       }
       const url = URL.createObjectURL(new Blob(parts as BlobPart[]));

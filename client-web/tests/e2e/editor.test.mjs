@@ -514,6 +514,39 @@ test("with hidden parts dropped, the .glb equals the CLI's --remove-hidden parts
   assert.ok(bytes.equals(readFileSync(cliOut)), "the page downloads exactly what the CLI writes");
 });
 
+test("merged by material, the .glb draws each material once and equals the CLI's --merge", async () => {
+  await page.selectOption("#export-merge", "by-material");
+  await shot(page, "export-merge");
+  const [download] = await Promise.all([page.waitForEvent("download"), page.click("#export-glb")]);
+  const path = join(tempDir("glb-merge").dir, download.suggestedFilename());
+  await download.saveAs(path);
+  await page.waitForFunction(() =>
+    [...document.querySelectorAll("#toasts > *")].some((t) => /Draw calls/.test(t.textContent)),
+  );
+  await page.selectOption("#export-merge", "off");
+  const bytes = readFileSync(path);
+  const validator = await import(join(process.env.CADMESH_GLTF_VALIDATOR ?? "", "index.js"));
+  const report = await validator.validateBytes(new Uint8Array(bytes));
+  assert.equal(report.issues.numErrors, 0, JSON.stringify(report.issues.messages.slice(0, 5)));
+  const json = JSON.parse(bytes.subarray(20, 20 + bytes.readUInt32LE(12)).toString("utf8"));
+  const drawn = json.nodes.filter((n) => n.mesh !== undefined);
+  const primitives = drawn.map((n) => json.meshes[n.mesh].primitives.length);
+  assert.equal(
+    primitives.reduce((a, b) => a + b, 0),
+    json.materials.length,
+  );
+  const cliOut = join(tempDir("glb-merge-cli").dir, "cli.glb");
+  await cli(daemon.url, [
+    "convert",
+    haveShared ? as1 : bracket,
+    "-o",
+    cliOut,
+    "--merge",
+    "by-material",
+  ]);
+  assert.ok(bytes.equals(readFileSync(cliOut)), "the page downloads exactly what the CLI writes");
+});
+
 test("a second browser sees the first one's change without reloading", async () => {
   const p = await probe(page);
   const other = await browser.newContext({ viewport: { width: 1000, height: 700 } });
