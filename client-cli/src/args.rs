@@ -493,6 +493,11 @@ pub struct ExportArgs {
     /// A part whose faces have different colours becomes one mesh per colour.
     #[arg(long)]
     pub split_by_face_colour: bool,
+    /// Triangles the scene should draw (each occurrence counted): every part's chord becomes
+    /// the one relative error that lands within 5 % of N (overrides the tolerance flags'
+    /// chord; angles stay).
+    #[arg(long, value_name = "N")]
+    pub target_triangles: Option<u64>,
 }
 
 impl ExportArgs {
@@ -502,6 +507,14 @@ impl ExportArgs {
             lods: self.chain()?,
             hidden: self.hidden()?,
             structure: self.structure()?,
+            target_triangles: match self.target_triangles {
+                Some(t) => {
+                    cadmesh_engine::budget::validate(t)
+                        .map_err(|e| BadArgument(format!("--target-triangles: {e}")))?;
+                    Some(t)
+                }
+                None => None,
+            },
         })
     }
 

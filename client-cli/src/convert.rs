@@ -171,6 +171,7 @@ pub fn run(
                     "lod_triangles": lod_triangles,
                     "hidden": exported.hidden.as_ref().map(hidden_json),
                     "structure": exported.structure.as_ref().map(structure_json),
+                    "budget": exported.budget.as_ref().map(budget_json),
                     "peak_rss_bytes": peak_rss_bytes(),
                 },
             });
@@ -178,6 +179,21 @@ pub fn run(
         }
         if let Some(h) = &exported.hidden {
             ui.note(&hidden_summary(h));
+        }
+        if let Some(b) = &exported.budget {
+            ui.note(&format!(
+                "triangle budget {}: relative chord {:.3e} gives {} triangles drawn ({} counts, {:.2} s){}",
+                b.target,
+                b.relative_chord,
+                b.triangles,
+                b.evaluations,
+                b.elapsed.as_secs_f64(),
+                if b.reached {
+                    String::new()
+                } else {
+                    "; not within 5 %: no chord in range comes closer".to_owned()
+                }
+            ));
         }
         if let Some(s) = &exported.structure {
             ui.note(&format!(
@@ -212,6 +228,21 @@ pub fn run(
             export_time.as_secs_f64(),
         ));
         Ok(())
+    })
+}
+
+/// The triangle budget's report in the `--json` report.
+fn budget_json(b: &cadmesh_engine::budget::BudgetReport) -> serde_json::Value {
+    serde_json::json!({
+        "target": b.target,
+        "triangles": b.triangles,
+        "relative_chord": b.relative_chord,
+        "evaluations": b.evaluations,
+        "reached": b.reached,
+        "seconds": b.elapsed.as_secs_f64(),
+        "parts": b.parts.iter().map(|(id, name, chord)| serde_json::json!({
+            "id": id, "name": name, "chord": chord,
+        })).collect::<Vec<_>>(),
     })
 }
 

@@ -172,6 +172,7 @@ impl Client for Embedded {
                     lod_triangles: report.lod_triangles,
                     hidden: report.hidden,
                     structure: report.structure,
+                    budget: report.budget,
                 })
             });
         match written {

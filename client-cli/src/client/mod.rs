@@ -153,6 +153,8 @@ pub struct Exported {
     pub hidden: Option<HiddenReport>,
     /// With a structure step: what it changed.
     pub structure: Option<StructureReport>,
+    /// With a triangle budget: the error chosen.
+    pub budget: Option<cadmesh_engine::budget::BudgetReport>,
 }
 
 /// The farm's queue, which only a daemon started with --nats has.

@@ -450,6 +450,7 @@ impl Client for Remote {
             lod_factors,
             hidden: convert::hidden_to_pb(&options.hidden),
             structure: convert::structure_to_pb(&options.structure),
+            target_triangles: options.target_triangles.unwrap_or(0),
         };
         let (header, bytes) = self.run_patiently(progress, || {
             let request = self.request(message.clone());
@@ -478,6 +479,7 @@ impl Client for Remote {
                 .structure
                 .as_ref()
                 .map(convert::structure_report_from_pb),
+            budget: header.budget.as_ref().map(convert::budget_report_from_pb),
         })
     }
 
@@ -773,6 +775,7 @@ impl super::JobQueue for Remote {
             lod_factors,
             hidden: convert::hidden_to_pb(&r.export.hidden),
             structure: convert::structure_to_pb(&r.export.structure),
+            target_triangles: r.export.target_triangles.unwrap_or(0),
         });
         let mut client = self.client.clone();
         let jobs = self.run(&Progress::silent(), async move {

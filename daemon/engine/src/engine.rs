@@ -25,6 +25,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tracing::{info, info_span};
 
+mod budget;
 mod check;
 mod lod;
 mod refine;
@@ -87,6 +88,8 @@ pub struct TessellationReport {
     pub hidden: Option<crate::hidden::HiddenReport>,
     /// With splitting, flattening or merging: what the output's structure became.
     pub structure: Option<StructureReport>,
+    /// With a triangle budget: the error chosen and the count it gave.
+    pub budget: Option<crate::budget::BudgetReport>,
     /// Wall time.
     pub elapsed: Duration,
 }
@@ -100,6 +103,9 @@ pub struct ExportOptions {
     pub hidden: crate::hidden::HiddenOptions,
     /// Faces split by colour, the hierarchy flattened, parts merged.
     pub structure: StructureOptions,
+    /// Triangles the scene should draw (each occurrence counted): every part's chord becomes
+    /// the one relative error that gives about this many.
+    pub target_triangles: Option<u64>,
 }
 
 /// What changes between the resolved scene and the file: hidden nodes tagged, the structure
@@ -393,7 +399,16 @@ impl Engine {
     ) -> Result<TessellationReport> {
         options.hidden.validate().map_err(Error::InvalidOption)?;
         options.structure.validate().map_err(Error::InvalidOption)?;
+        let budgeted = match options.target_triangles {
+            Some(target) => {
+                crate::budget::validate(target).map_err(Error::InvalidOption)?;
+                Some(self.fit_budget(scene, target, progress)?)
+            }
+            None => None,
+        };
+        let scene = budgeted.as_ref().map_or(scene, |(fitted, _)| fitted);
         let (mut meshes, mut report) = self.meshes(scene, progress, on_part)?;
+        report.budget = budgeted.as_ref().map(|(_, r)| r.clone());
         let hidden = if options.hidden.is_on() {
             let _span =
                 info_span!("hidden", scene = %scene.id, mode = ?options.hidden.mode).entered();
@@ -694,10 +709,25 @@ impl Engine {
         on_part: &(dyn Fn(usize, usize, usize) + Sync),
         mesh: &(dyn Fn(usize) -> PartOutcome + Sync),
     ) -> Vec<PartOutcome> {
+        self.in_parallel(scene, todo, on_part, mesh)
+            .into_iter()
+            .map(|o| o.unwrap_or(PartOutcome::Empty))
+            .collect()
+    }
+
+    /// `work(i)` for each prototype `i` of `todo`, as [`Engine::for_parts`] hands them out;
+    /// `None` for the others.
+    fn in_parallel<T: Send>(
+        &self,
+        scene: &Scene,
+        todo: &[usize],
+        on_part: &(dyn Fn(usize, usize, usize) + Sync),
+        work: &(dyn Fn(usize) -> T + Sync),
+    ) -> Vec<Option<T>> {
         let mut todo = todo.to_vec();
         todo.sort_by_key(|&i| std::cmp::Reverse(scene.prototypes[i].shape.faces()));
         let (next, done) = (AtomicUsize::new(0), AtomicUsize::new(0));
-        let outcomes: Vec<Mutex<Option<PartOutcome>>> = (0..scene.prototypes.len())
+        let outcomes: Vec<Mutex<Option<T>>> = (0..scene.prototypes.len())
             .map(|_| Mutex::new(None))
             .collect();
         let span = tracing::Span::current();
@@ -706,7 +736,7 @@ impl Engine {
                 threads.spawn(|| {
                     let _span = span.clone().entered();
                     while let Some(&i) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
-                        *lock(&outcomes[i]) = Some(mesh(i));
+                        *lock(&outcomes[i]) = Some(work(i));
                         on_part(done.fetch_add(1, Ordering::Relaxed) + 1, todo.len(), i);
                     }
                 });
@@ -714,11 +744,7 @@ impl Engine {
         });
         outcomes
             .into_iter()
-            .map(|o| {
-                o.into_inner()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .unwrap_or(PartOutcome::Empty)
-            })
+            .map(|o| o.into_inner().unwrap_or_else(|p| p.into_inner()))
             .collect()
     }
 

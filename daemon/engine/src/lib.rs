@@ -19,6 +19,7 @@
 //! writers in [`export`] take slices and write to any `impl Write`.
 #![deny(missing_docs)]
 
+pub mod budget;
 pub mod engine;
 pub mod error;
 pub mod export;

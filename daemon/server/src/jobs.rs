@@ -72,6 +72,7 @@ pub fn plan(
         &r.lod_factors,
         r.hidden.as_ref(),
         r.structure.as_ref(),
+        r.target_triangles,
     )
     .map_err(status::bad_field)?;
     if r.params.is_some() {
@@ -117,6 +118,7 @@ pub fn plan(
         lod_factors: r.lod_factors.clone(),
         hidden: r.hidden,
         structure: r.structure,
+        target_triangles: r.target_triangles,
         ..Default::default()
     };
     let mut jobs = Vec::new();

@@ -931,6 +931,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
             &r.lod_factors,
             r.hidden.as_ref(),
             r.structure.as_ref(),
+            r.target_triangles,
         )
         .map_err(status::bad_field)?;
         let this = self.clone();
@@ -966,6 +967,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                             .structure
                             .as_ref()
                             .map(convert::structure_report_to_pb),
+                        budget: report.budget.as_ref().map(convert::budget_report_to_pb),
                     })),
                 };
                 out.chunked(header, &bytes, |d| pb::FileChunk {

@@ -18,6 +18,7 @@ pub use structure::{
 };
 
 use crate::v1 as pb;
+use cadmesh_engine::budget::BudgetReport;
 use cadmesh_engine::engine::ExportOptions;
 use cadmesh_engine::kernel::{ShapeSummary, SurfaceType};
 use cadmesh_engine::lod::LodChain;
@@ -101,19 +102,65 @@ pub fn lod_chain_to_pb(chain: Option<&LodChain>) -> (u32, Vec<f64>) {
     }
 }
 
-/// What an export (or a farm job) asks for beyond LOD0: its levels, hidden-geometry removal
-/// and structure. Out-of-range values are INVALID_ARGUMENT naming the field.
+/// What an export (or a farm job) asks for beyond LOD0: its levels, hidden-geometry removal,
+/// structure and triangle budget (0: none). Out-of-range values are INVALID_ARGUMENT naming
+/// the field.
 pub fn export_options_from_pb(
     lods: u32,
     factors: &[f64],
     hidden: Option<&pb::HiddenOptions>,
     structure: Option<&pb::StructureOptions>,
+    target_triangles: u64,
 ) -> Result<ExportOptions, BadField> {
+    let target_triangles = (target_triangles > 0).then_some(target_triangles);
+    if let Some(t) = target_triangles {
+        cadmesh_engine::budget::validate(t)
+            .map_err(|e| BadField(format!("target_triangles: {e}")))?;
+    }
     Ok(ExportOptions {
         lods: lod_chain_from_pb(lods, factors)?,
         hidden: hidden_from_pb(hidden)?,
         structure: structure_from_pb(structure)?,
+        target_triangles,
     })
+}
+
+/// A budgeted export's report, both ways.
+pub fn budget_report_to_pb(r: &BudgetReport) -> pb::BudgetReport {
+    pb::BudgetReport {
+        target: r.target,
+        triangles: r.triangles,
+        relative_chord: r.relative_chord,
+        evaluations: r.evaluations as u32,
+        reached: r.reached,
+        parts: r
+            .parts
+            .iter()
+            .map(|(id, name, chord)| pb::PartChord {
+                part_id: id.clone(),
+                name: name.clone(),
+                chord: *chord,
+            })
+            .collect(),
+        seconds: r.elapsed.as_secs_f64(),
+    }
+}
+
+/// See [`budget_report_to_pb`].
+pub fn budget_report_from_pb(r: &pb::BudgetReport) -> BudgetReport {
+    BudgetReport {
+        target: r.target,
+        triangles: r.triangles,
+        relative_chord: r.relative_chord,
+        evaluations: r.evaluations as usize,
+        reached: r.reached,
+        parts: r
+            .parts
+            .iter()
+            .map(|p| (p.part_id.clone(), p.name.clone(), p.chord))
+            .collect(),
+        elapsed: std::time::Duration::from_secs_f64(r.seconds.max(0.0)),
+    }
 }
 
 /// The engine's selector; a missing one is INVALID_ARGUMENT.

@@ -59,7 +59,7 @@ fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
     ));
     h.update(prost::Message::encode_to_vec(&job.uv.unwrap_or_default()));
     h.update([u8::from(job.uv.is_some()), u8::from(job.params.is_some())]);
-    // Levels, hidden-geometry removal and the structure step change the file; a job without them names its
+    // Levels, hidden-geometry removal, the structure step and a budget change the file; a job without them names its
     // outputs as before.
     if job.lods > 1 || !job.lod_factors.is_empty() {
         h.update(job.lods.to_le_bytes());
@@ -73,6 +73,10 @@ fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
     if let Some(structure) = job.structure.as_ref().filter(|s| **s != Default::default()) {
         h.update(b"structure");
         h.update(prost::Message::encode_to_vec(structure));
+    }
+    if job.target_triangles > 0 {
+        h.update(b"budget");
+        h.update(job.target_triangles.to_le_bytes());
     }
     h.update((format as i32).to_le_bytes());
     let hash: String = h.finalize()[..6]
@@ -285,6 +289,7 @@ pub fn run(
         &job.lod_factors,
         job.hidden.as_ref(),
         job.structure.as_ref(),
+        job.target_triangles,
     )
     .map_err(|e| Failed {
         message: e.to_string(),

@@ -1,0 +1,139 @@
+//! A triangle budget over the cache ([`crate::budget`] says how the error is chosen): each count
+//! meshes every part's B-rep at the trial error in the kernel — no welding, no UVs, nothing
+//! stored — and the scene comes back with every part's chord set to the error found.
+
+use super::{stop_error, Engine};
+use crate::budget::{self, BudgetReport};
+use crate::error::{Error, Result};
+use crate::kernel::KernelError;
+use crate::progress::Progress;
+use crate::scene::{Prototype, Scene};
+use crate::tessellation::{self, Chord};
+use std::time::Instant;
+use tracing::{info, info_span};
+
+impl Engine {
+    /// `scene` with every part's chord set to the relative error at which the scene draws
+    /// about `target` triangles (each occurrence counted), and what the search found.
+    pub fn fit_budget(
+        &self,
+        scene: &Scene,
+        target: u64,
+        progress: &Progress,
+    ) -> Result<(Scene, BudgetReport)> {
+        let started = Instant::now();
+        let _span = info_span!("budget", scene = %scene.id, target).entered();
+        let mut occurrences = vec![0u64; scene.prototypes.len()];
+        for p in scene.nodes.iter().filter_map(|n| n.prototype) {
+            if let Some(o) = occurrences.get_mut(p as usize) {
+                *o += 1;
+            }
+        }
+        let todo: Vec<usize> = (0..scene.prototypes.len())
+            .filter(|&i| occurrences[i] > 0)
+            .collect();
+        // Start from the parts' own errors (the defaults: one for all).
+        let mut own: Vec<f64> = todo
+            .iter()
+            .map(|&i| relative_chord(&scene.prototypes[i]))
+            .collect();
+        own.sort_by(f64::total_cmp);
+        let start = own.get(own.len() / 2).copied().unwrap_or(0.002);
+        let mut evaluations = 0;
+        let count = |relative: f64| -> Result<u64> {
+            progress.report(
+                "budget",
+                evaluations as f64 / budget::MAX_EVALUATIONS as f64,
+            );
+            evaluations += 1;
+            let counts = self.in_parallel(scene, &todo, &|_, _, _| {}, &|i| {
+                self.count_part(&scene.prototypes[i], relative, progress)
+            });
+            if progress.should_stop() {
+                return Err(Error::Cancelled);
+            }
+            let drawn: u64 = counts
+                .iter()
+                .zip(&occurrences)
+                .map(|(c, o)| c.unwrap_or(0) * o)
+                .sum();
+            info!(relative, drawn, "budget count");
+            Ok(drawn)
+        };
+        let (best, samples) = budget::search(target, start, count)?;
+        let reached = (best.triangles as f64 / target as f64 - 1.0).abs() <= 0.05;
+        let mut fitted = scene.clone();
+        let mut parts = Vec::with_capacity(todo.len());
+        for &i in &todo {
+            let proto = &mut fitted.prototypes[i];
+            proto.params = budget::params_at(&proto.params, best.relative);
+            let chord = best.relative * proto.shape.diagonal();
+            parts.push((proto.id.0.clone(), proto.name.clone(), chord));
+        }
+        let report = BudgetReport {
+            target,
+            triangles: best.triangles,
+            relative_chord: best.relative,
+            evaluations: samples.len(),
+            reached,
+            parts,
+            elapsed: started.elapsed(),
+        };
+        info!(
+            relative = best.relative,
+            triangles = best.triangles,
+            evaluations = samples.len(),
+            reached,
+            "budget fitted"
+        );
+        Ok((fitted, report))
+    }
+
+    /// Triangles the kernel makes for `proto` at `relative` chord (refined to it, as a real
+    /// meshing would be). A part the kernel cannot mesh counts 0 (its meshing will say why);
+    /// one whose estimate is over the engine's per-part limit counts as the limit, which
+    /// sends the search coarser.
+    fn count_part(&self, proto: &Prototype, relative: f64, progress: &Progress) -> u64 {
+        let params = budget::params_at(&proto.params, relative);
+        let kernel_params =
+            match tessellation::resolve(&params, &proto.shape, self.limits.triangle_budget) {
+                Ok(p) => p,
+                Err(tessellation::ParamsError::BadShape { .. }) => return 0,
+                Err(_) => return self.limits.triangle_budget,
+            };
+        let Ok(Some(brep)) = self.store.brep(&proto.brep) else {
+            return 0;
+        };
+        let ticket = progress.ticket().cloned().unwrap_or_default();
+        let part_progress = progress.child(Some(self.limits.part_time_budget));
+        let counted = self.scheduler.run(&ticket, progress, || {
+            self.mesh_to_tolerance(&brep, &kernel_params, &part_progress)
+                .map_err(|e| stop_error(&part_progress, e))
+        });
+        match counted {
+            Ok(Ok(refined)) => refined
+                .raw
+                .faces
+                .iter()
+                .map(|f| f.triangles.len() as u64)
+                .sum(),
+            Ok(Err(KernelError::TimedOut)) => self.limits.triangle_budget,
+            _ => 0,
+        }
+    }
+}
+
+/// The part's chord as a fraction of its diagonal.
+fn relative_chord(proto: &Prototype) -> f64 {
+    match proto.params.chord {
+        Chord::Relative(r) => r,
+        Chord::Absolute(a) => {
+            let d = proto.shape.diagonal();
+            if d > 0.0 {
+                a / d
+            } else {
+                0.002
+            }
+        }
+    }
+}

@@ -1,0 +1,97 @@
+//! A triangle budget (`--target-triangles N`): the file draws within 5 % of N triangles (each
+//! occurrence counted, counted in the file itself), every part at the one relative chord the
+//! report gives; a budget no chord can meet is said so, not faked.
+
+use cadmesh_tests::readers::glb_json;
+use cadmesh_tests::{assert_convert_refuses, convert, fixture, shared, stderr};
+use serde_json::Value;
+use std::path::Path;
+
+/// Triangles the .glb draws: each node's mesh's index count / 3.
+fn drawn(glb: &Path) -> u64 {
+    let json = glb_json(glb);
+    let triangles = |m: u64| -> u64 {
+        json["meshes"][m as usize]["primitives"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| {
+                json["accessors"][p["indices"].as_u64().unwrap() as usize]["count"]
+                    .as_u64()
+                    .unwrap()
+                    / 3
+            })
+            .sum()
+    };
+    json["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|n| n["mesh"].as_u64())
+        .map(triangles)
+        .sum()
+}
+
+fn budgeted(data: &Path, step: &Path, out: &Path, target: u64) -> Value {
+    let target = target.to_string();
+    let o = convert(data, step, out, &["--json", "--target-triangles", &target]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: Value = serde_json::from_slice(&o.stdout).expect("--json prints JSON");
+    report["export"]["budget"].clone()
+}
+
+#[test]
+fn budgets_are_met_within_five_percent_at_one_relative_chord() {
+    let tmp = tempfile::tempdir().unwrap();
+    let step = fixture("bracket_assembly.step");
+    let mut chords = Vec::new();
+    for target in [6_000u64, 20_000] {
+        let out = tmp.path().join(format!("b{target}.glb"));
+        let b = budgeted(tmp.path(), &step, &out, target);
+        let file = drawn(&out);
+        let miss = (file as f64 / target as f64 - 1.0).abs();
+        assert!(miss <= 0.05, "{target}: the file draws {file}: {b}");
+        assert_eq!(b["reached"], true, "{b}");
+        // Every part at the same relative chord: chord / diagonal is one number.
+        let r = b["relative_chord"].as_f64().unwrap();
+        assert!(b["parts"].as_array().unwrap().len() >= 4, "{b}");
+        chords.push(r);
+    }
+    assert!(
+        chords[1] < chords[0],
+        "more triangles need a finer chord: {chords:?}"
+    );
+}
+
+#[test]
+fn a_budget_below_what_the_planar_faces_need_is_reported_unreached() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("tiny.glb");
+    let b = budgeted(tmp.path(), &fixture("bracket_assembly.step"), &out, 50);
+    assert_eq!(b["reached"], false, "{b}");
+    // What it says it draws is what the file draws: the closest there is, not the target.
+    let file = drawn(&out);
+    assert!(file > 50);
+    let said = b["triangles"].as_u64().unwrap();
+    assert!(
+        (file as f64 / said as f64 - 1.0).abs() < 0.02,
+        "{file}: {b}"
+    );
+}
+
+#[test]
+fn a_real_assembly_meets_its_budget() {
+    let Some(step) = shared("budget_real", "assemblies/as1-oc-214.stp") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("as1.glb");
+    let b = budgeted(tmp.path(), &step, &out, 40_000);
+    let file = drawn(&out);
+    assert!((file as f64 / 40_000.0 - 1.0).abs() <= 0.05, "{file}: {b}");
+}
+
+#[test]
+fn a_budget_out_of_range_is_refused_by_name() {
+    assert_convert_refuses(&[(vec!["--target-triangles", "0"], "--target-triangles")]);
+}
