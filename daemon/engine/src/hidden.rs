@@ -57,6 +57,11 @@ impl Default for HiddenOptions {
     }
 }
 
+/// Rays across each occurrence's own disc, per direction, besides the assembly's sheet: a
+/// part far smaller than the assembly's ray spacing (a bolt on a long skid) is looked at at
+/// its own scale.
+pub const RAYS_PER_PART: u32 = 8;
+
 /// Default view directions.
 pub const DEFAULT_DIRECTIONS: u32 = 128;
 /// Default rays across the assembly.
@@ -171,7 +176,7 @@ pub fn find(
                             return mine;
                         }
                         let batch = &directions[at..(at + BATCH).min(directions.len())];
-                        let seen = rays.look(batch, options.rays_across);
+                        let seen = rays.look(batch, options.rays_across, RAYS_PER_PART);
                         match &mut mine {
                             Some(m) => m.merge(&seen),
                             None => mine = Some(seen),
@@ -180,7 +185,7 @@ pub fn find(
                 })
             })
             .collect();
-        let mut all = rays.look(&[], options.rays_across);
+        let mut all = rays.look(&[], options.rays_across, RAYS_PER_PART);
         for w in workers {
             // A panic in the ray code is a bug of ours; it goes on as one.
             let seen = w.join().unwrap_or_else(|e| std::panic::resume_unwind(e));

@@ -1,9 +1,13 @@
 //! Which occurrences of an assembly, and which of their B-rep faces, can be seen from outside
 //! it: the measure behind hidden-geometry removal.
 //!
-//! Rays come from outside the assembly's bounding sphere, in parallel sheets, one sheet per
-//! view direction (directions spread evenly over the sphere, a Fibonacci lattice), each sheet
-//! a square grid covering the sphere's disc; the first triangle a ray meets is seen. Openings
+//! Rays come from outside the assembly's bounding sphere, in parallel sheets, per view
+//! direction (directions spread evenly over the sphere, a Fibonacci lattice): one square grid
+//! covering the assembly's disc, and one small grid aimed at each occurrence's own bounding
+//! disc, so a part far smaller than the assembly's grid spacing (a bolt on a long skid) is
+//! still looked at from every direction at its own scale. The first triangle a ray meets is
+//! seen, whichever occurrence the sheet was aimed at. A B-rep face too small for its
+//! occurrence's rays to be sure of (under two ray spacings across) counts as seen. Openings
 //! count as they should: a ray through a hole or a pipe's end meets what lies inside. Triangles
 //! are hit from their front only, so an open sheet seen from behind hides nothing — which can
 //! only keep more, never remove something visible. What no ray meets may still be visible
@@ -88,8 +92,11 @@ pub struct RayScene {
     tree: Bvh<f64, 3>,
     centre: DVec3,
     radius: f64,
-    /// Per occurrence, its part's B-rep face count.
-    face_counts: Vec<usize>,
+    /// Per occurrence, its bounding sphere in the world.
+    spheres: Vec<(DVec3, f64)>,
+    /// Per occurrence, per B-rep face of its part, the face's bounding diameter in the world
+    /// (0 for a face without triangles).
+    face_sizes: Vec<Vec<f64>>,
 }
 
 impl RayScene {
@@ -97,6 +104,8 @@ impl RayScene {
     pub fn new(occurrences: &[Occurrence<'_>]) -> RayScene {
         let mut triangles = Vec::new();
         let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+        let mut spheres = Vec::with_capacity(occurrences.len());
+        let mut face_sizes = Vec::with_capacity(occurrences.len());
         for (o, occ) in occurrences.iter().enumerate() {
             let m = occ.transform;
             let place = |p: [f32; 3]| {
@@ -107,10 +116,40 @@ impl RayScene {
                 DVec3::new(row(0), row(1), row(2))
             };
             let world: Vec<DVec3> = occ.mesh.points.iter().map(|&p| place(p)).collect();
+            let (mut olo, mut ohi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
             for p in &world {
-                lo = lo.min(*p);
-                hi = hi.max(*p);
+                olo = olo.min(*p);
+                ohi = ohi.max(*p);
             }
+            lo = lo.min(olo);
+            hi = hi.max(ohi);
+            spheres.push(if olo.x.is_finite() {
+                ((olo + ohi) / 2.0, (ohi - olo).length() / 2.0)
+            } else {
+                (DVec3::ZERO, 0.0)
+            });
+            let faces = occ.mesh.face_count as usize;
+            let mut bounds = vec![(DVec3::INFINITY, DVec3::NEG_INFINITY); faces];
+            for (t, &f) in occ.mesh.triangles.iter().zip(&occ.mesh.triangle_faces) {
+                if let Some(b) = bounds.get_mut(f as usize) {
+                    for &v in t {
+                        let p = world[occ.mesh.vertex_points[v as usize] as usize];
+                        *b = (b.0.min(p), b.1.max(p));
+                    }
+                }
+            }
+            face_sizes.push(
+                bounds
+                    .iter()
+                    .map(|(l, h)| {
+                        if l.x.is_finite() {
+                            (*h - *l).length()
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect(),
+            );
             // A mirroring placement turns the winding over; renderers (glTF says so) turn it
             // back, so the front is the front in the world too.
             let det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8])
@@ -143,10 +182,8 @@ impl RayScene {
             tree,
             centre,
             radius,
-            face_counts: occurrences
-                .iter()
-                .map(|o| o.mesh.face_count as usize)
-                .collect(),
+            spheres,
+            face_sizes,
         }
     }
 
@@ -168,38 +205,69 @@ impl RayScene {
         2.0 * self.radius / rays_across.max(1) as f64
     }
 
-    /// What sheets of `rays_across` × `rays_across` rays from each of `directions` (the way
-    /// the rays travel) meet first.
-    pub fn look(&self, directions: &[DVec3], rays_across: u32) -> Seen {
+    /// What rays from each of `directions` (the way the rays travel) meet first: a sheet of
+    /// `rays_across` × `rays_across` over the assembly, and one of `rays_per_part` ×
+    /// `rays_per_part` over each occurrence. Faces under two ray spacings across (the finer of
+    /// the two sheets') count as seen: the rays cannot be sure of them.
+    pub fn look(&self, directions: &[DVec3], rays_across: u32, rays_per_part: u32) -> Seen {
         let mut seen = Seen {
-            occurrences: vec![false; self.face_counts.len()],
-            faces: self.face_counts.iter().map(|&n| vec![false; n]).collect(),
+            occurrences: vec![false; self.spheres.len()],
+            faces: self
+                .face_sizes
+                .iter()
+                .map(|f| vec![false; f.len()])
+                .collect(),
             rays: 0,
         };
-        let n = rays_across.max(1);
+        let global = self.spacing(rays_across);
+        for (o, sizes) in self.face_sizes.iter().enumerate() {
+            let own = 2.0 * self.spheres[o].1 / rays_per_part.max(1) as f64;
+            let spacing = global.min(own);
+            for (f, &size) in sizes.iter().enumerate() {
+                if size < 2.0 * spacing {
+                    seen.faces[o][f] = true;
+                }
+            }
+        }
         for &d in directions {
             let d = d.normalize();
-            let (u, v) = d.any_orthonormal_pair();
-            let start = self.centre - d * (2.0 * self.radius);
-            for i in 0..n {
-                for j in 0..n {
-                    let a = -self.radius + (i as f64 + 0.5) * self.spacing(n);
-                    let b = -self.radius + (j as f64 + 0.5) * self.spacing(n);
-                    if a * a + b * b > self.radius * self.radius {
-                        continue;
-                    }
-                    let o = start + u * a + v * b;
-                    seen.rays += 1;
-                    if let Some((occurrence, face)) = self.first_hit(o, d) {
-                        seen.occurrences[occurrence as usize] = true;
-                        if let Some(f) = seen.faces[occurrence as usize].get_mut(face as usize) {
-                            *f = true;
-                        }
+            self.sheet(d, self.centre, self.radius, rays_across, &mut seen);
+            if rays_per_part > 0 {
+                for &(centre, radius) in &self.spheres {
+                    if radius > 0.0 {
+                        self.sheet(d, centre, radius, rays_per_part, &mut seen);
                     }
                 }
             }
         }
         seen
+    }
+
+    /// One sheet of `n` × `n` parallel rays along `d` over the disc of the sphere (`centre`,
+    /// `radius`), from outside the whole assembly, into `seen`.
+    fn sheet(&self, d: DVec3, centre: DVec3, radius: f64, n: u32, seen: &mut Seen) {
+        let n = n.max(1);
+        let (u, v) = d.any_orthonormal_pair();
+        // Far enough back that the ray starts outside the assembly's sphere.
+        let back = (centre - self.centre).length() + 2.0 * self.radius;
+        let start = centre - d * back;
+        let step = 2.0 * radius / n as f64;
+        for i in 0..n {
+            for j in 0..n {
+                let a = -radius + (i as f64 + 0.5) * step;
+                let b = -radius + (j as f64 + 0.5) * step;
+                if a * a + b * b > radius * radius {
+                    continue;
+                }
+                seen.rays += 1;
+                if let Some((occurrence, face)) = self.first_hit(start + u * a + v * b, d) {
+                    seen.occurrences[occurrence as usize] = true;
+                    if let Some(f) = seen.faces[occurrence as usize].get_mut(face as usize) {
+                        *f = true;
+                    }
+                }
+            }
+        }
     }
 
     /// The occurrence and face a ray from `origin` along `direction` meets first (from the
@@ -321,7 +389,7 @@ mod tests {
 
     fn seen(occurrences: &[Occurrence<'_>], directions: usize, rays: u32) -> Seen {
         let scene = RayScene::new(occurrences);
-        scene.look(&RayScene::directions(directions), rays)
+        scene.look(&RayScene::directions(directions), rays, 8)
     }
 
     #[test]
@@ -387,7 +455,7 @@ mod tests {
             },
         ];
         let scene = RayScene::new(&occurrences);
-        let along_x = scene.look(&[DVec3::NEG_X], 96);
+        let along_x = scene.look(&[DVec3::NEG_X], 96, 8);
         assert_eq!(along_x.occurrences, vec![true, false]);
         assert_eq!(seen(&occurrences, 96, 96).occurrences, vec![true, true]);
     }
@@ -456,7 +524,7 @@ mod tests {
             transform: mirror,
         }];
         // Rays going −x meet the face at world x = +0.3 first: the part's x = −0.3 face (4).
-        let s = RayScene::new(&occurrences).look(&[DVec3::NEG_X], 32);
+        let s = RayScene::new(&occurrences).look(&[DVec3::NEG_X], 32, 8);
         assert_eq!(
             s.faces[0],
             [false, false, false, false, true, false],
@@ -488,6 +556,74 @@ mod tests {
     }
 
     #[test]
+    fn a_part_far_smaller_than_the_assembly_s_ray_spacing_is_still_seen() {
+        // A box and, 50 units away, a 1 cm cube: the assembly's 16 rays across are 3 units
+        // apart and pass it by; its own sheet does not.
+        let (box_, bolt) = (cuboid([-0.5; 3], [0.5; 3]), cuboid([0.0; 3], [0.01; 3]));
+        let mut far = IDENTITY;
+        far[3] = 50.0;
+        let occurrences = [
+            Occurrence {
+                mesh: &box_,
+                transform: IDENTITY,
+            },
+            Occurrence {
+                mesh: &bolt,
+                transform: far,
+            },
+        ];
+        let scene = RayScene::new(&occurrences);
+        let directions = RayScene::directions(16);
+        let global_only = scene.look(&directions, 16, 0);
+        assert_eq!(
+            global_only.occurrences,
+            vec![true, false],
+            "the test's premise"
+        );
+        let s = scene.look(&directions, 16, 8);
+        assert_eq!(s.occurrences, vec![true, true]);
+        assert!(s.faces[1].iter().all(|&f| f), "{:?}", s.faces[1]);
+    }
+
+    #[test]
+    fn faces_too_small_for_the_rays_count_as_seen() {
+        // Inside a closed box, a part with one face far smaller than any ray spacing: hidden
+        // as a part, but that face is not claimed hidden (the rays could not have told).
+        let box_ = shell(1.0, None);
+        let mut part = cuboid([-0.3; 3], [0.3; 3]);
+        let tiny = part.face_count;
+        let p = part.points.len() as u32;
+        part.points
+            .extend([[0.0, 0.0, 0.31], [0.001, 0.0, 0.31], [0.0, 0.001, 0.31]]);
+        part.vertex_points.extend([p, p + 1, p + 2]);
+        part.normals.extend([[0.0, 0.0, 1.0]; 3]);
+        part.triangles.push([p, p + 1, p + 2]);
+        part.triangle_faces.push(tiny);
+        part.face_count += 1;
+        let s = seen(
+            &[
+                Occurrence {
+                    mesh: &box_,
+                    transform: IDENTITY,
+                },
+                Occurrence {
+                    mesh: &part,
+                    transform: IDENTITY,
+                },
+            ],
+            16,
+            48,
+        );
+        assert_eq!(s.occurrences, vec![true, false]);
+        assert!(s.faces[1][tiny as usize]);
+        assert!(
+            s.faces[1][..tiny as usize].iter().all(|&f| !f),
+            "{:?}",
+            s.faces[1]
+        );
+    }
+
+    #[test]
     fn halves_of_the_directions_merge_to_the_whole() {
         let (box_, part) = (shell(1.0, Some(0.4)), cuboid([-0.3; 3], [0.3; 3]));
         let occurrences = [
@@ -502,9 +638,9 @@ mod tests {
         ];
         let scene = RayScene::new(&occurrences);
         let all = RayScene::directions(20);
-        let whole = scene.look(&all, 32);
-        let mut halves = scene.look(&all[..10], 32);
-        halves.merge(&scene.look(&all[10..], 32));
+        let whole = scene.look(&all, 32, 8);
+        let mut halves = scene.look(&all[..10], 32, 8);
+        halves.merge(&scene.look(&all[10..], 32, 8));
         assert_eq!(halves, whole);
     }
 
