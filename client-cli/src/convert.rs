@@ -10,6 +10,7 @@ use cadmesh_engine::export::Format;
 use cadmesh_engine::hidden::{HiddenMode, HiddenReport};
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::select::Selector;
+use cadmesh_engine::tessellation::{Chord, TessellationParams};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -100,8 +101,20 @@ pub fn run(
     let input = &args.inputs[0];
     let format = output_format(args)?;
     let options = args.import.options()?;
-    let export = args.export.options()?;
-    let change = PartChange {
+    let mut export = args.export.options()?;
+    // A budget is fitted here, once the scene is in, and its chord given to every part like
+    // --relative would be: the parts are meshed once, at that chord, and keep it.
+    let budget_target = export.target_triangles.take();
+    if budget_target.is_some()
+        && (args.mesh.chord_tolerance.is_some() || args.mesh.relative.is_some())
+    {
+        return Err(Failure::new(
+            EXIT_USAGE,
+            "--target-triangles chooses the chord itself: leave out --chord-tolerance and --relative",
+        ));
+    }
+    let base_params = args.mesh.params()?;
+    let mut change = PartChange {
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
         // UVs are on unless this command says --no-uv (an earlier --no-uv does not stick);
         // the other UV options stay with each part unless given.
@@ -119,6 +132,17 @@ pub fn run(
             ui.warn(w);
         }
 
+        let budget = match budget_target {
+            Some(target) => {
+                let b = c.fit_budget(scene, target, Some(&base_params), root)?;
+                change.params = Some(TessellationParams {
+                    chord: Chord::Relative(b.relative_chord),
+                    ..base_params
+                });
+                Some(b)
+            }
+            None => None,
+        };
         let bar = ui.parts(scene.prototypes.len(), "tessellating");
         let meshed = c.tessellate(scene, &Selector::All, &change, root, &|done, _| {
             bar.set_position(done as u64)
@@ -132,7 +156,8 @@ pub fn run(
         report_failures(ui, &meshed.failures, args.strict)?;
 
         let started = Instant::now();
-        let exported = c.export(scene, format, &export, &mut file, root)?;
+        let mut exported = c.export(scene, format, &export, &mut file, root)?;
+        exported.budget = budget.or(exported.budget);
         let lod_triangles = &exported.lod_triangles;
         file.sync_all().map_err(|e| cannot_write(&args.output, e))?;
         let export_time = started.elapsed();

@@ -2,8 +2,9 @@
 //! occurrence counted, counted in the file itself), every part at the one relative chord the
 //! report gives; a budget no chord can meet is said so, not faked.
 
+use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::readers::glb_json;
-use cadmesh_tests::{assert_convert_refuses, convert, fixture, shared, stderr};
+use cadmesh_tests::{assert_convert_refuses, convert, fixture, path, run, shared, stderr};
 use serde_json::Value;
 use std::path::Path;
 
@@ -92,6 +93,61 @@ fn a_real_assembly_meets_its_budget() {
 }
 
 #[test]
-fn a_budget_out_of_range_is_refused_by_name() {
-    assert_convert_refuses(&[(vec!["--target-triangles", "0"], "--target-triangles")]);
+fn the_daemon_fits_the_same_budget_and_the_parts_keep_its_chord() {
+    let tmp = tempfile::tempdir().unwrap();
+    let step = fixture("bracket_assembly.step");
+    let local = tmp.path().join("local.glb");
+    let b = budgeted(tmp.path(), &step, &local, 12_000);
+    let daemon = Daemon::start(&tmp.path().join("daemon"), &[]);
+    let remote = tmp.path().join("remote.glb");
+    let o = run(&[
+        "--server",
+        daemon.url.as_str(),
+        "convert",
+        path(&step),
+        "-o",
+        path(&remote),
+        "--json",
+        "--target-triangles",
+        "12000",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let chord = report["export"]["budget"]["relative_chord"]
+        .as_f64()
+        .unwrap();
+    assert_eq!(Some(chord), b["relative_chord"].as_f64());
+    assert_eq!(drawn(&remote), drawn(&local));
+    // The chord is kept with the parts, as --relative would be: the scene's own count is the
+    // budget's now, and meshing again takes everything from the cache.
+    assert_eq!(
+        report["tessellation"]["meshed"].as_u64(),
+        Some(4),
+        "{report}"
+    );
+    let again = run(&[
+        "--server",
+        daemon.url.as_str(),
+        "convert",
+        path(&step),
+        "-o",
+        path(&remote),
+        "--json",
+        "--relative",
+        &chord.to_string(),
+    ]);
+    let again: Value = serde_json::from_slice(&again.stdout).unwrap();
+    assert_eq!(again["tessellation"]["meshed"].as_u64(), Some(0), "{again}");
+    daemon.stop();
+}
+
+#[test]
+fn a_budget_out_of_range_or_beside_a_chord_is_refused_by_name() {
+    assert_convert_refuses(&[
+        (vec!["--target-triangles", "0"], "--target-triangles"),
+        (
+            vec!["--target-triangles", "1000", "--relative", "0.01"],
+            "--target-triangles",
+        ),
+    ]);
 }

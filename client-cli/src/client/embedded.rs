@@ -138,6 +138,17 @@ impl Client for Embedded {
         Ok(self.engine.check(&scene, &selected, params, progress)?)
     }
 
+    fn fit_budget(
+        &mut self,
+        scene: &Scene,
+        target: u64,
+        base: Option<&TessellationParams>,
+        progress: &Progress,
+    ) -> Result<cadmesh_engine::budget::BudgetReport, Failure> {
+        let scene = self.fresh(scene)?;
+        Ok(self.engine.fit_budget(&scene, target, base, progress)?.1)
+    }
+
     fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure> {
         let scene = self.fresh(scene)?;
         let selected = Self::selected(&scene, selector)?;

@@ -213,6 +213,16 @@ pub trait Client {
         on_part: OnPart,
     ) -> Result<Tessellated, Failure>;
 
+    /// The relative chord at which the scene draws about `target` triangles, counted with
+    /// `base` for every part (or each part's own parameters); changes and caches nothing.
+    fn fit_budget(
+        &mut self,
+        scene: &Scene,
+        target: u64,
+        base: Option<&TessellationParams>,
+        progress: &Progress,
+    ) -> Result<cadmesh_engine::budget::BudgetReport, Failure>;
+
     /// Meshes the parts `selector` picks afresh (at `params`, or each at its own) and
     /// measures them against their exact surfaces; changes and caches nothing.
     fn check(

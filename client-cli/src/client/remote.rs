@@ -415,6 +415,33 @@ impl Client for Remote {
         Ok(convert::check_from_pb(r))
     }
 
+    fn fit_budget(
+        &mut self,
+        scene: &Scene,
+        target: u64,
+        base: Option<&TessellationParams>,
+        progress: &Progress,
+    ) -> Result<cadmesh_engine::budget::BudgetReport, Failure> {
+        let message = pb::FitBudgetRequest {
+            scene_id: scene.id.0.clone(),
+            target_triangles: target,
+            params: base.map(convert::params_to_pb),
+        };
+        let r = self.run_patiently(progress, || {
+            let request = self.request(message.clone());
+            let mut client = self.client.clone();
+            async move {
+                let events = client
+                    .fit_budget(request)
+                    .await
+                    .map_err(status_failure)?
+                    .into_inner();
+                until_result(events, progress, &|_, _| {}).await
+            }
+        })?;
+        Ok(convert::budget_report_from_pb(&r))
+    }
+
     fn stats(&mut self, scene: &Scene, selector: &Selector) -> Result<Stats, Failure> {
         let request = self.request(pb::StatsRequest {
             scene_id: scene.id.0.clone(),
@@ -563,6 +590,18 @@ impl Streamed for pb::CheckMeshEvent {
     type Result = pb::MeshCheck;
     fn step(self) -> Step<pb::MeshCheck> {
         use pb::check_mesh_event::Body;
+        match self.body {
+            Some(Body::Progress(p)) => Step::Progress(p),
+            Some(Body::Result(r)) => Step::Result(r),
+            None => Step::Nothing,
+        }
+    }
+}
+
+impl Streamed for pb::FitBudgetEvent {
+    type Result = pb::BudgetReport;
+    fn step(self) -> Step<pb::BudgetReport> {
+        use pb::fit_budget_event::Body;
         match self.body {
             Some(Body::Progress(p)) => Step::Progress(p),
             Some(Body::Result(r)) => Step::Result(r),

@@ -400,10 +400,7 @@ impl Engine {
         options.hidden.validate().map_err(Error::InvalidOption)?;
         options.structure.validate().map_err(Error::InvalidOption)?;
         let budgeted = match options.target_triangles {
-            Some(target) => {
-                crate::budget::validate(target).map_err(Error::InvalidOption)?;
-                Some(self.fit_budget(scene, target, progress)?)
-            }
+            Some(target) => Some(self.fit_budget(scene, target, None, progress)?),
             None => None,
         };
         let scene = budgeted.as_ref().map_or(scene, |(fitted, _)| fitted);

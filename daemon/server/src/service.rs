@@ -85,6 +85,12 @@ fn check_progress(p: pb::Progress) -> pb::CheckMeshEvent {
     }
 }
 
+fn budget_progress(p: pb::Progress) -> pb::FitBudgetEvent {
+    pb::FitBudgetEvent {
+        body: Some(pb::fit_budget_event::Body::Progress(p)),
+    }
+}
+
 fn mesh_progress(p: pb::Progress) -> pb::MeshChunk {
     pb::MeshChunk {
         body: Some(pb::mesh_chunk::Body::Progress(p)),
@@ -743,6 +749,48 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     body: Some(pb::check_mesh_event::Body::Result(convert::check_to_pb(
                         &checked,
                     ))),
+                });
+                Ok(())
+            },
+        )))
+    }
+
+    type FitBudgetStream = Stream<pb::FitBudgetEvent>;
+
+    async fn fit_budget(
+        &self,
+        request: Request<pb::FitBudgetRequest>,
+    ) -> Result<Response<Self::FitBudgetStream>, Status> {
+        let ticket = Ticket::new(Class::Bulk, &client_of(&request));
+        let r = request.into_inner();
+        cadmesh_engine::budget::validate(r.target_triangles)
+            .map_err(|e| status::invalid(format!("target_triangles: {e}")))?;
+        let base = r
+            .params
+            .as_ref()
+            .map(|p| convert::params_from_pb(Some(p)))
+            .transpose()
+            .map_err(status::bad_field)?;
+        if let Some(p) = &base {
+            p.validate()
+                .map_err(|e| status::invalid(format!("params: {e}")))?;
+        }
+        let this = self.clone();
+        let admitted = self.admit_bulk()?;
+        Ok(Response::new(work::streaming(
+            budget_progress,
+            move |progress, out: &Out<pb::FitBudgetEvent>| {
+                let progress = &progress.with_ticket(ticket);
+                let scene = this.scene(&r.scene_id)?;
+                let (_, report) = this
+                    .engine
+                    .fit_budget(&scene, r.target_triangles, base.as_ref(), progress)
+                    .map_err(status)?;
+                drop(admitted); // before the answer, as in `import_stream`
+                out.send(pb::FitBudgetEvent {
+                    body: Some(pb::fit_budget_event::Body::Result(
+                        convert::budget_report_to_pb(&report),
+                    )),
                 });
                 Ok(())
             },

@@ -8,20 +8,36 @@ use crate::error::{Error, Result};
 use crate::kernel::KernelError;
 use crate::progress::Progress;
 use crate::scene::{Prototype, Scene};
-use crate::tessellation::{self, Chord};
+use crate::tessellation::{self, Chord, TessellationParams};
 use std::time::Instant;
 use tracing::{info, info_span};
 
 impl Engine {
     /// `scene` with every part's chord set to the relative error at which the scene draws
-    /// about `target` triangles (each occurrence counted), and what the search found.
+    /// about `target` triangles (each occurrence counted), and what the search found. With
+    /// `base`, every part is counted (and comes back) with those parameters, its chord
+    /// replaced; without, with its own.
     pub fn fit_budget(
         &self,
         scene: &Scene,
         target: u64,
+        base: Option<&TessellationParams>,
         progress: &Progress,
     ) -> Result<(Scene, BudgetReport)> {
+        budget::validate(target).map_err(Error::InvalidOption)?;
         let started = Instant::now();
+        let based;
+        let scene = match base {
+            Some(base) => {
+                let mut s = scene.clone();
+                for p in &mut s.prototypes {
+                    p.params = *base;
+                }
+                based = s;
+                &based
+            }
+            None => scene,
+        };
         let _span = info_span!("budget", scene = %scene.id, target).entered();
         let mut occurrences = vec![0u64; scene.prototypes.len()];
         for p in scene.nodes.iter().filter_map(|n| n.prototype) {
