@@ -471,7 +471,8 @@ pub struct ExportArgs {
     /// and marked `cadmesh_hidden` in the file) for review.
     #[arg(long, value_name = "ACTION", default_value = "remove", value_parser = ["remove", "tag"])]
     pub hidden: String,
-    /// With --remove-hidden: view directions spread over the sphere (1 to 16384) [default: 128].
+    /// With --remove-hidden: view directions spread over the sphere (1 to 16384), besides
+    /// the 26 axis, edge and corner directions always looked from [default: 128].
     #[arg(long, value_name = "N")]
     pub hidden_directions: Option<u32>,
     /// With --remove-hidden: rays across the assembly per direction (2 to 4096); a gap of

@@ -10,7 +10,6 @@ use cadmesh_engine::export::Format;
 use cadmesh_engine::hidden::{HiddenMode, HiddenReport};
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::select::Selector;
-use cadmesh_engine::tessellation::{Chord, TessellationParams};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -135,10 +134,13 @@ pub fn run(
         let budget = match budget_target {
             Some(target) => {
                 let b = c.fit_budget(scene, target, Some(&base_params), root)?;
-                change.params = Some(TessellationParams {
-                    chord: Chord::Relative(b.relative_chord),
-                    ..base_params
-                });
+                // --chord-tolerance is refused beside a budget: the base chord is relative and
+                // no part's size is needed.
+                change.params = Some(cadmesh_engine::budget::params_at(
+                    &base_params,
+                    0.0,
+                    b.relative_chord,
+                ));
                 Some(b)
             }
             None => None,

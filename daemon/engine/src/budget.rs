@@ -53,11 +53,29 @@ pub fn validate(target: u64) -> Result<(), String> {
     Ok(())
 }
 
-/// `base` with its chord replaced by the common relative one (the part's angle, crease and
-/// minimum edge stay the user's).
-pub fn params_at(base: &TessellationParams, relative: f64) -> TessellationParams {
+/// The widest angle tolerance a budget may give, as for a level of detail.
+pub const MAX_ANGLE_DEG: f64 = 60.0;
+
+/// `base` with its chord replaced by the common relative one; where that is coarser than the
+/// part's own (`base`'s chord over `diagonal`), the angle tolerance widens by the same factor
+/// up to [`MAX_ANGLE_DEG`], as a level of detail's does: at a coarse chord the angle, not the
+/// chord, sets how many triangles a curved face gets, and a budget below that could not be
+/// met. (The angle is also the crease angle of the normals, so a coarse budget shades edges
+/// under it smoothly.) The minimum edge stays the user's.
+pub fn params_at(base: &TessellationParams, diagonal: f64, relative: f64) -> TessellationParams {
+    let own = match base.chord {
+        Chord::Relative(r) => r,
+        Chord::Absolute(a) if diagonal > 0.0 => a / diagonal,
+        Chord::Absolute(_) => relative,
+    };
+    let coarser = if own > 0.0 { relative / own } else { 1.0 };
     TessellationParams {
         chord: Chord::Relative(relative),
+        angle_deg: if coarser > 1.0 {
+            (base.angle_deg * coarser).min(MAX_ANGLE_DEG.max(base.angle_deg))
+        } else {
+            base.angle_deg
+        },
         ..*base
     }
 }
@@ -207,15 +225,18 @@ mod tests {
     }
 
     #[test]
-    fn only_the_chord_changes() {
+    fn the_chord_changes_and_the_angle_widens_only_when_coarser() {
         let base = TessellationParams {
             chord: Chord::Absolute(0.5),
             angle_deg: 12.0,
             min_edge: 0.1,
         };
-        let p = params_at(&base, 0.004);
+        // 0.5 of a 100-unit part is 0.005 relative: finer keeps the angle, coarser widens it.
+        let p = params_at(&base, 100.0, 0.004);
         assert_eq!(p.chord, Chord::Relative(0.004));
         assert_eq!((p.angle_deg, p.min_edge), (12.0, 0.1));
+        assert_eq!(params_at(&base, 100.0, 0.01).angle_deg, 24.0);
+        assert_eq!(params_at(&base, 100.0, 0.2).angle_deg, MAX_ANGLE_DEG);
         assert!(validate(0).is_err() && validate(10).is_ok());
     }
 }

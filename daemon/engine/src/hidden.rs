@@ -36,7 +36,8 @@ pub struct HiddenOptions {
     /// Keep what is hidden, named in the report and tagged in the output (glTF node extras,
     /// an FBX user property) for a person to review, instead of removing it.
     pub tag_only: bool,
-    /// View directions, spread evenly over the sphere.
+    /// View directions spread evenly over the sphere, besides the 26 of a cube's faces,
+    /// edges and corners that are always looked from.
     pub directions: u32,
     /// Rays across the assembly's bounding sphere in each direction's sheet: a gap of
     /// 2 / `rays_across` of the assembly's diagonal is always crossed by a ray.

@@ -188,7 +188,7 @@ impl RayScene {
     }
 
     /// `count` directions spread evenly over the sphere (a Fibonacci lattice).
-    pub fn directions(count: usize) -> Vec<DVec3> {
+    pub fn lattice(count: usize) -> Vec<DVec3> {
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
         (0..count)
             .map(|i| {
@@ -198,6 +198,24 @@ impl RayScene {
                 DVec3::new(r * a.cos(), r * a.sin(), z)
             })
             .collect()
+    }
+
+    /// The 26 directions of a cube's faces, edges and corners, then `count` spread evenly over
+    /// the sphere ([`RayScene::lattice`]). CAD is drawn along its axes: a blind hole or a
+    /// slot is often seen only along one, in a cone narrower than the lattice's spacing.
+    pub fn directions(count: usize) -> Vec<DVec3> {
+        let mut out: Vec<DVec3> = Vec::with_capacity(26 + count);
+        for x in -1..=1 {
+            for y in -1..=1 {
+                for z in -1..=1 {
+                    if (x, y, z) != (0, 0, 0) {
+                        out.push(DVec3::new(x as f64, y as f64, z as f64).normalize());
+                    }
+                }
+            }
+        }
+        out.extend(RayScene::lattice(count));
+        out
     }
 
     /// The grid spacing, in model units, of `rays_across` rays across the assembly.
@@ -646,7 +664,9 @@ mod tests {
 
     #[test]
     fn directions_cover_the_sphere() {
-        let d = RayScene::directions(100);
+        assert_eq!(RayScene::directions(100).len(), 126);
+        assert!(RayScene::directions(0).contains(&DVec3::NEG_Z));
+        let d = RayScene::lattice(100);
         assert!(d.iter().all(|v| (v.length() - 1.0).abs() < 1e-12));
         let mean: DVec3 = d.iter().copied().sum::<DVec3>() / 100.0;
         assert!(mean.length() < 0.02, "{mean}");

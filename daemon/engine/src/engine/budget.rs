@@ -82,7 +82,7 @@ impl Engine {
         let mut parts = Vec::with_capacity(todo.len());
         for &i in &todo {
             let proto = &mut fitted.prototypes[i];
-            proto.params = budget::params_at(&proto.params, best.relative);
+            proto.params = budget::params_at(&proto.params, proto.shape.diagonal(), best.relative);
             let chord = best.relative * proto.shape.diagonal();
             parts.push((proto.id.0.clone(), proto.name.clone(), chord));
         }
@@ -110,7 +110,7 @@ impl Engine {
     /// one whose estimate is over the engine's per-part limit counts as the limit, which
     /// sends the search coarser.
     fn count_part(&self, proto: &Prototype, relative: f64, progress: &Progress) -> u64 {
-        let params = budget::params_at(&proto.params, relative);
+        let params = budget::params_at(&proto.params, proto.shape.diagonal(), relative);
         let kernel_params =
             match tessellation::resolve(&params, &proto.shape, self.limits.triangle_budget) {
                 Ok(p) => p,
