@@ -62,6 +62,9 @@ impl Default for HiddenOptions {
 /// part far smaller than the assembly's ray spacing (a bolt on a long skid) is looked at at
 /// its own scale.
 pub const RAYS_PER_PART: u32 = 8;
+/// The same in faces mode, where a face seen only through a narrow gap of its own part is at
+/// stake, not a whole part.
+pub const RAYS_PER_PART_FACES: u32 = 16;
 
 /// Default view directions.
 pub const DEFAULT_DIRECTIONS: u32 = 128;
@@ -162,6 +165,10 @@ pub fn find(
         })
         .collect();
     let rays = RayScene::new(&occurrences);
+    let per_part = match options.mode {
+        HiddenMode::Faces => RAYS_PER_PART_FACES,
+        _ => RAYS_PER_PART,
+    };
     let directions = RayScene::directions(options.directions as usize);
     // Small batches handed out in turn, so that a stop is heard within a batch's time.
     const BATCH: usize = 4;
@@ -177,7 +184,7 @@ pub fn find(
                             return mine;
                         }
                         let batch = &directions[at..(at + BATCH).min(directions.len())];
-                        let seen = rays.look(batch, options.rays_across, RAYS_PER_PART);
+                        let seen = rays.look(batch, options.rays_across, per_part);
                         match &mut mine {
                             Some(m) => m.merge(&seen),
                             None => mine = Some(seen),
@@ -186,7 +193,7 @@ pub fn find(
                 })
             })
             .collect();
-        let mut all = rays.look(&[], options.rays_across, RAYS_PER_PART);
+        let mut all = rays.look(&[], options.rays_across, per_part);
         for w in workers {
             // A panic in the ray code is a bug of ours; it goes on as one.
             let seen = w.join().unwrap_or_else(|e| std::panic::resume_unwind(e));

@@ -278,7 +278,7 @@ impl RayScene {
                     continue;
                 }
                 seen.rays += 1;
-                if let Some((occurrence, face)) = self.first_hit(start + u * a + v * b, d) {
+                for (occurrence, face) in self.hits(start + u * a + v * b, d) {
                     seen.occurrences[occurrence as usize] = true;
                     if let Some(f) = seen.faces[occurrence as usize].get_mut(face as usize) {
                         *f = true;
@@ -288,9 +288,11 @@ impl RayScene {
         }
     }
 
-    /// The occurrence and face a ray from `origin` along `direction` meets first (from the
-    /// front of a triangle).
-    fn first_hit(&self, origin: DVec3, direction: DVec3) -> Option<(u32, u32)> {
+    /// What a ray from `origin` along `direction` shows: the first triangle it meets from the
+    /// front, and every triangle it meets from behind before that. A back face stops nothing
+    /// (an open sheet seen from behind hides nothing) but is itself shown by a renderer that
+    /// draws both sides, and a flipped face is one: both ways only more is kept.
+    fn hits(&self, origin: DVec3, direction: DVec3) -> Vec<(u32, u32)> {
         let ray = Ray::new(
             Point3::new(origin.x, origin.y, origin.z),
             Vector3::new(direction.x, direction.y, direction.z),
@@ -299,6 +301,7 @@ impl RayScene {
         // more than its children's), so once a box starts beyond the nearest hit so far,
         // nothing after it can be nearer.
         let mut best: Option<(f64, &Triangle)> = None;
+        let mut behind: Vec<(f64, &Triangle)> = Vec::new();
         for t in self.tree.nearest_traverse_iterator(&ray, &self.triangles) {
             if let Some((d, _)) = best {
                 let entry = ray
@@ -310,11 +313,23 @@ impl RayScene {
             }
             let [a, b, c] = &t.corners;
             let hit = ray.intersects_triangle(a, b, c);
-            if hit.distance.is_finite() && best.is_none_or(|(d, _)| hit.distance < d) {
-                best = Some((hit.distance, t));
+            if hit.distance.is_finite() {
+                if best.is_none_or(|(d, _)| hit.distance < d) {
+                    best = Some((hit.distance, t));
+                }
+            } else {
+                // The same triangle wound the other way: met from behind.
+                let back = ray.intersects_triangle(a, c, b);
+                if back.distance.is_finite() {
+                    behind.push((back.distance, t));
+                }
             }
         }
-        best.map(|(_, t)| (t.occurrence, t.face))
+        let front = best.map_or(f64::INFINITY, |(d, _)| d);
+        best.into_iter()
+            .chain(behind.into_iter().filter(|(d, _)| *d < front))
+            .map(|(_, t)| (t.occurrence, t.face))
+            .collect()
     }
 }
 
@@ -479,7 +494,7 @@ mod tests {
     }
 
     #[test]
-    fn the_first_hit_is_the_nearest_of_all_triangles() {
+    fn the_hits_are_the_nearest_front_and_the_backs_before_it() {
         // A soup of random triangles and random rays: the walk that stops early finds what
         // testing every triangle finds.
         let mut seed = 0x2545_f491_4f6c_dd1du64;
@@ -513,21 +528,35 @@ mod tests {
                 Point3::new(origin.x, origin.y, origin.z),
                 Vector3::new(d.x, d.y, d.z),
             );
-            let brute = scene
+            let distance = |t: &Triangle, flip: bool| {
+                let [a, b, c] = &t.corners;
+                let hit = if flip {
+                    ray.intersects_triangle(a, c, b)
+                } else {
+                    ray.intersects_triangle(a, b, c)
+                };
+                hit.distance
+            };
+            let front = scene
                 .triangles
                 .iter()
-                .map(|t| {
-                    (
-                        ray.intersects_triangle(&t.corners[0], &t.corners[1], &t.corners[2])
-                            .distance,
-                        t.face,
-                    )
-                })
+                .map(|t| (distance(t, false), t.face))
                 .filter(|(d, _)| d.is_finite())
-                .min_by(|a, b| a.0.total_cmp(&b.0))
-                .map(|(_, f)| (0, f));
-            assert_eq!(scene.first_hit(origin, d), brute);
-            hits += usize::from(brute.is_some());
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            let limit = front.map_or(f64::INFINITY, |(d, _)| d);
+            let mut brute: Vec<(u32, u32)> = front.iter().map(|&(_, f)| (0, f)).collect();
+            brute.extend(
+                scene
+                    .triangles
+                    .iter()
+                    .filter(|t| distance(t, true) < limit)
+                    .map(|t| (0, t.face)),
+            );
+            let mut got = scene.hits(origin, d);
+            got.sort_unstable();
+            brute.sort_unstable();
+            assert_eq!(got, brute);
+            hits += usize::from(front.is_some());
         }
         assert!(hits > 300, "only {hits} rays hit anything");
     }
