@@ -26,6 +26,9 @@ use bvh::ray::Ray;
 use glam::DVec3;
 use nalgebra::{Point3, Vector3};
 
+/// How far each sheet's grid is turned in its own plane, radians (irrational in degrees).
+const SHEET_TURN: f64 = 0.377;
+
 /// One occurrence: a part's mesh (part frame) and where it is.
 #[derive(Debug, Clone, Copy)]
 pub struct Occurrence<'a> {
@@ -265,7 +268,13 @@ impl RayScene {
     /// `radius`), from outside the whole assembly, into `seen`.
     fn sheet(&self, d: DVec3, centre: DVec3, radius: f64, n: u32, seen: &mut Seen) {
         let n = n.max(1);
-        let (u, v) = d.any_orthonormal_pair();
+        // The grid turned in its plane by an angle no CAD edge has: along an axis direction,
+        // an axis-aligned grid puts rays exactly on the diagonals of axis-aligned quads, where
+        // they can slip between the two triangles (which would only keep more, but keeps
+        // what is hidden).
+        let (u0, v0) = d.any_orthonormal_pair();
+        let (sin, cos) = SHEET_TURN.sin_cos();
+        let (u, v) = (u0 * cos + v0 * sin, v0 * cos - u0 * sin);
         // Far enough back that the ray starts outside the assembly's sphere.
         let back = (centre - self.centre).length() + 2.0 * self.radius;
         let start = centre - d * back;
