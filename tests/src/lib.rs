@@ -133,6 +133,20 @@ pub fn convert(data: &Path, input: &Path, output: &Path, extra: &[&str]) -> Outp
     run(&args)
 }
 
+/// [`convert`] with `--json`, which must succeed: its report.
+pub fn convert_report(
+    data: &Path,
+    input: &Path,
+    output: &Path,
+    extra: &[&str],
+) -> serde_json::Value {
+    let mut args = vec!["--json"];
+    args.extend_from_slice(extra);
+    let o = convert(data, input, output, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("--json prints JSON")
+}
+
 /// `cadmesh convert` of a generated fixture with each of `cases`' extra arguments must be
 /// refused as bad usage (exit 2), the message naming the case's flag, and write nothing.
 pub fn assert_convert_refuses(cases: &[(Vec<&str>, &str)]) {

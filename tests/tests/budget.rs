@@ -4,7 +4,7 @@
 
 use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::readers::glb_json;
-use cadmesh_tests::{assert_convert_refuses, convert, fixture, path, run, shared, stderr};
+use cadmesh_tests::{assert_convert_refuses, convert_report, fixture, path, run, shared, stderr};
 use serde_json::Value;
 use std::path::Path;
 
@@ -35,10 +35,7 @@ fn drawn(glb: &Path) -> u64 {
 
 fn budgeted(data: &Path, step: &Path, out: &Path, target: u64) -> Value {
     let target = target.to_string();
-    let o = convert(data, step, out, &["--json", "--target-triangles", &target]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let report: Value = serde_json::from_slice(&o.stdout).expect("--json prints JSON");
-    report["export"]["budget"].clone()
+    convert_report(data, step, out, &["--target-triangles", &target])["export"]["budget"].clone()
 }
 
 #[test]

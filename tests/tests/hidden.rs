@@ -5,18 +5,13 @@
 
 use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::readers::{self, glb_json};
-use cadmesh_tests::{assert_convert_refuses, convert, fixture, path, run, shared, stderr};
+use cadmesh_tests::{assert_convert_refuses, convert_report, fixture, path, run, shared, stderr};
 use serde_json::Value;
 use std::path::Path;
 
 /// Converts with `--json` and answers the report's `export.hidden` (null without removal).
 fn convert_json(data: &Path, step: &Path, out: &Path, extra: &[&str]) -> Value {
-    let mut args = vec!["--json"];
-    args.extend_from_slice(extra);
-    let o = convert(data, step, out, &args);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let report: Value = serde_json::from_slice(&o.stdout).expect("--json prints JSON");
-    report["export"]["hidden"].clone()
+    convert_report(data, step, out, extra)["export"]["hidden"].clone()
 }
 
 fn names_of(glb: &Path) -> Vec<String> {

@@ -4,18 +4,13 @@
 //! the Khronos validator, the `gltf` crate, ufbx and our UV measure (numpy).
 
 use cadmesh_tests::readers::{self, glb_json};
-use cadmesh_tests::{assert_convert_refuses, convert, fixture, shared, stderr};
+use cadmesh_tests::{assert_convert_refuses, convert_report, fixture, shared};
 use serde_json::Value;
 use std::path::Path;
 
 /// Converts with `--json` and answers the report's `export.structure` (null without a step).
 fn convert_json(data: &Path, step: &Path, out: &Path, extra: &[&str]) -> Value {
-    let mut args = vec!["--json"];
-    args.extend_from_slice(extra);
-    let o = convert(data, step, out, &args);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let report: Value = serde_json::from_slice(&o.stdout).expect("--json prints JSON");
-    report["export"]["structure"].clone()
+    convert_report(data, step, out, extra)["export"]["structure"].clone()
 }
 
 /// Asserts that `after` draws exactly what `before` draws, by trimesh's depth images.
