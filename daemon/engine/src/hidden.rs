@@ -3,13 +3,15 @@
 //! scene and meshes without them (or with them tagged for review).
 //!
 //! The rays are [`cadmesh_geometry::visibility`]'s: parallel sheets from directions spread
-//! over the sphere, first hit counts. It errs one way only: whatever a ray meets is kept, so a
-//! part is removed only when no ray of any direction reached it; what the sampling could miss
-//! is a gap narrower than the grid's spacing, which [`HiddenOptions::rays_across`] sets.
+//! over the sphere, one over the assembly and one aimed at each occurrence, first hit counts.
+//! It errs one way only: whatever a ray meets is kept, so a part is removed only when no ray of
+//! any direction reached it; what the sampling could miss is a gap narrower than the finer of
+//! the two sheets' spacings ([`HiddenOptions::rays_across`] over the assembly,
+//! [`RAYS_PER_PART`] or [`RAYS_PER_PART_FACES`] over each occurrence).
 //! A prototype's face is dropped only when it is hidden in every occurrence that remains (the
 //! mesh stays shared by all of them).
 
-use crate::scene::{Scene, Transform};
+use crate::scene::Scene;
 use cadmesh_geometry::mesh::Mesh;
 use cadmesh_geometry::visibility::{Occurrence, RayScene, Seen};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -144,7 +146,7 @@ pub fn find(
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Option<Hidden> {
     let started = Instant::now();
-    let world = world_transforms(scene);
+    let world = scene.world_transforms();
     // Occurrences: every node that shows a non-empty mesh.
     let mut shown: Vec<(usize, usize, &Mesh)> = Vec::new(); // (node, prototype, mesh)
     for (i, n) in scene.nodes.iter().enumerate() {
@@ -326,20 +328,6 @@ pub fn drop_faces(meshes: &mut [Option<Arc<Mesh>>], hidden: &Hidden) {
     }
 }
 
-/// Each node's placement in the scene's frame.
-pub fn world_transforms(scene: &Scene) -> Vec<Transform> {
-    let mut world: Vec<Transform> = Vec::with_capacity(scene.nodes.len());
-    for n in &scene.nodes {
-        let parent = n
-            .parent
-            .and_then(|p| world.get(p as usize))
-            .copied()
-            .unwrap_or(Transform::IDENTITY);
-        world.push(parent.then_after(&n.transform));
-    }
-    world
-}
-
 /// `Root/Group/Part`: the display names from the root down.
 pub fn node_path(scene: &Scene, node: usize) -> String {
     let mut names = Vec::new();
@@ -358,7 +346,7 @@ pub fn node_path(scene: &Scene, node: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::{BrepKey, Node, PartId, Prototype, SceneId};
+    use crate::scene::{BrepKey, Node, PartId, Prototype, SceneId, Transform};
 
     /// Axis-aligned boxes as one mesh, outward, six B-rep faces each (box k: faces 6k..6k+6).
     fn boxes(boxes: &[([f32; 3], [f32; 3])]) -> Arc<Mesh> {

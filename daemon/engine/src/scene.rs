@@ -201,6 +201,22 @@ pub struct Scene {
     pub imported_at: u64,
 }
 
+/// Each node's placement in its root's frame, from each node's parent and placement relative
+/// to it, parents first (a parent that is not before its child counts as none).
+pub fn world_placements<'a>(
+    nodes: impl IntoIterator<Item = (Option<usize>, &'a Transform)>,
+) -> Vec<Transform> {
+    let mut world: Vec<Transform> = Vec::new();
+    for (parent, transform) in nodes {
+        let parent = parent
+            .and_then(|p| world.get(p))
+            .copied()
+            .unwrap_or(Transform::IDENTITY);
+        world.push(parent.then_after(transform));
+    }
+    world
+}
+
 impl Scene {
     /// Indices of the root nodes.
     pub fn roots(&self) -> impl Iterator<Item = u32> + '_ {
@@ -209,6 +225,15 @@ impl Scene {
             .enumerate()
             .filter(|(_, n)| n.parent.is_none())
             .map(|(i, _)| i as u32)
+    }
+
+    /// Each node's placement in the scene's frame.
+    pub fn world_transforms(&self) -> Vec<Transform> {
+        world_placements(
+            self.nodes
+                .iter()
+                .map(|n| (n.parent.map(|p| p as usize), &n.transform)),
+        )
     }
 
     /// Children of every node, in order.

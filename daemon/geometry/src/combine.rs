@@ -8,7 +8,7 @@
 //! texels; [`crate::uv::repack`] then lays them out together).
 
 use crate::mesh::Mesh;
-use glam::{DAffine3, DVec3};
+use glam::{DAffine3, DMat3, DVec3};
 
 /// One placed copy of a mesh.
 #[derive(Debug, Clone, Copy)]
@@ -32,6 +32,18 @@ impl<'a> Piece<'a> {
             charts: chart_count(mesh),
         }
     }
+}
+
+/// A placement given as a row-major 3 × 4 matrix (how scenes store them) as an affine map.
+pub fn placement_from_rows(m: &[f64; 12]) -> DAffine3 {
+    DAffine3::from_mat3_translation(
+        DMat3::from_cols(
+            DVec3::new(m[0], m[4], m[8]),
+            DVec3::new(m[1], m[5], m[9]),
+            DVec3::new(m[2], m[6], m[10]),
+        ),
+        DVec3::new(m[3], m[7], m[11]),
+    )
 }
 
 /// One more than the largest chart id of `mesh` (0 without charts).
@@ -110,7 +122,6 @@ pub fn combine(pieces: &[Piece]) -> Mesh {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DMat3;
 
     /// The unit tetrahedron with a vertex per face corner carrying its face's normal.
     fn faceted_tetrahedron() -> Mesh {

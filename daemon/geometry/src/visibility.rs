@@ -18,6 +18,7 @@
 //! The search structure is the `bvh` crate's; [`RayScene::look`] takes a slice of the
 //! directions, so a caller may spread them over threads and [`Seen::merge`] the results.
 
+use crate::combine::placement_from_rows;
 use crate::mesh::Mesh;
 use bvh::aabb::{Aabb, Bounded};
 use bvh::bounding_hierarchy::BHShape;
@@ -110,15 +111,13 @@ impl RayScene {
         let mut spheres = Vec::with_capacity(occurrences.len());
         let mut face_sizes = Vec::with_capacity(occurrences.len());
         for (o, occ) in occurrences.iter().enumerate() {
-            let m = occ.transform;
-            let place = |p: [f32; 3]| {
-                let p = [p[0] as f64, p[1] as f64, p[2] as f64];
-                let row = |r: usize| {
-                    m[r * 4] * p[0] + m[r * 4 + 1] * p[1] + m[r * 4 + 2] * p[2] + m[r * 4 + 3]
-                };
-                DVec3::new(row(0), row(1), row(2))
-            };
-            let world: Vec<DVec3> = occ.mesh.points.iter().map(|&p| place(p)).collect();
+            let placement = placement_from_rows(&occ.transform);
+            let world: Vec<DVec3> = occ
+                .mesh
+                .points
+                .iter()
+                .map(|p| placement.transform_point3(DVec3::from(p.map(f64::from))))
+                .collect();
             let (mut olo, mut ohi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
             for p in &world {
                 olo = olo.min(*p);
@@ -155,8 +154,7 @@ impl RayScene {
             );
             // A mirroring placement turns the winding over; renderers (glTF says so) turn it
             // back, so the front is the front in the world too.
-            let det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8])
-                + m[2] * (m[4] * m[9] - m[5] * m[8]);
+            let det = placement.matrix3.determinant();
             for (t, &face) in occ.mesh.triangles.iter().zip(&occ.mesh.triangle_faces) {
                 let corner = |v: u32| {
                     let p = world[occ.mesh.vertex_points[v as usize] as usize];

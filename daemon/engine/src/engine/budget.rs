@@ -39,12 +39,7 @@ impl Engine {
             None => scene,
         };
         let _span = info_span!("budget", scene = %scene.id, target).entered();
-        let mut occurrences = vec![0u64; scene.prototypes.len()];
-        for p in scene.nodes.iter().filter_map(|n| n.prototype) {
-            if let Some(o) = occurrences.get_mut(p as usize) {
-                *o += 1;
-            }
-        }
+        let occurrences = scene.instance_counts();
         let todo: Vec<usize> = (0..scene.prototypes.len())
             .filter(|&i| occurrences[i] > 0)
             .collect();
@@ -71,7 +66,7 @@ impl Engine {
             let drawn: u64 = counts
                 .iter()
                 .zip(&occurrences)
-                .map(|(c, o)| c.unwrap_or(0) * o)
+                .map(|(c, &o)| c.unwrap_or(0) * u64::from(o))
                 .sum();
             info!(relative, drawn, "budget count");
             Ok(drawn)
