@@ -97,19 +97,16 @@ fn the_daemon_fits_the_same_budget_and_the_parts_keep_its_chord() {
     let b = budgeted(tmp.path(), &step, &local, 12_000);
     let daemon = Daemon::start(&tmp.path().join("daemon"), &[]);
     let remote = tmp.path().join("remote.glb");
-    let o = run(&[
-        "--server",
-        daemon.url.as_str(),
-        "convert",
-        path(&step),
-        "-o",
-        path(&remote),
-        "--json",
-        "--target-triangles",
-        "12000",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let report: Value = serde_json::from_slice(&o.stdout).unwrap();
+    // `convert --json` through the daemon, its report.
+    let remote_convert = |extra: &[&str]| -> Value {
+        let mut args = vec!["--server", daemon.url.as_str(), "convert", path(&step)];
+        args.extend(["-o", path(&remote), "--json"]);
+        args.extend_from_slice(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let report = remote_convert(&["--target-triangles", "12000"]);
     let chord = report["export"]["budget"]["relative_chord"]
         .as_f64()
         .unwrap();
@@ -122,18 +119,7 @@ fn the_daemon_fits_the_same_budget_and_the_parts_keep_its_chord() {
         Some(4),
         "{report}"
     );
-    let again = run(&[
-        "--server",
-        daemon.url.as_str(),
-        "convert",
-        path(&step),
-        "-o",
-        path(&remote),
-        "--json",
-        "--relative",
-        &chord.to_string(),
-    ]);
-    let again: Value = serde_json::from_slice(&again.stdout).unwrap();
+    let again = remote_convert(&["--relative", &chord.to_string()]);
     assert_eq!(again["tessellation"]["meshed"].as_u64(), Some(0), "{again}");
     daemon.stop();
 }

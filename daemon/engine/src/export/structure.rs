@@ -10,11 +10,12 @@
 //! ([`cadmesh_geometry::uv::repack`]), its levels of detail merged level by level.
 
 use super::{ExportScene, OutLevel, OutMesh, OutNode};
-use crate::scene::Transform;
-use cadmesh_geometry::combine::{chart_count, combine, Piece};
+use crate::scene::{world_placements, Transform};
+use cadmesh_geometry::combine::{chart_count, combine, placement_from_rows, Piece};
 use cadmesh_geometry::mesh::Mesh;
 use cadmesh_geometry::uv::repack::repack;
-use glam::{DAffine3, DMat3, DVec3};
+use glam::DAffine3;
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -133,15 +134,7 @@ impl ExportScene {
 
     /// Each node's placement in the output frame (output units).
     fn world_transforms(&self) -> Vec<Transform> {
-        let mut world: Vec<Transform> = Vec::with_capacity(self.nodes.len());
-        for n in &self.nodes {
-            let t = match n.parent {
-                Some(p) => world[p].then_after(&n.transform),
-                None => n.transform,
-            };
-            world.push(t);
-        }
-        world
+        world_placements(self.nodes.iter().map(|n| (n.parent, &n.transform)))
     }
 
     /// Every mesh with more than one used slot becomes one mesh per slot; the nodes showing
@@ -344,6 +337,12 @@ impl ExportScene {
         slot_count: u32,
         name: String,
     ) -> Option<OutMesh> {
+        // Pieces with no slot this mesh takes add nothing (decided by slot, so the same for
+        // every level, which keeps the chart numbering the same on every level).
+        let pieces: Vec<&Member> = pieces
+            .iter()
+            .filter(|p| (0..p.materials.len() as u32).any(|s| slot(p, s).is_some()))
+            .collect();
         let levels = pieces
             .iter()
             .map(|p| self.meshes[p.mesh].lods.len())
@@ -362,19 +361,25 @@ impl ExportScene {
         };
         let mut meshes: Vec<(Mesh, Vec<u32>)> = Vec::with_capacity(levels + 1);
         for k in 0..=levels {
-            let mut subsets: Vec<(Mesh, DAffine3, u32)> = Vec::with_capacity(pieces.len());
+            let mut subsets: Vec<(Cow<Mesh>, DAffine3, u32)> = Vec::with_capacity(pieces.len());
             let mut slots = Vec::new();
-            for p in pieces {
+            for &p in &pieces {
                 let (mesh, mesh_slots) = level_of(p, k);
                 let mapped: Vec<Option<u32>> = mesh_slots.iter().map(|&s| slot(p, s)).collect();
                 slots.extend(mapped.iter().flatten());
                 let charts = chart_count(&self.meshes[p.mesh].mesh);
-                subsets.push((mesh.subset(|t| mapped[t].is_some()), p.placement, charts));
+                // A piece taken whole (every slot, as `All` takes it) is not copied first.
+                let taken = if mapped.iter().all(Option::is_some) {
+                    Cow::Borrowed(mesh)
+                } else {
+                    Cow::Owned(mesh.subset(|t| mapped[t].is_some()))
+                };
+                subsets.push((taken, p.placement, charts));
             }
             let placed: Vec<Piece> = subsets
                 .iter()
                 .map(|(mesh, placement, charts)| Piece {
-                    mesh,
+                    mesh: mesh.as_ref(),
                     placement: *placement,
                     charts: *charts,
                 })
@@ -390,7 +395,7 @@ impl ExportScene {
             .reduce(|a, b| a.wider(&b))
             .unwrap_or_default();
         repack_levels(&mut meshes, atlas);
-        let screen_coverage = self.merged_coverage(pieces, &meshes[0].0, levels);
+        let screen_coverage = self.merged_coverage(&pieces, &meshes[0].0, levels);
         let mut meshes = meshes.into_iter();
         let (lod0, triangle_slots) = meshes.next()?;
         Some(OutMesh {
@@ -412,7 +417,7 @@ impl ExportScene {
     /// Screen coverage thresholds of a merged chain: a level shows while no piece's error
     /// exceeds what its own threshold allowed, measured against the merged mesh's size
     /// (see [`crate::lod`]: coverage ∝ diagonal / chord error).
-    fn merged_coverage(&self, pieces: &[Member], lod0: &Mesh, levels: usize) -> Vec<f64> {
+    fn merged_coverage(&self, pieces: &[&Member], lod0: &Mesh, levels: usize) -> Vec<f64> {
         if levels == 0 {
             return Vec::new();
         }
@@ -495,15 +500,9 @@ fn content_key(pieces: &[Member]) -> Vec<u64> {
 
 /// `t` (translation in output units) as a placement in model units.
 fn affine(t: &Transform, scale: f64) -> DAffine3 {
-    let m = &t.0;
-    DAffine3::from_mat3_translation(
-        DMat3::from_cols(
-            DVec3::new(m[0], m[4], m[8]),
-            DVec3::new(m[1], m[5], m[9]),
-            DVec3::new(m[2], m[6], m[10]),
-        ),
-        DVec3::new(m[3], m[7], m[11]) / scale,
-    )
+    let mut a = placement_from_rows(&t.0);
+    a.translation /= scale;
+    a
 }
 
 fn diagonal(mesh: &Mesh) -> f64 {
