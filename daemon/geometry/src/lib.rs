@@ -7,6 +7,8 @@
 //!   and [`uv::metrics`], their quality measured as the literature and xatlas measure it;
 //! - [`mesh`]: the part mesh type and its topology checks;
 //! - [`combine`]: placed copies of meshes combined into one (merging parts);
+//! - [`simplify`]: fewer triangles by edge collapse, within a distance bound (levels of detail
+//!   the B-rep cannot make coarser);
 //! - [`visibility`]: which occurrences and faces of an assembly rays from outside meet.
 //!
 //! ```
@@ -21,7 +23,7 @@
 //! inputs as values or slices and returns values; callers choose where and how in parallel it
 //! runs. The crate graph enforces it (`tests/tests/crate_graph.rs`): this crate depends only on
 //! small math crates (`glam`'s vectors, `petgraph`'s union-find, `bvh`'s bounding volume
-//! hierarchy over `nalgebra` points) and `thiserror`.
+//! hierarchy over `nalgebra` points, `meshopt`'s edge collapse) and `thiserror`.
 //! **Units**: lengths in model units (whatever the kernel produced; the scene knows the metres
 //! per unit), right-handed, triangles counter-clockwise seen from outside.
 #![deny(missing_docs)]
@@ -29,6 +31,7 @@
 pub mod combine;
 pub mod mesh;
 pub mod raw;
+pub mod simplify;
 pub mod uv;
 pub mod visibility;
 pub mod weld;
