@@ -463,6 +463,12 @@ pub struct ExportArgs {
         allow_negative_numbers = true
     )]
     pub lod_factors: Vec<f64>,
+    /// Triangles each level after LOD0 should draw (each occurrence counted), decreasing,
+    /// e.g. `80000,30000`, instead of chord factors: each level's one relative chord is
+    /// searched for as --target-triangles does for LOD0; a count the coarsest chord cannot
+    /// reach is met by simplifying the level (edge collapse, faces and UVs kept).
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub lod_triangles: Vec<u64>,
     /// Leave out what no view from outside the assembly reaches: `parts` (occurrences),
     /// `faces` (those, and B-rep faces hidden in every occurrence of their part) or `off`.
     #[arg(long, value_name = "WHAT", default_value = "off", value_parser = ["off", "parts", "faces"])]
@@ -578,6 +584,23 @@ impl ExportArgs {
         let bad = |e: cadmesh_engine::tessellation::ParamsError| {
             BadArgument(format!("--{}", flag_for(&e.to_string())))
         };
+        let triangles = &self.lod_triangles;
+        if !triangles.is_empty() {
+            if !factors.is_empty() {
+                return Err(BadArgument(
+                    "--lod-triangles and --lod-factors both give the levels; choose one".to_owned(),
+                ));
+            }
+            if let Some(n) = self.lods.filter(|&n| n as usize != triangles.len() + 1) {
+                return Err(BadArgument(format!(
+                    "--lods {n} disagrees with --lod-triangles, which gives {} levels",
+                    triangles.len() + 1
+                )));
+            }
+            return LodChain::from_triangles(triangles.clone())
+                .map(Some)
+                .map_err(bad);
+        }
         if !factors.is_empty() {
             if let Some(n) = self.lods.filter(|&n| n as usize != factors.len() + 1) {
                 return Err(BadArgument(format!(

@@ -196,6 +196,7 @@ pub fn run(
                 "export": {
                     "seconds": export_time.as_secs_f64(),
                     "lod_triangles": lod_triangles,
+                    "lod_levels": lod_levels_json(lod_triangles, &exported.lod_levels),
                     "hidden": exported.hidden.as_ref().map(hidden_json),
                     "structure": exported.structure.as_ref().map(structure_json),
                     "budget": exported.budget.as_ref().map(budget_json),
@@ -241,6 +242,40 @@ pub fn run(
                 "levels of detail, triangles per level (each part once): {}",
                 per_level.join(" / ")
             ));
+            for (k, made) in exported.lod_levels.iter().enumerate() {
+                if let Some(b) = &made.budget {
+                    ui.note(&format!(
+                        "LOD{}: {} triangles drawn asked, relative chord {:.3e} gives {}{}",
+                        k + 1,
+                        b.target,
+                        b.relative_chord,
+                        b.triangles,
+                        if b.reached {
+                            ""
+                        } else {
+                            " (the coarsest chord cannot reach it: simplified)"
+                        }
+                    ));
+                }
+                if made.simplified > 0 {
+                    ui.note(&format!(
+                        "LOD{}: {} part(s) simplified by edge collapse (the B-rep at the level's chord was not lighter)",
+                        k + 1,
+                        made.simplified
+                    ));
+                }
+            }
+            if let Some(s) = exported
+                .structure
+                .as_ref()
+                .filter(|s| s.dropped.iter().any(|&d| d > 0))
+            {
+                let per_level: Vec<String> = s.dropped.iter().map(u64::to_string).collect();
+                ui.note(&format!(
+                    "merged levels leave out parts too small to see while they show, per level after LOD0: {}",
+                    per_level.join(" / ")
+                ));
+            }
         }
         ui.note(&format!(
             "wrote {}: {} nodes, {} meshes, {} triangles in the scene (import {:.2} s{}, tessellation {:.2} s, {} part(s) from cache, export {:.2} s)",
@@ -273,14 +308,35 @@ fn budget_json(b: &cadmesh_engine::budget::BudgetReport) -> serde_json::Value {
     })
 }
 
-/// The structure step's report in the `--json` report: each count before and after.
+/// The structure step's report in the `--json` report: each count before and after, and the
+/// parts merged levels leave out.
 fn structure_json(s: &StructureReport) -> serde_json::Value {
     serde_json::json!({
         "nodes": s.nodes,
         "meshes": s.meshes,
         "draw_calls": s.draw_calls,
         "triangles": s.triangles,
+        "dropped": s.dropped,
     })
+}
+
+/// How each level after LOD0 was made, in the `--json` report.
+fn lod_levels_json(
+    triangles: &[u64],
+    levels: &[cadmesh_engine::engine::LevelMade],
+) -> serde_json::Value {
+    levels
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            serde_json::json!({
+                "level": k + 1,
+                "triangles": triangles.get(k + 1),
+                "budget": m.budget.as_ref().map(budget_json),
+                "simplified": m.simplified,
+            })
+        })
+        .collect()
 }
 
 /// Hidden-geometry removal's report in the `--json` report.

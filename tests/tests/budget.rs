@@ -121,6 +121,27 @@ fn the_daemon_fits_the_same_budget_and_the_parts_keep_its_chord() {
     );
     let again = remote_convert(&["--relative", &chord.to_string()]);
     assert_eq!(again["tessellation"]["meshed"].as_u64(), Some(0), "{again}");
+    // Levels given as counts go through the daemon too (ExportRequest.lod_triangles) and
+    // come back as the embedded engine makes them (FileHeader.lod_levels).
+    let counted = ["--lod-triangles", "2000,600"];
+    let levels = remote_convert(&counted)["export"]["lod_levels"].clone();
+    let here = convert_report(tmp.path(), &step, &local, &counted)["export"]["lod_levels"].clone();
+    assert_eq!(levels.as_array().map(Vec::len), Some(2), "{levels}");
+    for (remote, local) in levels
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(here.as_array().unwrap())
+    {
+        for field in ["triangles", "simplified"] {
+            assert_eq!(remote[field], local[field], "{remote} vs {local}");
+        }
+        assert_eq!(
+            remote["budget"]["relative_chord"], local["budget"]["relative_chord"],
+            "{remote} vs {local}"
+        );
+    }
+    assert_eq!(levels[1]["budget"]["reached"], false, "{levels}");
     daemon.stop();
 }
 

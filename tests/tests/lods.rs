@@ -3,7 +3,7 @@
 //! Khronos validator, the `gltf` crate and ufbx.
 
 use cadmesh_tests::readers::{self, glb_json};
-use cadmesh_tests::{assert_convert_refuses, convert, fixture, stderr};
+use cadmesh_tests::{assert_convert_refuses, convert, convert_report, fixture, shared, stderr};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::Path;
@@ -245,5 +245,174 @@ fn bad_level_options_name_the_flag() {
         (vec!["--lods", "0"], "--lods"),
         (vec!["--lod-factors", "2,1.5"], "--lod-factors"),
         (vec!["--lods", "4", "--lod-factors", "2"], "--lods"),
+        (vec!["--lod-triangles", "500,900"], "--lod-triangles"),
+        (
+            vec!["--lod-triangles", "500", "--lod-factors", "2"],
+            "--lod-triangles",
+        ),
+        (vec!["--lods", "4", "--lod-triangles", "500"], "--lods"),
     ]);
+}
+
+/// Per level (LOD0 first), the triangles the .glb draws: each scene node's mesh, and for a
+/// node with `MSFT_lod` each level node's mesh in its place.
+fn drawn_per_level(glb: &Path) -> Vec<u64> {
+    let json = glb_json(glb);
+    let triangles = |m: &Value| -> u64 {
+        let m = m.as_u64().unwrap() as usize;
+        json["meshes"][m]["primitives"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| {
+                json["accessors"][p["indices"].as_u64().unwrap() as usize]["count"]
+                    .as_u64()
+                    .unwrap()
+                    / 3
+            })
+            .sum()
+    };
+    let nodes = json["nodes"].as_array().unwrap();
+    let level_nodes: Vec<u64> = nodes
+        .iter()
+        .flat_map(|n| n["extensions"]["MSFT_lod"]["ids"].as_array().cloned())
+        .flatten()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let mut per_level = Vec::new();
+    for (i, n) in nodes.iter().enumerate() {
+        if level_nodes.contains(&(i as u64)) || n["mesh"].is_null() {
+            continue;
+        }
+        let ids = n["extensions"]["MSFT_lod"]["ids"].as_array().cloned();
+        let chain: Vec<&Value> = std::iter::once(&n["mesh"])
+            .chain(
+                ids.iter()
+                    .flatten()
+                    .map(|id| &nodes[id.as_u64().unwrap() as usize]["mesh"]),
+            )
+            .collect();
+        if per_level.len() < chain.len() {
+            per_level.resize(chain.len(), 0);
+        }
+        for (k, m) in chain.into_iter().enumerate() {
+            per_level[k] += triangles(m);
+        }
+    }
+    per_level
+}
+
+#[test]
+fn levels_given_as_triangle_counts_draw_them_within_five_percent() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("counted.glb");
+    let step = fixture("bracket_assembly.step");
+    // LOD0 draws about 2,950 at the defaults; the B-rep's coarsest chord about 930.
+    let r = convert_report(tmp.path(), &step, &out, &["--lod-triangles", "2000,1200"]);
+    let levels = r["export"]["lod_levels"].as_array().unwrap();
+    assert_eq!(levels.len(), 2, "{r}");
+    let drawn = drawn_per_level(&out);
+    assert_eq!(drawn.len(), 3, "{drawn:?}");
+    let mut chords = Vec::new();
+    for (k, target) in [(1, 2000u64), (2, 1200)] {
+        let b = &levels[k - 1]["budget"];
+        assert_eq!(b["target"], target, "{b}");
+        assert_eq!(b["reached"], true, "LOD{k}: {b}");
+        let miss = (drawn[k] as f64 / target as f64 - 1.0).abs();
+        assert!(miss <= 0.05, "LOD{k} draws {} for {target}: {b}", drawn[k]);
+        chords.push(b["relative_chord"].as_f64().unwrap());
+    }
+    assert!(
+        chords[0] < chords[1],
+        "fewer triangles, coarser chord: {chords:?}"
+    );
+    assert!(drawn[0] > drawn[1], "{drawn:?}");
+    // Every level closed, with UVs.
+    for (m, level) in levels_of(&out).iter().enumerate() {
+        assert_eq!(open_edges(level), 0, "mesh {m} is open");
+        assert_eq!(level.uvs.len(), level.positions.len());
+    }
+    if let Some(report) = readers::gltf_validator("lod_triangles", &out) {
+        assert_eq!(report["errors"], 0, "{report}");
+    }
+}
+
+#[test]
+fn a_count_the_coarsest_chord_cannot_reach_is_met_by_simplifying() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("simplified.glb");
+    let step = fixture("bracket_assembly.step");
+    let r = convert_report(tmp.path(), &step, &out, &["--lod-triangles", "600"]);
+    let level = &r["export"]["lod_levels"][0];
+    assert_eq!(level["budget"]["reached"], false, "{level}");
+    let coarsest = level["budget"]["triangles"].as_u64().unwrap();
+    assert!(coarsest > 630, "the B-rep alone would reach it: {level}");
+    assert!(level["simplified"].as_u64().unwrap() > 0, "{level}");
+    let drawn = drawn_per_level(&out);
+    assert!(
+        (drawn[1] as f64) < coarsest as f64 * 0.8 && drawn[1] as f64 <= 600.0 * 1.25,
+        "LOD1 draws {} (the coarsest chord gave {coarsest}): {level}",
+        drawn[1]
+    );
+    // Edge collapse keeps both sides of every edge together: still closed.
+    for (m, l) in levels_of(&out).iter().enumerate() {
+        assert_eq!(open_edges(l), 0, "mesh {m} is open");
+    }
+    if let Some(report) = readers::gltf_validator("lod_simplified", &out) {
+        assert_eq!(report["errors"], 0, "{report}");
+    }
+}
+
+#[test]
+fn a_level_at_the_chord_cap_is_simplified_instead_of_repeated() {
+    // LOD0 at the coarsest chord and angle already: LOD1 asks the same of the B-rep, which
+    // cannot give fewer triangles; it is simplified instead, within the same chord.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("capped.glb");
+    let step = fixture("bracket_assembly.step");
+    let flags = [
+        "--relative",
+        "0.2",
+        "--angular-tolerance",
+        "60",
+        "--lods",
+        "2",
+    ];
+    let r = convert_report(tmp.path(), &step, &out, &flags);
+    let levels = r["export"]["lod_levels"].as_array().unwrap();
+    let per_level = r["export"]["lod_triangles"].as_array().unwrap();
+    assert!(levels[0]["simplified"].as_u64().unwrap() > 0, "{r}");
+    let (l0, l1) = (
+        per_level[0].as_u64().unwrap(),
+        per_level[1].as_u64().unwrap(),
+    );
+    assert!((l1 as f64) < 0.8 * l0 as f64, "LOD0 {l0}, LOD1 {l1}");
+    for (m, l) in levels_of(&out).iter().enumerate() {
+        assert_eq!(open_edges(l), 0, "mesh {m} is open");
+    }
+}
+
+#[test]
+fn merged_levels_leave_out_parts_too_small_to_see() {
+    // One mesh for the whole assembly: its nuts are an eighth of the plate's size, below the
+    // coarsest levels' chord of the whole (the plate's), so they leave those levels.
+    let Some(step) = shared("lod_dropped", "assemblies/as1-oc-214.stp") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("merged.glb");
+    let r = convert_report(tmp.path(), &step, &out, &["--lods", "8", "--merge", "all"]);
+    let dropped: Vec<u64> = r["export"]["structure"]["dropped"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert_eq!(dropped.len(), 7, "{r}");
+    assert!(dropped.windows(2).all(|w| w[0] <= w[1]), "{dropped:?}");
+    assert!(*dropped.last().unwrap() > 0, "{dropped:?}");
+    assert_eq!(dropped[0], 0, "nothing is that small at LOD1: {dropped:?}");
+    if let Some(report) = readers::gltf_validator("merged_levels", &out) {
+        assert_eq!(report["errors"], 0, "{report}");
+    }
 }

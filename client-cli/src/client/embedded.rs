@@ -181,6 +181,7 @@ impl Client for Embedded {
                     .map_err(|e| Error::Export(ExportError::Io(e)))?;
                 Ok(Exported {
                     lod_triangles: report.lod_triangles,
+                    lod_levels: report.lod_levels,
                     hidden: report.hidden,
                     structure: report.structure,
                     budget: report.budget,

@@ -149,6 +149,8 @@ pub struct JobRequest {
 pub struct Exported {
     /// With levels of detail: triangles per level, LOD0 first, each part once.
     pub lod_triangles: Vec<u64>,
+    /// With levels of detail: how each level after LOD0 was made.
+    pub lod_levels: Vec<cadmesh_engine::engine::LevelMade>,
     /// With hidden-geometry removal: what it found.
     pub hidden: Option<HiddenReport>,
     /// With a structure step: what it changed.

@@ -466,7 +466,7 @@ impl Client for Remote {
         out: &mut std::fs::File,
         progress: &Progress,
     ) -> Result<Exported, Failure> {
-        let (lods, lod_factors) = convert::lod_chain_to_pb(options.lods.as_ref());
+        let (lods, lod_factors, lod_triangles) = convert::lod_chain_to_pb(options.lods.as_ref());
         let message = pb::ExportRequest {
             scene_id: scene.id.0.clone(),
             format: match format {
@@ -475,6 +475,7 @@ impl Client for Remote {
             } as i32,
             lods,
             lod_factors,
+            lod_triangles,
             hidden: convert::hidden_to_pb(&options.hidden),
             structure: convert::structure_to_pb(&options.structure),
             target_triangles: options.target_triangles.unwrap_or(0),
@@ -501,6 +502,7 @@ impl Client for Remote {
                 .hidden
                 .as_ref()
                 .map(|h| convert::hidden_report_from_pb(h, options.hidden.mode)),
+            lod_levels: convert::lod_levels_from_pb(&header.lod_levels),
             lod_triangles: header.lod_triangles,
             structure: header
                 .structure
@@ -794,7 +796,7 @@ impl super::JobQueue for Remote {
                 .display()
                 .to_string()
         };
-        let (lods, lod_factors) = convert::lod_chain_to_pb(r.export.lods.as_ref());
+        let (lods, lod_factors, lod_triangles) = convert::lod_chain_to_pb(r.export.lods.as_ref());
         let request = self.request(pb::SubmitJobRequest {
             inputs: r.inputs.iter().map(|p| absolute(p)).collect(),
             uploaded: r.uploaded.clone(),
@@ -812,6 +814,7 @@ impl super::JobQueue for Remote {
             uv: Some(convert::uv_change_to_pb(&r.uv)),
             lods,
             lod_factors,
+            lod_triangles,
             hidden: convert::hidden_to_pb(&r.export.hidden),
             structure: convert::structure_to_pb(&r.export.structure),
             target_triangles: r.export.target_triangles.unwrap_or(0),

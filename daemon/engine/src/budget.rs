@@ -11,7 +11,9 @@
 use crate::tessellation::{Chord, TessellationParams};
 use std::time::Duration;
 
-/// How close the count must come: the issue asks for 5 %; the search aims inside 2 %.
+/// How close a budget is met: within 5 % counts as reached.
+pub const TOLERANCE: f64 = 0.05;
+/// How close the search aims: inside 2 %, so that the meshing's own spread stays within 5 %.
 pub const AIM: f64 = 0.02;
 /// Counts the search may ask for before it settles for the closest.
 pub const MAX_EVALUATIONS: usize = 10;

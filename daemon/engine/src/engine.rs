@@ -30,7 +30,7 @@ mod check;
 mod lod;
 mod refine;
 pub use check::{MeshCheck, PartCheck};
-pub use lod::Lods;
+pub use lod::{LevelMade, Lods};
 
 /// Limits that keep one request from running away.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,6 +84,8 @@ pub struct TessellationReport {
     pub uv: cadmesh_geometry::uv::UnwrapProfile,
     /// With levels of detail: triangles per level, LOD0 first, each prototype once.
     pub lod_triangles: Vec<u64>,
+    /// With levels of detail: how each level after LOD0 was made.
+    pub lod_levels: Vec<LevelMade>,
     /// With hidden-geometry removal: what it found.
     pub hidden: Option<crate::hidden::HiddenReport>,
     /// With splitting, flattening or merging: what the output's structure became.
@@ -455,6 +457,7 @@ impl Engine {
         if let Some(l) = &mut levels {
             l.recount(&meshes);
             report.lod_triangles = l.triangles.clone();
+            report.lod_levels = l.made.clone();
         }
         let tags = hidden
             .as_ref()

@@ -70,6 +70,7 @@ pub fn plan(
     convert::export_options_from_pb(
         r.lods,
         &r.lod_factors,
+        &r.lod_triangles,
         r.hidden.as_ref(),
         r.structure.as_ref(),
         r.target_triangles,
@@ -116,6 +117,7 @@ pub fn plan(
         uv: r.uv,
         lods: r.lods,
         lod_factors: r.lod_factors.clone(),
+        lod_triangles: r.lod_triangles.clone(),
         hidden: r.hidden,
         structure: r.structure,
         target_triangles: r.target_triangles,

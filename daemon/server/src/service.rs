@@ -977,6 +977,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let options = convert::export_options_from_pb(
             r.lods,
             &r.lod_factors,
+            &r.lod_triangles,
             r.hidden.as_ref(),
             r.structure.as_ref(),
             r.target_triangles,
@@ -1009,13 +1010,17 @@ impl pb::cadmesh_server::Cadmesh for Service {
                     body: Some(pb::file_chunk::Body::Header(pb::FileHeader {
                         file_name: export_name(&scene, ext),
                         size: bytes.len() as u64,
-                        lod_triangles: report.lod_triangles,
                         hidden: report.hidden.as_ref().map(convert::hidden_report_to_pb),
                         structure: report
                             .structure
                             .as_ref()
                             .map(convert::structure_report_to_pb),
                         budget: report.budget.as_ref().map(convert::budget_report_to_pb),
+                        lod_levels: convert::lod_levels_to_pb(
+                            &report.lod_triangles,
+                            &report.lod_levels,
+                        ),
+                        lod_triangles: report.lod_triangles,
                     })),
                 };
                 out.chunked(header, &bytes, |d| pb::FileChunk {

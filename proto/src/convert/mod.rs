@@ -20,8 +20,9 @@ pub use structure::{
 use crate::v1 as pb;
 use cadmesh_engine::budget::BudgetReport;
 use cadmesh_engine::engine::ExportOptions;
+use cadmesh_engine::engine::LevelMade;
 use cadmesh_engine::kernel::{ShapeSummary, SurfaceType};
-use cadmesh_engine::lod::LodChain;
+use cadmesh_engine::lod::{Level, LodChain};
 use cadmesh_engine::scene::{
     BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform,
 };
@@ -73,10 +74,31 @@ pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<Tessellation
     Ok(params)
 }
 
-/// The chain of levels of detail an export asks for (`ExportRequest.lods` and
-/// `.lod_factors`); `None` for one level. Out-of-range values are INVALID_ARGUMENT.
-pub fn lod_chain_from_pb(lods: u32, factors: &[f64]) -> Result<Option<LodChain>, BadField> {
+/// The chain of levels of detail an export asks for (`ExportRequest.lods`, `.lod_factors`
+/// and `.lod_triangles`); `None` for one level. Out-of-range values are INVALID_ARGUMENT.
+pub fn lod_chain_from_pb(
+    lods: u32,
+    factors: &[f64],
+    triangles: &[u64],
+) -> Result<Option<LodChain>, BadField> {
     let bad = |e: cadmesh_engine::tessellation::ParamsError| BadField(e.to_string());
+    if !triangles.is_empty() {
+        if !factors.is_empty() {
+            return Err(BadField(
+                "lod_triangles: give the levels as chord factors or as triangle counts, not both"
+                    .to_owned(),
+            ));
+        }
+        if lods != 0 && lods as usize != triangles.len() + 1 {
+            return Err(BadField(format!(
+                "lods: {lods} levels, but lod_triangles gives {} (one per level after LOD0)",
+                triangles.len() + 1
+            )));
+        }
+        return LodChain::from_triangles(triangles.to_vec())
+            .map(Some)
+            .map_err(bad);
+    }
     if !factors.is_empty() {
         if lods != 0 && lods as usize != factors.len() + 1 {
             return Err(BadField(format!(
@@ -94,12 +116,45 @@ pub fn lod_chain_from_pb(lods: u32, factors: &[f64]) -> Result<Option<LodChain>,
     LodChain::doubling(lods).map(Some).map_err(bad)
 }
 
-/// An export's `lods` and `lod_factors` for `chain`.
-pub fn lod_chain_to_pb(chain: Option<&LodChain>) -> (u32, Vec<f64>) {
-    match chain {
-        Some(c) if c.is_chain() => (c.levels() as u32, c.factors().to_vec()),
-        _ => (0, Vec::new()),
+/// An export's `lods`, `lod_factors` and `lod_triangles` for `chain` (a fitted level, which
+/// only the engine makes, goes as its factor would not: as nothing).
+pub fn lod_chain_to_pb(chain: Option<&LodChain>) -> (u32, Vec<f64>, Vec<u64>) {
+    let Some(c) = chain.filter(|c| c.is_chain()) else {
+        return (0, Vec::new(), Vec::new());
+    };
+    let (mut factors, mut triangles) = (Vec::new(), Vec::new());
+    for level in c.after_lod0() {
+        match *level {
+            Level::Factor(f) => factors.push(f),
+            Level::Triangles(t) => triangles.push(t),
+            Level::Relative(_) => {}
+        }
     }
+    (c.levels() as u32, factors, triangles)
+}
+
+/// How each level after LOD0 of an export was made, as `FileHeader.lod_levels`: `triangles`
+/// is the report's per level count, LOD0 first.
+pub fn lod_levels_to_pb(triangles: &[u64], made: &[LevelMade]) -> Vec<pb::LodLevel> {
+    made.iter()
+        .enumerate()
+        .map(|(k, m)| pb::LodLevel {
+            triangles: triangles.get(k + 1).copied().unwrap_or(0),
+            budget: m.budget.as_ref().map(budget_report_to_pb),
+            simplified: m.simplified,
+        })
+        .collect()
+}
+
+/// See [`lod_levels_to_pb`].
+pub fn lod_levels_from_pb(levels: &[pb::LodLevel]) -> Vec<LevelMade> {
+    levels
+        .iter()
+        .map(|l| LevelMade {
+            budget: l.budget.as_ref().map(budget_report_from_pb),
+            simplified: l.simplified,
+        })
+        .collect()
 }
 
 /// What an export (or a farm job) asks for beyond LOD0: its levels, hidden-geometry removal,
@@ -108,6 +163,7 @@ pub fn lod_chain_to_pb(chain: Option<&LodChain>) -> (u32, Vec<f64>) {
 pub fn export_options_from_pb(
     lods: u32,
     factors: &[f64],
+    lod_triangles: &[u64],
     hidden: Option<&pb::HiddenOptions>,
     structure: Option<&pb::StructureOptions>,
     target_triangles: u64,
@@ -118,7 +174,7 @@ pub fn export_options_from_pb(
             .map_err(|e| BadField(format!("target_triangles: {e}")))?;
     }
     Ok(ExportOptions {
-        lods: lod_chain_from_pb(lods, factors)?,
+        lods: lod_chain_from_pb(lods, factors, lod_triangles)?,
         hidden: hidden_from_pb(hidden)?,
         structure: structure_from_pb(structure)?,
         target_triangles,

@@ -58,6 +58,7 @@ pub fn structure_report_to_pb(r: &StructureReport) -> pb::StructureReport {
         draw_calls_after: r.draw_calls[1],
         triangles_before: r.triangles[0],
         triangles_after: r.triangles[1],
+        dropped: r.dropped.clone(),
     }
 }
 
@@ -67,6 +68,7 @@ pub fn structure_report_from_pb(r: &pb::StructureReport) -> StructureReport {
         meshes: [r.meshes_before, r.meshes_after],
         draw_calls: [r.draw_calls_before, r.draw_calls_after],
         triangles: [r.triangles_before, r.triangles_after],
+        dropped: r.dropped.clone(),
     }
 }
 
@@ -89,6 +91,7 @@ mod tests {
             meshes: [3, 4],
             draw_calls: [5, 6],
             triangles: [7, 8],
+            dropped: vec![9, 10],
         };
         assert_eq!(structure_report_from_pb(&structure_report_to_pb(&r)), r);
     }

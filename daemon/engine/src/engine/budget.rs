@@ -72,7 +72,7 @@ impl Engine {
             Ok(drawn)
         };
         let (best, samples) = budget::search(target, start, count)?;
-        let reached = (best.triangles as f64 / target as f64 - 1.0).abs() <= 0.05;
+        let reached = (best.triangles as f64 / target as f64 - 1.0).abs() <= budget::TOLERANCE;
         let mut fitted = scene.clone();
         let mut parts = Vec::with_capacity(todo.len());
         for &i in &todo {

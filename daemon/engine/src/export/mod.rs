@@ -135,6 +135,8 @@ pub struct OutLevel {
     pub mesh: Arc<Mesh>,
     /// Per triangle, its slot (slots as LOD0's).
     pub triangle_slots: Vec<u32>,
+    /// Parts of a merged mesh left out of this level as too small to see while it shows.
+    pub dropped: u32,
 }
 
 /// One node of the output tree.
@@ -220,12 +222,11 @@ impl ExportScene {
                 .map(|mesh| OutLevel {
                     triangle_slots: slots(&mesh),
                     mesh,
+                    dropped: 0,
                 })
                 .collect();
             let screen_coverage = match lods {
-                Some(l) if !levels.is_empty() => l
-                    .chain
-                    .screen_coverage(&proto.params, proto.shape.diagonal()),
+                Some(l) if !levels.is_empty() => l.screen_coverage(i),
                 _ => Vec::new(),
             };
             mesh_of_proto[i] = Some((out_meshes.len(), slot_materials.clone()));

@@ -10,6 +10,7 @@
 //! ([`cadmesh_geometry::uv::repack`]), its levels of detail merged level by level.
 
 use super::{ExportScene, OutLevel, OutMesh, OutNode};
+use crate::lod::{PIXEL_ERROR, SCREEN_HEIGHT};
 use crate::scene::{world_placements, Transform};
 use cadmesh_geometry::combine::{chart_count, combine, placement_from_rows, Piece};
 use cadmesh_geometry::mesh::Mesh;
@@ -64,7 +65,7 @@ impl StructureOptions {
 }
 
 /// What the structure step changed, counted as the file draws it (instances included).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct StructureReport {
     /// Nodes before and after.
     pub nodes: [u64; 2],
@@ -74,15 +75,19 @@ pub struct StructureReport {
     pub draw_calls: [u64; 2],
     /// LOD0 triangles drawn before and after (each occurrence counted).
     pub triangles: [u64; 2],
+    /// Per level after LOD0, the parts merged meshes leave out of it as too small to see
+    /// while it shows (each occurrence counted).
+    pub dropped: Vec<u64>,
 }
 
 /// What one snapshot of the scene draws.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Counts {
     nodes: u64,
     meshes: u64,
     draw_calls: u64,
     triangles: u64,
+    dropped: Vec<u64>,
 }
 
 impl ExportScene {
@@ -104,6 +109,7 @@ impl ExportScene {
             meshes: [before.meshes, after.meshes],
             draw_calls: [before.draw_calls, after.draw_calls],
             triangles: [before.triangles, after.triangles],
+            dropped: after.dropped,
         }
     }
 
@@ -113,6 +119,7 @@ impl ExportScene {
             meshes: self.meshes.len() as u64,
             draw_calls: 0,
             triangles: 0,
+            dropped: Vec::new(),
         };
         let used_slots: Vec<u64> = self
             .meshes
@@ -127,7 +134,14 @@ impl ExportScene {
             .collect();
         for (m, _) in self.nodes.iter().filter_map(|n| n.mesh.as_ref()) {
             c.draw_calls += used_slots[*m];
-            c.triangles += self.meshes[*m].mesh.triangle_count() as u64;
+            let mesh = &self.meshes[*m];
+            c.triangles += mesh.mesh.triangle_count() as u64;
+            if c.dropped.len() < mesh.lods.len() {
+                c.dropped.resize(mesh.lods.len(), 0);
+            }
+            for (d, level) in c.dropped.iter_mut().zip(&mesh.lods) {
+                *d += u64::from(level.dropped);
+            }
         }
         c
     }
@@ -348,8 +362,68 @@ impl ExportScene {
             .map(|p| self.meshes[p.mesh].lods.len())
             .max()
             .unwrap_or(0);
+        // LOD0 first: the merged size decides when each level shows, and so which pieces are
+        // too small to matter in it.
+        let everything = vec![true; pieces.len()];
+        let lod0 = self.combined_level(&pieces, slot, 0, &everything);
+        if lod0.0.triangles.is_empty() {
+            return None;
+        }
+        let screen_coverage = self.merged_coverage(&pieces, &lod0.0, levels);
+        let merged = diagonal(&lod0.0);
+        let mut meshes: Vec<(Mesh, Vec<u32>)> = Vec::with_capacity(levels + 1);
+        meshes.push(lod0);
+        let mut dropped = Vec::with_capacity(levels);
+        for k in 1..=levels {
+            // A piece that spans less than a level's pixel error on screen all the while the
+            // level shows is left out of it: leaving it out moves the picture by less than
+            // the level's own chord does.
+            let widest = screen_coverage[k - 1].min(1.0) * SCREEN_HEIGHT;
+            let shown: Vec<bool> = pieces
+                .iter()
+                .map(|p| widest * diagonal(&self.meshes[p.mesh].mesh) / merged >= PIXEL_ERROR)
+                .collect();
+            dropped.push(shown.iter().filter(|s| !**s).count() as u32);
+            meshes.push(self.combined_level(&pieces, slot, k, &shown));
+        }
+        let atlas = pieces
+            .iter()
+            .map(|p| self.meshes[p.mesh].atlas)
+            .reduce(|a, b| a.wider(&b))
+            .unwrap_or_default();
+        repack_levels(&mut meshes, atlas);
+        let mut meshes = meshes.into_iter();
+        let (lod0, triangle_slots) = meshes.next()?;
+        Some(OutMesh {
+            name,
+            mesh: Arc::new(lod0),
+            triangle_slots,
+            slot_count,
+            lods: meshes
+                .zip(dropped)
+                .map(|((mesh, triangle_slots), dropped)| OutLevel {
+                    mesh: Arc::new(mesh),
+                    triangle_slots,
+                    dropped,
+                })
+                .collect(),
+            screen_coverage,
+            atlas,
+        })
+    }
+
+    /// Level `k` of the merged mesh of `pieces` (their triangles whose slot `slot` maps),
+    /// with the pieces `shown` says; a piece left out still takes its chart numbers, so
+    /// every level numbers the charts as LOD0 does.
+    fn combined_level(
+        &self,
+        pieces: &[&Member],
+        slot: &dyn Fn(&Member, u32) -> Option<u32>,
+        k: usize,
+        shown: &[bool],
+    ) -> (Mesh, Vec<u32>) {
         // Level k of a piece: its own, its coarsest when it has fewer, LOD0 when none.
-        let level_of = |p: &Member, k: usize| -> (&Mesh, &[u32]) {
+        let level_of = |p: &Member| -> (&Mesh, &[u32]) {
             let out = &self.meshes[p.mesh];
             match k
                 .checked_sub(1)
@@ -359,59 +433,33 @@ impl ExportScene {
                 None => (&out.mesh, &out.triangle_slots),
             }
         };
-        let mut meshes: Vec<(Mesh, Vec<u32>)> = Vec::with_capacity(levels + 1);
-        for k in 0..=levels {
-            let mut subsets: Vec<(Cow<Mesh>, DAffine3, u32)> = Vec::with_capacity(pieces.len());
-            let mut slots = Vec::new();
-            for &p in &pieces {
-                let (mesh, mesh_slots) = level_of(p, k);
-                let mapped: Vec<Option<u32>> = mesh_slots.iter().map(|&s| slot(p, s)).collect();
-                slots.extend(mapped.iter().flatten());
-                let charts = chart_count(&self.meshes[p.mesh].mesh);
-                // A piece taken whole (every slot, as `All` takes it) is not copied first.
-                let taken = if mapped.iter().all(Option::is_some) {
-                    Cow::Borrowed(mesh)
-                } else {
-                    Cow::Owned(mesh.subset(|t| mapped[t].is_some()))
-                };
-                subsets.push((taken, p.placement, charts));
-            }
-            let placed: Vec<Piece> = subsets
+        let mut subsets: Vec<(Cow<Mesh>, DAffine3, u32)> = Vec::with_capacity(pieces.len());
+        let mut slots = Vec::new();
+        for (&p, &shown) in pieces.iter().zip(shown) {
+            let (mesh, mesh_slots) = level_of(p);
+            let mapped: Vec<Option<u32>> = mesh_slots
                 .iter()
-                .map(|(mesh, placement, charts)| Piece {
-                    mesh: mesh.as_ref(),
-                    placement: *placement,
-                    charts: *charts,
-                })
+                .map(|&s| slot(p, s).filter(|_| shown))
                 .collect();
-            meshes.push((combine(&placed), slots));
+            slots.extend(mapped.iter().flatten());
+            let charts = chart_count(&self.meshes[p.mesh].mesh);
+            // A piece taken whole (every slot, as `All` takes it) is not copied first.
+            let taken = if mapped.iter().all(Option::is_some) {
+                Cow::Borrowed(mesh)
+            } else {
+                Cow::Owned(mesh.subset(|t| mapped[t].is_some()))
+            };
+            subsets.push((taken, p.placement, charts));
         }
-        if meshes[0].0.triangles.is_empty() {
-            return None;
-        }
-        let atlas = pieces
+        let placed: Vec<Piece> = subsets
             .iter()
-            .map(|p| self.meshes[p.mesh].atlas)
-            .reduce(|a, b| a.wider(&b))
-            .unwrap_or_default();
-        repack_levels(&mut meshes, atlas);
-        let screen_coverage = self.merged_coverage(&pieces, &meshes[0].0, levels);
-        let mut meshes = meshes.into_iter();
-        let (lod0, triangle_slots) = meshes.next()?;
-        Some(OutMesh {
-            name,
-            mesh: Arc::new(lod0),
-            triangle_slots,
-            slot_count,
-            lods: meshes
-                .map(|(mesh, triangle_slots)| OutLevel {
-                    mesh: Arc::new(mesh),
-                    triangle_slots,
-                })
-                .collect(),
-            screen_coverage,
-            atlas,
-        })
+            .map(|(mesh, placement, charts)| Piece {
+                mesh: mesh.as_ref(),
+                placement: *placement,
+                charts: *charts,
+            })
+            .collect();
+        (combine(&placed), slots)
     }
 
     /// Screen coverage thresholds of a merged chain: a level shows while no piece's error
@@ -532,6 +580,7 @@ fn slot_piece(mesh: &OutMesh, slot: u32) -> Option<OutMesh> {
             .map(|l| OutLevel {
                 mesh: Arc::new(l.mesh.subset(only(&l.triangle_slots))),
                 triangle_slots: vec![0; count(&l.triangle_slots)],
+                dropped: l.dropped,
             })
             .collect(),
         screen_coverage: mesh.screen_coverage.clone(),

@@ -67,6 +67,12 @@ fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
             h.update(f.to_le_bytes());
         }
     }
+    if !job.lod_triangles.is_empty() {
+        h.update(b"lod triangles");
+        for t in &job.lod_triangles {
+            h.update(t.to_le_bytes());
+        }
+    }
     if let Some(hidden) = job.hidden.as_ref().filter(|h| h.mode != 0) {
         h.update(prost::Message::encode_to_vec(hidden));
     }
@@ -287,6 +293,7 @@ pub fn run(
     let options = convert::export_options_from_pb(
         job.lods,
         &job.lod_factors,
+        &job.lod_triangles,
         job.hidden.as_ref(),
         job.structure.as_ref(),
         job.target_triangles,
