@@ -90,6 +90,9 @@ pub enum Command {
     Cancel(JobArgs),
     /// Download a done job's outputs from the farm's store (jobs submitted without --out).
     Fetch(FetchArgs),
+    /// A scene's export profiles: export options saved under a name in the cache, which
+    /// `convert --profile`, `submit --profile`, the browser editor and farm jobs reuse.
+    Profile(ProfileArgs),
     /// Serve OpenCascade requests on stdin/stdout (started by --isolate and by cadmeshd).
     #[command(hide = true)]
     Worker(WorkerArgs),
@@ -123,6 +126,42 @@ pub struct StatsArgs {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `cadmesh profile`.
+#[derive(Debug, Args)]
+pub struct ProfileArgs {
+    #[command(subcommand)]
+    pub action: ProfileAction,
+}
+
+/// What `cadmesh profile` does.
+#[derive(Debug, Subcommand)]
+pub enum ProfileAction {
+    /// Save the export flags given as profile NAME of SCENE (replacing one of that name).
+    Save {
+        /// The scene id (from `import` or `scenes`).
+        scene: String,
+        /// 1 to 64 letters, digits, spaces, `_`, `-` or `.`.
+        name: String,
+        #[command(flatten)]
+        export: ExportArgs,
+    },
+    /// A scene's profiles and what each does.
+    List {
+        /// The scene id.
+        scene: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Remove a profile.
+    Delete {
+        /// The scene id.
+        scene: String,
+        /// The profile's name.
+        name: String,
+    },
 }
 
 /// `cadmesh submit`.
@@ -505,9 +544,47 @@ pub struct ExportArgs {
     /// chord; angles stay).
     #[arg(long, value_name = "N")]
     pub target_triangles: Option<u64>,
+    /// Export as a saved profile says (`cadmesh profile save`) instead of the flags above:
+    /// `NAME`, a profile of the converted file's scene, or `SCENE/NAME`, another scene's.
+    #[arg(long, value_name = "[SCENE/]NAME")]
+    pub profile: Option<String>,
+}
+
+/// A profile named on the command line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProfileRef {
+    /// The scene it belongs to; `None`: the scene the command works on.
+    pub scene: Option<String>,
+    /// Its name.
+    pub name: String,
 }
 
 impl ExportArgs {
+    /// The profile `--profile` names; refused beside the export flags it replaces.
+    pub fn profile(&self) -> Result<Option<ProfileRef>, BadArgument> {
+        let Some(given) = &self.profile else {
+            return Ok(None);
+        };
+        if self.options()? != ExportOptions::default() {
+            return Err(BadArgument(
+                "--profile gives the export options itself: leave out --lods, --lod-factors, \
+                 --lod-triangles, --remove-hidden, --merge, --flatten, --split-by-face-colour \
+                 and --target-triangles"
+                    .to_owned(),
+            ));
+        }
+        let (scene, name) = match given.split_once('/') {
+            Some((scene, name)) => (Some(scene.to_owned()), name.to_owned()),
+            None => (None, given.clone()),
+        };
+        if name.is_empty() || scene.as_deref() == Some("") {
+            return Err(BadArgument(format!(
+                "--profile {given}: give NAME or SCENE/NAME"
+            )));
+        }
+        Ok(Some(ProfileRef { scene, name }))
+    }
+
     /// The export options asked for.
     pub fn options(&self) -> Result<ExportOptions, BadArgument> {
         Ok(ExportOptions {

@@ -1,12 +1,11 @@
 //! `cadmesh convert IN... -o DIR/ --format glb,fbx`: several inputs into a directory, a few at
 //! once, each output written atomically; a failing input is reported and the others go on.
 
-use crate::args::ConvertArgs;
+use crate::args::{ConvertArgs, ExportArgs};
 use crate::client::{Client, PartChange};
 use crate::convert::{cannot_write, partial_path};
 use crate::failure::{Failure, EXIT_CONVERT, EXIT_INTERRUPTED, EXIT_USAGE};
 use crate::ui::Ui;
-use cadmesh_engine::engine::ExportOptions;
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::progress::Progress;
@@ -96,7 +95,7 @@ fn convert_one(
     job: &Planned,
     options: &ImportOptions,
     change: &PartChange,
-    export: &ExportOptions,
+    export: &ExportArgs,
     strict: bool,
     progress: &Progress,
 ) -> Result<Converted, Failure> {
@@ -109,6 +108,7 @@ fn convert_one(
         }
         let imported = c.import(&job.input, options, progress)?;
         let scene = &imported.scene;
+        let export = crate::client::export_options(c, export, &scene.id.0)?;
         let meshed = c.tessellate(scene, &Selector::All, change, progress, &|_, _| {})?;
         if strict && !meshed.failures.is_empty() {
             return Err(Failure::new(
@@ -121,7 +121,7 @@ fn convert_one(
             ));
         }
         for ((format, output), (_, file)) in job.outputs.iter().zip(partials.iter_mut()) {
-            c.export(scene, *format, export, file, progress)?;
+            c.export(scene, *format, &export, file, progress)?;
             file.sync_all().map_err(|e| cannot_write(output, e))?;
         }
         for ((_, output), (partial, _)) in job.outputs.iter().zip(&partials) {
@@ -151,7 +151,11 @@ pub fn run(
 ) -> Result<(), Failure> {
     let formats = formats(&args.format)?;
     let options = args.import.options()?;
-    let export = args.export.options()?;
+    // Checked before any work; each file's options are resolved once it is in (a profile
+    // named without a scene is each file's own).
+    args.export.profile()?;
+    args.export.options()?;
+    let export = &args.export;
     let change = PartChange {
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
         uv: Some(args.uv.change()),
@@ -181,7 +185,7 @@ pub fn run(
             job,
             &options,
             &change,
-            &export,
+            export,
             args.strict,
             &root.child(None),
         );

@@ -100,18 +100,9 @@ pub fn run(
     let input = &args.inputs[0];
     let format = output_format(args)?;
     let options = args.import.options()?;
-    let mut export = args.export.options()?;
-    // A budget is fitted here, once the scene is in, and its chord given to every part like
-    // --relative would be: the parts are meshed once, at that chord, and keep it.
-    let budget_target = export.target_triangles.take();
-    if budget_target.is_some()
-        && (args.mesh.chord_tolerance.is_some() || args.mesh.relative.is_some())
-    {
-        return Err(Failure::new(
-            EXIT_USAGE,
-            "--target-triangles chooses the chord itself: leave out --chord-tolerance and --relative",
-        ));
-    }
+    // The flags are checked before any work; a profile's options come once the scene is in.
+    args.export.profile()?;
+    refuse_chord_beside_budget(&args.export.options()?, args)?;
     let base_params = args.mesh.params()?;
     let mut change = PartChange {
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
@@ -130,6 +121,11 @@ pub fn run(
         for w in &scene.warnings {
             ui.warn(w);
         }
+        let mut export = crate::client::export_options(c, &args.export, &scene.id.0)?;
+        refuse_chord_beside_budget(&export, args)?;
+        // A budget is fitted here, once the scene is in, and its chord given to every part like
+        // --relative would be: the parts are meshed once, at that chord, and keep it.
+        let budget_target = export.target_triangles.take();
 
         let budget = match budget_target {
             Some(target) => {
@@ -291,6 +287,22 @@ pub fn run(
         ));
         Ok(())
     })
+}
+
+/// A budget chooses the chord itself: refused beside the flags that would give one.
+fn refuse_chord_beside_budget(
+    export: &cadmesh_engine::engine::ExportOptions,
+    args: &ConvertArgs,
+) -> Result<(), Failure> {
+    if export.target_triangles.is_some()
+        && (args.mesh.chord_tolerance.is_some() || args.mesh.relative.is_some())
+    {
+        return Err(Failure::new(
+            EXIT_USAGE,
+            "--target-triangles chooses the chord itself: leave out --chord-tolerance and --relative",
+        ));
+    }
+    Ok(())
 }
 
 /// The triangle budget's report in the `--json` report.

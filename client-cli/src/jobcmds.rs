@@ -1,9 +1,9 @@
 //! `submit`, `jobs`, `job`, `cancel`: the farm's queue over any [`Client`] (a daemon started
 //! with --nats; embedded, these are usage errors).
 
-use crate::args::{FetchArgs, JobArgs, JobsArgs, SubmitArgs};
+use crate::args::{FetchArgs, JobArgs, JobsArgs, ProfileRef, SubmitArgs};
 use crate::client::{Client, Job, JobRequest};
-use crate::failure::Failure;
+use crate::failure::{Failure, EXIT_USAGE};
 use cadmesh_engine::progress::Progress;
 use serde_json::{json, Value};
 
@@ -15,7 +15,7 @@ fn job_json(j: &Job) -> Value {
         "parts": j.parts, "triangles": j.triangles, "seconds": j.seconds,
         "import_cached": j.import_cached, "error": j.error,
         "submitted_at": j.submitted_at, "finished_at": j.finished_at,
-        "out_to_farm": j.out_to_farm,
+        "out_to_farm": j.out_to_farm, "profile": j.profile,
     })
 }
 
@@ -86,6 +86,22 @@ pub fn submit(c: &mut dyn Client, a: &SubmitArgs, root: &Progress) -> Result<(),
         params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
         uv: a.uv.change(),
         export: a.export.options()?,
+        profile: match a.export.profile()? {
+            Some(ProfileRef {
+                scene: Some(scene),
+                name,
+            }) => Some((scene, name)),
+            Some(ProfileRef { scene: None, name }) => {
+                return Err(Failure::new(
+                    EXIT_USAGE,
+                    format!(
+                        "--profile {name}: a job's scene is not known before it runs; name the \
+                         profile's scene as SCENE/{name}"
+                    ),
+                ))
+            }
+            None => None,
+        },
     };
     print_jobs(&queue.submit(&request)?, a.json);
     Ok(())

@@ -9,6 +9,7 @@ mod convert;
 mod failure;
 mod inspect;
 mod jobcmds;
+mod profilecmds;
 mod scenecmds;
 mod ui;
 mod uvcmd;
@@ -109,6 +110,7 @@ fn dispatch(
         Command::Job(a) => jobcmds::job(c, a),
         Command::Cancel(a) => jobcmds::cancel(c, a),
         Command::Fetch(a) => jobcmds::fetch(c, a, root),
+        Command::Profile(a) => profilecmds::run(c, a, ui),
         Command::Stats(a) => scenecmds::stats(c, a),
         Command::Retessellate(a) => scenecmds::retessellate(c, a, ui, root),
         Command::Worker(_) => unreachable!("the worker is dispatched before a client exists"),

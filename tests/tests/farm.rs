@@ -465,6 +465,68 @@ async fn a_job_with_levels_and_hidden_removal_writes_both() {
         names.iter().any(|n| n.contains("Block behind window")),
         "{names:?}"
     );
+    // The same options saved as an export profile of a scene the front daemon holds, and
+    // named at submission: the job carries them (the same output) and says where from.
+    let mut events = c
+        .import_path(pb::ImportPathRequest {
+            path: inputs[0].clone(),
+            codepage: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut scene = String::new();
+    while let Some(e) = events.message().await.unwrap() {
+        if let Some(pb::import_event::Body::Result(r)) = e.body {
+            scene = r.scene.unwrap().scene_id;
+        }
+    }
+    c.save_export_profile(pb::SaveExportProfileRequest {
+        scene_id: scene.clone(),
+        profile: Some(pb::ExportProfile {
+            name: "review".into(),
+            options: Some(pb::ExportOptions {
+                lods: 2,
+                hidden: Some(pb::HiddenOptions {
+                    mode: pb::HiddenMode::Parts as i32,
+                    ..Default::default()
+                }),
+                ..Default::default()
+            }),
+        }),
+    })
+    .await
+    .unwrap();
+    let by_profile = |lods: u32| pb::SubmitJobRequest {
+        inputs: inputs.clone(),
+        out_dir: out.display().to_string(),
+        formats: vec![pb::Format::Glb as i32],
+        lods,
+        profile: Some(pb::ExportProfileRef {
+            scene_id: scene.clone(),
+            name: "review".into(),
+        }),
+        ..Default::default()
+    };
+    let profiled = c.submit_job(by_profile(0)).await.unwrap().into_inner().jobs;
+    assert_eq!(profiled[0].profile, format!("{scene}/review"));
+    let profiled = wait_for(
+        &mut c,
+        &profiled[0].job_id,
+        Duration::from_secs(120),
+        finished,
+    )
+    .await;
+    assert!(done(&profiled), "{profiled:?}");
+    assert_eq!(
+        glb(&profiled),
+        glb(&asked),
+        "the profile's options are the job's"
+    );
+    let both = c.submit_job(by_profile(3)).await.unwrap_err();
+    assert_eq!(both.code(), Code::InvalidArgument, "{both:?}");
+    assert!(both.message().contains("review"), "{both:?}");
+
     // A bad option is refused at submission, naming the field.
     let bad = c
         .submit_job(pb::SubmitJobRequest {

@@ -6,6 +6,7 @@ use crate::failure::{Failure, EXIT_OUTPUT};
 use cadmesh_engine::engine::{ChartEdit, ExportOptions, Imported, MeshCheck};
 use cadmesh_engine::export::{ExportError, Format};
 use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::profile::ExportProfile;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::{Scene, SceneId};
 use cadmesh_engine::select::Selector;
@@ -91,6 +92,22 @@ impl Client for Embedded {
 
     fn scene(&mut self, id: &str) -> Result<Scene, Failure> {
         Ok(self.engine.scene(&SceneId(id.to_owned()))?)
+    }
+
+    fn save_profile(&mut self, scene: &str, profile: &ExportProfile) -> Result<(), Failure> {
+        Ok(self
+            .engine
+            .save_profile(&SceneId(scene.to_owned()), profile)?)
+    }
+
+    fn profiles(&mut self, scene: &str) -> Result<Vec<ExportProfile>, Failure> {
+        Ok(self.engine.profiles(&SceneId(scene.to_owned()))?)
+    }
+
+    fn delete_profile(&mut self, scene: &str, name: &str) -> Result<(), Failure> {
+        Ok(self
+            .engine
+            .delete_profile(&SceneId(scene.to_owned()), name)?)
     }
 
     fn tessellate(

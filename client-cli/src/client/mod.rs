@@ -20,6 +20,7 @@ use cadmesh_engine::export::structure::StructureReport;
 use cadmesh_engine::export::Format;
 use cadmesh_engine::hidden::HiddenReport;
 use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::profile::ExportProfile;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
@@ -126,6 +127,8 @@ pub struct Job {
     pub finished_at: u64,
     /// The outputs are in the farm's store (`outputs` are its names).
     pub out_to_farm: bool,
+    /// The export profile its options came from (`SCENE/NAME`), or empty.
+    pub profile: String,
 }
 
 /// What `submit` asks of the farm.
@@ -142,6 +145,9 @@ pub struct JobRequest {
     pub uv: UvChange,
     /// Levels of detail, hidden-geometry removal.
     pub export: ExportOptions,
+    /// An export profile (scene, name) the daemon reads when the jobs are submitted, in place
+    /// of `export`.
+    pub profile: Option<(String, String)>,
 }
 
 /// What an export did beyond writing the file.
@@ -203,6 +209,15 @@ pub trait Client {
 
     /// The scene with id `id`.
     fn scene(&mut self, id: &str) -> Result<Scene, Failure>;
+
+    /// Saves `profile` for scene `scene` (replacing one of the same name).
+    fn save_profile(&mut self, scene: &str, profile: &ExportProfile) -> Result<(), Failure>;
+
+    /// Scene `scene`'s export profiles, by name.
+    fn profiles(&mut self, scene: &str) -> Result<Vec<ExportProfile>, Failure>;
+
+    /// Removes scene `scene`'s export profile `name`.
+    fn delete_profile(&mut self, scene: &str, name: &str) -> Result<(), Failure>;
 
     /// Applies `change` to the parts `selector` picks in `scene`, and meshes them (from the
     /// cache where it can).
@@ -283,4 +298,27 @@ pub trait Client {
         edit: Option<&ChartEdit>,
         progress: &Progress,
     ) -> Result<PartCharts, Failure>;
+}
+
+/// The export options a command runs with: its flags', or those of the profile `--profile`
+/// names — of `scene` (the scene it works on) unless the flag names another.
+pub fn export_options(
+    c: &mut dyn Client,
+    args: &crate::args::ExportArgs,
+    scene: &str,
+) -> Result<ExportOptions, Failure> {
+    let Some(named) = args.profile()? else {
+        return Ok(args.options()?);
+    };
+    let scene = named.scene.as_deref().unwrap_or(scene);
+    let profiles = c.profiles(scene)?;
+    match profiles.iter().find(|p| p.name == named.name) {
+        Some(p) => Ok(p.options.clone()),
+        None => Err(cadmesh_engine::Error::UnknownProfile {
+            scene: scene.to_owned(),
+            name: named.name,
+            known: profiles.into_iter().map(|p| p.name).collect(),
+        }
+        .into()),
+    }
 }

@@ -8,6 +8,7 @@ use crate::failure::{
 use cadmesh_engine::engine::{ChartEdit, ExportOptions, Imported, MeshCheck};
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
+use cadmesh_engine::profile::ExportProfile;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
@@ -340,6 +341,59 @@ impl Client for Remote {
             .collect())
     }
 
+    fn save_profile(&mut self, scene: &str, profile: &ExportProfile) -> Result<(), Failure> {
+        let request = self.request(pb::SaveExportProfileRequest {
+            scene_id: scene.to_owned(),
+            profile: Some(convert::profile_to_pb(profile)),
+        });
+        let mut client = self.client.clone();
+        self.run(&Progress::silent(), async move {
+            client
+                .save_export_profile(request)
+                .await
+                .map_err(status_failure)
+        })?;
+        Ok(())
+    }
+
+    fn profiles(&mut self, scene: &str) -> Result<Vec<ExportProfile>, Failure> {
+        let request = self.request(pb::SceneRef {
+            scene_id: scene.to_owned(),
+        });
+        let mut client = self.client.clone();
+        let listed = self.run(&Progress::silent(), async move {
+            client
+                .list_export_profiles(request)
+                .await
+                .map_err(status_failure)
+        })?;
+        listed
+            .into_inner()
+            .profiles
+            .iter()
+            .map(|p| {
+                convert::profile_from_pb(Some(p)).map_err(|e| {
+                    Failure::new(EXIT_SERVER, format!("the daemon sent a bad profile: {e}"))
+                })
+            })
+            .collect()
+    }
+
+    fn delete_profile(&mut self, scene: &str, name: &str) -> Result<(), Failure> {
+        let request = self.request(pb::ExportProfileRef {
+            scene_id: scene.to_owned(),
+            name: name.to_owned(),
+        });
+        let mut client = self.client.clone();
+        self.run(&Progress::silent(), async move {
+            client
+                .delete_export_profile(request)
+                .await
+                .map_err(status_failure)
+        })?;
+        Ok(())
+    }
+
     fn scene(&mut self, id: &str) -> Result<Scene, Failure> {
         let request = self.request(pb::SceneRef {
             scene_id: id.to_owned(),
@@ -479,6 +533,7 @@ impl Client for Remote {
             hidden: convert::hidden_to_pb(&options.hidden),
             structure: convert::structure_to_pb(&options.structure),
             target_triangles: options.target_triangles.unwrap_or(0),
+            profile: String::new(),
         };
         let (header, bytes) = self.run_patiently(progress, || {
             let request = self.request(message.clone());
@@ -768,6 +823,7 @@ fn job_from_pb(j: pb::Job) -> super::Job {
         submitted_at: j.submitted_at,
         finished_at: j.finished_at,
         out_to_farm: j.out_to_farm,
+        profile: j.profile,
     }
 }
 
@@ -818,6 +874,13 @@ impl super::JobQueue for Remote {
             hidden: convert::hidden_to_pb(&r.export.hidden),
             structure: convert::structure_to_pb(&r.export.structure),
             target_triangles: r.export.target_triangles.unwrap_or(0),
+            profile: r
+                .profile
+                .as_ref()
+                .map(|(scene_id, name)| pb::ExportProfileRef {
+                    scene_id: scene_id.clone(),
+                    name: name.clone(),
+                }),
         });
         let mut client = self.client.clone();
         let jobs = self.run(&Progress::silent(), async move {

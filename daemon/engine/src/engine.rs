@@ -28,6 +28,7 @@ use tracing::{info, info_span};
 mod budget;
 mod check;
 mod lod;
+mod profile;
 mod refine;
 pub use check::{MeshCheck, PartCheck};
 pub use lod::{LevelMade, Lods};
@@ -399,8 +400,7 @@ impl Engine {
         progress: &Progress,
         on_part: &(dyn Fn(usize, usize, usize) + Sync),
     ) -> Result<TessellationReport> {
-        options.hidden.validate().map_err(Error::InvalidOption)?;
-        options.structure.validate().map_err(Error::InvalidOption)?;
+        options.validate().map_err(Error::InvalidOption)?;
         let budgeted = match options.target_triangles {
             Some(target) => Some(self.fit_budget(scene, target, None, progress)?),
             None => None,

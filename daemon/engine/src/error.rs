@@ -96,6 +96,16 @@ pub enum Error {
     /// A scene id that the cache does not hold.
     #[error("no scene with id {0} in the cache")]
     UnknownScene(String),
+    /// An export profile the scene does not have.
+    #[error("scene {scene} has no export profile '{name}' (it has: {})", if known.is_empty() { "none".to_owned() } else { known.join(", ") })]
+    UnknownProfile {
+        /// The scene.
+        scene: String,
+        /// The name asked for.
+        name: String,
+        /// The names it has.
+        known: Vec<String>,
+    },
     /// A part id that the scene does not hold.
     #[error("scene {scene} has no part with id {part}")]
     UnknownPart {
@@ -206,9 +216,10 @@ impl Error {
             Error::Params(_) | Error::UvOptions(_) | Error::InvalidOption(_) => {
                 ErrorKind::BadArgument
             }
-            Error::UnknownChart { .. } | Error::UnknownScene(_) | Error::UnknownPart { .. } => {
-                ErrorKind::NotFound
-            }
+            Error::UnknownChart { .. }
+            | Error::UnknownScene(_)
+            | Error::UnknownPart { .. }
+            | Error::UnknownProfile { .. } => ErrorKind::NotFound,
             Error::Part { kind, .. } | Error::NothingMeshed { kind, .. } => match kind {
                 PartFailure::OverBudget | PartFailure::OutOfMemory => ErrorKind::Exhausted,
                 PartFailure::OverTime => ErrorKind::TooSlow,

@@ -28,6 +28,7 @@ pub mod import;
 pub mod kernel;
 pub mod lod;
 pub mod names;
+pub mod profile;
 pub mod progress;
 pub mod scene;
 pub mod schedule;

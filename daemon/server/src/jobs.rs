@@ -67,15 +67,19 @@ pub fn plan(
             )));
         }
     }
-    convert::export_options_from_pb(
-        r.lods,
-        &r.lod_factors,
-        &r.lod_triangles,
-        r.hidden.as_ref(),
-        r.structure.as_ref(),
-        r.target_triangles,
-    )
-    .map_err(status::bad_field)?;
+    // Jobs carry the options as the engine reads them (defaults filled in), so that equal
+    // options — given directly or by a profile — name their outputs alike.
+    let export = convert::export_options_to_pb(
+        &convert::export_options_from_pb(
+            r.lods,
+            &r.lod_factors,
+            &r.lod_triangles,
+            r.hidden.as_ref(),
+            r.structure.as_ref(),
+            r.target_triangles,
+        )
+        .map_err(status::bad_field)?,
+    );
     if r.params.is_some() {
         let params = convert::params_from_pb(r.params.as_ref()).map_err(status::bad_field)?;
         params
@@ -115,12 +119,17 @@ pub fn plan(
         submitted_at: farm::now(),
         params: r.params,
         uv: r.uv,
-        lods: r.lods,
-        lod_factors: r.lod_factors.clone(),
-        lod_triangles: r.lod_triangles.clone(),
-        hidden: r.hidden,
-        structure: r.structure,
-        target_triangles: r.target_triangles,
+        lods: export.lods,
+        lod_factors: export.lod_factors.clone(),
+        lod_triangles: export.lod_triangles.clone(),
+        hidden: export.hidden,
+        structure: export.structure,
+        target_triangles: export.target_triangles,
+        profile: r
+            .profile
+            .as_ref()
+            .map(|p| format!("{}/{}", p.scene_id, p.name))
+            .unwrap_or_default(),
         ..Default::default()
     };
     let mut jobs = Vec::new();

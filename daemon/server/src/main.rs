@@ -10,6 +10,7 @@ mod farm;
 mod farm_files;
 mod jobs;
 mod memory;
+mod profiles;
 mod service;
 mod status;
 mod upload_stream;

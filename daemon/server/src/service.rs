@@ -5,6 +5,7 @@
 
 use crate::farm_files;
 use crate::jobs;
+use crate::profiles;
 use crate::status::{self, status};
 use crate::upload_stream::UploadStream;
 use crate::uploads::{checked_id, Uploads};
@@ -405,7 +406,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let farm = jobs::need(&self.farm)?.clone();
         let r = request.into_inner();
         let this = self.clone();
-        let planned = work::unary(move |_| jobs::plan(&r, |p| this.allowed(p))).await?;
+        let planned = work::unary(move |_| {
+            let r = profiles::resolve_job(&this.engine, r)?;
+            jobs::plan(&r, |p| this.allowed(p))
+        })
+        .await?;
         Ok(Response::new(jobs::submit(&farm, planned).await?))
     }
 
@@ -685,6 +690,53 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 },
             );
             Ok(Response::new(pb::DeleteSceneResponse { deleted }))
+        })
+        .await
+    }
+
+    async fn save_export_profile(
+        &self,
+        request: Request<pb::SaveExportProfileRequest>,
+    ) -> Result<Response<pb::ExportProfile>, Status> {
+        let engine = self.engine.clone();
+        let r = request.into_inner();
+        work::unary(move |_| {
+            let profile =
+                convert::profile_from_pb(r.profile.as_ref()).map_err(status::bad_field)?;
+            engine
+                .save_profile(&SceneId(r.scene_id), &profile)
+                .map_err(status)?;
+            Ok(Response::new(convert::profile_to_pb(&profile)))
+        })
+        .await
+    }
+
+    async fn list_export_profiles(
+        &self,
+        request: Request<pb::SceneRef>,
+    ) -> Result<Response<pb::ListExportProfilesResponse>, Status> {
+        let engine = self.engine.clone();
+        let id = request.into_inner().scene_id;
+        work::unary(move |_| {
+            let profiles = engine.profiles(&SceneId(id)).map_err(status)?;
+            Ok(Response::new(pb::ListExportProfilesResponse {
+                profiles: profiles.iter().map(convert::profile_to_pb).collect(),
+            }))
+        })
+        .await
+    }
+
+    async fn delete_export_profile(
+        &self,
+        request: Request<pb::ExportProfileRef>,
+    ) -> Result<Response<pb::DeleteExportProfileResponse>, Status> {
+        let engine = self.engine.clone();
+        let r = request.into_inner();
+        work::unary(move |_| {
+            engine
+                .delete_profile(&SceneId(r.scene_id), &r.name)
+                .map_err(status)?;
+            Ok(Response::new(pb::DeleteExportProfileResponse {}))
         })
         .await
     }
@@ -974,15 +1026,16 @@ impl pb::cadmesh_server::Cadmesh for Service {
             Ok(pb::Format::Glb) => (Format::Glb, "glb"),
             _ => return Err(status::invalid("format: choose FORMAT_FBX or FORMAT_GLB")),
         };
-        let options = convert::export_options_from_pb(
-            r.lods,
-            &r.lod_factors,
-            &r.lod_triangles,
-            r.hidden.as_ref(),
-            r.structure.as_ref(),
-            r.target_triangles,
-        )
-        .map_err(status::bad_field)?;
+        let own = profiles::of_export(&r);
+        let named = if r.profile.is_empty() {
+            own
+        } else {
+            let engine = self.engine.clone();
+            let (scene, name) = (r.scene_id.clone(), r.profile.clone());
+            work::unary(move |_| profiles::resolve(&engine, &scene, &name, &own)).await?
+        };
+        let options =
+            convert::export_options_message_from_pb(Some(&named)).map_err(status::bad_field)?;
         let this = self.clone();
         let admitted = self.admit_bulk()?;
         Ok(Response::new(work::streaming(

@@ -7,12 +7,17 @@ pub mod check;
 pub mod codes;
 pub mod hidden;
 pub mod mesh_payload;
+pub mod profile;
 pub mod structure;
 
 pub use check::{check_from_pb, check_to_pb};
 pub use codes::{code_to_kind, kind_to_code};
 pub use hidden::{hidden_from_pb, hidden_report_from_pb, hidden_report_to_pb, hidden_to_pb};
 pub use mesh_payload::{mesh_from_payload, mesh_to_payload, PayloadError};
+pub use profile::{
+    export_options_message_from_pb, export_options_to_pb, profile_from_pb, profile_to_pb,
+    sets_export_options,
+};
 pub use structure::{
     structure_from_pb, structure_report_from_pb, structure_report_to_pb, structure_to_pb,
 };

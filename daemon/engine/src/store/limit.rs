@@ -96,6 +96,19 @@ impl Store {
             live.extend(scene.prototypes.iter().map(|p| p.brep.0));
         }
         let mut removed = 0;
+        // Profiles of scenes no longer stored (keys are scene id ‖ 0 ‖ name).
+        let mut scene_ids = HashSet::new();
+        for item in self.scenes.iter() {
+            let (id, _) = item?;
+            scene_ids.insert(id.to_vec());
+        }
+        for item in self.profiles.iter() {
+            let (key, _) = item?;
+            let scene = key.split(|&b| b == 0).next().unwrap_or(&[]);
+            if !scene_ids.contains(scene) {
+                self.profiles.remove(&key)?;
+            }
+        }
         for item in self.breps.iter() {
             let (key, _) = item?;
             if !live.contains(key.as_ref()) {

@@ -8,6 +8,8 @@
 //!   statistics never decode meshes;
 //! - `uv_plans`: B-rep key ‖ UV settings → the chart merges its last full unwrap made, so that
 //!   another tessellation of the part replays them instead of searching again;
+//! - `profiles`: scene id ‖ 0 ‖ name → export profile record, written only while the scene
+//!   is stored and removed with it;
 //! - `used`: kind ‖ key → last use (ms since the epoch), kept only under a size limit
 //!   ([`limit`]).
 //!
@@ -24,6 +26,7 @@ use limit::{used_key, Kind};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
+use crate::profile::ExportProfile;
 use crate::scene::{BrepKey, Scene, SceneId};
 use crate::stats::MeshCounts;
 use crate::tessellation::TessellationParams;
@@ -65,6 +68,7 @@ pub struct Store {
     meshes: sled::Tree,
     mesh_counts: sled::Tree,
     uv_plans: sled::Tree,
+    profiles: sled::Tree,
     used: sled::Tree,
     limit: Arc<SizeLimit>,
     dir: PathBuf,
@@ -128,6 +132,7 @@ impl Store {
             meshes: db.open_tree("meshes")?,
             mesh_counts: db.open_tree("mesh_counts")?,
             uv_plans: db.open_tree("uv_plans")?,
+            profiles: db.open_tree("profiles")?,
             used: db.open_tree("used")?,
             db,
             limit: Arc::new(SizeLimit {
@@ -279,6 +284,44 @@ impl Store {
         self.used.remove(used_key(Kind::Scene, id.0.as_bytes()))?;
         self.remove_orphans(&mut 0)?;
         Ok(true)
+    }
+
+    /// Saves `profile` for scene `id`, replacing one of the same name. Returns false, writing
+    /// nothing, when the scene is not stored (a profile never outlives its scene). Holds the
+    /// lock [`Store::delete_scene`] holds.
+    pub fn put_profile(&self, id: &SceneId, profile: &ExportProfile) -> Result<bool, StoreError> {
+        let _writing = lock(&self.limit.trimming);
+        if !self.scenes.contains_key(id.0.as_bytes())? {
+            return Ok(false);
+        }
+        self.profiles.insert(
+            profile_key(id, &profile.name),
+            records::encode_profile(profile),
+        )?;
+        Ok(true)
+    }
+
+    /// Scene `id`'s profiles, by name.
+    pub fn profiles(&self, id: &SceneId) -> Result<Vec<ExportProfile>, StoreError> {
+        let mut out = Vec::new();
+        for item in self.profiles.scan_prefix(profile_key(id, "")) {
+            let (_, bytes) = item?;
+            out.push(records::decode_profile(&bytes)?);
+        }
+        Ok(out)
+    }
+
+    /// Scene `id`'s profile `name`.
+    pub fn profile(&self, id: &SceneId, name: &str) -> Result<Option<ExportProfile>, StoreError> {
+        match self.profiles.get(profile_key(id, name))? {
+            Some(bytes) => Ok(Some(records::decode_profile(&bytes)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Removes scene `id`'s profile `name`; false when there was none.
+    pub fn delete_profile(&self, id: &SceneId, name: &str) -> Result<bool, StoreError> {
+        Ok(self.profiles.remove(profile_key(id, name))?.is_some())
     }
 
     /// A B-rep's bytes.
@@ -452,6 +495,16 @@ impl Store {
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// A profile's key: scene id ‖ 0 ‖ name (ids hold no 0 byte, so one scene's profiles are one
+/// prefix).
+fn profile_key(id: &SceneId, name: &str) -> Vec<u8> {
+    let mut key = Vec::with_capacity(id.0.len() + 1 + name.len());
+    key.extend_from_slice(id.0.as_bytes());
+    key.push(0);
+    key.extend_from_slice(name.as_bytes());
+    key
 }
 
 /// The default data directory: `$CADMESH_DATA_DIR`, else `$XDG_DATA_HOME/cadmesh`, else
@@ -635,6 +688,64 @@ mod tests {
         assert!(!store.update_scene(&s).unwrap(), "refused");
         assert_eq!(store.scene(&s.id).unwrap(), None, "still deleted");
         assert!(store.scenes().unwrap().is_empty());
+    }
+
+    #[test]
+    fn profiles_round_trip_and_go_with_their_scene() {
+        use crate::engine::ExportOptions;
+        use crate::export::structure::{Merge, StructureOptions};
+        use crate::hidden::{HiddenMode, HiddenOptions};
+        use crate::lod::LodChain;
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let s = scene();
+        let profile = ExportProfile {
+            name: "unreal lod3".into(),
+            options: ExportOptions {
+                lods: Some(LodChain::from_triangles(vec![5000, 900]).unwrap()),
+                hidden: HiddenOptions {
+                    mode: HiddenMode::Faces,
+                    tag_only: true,
+                    directions: 77,
+                    rays_across: 300,
+                },
+                structure: StructureOptions {
+                    merge: Merge::ByMaterial,
+                    merge_depth: 2,
+                    flatten: false,
+                    split_by_face_colour: true,
+                },
+                target_triangles: Some(20_000),
+            },
+        };
+        assert!(!store.put_profile(&s.id, &profile).unwrap(), "no scene yet");
+        store
+            .put_scene(&s, &[(BrepKey([9; 32]), vec![1, 2, 3])])
+            .unwrap();
+        assert!(store.put_profile(&s.id, &profile).unwrap());
+        let factors = ExportProfile {
+            name: "doubling".into(),
+            options: ExportOptions {
+                lods: Some(LodChain::doubling(3).unwrap()),
+                ..Default::default()
+            },
+        };
+        assert!(store.put_profile(&s.id, &factors).unwrap());
+        assert_eq!(
+            store.profiles(&s.id).unwrap(),
+            vec![factors, profile.clone()]
+        );
+        assert_eq!(store.profile(&s.id, "unreal lod3").unwrap(), Some(profile));
+        // Another scene whose id starts the same has none of them.
+        assert!(store.profiles(&SceneId("ab".into())).unwrap().is_empty());
+        assert!(store.delete_profile(&s.id, "doubling").unwrap());
+        assert!(!store.delete_profile(&s.id, "doubling").unwrap());
+        assert!(store.delete_scene(&s.id).unwrap());
+        assert!(
+            store.profiles(&s.id).unwrap().is_empty(),
+            "gone with the scene"
+        );
+        assert!(store.profiles.is_empty());
     }
 
     #[test]

@@ -1,8 +1,13 @@
-//! The store's record types: scene v1 and mesh v1. Field order is the format; change it only
+//! The store's record types: scene, mesh, counts and export profile. Field order is the format; change it only
 //! with a new version number and a decoder for the old one.
 
 use super::codec::{Corrupt, Dec, Enc};
+use crate::engine::ExportOptions;
+use crate::export::structure::{Merge, StructureOptions};
+use crate::hidden::{HiddenMode, HiddenOptions};
 use crate::kernel::ShapeSummary;
+use crate::lod::{Level, LodChain};
+use crate::profile::ExportProfile;
 use crate::scene::{BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform};
 use crate::stats::MeshCounts;
 use crate::tessellation::{Chord, TessellationParams};
@@ -16,6 +21,8 @@ const SCENE_V1: u16 = 1;
 const SCENE_V2: u16 = 2;
 /// V3: the source's size and the import time.
 const SCENE_V3: u16 = 3;
+const PROFILE_MAGIC: &[u8; 4] = b"CMEP";
+const PROFILE_V1: u16 = 1;
 const MESH_MAGIC: &[u8; 4] = b"CMME";
 const MESH_V1: u16 = 1;
 /// V2: lightmap UVs, chart per triangle, atlas resolution.
@@ -70,6 +77,116 @@ pub fn encode_scene(s: &Scene) -> Vec<u8> {
     e.u64(s.source_bytes);
     e.u64(s.imported_at);
     e.buf
+}
+
+/// Encodes an export profile: its name, levels, hidden-geometry removal, structure, budget.
+pub fn encode_profile(p: &ExportProfile) -> Vec<u8> {
+    let o = &p.options;
+    let mut e = Enc::record(PROFILE_MAGIC, PROFILE_V1);
+    e.str(&p.name);
+    let levels = o.lods.as_ref().map_or(&[][..], |c| c.after_lod0());
+    e.len(levels.len());
+    for level in levels {
+        match *level {
+            Level::Factor(f) => {
+                e.u8(0);
+                e.f64(f);
+            }
+            Level::Triangles(t) => {
+                e.u8(1);
+                e.u64(t);
+            }
+            // Only the engine makes these, while exporting; never saved.
+            Level::Relative(r) => {
+                e.u8(2);
+                e.f64(r);
+            }
+        }
+    }
+    e.u8(match o.hidden.mode {
+        HiddenMode::Off => 0,
+        HiddenMode::Parts => 1,
+        HiddenMode::Faces => 2,
+    });
+    e.u8(u8::from(o.hidden.tag_only));
+    e.u32(o.hidden.directions);
+    e.u32(o.hidden.rays_across);
+    e.u8(match o.structure.merge {
+        Merge::Off => 0,
+        Merge::ByMaterial => 1,
+        Merge::All => 2,
+    });
+    e.u32(o.structure.merge_depth);
+    e.u8(u8::from(o.structure.flatten));
+    e.u8(u8::from(o.structure.split_by_face_colour));
+    e.u64(o.target_triangles.unwrap_or(0));
+    e.buf
+}
+
+/// Decodes an export profile.
+pub fn decode_profile(buf: &[u8]) -> Result<ExportProfile, Corrupt> {
+    let (mut d, version) = Dec::record(buf, PROFILE_MAGIC, "export profile")?;
+    if version != PROFILE_V1 {
+        return Err(d.corrupt(format!("unknown version {version}")));
+    }
+    let name = d.str()?;
+    let count = d.len(9)?;
+    let (mut factors, mut triangles) = (Vec::new(), Vec::new());
+    for _ in 0..count {
+        match d.u8()? {
+            0 => factors.push(d.f64()?),
+            1 => triangles.push(d.u64()?),
+            2 => {
+                d.f64()?;
+            }
+            k => return Err(d.corrupt(format!("unknown level kind {k}"))),
+        }
+    }
+    let lods = match (factors.is_empty(), triangles.is_empty()) {
+        (true, true) => None,
+        (false, true) => {
+            Some(LodChain::from_factors(factors).map_err(|e| d.corrupt(e.to_string()))?)
+        }
+        (true, false) => {
+            Some(LodChain::from_triangles(triangles).map_err(|e| d.corrupt(e.to_string()))?)
+        }
+        (false, false) => return Err(d.corrupt("levels both as factors and as counts")),
+    };
+    let mode = match d.u8()? {
+        0 => HiddenMode::Off,
+        1 => HiddenMode::Parts,
+        2 => HiddenMode::Faces,
+        k => return Err(d.corrupt(format!("unknown hidden mode {k}"))),
+    };
+    let hidden = HiddenOptions {
+        mode,
+        tag_only: d.u8()? != 0,
+        directions: d.u32()?,
+        rays_across: d.u32()?,
+    };
+    let merge = match d.u8()? {
+        0 => Merge::Off,
+        1 => Merge::ByMaterial,
+        2 => Merge::All,
+        k => return Err(d.corrupt(format!("unknown merge mode {k}"))),
+    };
+    let structure = StructureOptions {
+        merge,
+        merge_depth: d.u32()?,
+        flatten: d.u8()? != 0,
+        split_by_face_colour: d.u8()? != 0,
+    };
+    let target = d.u64()?;
+    d.finish()?;
+    Ok(ExportProfile {
+        name,
+        options: ExportOptions {
+            lods,
+            hidden,
+            structure,
+            target_triangles: (target > 0).then_some(target),
+        },
+    })
 }
 
 /// Decodes a scene.
