@@ -19,8 +19,6 @@ import { fetchMesh } from "../api/mesh.js";
 import { hasPendingUpload, importPath, uploadFile } from "../api/upload.js";
 import {
   Format,
-  HiddenMode,
-  MergeMode,
   SelectorSchema,
   TessellationParamsSchema,
   UvOptionsSchema,
@@ -36,6 +34,7 @@ import { Assembly, type Display, type Surface } from "../viewer/assembly.js";
 import { AtlasView } from "../viewer/atlas.js";
 import { Viewer } from "../viewer/viewer.js";
 import { banner, byId, el, formatBytes, kv, ProgressBox, toast } from "./dom.js";
+import { ExportChoices } from "./exportchoices.js";
 import { TreePanel } from "./treepanel.js";
 
 /** Meshes fetched at once while a scene opens. */
@@ -62,6 +61,7 @@ export class Editor {
   private readonly undoStack = new UndoStack();
   private readonly progress = new ProgressBox();
   private scene: Scene | null = null;
+  private readonly exportChoices = new ExportChoices();
   private assembly: Assembly | null = null;
   private charts: Charts | null = null;
   private painting = false;
@@ -228,6 +228,7 @@ export class Editor {
     }
     if (part) this.selectPart(part);
     void this.refreshStats();
+    void this.loadProfiles(id);
     this.watch(id);
     this.opened = id;
   }
@@ -532,6 +533,7 @@ export class Editor {
     };
     byId("normals").onclick = () => this.showNormals(!this.assembly?.showingNormals);
     byId("fit").onclick = () => this.fitAll();
+    byId("export-save-profile").onclick = () => void this.saveProfile();
     byId("export-glb").onclick = () => void this.exportScene(Format.GLB);
     byId("export-fbx").onclick = () => void this.exportScene(Format.FBX);
     byId("help").onclick = () => byId<HTMLDialogElement>("help-dialog").showModal();
@@ -546,6 +548,38 @@ export class Editor {
     this.viewer.frame(this.assembly.bounds(this.selection.selected));
   }
 
+  /** The scene's saved export profiles, in the bar's selector. */
+  private async loadProfiles(id: string, keep?: string): Promise<void> {
+    const listed = await this.guarded("Listing the export profiles", () =>
+      this.api.listExportProfiles({ sceneId: id }),
+    );
+    if (listed && this.scene?.sceneId === id) this.exportChoices.show(listed.profiles, keep);
+  }
+
+  /** Saves the bar's export choices as a profile of the scene, under a name asked for. */
+  private async saveProfile(): Promise<void> {
+    const scene = this.scene;
+    if (!scene) return;
+    const dialog = byId<HTMLDialogElement>("profile-dialog");
+    const input = byId<HTMLInputElement>("profile-name");
+    input.value = "";
+    dialog.showModal();
+    const name = await new Promise<string | null>((resolve) => {
+      dialog.onclose = () =>
+        resolve(dialog.returnValue === "save" && input.value.trim() ? input.value.trim() : null);
+    });
+    if (name === null) return;
+    const saved = await this.guarded("Saving the export profile", () =>
+      this.api.saveExportProfile({
+        sceneId: scene.sceneId,
+        profile: { name, options: this.exportChoices.options() },
+      }),
+    );
+    if (!saved) return;
+    toast(`Saved export profile "${saved.name}": the CLI, farm jobs and other tabs can use it.`);
+    await this.loadProfiles(scene.sceneId, saved.name);
+  }
+
   /** The scene as the daemon exports it (what `cadmesh convert` writes), downloaded. */
   private async exportScene(format: Format): Promise<void> {
     const scene = this.scene;
@@ -554,18 +588,11 @@ export class Editor {
     this.progress.start("Exporting…", () => abort.abort());
     const parts: Uint8Array[] = [];
     let name = "scene";
-    const lods = Number((byId("export-lods") as HTMLSelectElement).value);
-    const hiddenChoice = (byId("export-hidden") as HTMLSelectElement).value;
-    const mode = { parts: HiddenMode.PARTS, faces: HiddenMode.FACES }[hiddenChoice];
-    const hidden = mode === undefined ? undefined : { mode };
-    const mergeChoice = (byId("export-merge") as HTMLSelectElement).value;
-    const merge = { "by-material": MergeMode.BY_MATERIAL, all: MergeMode.ALL }[mergeChoice];
-    const structure =
-      mergeChoice === "flatten" ? { flatten: true } : merge === undefined ? undefined : { merge };
-    let left = "";
+    const choice = this.exportChoices.choice();
+    let left = choice.profile ? ` (profile "${choice.profile}")` : "";
     await this.guarded("Export", async () => {
       for await (const c of this.api.export(
-        { sceneId: scene.sceneId, format, lods, hidden, structure },
+        { sceneId: scene.sceneId, format, ...choice },
         { signal: abort.signal },
       )) {
         if (c.body.case === "progress") {

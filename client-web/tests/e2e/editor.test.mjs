@@ -547,6 +547,49 @@ test("merged by material, the .glb draws each material once and equals the CLI's
   assert.ok(bytes.equals(readFileSync(cliOut)), "the page downloads exactly what the CLI writes");
 });
 
+test("export choices saved as a profile download the same file, and the CLI uses it by name", async () => {
+  await page.selectOption("#export-lods", "2");
+  await page.selectOption("#export-merge", "by-material");
+  await page.click("#export-save-profile");
+  await page.fill("#profile-name", "game ready");
+  await shot(page, "export-profile-dialog");
+  await page.click("#profile-dialog button[value=save]");
+  await page.waitForFunction(() =>
+    [...document.querySelectorAll("#toasts > *")].some((t) =>
+      /Saved export profile "game ready"/.test(t.textContent),
+    ),
+  );
+  await page.waitForFunction(
+    () => document.querySelector("#export-profile").value === "game ready",
+  );
+  // A chosen profile decides the three choices, shown but not editable.
+  assert.ok(await page.isDisabled("#export-merge"));
+  assert.equal(await page.inputValue("#export-merge"), "by-material");
+  assert.equal(await page.inputValue("#export-lods"), "2");
+  await shot(page, "export-profile-chosen");
+  const [download] = await Promise.all([page.waitForEvent("download"), page.click("#export-glb")]);
+  const path = join(tempDir("glb-profile").dir, download.suggestedFilename());
+  await download.saveAs(path);
+  const cliOut = join(tempDir("glb-profile-cli").dir, "cli.glb");
+  await cli(daemon.url, [
+    "convert",
+    haveShared ? as1 : bracket,
+    "-o",
+    cliOut,
+    "--profile",
+    "game ready",
+  ]);
+  assert.ok(
+    readFileSync(path).equals(readFileSync(cliOut)),
+    "the page's download by profile is the CLI's --profile file",
+  );
+  // Back to the bar's own choices.
+  await page.selectOption("#export-profile", "");
+  assert.ok(!(await page.isDisabled("#export-merge")));
+  await page.selectOption("#export-merge", "off");
+  await page.selectOption("#export-lods", "1");
+});
+
 test("a second browser sees the first one's change without reloading", async () => {
   const p = await probe(page);
   const other = await browser.newContext({ viewport: { width: 1000, height: 700 } });
