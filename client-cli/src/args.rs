@@ -184,12 +184,42 @@ pub struct SubmitArgs {
     #[command(flatten)]
     pub mesh: MeshArgs,
     #[command(flatten)]
+    pub count: PartCountArgs,
+    #[command(flatten)]
     pub uv: UvArgs,
     #[command(flatten)]
     pub export: ExportArgs,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// A triangle count per part, where a command meshes.
+#[derive(Debug, Args)]
+pub struct PartCountArgs {
+    /// Mesh each part to about N triangles: its own relative chord is searched by counting,
+    /// as --target-triangles does for the scene, and kept with the part (instead of
+    /// --chord-tolerance/--relative; the angle and min edge flags still apply).
+    #[arg(long, value_name = "N")]
+    pub part_triangles: Option<u64>,
+}
+
+impl PartCountArgs {
+    /// The count asked for, checked against the flags it replaces.
+    pub fn get(&self, mesh: &MeshArgs) -> Result<Option<u64>, BadArgument> {
+        let Some(n) = self.part_triangles else {
+            return Ok(None);
+        };
+        cadmesh_engine::budget::validate(n)
+            .map_err(|e| BadArgument(format!("--part-triangles: {e}")))?;
+        if mesh.chord_tolerance.is_some() || mesh.relative.is_some() {
+            return Err(BadArgument(
+                "--part-triangles chooses each part's chord: leave out --chord-tolerance and --relative"
+                    .to_owned(),
+            ));
+        }
+        Ok(Some(n))
+    }
 }
 
 /// `cadmesh fetch`.
@@ -248,6 +278,8 @@ pub struct RetessellateArgs {
     pub select: SelectArgs,
     #[command(flatten)]
     pub mesh: MeshArgs,
+    #[command(flatten)]
+    pub count: PartCountArgs,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -320,6 +352,8 @@ pub struct ConvertArgs {
     pub jobs: Option<usize>,
     #[command(flatten)]
     pub mesh: MeshArgs,
+    #[command(flatten)]
+    pub count: PartCountArgs,
     #[command(flatten)]
     pub import: ImportArgs,
     #[command(flatten)]

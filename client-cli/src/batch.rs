@@ -157,6 +157,7 @@ pub fn run(
     args.export.options()?;
     let export = &args.export;
     let change = PartChange {
+        part_triangles: None,
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
         uv: Some(args.uv.change()),
     };

@@ -104,8 +104,13 @@ pub fn run(
     args.export.profile()?;
     refuse_chord_beside_budget(&args.export.options()?, args)?;
     let base_params = args.mesh.params()?;
+    let part_triangles = args.count.get(&args.mesh)?;
     let mut change = PartChange {
-        params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
+        part_triangles,
+        // With a count per part, the flags give the rest of the parameters.
+        params: (args.mesh.any() || part_triangles.is_some())
+            .then(|| args.mesh.params())
+            .transpose()?,
         // UVs are on unless this command says --no-uv (an earlier --no-uv does not stick);
         // the other UV options stay with each part unless given.
         uv: Some(args.uv.change()),
@@ -123,6 +128,12 @@ pub fn run(
         }
         let mut export = crate::client::export_options(c, &args.export, &scene.id.0)?;
         refuse_chord_beside_budget(&export, args)?;
+        if part_triangles.is_some() && export.target_triangles.is_some() {
+            return Err(Failure::new(
+                EXIT_USAGE,
+                "--part-triangles and --target-triangles both choose the chords; give one",
+            ));
+        }
         // A budget is fitted here, once the scene is in, and its chord given to every part like
         // --relative would be: the parts are meshed once, at that chord, and keep it.
         let budget_target = export.target_triangles.take();
@@ -188,6 +199,7 @@ pub fn run(
                     "cached": meshed.cached,
                     "peak_rss_bytes": tessellation_peak,
                     "uv": uv_json(&meshed.uv),
+                    "budget": meshed.budget.as_ref().map(budget_json),
                 },
                 "export": {
                     "seconds": export_time.as_secs_f64(),
@@ -306,13 +318,14 @@ fn refuse_chord_beside_budget(
 }
 
 /// The triangle budget's report in the `--json` report.
-fn budget_json(b: &cadmesh_engine::budget::BudgetReport) -> serde_json::Value {
+pub(crate) fn budget_json(b: &cadmesh_engine::budget::BudgetReport) -> serde_json::Value {
     serde_json::json!({
         "target": b.target,
         "triangles": b.triangles,
         "relative_chord": b.relative_chord,
         "evaluations": b.evaluations,
         "reached": b.reached,
+        "per_part": b.per_part,
         "seconds": b.elapsed.as_secs_f64(),
         "parts": b.parts.iter().map(|(id, name, chord)| serde_json::json!({
             "id": id, "name": name, "chord": chord,

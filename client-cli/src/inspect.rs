@@ -19,6 +19,7 @@ pub fn run(
 ) -> Result<(), Failure> {
     let options = args.import.options()?;
     let change = PartChange {
+        part_triangles: None,
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
         uv: None,
     };

@@ -84,6 +84,7 @@ pub fn submit(c: &mut dyn Client, a: &SubmitArgs, root: &Progress) -> Result<(),
         out_dir: a.out.clone(),
         formats: crate::batch::formats(&a.format)?,
         params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
+        part_triangles: a.count.get(&a.mesh)?,
         uv: a.uv.change(),
         export: a.export.options()?,
         profile: match a.export.profile()? {

@@ -130,8 +130,13 @@ pub fn retessellate(
     ui: &Ui,
     root: &Progress,
 ) -> Result<(), Failure> {
+    let part_triangles = a.count.get(&a.mesh)?;
     let change = PartChange {
-        params: a.mesh.any().then(|| a.mesh.params()).transpose()?,
+        part_triangles,
+        // With a count per part, the flags give the rest of the parameters.
+        params: (a.mesh.any() || part_triangles.is_some())
+            .then(|| a.mesh.params())
+            .transpose()?,
         uv: None,
     };
     let scene = c.scene(&a.scene)?;
@@ -151,12 +156,16 @@ pub fn retessellate(
     if a.json {
         println!(
             "{}",
-            json!({"parts": parts_json(&scene, &r.stats), "failures": r.failures, "seconds": r.seconds})
+            json!({
+                "parts": parts_json(&scene, &r.stats), "failures": r.failures,
+                "warnings": r.warnings, "seconds": r.seconds,
+                "budget": r.budget.as_ref().map(crate::convert::budget_json),
+            })
         );
     } else {
         println!("{} part(s) in {:.2} s", r.stats.per_part.len(), r.seconds);
         print_parts(&scene, &r.stats);
-        for f in &r.failures {
+        for f in r.failures.iter().chain(&r.warnings) {
             ui.warn(f);
         }
     }

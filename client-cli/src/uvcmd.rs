@@ -26,6 +26,7 @@ pub fn run(c: &mut dyn Client, args: &UvCmdArgs, ui: &Ui, root: &Progress) -> Re
     let mut uv = args.uv.change();
     uv.enabled = Some(true);
     let change = PartChange {
+        part_triangles: None,
         params: args.mesh.any().then(|| args.mesh.params()).transpose()?,
         uv: Some(uv),
     };

@@ -155,3 +155,89 @@ fn a_budget_out_of_range_or_beside_a_chord_is_refused_by_name() {
         ),
     ]);
 }
+
+/// `cadmesh --json ARGS` (embedded in `data`, or through `server`), its report.
+fn report(data: &Path, server: Option<&str>, args: &[&str]) -> Value {
+    let mut all = match server {
+        Some(url) => vec!["--server", url],
+        None => vec!["--data-dir", path(data)],
+    };
+    all.extend_from_slice(args);
+    all.push("--json");
+    let o = run(&all);
+    assert!(o.status.success(), "{all:?}: {}", stderr(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn each_part_meets_its_own_count_or_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let step = fixture("bracket_assembly.step");
+    let out = tmp.path().join("counted.glb");
+    let r = convert_report(tmp.path(), &step, &out, &["--part-triangles", "700"]);
+    let b = &r["tessellation"]["budget"];
+    assert_eq!(b["per_part"], true, "{r}");
+    assert_eq!(b["target"], 700);
+    let scene = r["scene_id"].as_str().unwrap();
+    // The counts are the parts' own meshes (the cache's, read back by `stats`), each within
+    // 5 % of 700 unless the report names it as out of reach.
+    let stats = report(tmp.path(), None, &["stats", scene]);
+    let warnings = r.to_string();
+    let mut met = 0;
+    for p in stats["per_part"].as_array().unwrap() {
+        let triangles = p["triangles"].as_f64().unwrap();
+        let name = p["name"].as_str().unwrap();
+        if (triangles / 700.0 - 1.0).abs() <= 0.05 {
+            met += 1;
+        } else {
+            assert_eq!(b["reached"], false, "{name}: {triangles}: {b}");
+        }
+    }
+    assert!(met >= 1, "{stats}");
+    assert!(!warnings.is_empty());
+    // Kept with the parts: converting again meshes nothing.
+    let again = convert_report(tmp.path(), &step, &out, &[]);
+    assert_eq!(again["tessellation"]["meshed"], 0, "{again}");
+}
+
+#[test]
+fn the_daemon_meshes_a_selected_part_to_its_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(&tmp.path().join("daemon"), &[]);
+    let url = daemon.url.as_str();
+    let step = fixture("cross_drilled_pin.step");
+    let imported = report(tmp.path(), Some(url), &["import", path(&step)]);
+    let scene = imported["scene_id"].as_str().unwrap();
+    let part = imported["parts"][0]["id"].as_str().unwrap();
+    for n in ["600", "1500"] {
+        let r = report(
+            tmp.path(),
+            Some(url),
+            &["retessellate", scene, "--part", part, "--part-triangles", n],
+        );
+        let triangles = r["parts"][0]["triangles"].as_f64().unwrap();
+        let asked: f64 = n.parse().unwrap();
+        assert!(
+            (triangles / asked - 1.0).abs() <= 0.05,
+            "{n}: {triangles}: {}",
+            r["budget"]
+        );
+        assert_eq!(r["budget"]["reached"], true, "{r}");
+    }
+    // A chord beside it is refused by name.
+    let o = run(&[
+        "--server",
+        url,
+        "retessellate",
+        scene,
+        "--part",
+        part,
+        "--part-triangles",
+        "900",
+        "--relative",
+        "0.01",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--part-triangles"), "{}", stderr(&o));
+    daemon.stop();
+}

@@ -77,6 +77,7 @@ async fn churn(mut c: CadmeshClient<Channel>, files: Vec<PathBuf>, seed: u64) {
                             min_edge_length: 0.0,
                         }),
                         uv: None,
+                        part_triangles: 0,
                     })
                     .await;
                 drain(retessellate).await;

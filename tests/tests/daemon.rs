@@ -40,6 +40,7 @@ async fn tessellate(
             min_edge_length: 0.0,
         }),
         uv: None,
+        part_triangles: 0,
     };
     let mut events = c.tessellate(request).await?.into_inner();
     let mut result = None;
@@ -335,6 +336,7 @@ async fn a_request_over_its_budget_fails_and_the_daemon_goes_on() {
             min_edge_length: 0.0,
         }),
         uv: None,
+        part_triangles: 0,
     };
     let started = std::time::Instant::now();
     let mut events = c.tessellate(request).await.unwrap().into_inner();

@@ -44,6 +44,7 @@ async fn tessellate_all(
             min_edge_length: 0.0,
         }),
         uv: None,
+        part_triangles: 0,
     };
     let mut events = c.tessellate(request).await?.into_inner();
     while let Some(e) = events.message().await? {

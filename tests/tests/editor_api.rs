@@ -304,6 +304,7 @@ async fn tessellate_part(c: &mut CadmeshClient<Channel>, who: &str, scene: &str,
             min_edge_length: 0.0,
         }),
         uv: None,
+        part_triangles: 0,
     });
     request
         .metadata_mut()

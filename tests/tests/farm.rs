@@ -523,6 +523,31 @@ async fn a_job_with_levels_and_hidden_removal_writes_both() {
         glb(&asked),
         "the profile's options are the job's"
     );
+    // A count per part goes with the job and meshes every part to it on the node.
+    let counted = c
+        .submit_job(pb::SubmitJobRequest {
+            inputs: inputs.clone(),
+            out_dir: out.display().to_string(),
+            formats: vec![pb::Format::Glb as i32],
+            part_triangles: 200,
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .jobs;
+    let counted = wait_for(
+        &mut c,
+        &counted[0].job_id,
+        Duration::from_secs(120),
+        finished,
+    )
+    .await;
+    assert!(
+        done(&counted) && counted.part_triangles == 200,
+        "{counted:?}"
+    );
+    assert_ne!(glb(&counted), glb(&plain));
     let both = c.submit_job(by_profile(3)).await.unwrap_err();
     assert_eq!(both.code(), Code::InvalidArgument, "{both:?}");
     assert!(both.message().contains("review"), "{both:?}");

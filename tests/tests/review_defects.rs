@@ -275,6 +275,7 @@ async fn a_deleted_scene_stays_deleted_and_bad_options_change_nothing() {
             min_edge_length: 0.0,
         }),
         uv: None,
+        part_triangles: 0,
     };
     let gone = match c.tessellate(request).await {
         Err(s) => s,

@@ -44,6 +44,7 @@ fn one_part(
             min_edge_length: 0.0,
         }),
         uv: None,
+        part_triangles: 0,
     });
     request
         .metadata_mut()

@@ -120,14 +120,28 @@ impl Client for Embedded {
     ) -> Result<Tessellated, Failure> {
         let mut scene = self.fresh(scene)?;
         let selected = Self::selected(&scene, selector)?;
-        let (meshes, report) = self.engine.tessellate(
-            &mut scene,
-            &selected,
-            change.params,
-            change.uv.as_ref(),
-            progress,
-            &|done, total, _| on_part(done, total),
-        )?;
+        let on_part = |done, total, _| on_part(done, total);
+        let (meshes, report) = match change.part_triangles {
+            Some(triangles) => self.engine.tessellate_to_triangles(
+                &mut scene,
+                &selected,
+                &cadmesh_engine::budget::PartCount {
+                    triangles,
+                    base: change.params,
+                },
+                change.uv.as_ref(),
+                progress,
+                &on_part,
+            ),
+            None => self.engine.tessellate(
+                &mut scene,
+                &selected,
+                change.params,
+                change.uv.as_ref(),
+                progress,
+                &on_part,
+            ),
+        }?;
         let counts: Vec<Option<MeshCounts>> = meshes
             .iter()
             .map(|m| m.as_deref().map(MeshCounts::of))
@@ -140,6 +154,7 @@ impl Client for Embedded {
             cached: report.cached,
             seconds: report.elapsed.as_secs_f64(),
             uv: report.uv,
+            budget: report.budget,
         })
     }
 

@@ -38,6 +38,9 @@ pub struct PartChange {
     pub params: Option<TessellationParams>,
     /// New UV settings; `None` keeps each part's.
     pub uv: Option<UvChange>,
+    /// Each part meshed to about this many triangles (its own chord searched; `params` then
+    /// gives the rest).
+    pub part_triangles: Option<u64>,
 }
 
 /// What meshing a selection did.
@@ -57,6 +60,8 @@ pub struct Tessellated {
     pub seconds: f64,
     /// Where the UV step's time went (embedded only: the daemon logs its own).
     pub uv: cadmesh_geometry::uv::UnwrapProfile,
+    /// With `part_triangles`: each part's chord found.
+    pub budget: Option<cadmesh_engine::budget::BudgetReport>,
 }
 
 /// What a daemon says it is doing.
@@ -148,6 +153,8 @@ pub struct JobRequest {
     /// An export profile (scene, name) the daemon reads when the jobs are submitted, in place
     /// of `export`.
     pub profile: Option<(String, String)>,
+    /// Each part meshed to about this many triangles.
+    pub part_triangles: Option<u64>,
 }
 
 /// What an export did beyond writing the file.

@@ -416,8 +416,17 @@ impl Client for Remote {
         let message = pb::TessellateRequest {
             scene_id: scene.id.0.clone(),
             selector: Some(convert::selector_to_pb(selector)),
-            params: change.params.as_ref().map(convert::params_to_pb),
+            // With a count per part the daemon chooses each chord: only the rest is sent.
+            params: change.params.as_ref().map(|p| pb::TessellationParams {
+                chord: if change.part_triangles.is_some() {
+                    None
+                } else {
+                    convert::params_to_pb(p).chord
+                },
+                ..convert::params_to_pb(p)
+            }),
             uv: change.uv.as_ref().map(convert::uv_change_to_pb),
+            part_triangles: change.part_triangles.unwrap_or(0),
         };
         let r = self.run_patiently(progress, || {
             let request = self.request(message.clone());
@@ -439,6 +448,7 @@ impl Client for Remote {
             cached: r.cached as usize,
             seconds: r.seconds,
             uv: Default::default(),
+            budget: r.budget.as_ref().map(convert::budget_report_from_pb),
         })
     }
 
@@ -874,6 +884,7 @@ impl super::JobQueue for Remote {
             hidden: convert::hidden_to_pb(&r.export.hidden),
             structure: convert::structure_to_pb(&r.export.structure),
             target_triangles: r.export.target_triangles.unwrap_or(0),
+            part_triangles: r.part_triangles.unwrap_or(0),
             profile: r
                 .profile
                 .as_ref()

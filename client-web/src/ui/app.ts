@@ -624,6 +624,12 @@ export class Editor {
 
   private wireTessellation(): void {
     const form = byId("tessellation").querySelector("form")!;
+    // The value field holds a chord, or a triangle count per part.
+    for (const radio of form.querySelectorAll<HTMLInputElement>('input[name="chord"]')) {
+      radio.onchange = () => {
+        byId("chord-value-label").textContent = radio.value === "triangles" ? "triangles" : "chord";
+      };
+    }
     form.onsubmit = (e) => {
       e.preventDefault();
       void this.retessellate(new FormData(form));
@@ -637,8 +643,12 @@ export class Editor {
     if (!scene) return;
     if (target !== "all" && part === null) return toast("Select one part first.", true);
     const value = Number(form.get("chordValue"));
+    // "triangles": the daemon searches each part's chord for that many triangles.
+    const counted = form.get("chord") === "triangles";
     const params = create(TessellationParamsSchema, {
-      chord: { case: form.get("chord") === "absolute" ? "absolute" : "relative", value },
+      chord: counted
+        ? undefined
+        : { case: form.get("chord") === "absolute" ? "absolute" : "relative", value },
       angularTolerance: Number(form.get("angle")),
       minEdgeLength: Number(form.get("minEdge")),
     });
@@ -653,7 +663,10 @@ export class Editor {
           : target === "material"
             ? { case: "sameMaterialAs" as const, value: id }
             : { case: "all" as const, value: true };
-    await this.tessellate(create(SelectorSchema, { kind }), params, uv, "Re-tessellating");
+    const partTriangles = counted ? BigInt(Math.max(1, Math.round(value))) : undefined;
+    await this.tessellate(create(SelectorSchema, { kind }), params, uv, "Re-tessellating", {
+      partTriangles,
+    });
   }
 
   /** Meshes a selection with new parameters (undoable); each part is replaced as it is ready. */
@@ -662,7 +675,7 @@ export class Editor {
     params: TessellationParams,
     uv: UvOptions | undefined,
     label: string,
-    undoing = false,
+    { undoing = false, partTriangles }: { undoing?: boolean; partTriangles?: bigint } = {},
   ): Promise<void> {
     const scene = this.scene!;
     const before = new Map(scene.parts.map((p) => [p.partId, { params: p.params, uv: p.uv }]));
@@ -672,7 +685,7 @@ export class Editor {
     const result = await this.guarded(label, async () => {
       let done = null;
       for await (const e of this.api.tessellate(
-        { sceneId: scene.sceneId, selector, params, uv },
+        { sceneId: scene.sceneId, selector, params, uv, partTriangles: partTriangles ?? 0n },
         { signal: abort.signal },
       )) {
         if (e.body.case === "progress") {
@@ -685,6 +698,8 @@ export class Editor {
     this.progress.done();
     if (!result) return;
     for (const f of result.failures) toast(f, true);
+    // Parts no chord brings to the count asked for are named.
+    if (partTriangles !== undefined) for (const w of result.warnings) toast(w, true);
     // The watch stream brings the new revisions; the parts are fetched from there.
     const changed = result.parts.map((p) => p.partId);
     if (!undoing) {
@@ -710,7 +725,7 @@ export class Editor {
             if (!g.params) continue;
             const sel = create(SelectorSchema, { kind: { case: "parts", value: { ids: g.ids } } });
             const uv = create(UvOptionsSchema, g.uv ? {} : { disabled: true });
-            await this.tessellate(sel, g.params, uv, "Undoing", true);
+            await this.tessellate(sel, g.params, uv, "Undoing", { undoing: true });
           }
         },
       });
@@ -1260,9 +1275,9 @@ function describeParams(p: TessellationParams | undefined): string {
   if (!p) return "?";
   const chord =
     p.chord.case === "relative"
-      ? `relative ${p.chord.value}`
+      ? `relative ${Number(p.chord.value.toPrecision(3))}`
       : p.chord.case === "absolute"
-        ? `chord ${p.chord.value} mm`
+        ? `chord ${Number(p.chord.value.toPrecision(4))} mm`
         : "default chord";
   return `${chord}, ${p.angularTolerance}°${p.minEdgeLength ? `, min edge ${p.minEdgeLength}` : ""}`;
 }

@@ -291,6 +291,26 @@ test("ctrl+z puts the part's parameters back", async () => {
   assert.ok(s.get(part).triangles < p.parts.find((x) => x.id === part).triangles);
 });
 
+test("a triangle count meshes the selected part to it, and ctrl+z undoes it", async () => {
+  const p = await probe(page);
+  const part = p.selectedPart;
+  const before = (await stats(p.scene)).get(part).triangles;
+  await page.check('#tessellation input[name="chord"][value="triangles"]');
+  await submitTessellation({ chord: 1500, target: "part" });
+  await waitRevisions(page, revisions(p), [part]);
+  const counted = (await stats(p.scene)).get(part).triangles;
+  assert.ok(Math.abs(counted / 1500 - 1) <= 0.05, `${part}: ${counted} triangles for 1500`);
+  await shot(page, "12b-triangle-count");
+  await page.check('#tessellation input[name="chord"][value="relative"]');
+  await page.fill('#tessellation input[name="chordValue"]', "0.002");
+  // Hotkeys are the view's, not a text field's: leave the field first.
+  await page.evaluate(() => document.activeElement.blur());
+  const q = await probe(page);
+  await page.keyboard.press("Control+z");
+  await waitRevisions(page, revisions(q), [part]);
+  assert.equal((await stats(p.scene)).get(part).triangles, before);
+});
+
 test("every part of the same type covers every instance", async () => {
   // The part with the most instances (bolts, nuts).
   const p0 = await probe(page);

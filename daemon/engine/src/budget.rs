@@ -28,21 +28,33 @@ pub const MAX_TARGET: u64 = 1_000_000_000;
 /// What a budgeted export found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BudgetReport {
-    /// Triangles asked for (drawn, each occurrence counted).
+    /// Triangles asked for (drawn, each occurrence counted); with `per_part`, per part.
     pub target: u64,
-    /// Triangles the chosen error gives, as counted by the search.
+    /// Triangles the chosen error gives, as counted by the search; with `per_part`, over the
+    /// parts, each once.
     pub triangles: u64,
-    /// The relative chord every part got.
+    /// The relative chord every part got; with `per_part`, the median of the parts'.
     pub relative_chord: f64,
+    /// Each part searched on its own, for `target` triangles of its own mesh.
+    pub per_part: bool,
     /// Counts made.
     pub evaluations: usize,
-    /// False when no error in [`FINEST`, `COARSEST`] comes within 5 %: the scene's planar
-    /// faces alone need more, or its curves cannot use that many.
+    /// False when no error in [`FINEST`, `COARSEST`] comes within 5 % (with `per_part`: for
+    /// some part): the planar faces alone need more, or the curves cannot use that many.
     pub reached: bool,
     /// Per part: its id, name and the chord it ended at, model units.
     pub parts: Vec<(String, String, f64)>,
     /// Wall time of the search.
     pub elapsed: Duration,
+}
+
+/// A triangle count for each part's own mesh: its chord searched as a budget's is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PartCount {
+    /// Triangles each part's mesh should have.
+    pub triangles: u64,
+    /// The parameters other than the chord; each part's own without them.
+    pub base: Option<TessellationParams>,
 }
 
 /// Validates a requested budget.

@@ -80,6 +80,16 @@ pub fn plan(
         )
         .map_err(status::bad_field)?,
     );
+    if r.part_triangles > 0 {
+        cadmesh_engine::budget::validate(r.part_triangles)
+            .map_err(|e| status::invalid(format!("part_triangles: {e}")))?;
+        if r.params.as_ref().is_some_and(|p| p.chord.is_some()) || r.target_triangles > 0 {
+            return Err(status::invalid(
+                "part_triangles: it chooses each part's chord; leave params.chord and \
+                 target_triangles unset beside it",
+            ));
+        }
+    }
     if r.params.is_some() {
         let params = convert::params_from_pb(r.params.as_ref()).map_err(status::bad_field)?;
         params
@@ -125,6 +135,7 @@ pub fn plan(
         hidden: export.hidden,
         structure: export.structure,
         target_triangles: export.target_triangles,
+        part_triangles: r.part_triangles,
         profile: r
             .profile
             .as_ref()

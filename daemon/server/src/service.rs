@@ -11,6 +11,7 @@ use crate::upload_stream::UploadStream;
 use crate::uploads::{checked_id, Uploads};
 use crate::watch::Watchers;
 use crate::work::{self, Out, Stream};
+use cadmesh_engine::budget::PartCount;
 use cadmesh_engine::engine::{ChartEdit, Imported};
 use cadmesh_engine::export::Format;
 use cadmesh_engine::import::ImportOptions;
@@ -865,9 +866,15 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let uv = r.uv.as_ref().map(convert::uv_change_from_pb);
         let selector = convert::selector_from_pb(r.selector.as_ref(), "selector")
             .map_err(status::bad_field)?;
+        let part_triangles = (r.part_triangles > 0).then_some(r.part_triangles);
+        if part_triangles.is_some() && r.params.as_ref().is_some_and(|p| p.chord.is_some()) {
+            return Err(status::invalid(
+                "params.chord: part_triangles chooses each part's chord; leave it unset",
+            ));
+        }
         // A change of parameters makes the same client's earlier change of the same parts moot
         // (a slider being dragged): claimed now, in arrival order.
-        let supersede = (params.is_some() || uv.is_some()).then(|| {
+        let supersede = (params.is_some() || uv.is_some() || part_triangles.is_some()).then(|| {
             self.engine.scheduler().claim(&format!(
                 "{client}\u{1f}{}\u{1f}{}",
                 r.scene_id,
@@ -875,7 +882,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
             ))
         });
         let this = self.clone();
-        let changes = params.is_some() || uv.is_some();
+        let changes = params.is_some() || uv.is_some() || part_triangles.is_some();
         Ok(Response::new(work::streaming(
             tessellate_progress,
             move |progress, out: &Out<pb::TessellateEvent>| {
@@ -900,17 +907,29 @@ impl pb::cadmesh_server::Cadmesh for Service {
                 let _span =
                     tracing::info_span!("tessellate", scene = %scene.id, parts = selected.len())
                         .entered();
-                let (meshes, report) = this
-                    .engine
-                    .tessellate(
+                let on_part = |done, total, part: usize| out.parts(done, total, &ids[part]);
+                let (meshes, report) = match part_triangles {
+                    Some(triangles) => this.engine.tessellate_to_triangles(
+                        &mut scene,
+                        &selected,
+                        &PartCount {
+                            triangles,
+                            base: params,
+                        },
+                        uv.as_ref(),
+                        progress,
+                        &on_part,
+                    ),
+                    None => this.engine.tessellate(
                         &mut scene,
                         &selected,
                         params,
                         uv.as_ref(),
                         progress,
-                        &|done, total, part| out.parts(done, total, &ids[part]),
-                    )
-                    .map_err(status)?;
+                        &on_part,
+                    ),
+                }
+                .map_err(status)?;
                 let counts: Vec<Option<MeshCounts>> = meshes
                     .iter()
                     .map(|m| m.as_deref().map(MeshCounts::of))
@@ -932,6 +951,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                         warnings: report.warnings,
                         meshed: report.meshed as u32,
                         cached: report.cached as u32,
+                        budget: report.budget.as_ref().map(convert::budget_report_to_pb),
                     })),
                 });
                 Ok(())

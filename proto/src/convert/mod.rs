@@ -192,6 +192,7 @@ pub fn budget_report_to_pb(r: &BudgetReport) -> pb::BudgetReport {
         target: r.target,
         triangles: r.triangles,
         relative_chord: r.relative_chord,
+        per_part: r.per_part,
         evaluations: r.evaluations as u32,
         reached: r.reached,
         parts: r
@@ -213,6 +214,7 @@ pub fn budget_report_from_pb(r: &pb::BudgetReport) -> BudgetReport {
         target: r.target,
         triangles: r.triangles,
         relative_chord: r.relative_chord,
+        per_part: r.per_part,
         evaluations: r.evaluations as usize,
         reached: r.reached,
         parts: r

@@ -3,7 +3,7 @@
 //! stored — and the scene comes back with every part's chord set to the error found.
 
 use super::{stop_error, Engine};
-use crate::budget::{self, BudgetReport};
+use crate::budget::{self, BudgetReport, PartCount};
 use crate::error::{Error, Result};
 use crate::kernel::KernelError;
 use crate::progress::Progress;
@@ -85,6 +85,7 @@ impl Engine {
             target,
             triangles: best.triangles,
             relative_chord: best.relative,
+            per_part: false,
             evaluations: samples.len(),
             reached,
             parts,
@@ -98,6 +99,109 @@ impl Engine {
             "budget fitted"
         );
         Ok((fitted, report))
+    }
+
+    /// Each part of `selected` given the relative chord at which its own mesh has about
+    /// `count.triangles` triangles — each part searched on its own, in parallel, as a budget
+    /// is — kept with the part (as `--relative` would be) and meshed. `count.base` gives the
+    /// other parameters. Parts no chord brings within 5 % keep the closest and are named in
+    /// the report's warnings.
+    pub fn tessellate_to_triangles(
+        &self,
+        scene: &mut Scene,
+        selected: &[usize],
+        count: &PartCount,
+        uv: Option<&crate::uv::UvChange>,
+        progress: &Progress,
+        on_part: &(dyn Fn(usize, usize, usize) + Sync),
+    ) -> Result<(
+        Vec<Option<std::sync::Arc<cadmesh_geometry::mesh::Mesh>>>,
+        super::TessellationReport,
+    )> {
+        let (target, base) = (count.triangles, count.base.as_ref());
+        budget::validate(target).map_err(|e| Error::InvalidOption(format!("part {e}")))?;
+        if let Some(base) = base {
+            base.validate()?;
+        }
+        let started = Instant::now();
+        let _span = info_span!("part budgets", scene = %scene.id, target).entered();
+        let based: Vec<Prototype> = scene
+            .prototypes
+            .iter()
+            .map(|p| Prototype {
+                params: base.copied().unwrap_or(p.params),
+                ..p.clone()
+            })
+            .collect();
+        let fitted = self.in_parallel(scene, selected, &|_, _, _| {}, &|i| {
+            let proto = &based[i];
+            budget::search(target, relative_chord(proto), |r| {
+                if progress.should_stop() {
+                    return Err(Error::Cancelled);
+                }
+                Ok(self.count_part(proto, r, progress))
+            })
+        });
+        if progress.should_stop() {
+            return Err(Error::Cancelled);
+        }
+        let mut chosen = std::collections::HashMap::new();
+        let mut report = BudgetReport {
+            target,
+            triangles: 0,
+            relative_chord: 0.0,
+            per_part: true,
+            evaluations: 0,
+            reached: true,
+            parts: Vec::new(),
+            elapsed: Default::default(),
+        };
+        let mut warnings = Vec::new();
+        let mut relatives = Vec::new();
+        for (i, found) in fitted.into_iter().enumerate() {
+            let Some(found) = found else { continue };
+            let (best, samples) = found?;
+            let proto = &based[i];
+            let reached = (best.triangles as f64 / target as f64 - 1.0).abs() <= budget::TOLERANCE;
+            if !reached {
+                report.reached = false;
+                warnings.push(format!(
+                    "part '{}' ({}): {target} triangles asked, the closest any chord gives is {}",
+                    proto.name, proto.id, best.triangles
+                ));
+            }
+            let params = budget::params_at(&proto.params, proto.shape.diagonal(), best.relative);
+            chosen.insert(proto.id.0.clone(), params);
+            report.triangles += best.triangles;
+            report.evaluations += samples.len();
+            relatives.push(best.relative);
+            report.parts.push((
+                proto.id.0.clone(),
+                proto.name.clone(),
+                best.relative * proto.shape.diagonal(),
+            ));
+        }
+        relatives.sort_by(f64::total_cmp);
+        report.relative_chord = relatives.get(relatives.len() / 2).copied().unwrap_or(0.0);
+        report.elapsed = started.elapsed();
+        info!(
+            parts = chosen.len(),
+            triangles = report.triangles,
+            evaluations = report.evaluations,
+            reached = report.reached,
+            "part budgets fitted"
+        );
+        self.change_parts(scene, Some(selected), |proto| {
+            if let Some(p) = chosen.get(&proto.id.0) {
+                proto.params = *p;
+            }
+            Ok(())
+        })?;
+        let (meshes, mut tessellated) =
+            self.tessellate(scene, selected, None, uv, progress, on_part)?;
+        tessellated.warnings.extend(warnings);
+        tessellated.budget = Some(report);
+        Ok((meshes, tessellated))
     }
 
     /// Triangles the kernel makes for `proto` at `relative` chord (refined to it, as a real

@@ -80,6 +80,10 @@ fn output_name(job: &pb::Job, scene_id: &str, format: pb::Format) -> String {
         h.update(b"structure");
         h.update(prost::Message::encode_to_vec(structure));
     }
+    if job.part_triangles > 0 {
+        h.update(b"part triangles");
+        h.update(job.part_triangles.to_le_bytes());
+    }
     if job.target_triangles > 0 {
         h.update(b"budget");
         h.update(job.target_triangles.to_le_bytes());
@@ -311,9 +315,21 @@ pub fn run(
         },
     };
     let all: Vec<usize> = (0..scene.prototypes.len()).collect();
-    let (_, report) = engine
-        .tessellate(&mut scene, &all, params, Some(&uv), progress, &|_, _, _| {})
-        .map_err(|e| Failed::of(&job.input, e))?;
+    let (_, report) = match job.part_triangles {
+        0 => engine.tessellate(&mut scene, &all, params, Some(&uv), progress, &|_, _, _| {}),
+        triangles => engine.tessellate_to_triangles(
+            &mut scene,
+            &all,
+            &cadmesh_engine::budget::PartCount {
+                triangles,
+                base: params,
+            },
+            Some(&uv),
+            progress,
+            &|_, _, _| {},
+        ),
+    }
+    .map_err(|e| Failed::of(&job.input, e))?;
     for f in &report.failures {
         tracing::warn!(job = %job.job_id, "skipped {f}");
     }
