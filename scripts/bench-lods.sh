@@ -3,7 +3,8 @@
 # cold caches each time: `convert` with one level and with `--lods 3` side by side, what the
 # levels cost against LOD0's meshing, triangles per level, each level's measured chord error
 # against the B-rep (`cadmesh check` at the level's parameters: the level meshes are those
-# meshes), and how far the levels' UVs are from LOD0's at the nodes they share, in texels.
+# meshes), how far the levels' UVs are from LOD0's at the nodes they share, in texels; then
+# levels given as triangle counts and merged levels' dropped parts.
 # Usage: scripts/bench-lods.sh [STEP...]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"

@@ -32,9 +32,11 @@ def register():
         bpy.utils.register_class(c)
     bpy.types.Scene.cadmesh = bpy.props.PointerProperty(type=ui.CadmeshSidebarSettings)
     bpy.types.TOPBAR_MT_file_import.append(ops.menu_import)
+    bpy.types.TOPBAR_MT_file_export.append(ops.menu_export)
 
 
 def unregister():
+    bpy.types.TOPBAR_MT_file_export.remove(ops.menu_export)
     bpy.types.TOPBAR_MT_file_import.remove(ops.menu_import)
     del bpy.types.Scene.cadmesh
     for c in reversed(_CLASSES):

@@ -111,8 +111,12 @@ class Daemon:
     def scene(self, scene_id: str) -> pb.Scene:
         return self._call(self.stub.GetScene, pb.SceneRef(scene_id=scene_id))
 
-    def tessellate(self, scene_id, selector, params=None, uv=None, on_progress=None):
-        request = pb.TessellateRequest(scene_id=scene_id, selector=selector)
+    def tessellate(
+        self, scene_id, selector, params=None, uv=None, on_progress=None, part_triangles=0
+    ):
+        request = pb.TessellateRequest(
+            scene_id=scene_id, selector=selector, part_triangles=part_triangles
+        )
         if params is not None:
             request.params.CopyFrom(params)
         if uv is not None:
@@ -138,6 +142,36 @@ class Daemon:
         if header is None:
             raise DaemonError(f"the daemon sent no mesh for part {part_id}")
         return payload.decode(header, bytes(data))
+
+    def export(self, scene_id: str, path: str, request: pb.ExportRequest, on_progress=None):
+        """Writes the scene as the daemon exports it (what `cadmesh convert` writes) to `path`,
+        complete or not at all; the file's header (levels, structure, hidden-geometry report)."""
+        request.scene_id = scene_id
+        partial = f"{path}.partial-{os.getpid()}"
+        header, written = None, 0
+        try:
+            with open(partial, "wb") as f:
+                for chunk in self._stream(self.stub.Export, request):
+                    kind = chunk.WhichOneof("body")
+                    if kind == "progress" and on_progress:
+                        on_progress("export", chunk.progress.done / max(chunk.progress.total, 1))
+                    elif kind == "header":
+                        header = chunk.header
+                    elif kind == "data":
+                        f.write(chunk.data)
+                        written += len(chunk.data)
+            if header is None or written != header.size:
+                raise DaemonError("the export stream ended early")
+            os.replace(partial, path)
+        finally:
+            if os.path.exists(partial):
+                os.remove(partial)
+        return header
+
+    def profiles(self, scene_id: str) -> list:
+        """The scene's export profiles' names."""
+        listed = self._call(self.stub.ListExportProfiles, pb.SceneRef(scene_id=scene_id))
+        return [p.name for p in listed.profiles]
 
     def stats(self, scene_id: str):
         return self._call(self.stub.GetStats, pb.StatsRequest(scene_id=scene_id))

@@ -8,7 +8,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
-from bpy_extras.io_utils import ImportHelper
+from bpy_extras.io_utils import ExportHelper, ImportHelper
 from cadmesh.v1 import cadmesh_pb2 as pb
 
 from . import api, build
@@ -17,6 +17,7 @@ CHORD_MODES = [
     ("OWN", "Each part's own", "Keep each part's parameters (the defaults for a new file)"),
     ("RELATIVE", "Relative", "Chord as a fraction of each part's size"),
     ("ABSOLUTE", "Chord (mm)", "Chord tolerance in millimetres (model units)"),
+    ("TRIANGLES", "Triangles per part", "Each part meshed to about this many triangles"),
 ]
 
 
@@ -36,9 +37,15 @@ def params_of(op):
     params = pb.TessellationParams(angular_tolerance=op.angle)
     if op.chord_mode == "RELATIVE":
         params.relative = op.relative
-    else:
+    elif op.chord_mode == "ABSOLUTE":
         params.absolute = op.chord
+    # TRIANGLES: the daemon searches each part's chord (TessellateRequest.part_triangles).
     return params
+
+
+def part_triangles_of(op) -> int:
+    """The triangle count per part the operator asks for, or 0."""
+    return op.triangles if op.chord_mode == "TRIANGLES" else 0
 
 
 class TessellationFields:
@@ -46,6 +53,7 @@ class TessellationFields:
     relative: FloatProperty(name="Relative chord", default=0.002, min=1e-6, max=0.5, precision=4)
     chord: FloatProperty(name="Chord (mm)", default=0.1, min=1e-6, precision=3)
     angle: FloatProperty(name="Angle (°)", default=20.0, min=0.1, max=90.0)
+    triangles: IntProperty(name="Triangles per part", default=5000, min=1, max=10**9)
 
 
 class CADMESH_OT_test_connection(bpy.types.Operator):
@@ -89,7 +97,7 @@ class Fetched:
         )
 
 
-def fetch_scene(daemon, path, params, uv, on_progress) -> Fetched:
+def fetch_scene(daemon, path, params, uv, on_progress, part_triangles=0) -> Fetched:
     """Import, mesh at the options, and fetch every part's mesh (no Blender data touched: this
     may run on a thread)."""
     if not os.path.isfile(path):
@@ -101,12 +109,16 @@ def fetch_scene(daemon, path, params, uv, on_progress) -> Fetched:
         params,
         uv,
         lambda ph, f: on_progress(f"meshing: {ph}", f),
+        part_triangles=part_triangles,
     )
     scene_pb = daemon.scene(imported.scene.scene_id)
     # A part that could not be meshed (reported as a warning) has no mesh to fetch.
     ids = [p.part_id for p in result.parts if p.triangles > 0]
     datas = fetch_meshes(daemon, scene_pb, ids, on_progress)
-    return Fetched(imported, scene_pb, datas, [f"skipped {f}" for f in result.failures])
+    notes = [f"skipped {f}" for f in result.failures]
+    if part_triangles:
+        notes += list(result.warnings)
+    return Fetched(imported, scene_pb, datas, notes)
 
 
 def materialize(context, fetched: Fetched, path: str):
@@ -173,7 +185,12 @@ class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFiel
             daemon = connect(context)
             params, uv = self.tessellation_options()
             fetched = fetch_scene(
-                daemon, path, params, uv, lambda ph, f: wm.progress_update(int(100 * f))
+                daemon,
+                path,
+                params,
+                uv,
+                lambda ph, f: wm.progress_update(int(100 * f)),
+                part_triangles_of(self),
             )
         except (api.DaemonError, OSError, ValueError) as e:
             self.report({"ERROR"}, f"cadmesh: {e}")
@@ -198,7 +215,9 @@ class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFiel
 
         def work():
             try:
-                self._state["result"] = fetch_scene(self._daemon, path, params, uv, self._progress)
+                self._state["result"] = fetch_scene(
+                    self._daemon, path, params, uv, self._progress, part_triangles_of(self)
+                )
             except (api.DaemonError, OSError, ValueError) as e:
                 self._state["error"] = str(e)
             self._state["done"] = True
@@ -288,7 +307,9 @@ class CADMESH_OT_retessellate(bpy.types.Operator, TessellationFields):
         daemon = None
         try:
             daemon = connect(context)
-            result = daemon.tessellate(scene_id, selector, params)
+            result = daemon.tessellate(
+                scene_id, selector, params, part_triangles=part_triangles_of(self)
+            )
             scene_pb = daemon.scene(scene_id)
             changed = [p.part_id for p in result.parts if p.triangles > 0]
             datas = fetch_meshes(
@@ -312,6 +333,8 @@ class CADMESH_OT_retessellate(bpy.types.Operator, TessellationFields):
                 build.fill_mesh(me, datas[pid], parts[pid], scene_pb, unit)
                 replaced += 1
         triangles = sum(p.triangles for p in result.parts)
+        for w in result.warnings:
+            self.report({"WARNING"}, w)
         self.report(
             {"INFO"},
             f"re-tessellated {len(changed)} part(s), {replaced} mesh(es) replaced, "
@@ -451,6 +474,108 @@ class CADMESH_OT_edit_charts(bpy.types.Operator):
         return {"FINISHED"}
 
 
+HIDDEN_MODES = [
+    ("OFF", "Keep all", "Every occurrence is written"),
+    ("PARTS", "Drop hidden parts", "Occurrences no view from outside reaches are left out"),
+    ("FACES", "Drop hidden parts and faces", "Those, and B-rep faces no view reaches"),
+]
+STRUCTURES = [
+    ("OFF", "Keep parts", "One node per occurrence, the CAD hierarchy"),
+    ("BY_MATERIAL", "Merge by material", "One mesh per material: the fewest draw calls"),
+    ("ALL", "Merge into one mesh", "One mesh, a material slot per material"),
+    ("FLATTEN", "Flatten", "Every occurrence under one root"),
+]
+
+
+class CADMESH_OT_export(bpy.types.Operator, ExportHelper):
+    """Write the active object's CAD scene as a game-ready file, made by cadmeshd from its
+    cache: levels of detail from the B-rep, hidden geometry left out, parts merged (or a
+    saved export profile)"""
+
+    bl_idname = "cadmesh.export"
+    bl_label = "Export game-ready (cadmesh)"
+    bl_options = {"REGISTER"}
+
+    filename_ext = ".glb"
+    filter_glob: StringProperty(default="*.glb;*.fbx", options={"HIDDEN"})
+    file_format: EnumProperty(
+        name="Format",
+        items=[("GLB", "glTF binary (.glb)", ""), ("FBX", "FBX 7.4 (.fbx)", "")],
+        default="GLB",
+    )
+    lods: IntProperty(name="Levels of detail", default=1, min=1, max=8)
+    hidden: EnumProperty(name="Hidden geometry", items=HIDDEN_MODES, default="OFF")
+    structure: EnumProperty(name="Structure", items=STRUCTURES, default="OFF")
+    profile: StringProperty(
+        name="Profile",
+        default="",
+        description="A saved export profile of the scene (its options replace the ones above)",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None and build.SCENE_PROP in context.active_object
+
+    def check(self, context):
+        # The extension follows the format, as Blender's own exporters do.
+        ext = ".fbx" if self.file_format == "FBX" else ".glb"
+        if self.filename_ext != ext:
+            self.filename_ext = ext
+            self.filepath = os.path.splitext(self.filepath)[0] + ext
+            return True
+        return False
+
+    def request(self) -> pb.ExportRequest:
+        fmt = pb.FORMAT_FBX if self.file_format == "FBX" else pb.FORMAT_GLB
+        if self.profile.strip():
+            return pb.ExportRequest(format=fmt, profile=self.profile.strip())
+        r = pb.ExportRequest(format=fmt, lods=self.lods)
+        if self.hidden != "OFF":
+            r.hidden.mode = pb.HIDDEN_MODE_PARTS if self.hidden == "PARTS" else pb.HIDDEN_MODE_FACES
+        if self.structure == "FLATTEN":
+            r.structure.flatten = True
+        elif self.structure != "OFF":
+            r.structure.merge = (
+                pb.MERGE_MODE_BY_MATERIAL if self.structure == "BY_MATERIAL" else pb.MERGE_MODE_ALL
+            )
+        return r
+
+    def execute(self, context):
+        scene_id = context.active_object[build.SCENE_PROP]
+        path = os.path.abspath(bpy.path.abspath(self.filepath))
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        daemon = None
+        try:
+            daemon = connect(context)
+            header = daemon.export(
+                scene_id, path, self.request(), lambda ph, f: wm.progress_update(int(100 * f))
+            )
+        except (api.DaemonError, OSError) as e:
+            self.report({"ERROR"}, f"cadmesh: {e}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+            if daemon:
+                daemon.close()
+        said = f"wrote {path}"
+        if header.lod_triangles:
+            said += f"; triangles per level {' / '.join(map(str, header.lod_triangles))}"
+        if header.HasField("structure"):
+            s = header.structure
+            said += f"; draw calls {s.draw_calls_before} -> {s.draw_calls_after}"
+        if header.HasField("hidden"):
+            said += f"; {len(header.hidden.occurrences)} hidden occurrence(s) left out"
+        self.report({"INFO"}, said)
+        return {"FINISHED"}
+
+
+def menu_export(self, context):
+    self.layout.operator(
+        CADMESH_OT_export.bl_idname, text="Game-ready (cadmesh daemon) (.glb, .fbx)"
+    )
+
+
 def menu_import(self, context):
     self.layout.operator(
         IMPORT_SCENE_OT_cadmesh.bl_idname, text="CAD (cadmesh daemon) (.step, .stp, .step.gz)"
@@ -460,6 +585,7 @@ def menu_import(self, context):
 CLASSES = (
     CADMESH_OT_test_connection,
     IMPORT_SCENE_OT_cadmesh,
+    CADMESH_OT_export,
     CADMESH_OT_retessellate,
     CADMESH_OT_edit_charts,
     CADMESH_OT_sync,

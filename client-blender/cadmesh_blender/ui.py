@@ -68,6 +68,8 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
             col.prop(settings, "relative")
         elif settings.chord_mode == "ABSOLUTE":
             col.prop(settings, "chord")
+        elif settings.chord_mode == "TRIANGLES":
+            col.prop(settings, "triangles")
         if settings.chord_mode != "OWN":
             col.prop(settings, "angle")
         col = layout.column(align=True)
@@ -79,9 +81,10 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
         ):
             op = col.operator("cadmesh.retessellate", text=text)
             op.target = target
-            for field in ("chord_mode", "relative", "chord", "angle"):
+            for field in ("chord_mode", "relative", "chord", "angle", "triangles"):
                 setattr(op, field, getattr(settings, field))
         layout.operator("cadmesh.sync", text="Sync (others' changes)")
+        layout.operator("cadmesh.export", text="Export game-ready…")
         layout.label(text="UV charts (select faces in Edit Mode):")
         col = layout.column(align=True)
         for edit, text in (

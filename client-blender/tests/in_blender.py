@@ -182,6 +182,22 @@ report["sync"] = {
     ),
 }
 
+# A triangle count per part: the daemon searches the part's chord, its mesh is replaced.
+bpy.ops.object.select_all(action="DESELECT")
+victim.select_set(True)
+bpy.context.view_layer.objects.active = victim
+assert bpy.ops.cadmesh.retessellate(
+    target="SELECTED", chord_mode="TRIANGLES", triangles=900, angle=20
+) == {"FINISHED"}
+report["part_triangles"] = {"part": victim["cadmesh_part"], "polygons": len(victim.data.polygons)}
+
+# A game-ready file from the daemon's cache: two levels, merged by material.
+exported = os.path.splitext(out_path)[0] + "-export.glb"
+assert bpy.ops.cadmesh.export(
+    filepath=exported, file_format="GLB", lods=2, structure="BY_MATERIAL"
+) == {"FINISHED"}
+report["export"] = {"path": exported, "scene_id": victim["cadmesh_scene"]}
+
 # Errors are reports (RuntimeError from bpy.ops), and nothing half-built is left.
 junk = os.path.join(os.path.dirname(out_path), "notes.step")
 with open(junk, "w") as f:

@@ -359,6 +359,7 @@ fn lod_levels_json(
                 "triangles": triangles.get(k + 1),
                 "budget": m.budget.as_ref().map(budget_json),
                 "simplified": m.simplified,
+                "drawn": m.drawn,
             })
         })
         .collect()

@@ -2,7 +2,9 @@
 with one level and with three (LOD1 and LOD2 at 2× and 4× the chord, the default doubling),
 the time the levels add against LOD0's tessellation, triangles per level, each level's worst
 measured chord error (`cadmesh check` at the level's parameters) and the UV difference
-between levels at the nodes they share with LOD0.
+between levels at the nodes they share with LOD0; then levels given as triangle counts
+(`--lod-triangles`: the search per level, the parts simplified by edge collapse) and merged
+levels (`--merge by-material`: the parts left out of each level as too small to see).
 
 Usage: python lod_bench.py CADMESH FILE...
 """
@@ -85,6 +87,35 @@ def main(cadmesh, files):
                 worst, within = worst_chord(cadmesh, step, f)
                 print(f"| LOD{k} | {f:g}× | {three['export']['lod_triangles'][k]} | {worst:.2f} | {within * 100:.2f}% |")
             print()
+            counted_levels(cadmesh, step, tmp, three)
+            merged_levels(cadmesh, step, tmp)
+
+
+def counted_levels(cadmesh, step, tmp, three):
+    """Levels given as triangles drawn: one within reach of the B-rep, one below its coarsest
+    chord (met by edge collapse)."""
+    asked = [100_000, 40_000]
+    r = convert(cadmesh, step, os.path.join(tmp, "counted.glb"),
+                ["--lod-triangles", ",".join(map(str, asked))])
+    print(f"Levels as counts (`--lod-triangles {','.join(map(str, asked))}`): export "
+          f"{r['export']['seconds']:.2f} s against {three['export']['seconds']:.2f} s for `--lods 3`\n")
+    print("| level | asked (drawn) | B-rep at the chord found (drawn) | relative chord | counts | reached | parts simplified | the level draws |")
+    print("|---|---|---|---|---|---|---|---|")
+    for k, level in enumerate(r["export"]["lod_levels"]):
+        b = level["budget"]
+        print(f"| LOD{k + 1} | {b['target']} | {b['triangles']} | {b['relative_chord']:.4f} | {b['evaluations']} | "
+              f"{'yes' if b['reached'] else 'no'} | {level['simplified']} | {level['drawn']} |")
+    print()
+
+
+def merged_levels(cadmesh, step, tmp):
+    """Merged levels leave out the parts too small to see while they show."""
+    r = convert(cadmesh, step, os.path.join(tmp, "merged.glb"), ["--lods", "6", "--merge", "by-material"])
+    s = r["export"]["structure"]
+    print(f"`--lods 6 --merge by-material`: draw calls {s['draw_calls'][0]} → {s['draw_calls'][1]}; "
+          f"parts left out of LOD1..LOD5 (each occurrence counted): {' / '.join(map(str, s['dropped']))} "
+          f"of {s['nodes'][0]} nodes; triangles per level before merging (each part once): "
+          f"{' / '.join(map(str, r['export']['lod_triangles']))}\n")
 
 
 if __name__ == "__main__":

@@ -311,6 +311,44 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
         "{errors}"
     );
     assert_eq!(report["objects_unchanged_by_errors"], true);
+    // A part meshed to a count: its Blender mesh has the daemon's count, within 5 % of it.
+    let counted = &report["part_triangles"];
+    let polygons = counted["polygons"].as_f64().unwrap();
+    assert!((polygons / 900.0 - 1.0).abs() <= 0.05, "{counted}");
+    // The add-on's game-ready export is the file the daemon's Export gives any client for
+    // the same options (the second Blender's, the last to change the scene).
+    let exported = std::path::PathBuf::from(again["export"]["path"].as_str().unwrap());
+    let json = cadmesh_tests::readers::glb_json(&exported);
+    assert_eq!(
+        json["extensionsUsed"],
+        serde_json::json!(["MSFT_lod"]),
+        "{json}"
+    );
+    let mut c = daemon.client().await;
+    let mut chunks = c
+        .export(pb::ExportRequest {
+            scene_id: again["export"]["scene_id"].as_str().unwrap().to_owned(),
+            format: pb::Format::Glb as i32,
+            lods: 2,
+            structure: Some(pb::StructureOptions {
+                merge: pb::MergeMode::ByMaterial as i32,
+                ..Default::default()
+            }),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut bytes = Vec::new();
+    while let Some(chunk) = chunks.message().await.unwrap() {
+        if let Some(pb::file_chunk::Body::Data(d)) = chunk.body {
+            bytes.extend(d);
+        }
+    }
+    assert!(
+        std::fs::read(&exported).unwrap() == bytes,
+        "Blender's export is the daemon's Export for the same options"
+    );
     daemon.stop();
 }
 

@@ -349,6 +349,10 @@ fn a_count_the_coarsest_chord_cannot_reach_is_met_by_simplifying() {
     assert!(coarsest > 630, "the B-rep alone would reach it: {level}");
     assert!(level["simplified"].as_u64().unwrap() > 0, "{level}");
     let drawn = drawn_per_level(&out);
+    assert_eq!(
+        level["drawn"], drawn[1],
+        "the report says what the file draws: {level}"
+    );
     assert!(
         (drawn[1] as f64) < coarsest as f64 * 0.8 && drawn[1] as f64 <= 600.0 * 1.25,
         "LOD1 draws {} (the coarsest chord gave {coarsest}): {level}",

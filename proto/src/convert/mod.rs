@@ -147,6 +147,7 @@ pub fn lod_levels_to_pb(triangles: &[u64], made: &[LevelMade]) -> Vec<pb::LodLev
             triangles: triangles.get(k + 1).copied().unwrap_or(0),
             budget: m.budget.as_ref().map(budget_report_to_pb),
             simplified: m.simplified,
+            drawn: m.drawn,
         })
         .collect()
 }
@@ -158,6 +159,7 @@ pub fn lod_levels_from_pb(levels: &[pb::LodLevel]) -> Vec<LevelMade> {
         .map(|l| LevelMade {
             budget: l.budget.as_ref().map(budget_report_from_pb),
             simplified: l.simplified,
+            drawn: l.drawn,
         })
         .collect()
 }

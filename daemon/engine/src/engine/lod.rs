@@ -48,6 +48,8 @@ pub struct LevelMade {
     /// at the level's chord kept more than [`HEAVY`] of the level before, or a triangle
     /// count the B-rep could not reach.
     pub simplified: u32,
+    /// Triangles the level draws, each occurrence counted (before any merge).
+    pub drawn: u64,
 }
 
 impl Lods {
@@ -248,6 +250,7 @@ impl Engine {
                 made.simplified +=
                     self.simplify_to(scene, &todo, &occurrences, target, &mut meshes, &mut errors);
             }
+            made.drawn = drawn(&meshes, &occurrences);
             lods.triangles.push(triangles_in(&meshes));
             lods.levels.push(meshes);
             lods.errors.push(errors);

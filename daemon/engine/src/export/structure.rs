@@ -377,8 +377,9 @@ impl ExportScene {
         for k in 1..=levels {
             // A piece that spans less than a level's pixel error on screen all the while the
             // level shows is left out of it: leaving it out moves the picture by less than
-            // the level's own chord does.
-            let widest = screen_coverage[k - 1].min(1.0) * SCREEN_HEIGHT;
+            // the level's own chord does. (The coverage may exceed 1: a merged mesh larger
+            // than the screen keeps LOD0 until it covers that much, as the file says.)
+            let widest = screen_coverage[k - 1] * SCREEN_HEIGHT;
             let shown: Vec<bool> = pieces
                 .iter()
                 .map(|p| widest * diagonal(&self.meshes[p.mesh].mesh) / merged >= PIXEL_ERROR)
