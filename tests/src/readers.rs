@@ -239,6 +239,22 @@ pub fn glb_json(file: &Path) -> Value {
     serde_json::from_slice(&bytes[20..20 + len]).expect("the JSON chunk parses")
 }
 
+/// Triangles glTF mesh `mesh` of a .glb's JSON holds: its primitives' index counts / 3.
+pub fn glb_mesh_triangles(json: &Value, mesh: usize) -> u64 {
+    json["meshes"][mesh]["primitives"]
+        .as_array()
+        .expect("primitives")
+        .iter()
+        .map(|p| {
+            let accessor = p["indices"].as_u64().expect("indexed") as usize;
+            json["accessors"][accessor]["count"]
+                .as_u64()
+                .expect("a count")
+                / 3
+        })
+        .sum()
+}
+
 /// trimesh's depth images of two .glb files from 26 directions, compared (see
 /// `tests/readers/visible_depth.py`); None when not installed.
 pub fn visible_depth(test: &str, before: &Path, after: &Path) -> Option<Value> {

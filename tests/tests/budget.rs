@@ -3,7 +3,7 @@
 //! report gives; a budget no chord can meet is said so, not faked.
 
 use cadmesh_tests::daemon::Daemon;
-use cadmesh_tests::readers::glb_json;
+use cadmesh_tests::readers::{glb_json, glb_mesh_triangles};
 use cadmesh_tests::{assert_convert_refuses, convert_report, fixture, path, run, shared, stderr};
 use serde_json::Value;
 use std::path::Path;
@@ -11,19 +11,7 @@ use std::path::Path;
 /// Triangles the .glb draws: each node's mesh's index count / 3.
 fn drawn(glb: &Path) -> u64 {
     let json = glb_json(glb);
-    let triangles = |m: u64| -> u64 {
-        json["meshes"][m as usize]["primitives"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| {
-                json["accessors"][p["indices"].as_u64().unwrap() as usize]["count"]
-                    .as_u64()
-                    .unwrap()
-                    / 3
-            })
-            .sum()
-    };
+    let triangles = |m: u64| glb_mesh_triangles(&json, m as usize);
     json["nodes"]
         .as_array()
         .unwrap()

@@ -258,20 +258,7 @@ fn bad_level_options_name_the_flag() {
 /// node with `MSFT_lod` each level node's mesh in its place.
 fn drawn_per_level(glb: &Path) -> Vec<u64> {
     let json = glb_json(glb);
-    let triangles = |m: &Value| -> u64 {
-        let m = m.as_u64().unwrap() as usize;
-        json["meshes"][m]["primitives"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| {
-                json["accessors"][p["indices"].as_u64().unwrap() as usize]["count"]
-                    .as_u64()
-                    .unwrap()
-                    / 3
-            })
-            .sum()
-    };
+    let triangles = |m: &Value| readers::glb_mesh_triangles(&json, m.as_u64().unwrap() as usize);
     let nodes = json["nodes"].as_array().unwrap();
     let level_nodes: Vec<u64> = nodes
         .iter()
