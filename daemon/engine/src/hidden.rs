@@ -14,6 +14,7 @@
 use crate::scene::Scene;
 use cadmesh_geometry::mesh::Mesh;
 use cadmesh_geometry::visibility::{Occurrence, RayScene, Seen};
+use glam::DVec3;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -67,6 +68,11 @@ pub const RAYS_PER_PART: u32 = 8;
 /// The same in faces mode, where a face seen only through a narrow gap of its own part is at
 /// stake, not a whole part.
 pub const RAYS_PER_PART_FACES: u32 = 16;
+
+/// Points on each face no sheet met at which rays are aimed from every direction before the
+/// face is called hidden (faces mode): the sheets' rays can pass either side of a slit
+/// narrower than their spacing.
+pub const CONFIRM_SAMPLES: usize = 256;
 
 /// Default view directions.
 pub const DEFAULT_DIRECTIONS: u32 = 128;
@@ -134,6 +140,68 @@ pub struct Hidden {
     pub faces: Vec<Vec<bool>>,
     /// The figures.
     pub report: HiddenReport,
+}
+
+/// Faces mode: every face no sheet met in any occurrence of its part is looked at once more,
+/// with rays aimed at points on it ([`RayScene::confirm_face`], [`CONFIRM_SAMPLES`] points,
+/// every direction), occurrence after occurrence until one sees it; `face_seen` takes what
+/// they find. The rays cast.
+fn confirm_faces(
+    rays: &RayScene,
+    shown: &[(usize, usize, &Mesh)],
+    seen: &Seen,
+    face_seen: &mut [Option<Vec<bool>>],
+    directions: &[DVec3],
+    threads: usize,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> u64 {
+    // (prototype, face, the occurrences of it that rays met).
+    let mut units: Vec<(usize, usize, Vec<u32>)> = Vec::new();
+    for (p, faces) in face_seen.iter().enumerate() {
+        let Some(faces) = faces else { continue };
+        let of_part: Vec<u32> = shown
+            .iter()
+            .enumerate()
+            .filter(|(o, &(_, q, _))| q == p && seen.occurrences[*o])
+            .map(|(o, _)| o as u32)
+            .collect();
+        for (f, _) in faces.iter().enumerate().filter(|(_, s)| !**s) {
+            units.push((p, f, of_part.clone()));
+        }
+    }
+    let next = AtomicUsize::new(0);
+    let found = std::sync::Mutex::new(Vec::new());
+    let cast = std::sync::atomic::AtomicU64::new(0);
+    std::thread::scope(|s| {
+        for _ in 0..threads.clamp(1, units.len().max(1)) {
+            s.spawn(|| loop {
+                let Some((p, f, occurrences)) = units.get(next.fetch_add(1, Ordering::Relaxed))
+                else {
+                    return;
+                };
+                if stop() {
+                    return;
+                }
+                let mut mine = 0;
+                let visible = occurrences.iter().any(|&o| {
+                    rays.confirm_face(o, *f as u32, directions, CONFIRM_SAMPLES, &mut mine)
+                });
+                cast.fetch_add(mine, Ordering::Relaxed);
+                if visible {
+                    found
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .push((*p, *f));
+                }
+            });
+        }
+    });
+    for (p, f) in found.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        if let Some(faces) = &mut face_seen[p] {
+            faces[f] = true;
+        }
+    }
+    cast.into_inner()
 }
 
 /// Casts the rays over `scene` with `meshes[p]` prototype `p`'s mesh, on `threads` threads;
@@ -230,6 +298,20 @@ pub fn find(
         match &mut face_seen[p] {
             Some(f) => f.iter_mut().zip(faces).for_each(|(a, b)| *a |= *b),
             slot => *slot = Some(faces.clone()),
+        }
+    }
+    if options.mode == HiddenMode::Faces {
+        report.rays += confirm_faces(
+            &rays,
+            &shown,
+            &seen,
+            &mut face_seen,
+            &directions,
+            threads,
+            stop,
+        );
+        if stop() {
+            return None;
         }
     }
     let faces: Vec<Vec<bool>> = match options.mode {

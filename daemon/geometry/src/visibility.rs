@@ -262,6 +262,66 @@ impl RayScene {
         seen
     }
 
+    /// Whether B-rep face `face` of occurrence `occurrence` — one no sheet met — is met by a ray
+    /// aimed at it: `samples` points spread over its triangles by area, each looked at along
+    /// every one of `directions` from outside the assembly. The sheets' rays can pass either
+    /// side of a slit narrower than their spacing; these go through the face's own points. The
+    /// rays cast are counted into `rays`.
+    pub fn confirm_face(
+        &self,
+        occurrence: u32,
+        face: u32,
+        directions: &[DVec3],
+        samples: usize,
+        rays: &mut u64,
+    ) -> bool {
+        let triangles: Vec<&Triangle> = self
+            .triangles
+            .iter()
+            .filter(|t| t.occurrence == occurrence && t.face == face)
+            .collect();
+        let area = |t: &Triangle| {
+            let [a, b, c] = t.corners;
+            (b - a).cross(&(c - a)).norm() / 2.0
+        };
+        let total: f64 = triangles.iter().map(|t| area(t)).sum();
+        if triangles.is_empty() || total <= 0.0 {
+            return false;
+        }
+        // Points stratified by area over the triangles, placed in each by a low-discrepancy
+        // (R2) sequence, strictly inside.
+        let mut points = Vec::with_capacity(samples);
+        let (mut t, mut below) = (0, area(triangles[0]));
+        for k in 0..samples.max(1) {
+            let at = (k as f64 + 0.5) / samples.max(1) as f64 * total;
+            while at > below && t + 1 < triangles.len() {
+                t += 1;
+                below += area(triangles[t]);
+            }
+            let (mut a, mut b) = (
+                (0.5 + k as f64 * 0.754_877_666_2).fract(),
+                (0.5 + k as f64 * 0.569_840_290_9).fract(),
+            );
+            if a + b > 1.0 {
+                (a, b) = (1.0 - a, 1.0 - b);
+            }
+            let [p0, p1, p2] = triangles[t].corners;
+            let p = p0 + (p1 - p0) * a + (p2 - p0) * b;
+            points.push(DVec3::new(p.x, p.y, p.z));
+        }
+        for &d in directions {
+            let d = d.normalize();
+            for &p in &points {
+                *rays += 1;
+                let back = (p - self.centre).length() + 2.0 * self.radius;
+                if self.hits(p - d * back, d).contains(&(occurrence, face)) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// One sheet of `n` × `n` parallel rays along `d` over the disc of the sphere (`centre`,
     /// `radius`), from outside the whole assembly, into `seen`.
     fn sheet(&self, d: DVec3, centre: DVec3, radius: f64, n: u32, seen: &mut Seen) {
@@ -675,6 +735,48 @@ mod tests {
             "{:?}",
             s.faces[1]
         );
+    }
+
+    #[test]
+    fn a_face_seen_only_through_a_small_hole_is_confirmed_by_rays_aimed_at_it() {
+        // A closed box with a hole a twentieth of its side in the +x wall, a cube inside: rays
+        // aimed at the cube's faces find the one turned to the hole, and only faces seen.
+        let boxed = shell(1.0, Some(0.05));
+        let inner = cuboid([-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]);
+        let occurrences = [
+            Occurrence {
+                mesh: &boxed,
+                transform: IDENTITY,
+            },
+            Occurrence {
+                mesh: &inner,
+                transform: IDENTITY,
+            },
+        ];
+        let scene = RayScene::new(&occurrences);
+        let directions = RayScene::directions(0);
+        let mut rays = 0;
+        let seen: Vec<bool> = (0..inner.face_count)
+            .map(|f| scene.confirm_face(1, f, &directions, 256, &mut rays))
+            .collect();
+        assert_eq!(seen.iter().filter(|&&s| s).count(), 1, "{seen:?}");
+        assert!(rays > 0);
+        // Without the hole, nothing is.
+        let closed = shell(1.0, None);
+        let scene = RayScene::new(&[
+            Occurrence {
+                mesh: &closed,
+                transform: IDENTITY,
+            },
+            occurrences[1],
+        ]);
+        assert!((0..inner.face_count).all(|f| !scene.confirm_face(
+            1,
+            f,
+            &directions,
+            64,
+            &mut rays
+        )));
     }
 
     #[test]
