@@ -9,7 +9,9 @@
 //! the two sheets' spacings ([`HiddenOptions::rays_across`] over the assembly,
 //! [`RAYS_PER_PART`] or [`RAYS_PER_PART_FACES`] over each occurrence).
 //! A prototype's face is dropped only when it is hidden in every occurrence that remains (the
-//! mesh stays shared by all of them).
+//! mesh stays shared by all of them), and only after a last look aimed at it
+//! ([`CONFIRM_SAMPLES`] points on it, every direction): the sheets' rays can pass either side
+//! of a slit narrower than their spacing, rays through the face's own points cannot.
 
 use crate::scene::Scene;
 use cadmesh_geometry::mesh::Mesh;

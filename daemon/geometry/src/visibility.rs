@@ -13,7 +13,9 @@
 //! only keep more, never remove something visible. What no ray meets may still be visible
 //! through a gap narrower than the grid's spacing or at a direction between the samples: the
 //! spacing and the direction count are the caller's (the defaults find a gap of 1 % of the
-//! assembly's size).
+//! assembly's size). [`RayScene::confirm_face`] looks once more at a face the sheets missed,
+//! with rays aimed at points spread over it, so what is seen through a slit between two of the
+//! sheets' rays is found where it is.
 //!
 //! The search structure is the `bvh` crate's; [`RayScene::look`] takes a slice of the
 //! directions, so a caller may spread them over threads and [`Seen::merge`] the results.
