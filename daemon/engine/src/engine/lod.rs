@@ -45,7 +45,7 @@ pub struct LevelMade {
     /// For a level given as a triangle count: the search for its relative chord.
     pub budget: Option<BudgetReport>,
     /// Parts (each prototype once) whose level was simplified by edge collapse: the B-rep
-    /// at the level's chord kept more than [`HEAVY`] of the level before, or a triangle
+    /// at the level's chord kept more than [`lod::HEAVY`] of the level before, or a triangle
     /// count the B-rep could not reach.
     pub simplified: u32,
     /// Triangles the level draws, each occurrence counted (before any merge).
