@@ -183,7 +183,9 @@ fn run(args: Args) -> Result<(), StartupError> {
                 source,
             })?;
         let (health, health_service) = tonic_health::server::health_reporter();
-        health.set_serving::<CadmeshServer<service::Service>>().await;
+        health
+            .set_serving::<CadmeshServer<service::Service>>()
+            .await;
         let reflection_v1 = tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(cadmesh_proto::FILE_DESCRIPTOR_SET)
             .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
@@ -194,13 +196,24 @@ fn run(args: Args) -> Result<(), StartupError> {
             .build_v1alpha()?;
         let token = settings.token.clone();
         let auth = move |request: Request<()>| -> Result<Request<()>, Status> {
-            let Some(token) = &token else { return Ok(request) };
-            let given = request.metadata().get("authorization").and_then(|v| v.to_str().ok());
+            let Some(token) = &token else {
+                return Ok(request);
+            };
+            let given = request
+                .metadata()
+                .get("authorization")
+                .and_then(|v| v.to_str().ok());
             match given.and_then(|v| v.strip_prefix("Bearer ")) {
                 Some(t) if same_secret(t.as_bytes(), token.as_bytes()) => Ok(request),
                 _ => Err(Status::unauthenticated("missing or wrong bearer token")),
             }
         };
+        // The handlers are in place before anyone can learn the port: a SIGTERM right after
+        // the line below must shut down gracefully, not kill the process (signal streams
+        // register when made, not when first polled).
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut term = signal(SignalKind::terminate()).ok();
+        let mut interrupt = signal(SignalKind::interrupt()).ok();
         // Tests and scripts read this line to learn the port (with --listen 127.0.0.1:0).
         println!("cadmeshd listening on {local}");
         info!(
@@ -212,11 +225,21 @@ fn run(args: Args) -> Result<(), StartupError> {
             cache_limit = settings.cache_size_limit,
             "serving"
         );
-        let shutdown = async {
-            let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+        let shutdown = async move {
+            let next = |s: &mut Option<tokio::signal::unix::Signal>| {
+                let s = s.take();
+                async move {
+                    match s {
+                        Some(mut s) => {
+                            s.recv().await;
+                        }
+                        None => std::future::pending().await,
+                    }
+                }
+            };
             tokio::select! {
-                _ = tokio::signal::ctrl_c() => {},
-                _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => {},
+                _ = next(&mut interrupt) => {},
+                _ = next(&mut term) => {},
             }
             info!("shutting down: finishing in-flight requests");
         };
@@ -252,7 +275,8 @@ fn run(args: Args) -> Result<(), StartupError> {
         // TCP_NODELAY on every connection: without it a small answer (a unary reply, a mesh's
         // header) waits for the client's delayed ACK, 40 ms a call (measured: GetPart took
         // 44 ms median from Python's gRPC, 0.9 ms at best).
-        let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
+        let incoming =
+            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
         server
             .accept_http1(true)
             .trace_fn(|request| tracing::info_span!("request", path = %request.uri().path()))
