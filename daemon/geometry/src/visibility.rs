@@ -103,6 +103,9 @@ pub struct RayScene {
     /// Per occurrence, per B-rep face of its part, the face's bounding diameter in the world
     /// (0 for a face without triangles).
     face_sizes: Vec<Vec<f64>>,
+    /// Per occurrence, its triangles' indices in `triangles` (what a look aimed at one of its
+    /// faces walks instead of the whole assembly).
+    by_occurrence: Vec<Vec<u32>>,
 }
 
 impl RayScene {
@@ -172,6 +175,10 @@ impl RayScene {
             }
         }
         let tree = Bvh::build(&mut triangles);
+        let mut by_occurrence = vec![Vec::new(); occurrences.len()];
+        for (i, t) in triangles.iter().enumerate() {
+            by_occurrence[t.occurrence as usize].push(i as u32);
+        }
         let (centre, radius) = if lo.x.is_finite() {
             (
                 (lo + hi) / 2.0,
@@ -187,6 +194,7 @@ impl RayScene {
             radius,
             spheres,
             face_sizes,
+            by_occurrence,
         }
     }
 
@@ -278,9 +286,12 @@ impl RayScene {
         rays: &mut u64,
     ) -> bool {
         let triangles: Vec<&Triangle> = self
-            .triangles
-            .iter()
-            .filter(|t| t.occurrence == occurrence && t.face == face)
+            .by_occurrence
+            .get(occurrence as usize)
+            .into_iter()
+            .flatten()
+            .map(|&i| &self.triangles[i as usize])
+            .filter(|t| t.face == face)
             .collect();
         let area = |t: &Triangle| {
             let [a, b, c] = t.corners;

@@ -42,7 +42,7 @@ impl Engine {
 
     /// Scene `scene`'s export profiles, by name.
     pub fn profiles(&self, scene: &SceneId) -> Result<Vec<ExportProfile>> {
-        if self.store.scene(scene)?.is_none() {
+        if !self.store.has_scene(scene)? {
             return Err(Error::UnknownScene(scene.0.clone()));
         }
         Ok(self.store.profiles(scene)?)

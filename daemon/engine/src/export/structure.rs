@@ -369,8 +369,13 @@ impl ExportScene {
         if lod0.0.triangles.is_empty() {
             return None;
         }
-        let screen_coverage = self.merged_coverage(&pieces, &lod0.0, levels);
+        // Each piece's size, once: every level's coverage and drop test reads it.
+        let sizes: Vec<f64> = pieces
+            .iter()
+            .map(|p| diagonal(&self.meshes[p.mesh].mesh))
+            .collect();
         let merged = diagonal(&lod0.0);
+        let screen_coverage = self.merged_coverage(&pieces, &sizes, merged, levels);
         let mut meshes: Vec<(Mesh, Vec<u32>)> = Vec::with_capacity(levels + 1);
         meshes.push(lod0);
         let mut dropped = Vec::with_capacity(levels);
@@ -380,9 +385,9 @@ impl ExportScene {
             // the level's own chord does. (The coverage may exceed 1: a merged mesh larger
             // than the screen keeps LOD0 until it covers that much, as the file says.)
             let widest = screen_coverage[k - 1] * SCREEN_HEIGHT;
-            let shown: Vec<bool> = pieces
+            let shown: Vec<bool> = sizes
                 .iter()
-                .map(|p| widest * diagonal(&self.meshes[p.mesh].mesh) / merged >= PIXEL_ERROR)
+                .map(|d| widest * d / merged >= PIXEL_ERROR)
                 .collect();
             dropped.push(shown.iter().filter(|s| !**s).count() as u32);
             meshes.push(self.combined_level(&pieces, slot, k, &shown));
@@ -465,20 +470,26 @@ impl ExportScene {
 
     /// Screen coverage thresholds of a merged chain: a level shows while no piece's error
     /// exceeds what its own threshold allowed, measured against the merged mesh's size
-    /// (see [`crate::lod`]: coverage ∝ diagonal / chord error).
-    fn merged_coverage(&self, pieces: &[&Member], lod0: &Mesh, levels: usize) -> Vec<f64> {
+    /// (see [`crate::lod`]: coverage ∝ diagonal / chord error). `sizes` are the pieces'
+    /// diagonals, `merged` the merged LOD0's.
+    fn merged_coverage(
+        &self,
+        pieces: &[&Member],
+        sizes: &[f64],
+        merged: f64,
+        levels: usize,
+    ) -> Vec<f64> {
         if levels == 0 {
             return Vec::new();
         }
-        let merged = diagonal(lod0);
         let mut coverage: Vec<f64> = (0..levels)
             .map(|k| {
                 pieces
                     .iter()
-                    .filter_map(|p| {
+                    .zip(sizes)
+                    .filter_map(|(p, &d)| {
                         let out = &self.meshes[p.mesh];
                         let own = out.screen_coverage.len().checked_sub(2)?;
-                        let d = diagonal(&out.mesh);
                         (d > 0.0).then(|| out.screen_coverage[k.min(own)] * merged / d)
                     })
                     .fold(1.0f64, f64::min)

@@ -216,6 +216,11 @@ impl Store {
         }
     }
 
+    /// Whether a scene with `id` is stored (its record is not read).
+    pub fn has_scene(&self, id: &SceneId) -> Result<bool, StoreError> {
+        Ok(self.scenes.contains_key(id.0.as_bytes())?)
+    }
+
     /// Stores a scene and its B-reps (B-reps first). B-reps are content-addressed: those
     /// already stored (shared with another scene) are not written again.
     pub fn put_scene(&self, scene: &Scene, breps: &[(BrepKey, Vec<u8>)]) -> Result<(), StoreError> {
