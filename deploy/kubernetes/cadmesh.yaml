@@ -77,7 +77,8 @@ spec:
         - name: config
           configMap: {name: cadmesh-config}
         - name: token
-          secret: {secretName: cadmesh-token}
+          # cadmeshd refuses a token file anyone may read (the pod's fsGroup reads it).
+          secret: {secretName: cadmesh-token, defaultMode: 0440}
         - name: cad
           persistentVolumeClaim: {claimName: cad-files}
   volumeClaimTemplates:
@@ -136,7 +137,8 @@ spec:
         - name: config
           configMap: {name: cadmesh-config}
         - name: token
-          secret: {secretName: cadmesh-token}
+          # cadmeshd refuses a token file anyone may read (the pod's fsGroup reads it).
+          secret: {secretName: cadmesh-token, defaultMode: 0440}
         - name: cad
           persistentVolumeClaim: {claimName: cad-files}
 ---

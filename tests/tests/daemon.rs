@@ -500,6 +500,8 @@ fn tls_and_a_token_guard_the_daemon() {
     std::fs::write(&key_pem, cert.key_pair.serialize_pem()).unwrap();
     let token = dir.path().join("token");
     std::fs::write(&token, "s3cret\n").unwrap();
+    let private = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o600);
+    std::fs::set_permissions(&token, private).unwrap();
     let data = dir.path().join("data");
     let (c, k, t) = (
         cert_pem.to_str().unwrap(),

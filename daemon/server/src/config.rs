@@ -61,6 +61,10 @@ pub struct Args {
     /// Longest one STEP import may take, seconds [default: 600].
     #[arg(long, env = "CADMESH_IMPORT_BUDGET")]
     pub import_time_budget: Option<f64>,
+    /// Seconds an upload may go without a chunk: a resumable upload is then discarded, a
+    /// streamed one fails [default: 3600 resumable; streamed at most 120].
+    #[arg(long, env = "CADMESH_UPLOAD_IDLE")]
+    pub upload_idle_timeout: Option<f64>,
     /// Origins (e.g. http://localhost:5173) whose pages may call this daemon from a browser
     /// (CORS); off when none. The editor served by the daemon itself needs none.
     #[arg(
@@ -110,6 +114,7 @@ struct File {
     cache_size_limit: Option<Size>,
     part_time_budget: Option<f64>,
     import_time_budget: Option<f64>,
+    upload_idle_timeout: Option<f64>,
     max_bulk_requests: Option<usize>,
     cors_origins: Option<Vec<String>>,
     nats: Option<String>,
@@ -155,6 +160,14 @@ pub enum ConfigError {
     /// The token file holds no token.
     #[error("the token file {0} is empty")]
     EmptyToken(PathBuf),
+    /// The token file can be read by any user, or changed by its group.
+    #[error("the token file {path} is open to other users (mode {mode:03o}): `chmod 600 {path}` (or 640 for a group), then start again")]
+    OpenToken {
+        /// The file.
+        path: PathBuf,
+        /// Its permission bits.
+        mode: u32,
+    },
     /// A value out of range.
     #[error("{setting}: {problem}")]
     Invalid {
@@ -192,6 +205,7 @@ pub struct Settings {
     pub cache_size_limit: Option<u64>,
     pub part_time_budget: Duration,
     pub import_time_budget: Duration,
+    pub upload_idle_timeout: Duration,
     pub max_bulk_requests: usize,
     pub cors_origins: Vec<String>,
     pub nats: Option<String>,
@@ -301,6 +315,11 @@ impl Settings {
                 600.0,
                 "import-time-budget",
             )?,
+            upload_idle_timeout: seconds(
+                args.upload_idle_timeout.or(file.upload_idle_timeout),
+                3600.0,
+                "upload-idle-timeout",
+            )?,
             // Each admitted export holds its scene's meshes and file in memory while it runs;
             // a few per worker keep the workers busy without piling memory up.
             max_bulk_requests: args
@@ -353,10 +372,25 @@ fn read_file(path: &Path) -> Result<File, ConfigError> {
 }
 
 fn read_token(path: &Path) -> Result<String, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::ReadToken {
+    use std::os::unix::fs::PermissionsExt;
+    let unreadable = |source| ConfigError::ReadToken {
         path: path.to_owned(),
         source,
-    })?;
+    };
+    // A secret anyone can read is no secret (ssh refuses such keys for the same reason). A
+    // group may read it: Kubernetes gives a secret's files to the pod's fsGroup.
+    let mode = std::fs::metadata(path)
+        .map_err(unreadable)?
+        .permissions()
+        .mode()
+        & 0o777;
+    if mode & 0o027 != 0 {
+        return Err(ConfigError::OpenToken {
+            path: path.to_owned(),
+            mode,
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(unreadable)?;
     let token = text.trim();
     if token.is_empty() {
         return Err(ConfigError::EmptyToken(path.to_owned()));

@@ -63,9 +63,9 @@ pub async fn put(
     farm: &Farm,
     chunks: Streaming<pb::UploadChunk>,
     scratch: &Path,
-    max_bytes: u64,
+    limits: crate::uploads::Limits,
 ) -> Result<pb::FarmFile, Status> {
-    let mut upload = UploadStream::open(chunks, max_bytes).await?;
+    let mut upload = UploadStream::open(chunks, limits).await?;
     let header = upload.header.clone();
     if !plain_file_name(&header.file_name) {
         return Err(status::invalid(format!(

@@ -164,7 +164,10 @@ fn run(args: Args) -> Result<(), StartupError> {
         engine,
         service::Policy {
             allowed_dirs: allowed,
-            max_upload: settings.max_upload_bytes,
+            upload: uploads::Limits {
+                max_bytes: settings.max_upload_bytes,
+                idle: settings.upload_idle_timeout,
+            },
         },
         farm,
     );
@@ -243,7 +246,15 @@ fn run(args: Args) -> Result<(), StartupError> {
             }
             info!("shutting down: finishing in-flight requests");
         };
-        let mut server = tonic::transport::Server::builder();
+        // Limits per connection, so one client cannot starve the others: at most
+        // MAX_STREAMS calls in flight (h2 refuses more; a well-behaved client queues them),
+        // pings to find peers that went away without closing (a watch stream would otherwise
+        // hold its slot for ever), and hyper's 30 s limit on an HTTP/1.1 request's headers.
+        let mut server = tonic::transport::Server::builder()
+            .max_concurrent_streams(MAX_STREAMS)
+            .http2_keepalive_interval(Some(std::time::Duration::from_secs(30)))
+            .http2_keepalive_timeout(Some(std::time::Duration::from_secs(10)))
+            .tcp_keepalive(Some(std::time::Duration::from_secs(60)));
         if let Some(tls) = tls {
             server = server.tls_config(tls).map_err(StartupError::Tls)?;
         }
@@ -291,13 +302,17 @@ fn run(args: Args) -> Result<(), StartupError> {
     })
 }
 
+/// Calls in flight on one connection (the editor holds a watch and a few calls; a farm node
+/// one per job).
+const MAX_STREAMS: u32 = 256;
+
 /// The largest message either way: a 4 MiB `PutChunk` with its envelope.
 const MAX_MESSAGE: usize = 8 << 20;
 
 /// Removes abandoned uploads every few minutes.
 fn sweep_uploads(uploads: uploads::Uploads) {
     std::thread::spawn(move || loop {
-        std::thread::sleep(std::time::Duration::from_secs(300));
+        std::thread::sleep(uploads.sweep_interval());
         uploads.sweep();
     });
 }

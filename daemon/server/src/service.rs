@@ -37,8 +37,8 @@ use tracing::info;
 pub struct Policy {
     /// Directories (canonical) whose files `ImportPath` may read.
     pub allowed_dirs: Vec<PathBuf>,
-    /// Largest upload accepted, bytes.
-    pub max_upload: u64,
+    /// What an upload may cost.
+    pub upload: crate::uploads::Limits,
 }
 
 /// The service: the engine plus what coordinates its clients.
@@ -169,7 +169,7 @@ fn export_name(scene: &Scene, ext: &str) -> String {
 impl Service {
     /// A service over `engine` with `policy`.
     pub fn new(engine: Engine, policy: Policy, farm: Option<crate::farm::Farm>) -> Service {
-        let uploads = Uploads::new(engine.store().dir(), policy.max_upload);
+        let uploads = Uploads::new(engine.store().dir(), policy.upload);
         Service {
             engine,
             policy: Arc::new(policy),
@@ -222,7 +222,14 @@ impl Service {
             ))
         };
         match Path::new(path).canonicalize() {
-            Ok(canonical) if inside(&canonical) => Ok(canonical),
+            Ok(canonical) if inside(&canonical) => {
+                if linked_elsewhere(&canonical) {
+                    return Err(status::denied(format!(
+                        "path: {path} is a file with more than one hard link, which may be a file outside the allowed directories; copy it in instead"
+                    )));
+                }
+                Ok(canonical)
+            }
             Ok(_) => Err(outside()),
             // Whether a path outside exists is none of the client's business: only a missing
             // path inside is NOT_FOUND.
@@ -271,10 +278,13 @@ impl Service {
             .filter_map(|e| {
                 // Symbolic links are followed, and kept only if they stay inside.
                 let real = e.path().canonicalize().ok()?;
-                if !self.policy.allowed_dirs.iter().any(|d| real.starts_with(d)) {
+                if !self.policy.allowed_dirs.iter().any(|d| real.starts_with(d))
+                    || linked_elsewhere(&real)
+                {
                     return None;
                 }
-                let name = e.file_name().to_string_lossy().into_owned();
+                // A name that is not UTF-8 cannot be asked for again through the API.
+                let name = e.file_name().into_string().ok()?;
                 let lower = name.to_ascii_lowercase();
                 let step = [".step", ".stp", ".step.gz", ".stp.gz"]
                     .iter()
@@ -462,7 +472,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let farm = jobs::need(&self.farm)?;
         let scratch = farm_files::scratch_dir(self.engine.store().dir());
         let stored =
-            farm_files::put(farm, request.into_inner(), &scratch, self.policy.max_upload).await?;
+            farm_files::put(farm, request.into_inner(), &scratch, self.policy.upload).await?;
         Ok(Response::new(stored))
     }
 
@@ -595,9 +605,10 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<Streaming<pb::UploadChunk>>,
     ) -> Result<Response<Self::ImportUploadStream>, Status> {
         let client = client_of(&request);
-        let mut upload = UploadStream::open(request.into_inner(), self.policy.max_upload).await?;
+        let mut upload = UploadStream::open(request.into_inner(), self.policy.upload).await?;
         let options = import_options(&upload.header.codepage)?;
-        let mut data = Vec::with_capacity(upload.header.size as usize);
+        // Grown as the bytes come, not reserved as announced: a header alone costs nothing.
+        let mut data = Vec::with_capacity(upload.header.size.min(64 << 20) as usize);
         while let Some(d) = upload.next().await? {
             data.extend_from_slice(&d);
         }
@@ -1139,6 +1150,14 @@ impl pb::cadmesh_server::Cadmesh for Service {
         })
         .await
     }
+}
+
+/// Whether `path` is a regular file with more than one hard link: the other names may lie
+/// outside the allowed directories, and a hard link, unlike a symbolic one, does not say where
+/// (so an allowed directory cannot be used to reach a file through a link someone made in it).
+fn linked_elsewhere(path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.nlink() > 1)
 }
 
 /// `path` with `.` and `..` resolved by name alone (it may not exist, so no symlinks are

@@ -2,7 +2,9 @@
 //! One reader for both, so the limits and the messages are the same.
 
 use crate::status;
+use crate::uploads::Limits;
 use cadmesh_proto::v1 as pb;
+use std::time::Duration;
 use tonic::{Status, Streaming};
 
 /// Reads a streamed upload: its header first, then its data chunk by chunk, each checked
@@ -12,15 +14,18 @@ pub struct UploadStream {
     /// The upload's header.
     pub header: pb::UploadHeader,
     received: u64,
+    stall: Duration,
 }
 
 impl UploadStream {
-    /// Reads the header, refusing an upload over `max_bytes` before any data is read.
+    /// Reads the header, refusing an upload over the limit before any data is read.
     pub async fn open(
         mut chunks: Streaming<pb::UploadChunk>,
-        max_bytes: u64,
+        limits: Limits,
     ) -> Result<UploadStream, Status> {
-        let header = match chunks.message().await? {
+        let stall = limits.stream_stall();
+        let max_bytes = limits.max_bytes;
+        let header = match next_message(&mut chunks, stall, 0).await? {
             Some(pb::UploadChunk {
                 body: Some(pb::upload_chunk::Body::Header(h)),
             }) => h,
@@ -40,13 +45,14 @@ impl UploadStream {
             chunks,
             header,
             received: 0,
+            stall,
         })
     }
 
     /// The next chunk of data; None at the end, once all the announced bytes came.
     pub async fn next(&mut self) -> Result<Option<Vec<u8>>, Status> {
         let size = self.header.size;
-        match self.chunks.message().await? {
+        match next_message(&mut self.chunks, self.stall, self.received).await? {
             Some(pb::UploadChunk {
                 body: Some(pb::upload_chunk::Body::Data(d)),
             }) => {
@@ -65,5 +71,21 @@ impl UploadStream {
             ))),
             None => Ok(None),
         }
+    }
+}
+
+/// The stream's next message, or DEADLINE_EXCEEDED when none comes within `stall` (the call
+/// and the bytes it holds are let go).
+async fn next_message(
+    chunks: &mut Streaming<pb::UploadChunk>,
+    stall: Duration,
+    received: u64,
+) -> Result<Option<pb::UploadChunk>, Status> {
+    match tokio::time::timeout(stall, chunks.message()).await {
+        Ok(message) => message,
+        Err(_) => Err(Status::deadline_exceeded(format!(
+            "upload: nothing came for {} s after {received} bytes; the upload is abandoned",
+            stall.as_secs_f64()
+        ))),
     }
 }

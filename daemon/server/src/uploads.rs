@@ -14,8 +14,26 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime};
 use tonic::Status;
 
-/// An upload unused this long is discarded.
-pub const IDLE_LIMIT: Duration = Duration::from_secs(3600);
+/// The longest a streamed upload may wait for its next chunk: its client holds the call open,
+/// so a stall this long is a client gone quiet, not one coming back later.
+pub const STREAM_STALL_LIMIT: Duration = Duration::from_secs(120);
+
+/// What any upload may cost the server.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Largest upload accepted, bytes.
+    pub max_bytes: u64,
+    /// A resumable upload unused this long is discarded; a streamed one waits at most this (and
+    /// at most [`STREAM_STALL_LIMIT`]) for its next chunk.
+    pub idle: Duration,
+}
+
+impl Limits {
+    /// How long a streamed upload may wait for its next chunk.
+    pub fn stream_stall(&self) -> Duration {
+        self.idle.min(STREAM_STALL_LIMIT)
+    }
+}
 /// The largest chunk one `PutChunk` may carry.
 pub const MAX_CHUNK: usize = 4 << 20;
 
@@ -64,7 +82,7 @@ impl std::fmt::Debug for Finished {
 #[derive(Clone)]
 pub struct Uploads {
     dir: PathBuf,
-    max_bytes: u64,
+    limits: Limits,
     open: Arc<Mutex<HashMap<String, Arc<Mutex<Upload>>>>>,
 }
 
@@ -77,11 +95,11 @@ fn io(what: &str, path: &Path, e: std::io::Error) -> Status {
 }
 
 impl Uploads {
-    /// Uploads kept under `data_dir/uploads`, each at most `max_bytes`.
-    pub fn new(data_dir: &Path, max_bytes: u64) -> Uploads {
+    /// Uploads kept under `data_dir/uploads`, within `limits`.
+    pub fn new(data_dir: &Path, limits: Limits) -> Uploads {
         Uploads {
             dir: data_dir.join("uploads"),
-            max_bytes,
+            limits,
             open: Arc::new(Mutex::new(HashMap::new())),
         }
     }
@@ -103,10 +121,10 @@ impl Uploads {
         codepage: &str,
         resume_id: &str,
     ) -> Result<State, Status> {
-        if size > self.max_bytes {
+        if size > self.limits.max_bytes {
             return Err(status::too_large(format!(
                 "{name}: {size} bytes exceed this server's upload limit of {} bytes (cadmeshd --max-upload-bytes)",
-                self.max_bytes
+                self.limits.max_bytes
             )));
         }
         if size == 0 {
@@ -284,10 +302,17 @@ impl Uploads {
         let _ = std::fs::remove_file(self.meta(id));
     }
 
-    /// Removes uploads unused for [`IDLE_LIMIT`], in memory and on disk.
+    /// How often [`Uploads::sweep`] should run: often enough that an upload is gone soon after
+    /// its idle limit, at most every five minutes.
+    pub fn sweep_interval(&self) -> Duration {
+        (self.limits.idle / 2).clamp(Duration::from_secs(1), Duration::from_secs(300))
+    }
+
+    /// Removes uploads unused for their idle limit, in memory and on disk.
     pub fn sweep(&self) {
         let now = SystemTime::now();
-        let idle = |t: SystemTime| now.duration_since(t).unwrap_or_default() > IDLE_LIMIT;
+        let limit = self.limits.idle;
+        let idle = |t: SystemTime| now.duration_since(t).unwrap_or_default() > limit;
         let stale: Vec<String> = lock(&self.open)
             .iter()
             .filter(|(_, u)| idle(lock(u).touched))
@@ -351,10 +376,15 @@ pub fn checked_id(id: &str) -> Result<&str, Status> {
 mod tests {
     use super::*;
 
+    const TEST_LIMITS: Limits = Limits {
+        max_bytes: 1 << 20,
+        idle: Duration::from_secs(3600),
+    };
+
     #[test]
     fn an_upload_resumes_checks_offsets_and_hash() {
         let dir = tempfile::tempdir().unwrap();
-        let uploads = Uploads::new(dir.path(), 1 << 20);
+        let uploads = Uploads::new(dir.path(), TEST_LIMITS);
         let data: Vec<u8> = (0..1000u32).map(|i| (i % 251) as u8).collect();
         let s = uploads.begin("a.step", 1000, "", "").unwrap();
         uploads.put(&s.id, 0, &data[..400]).unwrap();
@@ -364,7 +394,7 @@ mod tests {
             "a chunk at the wrong offset"
         );
         // A client that lost its place resumes where the server is, also after a restart.
-        let restarted = Uploads::new(dir.path(), 1 << 20);
+        let restarted = Uploads::new(dir.path(), TEST_LIMITS);
         let r = restarted.begin("a.step", 1000, "", &s.id).unwrap();
         assert_eq!((r.id.as_str(), r.received), (s.id.as_str(), 400));
         restarted.put(&s.id, 400, &data[400..]).unwrap();
