@@ -217,3 +217,39 @@ mod tests {
         assert!(Codepage::from_label("no-such-codepage").is_none());
     }
 }
+
+#[cfg(test)]
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Names as the STEP reader hands them over (any UTF-16 units: bytes, escapes decoded
+        /// by the kernel, lone surrogates) decode to some text, with any forced code page.
+        #[test]
+        fn any_name_decodes(names in proptest::collection::vec(proptest::collection::vec(any::<u16>(), 0..40), 1..6), forced in proptest::option::of(prop_oneof![Just("cp1251"), Just("cp1252"), Just("shift_jis"), Just("utf-8")])) {
+            let forced = forced.and_then(Codepage::from_label);
+            let decoder = NameDecoder::for_names(names.iter().map(|n| n.as_slice()), forced);
+            for name in &names {
+                let text = decoder.decode(name);
+                prop_assert_eq!(text.trim(), text.as_str());
+            }
+            let _ = decoder.describe();
+        }
+
+        /// UTF-8 text (as bytes, one per unit) comes back as itself whatever else the file holds.
+        #[test]
+        fn utf8_names_come_back_unchanged(text in "\\PC{0,30}", other in proptest::collection::vec(any::<u8>(), 0..20)) {
+            let as_units = |b: &[u8]| b.iter().map(|&b| u16::from(b)).collect::<Vec<u16>>();
+            let (name, noise) = (as_units(text.as_bytes()), as_units(&other));
+            let decoder = NameDecoder::for_names([name.as_slice(), noise.as_slice()], None);
+            prop_assert_eq!(decoder.decode(&name), text.trim());
+        }
+
+        /// The detector takes any bytes.
+        #[test]
+        fn any_bytes_get_a_codepage(samples in proptest::collection::vec(proptest::collection::vec(any::<u8>(), 0..64), 0..8)) {
+            let _ = detect_codepage(samples.iter().map(|s| s.as_slice())).name();
+        }
+    }
+}

@@ -498,4 +498,25 @@ mod tests {
         assert!(e.contains("without TLS or a token"), "{e}");
         assert!(Settings::resolve(args(&["--listen", "0.0.0.0:50551", "--token", "t"])).is_ok());
     }
+
+    proptest::proptest! {
+        /// Any text as a config file: settings or an error naming the file, never a panic.
+        #[test]
+        fn any_config_text_reads_or_is_refused(text in "[a-z_ =\\[\\]\"0-9.,GMT\n-]{0,200}") {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("cadmeshd.toml");
+            std::fs::write(&path, &text).unwrap();
+            if let Err(e) = read_file(&path) {
+                proptest::prop_assert!(e.to_string().contains("cadmeshd.toml"), "{e}");
+            }
+        }
+
+        /// Sizes as written read back as their bytes; anything else is an error, not a panic.
+        #[test]
+        fn sizes_read_back(n in 1u64..4096, unit in 0usize..5, junk in ".{0,12}") {
+            let (suffix, scale) = [("", 1u64), ("K", 1 << 10), ("M", 1 << 20), ("G", 1 << 30), ("T", 1 << 40)][unit];
+            proptest::prop_assert_eq!(parse_size(&format!("{n}{suffix}")), Ok(n * scale));
+            let _ = parse_size(&junk);
+        }
+    }
 }

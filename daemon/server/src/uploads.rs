@@ -419,4 +419,59 @@ mod tests {
         );
         assert!(checked_id("../../etc/passwd").is_err());
     }
+
+    proptest::proptest! {
+        /// Any sequence of chunks, some at the wrong offset, some too long, some after a
+        /// restart: the upload holds exactly the bytes put at the offset it had, finishes only
+        /// complete and with the right hash, and gives back those bytes.
+        #[test]
+        fn chunks_in_any_order_reassemble_the_file_or_are_refused(
+            size in 1usize..2000,
+            steps in proptest::collection::vec((0usize..2100, 0usize..700, proptest::prelude::any::<u8>(), 0u8..8), 1..40),
+        ) {
+            let dir = tempfile::tempdir().unwrap();
+            let mut uploads = Uploads::new(dir.path(), TEST_LIMITS);
+            let id = uploads.begin("f.step", size as u64, "", "").unwrap().id;
+            // What the server should hold.
+            let mut held: Vec<u8> = Vec::new();
+            for (offset, len, byte, action) in steps {
+                match action {
+                    // A restart: the upload resumes from disk at what it held.
+                    0 => {
+                        uploads = Uploads::new(dir.path(), TEST_LIMITS);
+                        let r = uploads.begin("f.step", size as u64, "", &id).unwrap();
+                        proptest::prop_assert_eq!((r.id.as_str(), r.received), (id.as_str(), held.len() as u64));
+                    }
+                    // A chunk at the server's offset, or anywhere: kept only if it is at the
+                    // offset and fits in the announced size.
+                    _ => {
+                        let offset = if action < 5 { held.len() } else { offset };
+                        let chunk = vec![byte; len];
+                        let fits = offset == held.len() && held.len() + len <= size;
+                        match uploads.put(&id, offset as u64, &chunk) {
+                            Ok(s) => {
+                                proptest::prop_assert!(fits, "accepted a misplaced chunk: {s:?}");
+                                held.extend(&chunk);
+                                proptest::prop_assert_eq!(s.received, held.len() as u64);
+                            }
+                            Err(e) => proptest::prop_assert!(!fits, "refused a good chunk: {e:?}"),
+                        }
+                    }
+                }
+            }
+            if held.len() < size {
+                proptest::prop_assert!(uploads.finish(&id, "00").is_err(), "finished while short");
+                let rest = vec![1u8; size - held.len()];
+                uploads.put(&id, held.len() as u64, &rest).unwrap();
+                held.extend(rest);
+            }
+            let wrong = uploads.finish(&id, &hex(&Sha256::digest(b"other")));
+            proptest::prop_assert!(wrong.is_err());
+            // A wrong hash discards the upload: send it again, whole.
+            let id = uploads.begin("f.step", size as u64, "", "").unwrap().id;
+            uploads.put(&id, 0, &held).unwrap();
+            let done = uploads.finish(&id, &hex(&Sha256::digest(&held))).unwrap();
+            proptest::prop_assert_eq!(done.data, held);
+        }
+    }
 }

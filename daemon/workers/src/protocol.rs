@@ -31,8 +31,16 @@ pub fn read_frame<M: prost::Message + Default>(input: &mut impl Read) -> io::Res
             format!("frame of {len} bytes"),
         ));
     }
-    let mut bytes = vec![0u8; len];
-    input.read_exact(&mut bytes)?;
+    // Read as the bytes come, not reserved as claimed: a corrupt length over a short stream
+    // costs what the stream holds.
+    let mut bytes = Vec::with_capacity(len.min(1 << 20));
+    input.take(len as u64).read_to_end(&mut bytes)?;
+    if bytes.len() < len {
+        return Err(io::Error::new(
+            io::ErrorKind::UnexpectedEof,
+            format!("frame of {len} bytes cut after {}", bytes.len()),
+        ));
+    }
     M::decode(bytes.as_slice())
         .map(Some)
         .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
@@ -276,4 +284,56 @@ pub struct EdgeNodes {
     pub degenerated: bool,
     #[prost(uint32, repeated, tag = "4")]
     pub nodes: Vec<u32>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Whatever a dying or hostile worker writes, the pool reads frames or an error, never
+        /// a panic, and never reserves more than the stream holds.
+        #[test]
+        fn any_bytes_read_as_frames_or_an_error(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
+            let mut input = bytes.as_slice();
+            for _ in 0..bytes.len() + 1 {
+                match read_frame::<Response>(&mut input) {
+                    Ok(Some(_)) => continue,
+                    Ok(None) | Err(_) => break,
+                }
+            }
+        }
+
+        /// A frame claiming up to 4 GiB over a few bytes fails as cut, without allocating it.
+        #[test]
+        fn a_huge_length_over_a_short_stream_is_cut(len in 1024u32.., tail in proptest::collection::vec(any::<u8>(), 0..64)) {
+            let mut bytes = len.to_le_bytes().to_vec();
+            bytes.extend(&tail);
+            let e = read_frame::<Request>(&mut bytes.as_slice()).unwrap_err();
+            let expected = if len as usize > MAX_FRAME {
+                io::ErrorKind::InvalidData
+            } else {
+                io::ErrorKind::UnexpectedEof
+            };
+            prop_assert_eq!(e.kind(), expected);
+        }
+
+        /// What the pool writes, the worker reads back unchanged, frame after frame.
+        #[test]
+        fn requests_round_trip(id in any::<u64>(), budget_ms in any::<u64>(), data in proptest::collection::vec(any::<u8>(), 0..256), name in ".{0,40}") {
+            let request = Request {
+                id,
+                budget_ms,
+                body: Some(request::Body::ReadStep(ReadStep { data, file_name: name })),
+            };
+            let mut wire = Vec::new();
+            write_frame(&mut wire, &request).unwrap();
+            write_frame(&mut wire, &request).unwrap();
+            let mut input = wire.as_slice();
+            prop_assert_eq!(read_frame::<Request>(&mut input).unwrap(), Some(request.clone()));
+            prop_assert_eq!(read_frame::<Request>(&mut input).unwrap(), Some(request));
+            prop_assert_eq!(read_frame::<Request>(&mut input).unwrap(), None);
+        }
+    }
 }

@@ -774,7 +774,14 @@ mod tests {
         mesh.triangle_charts = Some(vec![0; mesh.triangles.len()]);
         // (record type, a valid record, whether a decode of damaged bytes is sound)
         type Case = (&'static str, Vec<u8>, fn(&[u8]) -> bool);
-        let records: [Case; 4] = [
+        let profile = records::encode_profile(&ExportProfile {
+            name: "unreal".into(),
+            options: crate::engine::ExportOptions {
+                lods: Some(crate::lod::LodChain::from_triangles(vec![5000, 900]).unwrap()),
+                ..Default::default()
+            },
+        });
+        let records: [Case; 5] = [
             ("scene", records::encode_scene(&scene()), |b| {
                 records::decode_scene(b).is_ok_and(|s| {
                     s.nodes.iter().all(|n| {
@@ -798,6 +805,9 @@ mod tests {
             ),
             ("plan", records::encode_plan(&[[1, 2], [3, 4]]), |b| {
                 records::decode_plan(b).is_ok()
+            }),
+            ("profile", profile, |b| {
+                records::decode_profile(b).is_ok_and(|p| p.options.validate().is_ok())
             }),
         ];
         // xorshift: the same damage every run.
