@@ -62,7 +62,8 @@ impl From<Error> for Failure {
 
 impl From<StoreError> for Failure {
     fn from(e: StoreError) -> Failure {
-        Failure::new(EXIT_CACHE, e.to_string())
+        // Through the engine's kinds, so that a full disk exits as it does with --server.
+        Failure::from(Error::from(e))
     }
 }
 

@@ -631,6 +631,17 @@ impl Engine {
         {
             return Err(Error::Superseded);
         }
+        // The cache failing (a full disk) is no fault of the part: the whole request fails
+        // with it, rather than report parts as meshed with no triangles.
+        let mut results = results;
+        if let Some(i) = results
+            .iter()
+            .position(|r| matches!(r, PartOutcome::Failed(Error::Store(_))))
+        {
+            if let PartOutcome::Failed(e) = results.swap_remove(i) {
+                return Err(e);
+            }
+        }
 
         let mut report = TessellationReport::default();
         let mut first_kind = None;

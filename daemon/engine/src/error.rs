@@ -226,6 +226,7 @@ impl Error {
                 PartFailure::Kernel => ErrorKind::Failed,
                 PartFailure::BadGeometry => ErrorKind::BadInput,
             },
+            Error::Store(e) if e.is_disk_full() => ErrorKind::Exhausted,
             Error::Store(_) | Error::MissingBrep(_) => ErrorKind::Cache,
             Error::Export(crate::export::ExportError::TooLarge(_)) => ErrorKind::Exhausted,
             Error::Export(_) => ErrorKind::Failed,

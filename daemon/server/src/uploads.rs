@@ -91,7 +91,13 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 fn io(what: &str, path: &Path, e: std::io::Error) -> Status {
-    status::broken(format!("{what} {}: {e}", path.display()))
+    let message = format!("{what} {}: {e}", path.display());
+    if e.kind() == std::io::ErrorKind::StorageFull {
+        // The upload keeps what it had: it resumes once space is freed.
+        status::too_large(format!("{message} (the server's disk is full)"))
+    } else {
+        status::broken(message)
+    }
 }
 
 impl Uploads {

@@ -20,6 +20,7 @@
 pub mod codec;
 mod limit;
 pub mod records;
+mod room;
 
 pub use limit::Trimmed;
 use limit::{used_key, Kind};
@@ -57,6 +58,31 @@ pub enum StoreError {
     /// A record does not decode.
     #[error(transparent)]
     Corrupt(#[from] codec::Corrupt),
+    /// The disk holding the cache is (nearly) full: nothing was written.
+    #[error("the cache's disk is full: {} MiB free in {}, {} MiB needed to write safely; nothing was written (free some space, or set --cache-size-limit)", available >> 20, dir.display(), needed.div_ceil(1 << 20))]
+    DiskFull {
+        /// The cache's directory.
+        dir: PathBuf,
+        /// Bytes free for the daemon's user.
+        available: u64,
+        /// Bytes the write needs, with the reserve.
+        needed: u64,
+    },
+}
+
+impl StoreError {
+    /// Whether the disk is full (refused before writing, or as the OS said it).
+    pub fn is_disk_full(&self) -> bool {
+        match self {
+            StoreError::DiskFull { .. } => true,
+            StoreError::Io(sled::Error::Io(e))
+            | StoreError::Open {
+                source: sled::Error::Io(e),
+                ..
+            } => e.kind() == std::io::ErrorKind::StorageFull,
+            _ => false,
+        }
+    }
 }
 
 /// The sled-backed cache.
@@ -179,6 +205,12 @@ impl Store {
             });
     }
 
+    /// Refuses a write of about `bytes` when the disk would be left too full for sled (see
+    /// [`room`]).
+    fn room(&self, bytes: usize) -> Result<(), StoreError> {
+        room::check(&self.dir, bytes)
+    }
+
     /// Inserts into `tree`, keeping the size count.
     fn insert(&self, tree: &sled::Tree, key: &[u8], value: &[u8]) -> Result<(), StoreError> {
         if let Some(old) = tree.insert(key, value)? {
@@ -226,6 +258,8 @@ impl Store {
     pub fn put_scene(&self, scene: &Scene, breps: &[(BrepKey, Vec<u8>)]) -> Result<(), StoreError> {
         // Trimming must not see the new B-reps before the scene that refers to them.
         let writing = lock(&self.limit.trimming);
+        let record = records::encode_scene(scene);
+        self.room(record.len() + breps.iter().map(|(_, b)| b.len()).sum::<usize>())?;
         let mut batch = sled::Batch::default();
         for (key, bytes) in breps {
             if !self.breps.contains_key(key.0)? {
@@ -235,11 +269,7 @@ impl Store {
         }
         self.breps.apply_batch(batch)?;
         self.breps.flush()?;
-        self.insert(
-            &self.scenes,
-            scene.id.0.as_bytes(),
-            &records::encode_scene(scene),
-        )?;
+        self.insert(&self.scenes, scene.id.0.as_bytes(), &record)?;
         self.touch(Kind::Scene, scene.id.0.as_bytes())?;
         drop(writing);
         self.enforce_limit(Some(scene.id.0.as_bytes()))?;
@@ -256,7 +286,9 @@ impl Store {
         if !self.scenes.contains_key(key)? {
             return Ok(false);
         }
-        self.insert(&self.scenes, key, &records::encode_scene(scene))?;
+        let record = records::encode_scene(scene);
+        self.room(record.len())?;
+        self.insert(&self.scenes, key, &record)?;
         self.touch(Kind::Scene, key)?;
         Ok(true)
     }
@@ -299,10 +331,10 @@ impl Store {
         if !self.scenes.contains_key(id.0.as_bytes())? {
             return Ok(false);
         }
-        self.profiles.insert(
-            profile_key(id, &profile.name),
-            records::encode_profile(profile),
-        )?;
+        let record = records::encode_profile(profile);
+        self.room(record.len())?;
+        self.profiles
+            .insert(profile_key(id, &profile.name), record)?;
         Ok(true)
     }
 
@@ -464,8 +496,9 @@ impl Store {
         uv: &UvSettings,
         plan: &[[u32; 2]],
     ) -> Result<(), StoreError> {
-        self.uv_plans
-            .insert(Store::plan_key(key, uv), records::encode_plan(plan))?;
+        let record = records::encode_plan(plan);
+        self.room(record.len())?;
+        self.uv_plans.insert(Store::plan_key(key, uv), record)?;
         Ok(())
     }
 
@@ -478,7 +511,9 @@ impl Store {
         mesh: &Mesh,
     ) -> Result<(), StoreError> {
         let key = Store::mesh_key(key, params, uv);
-        self.insert(&self.meshes, &key, &records::encode_mesh(mesh))?;
+        let record = records::encode_mesh(mesh);
+        self.room(record.len())?;
+        self.insert(&self.meshes, &key, &record)?;
         self.mesh_counts
             .insert(&key, records::encode_counts(&MeshCounts::of(mesh)))?;
         self.touch(Kind::Mesh, &key)?;
