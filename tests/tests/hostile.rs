@@ -3,8 +3,10 @@
 //! numbers, a 1 MB name, parentheses nested 10,000 deep), an empty file, binary behind a STEP
 //! header and a gzip bomb, all uploaded to a real daemon with two workers. Every case must end
 //! in a result or a clear error (a status that names the file) within its budget; the daemon
-//! must live on, keep its worker count, and every scene it stored must still export. The test
-//! runs a seeded few hundred; `scripts/fuzz.sh` runs thousands and prints the counts.
+//! must live on, keep its worker count, and every scene it stored must still export; and every
+//! case the kernel failed or ran out of time on ends the same in a fresh daemon (a read must not
+//! depend on what its worker did before). The test runs a seeded few hundred; `scripts/fuzz.sh`
+//! runs thousands and prints the counts.
 
 use cadmesh_proto::v1 as pb;
 use cadmesh_tests::daemon::{upload, Daemon};
@@ -35,13 +37,16 @@ struct Tally {
     outcomes: BTreeMap<String, usize>,
     slowest: (Duration, String),
     cases: usize,
+    /// Cases the kernel did not finish (its budget ran out, or its worker died), with what the
+    /// daemon answered: a fresh worker must answer the same.
+    unfinished: Vec<(usize, Code)>,
 }
 
 /// Runs `cases` through `daemon`, asserting the rules of the module on each.
 async fn campaign(daemon: &Daemon, cases: &[Case], budget: Duration) -> Tally {
     let mut c = daemon.client().await;
     let mut tally = Tally::default();
-    for case in cases {
+    for (i, case) in cases.iter().enumerate() {
         let started = Instant::now();
         let outcome = tokio::time::timeout(budget, upload(&mut c, &case.name, &case.data)).await;
         let took = started.elapsed();
@@ -66,6 +71,9 @@ async fn campaign(daemon: &Daemon, cases: &[Case], budget: Duration) -> Tally {
                     "{what}: the message does not name the file: {}",
                     s.message()
                 );
+                if matches!(s.code(), Code::DeadlineExceeded | Code::Internal) {
+                    tally.unfinished.push((i, s.code()));
+                }
                 format!("{:?}", s.code())
             }
         };
@@ -136,6 +144,51 @@ async fn campaign(daemon: &Daemon, cases: &[Case], budget: Duration) -> Tally {
     tally
 }
 
+/// Replays the cases `tally` saw the kernel fail or run out of time on, each in a fresh daemon
+/// (a worker that never read anything before): each must end the same way, or a read depends
+/// on what its worker did before. The cases that differ, as (label, in the campaign, fresh).
+async fn replayed_fresh(tally: &Tally, cases: &[Case]) -> Vec<(String, Code, Code)> {
+    let mut differ = Vec::new();
+    // CADMESH_HOSTILE_KEEP=DIR keeps these cases' bytes there, to reproduce one by hand.
+    let keep = std::env::var_os("CADMESH_HOSTILE_KEEP").map(std::path::PathBuf::from);
+    for &(i, code) in &tally.unfinished {
+        let case = &cases[i];
+        if let Some(dir) = &keep {
+            let name = format!("{i:03}-{:?}-{}", code, case.name);
+            std::fs::create_dir_all(dir).unwrap();
+            std::fs::write(dir.join(name), &case.data).unwrap();
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let fresh = Daemon::start(
+            dir.path(),
+            &["--workers", "1", "--import-time-budget", "20"],
+        );
+        let mut c = fresh.client().await;
+        let again = match upload(&mut c, &case.name, &case.data).await {
+            Ok(_) => Code::Ok,
+            Err(s) => s.code(),
+        };
+        if again != code {
+            differ.push((format!("{} of {}", case.label, case.name), code, again));
+        }
+        fresh.stop();
+    }
+    differ
+}
+
+async fn assert_fresh_agrees(tally: &Tally, cases: &[Case]) {
+    let differ = replayed_fresh(tally, cases).await;
+    println!(
+        "replayed in a fresh daemon: {} cases the kernel failed or ran out of time on, {} ended differently: {differ:?}",
+        tally.unfinished.len(),
+        differ.len()
+    );
+    assert!(
+        differ.is_empty(),
+        "reads depend on what the worker did before: {differ:?}"
+    );
+}
+
 fn print(tally: &Tally, seed: u64) {
     let outcomes: Vec<String> = tally
         .outcomes
@@ -177,6 +230,7 @@ async fn hostile_files_end_in_a_result_or_a_clear_error_and_the_daemon_lives_on(
     let d = daemon(dir.path());
     let tally = campaign(&d, &cases, Duration::from_secs(60)).await;
     print(&tally, seed);
+    assert_fresh_agrees(&tally, &cases).await;
     // Some variants survive (a flipped bit in a comment), most do not: both paths ran.
     assert!(tally.outcomes.get("imported").copied().unwrap_or(0) > 0);
     assert!(tally.outcomes.len() > 1, "{:?}", tally.outcomes);
@@ -212,4 +266,34 @@ async fn fuzz_campaign() {
     let d = daemon(dir.path());
     let tally = campaign(&d, &cases, Duration::from_secs(120)).await;
     print(&tally, seed);
+    assert_fresh_agrees(&tally, &cases).await;
+}
+
+/// A read that hangs (a damaged file OCCT loops on for more than 300 s, found by the campaign)
+/// is stopped at its share of the default 600 s import budget: 30 s for a file this small.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_read_that_hangs_is_stopped_at_its_share_of_the_budget() {
+    let files: Vec<_> = GENERATED.iter().map(|n| fixture(n)).collect();
+    let case = &cases(1, 5, &files)[1];
+    assert_eq!(
+        (case.label.as_str(), case.name.as_str()),
+        ("11 bits flipped", "bracket_assembly.step"),
+        "the campaign's cases changed: pick the hanging one again"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let d = Daemon::start(dir.path(), &["--workers", "1"]);
+    let mut c = d.client().await;
+    let started = Instant::now();
+    let e = upload(&mut c, &case.name, &case.data).await.unwrap_err();
+    let took = started.elapsed();
+    assert_eq!(e.code(), Code::DeadlineExceeded, "{e:?}");
+    assert!(
+        e.message().contains("bracket_assembly.step") && e.message().contains("1/20"),
+        "{e:?}"
+    );
+    assert!(took < Duration::from_secs(45), "stopped after {took:?}");
+    // The pool goes on: a good file imports next.
+    let good = std::fs::read(fixture("plate_with_holes.step")).unwrap();
+    upload(&mut c, "plate_with_holes.step", &good).await.unwrap();
+    d.stop();
 }

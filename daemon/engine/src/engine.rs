@@ -219,7 +219,11 @@ impl Engine {
             class: Class::Bulk,
             ..progress.ticket().cloned().unwrap_or_default()
         };
-        let import_progress = progress.child(self.limits.import_time_budget);
+        let budget = self
+            .limits
+            .import_time_budget
+            .map(|cap| crate::import::read_budget(source.data.len(), cap));
+        let import_progress = progress.child(budget);
         let doc = self
             .scheduler
             .run(&ticket, progress, || {
@@ -229,6 +233,12 @@ impl Engine {
             .map_err(Error::from)?
             .map_err(|e| match stop_error(&import_progress, e) {
                 KernelError::Cancelled => Error::Cancelled,
+                KernelError::TimedOut => Error::ReadTooSlow {
+                    file: source.name.clone(),
+                    megabytes: source.data.len() as f64 / 1e6,
+                    budget: budget.unwrap_or_default(),
+                    cap: self.limits.import_time_budget.unwrap_or_default(),
+                },
                 e => Error::Import {
                     file: source.name.clone(),
                     source: e,

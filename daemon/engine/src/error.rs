@@ -62,6 +62,19 @@ pub enum Error {
         /// The kernel's failure.
         source: KernelError,
     },
+    /// Reading the file overran its share of the import budget (a read that hangs, or a file
+    /// far slower to read than its size suggests).
+    #[error("reading {file} ({megabytes:.1} MB) took longer than its {:.0} s: a file gets 1/20 of the import budget ({:.0} s) plus 1/300 of it per MB; raise --import-time-budget for files this slow to read", budget.as_secs_f64(), cap.as_secs_f64())]
+    ReadTooSlow {
+        /// The file.
+        file: String,
+        /// Its size (decompressed), MB.
+        megabytes: f64,
+        /// The time it was given.
+        budget: std::time::Duration,
+        /// The import budget it was a share of.
+        cap: std::time::Duration,
+    },
     /// The file holds nothing to mesh.
     #[error(transparent)]
     NoGeometry(#[from] NoGeometry),
@@ -206,6 +219,7 @@ impl Error {
             | Error::NoGeometry(_)
             | Error::UnmergeableCharts { .. }
             | Error::EmptyPart { .. } => ErrorKind::BadInput,
+            Error::ReadTooSlow { .. } => ErrorKind::TooSlow,
             Error::Import { source, .. } => match source {
                 KernelError::Failed(_) => ErrorKind::BadInput,
                 KernelError::Crashed(_) => ErrorKind::Failed,

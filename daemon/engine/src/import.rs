@@ -12,6 +12,16 @@ pub struct ImportOptions {
     pub codepage: Option<Codepage>,
 }
 
+/// How long reading `bytes` of STEP may take under an import budget of `cap`: 1/20 of it,
+/// plus 1/300 of it per MB (with the default 600 s: 30 s + 2 s per MB, so a 200 KB file is given
+/// 30 s and a 35 MB plant, read here in 3.4 s, 100 s), never more than `cap`. A read that hangs
+/// on a damaged file is then found in seconds, not at the whole budget, and raising the budget
+/// raises every file's share.
+pub fn read_budget(bytes: usize, cap: std::time::Duration) -> std::time::Duration {
+    let megabytes = bytes as f64 / 1e6;
+    cap.mul_f64((1.0 / 20.0 + megabytes / 300.0).min(1.0))
+}
+
 /// Bumped whenever the scene an import builds changes for the same file, so that old cache
 /// entries are not taken for new ones.
 const IMPORT_REVISION: &str = "cadmesh-import-2";
@@ -149,6 +159,18 @@ pub fn build_scene(
 mod tests {
     use super::*;
     use crate::kernel::{ImportedNode, ImportedPrototype, ShapeSummary, Srgba};
+    use std::time::Duration;
+
+    #[test]
+    fn a_read_gets_a_share_of_the_budget_by_its_size() {
+        let cap = Duration::from_secs(600);
+        let secs = |bytes| read_budget(bytes, cap).as_secs_f64().round();
+        assert_eq!(secs(200_000), 30.0);
+        assert_eq!(secs(35_000_000), 100.0);
+        assert_eq!(secs(1_000_000_000), 600.0, "never more than the budget");
+        let raised = read_budget(1_000_000, Duration::from_secs(6000));
+        assert_eq!(raised.as_secs_f64().round(), 320.0);
+    }
 
     fn doc() -> ImportedDocument {
         let shape = ShapeSummary {

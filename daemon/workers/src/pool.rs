@@ -1,5 +1,11 @@
 //! The pool's side: spawn workers on demand (up to a size), hand each request to an idle one,
 //! relay its progress, and replace it when it dies, overruns or is cancelled.
+//!
+//! A STEP read runs in a worker started for it and retired after it. A damaged file can leave
+//! OCCT's heap corrupted without crashing: the mutation campaign found a file that crashes a
+//! fresh worker at once but sent one that had read other files into a loop until its budget.
+//! Reads are few and slow (a worker starts in milliseconds), so none is ever served by a
+//! process that did anything before, and none leaves one behind for the next request.
 
 use crate::convert;
 use crate::protocol::{self, request, response, Request, Response};
@@ -184,6 +190,54 @@ impl WorkerPool {
         }
     }
 
+    /// A worker that has served nothing: started now, in a free place or in the place of an
+    /// idle one (which is stopped).
+    fn acquire_fresh(&self) -> Result<Worker, KernelError> {
+        let mut state = self.lock();
+        loop {
+            if state.running < self.inner.size {
+                break;
+            }
+            if let Some(mut old) = state.idle.pop() {
+                let _ = old.child.kill();
+                let _ = old.child.wait();
+                state.running -= 1;
+                break;
+            }
+            state = self
+                .inner
+                .changed
+                .wait(state)
+                .unwrap_or_else(|p| p.into_inner());
+        }
+        state.running += 1;
+        drop(state);
+        match self.spawn() {
+            Ok(w) => {
+                self.lock().busy_pids.push(w.pid());
+                Ok(w)
+            }
+            Err(e) => {
+                self.lock().running -= 1;
+                self.inner.changed.notify_one();
+                Err(e)
+            }
+        }
+    }
+
+    /// Stops a worker that did its one job, freeing its place.
+    fn retire(&self, mut w: Worker) {
+        let pid = w.pid();
+        let _ = w.child.kill();
+        let _ = w.child.wait();
+        let mut state = self.lock();
+        state.busy_pids.retain(|&p| p != pid);
+        state.running -= 1;
+        drop(state);
+        self.inner.changed.notify_one();
+        info!(pid, "worker retired after its read");
+    }
+
     fn release(&self, w: Worker) {
         let mut state = self.lock();
         let pid = w.pid();
@@ -213,11 +267,13 @@ impl WorkerPool {
         how
     }
 
-    /// Sends one request and waits for its final answer, relaying progress.
+    /// Sends one request and waits for its final answer, relaying progress. With `alone`, the
+    /// request gets a worker of its own, retired after it.
     fn call(
         &self,
         what: &str,
         body: request::Body,
+        alone: bool,
         progress: &Progress,
     ) -> Result<response::Body, KernelError> {
         let id = self.inner.next_id.fetch_add(1, Ordering::Relaxed);
@@ -229,11 +285,25 @@ impl WorkerPool {
             budget_ms,
             body: Some(body),
         };
-        let mut worker = self.acquire()?;
+        let acquire = || {
+            if alone {
+                self.acquire_fresh()
+            } else {
+                self.acquire()
+            }
+        };
+        let done = |worker: Worker| {
+            if alone {
+                self.retire(worker)
+            } else {
+                self.release(worker)
+            }
+        };
+        let mut worker = acquire()?;
         if protocol::write_frame(&mut worker.stdin, &request).is_err() {
             // A worker that died while idle: one fresh try.
             self.discard(worker);
-            worker = self.acquire()?;
+            worker = acquire()?;
             if let Err(e) = protocol::write_frame(&mut worker.stdin, &request) {
                 let how = self.discard(worker);
                 return Err(KernelError::Crashed(format!(
@@ -248,11 +318,11 @@ impl WorkerPool {
                 Ok(Ok(Some(response))) if response.id == id => match response.body {
                     Some(response::Body::Progress(p)) => progress.report(&p.phase, p.fraction),
                     Some(body) => {
-                        self.release(worker);
+                        done(worker);
                         return Ok(body);
                     }
                     None => {
-                        self.release(worker);
+                        done(worker);
                         return Err(KernelError::Failed(
                             "the worker sent an empty answer".into(),
                         ));
@@ -324,7 +394,7 @@ impl Kernel for WorkerPool {
             data: data.to_vec(),
             file_name: file_name.to_owned(),
         });
-        match self.call(&format!("reading {file_name}"), body, progress)? {
+        match self.call(&format!("reading {file_name}"), body, true, progress)? {
             response::Body::Document(d) => convert::document_from_wire(d),
             response::Body::Error(e) => Err(convert::error_from_wire(e)),
             _ => Err(unexpected("a STEP read")),
@@ -345,7 +415,7 @@ impl Kernel for WorkerPool {
             parallel: params.parallel,
             measure: params.measure,
         });
-        match self.call("tessellating", body, progress)? {
+        match self.call("tessellating", body, false, progress)? {
             response::Body::PartMesh(m) => convert::mesh_from_wire(m),
             response::Body::Error(e) => Err(convert::error_from_wire(e)),
             _ => Err(unexpected("a tessellation")),
