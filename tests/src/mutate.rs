@@ -214,3 +214,83 @@ pub fn specials(expanded: usize) -> Vec<Case> {
         },
     ]
 }
+
+/// The generated single-part file the structure cases build on, and what they need of it: its
+/// product definition, shape representation, an axis placement and its geometric context.
+const LEAF: (&str, u32, u32, u32, u32) = ("plate_with_holes.step", 5, 10, 11, 849);
+
+/// Appends to `leaf` (a Part 21 text, `LEAF`) assemblies from `links`: each `(parent, child)`
+/// is an occurrence of assembly `child` (0 = the leaf part, n = the n-th new assembly) in
+/// assembly `parent`, placed with the identity. New entities are numbered from 1,000,000.
+fn with_assemblies(leaf: &str, assemblies: u32, links: &[(u32, u32)]) -> Vec<u8> {
+    let (_, leaf_pd, leaf_sr, axis, context) = LEAF;
+    let data_end = leaf.rfind("ENDSEC;").expect("a DATA section");
+    let mut out = leaf[..data_end].to_owned();
+    let mut next = 1_000_000u32;
+    let mut id = || {
+        next += 1;
+        next
+    };
+    // (product definition, shape representation) of each assembly; index 0 is the leaf.
+    let mut defs = vec![(leaf_pd, leaf_sr)];
+    for n in 1..=assemblies {
+        let (product, formation, pd, pds, sr, sdr) = (id(), id(), id(), id(), id(), id());
+        out += &format!(
+            "#{product} = PRODUCT('level {n}','level {n}','',(#{pc}));\n\
+             #{pc} = PRODUCT_CONTEXT('',#2,'mechanical');\n\
+             #{formation} = PRODUCT_DEFINITION_FORMATION('','',#{product});\n\
+             #{pd} = PRODUCT_DEFINITION('design','',#{formation},#{pdc});\n\
+             #{pdc} = PRODUCT_DEFINITION_CONTEXT('part definition',#2,'design');\n\
+             #{pds} = PRODUCT_DEFINITION_SHAPE('','',#{pd});\n\
+             #{sr} = SHAPE_REPRESENTATION('',(#{axis}),#{context});\n\
+             #{sdr} = SHAPE_DEFINITION_REPRESENTATION(#{pds},#{sr});\n",
+            pc = id(),
+            pdc = id(),
+        );
+        defs.push((pd, sr));
+    }
+    for (i, &(parent, child)) in links.iter().enumerate() {
+        let ((parent_pd, parent_sr), (child_pd, child_sr)) =
+            (defs[parent as usize], defs[child as usize]);
+        let (nauo, placement, relation, transform, cdsr) = (id(), id(), id(), id(), id());
+        out += &format!(
+            "#{nauo} = NEXT_ASSEMBLY_USAGE_OCCURRENCE('{i}','occurrence {i}','',#{parent_pd},#{child_pd},$);\n\
+             #{placement} = PRODUCT_DEFINITION_SHAPE('Placement','',#{nauo});\n\
+             #{transform} = ITEM_DEFINED_TRANSFORMATION('','',#{axis},#{axis});\n\
+             #{relation} = ( REPRESENTATION_RELATIONSHIP('','',#{child_sr},#{parent_sr}) \
+             REPRESENTATION_RELATIONSHIP_WITH_TRANSFORMATION(#{transform}) SHAPE_REPRESENTATION_RELATIONSHIP() );\n\
+             #{cdsr} = CONTEXT_DEPENDENT_SHAPE_REPRESENTATION(#{relation},#{placement});\n"
+        );
+    }
+    out += &leaf[data_end..];
+    out.into_bytes()
+}
+
+/// Assembly structures no CAD system should write: `levels` assemblies each holding the next
+/// (the deepest holds the part), and two assemblies holding each other (a cycle), alone and
+/// under a root. `leaf` is the text of [`LEAF`]'s file.
+pub fn structures(leaf: &str, levels: u32) -> Vec<Case> {
+    let nested: Vec<(u32, u32)> = (1..=levels).map(|n| (n, n - 1)).collect();
+    vec![
+        Case {
+            label: format!("an assembly {levels} levels deep"),
+            name: "nested.step".into(),
+            data: with_assemblies(leaf, levels, &nested),
+        },
+        Case {
+            label: "two assemblies holding each other".into(),
+            name: "cycle.step".into(),
+            data: with_assemblies(leaf, 2, &[(1, 0), (1, 2), (2, 1)]),
+        },
+        Case {
+            label: "a cycle under a root assembly".into(),
+            name: "rooted-cycle.step".into(),
+            data: with_assemblies(leaf, 3, &[(3, 1), (1, 0), (1, 2), (2, 1)]),
+        },
+    ]
+}
+
+/// The file [`structures`] builds on.
+pub fn structures_leaf() -> &'static str {
+    LEAF.0
+}

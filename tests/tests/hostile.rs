@@ -213,6 +213,8 @@ fn cases(seed: u64, per_kind: usize, files: &[std::path::PathBuf]) -> Vec<Case> 
         out.extend(mutate::mutations(&mut rng, &name, &data, per_kind));
     }
     out.extend(mutate::specials(200 << 20));
+    let leaf = std::fs::read_to_string(fixture(mutate::structures_leaf())).unwrap();
+    out.extend(mutate::structures(&leaf, 10_000));
     out
 }
 
@@ -294,6 +296,53 @@ async fn a_read_that_hangs_is_stopped_at_its_share_of_the_budget() {
     assert!(took < Duration::from_secs(45), "stopped after {took:?}");
     // The pool goes on: a good file imports next.
     let good = std::fs::read(fixture("plate_with_holes.step")).unwrap();
-    upload(&mut c, "plate_with_holes.step", &good).await.unwrap();
+    upload(&mut c, "plate_with_holes.step", &good)
+        .await
+        .unwrap();
+    d.stop();
+}
+
+/// Assembly structures no CAD system writes: 10,000 levels deep (OCCT's translator recursed
+/// out of the reader's stack) imports whole and exports; an assembly that contains itself
+/// (OCCT recursed for ever) is refused before OCCT sees it, naming the entities.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn deep_and_cyclic_assemblies_import_or_are_refused_by_name() {
+    let leaf = std::fs::read_to_string(fixture(mutate::structures_leaf())).unwrap();
+    let cases = mutate::structures(&leaf, 10_000);
+    let dir = tempfile::tempdir().unwrap();
+    let d = Daemon::start(dir.path(), &["--workers", "2"]);
+    let mut c = d.client().await;
+    let nested = upload(&mut c, &cases[0].name, &cases[0].data)
+        .await
+        .unwrap_or_else(|e| panic!("{}: {e:?}", cases[0].label));
+    let scene = nested.scene.unwrap();
+    assert_eq!(scene.nodes.len(), 10_001, "{}", cases[0].label);
+    for format in [pb::Format::Glb, pb::Format::Fbx] {
+        let mut chunks = c
+            .export(pb::ExportRequest {
+                scene_id: scene.scene_id.clone(),
+                format: format as i32,
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let mut bytes = 0;
+        while let Some(m) = chunks.message().await.unwrap() {
+            if let Some(pb::file_chunk::Body::Data(d)) = m.body {
+                bytes += d.len();
+            }
+        }
+        assert!(bytes > 10_000, "{format:?}: {bytes} bytes");
+    }
+    for case in &cases[1..] {
+        let e = upload(&mut c, &case.name, &case.data).await.unwrap_err();
+        assert_eq!(e.code(), Code::FailedPrecondition, "{}: {e:?}", case.label);
+        assert!(
+            e.message().contains(&case.name) && e.message().contains("cycle"),
+            "{}: {e:?}",
+            case.label
+        );
+    }
     d.stop();
 }

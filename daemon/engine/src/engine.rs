@@ -214,6 +214,10 @@ impl Engine {
                 phases: Vec::new(),
             });
         }
+        crate::structure_scan::check(&source.data).map_err(|problem| Error::Structure {
+            file: source.name.clone(),
+            problem,
+        })?;
         // An import is one unit of bulk work, whoever asks.
         let ticket = Ticket {
             class: Class::Bulk,

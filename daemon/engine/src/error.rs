@@ -75,6 +75,14 @@ pub enum Error {
         /// The import budget it was a share of.
         cap: std::time::Duration,
     },
+    /// The file's assembly structure cannot be translated (found before OCCT reads it).
+    #[error("cannot import {file}: {problem}")]
+    Structure {
+        /// The file.
+        file: String,
+        /// What is wrong.
+        problem: crate::structure_scan::AssemblyCycle,
+    },
     /// The file holds nothing to mesh.
     #[error(transparent)]
     NoGeometry(#[from] NoGeometry),
@@ -220,6 +228,7 @@ impl Error {
             | Error::UnmergeableCharts { .. }
             | Error::EmptyPart { .. } => ErrorKind::BadInput,
             Error::ReadTooSlow { .. } => ErrorKind::TooSlow,
+            Error::Structure { .. } => ErrorKind::BadInput,
             Error::Import { source, .. } => match source {
                 KernelError::Failed(_) => ErrorKind::BadInput,
                 KernelError::Crashed(_) => ErrorKind::Failed,

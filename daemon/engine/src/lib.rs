@@ -36,6 +36,7 @@ pub mod select;
 pub mod source;
 pub mod stats;
 pub mod store;
+pub mod structure_scan;
 pub mod tessellation;
 pub mod uv;
 

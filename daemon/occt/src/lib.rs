@@ -34,6 +34,10 @@ pub use progress::ProgressSink;
 use shapes::ShapeCache;
 use std::sync::Arc;
 
+/// The stack a STEP read runs on: room for assemblies some 100,000 levels deep (virtual
+/// memory; pages are only committed as deep recursion touches them).
+const READ_STACK: usize = 1 << 30;
+
 /// The in-process OCCT kernel.
 #[derive(Clone, Default)]
 pub struct OcctKernel {
@@ -84,8 +88,30 @@ impl Kernel for OcctKernel {
         file_name: &str,
         progress: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
-        let sink = ProgressSink::new(progress);
-        let doc = bridge::ffi::read_step(data, file_name, &sink).map_err(kernel_error)?;
+        // OCCT's STEP translator recurses once per assembly level (two frames of
+        // STEPControl_ActorRead::TransferEntity each): a 10,000-level assembly overflowed the
+        // main thread's 8 MiB. The read gets a stack of its own, only as much of it resident
+        // as the file's depth touches.
+        let read = || {
+            let sink = ProgressSink::new(progress);
+            bridge::ffi::read_step(data, file_name, &sink)
+        };
+        let doc = std::thread::scope(|scope| {
+            std::thread::Builder::new()
+                .name("step-read".into())
+                .stack_size(READ_STACK)
+                .spawn_scoped(scope, read)
+                .map(|reader| reader.join())
+        });
+        let doc = match doc {
+            Ok(Ok(doc)) => doc.map_err(kernel_error)?,
+            Ok(Err(panic)) => std::panic::resume_unwind(panic),
+            Err(e) => {
+                return Err(KernelError::Failed(format!(
+                    "cannot start a thread to read {file_name}: {e}"
+                )))
+            }
+        };
         if doc.stopped {
             return Err(stopped(progress));
         }

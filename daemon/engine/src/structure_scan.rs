@@ -1,0 +1,172 @@
+//! A look at a STEP file's assembly structure before OCCT translates it.
+//!
+//! OCCT's translator follows NEXT_ASSEMBLY_USAGE_OCCURRENCE links by recursion, with no guard
+//! against a cycle: an assembly that contains itself (no CAD system writes one, a damaged or
+//! hostile file can) recurses until the stack is gone, and the worker dies with nothing to say.
+//! Scanning the Part 21 text for those links is a pass of `memchr` over the bytes (milliseconds
+//! for a plant of 40 MB), and a cycle found here is an error that names its entities.
+
+use memchr::memmem;
+use std::collections::HashMap;
+
+/// The entity type whose records link an assembly (relating) to a component (related).
+const NAUO: &[u8] = b"NEXT_ASSEMBLY_USAGE_OCCURRENCE";
+
+/// An assembly that contains itself: the product definitions around the cycle, starting and
+/// ending with the same one.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("its assembly structure is a cycle: product definition {} (an assembly that contains itself, which no CAD system writes)", .0.iter().map(|id| format!("#{id}")).collect::<Vec<_>>().join(" contains "))]
+pub struct AssemblyCycle(pub Vec<u64>);
+
+/// Checks `data` (Part 21 text) for an assembly that contains itself.
+pub fn check(data: &[u8]) -> Result<(), AssemblyCycle> {
+    let mut children: HashMap<u64, Vec<u64>> = HashMap::new();
+    for at in memmem::find_iter(data, NAUO) {
+        let args = &data[at + NAUO.len()..];
+        if let Some((parent, child)) = links(args) {
+            children.entry(parent).or_default().push(child);
+        }
+    }
+    match find_cycle(&children) {
+        Some(cycle) => Err(AssemblyCycle(cycle)),
+        None => Ok(()),
+    }
+}
+
+/// The relating and related product definitions of one NAUO record, from the text after its
+/// type name: `('id','name','description',#relating,#related,…)`. None for anything else
+/// (the name inside a string, a record cut short).
+fn links(args: &[u8]) -> Option<(u64, u64)> {
+    let mut rest = skip_blanks(args).strip_prefix(b"(")?;
+    // id, name, description: strings or `$`.
+    for _ in 0..3 {
+        rest = skip_blanks(skip_value(skip_blanks(rest))?);
+        rest = rest.strip_prefix(b",")?;
+    }
+    let (parent, rest) = reference(skip_blanks(rest))?;
+    let rest = skip_blanks(rest).strip_prefix(b",")?;
+    let (child, _) = reference(skip_blanks(rest))?;
+    Some((parent, child))
+}
+
+fn skip_blanks(text: &[u8]) -> &[u8] {
+    let start = text
+        .iter()
+        .position(|b| !b.is_ascii_whitespace())
+        .unwrap_or(text.len());
+    &text[start..]
+}
+
+/// Past one simple value: a quoted string (`''` is a quote inside it) or `$`.
+fn skip_value(text: &[u8]) -> Option<&[u8]> {
+    match text.first()? {
+        b'$' => Some(&text[1..]),
+        b'\'' => {
+            let mut i = 1;
+            loop {
+                let quote = i + memchr::memchr(b'\'', &text[i..])?;
+                if text.get(quote + 1) == Some(&b'\'') {
+                    i = quote + 2;
+                } else {
+                    return Some(&text[quote + 1..]);
+                }
+            }
+        }
+        _ => None,
+    }
+}
+
+/// `#123` and what follows it.
+fn reference(text: &[u8]) -> Option<(u64, &[u8])> {
+    let digits = text.strip_prefix(b"#")?;
+    let len = digits.iter().take_while(|b| b.is_ascii_digit()).count();
+    let id = std::str::from_utf8(&digits[..len]).ok()?.parse().ok()?;
+    Some((id, &digits[len..]))
+}
+
+/// A cycle in the graph `children`, by depth-first search without recursion (the structure
+/// may be 100,000 levels deep).
+fn find_cycle(children: &HashMap<u64, Vec<u64>>) -> Option<Vec<u64>> {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mark {
+        OnPath,
+        Done,
+    }
+    let mut marks: HashMap<u64, Mark> = HashMap::new();
+    let mut roots: Vec<u64> = children.keys().copied().collect();
+    roots.sort_unstable();
+    for root in roots {
+        if marks.contains_key(&root) {
+            continue;
+        }
+        // The path from the root: (node, index of its next child to visit).
+        let mut path: Vec<(u64, usize)> = vec![(root, 0)];
+        marks.insert(root, Mark::OnPath);
+        while let Some(top) = path.last_mut() {
+            let (node, next) = *top;
+            let kids = children.get(&node).map_or(&[][..], Vec::as_slice);
+            if let Some(&child) = kids.get(next) {
+                top.1 += 1;
+                match marks.get(&child) {
+                    Some(Mark::OnPath) => {
+                        let from = path.iter().position(|&(n, _)| n == child)?;
+                        let mut cycle: Vec<u64> = path[from..].iter().map(|&(n, _)| n).collect();
+                        cycle.push(child);
+                        return Some(cycle);
+                    }
+                    Some(Mark::Done) => {}
+                    None => {
+                        marks.insert(child, Mark::OnPath);
+                        path.push((child, 0));
+                    }
+                }
+            } else {
+                marks.insert(node, Mark::Done);
+                path.pop();
+            }
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nauo(parent: u64, child: u64) -> String {
+        format!("#9{parent}{child} = NEXT_ASSEMBLY_USAGE_OCCURRENCE('1','it''s, (odd)',$,#{parent},#{child},$);\n")
+    }
+
+    #[test]
+    fn trees_and_shared_parts_pass() {
+        let text = [nauo(1, 2), nauo(1, 3), nauo(2, 4), nauo(3, 4)].concat();
+        assert_eq!(check(text.as_bytes()), Ok(()));
+        assert_eq!(check(b"no assemblies at all"), Ok(()));
+        // The type's name inside a string is not a record.
+        assert_eq!(
+            check(b"#1 = PRODUCT('NEXT_ASSEMBLY_USAGE_OCCURRENCE','',$,#2,#2,$);"),
+            Ok(())
+        );
+    }
+
+    #[test]
+    fn a_cycle_is_named_by_its_entities() {
+        let text = [nauo(5, 1), nauo(1, 2), nauo(2, 3), nauo(3, 1)].concat();
+        let cycle = check(text.as_bytes()).unwrap_err();
+        assert_eq!(cycle.0, vec![1, 2, 3, 1]);
+        assert!(cycle
+            .to_string()
+            .contains("#1 contains #2 contains #3 contains #1"));
+        assert_eq!(
+            check(nauo(7, 7).as_bytes()).unwrap_err().0,
+            vec![7, 7],
+            "a part inside itself"
+        );
+    }
+
+    #[test]
+    fn a_chain_100000_deep_is_walked_without_recursion() {
+        let text: String = (1..100_000u64).map(|n| nauo(n, n + 1)).collect();
+        assert_eq!(check(text.as_bytes()), Ok(()));
+    }
+}
