@@ -524,7 +524,19 @@ impl Engine {
                 id: proto.id.0.clone(),
                 name: proto.name.clone(),
             }),
-            PartOutcome::Failed(e) => Err(e),
+            PartOutcome::Failed(e) => Err(self.deleted_meanwhile(scene, e)),
+        }
+    }
+
+    /// `e`, or [`Error::SceneDeleted`] when `e` is a part's B-rep missing from the cache because
+    /// the scene itself went while the request held a copy of it (its B-reps are removed with
+    /// it): another client's delete is NOT_FOUND, not a damaged cache.
+    fn deleted_meanwhile(&self, scene: &Scene, e: Error) -> Error {
+        let gone = || !self.store.has_scene(&scene.id).unwrap_or(true);
+        if matches!(e, Error::MissingBrep(_)) && gone() {
+            Error::SceneDeleted(scene.id.0.clone())
+        } else {
+            e
         }
     }
 
@@ -645,15 +657,24 @@ impl Engine {
         {
             return Err(Error::Superseded);
         }
-        // The cache failing (a full disk) is no fault of the part: the whole request fails
-        // with it, rather than report parts as meshed with no triangles.
+        // The cache failing (a full disk) or the scene deleted meanwhile is no fault of the
+        // part: the whole request fails with it, rather than report parts with no triangles.
         let mut results = results;
-        if let Some(i) = results
-            .iter()
-            .position(|r| matches!(r, PartOutcome::Failed(Error::Store(_))))
-        {
+        if let Some(i) = results.iter().position(|r| {
+            matches!(
+                r,
+                PartOutcome::Failed(Error::Store(_) | Error::MissingBrep(_))
+            )
+        }) {
             if let PartOutcome::Failed(e) = results.swap_remove(i) {
-                return Err(e);
+                match self.deleted_meanwhile(scene, e) {
+                    Error::MissingBrep(name) => {
+                        // The scene is there and lacks a B-rep: a damaged cache, reported
+                        // with the part like any other failure.
+                        results.insert(i, PartOutcome::Failed(Error::MissingBrep(name)));
+                    }
+                    e => return Err(e),
+                }
             }
         }
 

@@ -117,6 +117,9 @@ pub enum Error {
     /// A scene id that the cache does not hold.
     #[error("no scene with id {0} in the cache")]
     UnknownScene(String),
+    /// The scene was deleted (by another client, or evicted) while this request worked on it.
+    #[error("scene {0} was deleted while this request worked on it (by another client, or evicted to keep the cache under its limit)")]
+    SceneDeleted(String),
     /// An export profile the scene does not have.
     #[error("scene {scene} has no export profile '{name}' (it has: {})", if known.is_empty() { "none".to_owned() } else { known.join(", ") })]
     UnknownProfile {
@@ -241,6 +244,7 @@ impl Error {
             }
             Error::UnknownChart { .. }
             | Error::UnknownScene(_)
+            | Error::SceneDeleted(_)
             | Error::UnknownPart { .. }
             | Error::UnknownProfile { .. } => ErrorKind::NotFound,
             Error::Part { kind, .. } | Error::NothingMeshed { kind, .. } => match kind {

@@ -114,7 +114,10 @@ impl Engine {
         let mut parts = Vec::with_capacity(todo.len());
         for r in results {
             let r = r.into_inner().unwrap_or_else(|p| p.into_inner());
-            parts.push(r.unwrap_or(Err(Error::Cancelled))?);
+            parts.push(
+                r.unwrap_or(Err(Error::Cancelled))
+                    .map_err(|e| self.deleted_meanwhile(scene, e))?,
+            );
         }
         parts.sort_by(|a, b| a.name.cmp(&b.name).then(a.id.cmp(&b.id)));
         Ok(MeshCheck { parts })

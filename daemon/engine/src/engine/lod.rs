@@ -238,6 +238,10 @@ impl Engine {
                     PartOutcome::Empty => previous[i].clone(),
                     PartOutcome::Failed(Error::Cancelled) => return Err(Error::Cancelled),
                     PartOutcome::Failed(e) => {
+                        let e = self.deleted_meanwhile(scene, e);
+                        if matches!(e, Error::SceneDeleted(_)) {
+                            return Err(e);
+                        }
                         lods.failures.push(format!(
                             "level {level} of {e}; the part keeps level {} there",
                             level - 1
