@@ -6,6 +6,7 @@
 pub mod daemon;
 pub mod mutate;
 pub mod nats;
+pub mod process;
 pub mod readers;
 
 use std::path::{Path, PathBuf};

@@ -11,6 +11,7 @@
 use cadmesh_proto::v1 as pb;
 use cadmesh_tests::daemon::{upload, Daemon};
 use cadmesh_tests::mutate::{self, Case};
+use cadmesh_tests::process::children;
 use cadmesh_tests::{fixture, shared_root};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -23,13 +24,6 @@ const GENERATED: [&str; 5] = [
     "cross_drilled_pin.step",
     "cp1251_named_part.step",
 ];
-
-/// The daemon's worker processes (its children).
-fn workers_of(pid: u32) -> usize {
-    std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
-        .map(|s| s.split_whitespace().count())
-        .unwrap_or(0)
-}
 
 /// What the campaign saw: outcome → count, and the slowest case.
 #[derive(Default)]
@@ -86,9 +80,9 @@ async fn campaign(daemon: &Daemon, cases: &[Case], budget: Duration) -> Tally {
     // The daemon lives on, with no more workers than it was given, and its cache is whole:
     // every scene it stored exports.
     assert!(
-        workers_of(daemon.pid()) <= 2,
+        children(daemon.pid()).len() <= 2,
         "{} workers",
-        workers_of(daemon.pid())
+        children(daemon.pid()).len()
     );
     let scenes = c
         .list_scenes(pb::ListScenesRequest {})

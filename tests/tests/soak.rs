@@ -9,6 +9,7 @@
 use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
 use cadmesh_tests::daemon::{upload, Daemon};
+use cadmesh_tests::process::{children, resident_mib};
 use cadmesh_tests::{fixture, shared_root};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -268,28 +269,6 @@ async fn chart_edit(
         .map(|_| ())
 }
 
-fn rss_mib(pid: u32) -> f64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|kb| kb.parse::<f64>().ok())
-        })
-        .map_or(0.0, |kb| kb / 1024.0)
-}
-
-fn children(pid: u32) -> Vec<u32> {
-    std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
-        .map(|s| {
-            s.split_whitespace()
-                .filter_map(|p| p.parse().ok())
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 /// Runs `clients` clients for `seconds`, prints the figures, asserts the rules of the module.
 async fn soak(clients: u64, seconds: u64) {
     let dir = tempfile::tempdir().unwrap();
@@ -313,8 +292,11 @@ async fn soak(clients: u64, seconds: u64) {
         let (samples, stop) = (samples.clone(), stop.clone());
         std::thread::spawn(move || {
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                let workers = children(pid).into_iter().map(rss_mib).fold(0.0, |a, b| a + b);
-                samples.lock().unwrap().push((rss_mib(pid), workers));
+                let workers = children(pid)
+                    .into_iter()
+                    .map(resident_mib)
+                    .fold(0.0, |a, b| a + b);
+                samples.lock().unwrap().push((resident_mib(pid), workers));
                 std::thread::sleep(Duration::from_secs(1));
             }
         })
