@@ -222,12 +222,7 @@ async fn killed_at_random_moments_the_daemon_restarts_on_a_whole_cache() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 #[ignore = "long: run by scripts/crash.sh"]
 async fn crash_campaign() {
-    let env = |k: &str, default: u64| {
-        std::env::var(k)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(default)
-    };
+    let env = cadmesh_tests::env_number;
     rounds(
         env("CADMESH_CRASH_ROUNDS", 50) as usize,
         env("CADMESH_CRASH_SEED", 1),

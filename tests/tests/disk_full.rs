@@ -109,16 +109,18 @@ fn a_full_disk_refuses_writes_loses_nothing_and_recovers_once_freed() {
     };
     refused(&convert("enclosures.step"), "a new import");
     let bracket = &before[0].1;
-    let finer = run(&[
-        "--server",
-        &url,
-        "retessellate",
-        "--all",
-        "--relative",
-        "0.0002",
-        bracket,
-    ]);
-    refused(&finer, "a finer re-tessellation");
+    let finer = || {
+        run(&[
+            "--server",
+            &url,
+            "retessellate",
+            "--all",
+            "--relative",
+            "0.0002",
+            bracket,
+        ])
+    };
+    refused(&finer(), "a finer re-tessellation");
     // What was stored is all there, and still exports.
     assert_eq!(scene_ids(&url), before);
     let o = convert("bracket_assembly.step");
@@ -128,15 +130,7 @@ fn a_full_disk_refuses_writes_loses_nothing_and_recovers_once_freed() {
     std::fs::remove_file(&filler).unwrap();
     let o = convert("enclosures.step");
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = run(&[
-        "--server",
-        &url,
-        "retessellate",
-        "--all",
-        "--relative",
-        "0.0002",
-        bracket,
-    ]);
+    let o = finer();
     assert!(o.status.success(), "{}", stderr(&o));
     let after = scene_ids(&url);
     assert_eq!(after.len(), 2, "{after:?}");

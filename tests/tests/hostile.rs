@@ -237,12 +237,7 @@ async fn hostile_files_end_in_a_result_or_a_clear_error_and_the_daemon_lives_on(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "long: run by scripts/fuzz.sh"]
 async fn fuzz_campaign() {
-    let env = |k: &str, default: u64| {
-        std::env::var(k)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(default)
-    };
+    let env = cadmesh_tests::env_number;
     let seed = env("CADMESH_FUZZ_SEED", 1);
     let per_kind = env("CADMESH_FUZZ_PER_KIND", 20) as usize;
     let mut files: Vec<_> = GENERATED.iter().map(|n| fixture(n)).collect();

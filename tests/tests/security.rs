@@ -29,6 +29,20 @@ async fn import(c: &mut CadmeshClient<Channel>, file: &Path) -> Result<pb::Scene
     panic!("the import ended without a result");
 }
 
+/// Begins a resumable upload of `size` bytes named `name`; its id.
+async fn begin_upload(c: &mut CadmeshClient<Channel>, name: &str, size: u64) -> String {
+    c.begin_upload(pb::BeginUploadRequest {
+        file_name: name.into(),
+        size,
+        codepage: String::new(),
+        resume_id: String::new(),
+    })
+    .await
+    .unwrap()
+    .into_inner()
+    .upload_id
+}
+
 /// The daemon still answers another client, promptly.
 async fn still_serves(daemon: &Daemon, after: &str) {
     let mut other = daemon.client().await;
@@ -197,17 +211,7 @@ async fn oversized_messages_and_a_thousand_streams_leave_the_daemon_serving() {
         .unwrap();
 
     // A message over the 8 MiB limit is refused unread.
-    let id = c
-        .begin_upload(pb::BeginUploadRequest {
-            file_name: "big.step".into(),
-            size: 16 << 20,
-            codepage: String::new(),
-            resume_id: String::new(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .upload_id;
+    let id = begin_upload(&mut c, "big.step", 16 << 20).await;
     let e = c
         .put_chunk(pb::PutChunkRequest {
             upload_id: id,
@@ -304,17 +308,7 @@ async fn quiet_connections_and_stalled_uploads_are_let_go() {
     );
 
     // A resumable upload left half done is discarded once idle.
-    let id = c
-        .begin_upload(pb::BeginUploadRequest {
-            file_name: "left.step".into(),
-            size: 100,
-            codepage: String::new(),
-            resume_id: String::new(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .upload_id;
+    let id = begin_upload(&mut c, "left.step", 100).await;
     c.put_chunk(pb::PutChunkRequest {
         upload_id: id.clone(),
         offset: 0,

@@ -396,12 +396,7 @@ async fn many_clients_mixing_every_call_get_answers_and_memory_stays_bounded() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "long: run by scripts/soak.sh"]
 async fn soak_campaign() {
-    let env = |k: &str, default: u64| {
-        std::env::var(k)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(default)
-    };
+    let env = cadmesh_tests::env_number;
     soak(
         env("CADMESH_SOAK_CLIENTS", 32),
         env("CADMESH_SOAK_SECONDS", 300),

@@ -170,17 +170,7 @@ impl WorkerPool {
             if state.running < self.inner.size {
                 state.running += 1;
                 drop(state);
-                return match self.spawn() {
-                    Ok(w) => {
-                        self.lock().busy_pids.push(w.pid());
-                        Ok(w)
-                    }
-                    Err(e) => {
-                        self.lock().running -= 1;
-                        self.inner.changed.notify_one();
-                        Err(e)
-                    }
-                };
+                return self.spawn_in_place();
             }
             state = self
                 .inner
@@ -212,6 +202,12 @@ impl WorkerPool {
         }
         state.running += 1;
         drop(state);
+        self.spawn_in_place()
+    }
+
+    /// Starts a worker in a place already counted in `running`, busy; the place is given back
+    /// if it cannot start.
+    fn spawn_in_place(&self) -> Result<Worker, KernelError> {
         match self.spawn() {
             Ok(w) => {
                 self.lock().busy_pids.push(w.pid());
