@@ -10,4 +10,4 @@ source "$here/prepare.sh"
 cargo build --release --quiet -p cadmesh-cli -p cadmesh-server
 CADMESH_BIN="$CARGO_TARGET_DIR/release/cadmesh" CADMESH_FUZZ_SEED="${1:-1}" CADMESH_FUZZ_PER_KIND="${2:-20}" \
   cargo test --release --quiet -p cadmesh-tests --test hostile -- --ignored --nocapture fuzz_campaign 2>&1 |
-  grep -E "mutation campaign|panicked|FAILED|error" || true
+  grep -E -A1 "mutation campaign|replayed|panicked|FAILED|error" || true

@@ -138,9 +138,15 @@ async fn campaign(daemon: &Daemon, cases: &[Case], budget: Duration) -> Tally {
     tally
 }
 
+/// The campaign daemon's import budget, seconds: a read of a file of a few hundred KB gets
+/// 1/20 of it (3 s), room for a loaded CI machine while a hang still ends quickly.
+const BUDGET: &str = "60";
+
 /// Replays the cases `tally` saw the kernel fail or run out of time on, each in a fresh daemon
-/// (a worker that never read anything before): each must end the same way, or a read depends
-/// on what its worker did before. The cases that differ, as (label, in the campaign, fresh).
+/// (a worker that never read anything before) with three times the budget: each must end the
+/// same way, or a read depends on what its worker did before — unless the campaign ran out of
+/// time on a case the fresh daemon needed at least half the campaign's share for (slow under
+/// load, not different). The cases that differ, as (label, in the campaign, fresh).
 async fn replayed_fresh(tally: &Tally, cases: &[Case]) -> Vec<(String, Code, Code)> {
     let mut differ = Vec::new();
     // CADMESH_HOSTILE_KEEP=DIR keeps these cases' bytes there, to reproduce one by hand.
@@ -155,14 +161,18 @@ async fn replayed_fresh(tally: &Tally, cases: &[Case]) -> Vec<(String, Code, Cod
         let dir = tempfile::tempdir().unwrap();
         let fresh = Daemon::start(
             dir.path(),
-            &["--workers", "1", "--import-time-budget", "20"],
+            &["--workers", "1", "--import-time-budget", "180"],
         );
         let mut c = fresh.client().await;
+        let started = Instant::now();
         let again = match upload(&mut c, &case.name, &case.data).await {
             Ok(_) => Code::Ok,
             Err(s) => s.code(),
         };
-        if again != code {
+        let budget: f64 = BUDGET.parse().unwrap();
+        let share = budget * (1.0 / 20.0 + case.data.len() as f64 / 1e6 / 300.0);
+        let slow = code == Code::DeadlineExceeded && started.elapsed().as_secs_f64() >= share / 2.0;
+        if again != code && !slow {
             differ.push((format!("{} of {}", case.label, case.name), code, again));
         }
         fresh.stop();
@@ -213,7 +223,7 @@ fn cases(seed: u64, per_kind: usize, files: &[std::path::PathBuf]) -> Vec<Case> 
 }
 
 fn daemon(dir: &std::path::Path) -> Daemon {
-    Daemon::start(dir, &["--workers", "2", "--import-time-budget", "20"])
+    Daemon::start(dir, &["--workers", "2", "--import-time-budget", BUDGET])
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

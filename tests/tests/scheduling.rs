@@ -251,6 +251,19 @@ async fn bulk_requests_beyond_the_limit_are_refused_with_a_retry_hint() {
     )
     .await
     .unwrap();
+    // Reopening a stored, unchanged file is answered from the cache, not refused as busy; a
+    // file not yet stored waits like any bulk request.
+    let reopened = import(&mut artist, &fixture("bracket_assembly.step")).await;
+    assert_eq!(reopened.scene_id, bracket.scene_id);
+    let new = artist
+        .import_path(pb::ImportPathRequest {
+            path: fixture("plate_with_holes.step").display().to_string(),
+            codepage: String::new(),
+        })
+        .await
+        .map(|_| ())
+        .unwrap_err();
+    assert_eq!(new.code(), Code::ResourceExhausted, "{new:?}");
     finish_export(export).await;
     // With the first export done, the next is admitted.
     let again = start_export(&mut c, &bracket.scene_id).await;

@@ -9,6 +9,7 @@ mod config;
 mod farm;
 mod farm_files;
 mod jobs;
+mod known_files;
 mod memory;
 mod profiles;
 mod service;

@@ -48,6 +48,8 @@ pub struct Service {
     policy: Arc<Policy>,
     /// One gate per scene being imported, so that concurrent imports of one file run once.
     importing: Arc<Mutex<HashMap<String, Arc<Mutex<()>>>>>,
+    /// The scenes files were imported as by path, to answer an unchanged file from the cache.
+    known_files: Arc<crate::known_files::KnownFiles>,
     uploads: Uploads,
     watchers: Watchers,
     /// The job queue, with --nats.
@@ -174,6 +176,7 @@ impl Service {
             engine,
             policy: Arc::new(policy),
             importing: Arc::new(Mutex::new(HashMap::new())),
+            known_files: Arc::default(),
             uploads,
             watchers: Watchers::default(),
             farm,
@@ -339,8 +342,27 @@ impl Service {
         load: impl FnOnce() -> Result<StepSource, Error> + Send + 'static,
         options: ImportOptions,
         client: Arc<str>,
+        file: Option<crate::known_files::FileKey>,
     ) -> Result<Stream<pb::ImportEvent>, Status> {
         let this = self.clone();
+        if let Some(stored) = file
+            .as_ref()
+            .and_then(|key| self.known_files.scene_of(key))
+            .and_then(|id| self.engine.scene(&SceneId(id)).ok())
+        {
+            // An unchanged file whose scene is stored: no read, no bulk slot.
+            return Ok(work::streaming(import_progress, move |_, out| {
+                let triangles = this.triangle_counts(&stored)?;
+                out.send(pb::ImportEvent {
+                    body: Some(pb::import_event::Body::Result(pb::ImportResult {
+                        scene: Some(convert::scene_to_pb(&stored, &triangles)),
+                        cached: true,
+                        seconds: 0.0,
+                    })),
+                });
+                Ok(())
+            }));
+        }
         let admitted = self.admit_bulk()?;
         Ok(work::streaming(import_progress, move |progress, out| {
             let progress = &progress.with_ticket(Ticket {
@@ -351,6 +373,9 @@ impl Service {
             let source = load().map_err(status)?;
             let _span = tracing::info_span!("import", file = %source.name).entered();
             let imported = this.import(source, options, progress).map_err(status)?;
+            if let Some(key) = file {
+                this.known_files.remember(key, imported.scene.id.0.clone());
+            }
             let triangles = this.triangle_counts(&imported.scene)?;
             // The work is done before the answer goes out: a client that sends its next bulk
             // request the moment it has this one's answer is not refused as busy by it.
@@ -546,7 +571,9 @@ impl pb::cadmesh_server::Cadmesh for Service {
         };
         let data = finished.data;
         let load = move || StepSource::from_bytes(&name, data).map_err(Error::from);
-        Ok(Response::new(self.import_stream(load, options, client)?))
+        Ok(Response::new(
+            self.import_stream(load, options, client, None)?,
+        ))
     }
 
     async fn browse_files(
@@ -596,8 +623,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let path = self.allowed(&r.path)?;
         let options = import_options(&r.codepage)?;
         info!(path = %path.display(), "import by path");
+        let file = crate::known_files::FileKey::of(&path, &r.codepage);
         let load = move || StepSource::read(&path).map_err(Error::from);
-        Ok(Response::new(self.import_stream(load, options, client)?))
+        Ok(Response::new(
+            self.import_stream(load, options, client, file)?,
+        ))
     }
 
     async fn import_upload(
@@ -619,7 +649,9 @@ impl pb::cadmesh_server::Cadmesh for Service {
             header.file_name
         };
         let load = move || StepSource::from_bytes(&name, data).map_err(Error::from);
-        Ok(Response::new(self.import_stream(load, options, client)?))
+        Ok(Response::new(
+            self.import_stream(load, options, client, None)?,
+        ))
     }
 
     async fn get_scene(
