@@ -659,23 +659,20 @@ impl Engine {
         }
         // The cache failing (a full disk) or the scene deleted meanwhile is no fault of the
         // part: the whole request fails with it, rather than report parts with no triangles.
+        // (A scene still stored that lacks a B-rep is a damaged cache: reported with the part
+        // like any other failure.)
         let mut results = results;
-        if let Some(i) = results.iter().position(|r| {
-            matches!(
-                r,
-                PartOutcome::Failed(Error::Store(_) | Error::MissingBrep(_))
-            )
-        }) {
+        if let Some(i) = results
+            .iter()
+            .position(|r| matches!(r, PartOutcome::Failed(Error::Store(_))))
+        {
             if let PartOutcome::Failed(e) = results.swap_remove(i) {
-                match self.deleted_meanwhile(scene, e) {
-                    Error::MissingBrep(name) => {
-                        // The scene is there and lacks a B-rep: a damaged cache, reported
-                        // with the part like any other failure.
-                        results.insert(i, PartOutcome::Failed(Error::MissingBrep(name)));
-                    }
-                    e => return Err(e),
-                }
+                return Err(e);
             }
+        }
+        let lacks_brep = |r: &PartOutcome| matches!(r, PartOutcome::Failed(Error::MissingBrep(_)));
+        if results.iter().any(lacks_brep) && !self.store.has_scene(&scene.id).unwrap_or(true) {
+            return Err(Error::SceneDeleted(scene.id.0.clone()));
         }
 
         let mut report = TessellationReport::default();
