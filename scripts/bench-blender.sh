@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Blender add-on benchmark (not a test): plant-215 (or the STEP given) imported into headless
 # Blender through the add-on with the daemon's cache warm, against Blender's own glTF and FBX
-# importers on the files `cadmesh convert` writes for it; the Blender process's memory.
+# importers on the files `cadmesh convert` writes for it; the Blender process's memory; and one
+# shared part meshed to over a million triangles, loaded through the add-on.
 # Usage: scripts/bench-blender.sh [STEP]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -20,4 +21,5 @@ url="http://$(sed -n 's/cadmeshd listening on //p' "$work/out")"
 "$bin/cadmesh" --server "$url" --quiet convert "$step" -o "$work/scene.glb"
 "$bin/cadmesh" --server "$url" --quiet convert "$step" -o "$work/scene.fbx"
 blender -b --factory-startup -P client-blender/bench/in_blender_bench.py -- \
-  "$zip" "$url" "$step" "$work/scene.glb" "$work/scene.fbx" 2>&1 | grep '^BENCH' | sed 's/^BENCH //'
+  "$zip" "$url" "$step" "$work/scene.glb" "$work/scene.fbx" "$(realpath ../shared/fixtures/step/parts/upper_leg_module_shell_base.STEP)" 2>&1 |
+  grep '^BENCH' | sed 's/^BENCH //'

@@ -1,7 +1,9 @@
 """Runs inside headless Blender (scripts/bench-blender.sh): imports one scene three ways, each
 in a fresh file, and prints the times and the process's memory.
 
-blender -b --factory-startup -P in_blender_bench.py -- ZIP SERVER STEP GLB FBX
+blender -b --factory-startup -P in_blender_bench.py -- ZIP SERVER STEP GLB FBX [PART]
+
+With PART (a one-part STEP file), also the time to load one part of over a million triangles.
 """
 
 import resource
@@ -11,7 +13,9 @@ import time
 import bpy
 import numpy
 
-zip_path, server, step, glb, fbx = sys.argv[sys.argv.index("--") + 1 :]
+args = sys.argv[sys.argv.index("--") + 1 :]
+zip_path, server, step, glb, fbx = args[:5]
+big = args[5] if len(args) > 5 else None
 # Blender 3.4's glTF importer uses numpy.bool, which Debian's numpy 1.24 dropped.
 if not hasattr(numpy, "bool"):
     numpy.bool = bool
@@ -70,3 +74,16 @@ print(
     f"BENCH ratio of medians: add-on / glTF importer {cadmesh / gltf:.2f}, "
     f"add-on / FBX importer {cadmesh / fbx_s:.2f}; peak memory {rss_mb():.0f} MB"
 )
+
+# One part of over a million triangles (the shared shell at a chord of 2e-5 of its size and 2°,
+# no UVs): the daemon meshes it once, untimed, then a fresh file loads it through the add-on.
+if big:
+    million = dict(filepath=big, chord_mode="RELATIVE", relative=0.00002, angle=2.0, uvs=False)
+    timed(
+        "warm-up: the daemon meshes one part finely",
+        lambda: bpy.ops.import_scene.cadmesh(**million),
+    )
+    timed(
+        "one part of over 1M triangles (daemon cache warm)",
+        lambda: bpy.ops.import_scene.cadmesh(**million),
+    )

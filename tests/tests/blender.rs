@@ -91,7 +91,10 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
     let zip = build_zip();
     let mut files = vec![fixture("bracket_assembly.step")];
     files.extend(shared(test, "assemblies/as1-oc-214.stp"));
-    // Cyrillic names (cp1251 in the file): UTF-8 in Blender.
+    // Cyrillic names, raw UTF-8 from SolidWorks and cp1251 in a generated file: UTF-8 in
+    // Blender.
+    let valve = shared(test, "parts/bug33398_sw2012_valve.step");
+    files.extend(valve.clone());
     files.push(fixture("cp1251_named_part.step"));
     let report = run_blender(&daemon.url, &zip, dir.path(), "first", &files).await;
     // A second Blender importing the same file: the daemon reads no STEP, same scene.
@@ -228,15 +231,21 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
         );
     }
     // Cyrillic names arrive as the daemon decoded them.
-    let cyr = &report["imports"]["cp1251_named_part.step"];
-    assert!(
-        cyr["names"].as_array().unwrap().iter().any(|n| n
-            .as_str()
-            .unwrap()
-            .chars()
-            .any(|c| ('а'..='я').contains(&c.to_lowercase().next().unwrap()))),
-        "{cyr}"
-    );
+    let mut cyrillic = vec!["cp1251_named_part.step"];
+    if valve.is_some() {
+        cyrillic.push("bug33398_sw2012_valve.step");
+    }
+    for file in cyrillic {
+        let cyr = &report["imports"][file];
+        assert!(
+            cyr["names"].as_array().unwrap().iter().any(|n| n
+                .as_str()
+                .unwrap()
+                .chars()
+                .any(|c| ('а'..='я').contains(&c.to_lowercase().next().unwrap()))),
+            "{file}: {cyr}"
+        );
+    }
 
     let r = &report["retessellate"];
     assert_eq!(
