@@ -32,6 +32,13 @@ def local_bbox(me):
     return lo + hi
 
 
+def select_only(obj):
+    """`obj` selected and active, nothing else selected: what the sidebar's buttons act on."""
+    bpy.ops.object.select_all(action="DESELECT")
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+
+
 for f in files:
     before = set(bpy.data.objects)
     assert bpy.ops.import_scene.cadmesh(filepath=f) == {"FINISHED"}
@@ -73,9 +80,7 @@ objs = [
 ]
 many = max(objs, key=lambda o: sum(1 for x in objs if x.data == o.data))
 before = {o.name: (len(o.data.polygons), tuple(o.matrix_world.col[3])) for o in objs}
-bpy.ops.object.select_all(action="DESELECT")
-many.select_set(True)
-bpy.context.view_layer.objects.active = many
+select_only(many)
 assert bpy.ops.cadmesh.retessellate(
     target="SELECTED", chord_mode="RELATIVE", relative=0.0003, angle=8
 ) == {"FINISHED"}
@@ -112,9 +117,7 @@ def chart_state(me):
 def select_charts(obj, wanted):
     charts, _ = chart_state(obj.data)
     obj.data.polygons.foreach_set("select", np.isin(charts, list(wanted)))
-    bpy.ops.object.select_all(action="DESELECT")
-    obj.select_set(True)
-    bpy.context.view_layer.objects.active = obj
+    select_only(obj)
 
 
 plate = max(objs, key=lambda o: len(o.data.polygons) if o.data.users == 1 else 0)
@@ -183,9 +186,7 @@ report["sync"] = {
 }
 
 # A triangle count per part: the daemon searches the part's chord, its mesh is replaced.
-bpy.ops.object.select_all(action="DESELECT")
-victim.select_set(True)
-bpy.context.view_layer.objects.active = victim
+select_only(victim)
 assert bpy.ops.cadmesh.retessellate(
     target="SELECTED", chord_mode="TRIANGLES", triangles=900, angle=20
 ) == {"FINISHED"}

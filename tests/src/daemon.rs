@@ -156,3 +156,38 @@ pub async fn upload(
     }
     Err(tonic::Status::unknown("the stream ended without a result"))
 }
+
+/// Imports `file` through `ImportPath` (or finds it in the cache): its scene, or the status the
+/// daemon answered.
+pub async fn import_path(
+    c: &mut CadmeshClient<Channel>,
+    file: &Path,
+) -> Result<cadmesh_proto::v1::Scene, tonic::Status> {
+    use cadmesh_proto::v1 as pb;
+    let mut events = c
+        .import_path(pb::ImportPathRequest {
+            path: file.display().to_string(),
+            codepage: String::new(),
+        })
+        .await?
+        .into_inner();
+    while let Some(e) = events.message().await? {
+        if let Some(pb::import_event::Body::Result(r)) = e.body {
+            return r
+                .scene
+                .ok_or_else(|| tonic::Status::internal("a result without its scene"));
+        }
+    }
+    Err(tonic::Status::unknown("the import ended without a result"))
+}
+
+/// A self-signed certificate for `localhost` and its key, written as PEM files into `dir`:
+/// their paths, for `--tls-cert` and `--tls-key` (the certificate is also the client's CA).
+pub fn self_signed_tls(dir: &Path) -> (PathBuf, PathBuf) {
+    let cert = rcgen::generate_simple_self_signed(vec!["localhost".to_owned()])
+        .expect("a self-signed certificate");
+    let (cert_pem, key_pem) = (dir.join("cert.pem"), dir.join("key.pem"));
+    std::fs::write(&cert_pem, cert.cert.pem()).expect("write cert.pem");
+    std::fs::write(&key_pem, cert.key_pair.serialize_pem()).expect("write key.pem");
+    (cert_pem, key_pem)
+}

@@ -494,10 +494,7 @@ async fn bad_uploads_get_precise_codes_and_good_ones_import() {
 #[test]
 fn tls_and_a_token_guard_the_daemon() {
     let dir = tempfile::tempdir().unwrap();
-    let cert = rcgen::generate_simple_self_signed(vec!["localhost".to_owned()]).unwrap();
-    let (cert_pem, key_pem) = (dir.path().join("cert.pem"), dir.path().join("key.pem"));
-    std::fs::write(&cert_pem, cert.cert.pem()).unwrap();
-    std::fs::write(&key_pem, cert.key_pair.serialize_pem()).unwrap();
+    let (cert_pem, key_pem) = cadmesh_tests::daemon::self_signed_tls(dir.path());
     let token = dir.path().join("token");
     std::fs::write(&token, "s3cret\n").unwrap();
     let private = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o600);

@@ -151,6 +151,7 @@ async fn replayed_fresh(tally: &Tally, cases: &[Case]) -> Vec<(String, Code, Cod
     let mut differ = Vec::new();
     // CADMESH_HOSTILE_KEEP=DIR keeps these cases' bytes there, to reproduce one by hand.
     let keep = std::env::var_os("CADMESH_HOSTILE_KEEP").map(std::path::PathBuf::from);
+    let budget: f64 = BUDGET.parse().expect("BUDGET is a number of seconds");
     for &(i, code) in &tally.unfinished {
         let case = &cases[i];
         if let Some(dir) = &keep {
@@ -169,7 +170,6 @@ async fn replayed_fresh(tally: &Tally, cases: &[Case]) -> Vec<(String, Code, Cod
             Ok(_) => Code::Ok,
             Err(s) => s.code(),
         };
-        let budget: f64 = BUDGET.parse().unwrap();
         let share = budget * (1.0 / 20.0 + case.data.len() as f64 / 1e6 / 300.0);
         let slow = code == Code::DeadlineExceeded && started.elapsed().as_secs_f64() >= share / 2.0;
         if again != code && !slow {

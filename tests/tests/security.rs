@@ -6,28 +6,13 @@
 
 use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
-use cadmesh_tests::daemon::Daemon;
+use cadmesh_tests::daemon::{import_path, Daemon};
 use cadmesh_tests::{fixture, run, stderr};
 use std::os::unix::fs::PermissionsExt;
-use std::path::Path;
 use std::time::{Duration, Instant};
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 use tonic::Code;
-
-async fn import(c: &mut CadmeshClient<Channel>, file: &Path) -> Result<pb::Scene, tonic::Status> {
-    let request = pb::ImportPathRequest {
-        path: file.display().to_string(),
-        codepage: String::new(),
-    };
-    let mut events = c.import_path(request).await?.into_inner();
-    while let Some(e) = events.message().await? {
-        if let Some(pb::import_event::Body::Result(r)) = e.body {
-            return Ok(r.scene.expect("a result holds its scene"));
-        }
-    }
-    panic!("the import ended without a result");
-}
 
 /// Begins a resumable upload of `size` bytes named `name`; its id.
 async fn begin_upload(c: &mut CadmeshClient<Channel>, name: &str, size: u64) -> String {
@@ -80,7 +65,7 @@ async fn hard_links_and_names_the_api_cannot_carry_are_no_way_out() {
     let mut c = daemon.client().await;
     let canonical = allowed.canonicalize().unwrap();
 
-    let e = import(&mut c, &canonical.join("linked.step"))
+    let e = import_path(&mut c, &canonical.join("linked.step"))
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
@@ -99,7 +84,9 @@ async fn hard_links_and_names_the_api_cannot_carry_are_no_way_out() {
     // The Latin-1 name cannot be asked for in UTF-8, so it is not offered; the link is not
     // offered either; the file that is the directory's own is.
     assert_eq!(names, ["own.step"], "{listing:?}");
-    let scene = import(&mut c, &canonical.join("own.step")).await.unwrap();
+    let scene = import_path(&mut c, &canonical.join("own.step"))
+        .await
+        .unwrap();
     assert!(!scene.parts.is_empty());
     still_serves(&daemon, "a hard link and a Latin-1 name").await;
     daemon.stop();
@@ -150,10 +137,7 @@ fn the_token_file_must_be_private_and_the_token_never_reaches_the_log() {
 #[test]
 fn tls_older_than_1_2_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let cert = rcgen::generate_simple_self_signed(vec!["localhost".to_owned()]).unwrap();
-    let (cert_pem, key_pem) = (dir.path().join("cert.pem"), dir.path().join("key.pem"));
-    std::fs::write(&cert_pem, cert.cert.pem()).unwrap();
-    std::fs::write(&key_pem, cert.key_pair.serialize_pem()).unwrap();
+    let (cert_pem, key_pem) = cadmesh_tests::daemon::self_signed_tls(dir.path());
     let (c, k) = (cert_pem.to_str().unwrap(), key_pem.to_str().unwrap());
     let daemon = Daemon::start(&dir.path().join("data"), &["--tls-cert", c, "--tls-key", k]);
     // Python's ssl (OpenSSL) as the client: security level 0 so that it will offer TLS 1.0
@@ -206,7 +190,7 @@ async fn oversized_messages_and_a_thousand_streams_leave_the_daemon_serving() {
     let dir = tempfile::tempdir().unwrap();
     let daemon = Daemon::start(dir.path(), &[]);
     let mut c = daemon.client().await;
-    let scene = import(&mut c, &fixture("bracket_assembly.step"))
+    let scene = import_path(&mut c, &fixture("bracket_assembly.step"))
         .await
         .unwrap();
 

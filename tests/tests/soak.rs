@@ -8,7 +8,7 @@
 
 use cadmesh_proto::v1 as pb;
 use cadmesh_proto::v1::cadmesh_client::CadmeshClient;
-use cadmesh_tests::daemon::{upload, Daemon};
+use cadmesh_tests::daemon::{import_path, upload, Daemon};
 use cadmesh_tests::process::{children, resident_mib};
 use cadmesh_tests::{fixture, shared_root};
 use std::collections::BTreeMap;
@@ -101,28 +101,6 @@ async fn drain<T>(
     Ok(())
 }
 
-/// The scene `file` is (imported or found in the cache), with its parts.
-async fn import(
-    c: &mut CadmeshClient<Channel>,
-    file: &std::path::Path,
-) -> Result<pb::Scene, tonic::Status> {
-    let mut events = c
-        .import_path(pb::ImportPathRequest {
-            path: file.display().to_string(),
-            codepage: String::new(),
-        })
-        .await?
-        .into_inner();
-    while let Some(e) = events.message().await? {
-        if let Some(pb::import_event::Body::Result(r)) = e.body {
-            return r
-                .scene
-                .ok_or_else(|| tonic::Status::internal("a result without its scene"));
-        }
-    }
-    Err(tonic::Status::internal("the import ended without a result"))
-}
-
 /// One client: a mix of calls on the shared scenes until `until`.
 async fn client(
     mut c: CadmeshClient<Channel>,
@@ -139,7 +117,7 @@ async fn client(
         let started = Instant::now();
         // Every call but the imports needs the scene: a cached import gives it (and brings
         // it back if another client deleted it).
-        let scene = match import(&mut c, path).await {
+        let scene = match import_path(&mut c, path).await {
             Ok(s) => s,
             Err(e) => {
                 record(&tally, "cached import", started.elapsed(), Err(e)).await;

@@ -345,46 +345,50 @@ impl Service {
         file: Option<crate::known_files::FileKey>,
     ) -> Result<Stream<pb::ImportEvent>, Status> {
         let this = self.clone();
-        if let Some(stored) = file
-            .as_ref()
-            .and_then(|key| self.known_files.scene_of(key))
-            .and_then(|id| self.engine.scene(&SceneId(id)).ok())
-        {
-            // An unchanged file whose scene is stored: no read, no bulk slot.
-            return Ok(work::streaming(import_progress, move |_, out| {
-                let triangles = this.triangle_counts(&stored)?;
-                out.send(pb::ImportEvent {
-                    body: Some(pb::import_event::Body::Result(pb::ImportResult {
-                        scene: Some(convert::scene_to_pb(&stored, &triangles)),
-                        cached: true,
-                        seconds: 0.0,
-                    })),
-                });
-                Ok(())
-            }));
-        }
-        let admitted = self.admit_bulk()?;
+        // A file imported before and unchanged since needs no bulk slot while its scene is
+        // stored; should the scene have gone meanwhile, the import takes one then.
+        let remembered = file.as_ref().and_then(|key| self.known_files.scene_of(key));
+        let admitted = match remembered {
+            Some(_) => None,
+            None => Some(self.admit_bulk()?),
+        };
         Ok(work::streaming(import_progress, move |progress, out| {
-            let progress = &progress.with_ticket(Ticket {
-                class: Class::Bulk,
-                client,
-                supersede: None,
-            });
-            let source = load().map_err(status)?;
-            let _span = tracing::info_span!("import", file = %source.name).entered();
-            let imported = this.import(source, options, progress).map_err(status)?;
-            if let Some(key) = file {
-                this.known_files.remember(key, imported.scene.id.0.clone());
-            }
-            let triangles = this.triangle_counts(&imported.scene)?;
-            // The work is done before the answer goes out: a client that sends its next bulk
-            // request the moment it has this one's answer is not refused as busy by it.
-            drop(admitted);
+            let stored = remembered.and_then(|id| this.engine.scene(&SceneId(id)).ok());
+            let (scene, triangles, cached, seconds) = match stored {
+                Some(scene) => {
+                    let triangles = this.triangle_counts(&scene)?;
+                    (scene, triangles, true, 0.0)
+                }
+                None => {
+                    let admitted = match admitted {
+                        Some(a) => a,
+                        None => this.admit_bulk()?,
+                    };
+                    let progress = &progress.with_ticket(Ticket {
+                        class: Class::Bulk,
+                        client,
+                        supersede: None,
+                    });
+                    let source = load().map_err(status)?;
+                    let _span = tracing::info_span!("import", file = %source.name).entered();
+                    let imported = this.import(source, options, progress).map_err(status)?;
+                    if let Some(key) = file {
+                        this.known_files.remember(key, imported.scene.id.0.clone());
+                    }
+                    let triangles = this.triangle_counts(&imported.scene)?;
+                    // The work is done before the answer goes out: a client that sends its
+                    // next bulk request the moment it has this one's answer is not refused as
+                    // busy by it.
+                    drop(admitted);
+                    let seconds = imported.elapsed.as_secs_f64();
+                    (imported.scene, triangles, imported.cached, seconds)
+                }
+            };
             out.send(pb::ImportEvent {
                 body: Some(pb::import_event::Body::Result(pb::ImportResult {
-                    scene: Some(convert::scene_to_pb(&imported.scene, &triangles)),
-                    cached: imported.cached,
-                    seconds: imported.elapsed.as_secs_f64(),
+                    scene: Some(convert::scene_to_pb(&scene, &triangles)),
+                    cached,
+                    seconds,
                 })),
             });
             Ok(())
