@@ -1,7 +1,9 @@
 """Hidden-geometry removal, measured (scripts/bench-hidden.sh): for each STEP file, cold
 conversions without removal and with `--remove-hidden parts` and `faces`: what went, the
 step's time against the cold conversion, and whether anything visible went (trimesh's depth
-images from 26 directions, tests/readers/visible_depth.py).
+images from 26 directions, tests/readers/visible_depth.py: rays whose first hit moved farther
+— something visible removed — must be 0; a hit moved nearer is the ray test's own miss on a
+silhouette, which removal cannot cause, counted apart).
 
 Usage: python hidden_bench.py CADMESH FILE...
 """
@@ -34,8 +36,8 @@ def main(cadmesh, files):
             print(f"## {os.path.basename(step)}\n")
             print(f"cold conversion without removal: {total(base):.2f} s, "
                   f"{base['triangles']} triangles in the scene\n")
-            print("| mode | occurrences hidden | faces hidden | triangles drawn | step time | × cold conversion | rays | depth rays changed |")
-            print("|---|---|---|---|---|---|---|---|")
+            print("| mode | occurrences hidden | faces hidden | triangles drawn | step time | × cold conversion | rays | depth rays moved farther | moved nearer (the reader's misses) |")
+            print("|---|---|---|---|---|---|---|---|---|")
             for mode in ("parts", "faces"):
                 out = os.path.join(tmp, f"{mode}.glb")
                 h = convert(cadmesh, step, out, ["--remove-hidden", mode])["export"]["hidden"]
@@ -45,7 +47,7 @@ def main(cadmesh, files):
                       f"{h['hidden_faces']} | {h['triangles_before']} → {h['triangles_after']} "
                       f"(−{100 * (1 - h['triangles_after'] / max(h['triangles_before'], 1)):.1f} %) | "
                       f"{h['seconds']:.2f} s | {h['seconds'] / total(base):.2f}× | {h['rays']} | "
-                      f"{depth['differing']} of {depth['rays']} |")
+                      f"{depth['farther']} of {depth['rays']} | {depth['nearer']} |")
             print()
 
 

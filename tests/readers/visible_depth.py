@@ -6,7 +6,12 @@ to world space, from the 26 directions of a cube's faces, edges and corners, on 
 over the first file's bounding sphere, and on a small grid over each occurrence's own bounding
 sphere (a part far smaller than the big grid's spacing would slip between its rays). Prints
 JSON: rays cast, rays whose first hit differs (hit in one and not the other, or farther than
-1e-6 of the diagonal apart), a few examples.
+1e-6 of the diagonal apart), a few examples. The differing rays are also told apart by which way
+they moved: `farther` (the second file's first hit is farther, or missing) is what removing
+something visible does; `nearer` (a hit nearer, or where the first file had none) removal cannot
+do — it is the ray test itself missing a triangle on a silhouette in one of the two runs (a ray
+grazing an edge: jittered by 1e-9 of the size it hits in both), which a comparison of two
+different files cannot rule out.
 """
 
 import itertools
@@ -73,7 +78,7 @@ def main():
     lo, hi = before.bounds
     centre, radius = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
     tolerance = 1e-6 * 2 * radius
-    rays = differing = 0
+    rays = differing = farther = nearer = 0
     examples = []
     for d in itertools.product((-1, 0, 1), repeat=3):
         if d == (0, 0, 0):
@@ -93,6 +98,8 @@ def main():
             diff = ~both_miss & ~(np.abs(d0 - d1) <= tolerance)
         rays += len(origins)
         differing += int(diff.sum())
+        farther += int((diff & (d1 > d0)).sum())
+        nearer += int((diff & (d1 < d0)).sum())
         for i in np.flatnonzero(diff)[:2]:
             if len(examples) < 8:
                 examples.append(
@@ -105,6 +112,8 @@ def main():
                 "occurrences": len(spheres),
                 "rays": rays,
                 "differing": differing,
+                "farther": farther,
+                "nearer": nearer,
                 "triangles_before": len(before.faces),
                 "triangles_after": len(after.faces),
                 "examples": examples,

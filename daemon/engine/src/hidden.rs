@@ -7,7 +7,7 @@
 //! It errs one way only: whatever a ray meets is kept, so a part is removed only when no ray of
 //! any direction reached it; what the sampling could miss is a gap narrower than the finer of
 //! the two sheets' spacings ([`HiddenOptions::rays_across`] over the assembly,
-//! [`RAYS_PER_PART`] or [`RAYS_PER_PART_FACES`] over each occurrence).
+//! [`RAYS_PER_PART`] over each occurrence).
 //! A prototype's face is dropped only when it is hidden in every occurrence that remains (the
 //! mesh stays shared by all of them), and only after a last look aimed at it
 //! ([`CONFIRM_SAMPLES`] points on it, every direction): the sheets' rays can pass either side
@@ -65,11 +65,11 @@ impl Default for HiddenOptions {
 
 /// Rays across each occurrence's own disc, per direction, besides the assembly's sheet: a
 /// part far smaller than the assembly's ray spacing (a bolt on a long skid) is looked at at
-/// its own scale.
+/// its own scale. The same in faces mode: a face the sheets miss gets the last look aimed at
+/// its own points, which is what finds a face seen through a narrow gap. (16 × 16 here cost
+/// 2.6× the step's time on plant-1435 and, its spacing counting smaller faces as ones the rays
+/// can be sure of, removed 10 small faces more that the 8 × 8 grid keeps as unsure.)
 pub const RAYS_PER_PART: u32 = 8;
-/// The same in faces mode, where a face seen only through a narrow gap of its own part is at
-/// stake, not a whole part.
-pub const RAYS_PER_PART_FACES: u32 = 16;
 
 /// Points on each face no sheet met at which rays are aimed from every direction before the
 /// face is called hidden (faces mode): the sheets' rays can pass either side of a slit
@@ -237,10 +237,6 @@ pub fn find(
         })
         .collect();
     let rays = RayScene::new(&occurrences);
-    let per_part = match options.mode {
-        HiddenMode::Faces => RAYS_PER_PART_FACES,
-        _ => RAYS_PER_PART,
-    };
     let directions = RayScene::directions(options.directions as usize);
     // Small batches handed out in turn, so that a stop is heard within a batch's time.
     const BATCH: usize = 4;
@@ -256,7 +252,7 @@ pub fn find(
                             return mine;
                         }
                         let batch = &directions[at..(at + BATCH).min(directions.len())];
-                        let seen = rays.look(batch, options.rays_across, per_part);
+                        let seen = rays.look(batch, options.rays_across, RAYS_PER_PART);
                         match &mut mine {
                             Some(m) => m.merge(&seen),
                             None => mine = Some(seen),
@@ -265,7 +261,7 @@ pub fn find(
                 })
             })
             .collect();
-        let mut all = rays.look(&[], options.rays_across, per_part);
+        let mut all = rays.look(&[], options.rays_across, RAYS_PER_PART);
         for w in workers {
             // A panic in the ray code is a bug of ours; it goes on as one.
             let seen = w.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
