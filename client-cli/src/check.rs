@@ -46,6 +46,7 @@ fn to_json(c: &MeshCheck) -> serde_json::Value {
             "faces": p.faces,
             "faces_within": p.faces_within,
             "failed_faces": p.failed_faces,
+            "filled_faces": p.filled_faces,
             "max_chord_error": p.max_chord_error,
             "chord_tolerance": p.chord_tolerance,
             "max_normal_deviation_deg": p.max_normal_deviation_deg,

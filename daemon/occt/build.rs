@@ -40,6 +40,7 @@ fn main() {
 
 const CPP_SOURCES: &[&str] = &[
     "brep.cpp",
+    "fill.cpp",
     "fixtures.cpp",
     "measure.cpp",
     "step_import.cpp",

@@ -205,3 +205,36 @@ fn check_reports_every_part_and_agrees_embedded_and_through_the_daemon() {
     assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
     assert!(stderr(&out).contains("no-such-part"), "{}", stderr(&out));
 }
+
+/// A face BRepMesh leaves without triangles — the SolidWorks shell's planar face 228, whose
+/// outer wire's coarse chord crosses the finely meshed arc it meets at a tangent — is
+/// triangulated on the nodes its neighbours put on the shared edges, and welds to them: the
+/// hole's 244 open edges are gone but for the T-junctions where the two discretizations cross.
+#[test]
+fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
+    let test = "a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes";
+    let Some(step) = shared(test, "parts/upper_leg_module_shell_base.STEP") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let report = check_json(&["--data-dir", path(&data), "check", path(&step)]);
+    let p = &report["parts"][0];
+    assert_eq!(p["filled_faces"], 1, "{p}");
+    assert_eq!(p["failed_faces"], 0, "{p}");
+    // The filled face is measured like the others and within the tolerance.
+    assert_eq!(p["faces_within"], p["faces"], "{p}");
+    assert_eq!(report["faces_within_fraction"], 1.0, "{report}");
+
+    let glb = dir.path().join("shell.glb");
+    let out = convert(&data, &step, &glb, &["--no-uv"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let Some(read) = cadmesh_tests::readers::trimesh(test, &glb) else {
+        return;
+    };
+    let meshes = read["meshes"].as_object().unwrap();
+    assert_eq!(meshes.len(), 1, "{read}");
+    let mesh = meshes.values().next().unwrap();
+    let open = mesh["open_edges"].as_u64().unwrap();
+    assert!(open <= 8, "the filled face left {open} open edges: {mesh}");
+}

@@ -100,6 +100,8 @@ pub struct RawPartMesh {
     pub edges: Vec<RawEdgeNodes>,
     /// Faces the kernel could not triangulate.
     pub failed_faces: u32,
+    /// Faces its mesher gave no triangles for that the kernel's fallback triangulated.
+    pub filled_faces: u32,
     /// When the kernel was asked to measure: per face, its check, None for a face without
     /// triangles. Empty otherwise.
     pub checks: Vec<Option<FaceCheck>>,

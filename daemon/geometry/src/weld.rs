@@ -288,6 +288,7 @@ mod tests {
                 },
             ],
             failed_faces: 0,
+            filled_faces: 0,
             checks: Vec::new(),
         }
     }

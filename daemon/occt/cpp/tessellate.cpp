@@ -2,6 +2,7 @@
 // weld faces into one crack-free mesh.
 #include "bridge.hpp"
 #include "brep.hpp"
+#include "fill.hpp"
 #include "measure.hpp"
 
 #include <BRepLib_ToolTriangulatedShape.hxx>
@@ -14,6 +15,7 @@
 #include <BRepAdaptor_Surface.hxx>
 #include <TopExp.hxx>
 #include <TopExp_Explorer.hxx>
+#include <TopTools_IndexedDataMapOfShapeListOfShape.hxx>
 #include <TopTools_IndexedMapOfShape.hxx>
 #include <TopoDS.hxx>
 #include <TopoDS_Edge.hxx>
@@ -112,6 +114,9 @@ std::unique_ptr<XShape> decode_brep(rust::Slice<const uint8_t> brep) {
 
 static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const ProgressSink& progress);
 
+// Triangles a face BRepMesh left empty may get from the fallback (fill.cpp), at most.
+constexpr size_t kFillMaxTriangles = 200000;
+
 XPartMesh tessellate_shape(XShape& decoded, const XMeshParams& params, const ProgressSink& progress) {
   try {
     return mesh_shape(decoded, params, progress);
@@ -157,16 +162,42 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
 
     XPartMesh out;
     out.failed_faces = 0;
+    out.filled_faces = 0;
     out.stopped = false;
     TopTools_IndexedMapOfShape faces, edges;
     TopExp::MapShapes(shape, TopAbs_FACE, faces);
     TopExp::MapShapes(shape, TopAbs_EDGE, edges);
+    // Which faces each edge bounds, for the faces BRepMesh left empty (made when first needed).
+    TopTools_IndexedDataMapOfShapeListOfShape edge_faces;
+    bool edge_faces_made = false;
     out.faces.reserve(faces.Extent());
     for (int f = 1; f <= faces.Extent(); ++f) {
       const TopoDS_Face face = TopoDS::Face(faces(f));
       TopLoc_Location loc;
       const Handle(Poly_Triangulation) & tri = BRep_Tool::Triangulation(face, loc);
       if (tri.IsNull() || tri->NbTriangles() == 0) {
+        if (!edge_faces_made) {
+          TopExp::MapShapesAndAncestors(shape, TopAbs_EDGE, TopAbs_FACE, edge_faces);
+          edge_faces_made = true;
+        }
+        FilledFace filled;
+        try {
+          filled = fill_face(face, static_cast<uint32_t>(f - 1), edge_faces, edges, params.deflection, params.angle,
+                             kFillMaxTriangles);
+        } catch (const Standard_Failure& e) {
+          filled.failure = failure_message(e);
+        }
+        if (!filled.tri.IsNull()) {
+          out.faces.push_back(face_mesh(face, filled.tri, filled.loc));
+          if (params.measure) {
+            const FaceCheck check = measure_face(face, filled.tri, filled.loc, params.deflection);
+            out.chord_errors.push_back(check.chord_error);
+            out.normal_deviations.push_back(check.normal_deviation_deg);
+          }
+          for (XEdgeNodes& e : filled.edges) out.edges.push_back(std::move(e));
+          out.filled_faces += 1;
+          continue;
+        }
         XFaceMesh empty;
         empty.surface_type = surface_type(face);
         empty.reversed = face.Orientation() == TopAbs_REVERSED;

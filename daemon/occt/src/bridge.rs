@@ -1,6 +1,7 @@
 //! The cxx bridge: plain structs that cross the boundary in one call each, and the C++ entry
 //! points. Nothing here is public outside the crate; `lib.rs` wraps it in safe functions.
 
+use crate::fill::triangulate_uv;
 use crate::progress::ProgressSink;
 
 #[cxx::bridge(namespace = "cadmesh")]
@@ -123,8 +124,11 @@ pub(crate) mod ffi {
     struct XPartMesh {
         faces: Vec<XFaceMesh>,
         edges: Vec<XEdgeNodes>,
-        /// Faces that BRepMesh could not triangulate.
+        /// Faces without triangles: BRepMesh gave none and the fallback (`fill.cpp`) could not
+        /// make them either.
         failed_faces: u32,
+        /// Faces BRepMesh gave no triangles for that the fallback triangulated.
+        filled_faces: u32,
         /// With `measure`, per face: the largest distance from its triangles to its surface
         /// (model units) and the largest angle between a triangle's and the surface's normal
         /// (degrees); -1 for a face without triangles. Empty without `measure`.
@@ -157,10 +161,27 @@ pub(crate) mod ffi {
         rotation_z: f64,
     }
 
+    /// A triangulation in a face's parameter plane (`fill.rs`).
+    #[derive(Debug, Clone, Default)]
+    struct XUvTriangulation {
+        /// (u, v) per point: the ones asked for, in their order, then any refinement added.
+        points: Vec<f64>,
+        /// Point indices, three per triangle, counter-clockwise in (u, v).
+        triangles: Vec<u32>,
+    }
+
     extern "Rust" {
         type ProgressSink;
         fn report(self: &ProgressSink, position: f64, phase: &str);
         fn should_stop(self: &ProgressSink) -> bool;
+
+        /// See `fill::triangulate_uv`.
+        fn triangulate_uv(
+            points: &[f64],
+            loop_ends: &[u32],
+            refine_angle_deg: f64,
+            max_added: u32,
+        ) -> Result<XUvTriangulation>;
     }
 
     unsafe extern "C++" {

@@ -22,6 +22,7 @@
 
 mod bridge;
 mod convert;
+mod fill;
 pub mod fixtures;
 mod progress;
 mod shapes;

@@ -159,6 +159,7 @@ pub(crate) fn mesh_to_wire(m: &RawPartMesh) -> p::PartMesh {
             })
             .collect(),
         failed_faces: m.failed_faces,
+        filled_faces: m.filled_faces,
         chord_errors: m
             .checks
             .iter()
@@ -199,6 +200,7 @@ pub(crate) fn mesh_from_wire(m: p::PartMesh) -> Result<RawPartMesh, KernelError>
             })
             .collect(),
         failed_faces: m.failed_faces,
+        filled_faces: m.filled_faces,
         checks: FaceCheck::from_arrays(&m.chord_errors, &m.normal_deviations),
     })
 }
@@ -274,6 +276,7 @@ mod tests {
                 nodes: vec![0, 1],
             }],
             failed_faces: 0,
+            filled_faces: 1,
             checks: vec![Some(FaceCheck {
                 chord_error: 0.25,
                 normal_deviation_deg: 3.5,

@@ -252,6 +252,8 @@ pub struct PartMesh {
     pub chord_errors: Vec<f64>,
     #[prost(double, repeated, tag = "5")]
     pub normal_deviations: Vec<f64>,
+    #[prost(uint32, tag = "6")]
+    pub filled_faces: u32,
 }
 
 /// One face's triangulation, arrays flattened.

@@ -29,8 +29,11 @@ pub struct PartCheck {
     pub faces: u32,
     /// Faces with triangles whose measured chord error is within the tolerance.
     pub faces_within: u32,
-    /// Faces the mesher gave no triangles (holes).
+    /// Faces left without triangles (holes): the mesher gave none and neither did the
+    /// kernel's fallback.
     pub failed_faces: u32,
+    /// Faces the mesher gave no triangles that the kernel's fallback triangulated.
+    pub filled_faces: u32,
     /// The largest measured distance from the mesh to the surface, model units.
     pub max_chord_error: f64,
     /// The chord tolerance asked for, model units.
@@ -173,6 +176,7 @@ impl Engine {
             faces: raw.faces.len() as u32,
             faces_within: 0,
             failed_faces: 0,
+            filled_faces: raw.filled_faces,
             max_chord_error: 0.0,
             chord_tolerance: tolerance,
             max_normal_deviation_deg: 0.0,

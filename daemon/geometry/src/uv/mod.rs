@@ -458,6 +458,7 @@ mod tests {
                 nodes: vec![0, 1],
             }],
             failed_faces: 0,
+            filled_faces: 0,
             checks: Vec::new(),
         }
     }
@@ -541,6 +542,7 @@ mod tests {
                 },
             ],
             failed_faces: 0,
+            filled_faces: 0,
             checks: Vec::new(),
         }
     }

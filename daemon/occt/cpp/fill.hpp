@@ -1,0 +1,40 @@
+// A triangulation for a face BRepMesh left without one: its boundary taken from the nodes the
+// neighbouring faces' meshes put on the shared edges (so it welds to them without a crack),
+// triangulated in the face's parameter plane by spade (fill.rs), refined until the chord and
+// angle tolerances hold at the triangles' centres.
+#pragma once
+
+#include "cadmesh-occt/src/bridge.rs.h"
+
+#include <Poly_Triangulation.hxx>
+#include <TopLoc_Location.hxx>
+#include <TopTools_IndexedDataMapOfShapeListOfShape.hxx>
+#include <TopTools_IndexedMapOfShape.hxx>
+#include <TopoDS_Face.hxx>
+
+#include <string>
+#include <vector>
+
+namespace cadmesh {
+
+struct FilledFace {
+  // Null when the face could not be filled; `failure` says why.
+  Handle(Poly_Triangulation) tri;
+  // The frame `tri`'s nodes are in (the face's surface location), as BRep_Tool hands a
+  // triangulation out.
+  TopLoc_Location loc;
+  // The face's nodes on each of its edges, in the edge's parameter order (as BRepMesh reports
+  // them), `face` already set.
+  std::vector<XEdgeNodes> edges;
+  std::string failure;
+};
+
+// `face` is number `face_index` of the shape; `edge_faces` maps every edge of the shape to the
+// faces it bounds, `edges` numbers the edges. `deflection` and `angle` (radians) are the
+// meshing's tolerances; at most `max_triangles` are made.
+FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
+                     const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
+                     const TopTools_IndexedMapOfShape& edges, double deflection, double angle,
+                     size_t max_triangles);
+
+}  // namespace cadmesh
