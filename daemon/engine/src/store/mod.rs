@@ -36,8 +36,9 @@ use cadmesh_geometry::mesh::Mesh;
 use std::path::{Path, PathBuf};
 
 /// Bumped whenever welding or meshing changes what a mesh holds for the same parameters
-/// (3: meshes are measured and refined to their chord tolerance).
-const MESH_REVISION: u8 = 3;
+/// (3: meshes are measured and refined to their chord tolerance; 4: faces BRepMesh leaves
+/// empty are filled).
+const MESH_REVISION: u8 = 4;
 
 /// A store failure.
 #[derive(Debug, thiserror::Error)]
