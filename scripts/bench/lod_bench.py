@@ -43,11 +43,18 @@ def worst_chord(cadmesh, step, factor):
         return max(ratios, default=0.0), within
 
 
+NEAR = 1e-3  # metres
+
+
 def uv_difference(glb, resolution):
-    """Max and mean distance, texels, from each level node to the nearest LOD0 UV at the same
-    position (micrometre), over every mesh with levels."""
+    """How far, in texels, each level node's UV is from LOD0's at the nodes the levels share
+    with LOD0 (same position to the micrometre), over every mesh with levels: the nearest LOD0 UV
+    at that node (max, mean), and the nearest LOD0 UV of any LOD0 node within NEAR of it (max).
+    The two differ at a node on the border of two charts of one B-rep face: LOD0 has it in one
+    chart, while the level's triangle there belongs to the other, whose LOD0 nodes lie a fraction
+    of a millimetre away. Returns (max, mean, max within NEAR, nodes)."""
     meshes = {name: (v, uv) for name, v, uv, _ in uv_metrics.glb_meshes(glb)}
-    diffs = []
+    diffs, near_diffs = [], []
     for name, (v0, uv0) in meshes.items():
         if name.endswith(("_LOD1", "_LOD2")) or f"{name}_LOD1" not in meshes:
             continue
@@ -56,13 +63,19 @@ def uv_difference(glb, resolution):
             at.setdefault(tuple(p), []).append(uv)
         for level in ("_LOD1", "_LOD2"):
             v, uv = meshes[name + level]
-            for p, q in zip(np.round(v * 1e6).astype(np.int64), uv):
+            for p, pm, q in zip(np.round(v * 1e6).astype(np.int64), v, uv):
                 c = at.get(tuple(p))
-                if c:
-                    diffs.append(min(np.hypot(*(np.array(c) - q).T)) * resolution)
+                if not c:
+                    continue
+                d = min(np.hypot(*(np.array(c) - q).T)) * resolution
+                diffs.append(d)
+                if d > 1.0:
+                    around = np.linalg.norm(v0 - pm, axis=1) <= NEAR
+                    d = min(d, min(np.hypot(*(uv0[around] - q).T)) * resolution)
+                near_diffs.append(d)
     if not diffs:
-        return 0.0, 0.0, 0
-    return float(np.max(diffs)), float(np.mean(diffs)), len(diffs)
+        return 0.0, 0.0, 0.0, 0
+    return float(np.max(diffs)), float(np.mean(diffs)), float(np.max(near_diffs)), len(diffs)
 
 
 def main(cadmesh, files):
@@ -78,9 +91,10 @@ def main(cadmesh, files):
                   f"= {added / lod0:.2f}× of it (export phase, cold cache, one run each)")
             print(f"- convert, one level: {one['import']['seconds'] + lod0 + one['export']['seconds']:.2f} s; "
                   f"three levels: {three['import']['seconds'] + three['tessellation']['seconds'] + three['export']['seconds']:.2f} s")
-            mx, mean, n = uv_difference(glb, 1024)
+            mx, mean, near, n = uv_difference(glb, 1024)
             print(f"- UVs of LOD1/LOD2 at the {n} nodes they share with LOD0: max {mx:.4f} texels, "
-                  f"mean {mean:.5f} (1024² atlas)\n")
+                  f"mean {mean:.5f} (1024² atlas); from the nearest LOD0 UV within {NEAR * 1000:g} mm "
+                  f"(the same chart's, where a node borders two charts of one face): max {near:.4f}\n")
             print("| level | chord factor | triangles | worst chord error / tolerance | faces within |")
             print("|---|---|---|---|---|")
             for k, f in enumerate(FACTORS):

@@ -166,7 +166,16 @@ impl<'a> Charts<'a> {
 
     /// `uvs` (one per fine vertex) at the point of `t` nearest to `p`.
     fn uv_at(&self, t: &Triangle, p: DVec3, uvs: &[[f32; 2]]) -> [f32; 2] {
-        let w = closest_barycentric(t.corners, p);
+        self.mix(t, closest_barycentric(t.corners, p), uvs)
+    }
+
+    /// `uvs` at `p` by `t`'s own linear map, extended past its edges (`None` for a degenerate
+    /// `t`).
+    fn uv_extended(&self, t: &Triangle, p: DVec3, uvs: &[[f32; 2]]) -> Option<[f32; 2]> {
+        Some(self.mix(t, plane_barycentric(t.corners, p)?, uvs))
+    }
+
+    fn mix(&self, t: &Triangle, w: [f64; 3], uvs: &[[f32; 2]]) -> [f32; 2] {
         let corners = self.fine.triangles[t.index as usize];
         let uv: DVec2 = (0..3)
             .map(|k| Vec2::from(uvs[corners[k] as usize]).as_dvec2() * w[k])
@@ -174,6 +183,38 @@ impl<'a> Charts<'a> {
         uv.as_vec2().to_array()
     }
 }
+
+/// The barycentric coordinates of the projection of `p` onto the plane of `t`, not clamped to
+/// the triangle (beyond an edge a weight is negative); `None` for a degenerate `t`.
+fn plane_barycentric(t: [DVec3; 3], p: DVec3) -> Option<[f64; 3]> {
+    let [a, b, c] = t;
+    let (e0, e1, ep) = (b - a, c - a, p - a);
+    let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+    let (d20, d21) = (ep.dot(e0), ep.dot(e1));
+    let det = d00 * d11 - d01 * d01;
+    // Also refuses NaN: a comparison with it is false.
+    let sound = det.abs() > f64::EPSILON * d00 * d11;
+    if !sound {
+        return None;
+    }
+    let v = (d11 * d20 - d01 * d21) / det;
+    let w = (d00 * d21 - d01 * d20) / det;
+    Some([1.0 - v - w, v, w])
+}
+
+/// The lengths of a triangle's edges in the texture.
+fn uv_edges(uv: &[[f32; 2]; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|k| {
+        Vec2::from(uv[k])
+            .as_dvec2()
+            .distance(Vec2::from(uv[(k + 1) % 3]).as_dvec2())
+    })
+}
+
+/// A coarse triangle with an edge this many times longer in the texture, its corners' positions
+/// each from their own nearest fine point, than by the fine map under its centre extended:
+/// its corners lie on both sides of a cut inside the chart.
+const ACROSS_A_CUT: f64 = 4.0;
 
 /// How far inside a coarse triangle, from a corner towards the centroid, the point is that
 /// picks the fine triangle holding the corner (a fraction of the way).
@@ -206,9 +247,37 @@ pub fn transfer(fine: &Mesh, coarse: &Mesh) -> Option<Mesh> {
         let centroid = (positions[0] + positions[1] + positions[2]) / 3.0;
         let chart = charts.chart_for(coarse.triangle_faces[t], centroid)?;
         triangle_charts.push(chart);
+        let mut holders = Vec::with_capacity(3);
+        for &p in &positions {
+            holders.push(charts.holder(chart, p, centroid)?);
+        }
+        let mut corner_uvs = [0, 1, 2].map(|k| charts.uv_at(holders[k], positions[k], uvs));
+        let mut corner_lightmap = fine
+            .lightmap_uvs
+            .as_deref()
+            .map(|lm| [0, 1, 2].map(|k| charts.uv_at(holders[k], positions[k], lm)));
+        // A chart cut open inside a face (a ring unrolled along fine edges the coarse mesh
+        // does not have) puts a coarse triangle's corners on both sides of the cut: each
+        // nearest point gives a texture position from the other end of the chart and the
+        // triangle spans the atlas. Then all three take the fine map under the centre,
+        // extended: the triangle overhangs the cut a little, as a mesh's seams do.
+        if let Some((centre, _)) = charts.nearest(chart, centroid) {
+            let extended = [0, 1, 2].map(|k| charts.uv_extended(centre, positions[k], uvs));
+            if let [Some(a), Some(b), Some(c)] = extended {
+                let extended = [a, b, c];
+                let (own, by_centre) = (uv_edges(&corner_uvs), uv_edges(&extended));
+                if (0..3).any(|k| own[k] > ACROSS_A_CUT * by_centre[k] + tolerance) {
+                    corner_uvs = extended;
+                    if let (Some(list), Some(lm)) = (&mut corner_lightmap, &fine.lightmap_uvs) {
+                        for (k, uv) in list.iter_mut().enumerate() {
+                            *uv = charts.uv_extended(centre, positions[k], lm).unwrap_or(*uv);
+                        }
+                    }
+                }
+            }
+        }
         for (k, &v) in corners.iter().enumerate() {
-            let holder = charts.holder(chart, positions[k], centroid)?;
-            let uv = charts.uv_at(holder, positions[k], uvs);
+            let uv = corner_uvs[k];
             let made = vertices_of.entry((v, chart)).or_default();
             let near = |&&n: &&u32| {
                 Vec2::from(out_uvs[n as usize])
@@ -223,8 +292,8 @@ pub fn transfer(fine: &Mesh, coarse: &Mesh) -> Option<Mesh> {
                     out.vertex_points.push(coarse.vertex_points[v as usize]);
                     out.normals.push(coarse.normals[v as usize]);
                     out_uvs.push(uv);
-                    if let (Some(list), Some(source)) = (&mut out_lightmap, &fine.lightmap_uvs) {
-                        list.push(charts.uv_at(holder, positions[k], source));
+                    if let (Some(list), Some(lm)) = (&mut out_lightmap, &corner_lightmap) {
+                        list.push(lm[k]);
                     }
                     made.push(n);
                     n
@@ -315,6 +384,54 @@ mod tests {
         // No coarse triangle is flipped in the texture.
         for t in 0..out.triangles.len() {
             let [a, b, c] = out.corner_uvs(uvs, t);
+            assert!((b - a).perp_dot(c - a) > 0.0, "triangle {t} flipped");
+        }
+    }
+
+    #[test]
+    fn a_coarse_triangle_across_a_cut_inside_the_chart_does_not_span_the_atlas() {
+        // The fine chart is cut open at angle 0; the coarse mesh's nodes sit half a segment
+        // off, so its triangles there have corners on both sides of the cut.
+        let fine = cylinder(64, 8, true);
+        let (n, m) = (16u32, 2u32);
+        let mut coarse = Mesh::default();
+        for j in 0..=m {
+            for i in 0..n {
+                let a = std::f64::consts::TAU * (i as f64 + 0.5) / n as f64;
+                let z = j as f64 / m as f64;
+                coarse
+                    .points
+                    .push([a.cos() as f32, a.sin() as f32, z as f32]);
+                coarse.vertex_points.push(coarse.points.len() as u32 - 1);
+                coarse.normals.push([a.cos() as f32, a.sin() as f32, 0.0]);
+            }
+        }
+        let at = |i: u32, j: u32| j * n + i % n;
+        for j in 0..m {
+            for i in 0..n {
+                coarse
+                    .triangles
+                    .push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+                coarse
+                    .triangles
+                    .push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+            }
+        }
+        coarse.triangle_faces = vec![0; coarse.triangles.len()];
+        coarse.face_count = 1;
+        let out = transfer(&fine, &coarse).unwrap();
+        let uvs = out.uvs.as_ref().unwrap();
+        for t in 0..out.triangles.len() {
+            // u is the angle over 2π, v the height: a texture edge is never longer than its
+            // edge on the part.
+            let [a, b, c] = out.corner_uvs(uvs, t);
+            let p = out.corner_positions(t);
+            let on_part = (0..3).map(|k| p[k].distance(p[(k + 1) % 3])).sum::<f64>();
+            let in_texture = a.distance(b) + b.distance(c) + c.distance(a);
+            assert!(
+                in_texture <= on_part * 1.01,
+                "triangle {t}: {in_texture} in the texture, {on_part} on the part"
+            );
             assert!((b - a).perp_dot(c - a) > 0.0, "triangle {t} flipped");
         }
     }
