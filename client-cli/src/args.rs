@@ -6,7 +6,7 @@ use cadmesh_engine::hidden::{HiddenMode, HiddenOptions};
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::lod::LodChain;
 use cadmesh_engine::names::Codepage;
-use cadmesh_engine::tessellation::{Chord, TessellationParams};
+use cadmesh_engine::tessellation::{Chord, PlanarFaces, TessellationParams};
 use cadmesh_engine::uv::UvChange;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -326,6 +326,8 @@ impl MeshArgs {
             || self.relative.is_some()
             || self.angular_tolerance.is_some()
             || self.min_edge_length.is_some()
+            || self.max_edge_length.is_some()
+            || self.planar.is_some()
     }
 }
 
@@ -430,6 +432,14 @@ pub struct MeshArgs {
     /// Smallest triangle edge in model units [default: chosen by the mesher].
     #[arg(long, value_name = "L", allow_negative_numbers = true)]
     pub min_edge_length: Option<f64>,
+    /// Largest triangle edge in model units, for lightmaps and vertex-animated parts: every
+    /// face is then triangulated by cadmesh, shared edges split alike [default: none].
+    #[arg(long, value_name = "L", allow_negative_numbers = true)]
+    pub max_edge_length: Option<f64>,
+    /// Planar faces: `mesher` as BRepMesh makes them, `minimal` from their boundary nodes
+    /// alone (the fewest triangles a crack-free mesh allows) [default: mesher].
+    #[arg(long, value_name = "HOW", value_parser = ["mesher", "minimal"])]
+    pub planar: Option<String>,
     /// Most triangles one part may be expected to get before meshing it is refused.
     #[arg(long, value_name = "N", default_value_t = Limits::default().triangle_budget)]
     pub max_triangles: u64,
@@ -748,6 +758,12 @@ impl MeshArgs {
             chord,
             angle_deg: self.angular_tolerance.unwrap_or(defaults.angle_deg),
             min_edge: self.min_edge_length.unwrap_or(defaults.min_edge),
+            max_edge: self.max_edge_length.unwrap_or(defaults.max_edge),
+            planar: match self.planar.as_deref() {
+                Some("minimal") => PlanarFaces::Minimal,
+                Some(_) => PlanarFaces::Mesher,
+                None => defaults.planar,
+            },
         };
         params
             .validate()

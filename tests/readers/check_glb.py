@@ -1,6 +1,6 @@
 """Loads a .glb with trimesh (an independent reader) and prints, per glTF mesh, whether its
 vertices merged by position form a watertight, consistently wound volume, its signed volume in
-cubic metres and its open edges (used by one triangle only); plus the scene's bounds in
+cubic metres, its open edges (used by one triangle only) and its longest edge in metres; plus the scene's bounds in
 metres."""
 import json
 import sys
@@ -20,6 +20,7 @@ def main(path):
             "watertight": bool(m.is_watertight),
             "winding_consistent": bool(m.is_winding_consistent),
             "open_edges": int(len(trimesh.grouping.group_rows(m.edges_sorted, require_count=1))),
+            "longest_edge": float(m.edges_unique_length.max()) if len(m.faces) else 0.0,
             "volume": float(m.volume) if m.is_watertight else None,
         }
     lo, hi = scene.bounds if scene.bounds is not None else ([0, 0, 0], [0, 0, 0])

@@ -75,6 +75,7 @@ async fn churn(mut c: CadmeshClient<Channel>, files: Vec<PathBuf>, seed: u64) {
                             )),
                             angular_tolerance: 20.0,
                             min_edge_length: 0.0,
+                            ..Default::default()
                         }),
                         uv: None,
                         part_triangles: 0,

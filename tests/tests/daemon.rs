@@ -38,6 +38,7 @@ async fn tessellate(
             chord: Some(pb::tessellation_params::Chord::Relative(relative)),
             angular_tolerance: angle,
             min_edge_length: 0.0,
+            ..Default::default()
         }),
         uv: None,
         part_triangles: 0,
@@ -334,6 +335,7 @@ async fn a_request_over_its_budget_fails_and_the_daemon_goes_on() {
             chord: Some(pb::tessellation_params::Chord::Absolute(0.00005)),
             angular_tolerance: 1.0,
             min_edge_length: 0.0,
+            ..Default::default()
         }),
         uv: None,
         part_triangles: 0,

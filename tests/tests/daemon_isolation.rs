@@ -42,6 +42,7 @@ async fn tessellate_all(
             chord: Some(chord),
             angular_tolerance: 20.0,
             min_edge_length: 0.0,
+            ..Default::default()
         }),
         uv: None,
         part_triangles: 0,

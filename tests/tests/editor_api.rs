@@ -302,6 +302,7 @@ async fn tessellate_part(c: &mut CadmeshClient<Channel>, who: &str, scene: &str,
             chord: Some(pb::tessellation_params::Chord::Relative(0.0007)),
             angular_tolerance: 15.0,
             min_edge_length: 0.0,
+            ..Default::default()
         }),
         uv: None,
         part_triangles: 0,

@@ -87,6 +87,7 @@ async fn submit(
                 chord: Some(pb::tessellation_params::Chord::Relative(r)),
                 angular_tolerance: 20.0,
                 min_edge_length: 0.0,
+                ..Default::default()
             }),
             uv: None,
             ..Default::default()

@@ -273,6 +273,7 @@ async fn a_deleted_scene_stays_deleted_and_bad_options_change_nothing() {
             chord: Some(pb::tessellation_params::Chord::Relative(0.01)),
             angular_tolerance: 20.0,
             min_edge_length: 0.0,
+            ..Default::default()
         }),
         uv: None,
         part_triangles: 0,

@@ -42,6 +42,7 @@ fn one_part(
             chord: Some(pb::tessellation_params::Chord::Relative(relative)),
             angular_tolerance: 20.0,
             min_edge_length: 0.0,
+            ..Default::default()
         }),
         uv: None,
         part_triangles: 0,

@@ -142,6 +142,7 @@ async fn client(
                             )),
                             angular_tolerance: 20.0,
                             min_edge_length: 0.0,
+                            ..Default::default()
                         }),
                         uv: None,
                         part_triangles: 0,

@@ -57,6 +57,8 @@ fn slow_job() -> (Vec<u8>, KernelMeshParams) {
         deflection: 0.00005,
         angle: 0.01,
         min_size: 0.0,
+        max_edge: 0.0,
+        planar_minimal: false,
         parallel: false,
         measure: false,
     };

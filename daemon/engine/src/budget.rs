@@ -244,6 +244,7 @@ mod tests {
             chord: Chord::Absolute(0.5),
             angle_deg: 12.0,
             min_edge: 0.1,
+            ..TessellationParams::default()
         };
         // 0.5 of a 100-unit part is 0.005 relative: finer keeps the angle, coarser widens it.
         let p = params_at(&base, 100.0, 0.004);

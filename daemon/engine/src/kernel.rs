@@ -166,6 +166,10 @@ pub struct KernelMeshParams {
     pub angle: f64,
     /// Smallest element edge, model units; 0 lets the kernel choose.
     pub min_size: f64,
+    /// Largest triangle edge, model units; 0 for none.
+    pub max_edge: f64,
+    /// Planar faces triangulated from their boundary nodes alone.
+    pub planar_minimal: bool,
     /// Mesh faces on several threads.
     pub parallel: bool,
     /// Also measure every face against its surface ([`RawPartMesh::checks`]).

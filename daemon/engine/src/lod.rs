@@ -155,6 +155,9 @@ impl LodChain {
                 },
                 angle_deg: (base.angle_deg * f).min(MAX_LEVEL_ANGLE_DEG.max(base.angle_deg)),
                 min_edge: base.min_edge,
+                // A coarser level's bound grows with its chord.
+                max_edge: base.max_edge * f,
+                planar: base.planar,
             },
             Level::Relative(r) => {
                 crate::budget::params_at(base, diagonal, r.min(MAX_LEVEL_RELATIVE))

@@ -20,6 +20,16 @@ pub enum Chord {
     Absolute(f64),
 }
 
+/// How planar faces are triangulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PlanarFaces {
+    /// As the mesher makes them (it may add inside nodes).
+    #[default]
+    Mesher,
+    /// From their boundary nodes alone: the fewest triangles a crack-free mesh allows.
+    Minimal,
+}
+
 /// What a user asks of the mesher for one part.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TessellationParams {
@@ -30,6 +40,10 @@ pub struct TessellationParams {
     pub angle_deg: f64,
     /// Smallest triangle edge, model units; 0 lets the kernel decide. Default value: 0.
     pub min_edge: f64,
+    /// Largest triangle edge, model units; 0 for none. Default value: 0.
+    pub max_edge: f64,
+    /// How planar faces are triangulated. Default value: [`PlanarFaces::Mesher`].
+    pub planar: PlanarFaces,
 }
 
 impl Default for TessellationParams {
@@ -38,6 +52,8 @@ impl Default for TessellationParams {
             chord: Chord::Relative(0.002),
             angle_deg: 20.0,
             min_edge: 0.0,
+            max_edge: 0.0,
+            planar: PlanarFaces::Mesher,
         }
     }
 }
@@ -116,6 +132,20 @@ impl TessellationParams {
                 self.min_edge,
             ));
         }
+        if !(self.max_edge >= 0.0 && self.max_edge.is_finite()) {
+            return Err(out(
+                "max_edge_length",
+                "zero or a positive length",
+                self.max_edge,
+            ));
+        }
+        if self.max_edge > 0.0 && self.min_edge > self.max_edge {
+            return Err(out(
+                "max_edge_length",
+                "at least min_edge_length",
+                self.max_edge,
+            ));
+        }
         Ok(())
     }
 
@@ -134,6 +164,11 @@ impl TessellationParams {
         }
         key.extend(self.angle_deg.to_bits().to_be_bytes());
         key.extend(self.min_edge.to_bits().to_be_bytes());
+        key.extend(self.max_edge.to_bits().to_be_bytes());
+        key.push(match self.planar {
+            PlanarFaces::Mesher => b'm',
+            PlanarFaces::Minimal => b'p',
+        });
         key
     }
 
@@ -161,6 +196,16 @@ pub fn estimate_triangles(shape: &ShapeSummary, deflection: f64) -> u64 {
     (curved + planar).min(u64::MAX as f64) as u64
 }
 
+/// Triangles a largest edge of `max_edge` needs at least on `shape`: its area in equilateral
+/// triangles of that side (0 without a bound).
+pub fn estimate_triangles_for_edge(shape: &ShapeSummary, max_edge: f64) -> u64 {
+    if max_edge <= 0.0 {
+        return 0;
+    }
+    let equilateral = 3f64.sqrt() / 4.0 * max_edge * max_edge;
+    (shape.area.max(0.0) / equilateral).min(u64::MAX as f64) as u64
+}
+
 /// Resolves a request to the kernel's parameters for one part, refusing over-budget requests.
 pub fn resolve(
     params: &TessellationParams,
@@ -175,7 +220,8 @@ pub fn resolve(
         return Err(ParamsError::BadShape { size, area });
     }
     let deflection = params.deflection_for(shape);
-    let estimate = estimate_triangles(shape, deflection);
+    let estimate = estimate_triangles(shape, deflection)
+        .max(estimate_triangles_for_edge(shape, params.max_edge));
     if estimate > triangle_budget {
         return Err(ParamsError::OverBudget {
             deflection,
@@ -188,6 +234,8 @@ pub fn resolve(
         deflection,
         angle: params.angle_deg.to_radians(),
         min_size: params.min_edge,
+        max_edge: params.max_edge,
+        planar_minimal: params.planar == PlanarFaces::Minimal,
         parallel: true,
         measure: false,
     })

@@ -37,7 +37,7 @@ namespace cadmesh {
 namespace {
 
 // Refinement rounds at most; each adds the centres of the triangles still out of tolerance.
-constexpr int kRounds = 10;
+constexpr int kRounds = 12;
 // Smallest angle spade's first round refines to (degrees): no slivers where there is room.
 constexpr double kQualityAngleDeg = 20.0;
 
@@ -64,10 +64,16 @@ EdgeNodes edge_nodes(const TopoDS_Edge& edge, const TopoDS_Face& face, const gp_
     }
     return out;
   }
+  // The face's own triangulation first (a face triangulated again keeps its nodes), then a
+  // neighbour's.
+  std::vector<TopoDS_Face> sources{face};
   if (edge_faces.Contains(edge)) {
     for (TopTools_ListIteratorOfListOfShape it(edge_faces.FindFromKey(edge)); it.More(); it.Next()) {
-      const TopoDS_Face other = TopoDS::Face(it.Value());
-      if (other.IsSame(face)) continue;
+      if (!it.Value().IsSame(face)) sources.push_back(TopoDS::Face(it.Value()));
+    }
+  }
+  {
+    for (const TopoDS_Face& other : sources) {
       TopLoc_Location other_loc;
       const Handle(Poly_Triangulation)& tri = BRep_Tool::Triangulation(other, other_loc);
       if (tri.IsNull() || tri->NbTriangles() == 0) continue;
@@ -88,6 +94,44 @@ EdgeNodes edge_nodes(const TopoDS_Edge& edge, const TopoDS_Face& face, const gp_
     out.params.push_back(sampler.Parameter(k));
   }
   return out;
+}
+
+// `nodes` with nodes added on the edge's own curve between any two farther apart than
+// `max_edge`, halving the parameter interval until every piece is short enough (a curve's
+// parameter need not run evenly along it). Both faces of an edge split it alike, from the same
+// nodes by the same rule.
+void split_longer_than(EdgeNodes& nodes, const TopoDS_Edge& edge, const gp_Trsf& to_face, double max_edge) {
+  if (!(max_edge > 0.0) || BRep_Tool::Degenerated(edge) || nodes.points.size() < 2) return;
+  BRepAdaptor_Curve curve(edge);
+  EdgeNodes out;
+  // Pieces of (parameter, point) still to emit, last first.
+  std::vector<std::pair<double, gp_Pnt>> stack;
+  for (size_t k = 0; k + 1 < nodes.points.size(); ++k) {
+    out.points.push_back(nodes.points[k]);
+    out.params.push_back(nodes.params[k]);
+    double t0 = nodes.params[k];
+    gp_Pnt p0 = nodes.points[k];
+    stack.assign(1, {nodes.params[k + 1], nodes.points[k + 1]});
+    // Depth is bounded by the cap on nodes an edge may get.
+    while (!stack.empty() && out.points.size() < 1000000) {
+      const auto [t1, p1] = stack.back();
+      if (p0.Distance(p1) <= max_edge) {
+        stack.pop_back();
+        if (!stack.empty()) {
+          out.points.push_back(p1);
+          out.params.push_back(t1);
+        }
+        t0 = t1;
+        p0 = p1;
+        continue;
+      }
+      const double tm = (t0 + t1) / 2.0;
+      stack.push_back({tm, curve.Value(tm).Transformed(to_face)});
+    }
+  }
+  out.points.push_back(nodes.points.back());
+  out.params.push_back(nodes.params.back());
+  nodes = std::move(out);
 }
 
 // How long a unit step in u and in v is on the surface near the middle of the face (a pole
@@ -113,7 +157,7 @@ std::pair<double, double> metric_scale(const Handle(Geom_Surface)& surface, doub
 
 FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
                      const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
-                     const TopTools_IndexedMapOfShape& edges, double deflection, double angle,
+                     const TopTools_IndexedMapOfShape& edges, double deflection, double angle, double max_edge,
                      size_t max_triangles) {
   FilledFace out;
   TopLoc_Location surface_loc;
@@ -142,7 +186,8 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
         out.failure = "an edge has no curve on the face";
         return out;
       }
-      const EdgeNodes nodes = edge_nodes(edge, face, to_face, edge_faces, deflection, angle);
+      EdgeNodes nodes = edge_nodes(edge, face, to_face, edge_faces, deflection, angle);
+      split_longer_than(nodes, edge, to_face, max_edge);
       const size_t n = nodes.points.size();
       if (n < 2) {
         out.failure = "an edge could not be discretized";
@@ -204,8 +249,13 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
     return out;
   }
   const auto [su, sv] = metric_scale(surface, u0, u1, v0, v1);
-  // A plane's triangles need no inside points: flat, they are exact whatever their shape.
+  // A plane's triangles need no inside points, flat, they are exact whatever their shape —
+  // unless their edges are bounded.
   const bool plane = BRepAdaptor_Surface(face, Standard_False).GetType() == GeomAbs_Plane;
+  const bool refine = !plane || max_edge > 0.0;
+  // spade's refinement bound on area, in the metric-scaled (u, v): an equilateral triangle of
+  // the largest edge.
+  const double max_area = max_edge > 0.0 ? std::sqrt(3.0) / 4.0 * max_edge * max_edge : 0.0;
   std::vector<double> scaled(uv.size());
   for (size_t k = 0; k < uv.size(); k += 2) {
     scaled[k] = uv[k] * su;
@@ -213,13 +263,39 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
   }
 
   const size_t max_points = std::max<size_t>(max_triangles / 2, points.size() + 16);
+  const size_t boundary = points.size();
+  // A triangle with two corners at one point in space — on a pole (a degenerated edge: one
+  // point in space, a line in (u, v)), or at two nodes of a loop that meet — is a segment once
+  // welded; it is left out, and its neighbours meet across it.
+  std::vector<char> on_pole(boundary, 0);
+  for (const XEdgeNodes& e : out.edges) {
+    if (!e.degenerated) continue;
+    for (uint32_t i : e.nodes) on_pole[i] = 1;
+  }
+  const auto same_point = [&](uint32_t i, uint32_t j) {
+    return (i < boundary && j < boundary && on_pole[i] && on_pole[j]) ||
+           points[i].Distance(points[j]) <= Precision::Confusion();
+  };
+  const auto collapsed = [&](uint32_t a, uint32_t b, uint32_t c) {
+    return same_point(a, b) || same_point(b, c) || same_point(c, a);
+  };
+  // Whether boundary nodes `p` and `q` are neighbours along their loop.
+  const auto along_a_loop = [&](uint32_t p, uint32_t q) {
+    if (p > q) std::swap(p, q);
+    uint32_t start = 0;
+    for (uint32_t end : loop_ends) {
+      if (q < end) return p >= start && (q == p + 1 || (p == start && q == end - 1));
+      start = end;
+    }
+    return false;
+  };
   XUvTriangulation cdt;
   for (int round = 0;; ++round) {
     const uint32_t room = static_cast<uint32_t>(max_points - std::min(max_points, scaled.size() / 2));
     try {
       cdt = triangulate_uv(rust::Slice<const double>(scaled.data(), scaled.size()),
                            rust::Slice<const uint32_t>(loop_ends.data(), loop_ends.size()),
-                           round == 0 && !plane ? kQualityAngleDeg : 0.0, room);
+                           round == 0 && refine ? kQualityAngleDeg : 0.0, round == 0 ? max_area : 0.0, room);
     } catch (const rust::Error& e) {
       out.failure = e.what();
       return out;
@@ -240,6 +316,7 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
     std::vector<double> added;
     for (size_t t = 0; t < triangles; ++t) {
       const uint32_t a = cdt.triangles[3 * t], b = cdt.triangles[3 * t + 1], c = cdt.triangles[3 * t + 2];
+      if (collapsed(a, b, c)) continue;
       const double u = (uv[2 * a] + uv[2 * b] + uv[2 * c]) / 3.0;
       const double v = (uv[2 * a + 1] + uv[2 * b + 1] + uv[2 * c + 1]) / 3.0;
       GeomLProp_SLProps props(surface, u, v, 1, Precision::Confusion());
@@ -252,6 +329,29 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
       if (out_of_tolerance) {
         added.push_back(u * su);
         added.push_back(v * sv);
+        continue;
+      }
+      if (max_edge > 0.0) {
+        // An edge still too long: its middle is added (a boundary segment never is: the edge
+        // nodes are already closer).
+        const uint32_t corner[3] = {a, b, c};
+        int longest = -1;
+        double length = max_edge;
+        for (int k = 0; k < 3; ++k) {
+          const double d = points[corner[k]].Distance(points[corner[(k + 1) % 3]]);
+          if (d > length) {
+            length = d;
+            longest = k;
+          }
+        }
+        if (longest >= 0) {
+          const uint32_t p = corner[longest], q = corner[(longest + 1) % 3];
+          const bool boundary_segment = p < boundary && q < boundary && along_a_loop(p, q);
+          if (!boundary_segment) {
+            added.push_back((uv[2 * p] + uv[2 * q]) / 2.0 * su);
+            added.push_back((uv[2 * p + 1] + uv[2 * q + 1]) / 2.0 * sv);
+          }
+        }
       }
     }
     if (added.empty()) break;
@@ -259,8 +359,19 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
     scaled.insert(scaled.end(), added.begin(), added.end());
   }
 
+  std::vector<uint32_t> kept;
+  kept.reserve(cdt.triangles.size());
+  for (size_t t = 0; t + 2 < cdt.triangles.size(); t += 3) {
+    const uint32_t a = cdt.triangles[t], b = cdt.triangles[t + 1], c = cdt.triangles[t + 2];
+    if (collapsed(a, b, c)) continue;
+    kept.insert(kept.end(), {a, b, c});
+  }
   const int nodes = static_cast<int>(points.size());
-  const int triangles = static_cast<int>(cdt.triangles.size() / 3);
+  const int triangles = static_cast<int>(kept.size() / 3);
+  if (triangles == 0) {
+    out.failure = "no triangle lies inside its boundary";
+    return out;
+  }
   Handle(Poly_Triangulation) tri = new Poly_Triangulation(nodes, triangles, Standard_True);
   for (int i = 0; i < nodes; ++i) {
     tri->SetNode(i + 1, points[i]);
@@ -268,9 +379,8 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
   }
   for (int t = 0; t < triangles; ++t) {
     // Counter-clockwise in (u, v): along du x dv, the surface's own orientation, as BRepMesh's.
-    tri->SetTriangle(t + 1, Poly_Triangle(static_cast<int>(cdt.triangles[3 * t]) + 1,
-                                          static_cast<int>(cdt.triangles[3 * t + 1]) + 1,
-                                          static_cast<int>(cdt.triangles[3 * t + 2]) + 1));
+    tri->SetTriangle(t + 1, Poly_Triangle(static_cast<int>(kept[3 * t]) + 1, static_cast<int>(kept[3 * t + 1]) + 1,
+                                          static_cast<int>(kept[3 * t + 2]) + 1));
   }
   out.tri = tri;
   return out;

@@ -31,10 +31,12 @@ struct FilledFace {
 
 // `face` is number `face_index` of the shape; `edge_faces` maps every edge of the shape to the
 // faces it bounds, `edges` numbers the edges. `deflection` and `angle` (radians) are the
-// meshing's tolerances; at most `max_triangles` are made.
+// meshing's tolerances, `max_edge` the largest triangle edge (0 for none); at most
+// `max_triangles` are made. The edge nodes are the face's own triangulation's where it has one
+// (triangulated again), else a neighbour's, else the edge discretized here.
 FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
                      const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
-                     const TopTools_IndexedMapOfShape& edges, double deflection, double angle,
+                     const TopTools_IndexedMapOfShape& edges, double deflection, double angle, double max_edge,
                      size_t max_triangles);
 
 }  // namespace cadmesh

@@ -167,37 +167,54 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
     TopTools_IndexedMapOfShape faces, edges;
     TopExp::MapShapes(shape, TopAbs_FACE, faces);
     TopExp::MapShapes(shape, TopAbs_EDGE, edges);
-    // Which faces each edge bounds, for the faces BRepMesh left empty (made when first needed).
+    // Which faces each edge bounds, for the faces triangulated by fill.cpp (made when first
+    // needed).
     TopTools_IndexedDataMapOfShapeListOfShape edge_faces;
     bool edge_faces_made = false;
+    const auto fill = [&](const TopoDS_Face& face, int f) {
+      if (!edge_faces_made) {
+        TopExp::MapShapesAndAncestors(shape, TopAbs_EDGE, TopAbs_FACE, edge_faces);
+        edge_faces_made = true;
+      }
+      FilledFace filled;
+      try {
+        filled = fill_face(face, static_cast<uint32_t>(f - 1), edge_faces, edges, params.deflection, params.angle,
+                           params.max_edge, kFillMaxTriangles);
+      } catch (const Standard_Failure& e) {
+        filled.failure = failure_message(e);
+      }
+      return filled;
+    };
+    const auto add_face = [&](const TopoDS_Face& face, const Handle(Poly_Triangulation)& tri,
+                              const TopLoc_Location& loc) {
+      out.faces.push_back(face_mesh(face, tri, loc));
+      if (params.measure) {
+        const FaceCheck check = measure_face(face, tri, loc, params.deflection);
+        out.chord_errors.push_back(check.chord_error);
+        out.normal_deviations.push_back(check.normal_deviation_deg);
+      }
+    };
     out.faces.reserve(faces.Extent());
     for (int f = 1; f <= faces.Extent(); ++f) {
       const TopoDS_Face face = TopoDS::Face(faces(f));
       TopLoc_Location loc;
       const Handle(Poly_Triangulation) & tri = BRep_Tool::Triangulation(face, loc);
-      if (tri.IsNull() || tri->NbTriangles() == 0) {
-        if (!edge_faces_made) {
-          TopExp::MapShapesAndAncestors(shape, TopAbs_EDGE, TopAbs_FACE, edge_faces);
-          edge_faces_made = true;
-        }
-        FilledFace filled;
-        try {
-          filled = fill_face(face, static_cast<uint32_t>(f - 1), edge_faces, edges, params.deflection, params.angle,
-                             kFillMaxTriangles);
-        } catch (const Standard_Failure& e) {
-          filled.failure = failure_message(e);
-        }
+      const bool meshed = !tri.IsNull() && tri->NbTriangles() > 0;
+      // BRepMesh has no largest edge, and puts inside nodes on some planes: with either asked
+      // for, fill.cpp triangulates the face again on the same edge nodes (split alike on both
+      // sides of an edge for the largest edge), so the weld still joins it to its neighbours.
+      // Where it cannot, BRepMesh's triangulation stays.
+      const bool again = params.max_edge > 0.0 || (params.planar_minimal && surface_type(face) == GeomAbs_Plane);
+      if (!meshed || again) {
+        FilledFace filled = fill(face, f);
         if (!filled.tri.IsNull()) {
-          out.faces.push_back(face_mesh(face, filled.tri, filled.loc));
-          if (params.measure) {
-            const FaceCheck check = measure_face(face, filled.tri, filled.loc, params.deflection);
-            out.chord_errors.push_back(check.chord_error);
-            out.normal_deviations.push_back(check.normal_deviation_deg);
-          }
+          add_face(face, filled.tri, filled.loc);
           for (XEdgeNodes& e : filled.edges) out.edges.push_back(std::move(e));
-          out.filled_faces += 1;
+          if (!meshed) out.filled_faces += 1;
           continue;
         }
+      }
+      if (!meshed) {
         XFaceMesh empty;
         empty.surface_type = surface_type(face);
         empty.reversed = face.Orientation() == TopAbs_REVERSED;
@@ -210,12 +227,7 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
         }
         continue;
       }
-      out.faces.push_back(face_mesh(face, tri, loc));
-      if (params.measure) {
-        const FaceCheck check = measure_face(face, tri, loc, params.deflection);
-        out.chord_errors.push_back(check.chord_error);
-        out.normal_deviations.push_back(check.normal_deviation_deg);
-      }
+      add_face(face, tri, loc);
       for (TopExp_Explorer ex(face, TopAbs_EDGE); ex.More(); ex.Next()) {
         const TopoDS_Edge edge = TopoDS::Edge(ex.Current());
         const Handle(Poly_PolygonOnTriangulation) & poly = BRep_Tool::PolygonOnTriangulation(edge, tri, loc);

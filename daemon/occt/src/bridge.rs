@@ -87,6 +87,11 @@ pub(crate) mod ffi {
         angle: f64,
         /// Smallest element size in model units; 0 lets OCCT choose.
         min_size: f64,
+        /// Largest triangle edge in model units; 0 for none (then every face is triangulated by
+        /// `fill.cpp`, BRepMesh having no such bound).
+        max_edge: f64,
+        /// Planar faces from their boundary nodes alone (`fill.cpp`).
+        planar_minimal: bool,
         parallel: bool,
         /// Measure each face's chord error and normal deviation against its surface.
         measure: bool,
@@ -180,6 +185,7 @@ pub(crate) mod ffi {
             points: &[f64],
             loop_ends: &[u32],
             refine_angle_deg: f64,
+            max_area: f64,
             max_added: u32,
         ) -> Result<XUvTriangulation>;
     }

@@ -46,14 +46,17 @@ type Cdt = ConstrainedDelaunayTriangulation<Node>;
 /// `loop_ends[i - 1]` to `loop_ends[i]`), the rest are interior points to include. A point is
 /// inside when it has an odd number of loops around it, so inner loops are holes whichever way
 /// they run; where two loop segments cross, both are split at the crossing (a point added) and
-/// the sliver between them is outside. With `refine_angle_deg` > 0, spade's Delaunay refinement adds up to
-/// `max_added` points (never on the loops, which must stay as the neighbours have them) until
-/// no inside triangle has an angle under it. Returns every point (the given ones first, in
-/// their order, then the added ones) and the inside triangles, counter-clockwise.
+/// the sliver between them is outside. With `refine_angle_deg` > 0, spade's Delaunay
+/// refinement adds up to `max_added` points (never on the loops, which must stay as the
+/// neighbours have them) until no inside triangle has an angle under it or, with a positive
+/// `max_area`, an area over that. Returns every point (the given ones first, in their order —
+/// a coordinate too close to zero for spade made zero — then the added ones) and the inside
+/// triangles, counter-clockwise.
 pub(crate) fn triangulate_uv(
     points: &[f64],
     loop_ends: &[u32],
     refine_angle_deg: f64,
+    max_area: f64,
     max_added: u32,
 ) -> Result<XUvTriangulation, String> {
     // Called from C++: a panic must not unwind into it. spade asserts on some degenerate
@@ -61,8 +64,9 @@ pub(crate) fn triangulate_uv(
     // the assertion is not printed as if the program had failed.
     quiet_panics();
     QUIET.with(|q| q.set(true));
-    let result =
-        std::panic::catch_unwind(|| triangulate(points, loop_ends, refine_angle_deg, max_added));
+    let result = std::panic::catch_unwind(|| {
+        triangulate(points, loop_ends, refine_angle_deg, max_area, max_added)
+    });
     QUIET.with(|q| q.set(false));
     result.unwrap_or_else(|_| Err("the triangulator gave up on its boundary".into()))
 }
@@ -89,6 +93,7 @@ fn triangulate(
     points: &[f64],
     loop_ends: &[u32],
     refine_angle_deg: f64,
+    max_area: f64,
     max_added: u32,
 ) -> Result<XUvTriangulation, String> {
     if !points.len().is_multiple_of(2) {
@@ -101,9 +106,17 @@ fn triangulate(
     }
     let mut cdt = Cdt::new();
     let mut handles = Vec::with_capacity(count);
-    for (i, p) in points.chunks_exact(2).enumerate() {
+    let mut out_points = points.to_vec();
+    for (i, p) in out_points.chunks_exact_mut(2).enumerate() {
         if !(p[0].is_finite() && p[1].is_finite()) {
             return Err(format!("point {i} is not finite"));
+        }
+        // spade refuses magnitudes below its smallest (about 1e-43, where its exact predicates
+        // would underflow): a parameter that close to zero is zero.
+        for x in p.iter_mut() {
+            if x.abs() < spade::MIN_ALLOWED_VALUE {
+                *x = 0.0;
+            }
         }
         let node = Node {
             position: Point2::new(p[0], p[1]),
@@ -142,16 +155,17 @@ fn triangulate(
         start = end;
     }
     if refine_angle_deg > 0.0 && boundary > 0 {
-        cdt.refine(
-            RefinementParameters::new()
-                .exclude_outer_faces(true)
-                .keep_constraint_edges()
-                .with_angle_limit(AngleLimit::from_deg(refine_angle_deg))
-                .with_max_additional_vertices(max_added as usize),
-        );
+        let mut parameters = RefinementParameters::new()
+            .exclude_outer_faces(true)
+            .keep_constraint_edges()
+            .with_angle_limit(AngleLimit::from_deg(refine_angle_deg))
+            .with_max_additional_vertices(max_added as usize);
+        if max_area > 0.0 {
+            parameters = parameters.with_max_allowed_area(max_area);
+        }
+        cdt.refine(parameters);
     }
     // Indices for the points refinement added, after the given ones.
-    let mut out_points = points.to_vec();
     let fixed: Vec<_> = cdt.fixed_vertices().collect();
     for v in fixed {
         if cdt.vertex(v).data().index == u32::MAX {
@@ -230,7 +244,7 @@ mod tests {
     #[test]
     fn a_face_with_a_hole_is_covered_but_for_the_hole() {
         let (points, ends) = square_with_hole();
-        let out = triangulate_uv(&points, &ends, 0.0, 0).unwrap();
+        let out = triangulate_uv(&points, &ends, 0.0, 0.0, 0).unwrap();
         assert_eq!(out.points, points, "no point added without refinement");
         let total: f64 = out.triangles.chunks(3).map(|t| area(&out.points, t)).sum();
         assert!((total - 12.0).abs() < 1e-9, "area {total}");
@@ -289,8 +303,8 @@ mod tests {
                 });
             }
         }
-        let plain = triangulate_uv(&points, &[40], 0.0, 0).unwrap();
-        let out = triangulate_uv(&points, &[40], 25.0, 1000).unwrap();
+        let plain = triangulate_uv(&points, &[40], 0.0, 0.0, 0).unwrap();
+        let out = triangulate_uv(&points, &[40], 25.0, 0.0, 1000).unwrap();
         assert_eq!(&out.points[..80], &points[..]);
         assert!(out.points.len() > 80, "refinement added nothing");
         let total: f64 = out.triangles.chunks(3).map(|t| area(&out.points, t)).sum();
@@ -313,7 +327,7 @@ mod tests {
     fn interior_points_are_used_and_a_closing_duplicate_is_the_first_node() {
         // The loop repeats its first node at its end (as a wire walked round does).
         let points = vec![0.0, 0.0, 2.0, 0.0, 2.0, 2.0, 0.0, 2.0, 0.0, 0.0, 1.0, 1.0];
-        let out = triangulate_uv(&points, &[5], 0.0, 0).unwrap();
+        let out = triangulate_uv(&points, &[5], 0.0, 0.0, 0).unwrap();
         assert_eq!(
             out.triangles.len() / 3,
             4,
@@ -330,13 +344,13 @@ mod tests {
     fn crossing_segments_are_split_and_bad_points_refused() {
         // A bow tie: its two triangles meet at the crossing, which is added.
         let points = vec![0.0, 0.0, 2.0, 2.0, 2.0, 0.0, 0.0, 2.0];
-        let out = triangulate_uv(&points, &[4], 0.0, 0).unwrap();
+        let out = triangulate_uv(&points, &[4], 0.0, 0.0, 0).unwrap();
         assert_eq!(out.points.len(), 10, "{:?}", out.points);
         assert!((out.points[8] - 1.0).abs() < 1e-12 && (out.points[9] - 1.0).abs() < 1e-12);
         let total: f64 = out.triangles.chunks(3).map(|t| area(&out.points, t)).sum();
         assert!((total - 2.0).abs() < 1e-9, "area {total}");
-        let err = triangulate_uv(&[0.0, f64::NAN], &[1], 0.0, 0).unwrap_err();
+        let err = triangulate_uv(&[0.0, f64::NAN], &[1], 0.0, 0.0, 0).unwrap_err();
         assert!(err.contains("point 0"), "{err}");
-        assert!(triangulate_uv(&[0.0, 0.0], &[2], 0.0, 0).is_err());
+        assert!(triangulate_uv(&[0.0, 0.0], &[2], 0.0, 0.0, 0).is_err());
     }
 }

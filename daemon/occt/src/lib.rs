@@ -130,6 +130,8 @@ impl Kernel for OcctKernel {
             deflection: params.deflection,
             angle: params.angle,
             min_size: params.min_size,
+            max_edge: params.max_edge,
+            planar_minimal: params.planar_minimal,
             parallel: params.parallel,
             measure: params.measure,
         };

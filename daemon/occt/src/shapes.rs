@@ -135,6 +135,8 @@ mod tests {
             deflection,
             angle: 0.35,
             min_size: 0.0,
+            max_edge: 0.0,
+            planar_minimal: false,
             parallel: false,
             measure: false,
         };

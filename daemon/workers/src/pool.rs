@@ -410,6 +410,8 @@ impl Kernel for WorkerPool {
             min_size: params.min_size,
             parallel: params.parallel,
             measure: params.measure,
+            max_edge: params.max_edge,
+            planar_minimal: params.planar_minimal,
         });
         match self.call("tessellating", body, false, progress)? {
             response::Body::PartMesh(m) => convert::mesh_from_wire(m),

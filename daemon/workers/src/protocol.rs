@@ -106,6 +106,12 @@ pub struct Tessellate {
     /// Measure every face against its surface.
     #[prost(bool, tag = "6")]
     pub measure: bool,
+    /// Largest triangle edge, model units; 0 for none.
+    #[prost(double, tag = "7")]
+    pub max_edge: f64,
+    /// Planar faces from their boundary nodes alone.
+    #[prost(bool, tag = "8")]
+    pub planar_minimal: bool,
 }
 
 /// A worker's answer.

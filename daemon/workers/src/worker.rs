@@ -47,6 +47,8 @@ pub fn serve(
                     deflection: t.deflection,
                     angle: t.angle,
                     min_size: t.min_size,
+                    max_edge: t.max_edge,
+                    planar_minimal: t.planar_minimal,
                     parallel: t.parallel,
                     measure: t.measure,
                 };

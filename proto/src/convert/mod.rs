@@ -33,7 +33,7 @@ use cadmesh_engine::scene::{
 };
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::stats::{PartStats, Stats};
-use cadmesh_engine::tessellation::{Chord, TessellationParams};
+use cadmesh_engine::tessellation::{Chord, PlanarFaces, TessellationParams};
 use cadmesh_engine::uv::{PartCharts, UvChange};
 use cadmesh_geometry::uv::metrics::ChartSummary;
 use cadmesh_geometry::uv::{UvEdits, UvMetrics};
@@ -52,6 +52,11 @@ pub fn params_to_pb(p: &TessellationParams) -> pb::TessellationParams {
         }),
         angular_tolerance: p.angle_deg,
         min_edge_length: p.min_edge,
+        max_edge_length: p.max_edge,
+        planar_faces: match p.planar {
+            PlanarFaces::Mesher => pb::PlanarFaces::Mesher,
+            PlanarFaces::Minimal => pb::PlanarFaces::Minimal,
+        } as i32,
     }
 }
 
@@ -72,6 +77,15 @@ pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<Tessellation
             p.angular_tolerance
         },
         min_edge: p.min_edge_length,
+        max_edge: p.max_edge_length,
+        planar: match pb::PlanarFaces::try_from(p.planar_faces) {
+            Ok(pb::PlanarFaces::Mesher) => PlanarFaces::Mesher,
+            Ok(pb::PlanarFaces::Minimal) => PlanarFaces::Minimal,
+            Err(_) => return Err(BadField(format!(
+                "params.planar_faces must be PLANAR_FACES_MESHER or PLANAR_FACES_MINIMAL, not {}",
+                p.planar_faces
+            ))),
+        },
     };
     params
         .validate()

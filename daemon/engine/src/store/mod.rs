@@ -590,7 +590,13 @@ mod tests {
                 shape: Default::default(),
                 material: Some(0),
                 face_materials: vec![None, Some(0)],
-                params: Default::default(),
+                // Not the defaults, so the round trip shows every field is kept.
+                params: crate::tessellation::TessellationParams {
+                    max_edge: 2.5,
+                    planar: crate::tessellation::PlanarFaces::Minimal,
+                    min_edge: 0.1,
+                    ..Default::default()
+                },
                 uv: Default::default(),
             }],
             materials: vec![Material {

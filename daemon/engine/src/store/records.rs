@@ -10,7 +10,7 @@ use crate::lod::{Level, LodChain};
 use crate::profile::ExportProfile;
 use crate::scene::{BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform};
 use crate::stats::MeshCounts;
-use crate::tessellation::{Chord, TessellationParams};
+use crate::tessellation::{Chord, PlanarFaces, TessellationParams};
 use crate::uv::UvSettings;
 use cadmesh_geometry::mesh::Mesh;
 use cadmesh_geometry::uv::{UvEdits, UvOptions};
@@ -21,6 +21,8 @@ const SCENE_V1: u16 = 1;
 const SCENE_V2: u16 = 2;
 /// V3: the source's size and the import time.
 const SCENE_V3: u16 = 3;
+/// V4: per-prototype largest edge and planar-face mode.
+const SCENE_V4: u16 = 4;
 const PROFILE_MAGIC: &[u8; 4] = b"CMEP";
 const PROFILE_V1: u16 = 1;
 const MESH_MAGIC: &[u8; 4] = b"CMME";
@@ -32,7 +34,7 @@ const MESH_V3: u16 = 3;
 
 /// Encodes a scene.
 pub fn encode_scene(s: &Scene) -> Vec<u8> {
-    let mut e = Enc::record(SCENE_MAGIC, SCENE_V3);
+    let mut e = Enc::record(SCENE_MAGIC, SCENE_V4);
     e.str(&s.id.0);
     e.str(&s.source_name);
     e.f64(s.unit_to_meter);
@@ -192,7 +194,7 @@ pub fn decode_profile(buf: &[u8]) -> Result<ExportProfile, Corrupt> {
 /// Decodes a scene.
 pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
     let (mut d, version) = Dec::record(buf, SCENE_MAGIC, "scene")?;
-    if !(SCENE_V1..=SCENE_V3).contains(&version) {
+    if !(SCENE_V1..=SCENE_V4).contains(&version) {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
     let id = SceneId(d.str()?);
@@ -220,7 +222,7 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
         for _ in 0..d.len(4)? {
             face_materials.push(d.opt_u32()?);
         }
-        let params = decode_params(&mut d)?;
+        let params = decode_params(&mut d, version)?;
         let uv = if version >= SCENE_V2 {
             decode_uv(&mut d)?
         } else {
@@ -413,18 +415,38 @@ fn encode_params(e: &mut Enc, p: &TessellationParams) {
     }
     e.f64(p.angle_deg);
     e.f64(p.min_edge);
+    e.f64(p.max_edge);
+    e.u8(match p.planar {
+        PlanarFaces::Mesher => 0,
+        PlanarFaces::Minimal => 1,
+    });
 }
 
-fn decode_params(d: &mut Dec<'_>) -> Result<TessellationParams, Corrupt> {
+/// `version` is the scene record's: before V4 there was no largest edge or planar mode.
+fn decode_params(d: &mut Dec<'_>, version: u16) -> Result<TessellationParams, Corrupt> {
     let chord = match d.u8()? {
         0 => Chord::Relative(d.f64()?),
         1 => Chord::Absolute(d.f64()?),
         other => return Err(d.corrupt(format!("unknown chord kind {other}"))),
     };
+    let (angle_deg, min_edge) = (d.f64()?, d.f64()?);
+    let (max_edge, planar) = if version >= SCENE_V4 {
+        let max_edge = d.f64()?;
+        let planar = match d.u8()? {
+            0 => PlanarFaces::Mesher,
+            1 => PlanarFaces::Minimal,
+            other => return Err(d.corrupt(format!("unknown planar-face mode {other}"))),
+        };
+        (max_edge, planar)
+    } else {
+        (0.0, PlanarFaces::Mesher)
+    };
     Ok(TessellationParams {
         chord,
-        angle_deg: d.f64()?,
-        min_edge: d.f64()?,
+        angle_deg,
+        min_edge,
+        max_edge,
+        planar,
     })
 }
 
