@@ -34,7 +34,7 @@ def params_of(op):
     """The operator's tessellation fields as a message, or None to keep each part's own."""
     if op.chord_mode == "OWN":
         return None
-    params = pb.TessellationParams(angular_tolerance=op.angle)
+    params = pb.TessellationParams(angular_tolerance=op.angle, max_edge_length=op.max_edge)
     if op.chord_mode == "RELATIVE":
         params.relative = op.relative
     elif op.chord_mode == "ABSOLUTE":
@@ -54,6 +54,13 @@ class TessellationFields:
     chord: FloatProperty(name="Chord (mm)", default=0.1, min=1e-6, precision=3)
     angle: FloatProperty(name="Angle (°)", default=20.0, min=0.1, max=90.0)
     triangles: IntProperty(name="Triangles per part", default=5000, min=1, max=10**9)
+    max_edge: FloatProperty(
+        name="Max edge",
+        description="Largest triangle edge in the CAD file's units (mm, usually); 0 for none",
+        default=0.0,
+        min=0.0,
+        precision=3,
+    )
 
 
 class CADMESH_OT_test_connection(bpy.types.Operator):

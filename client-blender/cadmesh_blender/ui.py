@@ -72,6 +72,7 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
             col.prop(settings, "triangles")
         if settings.chord_mode != "OWN":
             col.prop(settings, "angle")
+            col.prop(settings, "max_edge")
         col = layout.column(align=True)
         for target, text in (
             ("SELECTED", "Re-tessellate selected"),
@@ -81,7 +82,7 @@ class VIEW3D_PT_cadmesh(bpy.types.Panel):
         ):
             op = col.operator("cadmesh.retessellate", text=text)
             op.target = target
-            for field in ("chord_mode", "relative", "chord", "angle", "triangles"):
+            for field in ("chord_mode", "relative", "chord", "angle", "triangles", "max_edge"):
                 setattr(op, field, getattr(settings, field))
         layout.operator("cadmesh.sync", text="Sync (others' changes)")
         layout.operator("cadmesh.export", text="Export game-ready…")

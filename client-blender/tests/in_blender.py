@@ -95,6 +95,20 @@ report["retessellate"] = {
     )
     == 1,
 }
+# A largest edge (model units: the bracket is in mm, Blender in metres).
+select_only(many)
+assert bpy.ops.cadmesh.retessellate(
+    target="SELECTED", chord_mode="RELATIVE", relative=0.002, angle=20, max_edge=4.0
+) == {"FINISHED"}
+co = np.empty(len(many.data.vertices) * 3)
+many.data.vertices.foreach_get("co", co)
+ends = np.empty(len(many.data.edges) * 2, dtype=np.int64)
+many.data.edges.foreach_get("vertices", ends)
+co, ends = co.reshape(-1, 3), ends.reshape(-1, 2)
+report["max_edge"] = {
+    "bound_mm": 4.0,
+    "longest_mm": float(np.linalg.norm(co[ends[:, 0]] - co[ends[:, 1]], axis=1).max() * 1000),
+}
 polys = {o.name: len(o.data.polygons) for o in objs}
 assert bpy.ops.cadmesh.retessellate(
     target="TYPE", chord_mode="RELATIVE", relative=0.01, angle=30

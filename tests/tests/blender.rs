@@ -256,6 +256,12 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
     assert_eq!(r["finer"], true, "{r}");
     assert_eq!(r["moved"], serde_json::json!([]), "no object moved: {r}");
     assert_eq!(r["same_mesh_for_every_occurrence"], true);
+    // The largest edge, from the sidebar's field through Tessellate, in Blender's own mesh.
+    let m = &report["max_edge"];
+    assert!(
+        m["longest_mm"].as_f64().unwrap() <= m["bound_mm"].as_f64().unwrap() + 1e-3,
+        "{m}"
+    );
     // Same type: exactly what the daemon's selector picks (those whose meshes changed).
     let picked = c
         .get_stats(pb::StatsRequest {

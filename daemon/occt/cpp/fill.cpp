@@ -312,7 +312,9 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
       return out;
     }
     const size_t triangles = cdt.triangles.size() / 3;
-    if (round + 1 == kRounds || triangles >= max_triangles || points.size() >= max_points) break;
+    // A plane's triangles are exact: rounds would only add points at slivers whose normal
+    // rounding turns over.
+    if (!refine || round + 1 == kRounds || triangles >= max_triangles || points.size() >= max_points) break;
     std::vector<double> added;
     for (size_t t = 0; t < triangles; ++t) {
       const uint32_t a = cdt.triangles[3 * t], b = cdt.triangles[3 * t + 1], c = cdt.triangles[3 * t + 2];
