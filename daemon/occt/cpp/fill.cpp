@@ -8,6 +8,11 @@
 // refinement: every triangle whose centre strays from the surface by more than the chord
 // tolerance, or whose normal turns from the surface's by more than the angle, gets its centre
 // added and the face is triangulated again — the boundary never moves, so the weld stays exact.
+//
+// The same code triangulates faces BRepMesh did mesh, on its own edge nodes, when a largest
+// edge is asked for (BRepMesh has none: each edge is split alike on both of its faces, spade
+// refines to the area of an equilateral triangle of that side, and the middle of any edge still
+// too long is added) and for planar faces from their boundary alone.
 #include "fill.hpp"
 
 #include <BRepAdaptor_Curve.hxx>

@@ -1,7 +1,8 @@
-// A triangulation for a face BRepMesh left without one: its boundary taken from the nodes the
-// neighbouring faces' meshes put on the shared edges (so it welds to them without a crack),
-// triangulated in the face's parameter plane by spade (fill.rs), refined until the chord and
-// angle tolerances hold at the triangles' centres.
+// A triangulation of a face made by cadmesh rather than BRepMesh — for a face BRepMesh left
+// without one, for a largest edge, for planar faces from their boundary alone: its boundary
+// taken from the nodes BRepMesh put on its edges (so it welds to its neighbours without a
+// crack), triangulated in the face's parameter plane by spade (fill.rs), refined until the
+// chord and angle tolerances hold at the triangles' centres.
 #pragma once
 
 #include "cadmesh-occt/src/bridge.rs.h"

@@ -81,10 +81,12 @@ pub fn params_from_pb(p: Option<&pb::TessellationParams>) -> Result<Tessellation
         planar: match pb::PlanarFaces::try_from(p.planar_faces) {
             Ok(pb::PlanarFaces::Mesher) => PlanarFaces::Mesher,
             Ok(pb::PlanarFaces::Minimal) => PlanarFaces::Minimal,
-            Err(_) => return Err(BadField(format!(
+            Err(_) => {
+                return Err(BadField(format!(
                 "params.planar_faces must be PLANAR_FACES_MESHER or PLANAR_FACES_MINIMAL, not {}",
                 p.planar_faces
-            ))),
+            )))
+            }
         },
     };
     params
