@@ -18,7 +18,7 @@ fn parts_json(scene: &Scene, stats: &Stats) -> Vec<Value> {
         .iter()
         .map(|p| {
             let proto = &scene.prototypes[p.prototype];
-            json!({"id": proto.id.0, "name": proto.name, "instances": p.instances, "triangles": p.triangles, "vertices": p.vertices})
+            json!({"id": proto.id.0, "name": proto.name, "instances": p.instances, "triangles": p.triangles, "vertices": p.vertices, "holes": p.holes, "faces_over_tolerance": p.faces_over_tolerance})
         })
         .collect()
 }
@@ -102,18 +102,27 @@ pub fn stats(c: &mut dyn Client, a: &StatsArgs) -> Result<(), Failure> {
             json!({
                 "parts": s.parts, "instances": s.instances, "triangles": s.triangles,
                 "vertices": s.vertices, "untessellated": s.untessellated,
+                "holes": s.holes, "faces_over_tolerance": s.faces_over_tolerance,
                 "per_part": parts_json(&scene, &s),
             })
         );
     } else {
         println!(
-            "{} parts, {} instances, {} triangles, {} vertices{}",
+            "{} parts, {} instances, {} triangles, {} vertices{}{}",
             s.parts,
             s.instances,
             s.triangles,
             s.vertices,
             if s.untessellated > 0 {
                 format!(", {} parts not tessellated", s.untessellated)
+            } else {
+                String::new()
+            },
+            if s.holes + s.faces_over_tolerance > 0 {
+                format!(
+                    ", {} faces without triangles, {} over the chord tolerance",
+                    s.holes, s.faces_over_tolerance
+                )
             } else {
                 String::new()
             }

@@ -238,3 +238,34 @@ fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
     let open = mesh["open_edges"].as_u64().unwrap();
     assert!(open <= 8, "the filled face left {open} open edges: {mesh}");
 }
+
+/// The faces a part's mesh lacks are in the scene's statistics (`GetStats`, `cadmesh stats`),
+/// from the count records kept beside the meshes, the same embedded and through the daemon:
+/// trj3's seven zero-area slivers, which neither BRepMesh nor the fill can triangulate.
+#[test]
+fn statistics_count_the_faces_a_mesh_lacks() {
+    let test = "statistics_count_the_faces_a_mesh_lacks";
+    let Some(step) = shared(test, "parts/trj3_s1-al-214.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let daemon = Daemon::start(&dir.path().join("daemon"), &[]);
+    let mut seen = Vec::new();
+    for mode in [
+        vec!["--data-dir", path(&data)],
+        vec!["--server", daemon.url.as_str()],
+    ] {
+        let imported = check_json(&[&mode[..], &["import", path(&step)]].concat());
+        let scene = imported["scene_id"].as_str().unwrap();
+        let stats = check_json(&[&mode[..], &["stats", scene]].concat());
+        assert_eq!(stats["holes"], 7, "{mode:?}: {stats}");
+        assert_eq!(stats["per_part"][0]["holes"], 7, "{mode:?}: {stats}");
+        assert!(stats["faces_over_tolerance"].is_u64(), "{stats}");
+        seen.push((
+            stats["holes"].clone(),
+            stats["faces_over_tolerance"].clone(),
+        ));
+    }
+    assert_eq!(seen[0], seen[1], "embedded and daemon agree");
+}

@@ -499,6 +499,8 @@ export class Editor {
           ["triangles", s.triangles.toLocaleString()],
           ["vertices", s.vertices.toLocaleString()],
           ["not meshed", `${s.untessellated}`],
+          ["faces without triangles", `${s.holes}`],
+          ["faces over the chord", `${s.facesOverTolerance}`],
           ["mesh memory (page)", formatBytes(this.assembly?.meshBytes ?? 0)],
           ["draw calls", `${this.viewer.drawCalls}`],
         ]),

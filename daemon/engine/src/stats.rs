@@ -12,6 +12,10 @@ pub struct MeshCounts {
     pub triangles: u64,
     /// Vertices (points split at creases and seams).
     pub vertices: u64,
+    /// B-rep faces left without triangles (holes).
+    pub holes: u32,
+    /// B-rep faces whose measured chord error stayed over the tolerance.
+    pub faces_over_tolerance: u32,
 }
 
 impl MeshCounts {
@@ -20,6 +24,8 @@ impl MeshCounts {
         MeshCounts {
             triangles: mesh.triangles.len() as u64,
             vertices: mesh.vertex_points.len() as u64,
+            holes: mesh.failed_faces,
+            faces_over_tolerance: mesh.faces_over_tolerance,
         }
     }
 }
@@ -35,6 +41,10 @@ pub struct PartStats {
     pub triangles: u64,
     /// Vertices of one occurrence.
     pub vertices: u64,
+    /// B-rep faces of its mesh without triangles (holes).
+    pub holes: u32,
+    /// B-rep faces of its mesh whose measured chord error stayed over the tolerance.
+    pub faces_over_tolerance: u32,
     /// The part's current parameters.
     pub params: TessellationParams,
 }
@@ -52,6 +62,10 @@ pub struct Stats {
     pub vertices: u64,
     /// Selected parts without a mesh at their current parameters.
     pub untessellated: u32,
+    /// B-rep faces without triangles, over the selected parts' meshes (each part once).
+    pub holes: u32,
+    /// B-rep faces over the chord tolerance, likewise.
+    pub faces_over_tolerance: u32,
     /// Per part.
     pub per_part: Vec<PartStats>,
 }
@@ -63,13 +77,13 @@ pub fn stats(scene: &Scene, selected: &[usize], meshes: &[Option<MeshCounts>]) -
     let mut s = Stats::default();
     for &i in selected {
         let instances = counts[i];
-        let (triangles, vertices) = match meshes.get(i).copied().flatten() {
-            Some(m) => (m.triangles, m.vertices),
-            None => {
-                s.untessellated += 1;
-                (0, 0)
-            }
-        };
+        let m = meshes.get(i).copied().flatten().unwrap_or_else(|| {
+            s.untessellated += 1;
+            MeshCounts::default()
+        });
+        let (triangles, vertices) = (m.triangles, m.vertices);
+        s.holes += m.holes;
+        s.faces_over_tolerance += m.faces_over_tolerance;
         s.parts += 1;
         s.instances += instances;
         s.triangles += triangles * instances as u64;
@@ -79,6 +93,8 @@ pub fn stats(scene: &Scene, selected: &[usize], meshes: &[Option<MeshCounts>]) -
             instances,
             triangles,
             vertices,
+            holes: m.holes,
+            faces_over_tolerance: m.faces_over_tolerance,
             params: scene.prototypes[i].params,
         });
     }

@@ -443,6 +443,8 @@ pub fn part_stats_to_pb(s: &Scene, p: &PartStats) -> pb::PartStats {
         triangles: p.triangles,
         vertices: p.vertices,
         params: Some(params_to_pb(&p.params)),
+        holes: p.holes,
+        faces_over_tolerance: p.faces_over_tolerance,
     }
 }
 
@@ -454,6 +456,8 @@ pub fn stats_to_pb(s: &Scene, st: &Stats) -> pb::Stats {
         vertices: st.vertices,
         untessellated: st.untessellated,
         per_part: st.per_part.iter().map(|p| part_stats_to_pb(s, p)).collect(),
+        holes: st.holes,
+        faces_over_tolerance: st.faces_over_tolerance,
     }
 }
 
@@ -595,11 +599,15 @@ pub fn stats_from_pb(scene: &Scene, parts: &[pb::PartStats]) -> Stats {
         if p.triangles == 0 {
             s.untessellated += 1;
         }
+        s.holes += p.holes;
+        s.faces_over_tolerance += p.faces_over_tolerance;
         s.per_part.push(PartStats {
             prototype: i,
             instances: p.instances,
             triangles: p.triangles,
             vertices: p.vertices,
+            holes: p.holes,
+            faces_over_tolerance: p.faces_over_tolerance,
             params: p
                 .params
                 .as_ref()

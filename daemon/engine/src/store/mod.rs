@@ -644,7 +644,9 @@ mod tests {
                 .unwrap(),
             Some(MeshCounts {
                 triangles: 4,
-                vertices: 4
+                vertices: 4,
+                holes: 0,
+                faces_over_tolerance: 0,
             }),
             "counts come from their own record"
         );

@@ -582,24 +582,38 @@ pub fn decode_mesh(buf: &[u8]) -> Result<Mesh, Corrupt> {
 
 const COUNTS_MAGIC: &[u8; 4] = b"CMMC";
 const COUNTS_V1: u16 = 1;
+/// V2 appends the holes and the faces over the chord tolerance.
+const COUNTS_V2: u16 = 2;
 
 /// Encodes a mesh's counts (the `mesh_counts` record beside each mesh).
 pub fn encode_counts(c: &MeshCounts) -> Vec<u8> {
-    let mut e = Enc::record(COUNTS_MAGIC, COUNTS_V1);
+    let mut e = Enc::record(COUNTS_MAGIC, COUNTS_V2);
     e.u64(c.triangles);
     e.u64(c.vertices);
+    e.u32(c.holes);
+    e.u32(c.faces_over_tolerance);
     e.buf
 }
 
 /// Decodes a mesh's counts.
 pub fn decode_counts(buf: &[u8]) -> Result<MeshCounts, Corrupt> {
     let (mut d, version) = Dec::record(buf, COUNTS_MAGIC, "mesh counts")?;
-    if version != COUNTS_V1 {
+    if !(COUNTS_V1..=COUNTS_V2).contains(&version) {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
+    let (triangles, vertices) = (d.u64()?, d.u64()?);
+    // V1 records sit beside meshes of an older MESH_REVISION, never looked up now; read as
+    // without holes.
+    let (holes, faces_over_tolerance) = if version >= COUNTS_V2 {
+        (d.u32()?, d.u32()?)
+    } else {
+        (0, 0)
+    };
     let counts = MeshCounts {
-        triangles: d.u64()?,
-        vertices: d.u64()?,
+        triangles,
+        vertices,
+        holes,
+        faces_over_tolerance,
     };
     d.finish()?;
     Ok(counts)
