@@ -653,6 +653,7 @@ export class Editor {
         : { case: form.get("chord") === "absolute" ? "absolute" : "relative", value },
       angularTolerance: Number(form.get("angle")),
       minEdgeLength: Number(form.get("minEdge")),
+      maxEdgeLength: Number(form.get("maxEdge")),
     });
     // A set `uv` turns UVs on (keeping each part's UV settings), `disabled` turns them off.
     const uv = create(UvOptionsSchema, form.get("uv") ? {} : { disabled: true });
@@ -717,7 +718,16 @@ export class Editor {
             const old = before.get(id);
             const p = old?.params;
             const key = JSON.stringify(
-              p ? [p.chord.case, p.chord.value, p.angularTolerance, p.minEdgeLength, old.uv] : null,
+              p
+                ? [
+                    p.chord.case,
+                    p.chord.value,
+                    p.angularTolerance,
+                    p.minEdgeLength,
+                    p.maxEdgeLength,
+                    old.uv,
+                  ]
+                : null,
             );
             const g = groups.get(key) ?? { params: p, uv: old?.uv ?? false, ids: [] };
             g.ids.push(id);
@@ -1281,5 +1291,8 @@ function describeParams(p: TessellationParams | undefined): string {
       : p.chord.case === "absolute"
         ? `chord ${Number(p.chord.value.toPrecision(4))} mm`
         : "default chord";
-  return `${chord}, ${p.angularTolerance}°${p.minEdgeLength ? `, min edge ${p.minEdgeLength}` : ""}`;
+  const edges =
+    (p.minEdgeLength ? `, min edge ${p.minEdgeLength}` : "") +
+    (p.maxEdgeLength ? `, max edge ${p.maxEdgeLength}` : "");
+  return `${chord}, ${p.angularTolerance}°${edges}`;
 }

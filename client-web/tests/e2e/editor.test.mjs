@@ -311,6 +311,25 @@ test("a triangle count meshes the selected part to it, and ctrl+z undoes it", as
   assert.equal((await stats(p.scene)).get(part).triangles, before);
 });
 
+test("a largest edge re-meshes the selected part to it, and ctrl+z undoes it", async () => {
+  const p = await probe(page);
+  const part = p.selectedPart;
+  const before = (await stats(p.scene)).get(part).triangles;
+  await page.fill('#tessellation input[name="maxEdge"]', "4");
+  await submitTessellation({ chord: 0.002, target: "part" });
+  await waitRevisions(page, revisions(p), [part]);
+  const bounded = (await stats(p.scene)).get(part).triangles;
+  assert.ok(bounded > before, `${part}: ${before} -> ${bounded} triangles`);
+  assert.match(await page.textContent("#inspector"), /max edge 4/);
+  await shot(page, "12c-max-edge");
+  await page.fill('#tessellation input[name="maxEdge"]', "0");
+  await page.evaluate(() => document.activeElement.blur());
+  const q = await probe(page);
+  await page.keyboard.press("Control+z");
+  await waitRevisions(page, revisions(q), [part]);
+  assert.equal((await stats(p.scene)).get(part).triangles, before);
+});
+
 test("every part of the same type covers every instance", async () => {
   // The part with the most instances (bolts, nuts).
   const p0 = await probe(page);
