@@ -29,11 +29,23 @@ impl Nats {
             store: dir.join("jetstream"),
             log: dir.join("nats-server.log"),
         };
-        nats.spawn();
-        nats
+        // The free port can be taken between `free_port` and nats-server's bind (tests run in
+        // parallel and their daemons bind port 0): then it exits, and another port is tried.
+        for _ in 0..5 {
+            if nats.spawn() {
+                return nats;
+            }
+            nats.port = free_port();
+        }
+        panic!(
+            "nats-server did not start: {}",
+            std::fs::read_to_string(&nats.log).unwrap_or_default()
+        );
     }
 
-    fn spawn(&mut self) {
+    /// Starts nats-server on `self.port` and waits until it says it is ready and answers;
+    /// false when it exited first (its port taken).
+    fn spawn(&mut self) -> bool {
         let bin = ["/usr/sbin/nats-server", "/usr/bin/nats-server"]
             .into_iter()
             .find(|p| Path::new(p).exists())
@@ -52,9 +64,20 @@ impl Nats {
             .stderr(std::fs::File::create(&self.log).expect("nats log"))
             .spawn()
             .expect("start nats-server");
-        self.child = Some(child);
+        let child = self.child.insert(child);
         let started = Instant::now();
-        while std::net::TcpStream::connect(("127.0.0.1", self.port)).is_err() {
+        loop {
+            if let Ok(Some(_)) = child.try_wait() {
+                self.child = None;
+                return false;
+            }
+            // Something answering on the port is not enough: it may be another process that
+            // took the port; nats-server's own log says when it listens.
+            let ready =
+                std::fs::read_to_string(&self.log).is_ok_and(|log| log.contains("Server is ready"));
+            if ready && std::net::TcpStream::connect(("127.0.0.1", self.port)).is_ok() {
+                return true;
+            }
             assert!(
                 started.elapsed() < Duration::from_secs(20),
                 "nats-server did not start: {}",
@@ -75,7 +98,12 @@ impl Nats {
             let _ = c.kill();
             let _ = c.wait();
         }
-        self.spawn();
+        assert!(
+            self.spawn(),
+            "nats-server did not start again on port {}: {}",
+            self.port,
+            std::fs::read_to_string(&self.log).unwrap_or_default()
+        );
     }
 }
 
