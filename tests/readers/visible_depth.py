@@ -10,8 +10,8 @@ JSON: rays cast, rays whose first hit differs (hit in one and not the other, or 
 they moved: `farther` (the second file's first hit is farther, or missing) is what removing
 something visible does; `nearer` (a hit nearer, or where the first file had none) removal cannot
 do — it is the ray test itself missing a triangle on a silhouette in one of the two runs (a ray
-grazing an edge: jittered by 1e-9 of the size it hits in both), which a comparison of two
-different files cannot rule out.
+grazing an edge: moved by 1e-9 of the size, it may hit in both or miss in either), which a
+comparison of two different files cannot rule out.
 """
 
 import itertools
