@@ -19,7 +19,7 @@ def main(path):
             "triangles": int(len(m.faces)),
             "watertight": bool(m.is_watertight),
             "winding_consistent": bool(m.is_winding_consistent),
-            "open_edges": int(len(trimesh.grouping.group_rows(m.edges_sorted, require_count=1))),
+            "open_edges": len(trimesh.grouping.group_rows(m.edges_sorted, require_count=1)),
             "longest_edge": float(m.edges_unique_length.max()) if len(m.faces) else 0.0,
             "volume": float(m.volume) if m.is_watertight else None,
         }
