@@ -77,20 +77,18 @@ EdgeNodes edge_nodes(const TopoDS_Edge& edge, const TopoDS_Face& face, const gp_
       if (!it.Value().IsSame(face)) sources.push_back(TopoDS::Face(it.Value()));
     }
   }
-  {
-    for (const TopoDS_Face& other : sources) {
-      TopLoc_Location other_loc;
-      const Handle(Poly_Triangulation)& tri = BRep_Tool::Triangulation(other, other_loc);
-      if (tri.IsNull() || tri->NbTriangles() == 0) continue;
-      const Handle(Poly_PolygonOnTriangulation)& poly = BRep_Tool::PolygonOnTriangulation(edge, tri, other_loc);
-      if (poly.IsNull() || !poly->HasParameters() || poly->NbNodes() < 2) continue;
-      const gp_Trsf from_other = other_loc.Transformation();
-      for (int k = 1; k <= poly->NbNodes(); ++k) {
-        out.points.push_back(tri->Node(poly->Node(k)).Transformed(from_other).Transformed(to_face));
-        out.params.push_back(poly->Parameter(k));
-      }
-      return out;
+  for (const TopoDS_Face& other : sources) {
+    TopLoc_Location other_loc;
+    const Handle(Poly_Triangulation)& tri = BRep_Tool::Triangulation(other, other_loc);
+    if (tri.IsNull() || tri->NbTriangles() == 0) continue;
+    const Handle(Poly_PolygonOnTriangulation)& poly = BRep_Tool::PolygonOnTriangulation(edge, tri, other_loc);
+    if (poly.IsNull() || !poly->HasParameters() || poly->NbNodes() < 2) continue;
+    const gp_Trsf from_other = other_loc.Transformation();
+    for (int k = 1; k <= poly->NbNodes(); ++k) {
+      out.points.push_back(tri->Node(poly->Node(k)).Transformed(from_other).Transformed(to_face));
+      out.params.push_back(poly->Parameter(k));
     }
+    return out;
   }
   BRepAdaptor_Curve curve(edge);
   GCPnts_TangentialDeflection sampler(curve, angle, deflection, 2);
