@@ -603,8 +603,10 @@ async fn a_node_takes_the_scene_another_node_imported() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_file_that_overruns_every_time_fails_after_the_attempt_limit() {
     let test = "a_file_that_overruns_every_time_fails_after_the_attempt_limit";
-    // plant-215's import takes seconds, the bracket's a tenth of one: a budget between them
-    // with room on both sides, also on a loaded machine.
+    // plant-215's read takes about 6 s here, the bracket's a tenth of one. Under a 10 s import
+    // budget their shares are 1.4 s and 0.5 s (1/20 of it plus 1/300 per MB): room of about
+    // 4x on both sides, also on a loaded machine (with 1.5 s the bracket had 76 ms, and a
+    // CI run that read it slower failed).
     let Some(slow) = shared(test, "large/plant-215.step.gz") else {
         return;
     };
@@ -614,8 +616,8 @@ async fn a_file_that_overruns_every_time_fails_after_the_attempt_limit() {
     let mut c = front.client().await;
     // Nodes whose import budget the big file overruns on every attempt (as a file that hangs
     // the kernel would), while the small one fits.
-    let b = node_with(&root, "B", &nats, "1", &["--import-time-budget", "1.5"]);
-    let c_node = node_with(&root, "C", &nats, "1", &["--import-time-budget", "1.5"]);
+    let b = node_with(&root, "B", &nats, "1", &["--import-time-budget", "10"]);
+    let c_node = node_with(&root, "C", &nats, "1", &["--import-time-budget", "10"]);
     let jobs = submit(&mut c, &inputs, &out, None).await.unwrap();
     let poison = wait_for(&mut c, &jobs[0].job_id, Duration::from_secs(120), finished).await;
     assert_eq!(poison.state, pb::JobState::Failed as i32, "{poison:?}");

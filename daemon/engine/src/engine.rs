@@ -227,10 +227,13 @@ impl Engine {
             .limits
             .import_time_budget
             .map(|cap| crate::import::read_budget(source.data.len(), cap));
-        let import_progress = progress.child(budget);
+        let import_progress = progress.child(None);
         let doc = self
             .scheduler
             .run(&ticket, progress, || {
+                // The file's share of the budget counts from when its read starts: time spent
+                // queued behind other bulk work is not the file's slowness.
+                import_progress.set_budget(budget);
                 self.kernel
                     .read_step(&source.data, &source.name, &import_progress)
             })
