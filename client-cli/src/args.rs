@@ -529,6 +529,10 @@ pub struct ImportArgs {
     /// Code page of names that are not UTF-8 (e.g. cp1251, cp1252) [default: detected].
     #[arg(long, value_name = "CP")]
     pub codepage: Option<String>,
+    /// A multi-file STEP assembly whose referenced part files are not all beside it imports
+    /// the rest (the missing parts as empty nodes, with a warning) instead of failing.
+    #[arg(long)]
+    pub allow_missing_refs: bool,
 }
 
 /// What an export makes beyond LOD0: levels of detail, hidden-geometry removal, structure.
@@ -804,6 +808,9 @@ impl ImportArgs {
                 ))
             })?),
         };
-        Ok(ImportOptions { codepage })
+        Ok(ImportOptions {
+            codepage,
+            allow_missing_references: self.allow_missing_refs,
+        })
     }
 }

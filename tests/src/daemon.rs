@@ -168,6 +168,7 @@ pub async fn import_path(
         .import_path(pb::ImportPathRequest {
             path: file.display().to_string(),
             codepage: String::new(),
+            allow_missing_refs: false,
         })
         .await?
         .into_inner();

@@ -57,6 +57,7 @@ async fn churn(mut c: CadmeshClient<Channel>, files: Vec<PathBuf>, seed: u64) {
                     .import_path(pb::ImportPathRequest {
                         path: f.display().to_string(),
                         codepage: String::new(),
+                        allow_missing_refs: false,
                     })
                     .await;
                 drain(import).await;

@@ -13,6 +13,7 @@ async fn import(c: &mut CadmeshClient<Channel>, file: &str) -> pb::ImportResult 
     let request = pb::ImportPathRequest {
         path: fixture(file).display().to_string(),
         codepage: String::new(),
+        allow_missing_refs: false,
     };
     let mut events = c.import_path(request).await.expect("import").into_inner();
     let mut result = None;
@@ -278,6 +279,7 @@ async fn a_designer_tunes_one_part_and_exports() {
         .import_path(pb::ImportPathRequest {
             path: "/etc/hostname".into(),
             codepage: String::new(),
+            allow_missing_refs: false,
         })
         .await
         .unwrap_err();

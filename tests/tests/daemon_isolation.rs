@@ -18,6 +18,7 @@ async fn import(
     let request = pb::ImportPathRequest {
         path: path.display().to_string(),
         codepage: String::new(),
+        allow_missing_refs: false,
     };
     let mut events = c.import_path(request).await?.into_inner();
     while let Some(e) = events.message().await? {
@@ -179,6 +180,7 @@ async fn a_client_that_goes_away_cancels_its_import() {
         let request = pb::ImportPathRequest {
             path: big.display().to_string(),
             codepage: String::new(),
+            allow_missing_refs: false,
         };
         let mut events = c.import_path(request).await.unwrap().into_inner();
         let first = events.message().await.unwrap().expect("a progress event");

@@ -59,6 +59,7 @@ async fn finish(
         .finish_upload(pb::FinishUploadRequest {
             upload_id: id.to_owned(),
             sha256: sha256.to_owned(),
+            allow_missing_refs: false,
         })
         .await?
         .into_inner();
@@ -259,6 +260,7 @@ async fn browsing_shows_only_what_the_allowed_directories_hold() {
         .import_path(pb::ImportPathRequest {
             path: format!("{canonical}/linked.step"),
             codepage: String::new(),
+            allow_missing_refs: false,
         })
         .await
         .unwrap_err();
@@ -277,6 +279,7 @@ async fn import(c: &mut CadmeshClient<Channel>, file: &str) -> pb::Scene {
         .import_path(pb::ImportPathRequest {
             path: fixture(file).display().to_string(),
             codepage: String::new(),
+            allow_missing_refs: false,
         })
         .await
         .unwrap()

@@ -472,6 +472,7 @@ async fn a_job_with_levels_and_hidden_removal_writes_both() {
         .import_path(pb::ImportPathRequest {
             path: inputs[0].clone(),
             codepage: String::new(),
+            allow_missing_refs: false,
         })
         .await
         .unwrap()

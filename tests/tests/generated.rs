@@ -285,10 +285,11 @@ impl Kernel for Counting {
         &self,
         data: &[u8],
         name: &str,
+        references: &[cadmesh_engine::kernel::Reference],
         p: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
         self.reads.fetch_add(1, Ordering::SeqCst);
-        OcctKernel::default().read_step(data, name, p)
+        OcctKernel::default().read_step(data, name, references, p)
     }
     fn tessellate(
         &self,

@@ -15,6 +15,7 @@ async fn import(c: &mut CadmeshClient<Channel>, file: &std::path::Path) -> pb::S
     let request = pb::ImportPathRequest {
         path: file.display().to_string(),
         codepage: String::new(),
+        allow_missing_refs: false,
     };
     let mut events = c.import_path(request).await.unwrap().into_inner();
     while let Some(e) = events.message().await.unwrap() {

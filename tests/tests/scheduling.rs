@@ -14,6 +14,7 @@ async fn import(c: &mut CadmeshClient<Channel>, file: &std::path::Path) -> pb::S
     let request = pb::ImportPathRequest {
         path: file.display().to_string(),
         codepage: String::new(),
+        allow_missing_refs: false,
     };
     let mut events = c.import_path(request).await.unwrap().into_inner();
     while let Some(e) = events.message().await.unwrap() {
@@ -260,6 +261,7 @@ async fn bulk_requests_beyond_the_limit_are_refused_with_a_retry_hint() {
         .import_path(pb::ImportPathRequest {
             path: fixture("plate_with_holes.step").display().to_string(),
             codepage: String::new(),
+            allow_missing_refs: false,
         })
         .await
         .map(|_| ())

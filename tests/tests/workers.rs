@@ -51,7 +51,7 @@ fn workers_give_the_same_scene_and_meshes_as_in_process() {
 fn slow_job() -> (Vec<u8>, KernelMeshParams) {
     let data = std::fs::read(fixture("filleted_block.step")).unwrap();
     let doc = OcctKernel::default()
-        .read_step(&data, "filleted_block.step", &Progress::silent())
+        .read_step(&data, "filleted_block.step", &[], &Progress::silent())
         .unwrap();
     let params = KernelMeshParams {
         deflection: 0.00005,
@@ -68,7 +68,7 @@ fn slow_job() -> (Vec<u8>, KernelMeshParams) {
 fn quick_job_works(p: &WorkerPool) {
     let data = std::fs::read(fixture("plate_with_holes.step")).unwrap();
     let doc = p
-        .read_step(&data, "plate_with_holes.step", &Progress::silent())
+        .read_step(&data, "plate_with_holes.step", &[], &Progress::silent())
         .expect("the next request succeeds");
     assert_eq!(doc.prototypes.len(), 1);
 }

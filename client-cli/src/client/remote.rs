@@ -7,11 +7,13 @@ use crate::failure::{
 };
 use cadmesh_engine::engine::{ChartEdit, ExportOptions, Imported, MeshCheck};
 use cadmesh_engine::export::Format;
+use cadmesh_engine::external_refs;
 use cadmesh_engine::import::ImportOptions;
 use cadmesh_engine::profile::ExportProfile;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::scene::Scene;
 use cadmesh_engine::select::Selector;
+use cadmesh_engine::source::StepSource;
 use cadmesh_engine::stats::Stats;
 use cadmesh_engine::store::SceneListing;
 use cadmesh_engine::tessellation::TessellationParams;
@@ -156,25 +158,43 @@ impl Remote {
     fn upload(
         &self,
         path: &Path,
-        codepage: &str,
+        options: &ImportOptions,
         progress: &Progress,
     ) -> Result<pb::ImportResult, Failure> {
-        let data = std::fs::read(path).map_err(|e| {
+        let unreadable = |e: String| {
             Failure::new(
                 crate::failure::EXIT_INPUT,
                 format!("cannot read {}: {e}", path.display()),
             )
-        })?;
-        let name = path
+        };
+        let data = std::fs::read(path).map_err(|e| unreadable(e.to_string()))?;
+        let mut name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
+        // A multi-file assembly travels whole: the main file and the files beside it that it
+        // refers to, in one zip the daemon unpacks (and hashes as it would the files by path).
+        let multi_file = if data.starts_with(&[0x1f, 0x8b]) {
+            StepSource::from_bytes(&name, data.clone())
+                .is_ok_and(|one| external_refs::mentions_documents(&one.data))
+        } else {
+            external_refs::mentions_documents(&data)
+        };
+        let data = if multi_file {
+            let whole = StepSource::read(path)
+                .map_err(|e| Failure::new(crate::failure::EXIT_INPUT, e.to_string()))?;
+            name = format!("{}.zip", whole.name);
+            whole.archive().map_err(|e| unreadable(e.to_string()))?
+        } else {
+            data
+        };
         let header = pb::UploadChunk {
             body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
                 file_name: name,
                 size: data.len() as u64,
-                codepage: codepage.to_owned(),
+                codepage: options.codepage.map_or("", |c| c.name()).to_owned(),
                 sha256: String::new(),
+                allow_missing_refs: options.allow_missing_references,
             })),
         };
         let chunks: Vec<pb::UploadChunk> = std::iter::once(header)
@@ -303,8 +323,7 @@ impl Client for Remote {
         progress: &Progress,
     ) -> Result<Imported, Failure> {
         let started = Instant::now();
-        let codepage = options.codepage.map_or("", |c| c.name());
-        let result = self.upload(path, codepage, progress)?;
+        let result = self.upload(path, options, progress)?;
         let scene = result.scene.as_ref().ok_or_else(|| {
             Failure::new(
                 EXIT_SERVER,
@@ -951,6 +970,7 @@ impl super::JobQueue for Remote {
                 size,
                 codepage: String::new(),
                 sha256,
+                allow_missing_refs: false,
             })),
         };
         let mut file = std::fs::File::open(path).map_err(unreadable)?;

@@ -23,7 +23,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tracing::{info, info_span};
+use tracing::{info, info_span, warn};
 
 mod budget;
 mod check;
@@ -234,8 +234,12 @@ impl Engine {
                 // The file's share of the budget counts from when its read starts: time spent
                 // queued behind other bulk work is not the file's slowness.
                 import_progress.set_budget(budget);
-                self.kernel
-                    .read_step(&source.data, &source.name, &import_progress)
+                self.kernel.read_step(
+                    &source.data,
+                    &source.name,
+                    &source.references,
+                    &import_progress,
+                )
             })
             .map_err(Error::from)?
             .map_err(|e| match stop_error(&import_progress, e) {
@@ -251,6 +255,22 @@ impl Engine {
                     source: e,
                 },
             })?;
+        let mut doc = doc;
+        if !doc.missing_references.is_empty() {
+            let names = std::mem::take(&mut doc.missing_references);
+            if !options.allow_missing_references {
+                return Err(Error::MissingReferences {
+                    file: source.name.clone(),
+                    names,
+                });
+            }
+            warn!(missing = ?names, "referenced files missing, imported without them");
+            doc.warnings.push(format!(
+                "{} refers to files that are not beside it, imported as empty nodes: {}",
+                source.name,
+                names.join(", ")
+            ));
+        }
         let phases = doc.phases.clone();
         let (mut scene, breps) = build_scene(
             id,

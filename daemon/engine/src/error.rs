@@ -75,6 +75,14 @@ pub enum Error {
         /// The import budget it was a share of.
         cap: std::time::Duration,
     },
+    /// A multi-file assembly refers to files that are not beside it.
+    #[error("{file} refers to {} that {} not beside it: {} (put them in its directory, upload them with it in one zip, or import the rest with --allow-missing-refs)", if names.len() == 1 { "a file" } else { "files" }, if names.len() == 1 { "is" } else { "are" }, names.join(", "))]
+    MissingReferences {
+        /// The main file.
+        file: String,
+        /// The names it gives the missing files.
+        names: Vec<String>,
+    },
     /// The file's assembly structure cannot be translated (found before OCCT reads it).
     #[error("cannot import {file}: {problem}")]
     Structure {
@@ -226,6 +234,8 @@ impl Error {
             {
                 ErrorKind::Denied
             }
+            Error::Source(SourceError::Reference { .. }) => ErrorKind::Denied,
+            Error::MissingReferences { .. } => ErrorKind::NotFound,
             Error::Source(_)
             | Error::NoGeometry(_)
             | Error::UnmergeableCharts { .. }

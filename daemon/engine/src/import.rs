@@ -10,6 +10,10 @@ use crate::tessellation::TessellationParams;
 pub struct ImportOptions {
     /// Code page for names that are not UTF-8; `None` detects it.
     pub codepage: Option<Codepage>,
+    /// A multi-file assembly whose referenced files are not all there imports the rest (the
+    /// missing parts as empty nodes, with a warning) instead of failing. Not part of the
+    /// scene's id: without it such a file makes no scene at all.
+    pub allow_missing_references: bool,
 }
 
 /// How long reading `bytes` of STEP may take under an import budget of `cap`: 1/20 of it,
@@ -216,6 +220,7 @@ mod tests {
             unit_to_meter: 0.001,
             file_unit: "MM".into(),
             warnings: vec![],
+            missing_references: vec![],
             phases: vec![],
         }
     }
@@ -240,6 +245,7 @@ mod tests {
         let auto = ImportOptions::default().scene_id(&[1; 32]);
         let forced = ImportOptions {
             codepage: Codepage::from_label("cp1252"),
+            ..ImportOptions::default()
         }
         .scene_id(&[1; 32]);
         assert_ne!(auto, forced);

@@ -9,14 +9,18 @@
 //! reader converted the file to; [`ImportedDocument::unit_to_meter`] says how long one is).
 
 use crate::progress::Progress;
+pub use crate::source::Reference;
 
 /// A geometry kernel: STEP in, flat assembly data and per-face triangulations out.
 pub trait Kernel: Send + Sync {
-    /// Reads STEP data (already decompressed). `file_name` is only for messages.
+    /// Reads STEP data (already decompressed). `file_name` is for messages; `references` are
+    /// the files a multi-file assembly refers to, by the names it gives them (the kernel finds
+    /// them there and nowhere else).
     fn read_step(
         &self,
         data: &[u8],
         file_name: &str,
+        references: &[Reference],
         progress: &Progress,
     ) -> Result<ImportedDocument, KernelError>;
 
@@ -153,6 +157,8 @@ pub struct ImportedDocument {
     pub file_unit: String,
     /// Translation messages worth showing a user.
     pub warnings: Vec<String>,
+    /// External documents the file names that the kernel could not load (absent, or not STEP).
+    pub missing_references: Vec<String>,
     /// Wall time of the kernel's phases, in seconds, in order (for logs and benchmarks).
     pub phases: Vec<(String, f64)>,
 }

@@ -23,6 +23,7 @@ pub mod budget;
 pub mod engine;
 pub mod error;
 pub mod export;
+pub mod external_refs;
 pub mod hidden;
 pub mod import;
 pub mod kernel;

@@ -1,6 +1,7 @@
 //! Reading a CAD source — STEP, IGES or OCCT's BREP, plain or gzip-compressed — recognised by
 //! its content (not its extension), checked and content-hashed before any kernel sees it.
 
+use crate::external_refs;
 use std::io::Read;
 use std::path::Path;
 
@@ -40,6 +41,19 @@ pub struct StepSource {
     pub hash: [u8; 32],
     /// The file's size as it came (compressed or not), bytes.
     pub raw_bytes: u64,
+    /// The files a multi-file assembly refers to that were found beside it (empty for a
+    /// single file). `hash` covers them.
+    pub references: Vec<Reference>,
+}
+
+/// A file a multi-file STEP assembly refers to, decompressed, under the name the referring
+/// file gives it (relative to the main file's directory, `/`-separated).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    /// The name, e.g. `as1-nut.stp` or `parts/nut.stp`.
+    pub name: String,
+    /// Its text.
+    pub data: Vec<u8>,
 }
 
 /// Why a source cannot be used.
@@ -71,6 +85,32 @@ pub enum SourceError {
         /// That limit over the compressed size.
         ratio: u64,
     },
+    /// A name the file gives an external document cannot be followed.
+    #[error("{path}: {source}")]
+    BadReference {
+        /// The file that names it.
+        path: String,
+        /// What is wrong with the name.
+        source: crate::external_refs::BadReference,
+    },
+    /// A file the assembly refers to exists beside it but may not be read.
+    #[error("{path} refers to {name}, which cannot be used: {reason}")]
+    Reference {
+        /// The file that names it.
+        path: String,
+        /// The name it gives.
+        name: String,
+        /// Why not.
+        reason: String,
+    },
+    /// A zip that is not a multi-file assembly cadmesh can read.
+    #[error("{path} is a zip archive but cannot be imported: {detail}")]
+    Zip {
+        /// The archive.
+        path: String,
+        /// What is wrong.
+        detail: String,
+    },
     /// The file is none of the formats read.
     #[error("{path} is not a STEP file (nor IGES or BREP): it does not start with \"ISO-10303-21;\", an IGES start record or a BREP header (starts with {start:?})")]
     NotStep {
@@ -99,8 +139,15 @@ pub fn file_stem(path: &Path) -> String {
 }
 
 impl StepSource {
-    /// Reads `path`, decompressing gzip (by magic number, whatever the extension).
+    /// Reads `path`, decompressing gzip (by magic number, whatever the extension), with the
+    /// files it refers to when it is the main file of a multi-file assembly.
     pub fn read(path: &Path) -> Result<StepSource, SourceError> {
+        StepSource::read_checked(path, &|_| Ok(()))
+    }
+
+    /// [`StepSource::read`], asking `check` about every referenced file (by its canonical path)
+    /// before reading it: a server refuses what its policy does not allow.
+    pub fn read_checked(path: &Path, check: &ReferenceCheck) -> Result<StepSource, SourceError> {
         let shown = path.display().to_string();
         let raw = std::fs::read(path).map_err(|source| SourceError::Io {
             path: shown.clone(),
@@ -110,11 +157,42 @@ impl StepSource {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| shown.clone());
-        StepSource::from_bytes(&name, raw)
+        // A zip brings its own references.
+        let archive = raw.starts_with(b"PK\x03\x04");
+        let mut source = StepSource::from_bytes(&name, raw)?;
+        if !archive
+            && source.format == CadFormat::Step
+            && external_refs::mentions_documents(&source.data)
+        {
+            let dir = path
+                .canonicalize()
+                .map_err(|source| SourceError::Io {
+                    path: shown.clone(),
+                    source,
+                })?
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_default();
+            let mut fetch =
+                |referrer: &str, relative: &str| fetch_beside(&dir, referrer, relative, check);
+            source.references = load_references(&shown, &source.data, &mut fetch)?;
+            source.hash = content_hash(&source.data, &source.references);
+        }
+        Ok(source)
     }
 
     /// Checks and hashes bytes that came from elsewhere (an upload).
+    /// A zip is a multi-file assembly uploaded whole: its one CAD file that no other refers to
+    /// is the main file, and the files it refers to come from the archive.
     pub fn from_bytes(name: &str, raw: Vec<u8>) -> Result<StepSource, SourceError> {
+        if raw.starts_with(b"PK\x03\x04") {
+            return StepSource::from_zip(name, raw);
+        }
+        StepSource::single(name, raw)
+    }
+
+    /// One file's bytes, gzip or not.
+    fn single(name: &str, raw: Vec<u8>) -> Result<StepSource, SourceError> {
         let raw_bytes = raw.len() as u64;
         let data = if raw.starts_with(&[0x1f, 0x8b]) {
             let limit = expanded_limit(raw_bytes);
@@ -151,8 +229,257 @@ impl StepSource {
             data,
             hash,
             raw_bytes,
+            references: Vec::new(),
         })
     }
+}
+
+impl StepSource {
+    fn from_zip(name: &str, raw: Vec<u8>) -> Result<StepSource, SourceError> {
+        let raw_bytes = raw.len() as u64;
+        let bad = |detail: String| SourceError::Zip {
+            path: name.to_owned(),
+            detail,
+        };
+        let mut archive = zip::ZipArchive::new(std::io::Cursor::new(raw.as_slice()))
+            .map_err(|e| bad(e.to_string()))?;
+        if archive.len() > external_refs::MAX_REFERENCES + 1 {
+            return Err(bad(format!("it holds {} entries", archive.len())));
+        }
+        // Decompressed, the whole archive is held to the same bound as a gzip file.
+        let limit = expanded_limit(raw_bytes);
+        let mut total = 0u64;
+        let mut entries: Vec<(String, Vec<u8>)> = Vec::new();
+        for i in 0..archive.len() {
+            let mut entry = archive.by_index(i).map_err(|e| bad(e.to_string()))?;
+            if entry.is_dir() {
+                continue;
+            }
+            let Some(path) = entry.enclosed_name() else {
+                return Err(bad(format!(
+                    "entry {:?} has a path that leaves the archive",
+                    entry.name()
+                )));
+            };
+            let entry_name = path
+                .components()
+                .map(|c| c.as_os_str().to_string_lossy())
+                .collect::<Vec<_>>()
+                .join("/");
+            let mut data = Vec::new();
+            (&mut entry)
+                .take(limit - total + 1)
+                .read_to_end(&mut data)
+                .map_err(|e| bad(format!("entry {entry_name}: {e}")))?;
+            total += data.len() as u64;
+            if total > limit {
+                return Err(SourceError::Expands {
+                    path: name.to_owned(),
+                    limit,
+                    ratio: limit / raw_bytes.max(1),
+                });
+            }
+            entries.push((entry_name, data));
+        }
+        // The CAD files, and which of them another one refers to.
+        let mut cad: Vec<(String, StepSource)> = Vec::new();
+        for (entry_name, data) in &entries {
+            match StepSource::single(entry_name, data.clone()) {
+                Ok(file) => cad.push((entry_name.clone(), file)),
+                Err(SourceError::NotStep { .. }) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        let mut referenced = std::collections::HashSet::new();
+        for (entry_name, file) in &cad {
+            if file.format != CadFormat::Step {
+                continue;
+            }
+            let base = match entry_name.rsplit_once('/') {
+                Some((parent, _)) => format!("{parent}/"),
+                None => String::new(),
+            };
+            for n in external_refs::referenced_names(&file.data).map_err(|e| {
+                SourceError::BadReference {
+                    path: format!("{name}: {entry_name}"),
+                    source: e,
+                }
+            })? {
+                let target = format!("{base}{}", n.replace('\\', "/"));
+                if target != *entry_name {
+                    referenced.insert(target);
+                }
+            }
+        }
+        let mut roots: Vec<(String, StepSource)> = cad
+            .into_iter()
+            .filter(|(n, _)| !referenced.contains(n))
+            .collect();
+        if roots.len() != 1 {
+            let names: Vec<&str> = roots.iter().map(|(n, _)| n.as_str()).collect();
+            return Err(bad(if names.is_empty() {
+                "it holds no STEP, IGES or BREP file that is not part of another".to_owned()
+            } else {
+                format!(
+                    "it holds {} CAD files that no other refers to ({}): one assembly per zip, its main file and the files that file refers to",
+                    names.len(),
+                    names.join(", ")
+                )
+            }));
+        }
+        let (main_entry, mut main) = roots.remove(0);
+        let (main_dir, main_name) = match main_entry.rsplit_once('/') {
+            Some((dir, file)) => (format!("{dir}/"), file.to_owned()),
+            None => (String::new(), main_entry.clone()),
+        };
+        let mut fetch = |_: &str, relative: &str| {
+            let wanted = format!("{main_dir}{relative}");
+            Ok(entries
+                .iter()
+                .find(|(n, _)| *n == wanted)
+                .map(|(_, d)| d.clone()))
+        };
+        main.references = load_references(&main_name, &main.data, &mut fetch)?;
+        main.hash = content_hash(&main.data, &main.references);
+        main.name = main_name;
+        main.raw_bytes = raw_bytes;
+        Ok(main)
+    }
+}
+
+impl StepSource {
+    /// The main file and the files it refers to as one zip (deflated), for an upload that
+    /// [`StepSource::from_bytes`] reads back with the same content hash.
+    pub fn archive(&self) -> std::io::Result<Vec<u8>> {
+        use std::io::Write;
+        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+        let options = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated);
+        let files = std::iter::once((self.name.as_str(), self.data.as_slice())).chain(
+            self.references
+                .iter()
+                .map(|r| (r.name.as_str(), r.data.as_slice())),
+        );
+        for (name, data) in files {
+            zip.start_file(name, options)
+                .map_err(std::io::Error::other)?;
+            zip.write_all(data)?;
+        }
+        Ok(zip.finish().map_err(std::io::Error::other)?.into_inner())
+    }
+}
+
+/// A server's say on a referenced file (its canonical path): `Err(reason)` refuses it.
+pub type ReferenceCheck = dyn Fn(&Path) -> Result<(), String>;
+
+/// The content hash of a main file with its references: of the main file alone when it has
+/// none (so single files keep the keys they always had), else of every file and its name.
+fn content_hash(data: &[u8], references: &[Reference]) -> [u8; 32] {
+    if references.is_empty() {
+        return *blake3::hash(data).as_bytes();
+    }
+    let mut h = blake3::Hasher::new();
+    h.update(&(data.len() as u64).to_le_bytes());
+    h.update(data);
+    for r in references {
+        h.update(&(r.name.len() as u64).to_le_bytes());
+        h.update(r.name.as_bytes());
+        h.update(&(r.data.len() as u64).to_le_bytes());
+        h.update(&r.data);
+    }
+    *h.finalize().as_bytes()
+}
+
+/// Fetches a referenced file's raw bytes: `Some` when one of that name is there.
+type Fetch<'a> = dyn FnMut(&str, &str) -> Result<Option<Vec<u8>>, SourceError> + 'a;
+
+/// The files `data` (the main file, named `main`) refers to, and those they refer to, that
+/// `fetch` finds (by name relative to the main file's directory), decompressed. Names not found
+/// are left for the kernel to report as missing, with its own idea of which names are
+/// references.
+fn load_references(
+    main: &str,
+    data: &[u8],
+    fetch: &mut Fetch<'_>,
+) -> Result<Vec<Reference>, SourceError> {
+    let bad = |path: &str, source| SourceError::BadReference {
+        path: path.to_owned(),
+        source,
+    };
+    let mut found: Vec<Reference> = Vec::new();
+    // (the referring file's name for messages, its directory relative to the main file's,
+    // the names it gives)
+    let mut pending = vec![(
+        main.to_owned(),
+        String::new(),
+        external_refs::referenced_names(data).map_err(|e| bad(main, e))?,
+    )];
+    while let Some((referrer, base, names)) = pending.pop() {
+        for name in names {
+            let relative = format!("{base}{}", name.replace('\\', "/"));
+            if found.iter().any(|r| r.name == relative) {
+                continue;
+            }
+            let Some(raw) = fetch(&referrer, &relative)? else {
+                continue;
+            };
+            let file = match StepSource::single(&relative, raw) {
+                Ok(file) => file,
+                // A document that is not CAD (a drawing, a PDF) is no part; should the file
+                // need it as one, the kernel reports it missing.
+                Err(SourceError::NotStep { .. }) => continue,
+                Err(e) => return Err(e),
+            };
+            if found.len() == external_refs::MAX_REFERENCES {
+                return Err(bad(main, external_refs::BadReference::TooMany));
+            }
+            if file.format == CadFormat::Step && external_refs::mentions_documents(&file.data) {
+                let nested =
+                    external_refs::referenced_names(&file.data).map_err(|e| bad(&relative, e))?;
+                let nested_base = match relative.rsplit_once('/') {
+                    Some((parent, _)) => format!("{parent}/"),
+                    None => String::new(),
+                };
+                pending.push((relative.clone(), nested_base, nested));
+            }
+            found.push(Reference {
+                name: relative,
+                data: file.data,
+            });
+        }
+    }
+    found.sort_by(|a, b| a.name.cmp(&b.name));
+    Ok(found)
+}
+
+/// A referenced file from the main file's directory `dir`: inside it (a symbolic link out of
+/// it is refused) and allowed by `check`.
+fn fetch_beside(
+    dir: &Path,
+    referrer: &str,
+    relative: &str,
+    check: &ReferenceCheck,
+) -> Result<Option<Vec<u8>>, SourceError> {
+    let full = dir.join(relative);
+    if !full.is_file() {
+        return Ok(None);
+    }
+    let refuse = |reason: String| SourceError::Reference {
+        path: referrer.to_owned(),
+        name: relative.to_owned(),
+        reason,
+    };
+    let canonical = full.canonicalize().map_err(|e| refuse(e.to_string()))?;
+    if !canonical.starts_with(dir) {
+        return Err(refuse(format!(
+            "it resolves to {}, outside the main file's directory",
+            canonical.display()
+        )));
+    }
+    check(&canonical).map_err(refuse)?;
+    std::fs::read(&canonical)
+        .map(Some)
+        .map_err(|e| refuse(e.to_string()))
 }
 
 /// The most a gzip file of `compressed` bytes may expand to: 100 times its size (real CAD files
@@ -278,5 +605,110 @@ mod tests {
         assert_eq!(zipped.hash, plain.hash);
         let err = StepSource::from_bytes("b.gz", vec![0x1f, 0x8b, 0, 1, 2]).unwrap_err();
         assert!(matches!(err, SourceError::Gzip { .. }));
+    }
+
+    /// A main file naming `parts/nut.stp` (which names `bolt.stp` beside itself) and a
+    /// drawing that is no CAD file.
+    fn multi_file(dir: &Path) -> std::path::PathBuf {
+        let step = |body: &str| {
+            format!("ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n{body}ENDSEC;\nEND-ISO-10303-21;\n")
+        };
+        std::fs::create_dir_all(dir.join("parts")).unwrap();
+        let main = dir.join("main.stp");
+        std::fs::write(
+            &main,
+            step("#1 = DOCUMENT_FILE('parts/nut.stp','',$,#2,'',$);\n#3 = DOCUMENT_FILE('drawing.pdf','',$,#2,'',$);\n"),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("parts/nut.stp"),
+            step("#1 = EXTERNAL_SOURCE(IDENTIFIER('bolt.stp'));\n"),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("parts/bolt.stp"),
+            step("#1 = PRODUCT('bolt','bolt','',(#2));\n"),
+        )
+        .unwrap();
+        std::fs::write(dir.join("drawing.pdf"), b"%PDF-1.4").unwrap();
+        main
+    }
+
+    #[test]
+    fn a_main_file_brings_the_files_it_refers_to_and_they_count_in_its_hash() {
+        let dir = tempfile::tempdir().unwrap();
+        let main = multi_file(dir.path());
+        let source = StepSource::read(&main).unwrap();
+        let names: Vec<&str> = source.references.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(names, ["parts/bolt.stp", "parts/nut.stp"]);
+        assert_ne!(source.hash, *blake3::hash(&source.data).as_bytes());
+        std::fs::write(
+            dir.path().join("parts/bolt.stp"),
+            "ISO-10303-21;\nDATA;\n#1 = PRODUCT('b2','b2','',(#2));\nENDSEC;\n",
+        )
+        .unwrap();
+        let changed = StepSource::read(&main).unwrap();
+        assert_ne!(
+            changed.hash, source.hash,
+            "a changed part file changes the key"
+        );
+        // The same files in a zip (under a folder, beside a file nobody names) are the same
+        // source.
+        let zipped = StepSource::from_bytes("upload.zip", changed.archive().unwrap()).unwrap();
+        assert_eq!(zipped.name, "main.stp");
+        assert_eq!(zipped.hash, changed.hash);
+        assert_eq!(zipped.references, changed.references);
+    }
+
+    #[test]
+    fn a_reference_that_leaves_the_directory_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let inside = dir.path().join("inside");
+        let main = multi_file(&inside);
+        // A symbolic link out of the main file's directory.
+        let outside = dir.path().join("secret.stp");
+        std::fs::write(&outside, "ISO-10303-21;\nDATA;\nENDSEC;\n").unwrap();
+        std::fs::remove_file(inside.join("parts/bolt.stp")).unwrap();
+        std::os::unix::fs::symlink(&outside, inside.join("parts/bolt.stp")).unwrap();
+        let err = StepSource::read(&main).unwrap_err().to_string();
+        assert!(
+            err.contains("bolt.stp") && err.contains("outside the main file's directory"),
+            "{err}"
+        );
+        // A check that says no names the file and the reason.
+        std::fs::remove_file(inside.join("parts/bolt.stp")).unwrap();
+        let err = StepSource::read_checked(&main, &|p| {
+            if p.ends_with("nut.stp") {
+                Err("not today".into())
+            } else {
+                Ok(())
+            }
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("parts/nut.stp") && err.contains("not today"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_zip_must_hold_one_assembly() {
+        let dir = tempfile::tempdir().unwrap();
+        let main = multi_file(dir.path());
+        let mut two = StepSource::read(&main).unwrap();
+        two.references.push(Reference {
+            name: "other.stp".into(),
+            data: b"ISO-10303-21;\nDATA;\nENDSEC;\n".to_vec(),
+        });
+        let err = StepSource::from_bytes("two.zip", two.archive().unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("two.zip") && err.contains("main.stp") && err.contains("other.stp"),
+            "{err}"
+        );
+        let err = StepSource::from_bytes("cut.zip", b"PK\x03\x04 not really".to_vec()).unwrap_err();
+        assert!(matches!(err, SourceError::Zip { .. }), "{err}");
     }
 }

@@ -21,7 +21,8 @@ struct XShape {
 };
 
 rust::String occt_version();
-XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress);
+XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, rust::Str directory,
+                    const ProgressSink& progress);
 std::unique_ptr<XShape> decode_brep(rust::Slice<const uint8_t> brep);
 XPartMesh tessellate_shape(XShape& shape, const XMeshParams& params, const ProgressSink& progress);
 void write_fixture_step(rust::Str path, rust::Str assembly_name, const rust::Vec<rust::String>& group_names,

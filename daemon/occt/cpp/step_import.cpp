@@ -25,6 +25,7 @@
 #include <OSD_Parallel.hxx>
 #include <TopExp_Explorer.hxx>
 #include <Quantity_ColorRGBA.hxx>
+#include <STEPCAFControl_ExternFile.hxx>
 #include <STEPCAFControl_Reader.hxx>
 #include <IGESCAFControl_Reader.hxx>
 #include <IGESData_GlobalSection.hxx>
@@ -411,11 +412,13 @@ static std::mutex& step_reader_mutex() {
   return m;
 }
 
-static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress);
+static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_name, rust::Str directory,
+                             const ProgressSink& progress);
 
-XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress) {
+XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, rust::Str directory,
+                    const ProgressSink& progress) {
   try {
-    return import_step(data, file_name, progress);
+    return import_step(data, file_name, directory, progress);
   } catch (const Stopped&) {
     XDocument stopped;
     stopped.unit_to_meter = 0.001;
@@ -449,8 +452,11 @@ struct Read {
 // `lap(phase)` marks the end of a phase (parse, transfer) for the document's timings.
 using Lap = std::function<void(const char*)>;
 
+// `directory` is where the files a multi-file assembly refers to have been put: OCCT resolves
+// those names against the directory of the name the main file is read under, and opens them.
 Read read_step_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, const std::string& name,
-                    const ProgressSink& progress, XDocument& out, const Lap& lap) {
+                    const std::string& directory, const ProgressSink& progress, XDocument& out,
+                    const Lap& lap) {
   STEPCAFControl_Reader reader;
   reader.SetColorMode(Standard_True);
   reader.SetNameMode(Standard_True);
@@ -468,7 +474,8 @@ Read read_step_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, 
   progress.report(0.0, "parse");
   MemoryBuf buf(data.data(), data.size());
   std::istream in(&buf);
-  const IFSelect_ReturnStatus status = reader.ReadStream(name.c_str(), in);
+  const std::string located = (std::filesystem::path(directory) / name).string();
+  const IFSelect_ReturnStatus status = reader.ReadStream(located.c_str(), in);
   if (status != IFSelect_RetDone) {
     throw std::runtime_error("the STEP reader could not parse the file (status " + std::to_string(status) + ")");
   }
@@ -485,6 +492,13 @@ Read read_step_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, 
   if (indicator.stopped()) throw Stopped{};
   append_checks(reader.ChangeReader().WS()->TransferReader()->LastCheckList(), reader.ChangeReader().WS()->Model(), "translation", out.warnings);
   if (!ok) throw std::runtime_error("the STEP file was read but no shape could be translated");
+  // External documents the reader tried and could not load (absent, or not STEP).
+  using ExternFiles = NCollection_DataMap<TCollection_AsciiString, Handle(STEPCAFControl_ExternFile)>;
+  for (ExternFiles::Iterator file(reader.ExternFiles()); file.More(); file.Next()) {
+    const Handle(STEPCAFControl_ExternFile)& extern_file = file.Value();
+    if (extern_file.IsNull() || extern_file->GetLoadStatus() == IFSelect_RetDone) continue;
+    out.missing_references.push_back(rust::String(extern_file->GetName()->ToCString()));
+  }
   lap("transfer");
   return read;
 }
@@ -570,7 +584,8 @@ Read read_brep_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, 
 
 }  // namespace
 
-static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_name, const ProgressSink& progress) {
+static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_name, rust::Str directory,
+                             const ProgressSink& progress) {
   const CadFormat format = detect_format(data);
   const char* what = format == CadFormat::Iges ? "IGES import" : format == CadFormat::Brep ? "BREP import" : "STEP import";
   return guarded(what, [&]() {
@@ -589,7 +604,7 @@ static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_nam
     ScopedDocument doc;
     Read read;
     switch (format) {
-      case CadFormat::Step: read = read_step_into(doc, data, name, progress, out, lap); break;
+      case CadFormat::Step: read = read_step_into(doc, data, name, std::string(directory), progress, out, lap); break;
       case CadFormat::Iges: read = read_iges_into(doc, data, progress, out, lap); break;
       case CadFormat::Brep: read = read_brep_into(doc, data, name, progress, lap); break;
     }

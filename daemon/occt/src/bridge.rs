@@ -71,6 +71,8 @@ pub(crate) mod ffi {
         file_unit: String,
         /// Messages from the translation that a user may want to see.
         warnings: Vec<String>,
+        /// External documents a multi-file assembly names that could not be loaded.
+        missing_references: Vec<String>,
         /// Wall time of each phase (parse, transfer, walk, describe), for benchmarks and logs.
         phases: Vec<String>,
         phase_seconds: Vec<f64>,
@@ -195,8 +197,14 @@ pub(crate) mod ffi {
 
         fn occt_version() -> String;
 
-        /// Reads STEP data (already decompressed) into a flat document.
-        fn read_step(data: &[u8], file_name: &str, progress: &ProgressSink) -> Result<XDocument>;
+        /// Reads STEP data (already decompressed) into a flat document; the files a multi-file
+        /// assembly refers to are looked for in `directory`.
+        fn read_step(
+            data: &[u8],
+            file_name: &str,
+            directory: &str,
+            progress: &ProgressSink,
+        ) -> Result<XDocument>;
 
         /// A decoded B-rep.
         type XShape;

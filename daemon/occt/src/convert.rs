@@ -55,6 +55,7 @@ pub(crate) fn document(doc: ffi::XDocument) -> ImportedDocument {
         unit_to_meter: doc.unit_to_meter,
         file_unit: doc.file_unit,
         warnings: doc.warnings,
+        missing_references: doc.missing_references,
         phases: doc.phases.into_iter().zip(doc.phase_seconds).collect(),
     }
 }

@@ -15,7 +15,7 @@
 //! use cadmesh_engine::{kernel::Kernel, progress::Progress};
 //! let kernel = cadmesh_occt::OcctKernel::default();
 //! let data = std::fs::read("fixtures/plate_with_holes.step").unwrap();
-//! let doc = kernel.read_step(&data, "plate_with_holes.step", &Progress::silent()).unwrap();
+//! let doc = kernel.read_step(&data, "plate_with_holes.step", &[], &Progress::silent()).unwrap();
 //! assert_eq!(doc.prototypes.len(), 1);
 //! ```
 #![deny(missing_docs)]
@@ -25,10 +25,11 @@ mod convert;
 mod fill;
 pub mod fixtures;
 mod progress;
+mod references;
 mod shapes;
 
 use cadmesh_engine::kernel::{
-    ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh,
+    ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh, Reference,
 };
 use cadmesh_engine::progress::{Progress, StopReason};
 pub use progress::ProgressSink;
@@ -87,15 +88,25 @@ impl Kernel for OcctKernel {
         &self,
         data: &[u8],
         file_name: &str,
+        references: &[Reference],
         progress: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
+        // OCCT opens a multi-file assembly's parts itself, by name, beside the name the main
+        // file is read under: a private directory holding exactly the files read for it (and
+        // nothing for a single file), so it never opens a file of the daemon's own directory.
+        let staged = references::Staged::new(references).map_err(|e| {
+            KernelError::Failed(format!(
+                "cannot stage the files {file_name} refers to in a temporary directory: {e}"
+            ))
+        })?;
+        let directory = staged.path().to_string_lossy().into_owned();
         // OCCT's STEP translator recurses once per assembly level (two frames of
         // STEPControl_ActorRead::TransferEntity each): a 10,000-level assembly overflowed the
         // main thread's 8 MiB. The read gets a stack of its own, only as much of it resident
         // as the file's depth touches.
         let read = || {
             let sink = ProgressSink::new(progress);
-            bridge::ffi::read_step(data, file_name, &sink)
+            bridge::ffi::read_step(data, file_name, &directory, &sink)
         };
         let doc = std::thread::scope(|scope| {
             std::thread::Builder::new()

@@ -100,7 +100,7 @@ mod tests {
         let path = format!("{}/../../fixtures/{fixture}", env!("CARGO_MANIFEST_DIR"));
         let data = std::fs::read(&path).unwrap();
         let doc = OcctKernel::default()
-            .read_step(&data, fixture, &Progress::silent())
+            .read_step(&data, fixture, &[], &Progress::silent())
             .unwrap();
         doc.prototypes[0].brep.clone()
     }

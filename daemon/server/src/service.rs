@@ -60,14 +60,18 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-fn import_options(label: &str) -> Result<ImportOptions, Status> {
-    if label.is_empty() {
-        return Ok(ImportOptions::default());
-    }
-    let codepage = Codepage::from_label(label)
-        .ok_or_else(|| status::invalid(format!("codepage: unknown code page '{label}'")))?;
+fn import_options(label: &str, allow_missing_refs: bool) -> Result<ImportOptions, Status> {
+    let codepage = if label.is_empty() {
+        None
+    } else {
+        Some(
+            Codepage::from_label(label)
+                .ok_or_else(|| status::invalid(format!("codepage: unknown code page '{label}'")))?,
+        )
+    };
     Ok(ImportOptions {
-        codepage: Some(codepage),
+        codepage,
+        allow_missing_references: allow_missing_refs,
     })
 }
 
@@ -371,8 +375,12 @@ impl Service {
                     });
                     let source = load().map_err(status)?;
                     let _span = tracing::info_span!("import", file = %source.name).entered();
+                    // A multi-file assembly changes when a file beside it does, which the main
+                    // file's own size and time do not tell: it is read again each time.
+                    let single_file =
+                        !cadmesh_engine::external_refs::mentions_documents(&source.data);
                     let imported = this.import(source, options, progress).map_err(status)?;
-                    if let Some(key) = file {
+                    if let Some(key) = file.filter(|_| single_file) {
                         this.known_files.remember(key, imported.scene.id.0.clone());
                     }
                     let triangles = this.triangle_counts(&imported.scene)?;
@@ -527,7 +535,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         request: Request<pb::BeginUploadRequest>,
     ) -> Result<Response<pb::UploadState>, Status> {
         let r = request.into_inner();
-        import_options(&r.codepage)?;
+        import_options(&r.codepage, false)?;
         let uploads = self.uploads.clone();
         work::unary(move |_| {
             let s = uploads.begin(&r.file_name, r.size, &r.codepage, &r.resume_id)?;
@@ -566,8 +574,9 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let r = request.into_inner();
         checked_id(&r.upload_id)?;
         let uploads = self.uploads.clone();
+        let allow_missing_refs = r.allow_missing_refs;
         let finished = work::unary(move |_| uploads.finish(&r.upload_id, &r.sha256)).await?;
-        let options = import_options(&finished.codepage)?;
+        let options = import_options(&finished.codepage, allow_missing_refs)?;
         let name = if finished.name.is_empty() {
             "upload.step".to_owned()
         } else {
@@ -625,10 +634,21 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let client = client_of(&request);
         let r = request.into_inner();
         let path = self.allowed(&r.path)?;
-        let options = import_options(&r.codepage)?;
+        let options = import_options(&r.codepage, r.allow_missing_refs)?;
         info!(path = %path.display(), "import by path");
         let file = crate::known_files::FileKey::of(&path, &r.codepage);
-        let load = move || StepSource::read(&path).map_err(Error::from);
+        // The files a multi-file assembly refers to lie in its own directory (so inside an
+        // allowed one); a hard link among them is refused as the main file would be.
+        let load = move || {
+            StepSource::read_checked(&path, &|p| {
+                if linked_elsewhere(p) {
+                    Err("it has more than one hard link, which may be a file outside the allowed directories; copy it in instead".to_owned())
+                } else {
+                    Ok(())
+                }
+            })
+            .map_err(Error::from)
+        };
         Ok(Response::new(
             self.import_stream(load, options, client, file)?,
         ))
@@ -640,7 +660,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
     ) -> Result<Response<Self::ImportUploadStream>, Status> {
         let client = client_of(&request);
         let mut upload = UploadStream::open(request.into_inner(), self.policy.upload).await?;
-        let options = import_options(&upload.header.codepage)?;
+        let options = import_options(&upload.header.codepage, upload.header.allow_missing_refs)?;
         // Grown as the bytes come, not reserved as announced: a header alone costs nothing.
         let mut data = Vec::with_capacity(upload.header.size.min(64 << 20) as usize);
         while let Some(d) = upload.next().await? {

@@ -68,6 +68,7 @@ pub(crate) fn document_to_wire(d: &ImportedDocument) -> p::Document {
         unit_to_meter: d.unit_to_meter,
         file_unit: d.file_unit.clone(),
         warnings: d.warnings.clone(),
+        missing_references: d.missing_references.clone(),
         phase_names: d.phases.iter().map(|(n, _)| n.clone()).collect(),
         phase_seconds: d.phases.iter().map(|(_, s)| *s).collect(),
     }
@@ -130,6 +131,7 @@ pub(crate) fn document_from_wire(d: p::Document) -> Result<ImportedDocument, Ker
         unit_to_meter: d.unit_to_meter,
         file_unit: d.file_unit,
         warnings: d.warnings,
+        missing_references: d.missing_references,
         phases: d.phase_names.into_iter().zip(d.phase_seconds).collect(),
     })
 }
@@ -257,6 +259,7 @@ mod tests {
             unit_to_meter: 0.001,
             file_unit: "MM".into(),
             warnings: vec!["w".into()],
+            missing_references: vec!["as1-nut.stp".into()],
             phases: vec![("parse".into(), 0.5)],
         };
         assert_eq!(document_from_wire(document_to_wire(&doc)).unwrap(), doc);

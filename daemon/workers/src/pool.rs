@@ -10,7 +10,7 @@
 use crate::convert;
 use crate::protocol::{self, request, response, Request, Response};
 use cadmesh_engine::kernel::{
-    ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh,
+    ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh, Reference,
 };
 use cadmesh_engine::progress::{Progress, StopReason};
 use std::io::{self, BufReader};
@@ -384,11 +384,19 @@ impl Kernel for WorkerPool {
         &self,
         data: &[u8],
         file_name: &str,
+        references: &[Reference],
         progress: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
         let body = request::Body::ReadStep(protocol::ReadStep {
             data: data.to_vec(),
             file_name: file_name.to_owned(),
+            references: references
+                .iter()
+                .map(|r| protocol::Reference {
+                    name: r.name.clone(),
+                    data: r.data.clone(),
+                })
+                .collect(),
         });
         match self.call(&format!("reading {file_name}"), body, true, progress)? {
             response::Body::Document(d) => convert::document_from_wire(d),

@@ -83,6 +83,20 @@ pub struct ReadStep {
     /// Its name, for messages.
     #[prost(string, tag = "2")]
     pub file_name: String,
+    /// The files a multi-file assembly refers to.
+    #[prost(message, repeated, tag = "3")]
+    pub references: Vec<Reference>,
+}
+
+/// A file a multi-file assembly refers to, under the name it gives it.
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct Reference {
+    #[prost(string, tag = "1")]
+    #[allow(missing_docs)]
+    pub name: String,
+    #[prost(bytes = "vec", tag = "2")]
+    #[allow(missing_docs)]
+    pub data: Vec<u8>,
 }
 
 /// Tessellate one B-rep.
@@ -194,6 +208,9 @@ pub struct Document {
     #[prost(double, repeated, tag = "8")]
     #[allow(missing_docs)]
     pub phase_seconds: Vec<f64>,
+    #[prost(string, repeated, tag = "9")]
+    #[allow(missing_docs)]
+    pub missing_references: Vec<String>,
 }
 
 /// One node; optional indices are stored plus one (0 = none).
@@ -333,7 +350,7 @@ mod tests {
             let request = Request {
                 id,
                 budget_ms,
-                body: Some(request::Body::ReadStep(ReadStep { data, file_name: name })),
+                body: Some(request::Body::ReadStep(ReadStep { data, file_name: name, references: Vec::new() })),
             };
             let mut wire = Vec::new();
             write_frame(&mut wire, &request).unwrap();

@@ -2,7 +2,7 @@
 
 use crate::convert;
 use crate::protocol::{self, request, response, ProgressReport, Request, Response};
-use cadmesh_engine::kernel::{Kernel, KernelMeshParams};
+use cadmesh_engine::kernel::{Kernel, KernelMeshParams, Reference};
 use cadmesh_engine::progress::Progress;
 use std::io::{self, BufReader, BufWriter, Write};
 use std::sync::{Arc, Mutex};
@@ -37,7 +37,15 @@ pub fn serve(
         let body = match request.body {
             Some(request::Body::ReadStep(r)) => {
                 crash_if_told(&r.file_name);
-                match kernel.read_step(&r.data, &r.file_name, &progress) {
+                let references: Vec<Reference> = r
+                    .references
+                    .into_iter()
+                    .map(|r| Reference {
+                        name: r.name,
+                        data: r.data,
+                    })
+                    .collect();
+                match kernel.read_step(&r.data, &r.file_name, &references, &progress) {
                     Ok(doc) => response::Body::Document(convert::document_to_wire(&doc)),
                     Err(e) => response::Body::Error(convert::error_to_wire(&e)),
                 }
