@@ -123,3 +123,237 @@ fn a_truncated_brep_is_an_input_error_naming_the_file() {
     assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
     assert!(stderr(&out).contains("cut.brep"), "{}", stderr(&out));
 }
+
+/// What must agree between two reads of one assembly: counts, and per part its name,
+/// instances, faces, triangles and colour; and the tree's names.
+fn assembly(report: &Value) -> (Value, Vec<(String, u64, u64, u64, String)>, Value) {
+    let mut parts: Vec<_> = report["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            (
+                p["name"].as_str().unwrap().to_owned(),
+                p["instances"].as_u64().unwrap(),
+                p["faces"].as_u64().unwrap(),
+                p["triangles"].as_u64().unwrap(),
+                p["color"].as_str().unwrap_or("").to_owned(),
+            )
+        })
+        .collect();
+    parts.sort();
+    (report["counts"].clone(), parts, names_of(&report["tree"]))
+}
+
+/// The tree with only its names.
+fn names_of(tree: &Value) -> Value {
+    match tree {
+        Value::Array(items) => Value::Array(items.iter().map(names_of).collect()),
+        Value::Object(node) => {
+            let mut kept = serde_json::Map::new();
+            for key in ["name", "children"] {
+                if let Some(v) = node.get(key) {
+                    kept.insert(key.to_owned(), names_of(v));
+                }
+            }
+            Value::Object(kept)
+        }
+        other => other.clone(),
+    }
+}
+
+#[test]
+fn a_multi_file_assembly_reads_as_its_single_file_twin_by_path_in_workers_and_zipped() {
+    let test = "a_multi_file_assembly_reads_as_its_single_file_twin_by_path_in_workers_and_zipped";
+    let (Some(main), Some(single)) = (
+        shared(test, "multifile/as1/as1-main.stp"),
+        shared(test, "assemblies/as1-oc-214.stp"),
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let twin = inspect(&single, &dir.path().join("single"));
+    let multi = inspect(&main, &dir.path().join("multi"));
+    // MANIFEST: 18 leaves, 5 parts, 5 colours, as the single-file as1.
+    assert_eq!(multi["counts"]["leaves"], 18, "{multi}");
+    assert_eq!(multi["counts"]["prototypes"], 5, "{multi}");
+    assert_eq!(multi["counts"]["materials"], 5, "{multi}");
+    assert_eq!(assembly(&multi), assembly(&twin));
+    // In worker processes the part files travel with the main file.
+    let out = run(&[
+        "--data-dir",
+        path(&dir.path().join("isolated")),
+        "--isolate",
+        "inspect",
+        path(&main),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let isolated: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(assembly(&isolated), assembly(&twin));
+    assert_eq!(isolated["scene_id"], multi["scene_id"]);
+    // Zipped by another writer (Python's zipfile), in a folder, beside a file no part names:
+    // the same scene.
+    let zip = dir.path().join("as1.zip");
+    let folder = main.parent().unwrap();
+    let script = "import sys, zipfile, pathlib\n\
+        z = zipfile.ZipFile(sys.argv[1], 'w', zipfile.ZIP_DEFLATED)\n\
+        for f in sorted(pathlib.Path(sys.argv[2]).iterdir()): z.write(f, 'as1/' + f.name)\n\
+        z.writestr('as1/README.txt', 'the as1 assembly')\n\
+        z.close()\n";
+    let made = std::process::Command::new("python3")
+        .args(["-c", script, path(&zip), path(folder)])
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let zipped = inspect(&zip, &dir.path().join("zipped"));
+    assert_eq!(zipped["scene_id"], multi["scene_id"], "{zipped}");
+    assert_eq!(assembly(&zipped), assembly(&twin));
+}
+
+#[test]
+fn a_multi_file_assembly_missing_part_files_names_them_or_imports_the_rest() {
+    let test = "a_multi_file_assembly_missing_part_files_names_them_or_imports_the_rest";
+    let Some(main) = shared(test, "multifile/as1/as1-main.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let partial = dir.path().join("partial");
+    std::fs::create_dir(&partial).unwrap();
+    for f in [
+        "as1-main.stp",
+        "as1-nut.stp",
+        "as1-rod.stp",
+        "as1-plate.stp",
+    ] {
+        std::fs::copy(main.with_file_name(f), partial.join(f)).unwrap();
+    }
+    let partial_main = partial.join("as1-main.stp");
+    let data = dir.path().join("data");
+    let out = run(&["--data-dir", path(&data), "inspect", path(&partial_main)]);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    for name in ["as1-main.stp", "as1-bolt.stp", "as1-l-bracket.stp"] {
+        assert!(stderr(&out).contains(name), "{name}: {}", stderr(&out));
+    }
+    assert!(!stderr(&out).contains("as1-nut.stp"), "{}", stderr(&out));
+    let out = run(&[
+        "--data-dir",
+        path(&data),
+        "inspect",
+        "--allow-missing-refs",
+        path(&partial_main),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["counts"]["leaves"], 18, "{report}");
+    let meshed: Vec<&str> = report["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["faces"].as_u64().unwrap() > 0)
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(meshed.len(), 3, "nut, rod and plate: {report}");
+    let warnings = report["warnings"].to_string();
+    assert!(
+        warnings.contains("as1-bolt.stp") && warnings.contains("as1-l-bracket.stp"),
+        "{warnings}"
+    );
+    // The parts arriving later make another scene: the key covers every file.
+    for f in ["as1-bolt.stp", "as1-l-bracket.stp"] {
+        std::fs::copy(main.with_file_name(f), partial.join(f)).unwrap();
+    }
+    let whole = inspect(&partial_main, &data);
+    assert_ne!(whole["scene_id"], report["scene_id"]);
+    assert_eq!(whole["counts"]["prototypes"], 5);
+}
+
+#[test]
+fn a_reference_out_of_its_directory_is_refused_naming_the_entity() {
+    let test = "a_reference_out_of_its_directory_is_refused_naming_the_entity";
+    let Some(main) = shared(test, "multifile/as1/as1-main.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(&main).unwrap();
+    let bad = dir.path().join("main.stp");
+    std::fs::write(
+        &bad,
+        text.replace(
+            "DOCUMENT_FILE('as1-nut.stp'",
+            "DOCUMENT_FILE('../as1-nut.stp'",
+        ),
+    )
+    .unwrap();
+    let out = run(&[
+        "--data-dir",
+        path(&dir.path().join("data")),
+        "inspect",
+        path(&bad),
+    ]);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    let message = stderr(&out);
+    assert!(
+        message.contains("main.stp")
+            && message.contains("#259")
+            && message.contains("../as1-nut.stp"),
+        "{message}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_daemon_reads_a_multi_file_assembly_by_path_and_from_the_clis_upload_alike() {
+    use cadmesh_tests::daemon::{import_path, Daemon};
+    let test = "the_daemon_reads_a_multi_file_assembly_by_path_and_from_the_clis_upload_alike";
+    let Some(main) = shared(test, "multifile/as1/as1-main.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let allowed = root.join("allowed");
+    std::fs::create_dir(&allowed).unwrap();
+    for entry in std::fs::read_dir(main.parent().unwrap()).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), allowed.join(entry.file_name())).unwrap();
+    }
+    let daemon = Daemon::start(&root.join("data"), &["--allow-dir", path(&allowed)]);
+    let mut c = daemon.client().await;
+    let by_path = import_path(&mut c, &allowed.join("as1-main.stp"))
+        .await
+        .unwrap();
+    assert_eq!(by_path.parts.len(), 5);
+    // The CLI uploads the main file and its part files as one zip (the daemon may not read
+    // where the CLI's files are): the same content, so the same scene.
+    let elsewhere = root.join("elsewhere");
+    std::fs::create_dir(&elsewhere).unwrap();
+    for entry in std::fs::read_dir(&allowed).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), elsewhere.join(entry.file_name())).unwrap();
+    }
+    let elsewhere_main = elsewhere.join("as1-main.stp");
+    let out = run(&["--server", &daemon.url, "import", path(&elsewhere_main)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let printed = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        printed.contains(&format!("scene {}", by_path.scene_id)),
+        "{printed}"
+    );
+    // A part file missing by path is NOT_FOUND naming it; a part file that is a hard link
+    // (perhaps to a file outside the allowed directory) is refused.
+    std::fs::remove_file(allowed.join("as1-bolt.stp")).unwrap();
+    let e = import_path(&mut c, &allowed.join("as1-main.stp"))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::NotFound, "{e:?}");
+    assert!(e.message().contains("as1-bolt.stp"), "{e:?}");
+    std::fs::hard_link(elsewhere.join("as1-bolt.stp"), allowed.join("as1-bolt.stp")).unwrap();
+    let e = import_path(&mut c, &allowed.join("as1-main.stp"))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::PermissionDenied, "{e:?}");
+    assert!(
+        e.message().contains("as1-bolt.stp") && e.message().contains("hard link"),
+        "{e:?}"
+    );
+}
