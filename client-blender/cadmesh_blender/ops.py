@@ -158,7 +158,7 @@ class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFiel
 
     filename_ext = ".step"
     filter_glob: StringProperty(
-        default="*.step;*.stp;*.step.gz;*.stp.gz;*.igs;*.iges;*.brep", options={"HIDDEN"}
+        default="*.step;*.stp;*.step.gz;*.stp.gz;*.igs;*.iges;*.brep;*.zip", options={"HIDDEN"}
     )
     uvs: BoolProperty(name="UVs", default=True)
     uv_resolution: IntProperty(name="UV atlas", default=1024, min=64, max=16384)

@@ -247,7 +247,7 @@ impl Service {
         }
     }
 
-    /// The STEP files and directories of `path` (inside an allowed directory), or the
+    /// The CAD files (STEP, IGES, BREP, gzip, zip) and directories of `path` (inside an allowed directory), or the
     /// allowed directories themselves for an empty path.
     fn browse(&self, path: &str) -> Result<pb::BrowseFilesResponse, Status> {
         let entry = |path: &Path, name: String| -> Option<pb::FileEntry> {
@@ -293,11 +293,16 @@ impl Service {
                 // A name that is not UTF-8 cannot be asked for again through the API.
                 let name = e.file_name().into_string().ok()?;
                 let lower = name.to_ascii_lowercase();
-                let step = [".step", ".stp", ".step.gz", ".stp.gz"]
-                    .iter()
-                    .any(|ext| lower.ends_with(ext));
+                // What an import reads: STEP, IGES, BREP (gzip too), and a multi-file
+                // assembly zipped whole.
+                let cad = [
+                    ".step", ".stp", ".igs", ".iges", ".brep", ".step.gz", ".stp.gz", ".igs.gz",
+                    ".iges.gz", ".brep.gz", ".zip",
+                ]
+                .iter()
+                .any(|ext| lower.ends_with(ext));
                 let shown = entry(&real, name)?;
-                (shown.is_dir || step).then_some(shown)
+                (shown.is_dir || cad).then_some(shown)
             })
             .collect();
         entries.sort_by(|a, b| b.is_dir.cmp(&a.is_dir).then_with(|| a.name.cmp(&b.name)));
