@@ -99,6 +99,9 @@ pub fn summarize(scene: &Scene, triangles: &[usize], failures: &[String]) -> Val
         });
         if let Some(p) = n.prototype {
             v["part"] = json!(scene.prototypes[p as usize].id.0);
+        } else if !n.metadata.is_empty() {
+            // A part's metadata is with the part; an assembly's is here.
+            v["metadata"] = metadata_object(&n.metadata);
         }
         let kids: Vec<Value> = children[i as usize]
             .iter()
@@ -134,6 +137,7 @@ pub fn summarize(scene: &Scene, triangles: &[usize], failures: &[String]) -> Val
                 "color": color(p.material),
                 "face_colors": face_colors,
                 "size": p.shape.diagonal(),
+                "metadata": metadata_object(&p.metadata),
             })
         })
         .collect();
@@ -228,4 +232,14 @@ fn print_tree(scene: &Scene, triangles: &[usize]) {
     for r in scene.roots() {
         walk(scene, &children, &counts, triangles, r, 1);
     }
+}
+
+/// A part's metadata as a JSON object (keys sorted, as serde_json keeps them).
+fn metadata_object(metadata: &[(String, String)]) -> Value {
+    Value::Object(
+        metadata
+            .iter()
+            .map(|(k, v)| (k.clone(), Value::String(v.clone())))
+            .collect(),
+    )
 }

@@ -43,6 +43,7 @@ const CPP_SOURCES: &[&str] = &[
     "fill.cpp",
     "fixtures.cpp",
     "measure.cpp",
+    "metadata.cpp",
     "step_import.cpp",
     "tessellate.cpp",
 ];

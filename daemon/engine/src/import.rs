@@ -41,6 +41,28 @@ impl ImportOptions {
     }
 }
 
+/// Decoded metadata with unique keys, trimmed, empty values left out: a key the file gives
+/// twice keeps both values, joined by "; " (unless they are the same).
+fn merged_metadata(decoder: &NameDecoder, raw: &[(Vec<u16>, Vec<u16>)]) -> Vec<(String, String)> {
+    let mut out: Vec<(String, String)> = Vec::new();
+    for (key, value) in raw {
+        let (key, value) = (decoder.decode(key), decoder.decode(value));
+        let (key, value) = (key.trim().to_owned(), value.trim().to_owned());
+        if key.is_empty() || value.is_empty() {
+            continue;
+        }
+        match out.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, old)) if old.split("; ").any(|v| v == value) => {}
+            Some((_, old)) => {
+                old.push_str("; ");
+                old.push_str(&value);
+            }
+            None => out.push((key, value)),
+        }
+    }
+    out
+}
+
 /// The file has nothing to mesh.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{file} contains no geometry: {detail}")]
@@ -127,6 +149,7 @@ pub fn build_scene(
             face_materials: p.face_colors.iter().map(|c| c.map(|c| c as u32)).collect(),
             params,
             uv: Default::default(),
+            metadata: merged_metadata(&decoder, &p.metadata),
         });
     }
 
@@ -140,6 +163,7 @@ pub fn build_scene(
             transform: Transform(n.transform),
             prototype: n.prototype.map(|p| p as u32),
             material: n.color.map(|c| c as u32),
+            metadata: merged_metadata(&decoder, &n.metadata),
         })
         .collect();
 

@@ -85,6 +85,9 @@ pub struct ImportedNode {
     pub color: Option<usize>,
     /// The kernel's label of the referred shape (XCAF entry, e.g. "0:1:1:3"), for messages.
     pub entry: String,
+    /// An assembly's product data, attributes and layers, as [`ImportedPrototype::metadata`]
+    /// (a part's are on its prototype).
+    pub metadata: Vec<(Vec<u16>, Vec<u16>)>,
 }
 
 /// One distinct part shape.
@@ -102,6 +105,9 @@ pub struct ImportedPrototype {
     pub face_colors: Vec<Option<usize>>,
     /// Geometric description, for sizing tolerances and matching identical parts.
     pub shape: ShapeSummary,
+    /// Product data, attributes, layers, validation properties: (key, value), encoded as
+    /// [`ImportedNode::name`].
+    pub metadata: Vec<(Vec<u16>, Vec<u16>)>,
 }
 
 /// Counts, mass properties and bounds of a part, in model units. Area, volume and moments come

@@ -109,6 +109,23 @@ pub struct Node {
     /// Colour given to this occurrence or assembly; applies to faces of parts below it that have
     /// no colour of their own.
     pub material: Option<u32>,
+    /// An assembly's metadata, as [`Prototype::metadata`] (an occurrence of a part has its
+    /// prototype's; this stays empty).
+    pub metadata: Vec<(String, String)>,
+}
+
+impl Node {
+    /// What the file says of the product this node shows: its part's metadata for an
+    /// occurrence, its own for an assembly.
+    pub fn metadata<'a>(&'a self, scene: &'a Scene) -> &'a [(String, String)] {
+        match self.prototype {
+            Some(p) => scene
+                .prototypes
+                .get(p as usize)
+                .map_or(&[][..], |p| &p.metadata),
+            None => &self.metadata,
+        }
+    }
 }
 
 impl Node {
@@ -145,6 +162,10 @@ pub struct Prototype {
     pub params: TessellationParams,
     /// How its UVs are made (on by default), with the user's chart edits.
     pub uv: crate::uv::UvSettings,
+    /// What the file says of the part beyond its shape: product id, name and description,
+    /// user-defined attributes, material name, layers, validation properties; keys unique, in
+    /// the order found.
+    pub metadata: Vec<(String, String)>,
 }
 
 /// A colour from the file, as a material.

@@ -2,6 +2,7 @@
 #include "bridge.hpp"
 #include "brep.hpp"
 #include "document.hpp"
+#include "metadata.hpp"
 
 #include <BRep_Tool.hxx>
 #include <Interface_Static.hxx>
@@ -153,11 +154,28 @@ std::array<double, 12> matrix_of(const TopLoc_Location& loc) {
   return m;
 }
 
+bool is_validation_key(const std::vector<uint16_t>& key) {
+  static const std::string prefix = "validation ";
+  return key.size() >= prefix.size() && std::equal(prefix.begin(), prefix.end(), key.begin());
+}
+
+void append_metadata(const std::vector<MetadataEntry>& metadata, rust::Vec<XMetadata>& out) {
+  for (const auto& [key, value] : metadata) {
+    XMetadata m;
+    for (uint16_t c : key) m.key.push_back(c);
+    for (uint16_t c : value) m.value.push_back(c);
+    out.push_back(std::move(m));
+  }
+}
+
 class Walker {
  public:
-  Walker(const Handle(TDocStd_Document) & doc, XDocument& out, const ProgressSink& progress)
+  Walker(const Handle(TDocStd_Document) & doc, XDocument& out, const ProgressSink& progress,
+         const std::map<std::string, std::vector<MetadataEntry>>& products)
       : shapes_(XCAFDoc_DocumentTool::ShapeTool(doc->Main())),
         colors_(XCAFDoc_DocumentTool::ColorTool(doc->Main())),
+        doc_(doc),
+        products_(products),
         out_(out),
         progress_(progress) {}
 
@@ -188,6 +206,10 @@ class Walker {
 
     if (shapes_->IsAssembly(label)) {
       if (node.color < 0) node.color = color_of(label);
+      std::vector<MetadataEntry> metadata;
+      if (auto found = products_.find(std::string(node.entry)); found != products_.end()) metadata = found->second;
+      assembly_stated_.push_back(label_metadata(doc_, label, metadata));
+      append_metadata(metadata, node.metadata);
       out_.nodes.push_back(std::move(node));
       TDF_LabelSequence components;
       shapes_->GetComponents(label, components, Standard_False);
@@ -218,6 +240,23 @@ class Walker {
     std::vector<int> face_colors(faces.Extent(), -1);
     assign_subshape_colors(label, faces, face_colors);
     for (int c : face_colors) proto.face_colors.push_back(c);
+    std::vector<MetadataEntry> metadata;
+    if (auto found_product = products_.find(entry); found_product != products_.end()) metadata = found_product->second;
+    StatedProperties stated = label_metadata(doc_, label, metadata);
+    // The translator attaches a multi-body part's validation properties to its first body as
+    // well as to the part (seen on a Creo AP242 file): there they describe the whole part.
+    for (const StatedProperties& of_assembly : assembly_stated_) {
+      if (stated.has_volume == of_assembly.has_volume && stated.has_area == of_assembly.has_area &&
+          stated.volume == of_assembly.volume && stated.area == of_assembly.area && (stated.has_volume || stated.has_area)) {
+        stated = StatedProperties{};
+        metadata.erase(std::remove_if(metadata.begin(), metadata.end(),
+                                      [](const MetadataEntry& e) { return is_validation_key(e.first); }),
+                       metadata.end());
+        break;
+      }
+    }
+    stated_.push_back(stated);
+    append_metadata(metadata, proto.metadata);
 
     const int index = static_cast<int>(out_.prototypes.size());
     out_.prototypes.push_back(std::move(proto));
@@ -242,7 +281,7 @@ class Walker {
         }
       }
     }
-    std::vector<std::string> errors(n), notes(n);
+    std::vector<std::string> errors(n), notes(n), mismatches(n);
     auto one = [&](int i) {
       if (progress_.should_stop()) return;
       // Healing is a repair, not a requirement: a part it fails on is kept as the file has it.
@@ -259,6 +298,7 @@ class Walker {
       try {
         out_.prototypes[i].brep = encode_shape(shapes_of_[i]);
         describe_shape(shapes_of_[i], out_.prototypes[i]);
+        mismatches[i] = validation_mismatch(stated_[i], shapes_of_[i]);
       } catch (const Standard_Failure& e) {
         errors[i] = failure_message(e);
       } catch (const std::exception& e) {
@@ -276,6 +316,7 @@ class Walker {
       const std::string part = "part '" + name + "' (" + std::string(out_.prototypes[i].entry) + ")";
       if (!errors[i].empty()) throw std::runtime_error(part + ": " + errors[i]);
       if (!notes[i].empty()) out_.warnings.push_back(rust::String::lossy(part + ": shape healing failed (" + notes[i] + "); kept as the file has it"));
+      if (!mismatches[i].empty()) out_.warnings.push_back(rust::String::lossy(part + ": " + mismatches[i]));
     }
   }
 
@@ -361,10 +402,14 @@ class Walker {
 
   Handle(XCAFDoc_ShapeTool) shapes_;
   Handle(XCAFDoc_ColorTool) colors_;
+  Handle(TDocStd_Document) doc_;
+  const std::map<std::string, std::vector<MetadataEntry>>& products_;
   XDocument& out_;
   const ProgressSink& progress_;
   std::map<std::string, int> prototypes_;
   std::vector<TopoDS_Shape> shapes_of_;
+  std::vector<StatedProperties> stated_;           // per prototype
+  std::vector<StatedProperties> assembly_stated_;  // of the assemblies met so far
   double precision_ = 1e-7;
 };
 
@@ -447,6 +492,8 @@ CadFormat detect_format(rust::Slice<const uint8_t> data) {
 // What a reader leaves for the common part of an import: the translator's precision.
 struct Read {
   double precision = 1e-7;
+  // STEP only: per label entry, its product's metadata.
+  std::map<std::string, std::vector<MetadataEntry>> products;
 };
 
 // `lap(phase)` marks the end of a phase (parse, transfer) for the document's timings.
@@ -461,7 +508,8 @@ Read read_step_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, 
   reader.SetColorMode(Standard_True);
   reader.SetNameMode(Standard_True);
   reader.SetLayerMode(Standard_True);
-  reader.SetPropsMode(Standard_False);
+  // Validation properties (volume, area, centroid) land on the labels, in model units.
+  reader.SetPropsMode(Standard_True);
   // Names arrive byte for byte (ISO 8859-1 maps each byte to the same code point); the Rust
   // side decides between UTF-8 and a Windows code page. \X2\ escapes are decoded by OCCT.
   Interface_Static::SetCVal("read.step.codepage", "iso8859-1");
@@ -499,6 +547,7 @@ Read read_step_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, 
     if (extern_file.IsNull() || extern_file->GetLoadStatus() == IFSelect_RetDone) continue;
     out.missing_references.push_back(rust::String(extern_file->GetName()->ToCString()));
   }
+  read.products = step_product_metadata(reader, doc.get());
   lap("transfer");
   return read;
 }
@@ -613,7 +662,7 @@ static XDocument import_step(rust::Slice<const uint8_t> data, rust::Str file_nam
     out.unit_to_meter = unit;
 
     progress.report(0.0, "walk");
-    Walker walker(doc.get(), out, progress);
+    Walker walker(doc.get(), out, progress, read.products);
     walker.run();
     progress.report(0.0, "describe");
     lap("walk");

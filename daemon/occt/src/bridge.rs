@@ -32,6 +32,9 @@ pub(crate) mod ffi {
         color: i32,
         /// The XCAF label entry of the referred shape (e.g. "0:1:1:3"), for messages.
         entry: String,
+        /// An assembly's product data, attributes and layers (`metadata.cpp`); a part's are on
+        /// its prototype.
+        metadata: Vec<XMetadata>,
     }
 
     /// One distinct part shape, shared by all its occurrences.
@@ -58,6 +61,16 @@ pub(crate) mod ffi {
         moments: [f64; 3],
         /// Axis-aligned bounds: min xyz, max xyz. All zero for an empty shape.
         bbox: [f64; 6],
+        /// Product data, attributes, layers and validation properties (`metadata.cpp`).
+        metadata: Vec<XMetadata>,
+    }
+
+    /// One metadata entry, as the file's bytes (one u16 per byte, as names; layer names as
+    /// UTF-16).
+    #[derive(Debug, Clone)]
+    struct XMetadata {
+        key: Vec<u16>,
+        value: Vec<u16>,
     }
 
     #[derive(Debug, Clone)]

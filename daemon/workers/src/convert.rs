@@ -40,6 +40,7 @@ pub(crate) fn document_to_wire(d: &ImportedDocument) -> p::Document {
                 prototype: opt(n.prototype),
                 color: opt(n.color),
                 entry: n.entry.clone(),
+                metadata: wire_metadata(&n.metadata),
             })
             .collect(),
         prototypes: d
@@ -61,6 +62,7 @@ pub(crate) fn document_to_wire(d: &ImportedDocument) -> p::Document {
                     shells: s.shells,
                     edges: s.edges,
                     measures,
+                    metadata: wire_metadata(&q.metadata),
                 }
             })
             .collect(),
@@ -72,6 +74,23 @@ pub(crate) fn document_to_wire(d: &ImportedDocument) -> p::Document {
         phase_names: d.phases.iter().map(|(n, _)| n.clone()).collect(),
         phase_seconds: d.phases.iter().map(|(_, s)| *s).collect(),
     }
+}
+
+fn wire_metadata(metadata: &[(Vec<u16>, Vec<u16>)]) -> Vec<p::MetadataEntry> {
+    metadata
+        .iter()
+        .map(|(k, v)| p::MetadataEntry {
+            key: units(k),
+            value: units(v),
+        })
+        .collect()
+}
+
+fn unwire_metadata(metadata: &[p::MetadataEntry]) -> Vec<(Vec<u16>, Vec<u16>)> {
+    metadata
+        .iter()
+        .map(|e| (ununits(&e.key), ununits(&e.value)))
+        .collect()
 }
 
 pub(crate) fn document_from_wire(d: p::Document) -> Result<ImportedDocument, KernelError> {
@@ -86,6 +105,7 @@ pub(crate) fn document_from_wire(d: p::Document) -> Result<ImportedDocument, Ker
             prototype: unopt(n.prototype),
             color: unopt(n.color),
             entry: n.entry,
+            metadata: unwire_metadata(&n.metadata),
         });
     }
     let mut prototypes = Vec::with_capacity(d.prototypes.len());
@@ -115,6 +135,7 @@ pub(crate) fn document_from_wire(d: p::Document) -> Result<ImportedDocument, Ker
                 moments: [m[3], m[4], m[5]],
                 bbox: [m[6], m[7], m[8], m[9], m[10], m[11]],
             },
+            metadata: unwire_metadata(&q.metadata),
         });
     }
     if !d.colors.len().is_multiple_of(4) || d.phase_names.len() != d.phase_seconds.len() {
@@ -241,6 +262,7 @@ mod tests {
                 prototype: Some(0),
                 color: None,
                 entry: "0:1:1:1".into(),
+                metadata: vec![(vec![0x6C], vec![0x31])],
             }],
             prototypes: vec![ImportedPrototype {
                 name: vec![0x42],
@@ -254,6 +276,7 @@ mod tests {
                     bbox: [0.0, 0.0, 0.0, 1.0, 2.0, 3.0],
                     ..Default::default()
                 },
+                metadata: vec![(vec![0x69, 0x64], vec![0xE9])],
             }],
             colors: vec![Srgba([1.0, 0.5, 0.25, 1.0])],
             unit_to_meter: 0.001,

@@ -231,6 +231,8 @@ pub struct Node {
     pub color: u32,
     #[prost(string, tag = "7")]
     pub entry: String,
+    #[prost(message, repeated, tag = "8")]
+    pub metadata: Vec<MetadataEntry>,
 }
 
 /// One prototype; optional indices are stored plus one (0 = none).
@@ -258,6 +260,18 @@ pub struct Prototype {
     /// area, curved area, volume, three moments, six bounds.
     #[prost(double, repeated, tag = "10")]
     pub measures: Vec<f64>,
+    #[prost(message, repeated, tag = "11")]
+    pub metadata: Vec<MetadataEntry>,
+}
+
+/// One (key, value) of a part's metadata, code units as in names.
+#[derive(Clone, PartialEq, prost::Message)]
+#[allow(missing_docs)]
+pub struct MetadataEntry {
+    #[prost(uint32, repeated, tag = "1")]
+    pub key: Vec<u32>,
+    #[prost(uint32, repeated, tag = "2")]
+    pub value: Vec<u32>,
 }
 
 /// [`cadmesh_engine::kernel::RawPartMesh`] on the wire.

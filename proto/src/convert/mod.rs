@@ -303,6 +303,7 @@ pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
                     .map(|p| s.prototypes[p as usize].id.0.clone())
                     .unwrap_or_default(),
                 material: index(n.material),
+                metadata: metadata_to_pb(&n.metadata),
             })
             .collect(),
         parts: (0..s.prototypes.len())
@@ -348,7 +349,25 @@ pub fn part_to_pb(s: &Scene, i: usize, instances: u32, triangles: u64) -> pb::Pa
         volume: p.shape.volume,
         revision: cadmesh_engine::store::Store::mesh_revision(&p.brep, &p.params, &p.uv),
         uv: p.uv.enabled,
+        metadata: metadata_to_pb(&p.metadata),
     }
+}
+
+fn metadata_to_pb(metadata: &[(String, String)]) -> Vec<pb::MetadataEntry> {
+    metadata
+        .iter()
+        .map(|(key, value)| pb::MetadataEntry {
+            key: key.clone(),
+            value: value.clone(),
+        })
+        .collect()
+}
+
+fn metadata_from_pb(metadata: &[pb::MetadataEntry]) -> Vec<(String, String)> {
+    metadata
+        .iter()
+        .map(|m| (m.key.clone(), m.value.clone()))
+        .collect()
 }
 
 /// The engine's view of a scene the daemon described, for a client that presents it as the
@@ -375,6 +394,7 @@ pub fn scene_from_pb(s: &pb::Scene) -> Scene {
                 .map_or(Transform::IDENTITY, Transform),
             prototype: part_index.get(n.part_id.as_str()).copied(),
             material: from_index(n.material, materials),
+            metadata: metadata_from_pb(&n.metadata),
         })
         .collect();
     let prototypes = s
@@ -409,6 +429,7 @@ pub fn scene_from_pb(s: &pb::Scene) -> Scene {
                     .collect(),
                 params: params_from_pb(p.params.as_ref()).unwrap_or_default(),
                 uv: Default::default(),
+                metadata: metadata_from_pb(&p.metadata),
             }
         })
         .collect();

@@ -23,6 +23,9 @@ const SCENE_V2: u16 = 2;
 const SCENE_V3: u16 = 3;
 /// V4: per-prototype largest edge and planar-face mode.
 const SCENE_V4: u16 = 4;
+/// V5: per-prototype and per-node metadata (product data, attributes, layers, validation
+/// properties), after everything V4 holds.
+const SCENE_V5: u16 = 5;
 const PROFILE_MAGIC: &[u8; 4] = b"CMEP";
 const PROFILE_V1: u16 = 1;
 const MESH_MAGIC: &[u8; 4] = b"CMME";
@@ -34,7 +37,7 @@ const MESH_V3: u16 = 3;
 
 /// Encodes a scene.
 pub fn encode_scene(s: &Scene) -> Vec<u8> {
-    let mut e = Enc::record(SCENE_MAGIC, SCENE_V4);
+    let mut e = Enc::record(SCENE_MAGIC, SCENE_V5);
     e.str(&s.id.0);
     e.str(&s.source_name);
     e.f64(s.unit_to_meter);
@@ -78,6 +81,14 @@ pub fn encode_scene(s: &Scene) -> Vec<u8> {
     }
     e.u64(s.source_bytes);
     e.u64(s.imported_at);
+    let metadata = s.prototypes.iter().map(|p| &p.metadata);
+    for m in metadata.chain(s.nodes.iter().map(|n| &n.metadata)) {
+        e.len(m.len());
+        for (key, value) in m {
+            e.str(key);
+            e.str(value);
+        }
+    }
     e.buf
 }
 
@@ -194,7 +205,7 @@ pub fn decode_profile(buf: &[u8]) -> Result<ExportProfile, Corrupt> {
 /// Decodes a scene.
 pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
     let (mut d, version) = Dec::record(buf, SCENE_MAGIC, "scene")?;
-    if !(SCENE_V1..=SCENE_V4).contains(&version) {
+    if !(SCENE_V1..=SCENE_V5).contains(&version) {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
     let id = SceneId(d.str()?);
@@ -237,6 +248,7 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
             face_materials,
             params,
             uv,
+            metadata: Vec::new(),
         });
     }
     let mut nodes = Vec::new();
@@ -257,6 +269,7 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
             transform: Transform(m),
             prototype,
             material,
+            metadata: Vec::new(),
         });
     }
     let mut warnings = Vec::new();
@@ -268,6 +281,16 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
     } else {
         (0, 0)
     };
+    if version >= SCENE_V5 {
+        let metadata = prototypes.iter_mut().map(|p| &mut p.metadata);
+        for m in metadata.chain(nodes.iter_mut().map(|n| &mut n.metadata)) {
+            for _ in 0..d.len(8)? {
+                let key = d.str()?;
+                let value = d.str()?;
+                m.push((key, value));
+            }
+        }
+    }
     d.finish()?;
     // Indices are checked here so that nothing downstream can index out of bounds.
     let (n_nodes, n_protos, n_materials) = (nodes.len(), prototypes.len(), materials.len());
