@@ -1,5 +1,5 @@
 """Reads an FBX file with ufbx (an independent reader) and prints what it found as JSON:
-nodes with names, parents, meshes and materials; meshes with triangle counts and instance
+nodes with names, parents, meshes, materials and user-defined string properties; meshes with triangle counts and instance
 counts; materials with colours; LOD groups with their levels and children; the file's unit and
 axes."""
 import json
@@ -45,6 +45,12 @@ def main(path):
             "materials": [m.name for m in hold(list(n.materials))],
             # hidden-geometry removal's tag (a user property), false when absent
             "cadmesh_hidden": bool(hold(n.props).find_bool("cadmesh_hidden", False)),
+            # user-defined string properties (the CAD metadata)
+            "user_strings": {
+                p.name: p.value_str
+                for p in hold(list(hold(n.props).props))
+                if p.flags & ufbx.PropFlags.USER_DEFINED and p.type == ufbx.PropType.STRING
+            },
         })
     materials = []
     for m in hold(list(scene.materials)):

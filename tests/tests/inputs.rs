@@ -124,9 +124,12 @@ fn a_truncated_brep_is_an_input_error_naming_the_file() {
     assert!(stderr(&out).contains("cut.brep"), "{}", stderr(&out));
 }
 
-/// What must agree between two reads of one assembly: counts, and per part its name,
-/// instances, faces, triangles and colour; and the tree's names.
-fn assembly(report: &Value) -> (Value, Vec<(String, u64, u64, u64, String)>, Value) {
+/// A part as two reads of one assembly must agree on it: name, instances, faces, triangles,
+/// colour.
+type PartFacts = (String, u64, u64, u64, String);
+
+/// What must agree between two reads of one assembly: counts, the parts, the tree's names.
+fn assembly(report: &Value) -> (Value, Vec<PartFacts>, Value) {
     let mut parts: Vec<_> = report["parts"]
         .as_array()
         .unwrap()

@@ -471,6 +471,7 @@ mod tests {
             transform,
             prototype,
             material: None,
+            metadata: Vec::new(),
         }
     }
 
@@ -484,6 +485,7 @@ mod tests {
             face_materials: Vec::new(),
             params: Default::default(),
             uv: Default::default(),
+            metadata: Vec::new(),
         }
     }
 

@@ -200,6 +200,10 @@ mod tests {
         assert_eq!(raised.as_secs_f64().round(), 320.0);
     }
 
+    fn utf16(s: &str) -> Vec<u16> {
+        s.encode_utf16().collect()
+    }
+
     fn doc() -> ImportedDocument {
         let shape = ShapeSummary {
             surface_types: [6, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0],
@@ -221,6 +225,7 @@ mod tests {
                     prototype: None,
                     color: None,
                     entry: "0:1:1:1".into(),
+                    metadata: vec![(utf16("product id"), utf16("ASM"))],
                 },
                 ImportedNode {
                     parent: Some(0),
@@ -230,6 +235,7 @@ mod tests {
                     prototype: Some(0),
                     color: Some(0),
                     entry: "0:1:1:2".into(),
+                    metadata: Vec::new(),
                 },
             ],
             prototypes: vec![ImportedPrototype {
@@ -239,6 +245,16 @@ mod tests {
                 color: None,
                 face_colors: vec![None; 6],
                 shape,
+                metadata: [
+                    ("product id", "P-1"),
+                    ("material", " Steel "),
+                    ("material", "Alu"),
+                    ("material", "Steel"),
+                    ("note", ""),
+                ]
+                .iter()
+                .map(|(k, v)| (utf16(k), utf16(v)))
+                .collect(),
             }],
             colors: vec![Srgba([1.0, 0.5, 0.0, 1.0])],
             unit_to_meter: 0.001,
@@ -262,6 +278,18 @@ mod tests {
         assert_eq!(a.codepage, "windows-1251");
         assert_eq!(a.materials[0].name, "Color_FF8000");
         assert_eq!(breps.len(), 1);
+        // Metadata: trimmed, empty values out, a repeated key's values joined once each; an
+        // assembly's on its node, an occurrence's with its part.
+        let pairs = |m: &[(String, String)]| -> Vec<(String, String)> { m.to_vec() };
+        assert_eq!(
+            pairs(&a.prototypes[0].metadata),
+            [
+                ("product id".to_owned(), "P-1".to_owned()),
+                ("material".to_owned(), "Steel; Alu".to_owned())
+            ]
+        );
+        assert_eq!(a.nodes[0].metadata(&a)[0].1, "ASM");
+        assert_eq!(a.nodes[1].metadata(&a), &a.prototypes[0].metadata[..]);
     }
 
     #[test]

@@ -23,11 +23,7 @@ pub(crate) fn document(doc: ffi::XDocument) -> ImportedDocument {
                 prototype: index(n.prototype),
                 color: index(n.color),
                 entry: n.entry,
-                metadata: n
-                    .metadata
-                    .into_iter()
-                    .map(|m| (m.key, m.value))
-                    .collect(),
+                metadata: n.metadata.into_iter().map(|m| (m.key, m.value)).collect(),
             })
             .collect(),
         prototypes: doc
@@ -50,11 +46,7 @@ pub(crate) fn document(doc: ffi::XDocument) -> ImportedDocument {
                     moments: p.moments,
                     bbox: p.bbox,
                 },
-                metadata: p
-                    .metadata
-                    .into_iter()
-                    .map(|m| (m.key, m.value))
-                    .collect(),
+                metadata: p.metadata.into_iter().map(|m| (m.key, m.value)).collect(),
             })
             .collect(),
         colors: doc

@@ -10,7 +10,7 @@
 //! Transforms are `Lcl Translation`, `Lcl Rotation` (degrees, Euler XYZ: X applied first) and
 //! `Lcl Scaling` (-1 on X for a mirrored placement).
 
-use super::{ExportError, ExportScene, OutMesh};
+use super::{ExportError, ExportScene, OutMesh, OutNode};
 use crate::scene::Transform;
 use cadmesh_geometry::mesh::Mesh;
 use fbxcel::low::v7400::ArrayAttributeEncoding;
@@ -82,7 +82,7 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
     let model_id = |n: usize| object_id(ObjectKind::Model, n);
     let attribute_id = |n: usize| object_id(ObjectKind::NodeAttribute, n);
     let material_id = |m: usize| object_id(ObjectKind::Material, m);
-    let lod_group = |n: &super::OutNode| -> Option<&OutMesh> {
+    let lod_group = |n: &OutNode| -> Option<&OutMesh> {
         let (m, _) = n.mesh.as_ref()?;
         let out = &scene.meshes[*m];
         (!out.lods.is_empty()).then_some(out)
@@ -138,17 +138,16 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
         for (i, n) in scene.nodes.iter().enumerate() {
             if let (Some(out), Some(first)) = (lod_group(n), level_models[i]) {
                 lod_group_attribute(w, attribute_id(i), &n.name, &out.screen_coverage)?;
-                model(w, model_id(i), &n.name, false, n.hidden, &n.transform)?;
+                model(w, model_id(i), n, false, &n.transform)?;
                 for k in 0..=out.lods.len() {
                     let name = format!("{}_LOD{k}", n.name);
-                    model(
-                        w,
-                        model_id(first + k),
-                        &name,
-                        true,
-                        false,
-                        &Transform::IDENTITY,
-                    )?;
+                    let level = OutNode {
+                        name,
+                        hidden: false,
+                        metadata: Vec::new(),
+                        ..n.clone()
+                    };
+                    model(w, model_id(first + k), &level, true, &Transform::IDENTITY)?;
                 }
                 continue;
             }
@@ -161,14 +160,7 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
                 leaf_str(w, "TypeFlags", "Null")?;
                 w.close_node().map_err(err)?;
             }
-            model(
-                w,
-                model_id(i),
-                &n.name,
-                n.mesh.is_some(),
-                n.hidden,
-                &n.transform,
-            )?;
+            model(w, model_id(i), n, n.mesh.is_some(), &n.transform)?;
         }
         Ok(())
     })?;
@@ -648,14 +640,26 @@ fn material<S: Write + Seek>(
     w.close_node().map_err(err)
 }
 
+/// The properties `model` writes itself.
+const MODEL_PROPERTIES: &[&str] = &[
+    "RotationActive",
+    "InheritType",
+    "DefaultAttributeIndex",
+    "Lcl Translation",
+    "Lcl Rotation",
+    "Lcl Scaling",
+    "cadmesh_hidden",
+];
+
+/// The Model of `node` (its name, hidden tag and metadata; placed by `t`).
 fn model<S: Write + Seek>(
     w: &mut W<S>,
     id: i64,
-    name: &str,
+    node: &OutNode,
     is_mesh: bool,
-    hidden: bool,
     t: &Transform,
 ) -> Result<(), ExportError> {
+    let name = node.name.as_str();
     let mut a = w.new_node("Model").map_err(err)?;
     a.append_i64(id).map_err(err)?;
     a.append_string_direct(&object_name(name, "Model"))
@@ -699,9 +703,16 @@ fn model<S: Write + Seek>(
             "A",
             Prop::Vec3(scaling),
         )?;
-        if hidden {
+        if node.hidden {
             // A user property, as the editors show them: hidden-geometry removal's tag.
             prop(w, "cadmesh_hidden", "bool", "", "A+U", Prop::Int(1))?;
+        }
+        // The CAD metadata as string user properties (Blender's importer and Datasmith show
+        // them); a key that is one of the Model's own properties is left out.
+        for (key, value) in &node.metadata {
+            if !MODEL_PROPERTIES.contains(&key.as_str()) {
+                prop(w, key, "KString", "", "A+U", Prop::Str(value))?;
+            }
         }
         Ok(())
     })?;

@@ -113,6 +113,16 @@ pub fn write_glb(scene: &ExportScene, out: &mut impl Write) -> Result<(), Export
                 e.insert("cadmesh_hidden".into(), json!(true));
             }
         }
+        if !n.metadata.is_empty() {
+            // The CAD metadata as strings, which Blender's importer makes custom properties;
+            // a key cadmesh's own extras use is not overwritten.
+            let extras = node.entry("extras").or_insert_with(|| json!({}));
+            if let Some(e) = extras.as_object_mut() {
+                for (key, value) in &n.metadata {
+                    e.entry(key.clone()).or_insert_with(|| json!(value));
+                }
+            }
+        }
         nodes.push(Value::Object(node));
     }
 

@@ -153,6 +153,9 @@ pub struct OutNode {
     /// Hidden-geometry removal found it hidden and was asked only to tag it: written as
     /// `cadmesh_hidden` (glTF node extras, an FBX user property).
     pub hidden: bool,
+    /// What the file says of the product it shows (`Node::metadata`): glTF node extras and FBX
+    /// user properties, one string each.
+    pub metadata: Vec<(String, String)>,
 }
 
 /// A scene resolved for writing: units, axes, sharing and materials decided.
@@ -281,6 +284,7 @@ impl ExportScene {
                     transform,
                     mesh,
                     hidden: false,
+                    metadata: n.metadata(scene).to_vec(),
                 }
             })
             .collect();

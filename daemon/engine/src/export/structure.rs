@@ -185,6 +185,8 @@ impl ExportScene {
                     transform: Transform::IDENTITY,
                     mesh: Some((piece, vec![material])),
                     hidden: self.nodes[i].hidden,
+                    // The product's data stays on the node the pieces hang under.
+                    metadata: Vec::new(),
                 });
             }
         }
@@ -201,6 +203,7 @@ impl ExportScene {
             transform: Transform::IDENTITY,
             mesh: None,
             hidden: false,
+            metadata: Vec::new(),
         };
         let shown = self
             .nodes
@@ -296,6 +299,7 @@ impl ExportScene {
                     transform: Transform::IDENTITY,
                     mesh: Some((m, materials)),
                     hidden,
+                    metadata: Vec::new(),
                 });
             }
         }
@@ -686,6 +690,7 @@ mod tests {
             transform: translation(x),
             mesh,
             hidden: false,
+            metadata: Vec::new(),
         };
         let mut nodes = vec![node("plant", None, 0.0, None)];
         for (g, x) in [(0, 0.0), (1, 20.0)] {

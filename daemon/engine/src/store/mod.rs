@@ -582,6 +582,7 @@ mod tests {
                 transform: Transform::IDENTITY,
                 prototype: Some(0),
                 material: None,
+                metadata: vec![("product id".into(), "ASM-1".into())],
             }],
             prototypes: vec![Prototype {
                 id: PartId("0123456789abcdef".into()),
@@ -598,6 +599,10 @@ mod tests {
                     ..Default::default()
                 },
                 uv: Default::default(),
+                metadata: vec![
+                    ("product id".into(), "Винт-42".into()),
+                    ("validation volume".into(), "664.37".into()),
+                ],
             }],
             materials: vec![Material {
                 name: "Color_FF0000".into(),
