@@ -98,6 +98,15 @@ def _matrix(node_pb, unit: float) -> Matrix:
     )
 
 
+def _set_metadata(obj, entries):
+    """The CAD metadata (product id, attributes, layers, validation properties) as the
+    object's custom properties, which the Object properties show and exporters keep. Blender's
+    property names stop at 63 characters; cadmesh's own names are not overwritten."""
+    for m in entries:
+        if m.key and len(m.key) <= 63 and not m.key.startswith("cadmesh_"):
+            obj[m.key] = m.value
+
+
 def build_scene(scene_pb, meshes: dict, collection):
     """Objects for every node of `scene_pb` in `collection`; `meshes` maps part id to its
     Blender mesh. Returns the root objects."""
@@ -115,10 +124,14 @@ def build_scene(scene_pb, meshes: dict, collection):
         if n.part_id:
             obj[PART_PROP] = n.part_id
             part = parts.get(n.part_id)
+            if part is not None:
+                _set_metadata(obj, part.metadata)
             # An occurrence coloured where its part is not: the colour on the object's slot.
             if part is not None and part.material < 0 and n.material >= 0 and data is not None:
                 obj.material_slots[0].link = "OBJECT"
                 obj.material_slots[0].material = material(scene_pb, n.material)
+        else:
+            _set_metadata(obj, n.metadata)
         collection.objects.link(obj)
         if n.parent >= 0:
             obj.parent = made[n.parent]

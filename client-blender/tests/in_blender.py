@@ -58,6 +58,9 @@ for f in files:
         "materials": sorted({m.name for me in meshes for m in me.materials if m}),
         "uv_layers": sorted({layer.name for me in meshes for layer in me.uv_layers}),
         "custom_normals": all(me.has_custom_normals for me in meshes),
+        # the CAD metadata, as custom properties
+        "product_ids": sorted({o["product id"] for o in new if "product id" in o}),
+        "layers": sorted({o["layers"] for o in new if "layers" in o}),
         "parts": {
             me["cadmesh_part"]: {
                 "polygons": len(me.polygons),

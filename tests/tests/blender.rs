@@ -140,6 +140,26 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
         );
         assert_eq!(got["uv_layers"], serde_json::json!(["UVMap"]), "{name}");
         assert_eq!(got["custom_normals"], true, "{name}");
+        // The CAD metadata as custom properties: every product id the daemon reports, on the
+        // objects of its parts and assemblies.
+        let mut product_ids: Vec<&str> = scene
+            .parts
+            .iter()
+            .flat_map(|p| &p.metadata)
+            .chain(scene.nodes.iter().flat_map(|n| &n.metadata))
+            .filter(|m| m.key == "product id")
+            .map(|m| m.value.as_str())
+            .collect();
+        product_ids.sort_unstable();
+        product_ids.dedup();
+        assert!(
+            !product_ids.is_empty(),
+            "{name}: the file names its products"
+        );
+        assert_eq!(got["product_ids"], serde_json::json!(product_ids), "{name}");
+        if name == "as1-oc-214.stp" {
+            assert_eq!(got["layers"], serde_json::json!(["256"]), "{name}");
+        }
         for p in &scene.parts {
             let mine = &got["parts"][&p.part_id];
             assert_eq!(

@@ -326,6 +326,23 @@ async fn the_daemon_reads_a_multi_file_assembly_by_path_and_from_the_clis_upload
         .await
         .unwrap();
     assert_eq!(by_path.parts.len(), 5);
+    // The parts' metadata over the API (from the part files and the main file).
+    let nut = by_path.parts.iter().find(|p| p.name == "nut").unwrap();
+    let entry = |key: &str| {
+        nut.metadata
+            .iter()
+            .find(|m| m.key == key)
+            .map(|m| m.value.clone())
+    };
+    assert_eq!(entry("product id").as_deref(), Some("nut"), "{nut:?}");
+    assert!(entry("validation volume").is_some(), "{nut:?}");
+    let top = &by_path.nodes[0];
+    assert!(
+        top.metadata
+            .iter()
+            .any(|m| m.key == "product id" && m.value == "as1"),
+        "{top:?}"
+    );
     // The CLI uploads the main file and its part files as one zip (the daemon may not read
     // where the CLI's files are): the same content, so the same scene.
     let elsewhere = root.join("elsewhere");
