@@ -482,6 +482,13 @@ export class Editor {
         ["parameters", describeParams(p.params)],
         ["UVs", p.uv ? `on${data?.uvResolution ? `, ${data.uvResolution}² atlas` : ""}` : "off"],
       ]),
+      // What the CAD file says of the part: product data, attributes, layers, validation.
+      ...(p.metadata.length > 0
+        ? [
+            el("h4", { class: "from-file" }, "From the CAD file"),
+            kv(p.metadata.map((m) => [m.key, m.value] as [string, string])),
+          ]
+        : []),
     );
   }
 

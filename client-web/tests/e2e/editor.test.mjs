@@ -174,6 +174,21 @@ test(
       "vertices shared across charts, per part",
     );
     await shot(page, "03-as1");
+
+    // A part's CAD metadata shows beside its mesh figures.
+    const leaf = await page.evaluate(() => {
+      const row = [...document.querySelectorAll(".tree .item")].find(
+        (r) => r.offsetParent !== null && r.querySelector(".count")?.textContent?.startsWith("×"),
+      );
+      return row ? Number(row.dataset.node) : null;
+    });
+    assert.ok(leaf !== null, "a part's row shows");
+    await page.click(`.tree .item[data-node="${leaf}"]`);
+    const inspector = await page.textContent("#inspector");
+    assert.match(inspector, /From the CAD file/);
+    assert.match(inspector, /product id/);
+    assert.match(inspector, /validation volume\s*[0-9.]+/);
+    await shot(page, "03b-as1-metadata");
   },
 );
 
