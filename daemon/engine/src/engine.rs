@@ -256,8 +256,19 @@ impl Engine {
                 },
             })?;
         let mut doc = doc;
-        if !doc.missing_references.is_empty() {
-            let names = std::mem::take(&mut doc.missing_references);
+        // The kernel tries every external document; those whose names cannot be files are
+        // documents of another kind (no part is missing for them).
+        let (names, not_files): (Vec<String>, Vec<String>) =
+            std::mem::take(&mut doc.missing_references)
+                .into_iter()
+                .partition(|n| crate::external_refs::looks_like_file(n));
+        for name in not_files {
+            doc.warnings.push(format!(
+                "{} names an external document {name:?} that is not a file name; ignored",
+                source.name
+            ));
+        }
+        if !names.is_empty() {
             if !options.allow_missing_references {
                 return Err(Error::MissingReferences {
                     file: source.name.clone(),

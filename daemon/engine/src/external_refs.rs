@@ -135,7 +135,9 @@ fn strings(record: &[u8]) -> Vec<String> {
     out
 }
 
-fn looks_like_file(name: &str) -> bool {
+/// Whether a document name can be a file's: not empty, not an entity id, with an extension
+/// (`Main:lbracket:::0`, a construction-history file's document, is not).
+pub fn looks_like_file(name: &str) -> bool {
     let base = name.rsplit(['/', '\\']).next().unwrap_or(name);
     !name.is_empty()
         && !name.starts_with('#')
