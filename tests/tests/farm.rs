@@ -824,3 +824,47 @@ async fn a_file_that_crashes_the_worker_every_time_fails_after_the_attempt_limit
     assert!(partials(&out).is_empty());
     drop(nodes);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_multi_file_assembly_submitted_from_the_client_reaches_a_node_whole() {
+    let test = "a_multi_file_assembly_submitted_from_the_client_reaches_a_node_whole";
+    let Some(main) = shared(test, "multifile/as1/as1-main.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().canonicalize().unwrap();
+    let nats = Nats::start(&root);
+    // The assembly's files are only on the client: the CLI stores main file and part files
+    // as one zip in the farm's store, the node unpacks it.
+    let client_side = tempfile::tempdir().unwrap();
+    for entry in std::fs::read_dir(main.parent().unwrap()).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), client_side.path().join(entry.file_name())).unwrap();
+    }
+    let input = client_side.path().join("as1-main.stp");
+    let front = api(&root, &nats);
+    let b = node(&root, "B", &nats, "1");
+    let (url, input_arg) = (front.url.clone(), input.display().to_string());
+    let submitted = tokio::task::spawn_blocking(move || {
+        run(&[
+            "--server", &url, "submit", &input_arg, "--upload", "--format", "glb", "--json",
+        ])
+    })
+    .await
+    .unwrap();
+    assert!(submitted.status.success(), "{}", stderr(&submitted));
+    let listed: serde_json::Value = serde_json::from_slice(&submitted.stdout).unwrap();
+    let id = listed["jobs"][0]["id"].as_str().unwrap().to_owned();
+    let mut c = front.client().await;
+    let j = wait_for(&mut c, &id, Duration::from_secs(60), finished).await;
+    assert!(done(&j), "{j:?}");
+    assert!(j.input.ends_with("/as1-main.stp.zip"), "{j:?}");
+    // The 5 parts, 18 occurrences of the single-file as1 (6,544 triangles at the defaults).
+    assert_eq!(j.parts, 5, "{j:?}");
+    assert_eq!(j.triangles, 6544, "{j:?}");
+    assert!(
+        j.outputs.iter().all(|o| o.starts_with("outputs/as1-main-")),
+        "{j:?}"
+    );
+    drop(b);
+}

@@ -167,26 +167,14 @@ impl Remote {
                 format!("cannot read {}: {e}", path.display()),
             )
         };
-        let data = std::fs::read(path).map_err(|e| unreadable(e.to_string()))?;
-        let mut name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        // A multi-file assembly travels whole: the main file and the files beside it that it
-        // refers to, in one zip the daemon unpacks (and hashes as it would the files by path).
-        let multi_file = if data.starts_with(&[0x1f, 0x8b]) {
-            StepSource::from_bytes(&name, data.clone())
-                .is_ok_and(|one| external_refs::mentions_documents(&one.data))
-        } else {
-            external_refs::mentions_documents(&data)
-        };
-        let data = if multi_file {
-            let whole = StepSource::read(path)
-                .map_err(|e| Failure::new(crate::failure::EXIT_INPUT, e.to_string()))?;
-            name = format!("{}.zip", whole.name);
-            whole.archive().map_err(|e| unreadable(e.to_string()))?
-        } else {
-            data
+        let (name, data) = match multi_file_archive(path)? {
+            Some(archive) => archive,
+            None => (
+                path.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                std::fs::read(path).map_err(|e| unreadable(e.to_string()))?,
+            ),
         };
         let header = pb::UploadChunk {
             body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
@@ -959,21 +947,34 @@ impl super::JobQueue for Remote {
                 format!("cannot read {}: {e}", path.display()),
             )
         };
+        // A multi-file assembly is stored as one zip of its files (a node unpacks it).
+        let archive = multi_file_archive(path)?;
         // Hashed first: the daemon stores the file only if its bytes hash to this.
-        let (size, sha256) = sha256_of(path).map_err(unreadable)?;
+        let (size, sha256) = match &archive {
+            Some((_, zip)) => sha256_of(&mut zip.as_slice()),
+            None => std::fs::File::open(path).and_then(|mut f| sha256_of(&mut f)),
+        }
+        .map_err(unreadable)?;
+        let file_name = match &archive {
+            Some((name, _)) => name.clone(),
+            None => path
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        };
         let header = pb::UploadChunk {
             body: Some(pb::upload_chunk::Body::Header(pb::UploadHeader {
-                file_name: path
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default(),
+                file_name,
                 size,
                 codepage: String::new(),
                 sha256,
                 allow_missing_refs: false,
             })),
         };
-        let mut file = std::fs::File::open(path).map_err(unreadable)?;
+        let mut file: Box<dyn std::io::Read + Send> = match archive {
+            Some((_, zip)) => Box::new(std::io::Cursor::new(zip)),
+            None => Box::new(std::fs::File::open(path).map_err(unreadable)?),
+        };
         let chunks = std::iter::once(header).chain(std::iter::from_fn(move || {
             let mut buffer = vec![0u8; CHUNK];
             // A read error ends the stream early; the daemon then says how many bytes came.
@@ -1059,11 +1060,40 @@ impl super::JobQueue for Remote {
 }
 
 /// The size and SHA-256 (hex) of the file at `path`.
-fn sha256_of(path: &Path) -> std::io::Result<(u64, String)> {
+/// When `path` is the main file of a multi-file STEP assembly: the name and bytes of one zip
+/// holding it and the files beside it that it refers to, which the daemon unpacks (and hashes
+/// as it would the files by path). A daemon cannot read the client's directory, so an upload
+/// of the main file alone would miss its parts.
+fn multi_file_archive(path: &Path) -> Result<Option<(String, Vec<u8>)>, Failure> {
+    let input = |e: String| Failure::new(crate::failure::EXIT_INPUT, e);
+    let data =
+        std::fs::read(path).map_err(|e| input(format!("cannot read {}: {e}", path.display())))?;
+    let multi_file = if data.starts_with(&[0x1f, 0x8b]) {
+        StepSource::from_bytes("", data)
+            .is_ok_and(|one| external_refs::mentions_documents(&one.data))
+    } else {
+        external_refs::mentions_documents(&data)
+    };
+    if !multi_file {
+        return Ok(None);
+    }
+    let whole = StepSource::read(path).map_err(|e| input(e.to_string()))?;
+    if whole.references.is_empty() {
+        return Ok(None);
+    }
+    let zip = whole.archive().map_err(|e| {
+        input(format!(
+            "cannot zip {} with its part files: {e}",
+            path.display()
+        ))
+    })?;
+    Ok(Some((format!("{}.zip", whole.name), zip)))
+}
+
+fn sha256_of(reader: &mut dyn std::io::Read) -> std::io::Result<(u64, String)> {
     use sha2::{Digest, Sha256};
-    let mut file = std::fs::File::open(path)?;
     let mut hasher = Sha256::new();
-    let size = std::io::copy(&mut file, &mut hasher)?;
+    let size = std::io::copy(reader, &mut hasher)?;
     let hash = hasher
         .finalize()
         .iter()

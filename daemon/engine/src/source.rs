@@ -121,16 +121,17 @@ pub enum SourceError {
     },
 }
 
-/// `model.step.gz` → `model`: the name a file's outputs take (without `.gz` and without its
-/// extension).
+/// `model.step.gz` → `model`: the name a file's outputs take (without `.gz` or `.zip` and
+/// without its extension; `as1-main.stp.zip`, a multi-file assembly zipped by the CLI, →
+/// `as1-main`).
 pub fn file_stem(path: &Path) -> String {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let name = name
-        .strip_suffix(".gz")
-        .or_else(|| name.strip_suffix(".GZ"))
+    let name = [".gz", ".GZ", ".zip", ".ZIP"]
+        .iter()
+        .find_map(|suffix| name.strip_suffix(suffix))
         .unwrap_or(&name);
     match name.rsplit_once('.') {
         Some((stem, _)) if !stem.is_empty() => stem.to_owned(),
@@ -537,6 +538,8 @@ mod tests {
             "plant-215"
         );
         assert_eq!(super::file_stem(Path::new("as1-oc-214.stp")), "as1-oc-214");
+        assert_eq!(super::file_stem(Path::new("as1-main.stp.zip")), "as1-main");
+        assert_eq!(super::file_stem(Path::new("as1.zip")), "as1");
         assert_eq!(super::file_stem(Path::new("noext")), "noext");
         assert_eq!(super::file_stem(Path::new("v1.2.step")), "v1.2");
     }
