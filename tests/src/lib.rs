@@ -198,6 +198,15 @@ pub fn inspect(file: &Path, data: &Path) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("inspect --json prints JSON")
 }
 
+/// Copies every file of directory `from` into `to` (which exists): a multi-file assembly moved
+/// where a test wants it.
+pub fn copy_files(from: &Path, to: &Path) {
+    for entry in std::fs::read_dir(from).expect("a directory to copy") {
+        let entry = entry.expect("a directory entry");
+        std::fs::copy(entry.path(), to.join(entry.file_name())).expect("a copied file");
+    }
+}
+
 /// A path as &str (test paths are UTF-8).
 pub fn path(p: &Path) -> &str {
     p.to_str().expect("UTF-8 path")

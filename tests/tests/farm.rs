@@ -837,10 +837,7 @@ async fn a_multi_file_assembly_submitted_from_the_client_reaches_a_node_whole() 
     // The assembly's files are only on the client: the CLI stores main file and part files
     // as one zip in the farm's store, the node unpacks it.
     let client_side = tempfile::tempdir().unwrap();
-    for entry in std::fs::read_dir(main.parent().unwrap()).unwrap() {
-        let entry = entry.unwrap();
-        std::fs::copy(entry.path(), client_side.path().join(entry.file_name())).unwrap();
-    }
+    cadmesh_tests::copy_files(main.parent().unwrap(), client_side.path());
     let input = client_side.path().join("as1-main.stp");
     let front = api(&root, &nats);
     let b = node(&root, "B", &nats, "1");

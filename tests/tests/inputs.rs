@@ -316,10 +316,7 @@ async fn the_daemon_reads_a_multi_file_assembly_by_path_and_from_the_clis_upload
     let root = dir.path().canonicalize().unwrap();
     let allowed = root.join("allowed");
     std::fs::create_dir(&allowed).unwrap();
-    for entry in std::fs::read_dir(main.parent().unwrap()).unwrap() {
-        let entry = entry.unwrap();
-        std::fs::copy(entry.path(), allowed.join(entry.file_name())).unwrap();
-    }
+    cadmesh_tests::copy_files(main.parent().unwrap(), &allowed);
     let daemon = Daemon::start(&root.join("data"), &["--allow-dir", path(&allowed)]);
     let mut c = daemon.client().await;
     let by_path = import_path(&mut c, &allowed.join("as1-main.stp"))
@@ -347,10 +344,7 @@ async fn the_daemon_reads_a_multi_file_assembly_by_path_and_from_the_clis_upload
     // where the CLI's files are): the same content, so the same scene.
     let elsewhere = root.join("elsewhere");
     std::fs::create_dir(&elsewhere).unwrap();
-    for entry in std::fs::read_dir(&allowed).unwrap() {
-        let entry = entry.unwrap();
-        std::fs::copy(entry.path(), elsewhere.join(entry.file_name())).unwrap();
-    }
+    cadmesh_tests::copy_files(&allowed, &elsewhere);
     let elsewhere_main = elsewhere.join("as1-main.stp");
     let out = run(&["--server", &daemon.url, "import", path(&elsewhere_main)]);
     assert!(out.status.success(), "{}", stderr(&out));
