@@ -194,8 +194,21 @@ std::map<std::string, std::vector<MetadataEntry>> step_product_metadata(STEPCAFC
   return by_entry;
 }
 
+static StatedProperties label_metadata_or_throw(const Handle(TDocStd_Document) & doc, const TDF_Label& label,
+                                         std::vector<MetadataEntry>& out);
+
 StatedProperties label_metadata(const Handle(TDocStd_Document) & doc, const TDF_Label& label,
                                 std::vector<MetadataEntry>& out) {
+  // A report on the part: nothing here may fail its import.
+  try {
+    return label_metadata_or_throw(doc, label, out);
+  } catch (const Standard_Failure&) {
+    return StatedProperties{};
+  }
+}
+
+static StatedProperties label_metadata_or_throw(const Handle(TDocStd_Document) & doc, const TDF_Label& label,
+                                         std::vector<MetadataEntry>& out) {
   const Handle(XCAFDoc_LayerTool) layers = XCAFDoc_DocumentTool::LayerTool(doc->Main());
   if (!layers.IsNull()) {
     std::set<TCollection_ExtendedString> seen;

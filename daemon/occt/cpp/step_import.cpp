@@ -298,11 +298,16 @@ class Walker {
       try {
         out_.prototypes[i].brep = encode_shape(shapes_of_[i]);
         describe_shape(shapes_of_[i], out_.prototypes[i]);
-        mismatches[i] = validation_mismatch(stated_[i], shapes_of_[i]);
       } catch (const Standard_Failure& e) {
         errors[i] = failure_message(e);
       } catch (const std::exception& e) {
         errors[i] = e.what();
+      }
+      // Checking what the file states is a report, never a reason to fail the part.
+      try {
+        mismatches[i] = validation_mismatch(stated_[i], shapes_of_[i]);
+      } catch (const Standard_Failure& e) {
+        mismatches[i] = "its validation properties could not be checked (" + failure_message(e) + ")";
       }
     };
     std::vector<int> parallel, serial;
@@ -547,7 +552,12 @@ Read read_step_into(const ScopedDocument& doc, rust::Slice<const uint8_t> data, 
     if (extern_file.IsNull() || extern_file->GetLoadStatus() == IFSelect_RetDone) continue;
     out.missing_references.push_back(rust::String(extern_file->GetName()->ToCString()));
   }
-  read.products = step_product_metadata(reader, doc.get());
+  // Metadata is a report on the parts: a file whose properties OCCT cannot walk still imports.
+  try {
+    read.products = step_product_metadata(reader, doc.get());
+  } catch (const Standard_Failure& e) {
+    out.warnings.push_back(rust::String::lossy("product metadata could not be read: " + failure_message(e)));
+  }
   lap("transfer");
   return read;
 }
