@@ -1059,21 +1059,14 @@ impl super::JobQueue for Remote {
     }
 }
 
-/// The size and SHA-256 (hex) of the file at `path`.
 /// When `path` is the main file of a multi-file STEP assembly: the name and bytes of one zip
 /// holding it and the files beside it that it refers to, which the daemon unpacks (and hashes
 /// as it would the files by path). A daemon cannot read the client's directory, so an upload
 /// of the main file alone would miss its parts.
 fn multi_file_archive(path: &Path) -> Result<Option<(String, Vec<u8>)>, Failure> {
     let input = |e: String| Failure::new(crate::failure::EXIT_INPUT, e);
-    let data =
-        std::fs::read(path).map_err(|e| input(format!("cannot read {}: {e}", path.display())))?;
-    let multi_file = if data.starts_with(&[0x1f, 0x8b]) {
-        StepSource::from_bytes("", data)
-            .is_ok_and(|one| external_refs::mentions_documents(&one.data))
-    } else {
-        external_refs::mentions_documents(&data)
-    };
+    let multi_file = external_refs::file_mentions_documents(path)
+        .map_err(|e| input(format!("cannot read {}: {e}", path.display())))?;
     if !multi_file {
         return Ok(None);
     }
@@ -1090,6 +1083,7 @@ fn multi_file_archive(path: &Path) -> Result<Option<(String, Vec<u8>)>, Failure>
     Ok(Some((format!("{}.zip", whole.name), zip)))
 }
 
+/// The size and SHA-256 (hex) of what `reader` yields.
 fn sha256_of(reader: &mut dyn std::io::Read) -> std::io::Result<(u64, String)> {
     use sha2::{Digest, Sha256};
     let mut hasher = Sha256::new();

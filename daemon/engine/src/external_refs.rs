@@ -78,6 +78,35 @@ pub fn mentions_documents(data: &[u8]) -> bool {
         || memmem::find(data, b"EXTERNAL_SOURCE").is_some()
 }
 
+/// [`mentions_documents`] for the file at `path` (gzip or not), read in pieces: a client asks
+/// before uploading a file it need not hold in memory.
+pub fn file_mentions_documents(path: &std::path::Path) -> std::io::Result<bool> {
+    use std::io::Read;
+    let mut file = std::io::BufReader::new(std::fs::File::open(path)?);
+    let gzip = std::io::BufRead::fill_buf(&mut file)?.starts_with(&[0x1f, 0x8b]);
+    let mut reader: Box<dyn Read> = if gzip {
+        Box::new(flate2::read::MultiGzDecoder::new(file))
+    } else {
+        Box::new(file)
+    };
+    // Each piece keeps the tail of the one before, so a name split between them is found.
+    const TAIL: usize = 64;
+    let mut piece = vec![0u8; 1 << 20];
+    let mut kept = 0;
+    loop {
+        let n = reader.read(&mut piece[kept..])?;
+        if n == 0 {
+            return Ok(false);
+        }
+        let filled = kept + n;
+        if mentions_documents(&piece[..filled]) {
+            return Ok(true);
+        }
+        kept = TAIL.min(filled);
+        piece.copy_within(filled - kept..filled, 0);
+    }
+}
+
 /// The entity number of the record whose type starts at `at`: `#12 = TYPE(` or `#12=TYPE(`,
 /// or None when the type name is not a record's (inside a string, part of a complex entity).
 fn record_start(data: &[u8], at: usize) -> Option<u64> {
@@ -193,5 +222,34 @@ mod tests {
         }
         let fine = "DATA;\n#7 = DOCUMENT_FILE('sub/..x.stp','',$,#8,'',$);\n";
         assert_eq!(referenced_names(fine.as_bytes()).unwrap(), ["sub/..x.stp"]);
+    }
+
+    #[test]
+    fn a_file_is_scanned_in_pieces_gzip_or_not() {
+        use std::io::Write;
+        let dir = tempfile::tempdir().unwrap();
+        // A name across the first piece's end, after 1 MiB of other records.
+        let mut text = "ISO-10303-21;\nDATA;\n".to_owned();
+        while text.len() < (1 << 20) - 6 {
+            text.push_str("#1 = PRODUCT('a','b','',(#2));\n");
+        }
+        text.truncate((1 << 20) - 6);
+        text.push_str("#7 = DOCUMENT_FILE('x.stp','',$,#8,'',$);\nENDSEC;\n");
+        let plain = dir.path().join("main.stp");
+        std::fs::write(&plain, &text).unwrap();
+        assert!(file_mentions_documents(&plain).unwrap());
+        let gz = dir.path().join("main.stp.gz");
+        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        enc.write_all(text.as_bytes()).unwrap();
+        std::fs::write(&gz, enc.finish().unwrap()).unwrap();
+        assert!(file_mentions_documents(&gz).unwrap());
+        let single = dir.path().join("single.stp");
+        std::fs::write(
+            &single,
+            "ISO-10303-21;\nDATA;\n#1 = PRODUCT('a','b','',(#2));\n",
+        )
+        .unwrap();
+        assert!(!file_mentions_documents(&single).unwrap());
+        assert!(file_mentions_documents(&dir.path().join("missing.stp")).is_err());
     }
 }
