@@ -250,7 +250,7 @@ impl StepSource {
         // Decompressed, the whole archive is held to the same bound as a gzip file.
         let limit = expanded_limit(raw_bytes);
         let mut total = 0u64;
-        let mut entries: Vec<(String, Vec<u8>)> = Vec::new();
+        let mut cad: std::collections::BTreeMap<String, StepSource> = Default::default();
         for i in 0..archive.len() {
             let mut entry = archive.by_index(i).map_err(|e| bad(e.to_string()))?;
             if entry.is_dir() {
@@ -280,44 +280,41 @@ impl StepSource {
                     ratio: limit / raw_bytes.max(1),
                 });
             }
-            entries.push((entry_name, data));
-        }
-        // The CAD files, and which of them another one refers to.
-        let mut cad: Vec<(String, StepSource)> = Vec::new();
-        for (entry_name, data) in &entries {
-            match StepSource::single(entry_name, data.clone()) {
-                Ok(file) => cad.push((entry_name.clone(), file)),
+            // Decoded once, here: the CAD files by name (a README or a drawing is left out).
+            match StepSource::single(&entry_name, data) {
+                Ok(file) => {
+                    cad.insert(entry_name, file);
+                }
                 Err(SourceError::NotStep { .. }) => {}
                 Err(e) => return Err(e),
             }
         }
+        // Which of them another one refers to.
         let mut referenced = std::collections::HashSet::new();
         for (entry_name, file) in &cad {
             if file.format != CadFormat::Step {
                 continue;
             }
-            let base = match entry_name.rsplit_once('/') {
-                Some((parent, _)) => format!("{parent}/"),
-                None => String::new(),
-            };
-            for n in external_refs::referenced_names(&file.data).map_err(|e| {
+            let names = external_refs::referenced_names(&file.data).map_err(|e| {
                 SourceError::BadReference {
                     path: format!("{name}: {entry_name}"),
                     source: e,
                 }
-            })? {
-                let target = format!("{base}{}", n.replace('\\', "/"));
+            })?;
+            for n in names {
+                let target = resolve(&directory_of(entry_name), &n);
                 if target != *entry_name {
                     referenced.insert(target);
                 }
             }
         }
-        let mut roots: Vec<(String, StepSource)> = cad
-            .into_iter()
-            .filter(|(n, _)| !referenced.contains(n))
+        let roots: Vec<String> = cad
+            .keys()
+            .filter(|n| !referenced.contains(*n))
+            .cloned()
             .collect();
         if roots.len() != 1 {
-            let names: Vec<&str> = roots.iter().map(|(n, _)| n.as_str()).collect();
+            let names: Vec<&str> = roots.iter().map(String::as_str).collect();
             return Err(bad(if names.is_empty() {
                 "it holds no STEP, IGES or BREP file that is not part of another".to_owned()
             } else {
@@ -328,18 +325,14 @@ impl StepSource {
                 )
             }));
         }
-        let (main_entry, mut main) = roots.remove(0);
-        let (main_dir, main_name) = match main_entry.rsplit_once('/') {
-            Some((dir, file)) => (format!("{dir}/"), file.to_owned()),
-            None => (String::new(), main_entry.clone()),
-        };
-        let mut fetch = |_: &str, relative: &str| {
-            let wanted = format!("{main_dir}{relative}");
-            Ok(entries
-                .iter()
-                .find(|(n, _)| *n == wanted)
-                .map(|(_, d)| d.clone()))
-        };
+        let main_entry = &roots[0];
+        let mut main = cad
+            .remove(main_entry)
+            .ok_or_else(|| bad(format!("{main_entry} went missing from the archive")))?;
+        let main_dir = directory_of(main_entry);
+        let main_name = main_entry[main_dir.len()..].to_owned();
+        // Each name is fetched once (`load_references` keeps what it found): moved, not copied.
+        let mut fetch = |_: &str, relative: &str| Ok(cad.remove(&resolve(&main_dir, relative)));
         main.references = load_references(&main_name, &main.data, &mut fetch)?;
         main.hash = content_hash(&main.data, &main.references);
         main.name = main_name;
@@ -391,13 +384,28 @@ fn content_hash(data: &[u8], references: &[Reference]) -> [u8; 32] {
     *h.finalize().as_bytes()
 }
 
-/// Fetches a referenced file's raw bytes: `Some` when one of that name is there.
-type Fetch<'a> = dyn FnMut(&str, &str) -> Result<Option<Vec<u8>>, SourceError> + 'a;
+/// Fetches a referenced file, decoded: `Some` when a CAD file of that name is there (a
+/// document that is not CAD — a drawing, a PDF — is no part; should the file need it as one,
+/// the kernel reports it missing).
+type Fetch<'a> = dyn FnMut(&str, &str) -> Result<Option<StepSource>, SourceError> + 'a;
+
+/// The directory part of a name relative to the main file's directory (`parts/nut.stp` →
+/// `parts/`, `nut.stp` → ``), against which the names that file gives are resolved.
+fn directory_of(name: &str) -> String {
+    match name.rsplit_once('/') {
+        Some((parent, _)) => format!("{parent}/"),
+        None => String::new(),
+    }
+}
+
+/// A name a file in `directory` gives, relative to the main file's directory, `/`-separated.
+fn resolve(directory: &str, name: &str) -> String {
+    format!("{directory}{}", name.replace('\\', "/"))
+}
 
 /// The files `data` (the main file, named `main`) refers to, and those they refer to, that
-/// `fetch` finds (by name relative to the main file's directory), decompressed. Names not found
-/// are left for the kernel to report as missing, with its own idea of which names are
-/// references.
+/// `fetch` finds (by name relative to the main file's directory). Names not found are left for
+/// the kernel to report as missing, with its own idea of which names are references.
 fn load_references(
     main: &str,
     data: &[u8],
@@ -417,19 +425,12 @@ fn load_references(
     )];
     while let Some((referrer, base, names)) = pending.pop() {
         for name in names {
-            let relative = format!("{base}{}", name.replace('\\', "/"));
+            let relative = resolve(&base, &name);
             if found.iter().any(|r| r.name == relative) {
                 continue;
             }
-            let Some(raw) = fetch(&referrer, &relative)? else {
+            let Some(file) = fetch(&referrer, &relative)? else {
                 continue;
-            };
-            let file = match StepSource::single(&relative, raw) {
-                Ok(file) => file,
-                // A document that is not CAD (a drawing, a PDF) is no part; should the file
-                // need it as one, the kernel reports it missing.
-                Err(SourceError::NotStep { .. }) => continue,
-                Err(e) => return Err(e),
             };
             if found.len() == external_refs::MAX_REFERENCES {
                 return Err(bad(main, external_refs::BadReference::TooMany));
@@ -437,11 +438,7 @@ fn load_references(
             if file.format == CadFormat::Step && external_refs::mentions_documents(&file.data) {
                 let nested =
                     external_refs::referenced_names(&file.data).map_err(|e| bad(&relative, e))?;
-                let nested_base = match relative.rsplit_once('/') {
-                    Some((parent, _)) => format!("{parent}/"),
-                    None => String::new(),
-                };
-                pending.push((relative.clone(), nested_base, nested));
+                pending.push((relative.clone(), directory_of(&relative), nested));
             }
             found.push(Reference {
                 name: relative,
@@ -460,7 +457,7 @@ fn fetch_beside(
     referrer: &str,
     relative: &str,
     check: &ReferenceCheck,
-) -> Result<Option<Vec<u8>>, SourceError> {
+) -> Result<Option<StepSource>, SourceError> {
     let full = dir.join(relative);
     if !full.is_file() {
         return Ok(None);
@@ -478,9 +475,12 @@ fn fetch_beside(
         )));
     }
     check(&canonical).map_err(refuse)?;
-    std::fs::read(&canonical)
-        .map(Some)
-        .map_err(|e| refuse(e.to_string()))
+    let raw = std::fs::read(&canonical).map_err(|e| refuse(e.to_string()))?;
+    match StepSource::single(relative, raw) {
+        Ok(file) => Ok(Some(file)),
+        Err(SourceError::NotStep { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 /// The most a gzip file of `compressed` bytes may expand to: 100 times its size (real CAD files

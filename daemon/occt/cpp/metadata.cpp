@@ -1,4 +1,5 @@
 #include "metadata.hpp"
+#include "common.hpp"
 
 #include <BRepGProp.hxx>
 #include <GProp_GProps.hxx>
@@ -51,10 +52,8 @@ std::vector<uint16_t> bytes(const Handle(TCollection_HAsciiString) & text) {
 }
 
 std::vector<uint16_t> extended(const TCollection_ExtendedString& text) {
-  std::vector<uint16_t> out;
-  const Standard_ExtString chars = text.ToExtString();
-  for (int i = 0; i < text.Length(); ++i) out.push_back(static_cast<uint16_t>(chars[i]));
-  return out;
+  const rust::Vec<uint16_t> units = utf16(text);
+  return std::vector<uint16_t>(units.begin(), units.end());
 }
 
 std::string number(double v) {

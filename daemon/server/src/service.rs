@@ -232,7 +232,7 @@ impl Service {
             Ok(canonical) if inside(&canonical) => {
                 if linked_elsewhere(&canonical) {
                     return Err(status::denied(format!(
-                        "path: {path} is a file with more than one hard link, which may be a file outside the allowed directories; copy it in instead"
+                        "path: {path} is a file with {HARD_LINKED}"
                     )));
                 }
                 Ok(canonical)
@@ -647,7 +647,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let load = move || {
             StepSource::read_checked(&path, &|p| {
                 if linked_elsewhere(p) {
-                    Err("it has more than one hard link, which may be a file outside the allowed directories; copy it in instead".to_owned())
+                    Err(format!("it is a file with {HARD_LINKED}"))
                 } else {
                     Ok(())
                 }
@@ -1212,6 +1212,9 @@ impl pb::cadmesh_server::Cadmesh for Service {
         .await
     }
 }
+
+/// Why a file with several hard links is refused (a main file or a part file it refers to).
+const HARD_LINKED: &str = "more than one hard link, which may be a file outside the allowed directories; copy it in instead";
 
 /// Whether `path` is a regular file with more than one hard link: the other names may lie
 /// outside the allowed directories, and a hard link, unlike a symbolic one, does not say where

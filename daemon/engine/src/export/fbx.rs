@@ -138,14 +138,12 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
         for (i, n) in scene.nodes.iter().enumerate() {
             if let (Some(out), Some(first)) = (lod_group(n), level_models[i]) {
                 lod_group_attribute(w, attribute_id(i), &n.name, &out.screen_coverage)?;
-                model(w, model_id(i), n, false, &n.transform)?;
+                model(w, model_id(i), &ModelOf::node(n), false, &n.transform)?;
                 for k in 0..=out.lods.len() {
-                    let name = format!("{}_LOD{k}", n.name);
-                    let level = OutNode {
-                        name,
+                    let level = ModelOf {
+                        name: &format!("{}_LOD{k}", n.name),
                         hidden: false,
-                        metadata: Vec::new(),
-                        ..n.clone()
+                        metadata: &[],
                     };
                     model(w, model_id(first + k), &level, true, &Transform::IDENTITY)?;
                 }
@@ -160,7 +158,13 @@ pub fn write_fbx<S: Write + Seek>(scene: &ExportScene, out: S) -> Result<(), Exp
                 leaf_str(w, "TypeFlags", "Null")?;
                 w.close_node().map_err(err)?;
             }
-            model(w, model_id(i), n, n.mesh.is_some(), &n.transform)?;
+            model(
+                w,
+                model_id(i),
+                &ModelOf::node(n),
+                n.mesh.is_some(),
+                &n.transform,
+            )?;
         }
         Ok(())
     })?;
@@ -651,15 +655,32 @@ const MODEL_PROPERTIES: &[&str] = &[
     "cadmesh_hidden",
 ];
 
+/// What a Model says of the node it stands for (a LOD level's Model: only its name).
+struct ModelOf<'a> {
+    name: &'a str,
+    hidden: bool,
+    metadata: &'a [(String, String)],
+}
+
+impl<'a> ModelOf<'a> {
+    fn node(n: &'a OutNode) -> ModelOf<'a> {
+        ModelOf {
+            name: &n.name,
+            hidden: n.hidden,
+            metadata: &n.metadata,
+        }
+    }
+}
+
 /// The Model of `node` (its name, hidden tag and metadata; placed by `t`).
 fn model<S: Write + Seek>(
     w: &mut W<S>,
     id: i64,
-    node: &OutNode,
+    node: &ModelOf<'_>,
     is_mesh: bool,
     t: &Transform,
 ) -> Result<(), ExportError> {
-    let name = node.name.as_str();
+    let name = node.name;
     let mut a = w.new_node("Model").map_err(err)?;
     a.append_i64(id).map_err(err)?;
     a.append_string_direct(&object_name(name, "Model"))
@@ -709,7 +730,7 @@ fn model<S: Write + Seek>(
         }
         // The CAD metadata as string user properties (Blender's importer and Datasmith show
         // them); a key that is one of the Model's own properties is left out.
-        for (key, value) in &node.metadata {
+        for (key, value) in node.metadata {
             if !MODEL_PROPERTIES.contains(&key.as_str()) {
                 prop(w, key, "KString", "", "A+U", Prop::Str(value))?;
             }
