@@ -46,6 +46,7 @@ const CPP_SOURCES: &[&str] = &[
     "metadata.cpp",
     "step_import.cpp",
     "tessellate.cpp",
+    "wire_repair.cpp",
 ];
 
 /// OCCT toolkits that an XCAF STEP reader with meshing and BinTools needs, in link order.

@@ -239,6 +239,47 @@ fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
     assert!(open <= 8, "the filled face left {open} open edges: {mesh}");
 }
 
+/// as1_motor.igs, as OCCT's IGES reader builds it, has 18 surfaces of revolution whose wire
+/// runs one end circle backwards and closes with a degenerated edge two turns long at no pole:
+/// BRepMesh triangulated across that doubled domain (up to 76x the chord off the surface).
+/// Repaired on import (wire_repair.cpp), every face is within the tolerance, as in the STEP
+/// file the IGES was written from, from BRepMesh alone.
+#[test]
+fn the_iges_motor_s_doubled_wires_are_repaired_and_every_face_is_within_the_chord() {
+    let test = "the_iges_motor_s_doubled_wires_are_repaired_and_every_face_is_within_the_chord";
+    let (Some(iges), Some(step)) = (
+        shared(test, "../iges/as1_motor.igs"),
+        shared(test, "assemblies/as1_motor.step"),
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let from_iges = check_json(&["--data-dir", path(&data), "check", path(&iges)]);
+    let from_step = check_json(&["--data-dir", path(&data), "check", path(&step)]);
+    let faces = |r: &Value, key: &str| -> u64 {
+        r["parts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p[key].as_u64().unwrap())
+            .sum()
+    };
+    assert_eq!(faces(&from_iges, "faces"), 383, "{from_iges}");
+    assert_eq!(
+        faces(&from_iges, "faces_within_unrefined"),
+        383,
+        "BRepMesh alone keeps every repaired face within: {from_iges}"
+    );
+    assert_eq!(from_iges["faces_within_fraction"], 1.0, "{from_iges}");
+    // Without the repair, BRepMesh's triangles on those faces strayed up to 76x.
+    for p in from_iges["parts"].as_array().unwrap() {
+        let ratio = p["max_chord_error"].as_f64().unwrap() / p["chord_tolerance"].as_f64().unwrap();
+        assert!(ratio <= 1.0, "{}: {ratio}x the chord", p["name"]);
+    }
+    assert_eq!(from_step["faces_within_fraction"], 1.0, "{from_step}");
+}
+
 /// The faces a part's mesh lacks are in the scene's statistics (`GetStats`, `cadmesh stats`),
 /// from the count records kept beside the meshes, the same embedded and through the daemon:
 /// trj3's seven zero-area slivers, which neither BRepMesh nor the fill can triangulate.

@@ -3,6 +3,7 @@
 #include "brep.hpp"
 #include "document.hpp"
 #include "metadata.hpp"
+#include "wire_repair.hpp"
 
 #include <BRep_Tool.hxx>
 #include <Interface_Static.hxx>
@@ -296,6 +297,17 @@ class Walker {
         notes[i] = e.what();
       }
       try {
+        Handle(BRepTools_ReShape) repairs = new BRepTools_ReShape;
+        int repaired = 0;
+        const TopoDS_Shape whole = repair_doubled_wires(shapes_of_[i], repairs, repaired);
+        if (repaired > 0) {
+          remap_face_colors(shapes_of_[i], whole, repairs, out_.prototypes[i].face_colors);
+          shapes_of_[i] = whole;
+        }
+      } catch (const Standard_Failure&) {
+        // A repair is a bonus: the part stays as healing left it.
+      }
+      try {
         out_.prototypes[i].brep = encode_shape(shapes_of_[i]);
         describe_shape(shapes_of_[i], out_.prototypes[i]);
       } catch (const Standard_Failure& e) {
@@ -354,7 +366,7 @@ class Walker {
   // Face colours were found on the translated faces; healing may have replaced, split or
   // removed some. Carry each colour to whatever its face became.
   static void remap_face_colors(const TopoDS_Shape& before, const TopoDS_Shape& after,
-                                const Handle(ShapeBuild_ReShape)& history, rust::Vec<int32_t>& colors) {
+                                const Handle(BRepTools_ReShape)& history, rust::Vec<int32_t>& colors) {
     TopTools_IndexedMapOfShape old_faces, new_faces;
     TopExp::MapShapes(before, TopAbs_FACE, old_faces);
     TopExp::MapShapes(after, TopAbs_FACE, new_faces);
