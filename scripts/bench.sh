@@ -6,7 +6,9 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
 cd "$here/.."
 bash "$here/setup.sh"
-"$CADMESH_PYTHON" -c "import OCP" 2>/dev/null || "$CADMESH_VENV/bin/pip" install -q cadquery-ocp
+# The OCCT release cadmesh builds (7.8.1); cadquery-ocp 8 also renamed the static methods the
+# yardstick calls.
+"$CADMESH_PYTHON" -c "import OCP" 2>/dev/null || "$CADMESH_VENV/bin/pip" install -q 'cadquery-ocp==7.8.1.1.post1'
 cargo build --release --quiet -p cadmesh-cli
 shared="${CADMESH_SHARED_FIXTURES:-../shared/fixtures/step}"
 if [ $# -eq 0 ]; then
