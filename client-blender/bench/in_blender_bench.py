@@ -87,3 +87,24 @@ if big:
         "one part of over 1M triangles (daemon cache warm)",
         lambda: bpy.ops.import_scene.cadmesh(**million),
     )
+
+    # Where that part's time goes: the add-on's own steps, timed one by one on the same part.
+    from cadmesh_blender import api, build  # noqa: E402
+
+    me = max(bpy.data.meshes, key=lambda m: len(m.polygons))
+    scene_id = next(o["cadmesh_scene"] for o in bpy.data.objects if o.data == me)
+    daemon = api.Daemon(server)
+    scene_pb = daemon.scene(scene_id)
+    part_pb = next(p for p in scene_pb.parts if p.part_id == me["cadmesh_part"])
+    t0 = time.perf_counter()
+    data = daemon.mesh(scene_id, part_pb.part_id)
+    t1 = time.perf_counter()
+    fresh = bpy.data.meshes.new("bench")
+    build.fill_mesh(fresh, data, part_pb, scene_pb, scene_pb.unit_to_meter or 0.001)
+    t2 = time.perf_counter()
+    print(
+        f"BENCH that part step by step: fetch and decode {t1 - t0:.2f} s "
+        f"({len(data.indices)} triangles), Blender mesh data {t2 - t1:.2f} s, "
+        f"custom split normals {'set' if fresh.has_custom_normals else 'not needed'}"
+    )
+    daemon.close()

@@ -38,6 +38,14 @@ def material(scene_pb, index: int):
     return mat
 
 
+# Where Blender's own smooth normals (the angle-weighted average of a vertex's triangles) are
+# within this of the exact ones at every vertex, the mesh keeps them: setting custom split
+# normals costs Blender two passes over every corner (1.3 s on a 1.2M-triangle part, more than
+# everything else together) and changes no pixel at this angle. Elsewhere (coarse meshes, where
+# the exact normals matter) the exact normals are set.
+SAME_NORMAL_DEGREES = 0.5
+
+
 def fill_mesh(me, data, part_pb, scene_pb, unit: float):
     """Puts `data` (payload.MeshData) into mesh `me`, replacing what it had; material slots:
     the part's colour first, then each face colour."""
@@ -45,11 +53,14 @@ def fill_mesh(me, data, part_pb, scene_pb, unit: float):
     v, t = len(data.positions), len(data.indices)
     me.vertices.add(v)
     me.vertices.foreach_set("co", (data.positions * unit).astype(np.float32).ravel())
+    # Blender copies a buffer whole only when its type is the property's own: the corner's
+    # vertex and the polygon's loop start and count are unsigned, and a signed buffer would be
+    # converted item by item (15 times slower: 0.5 s on a 1.2M-triangle part).
     me.loops.add(t * 3)
-    me.loops.foreach_set("vertex_index", data.indices.astype(np.int32).ravel())
+    me.loops.foreach_set("vertex_index", data.indices.astype(np.uint32, copy=False).ravel())
     me.polygons.add(t)
-    me.polygons.foreach_set("loop_start", np.arange(0, t * 3, 3, dtype=np.int32))
-    me.polygons.foreach_set("loop_total", np.full(t, 3, dtype=np.int32))
+    me.polygons.foreach_set("loop_start", np.arange(0, t * 3, 3, dtype=np.uint32))
+    me.polygons.foreach_set("loop_total", np.full(t, 3, dtype=np.uint32))
     me.polygons.foreach_set("use_smooth", np.ones(t, dtype=bool))
 
     # Materials: slot 0 the part's own (or none), then the face colours it uses.
@@ -66,7 +77,13 @@ def fill_mesh(me, data, part_pb, scene_pb, unit: float):
                 slots[m] = len(me.materials)
                 me.materials.append(material(scene_pb, m))
             face_slot[f] = slots[m]
-    me.polygons.foreach_set("material_index", face_slot[data.faces.astype(np.int64)])
+    if slots:
+        # Blender 3.4 keeps the slots as the "material_index" attribute, which takes a buffer
+        # whole; the polygons' own property converts item by item.
+        attr = me.attributes.get("material_index") or me.attributes.new(
+            "material_index", "INT", "FACE"
+        )
+        attr.data.foreach_set("value", face_slot[data.faces.astype(np.int64)])
 
     corners = data.indices.astype(np.int64).ravel()
     for name, uv in (("UVMap", data.uvs), ("Lightmap", data.lightmap)):
@@ -78,10 +95,23 @@ def fill_mesh(me, data, part_pb, scene_pb, unit: float):
         attr = me.attributes.get(CHART_ATTR) or me.attributes.new(CHART_ATTR, "INT", "FACE")
         attr.data.foreach_set("value", data.charts.astype(np.int32))
     me.update()
-    me.use_auto_smooth = True
-    me.normals_split_custom_set_from_vertices(data.normals.astype(np.float32))
+    normals = data.normals.astype(np.float32)
+    me.use_auto_smooth = not _own_normals_suffice(me, normals)
+    if me.use_auto_smooth:
+        me.normals_split_custom_set_from_vertices(normals)
     me[PART_PROP] = part_pb.part_id
     me[REVISION_PROP] = part_pb.revision
+
+
+def _own_normals_suffice(me, normals: np.ndarray) -> bool:
+    """Whether Blender's smooth vertex normals of `me` are within SAME_NORMAL_DEGREES of
+    `normals` (the exact ones, unit length) at every vertex."""
+    if not len(normals):
+        return True
+    own = np.empty(len(normals) * 3, dtype=np.float32)
+    me.vertex_normals.foreach_get("vector", own)
+    cosines = np.einsum("ij,ij->i", own.reshape(-1, 3), normals)
+    return bool(cosines.min() >= np.cos(np.radians(SAME_NORMAL_DEGREES)))
 
 
 def _matrix(node_pb, unit: float) -> Matrix:

@@ -20,6 +20,12 @@ prefs.server_url = server
 assert bpy.ops.cadmesh.test_connection() == {"FINISHED"}
 report = {"imports": {}}
 
+# The add-on's own API module, importable once the add-on is installed: the test reads the
+# daemon's meshes through it to compare them with what Blender shows, and plays another client.
+from cadmesh.v1 import cadmesh_pb2 as cm_pb  # noqa: E402
+
+from cadmesh_blender import api as cm_api  # noqa: E402
+
 
 def mesh_objects(objs):
     return [o for o in objs if o.type == "MESH"]
@@ -30,6 +36,23 @@ def local_bbox(me):
     lo = [min(c[i] for c in xs) for i in range(3)]
     hi = [max(c[i] for c in xs) for i in range(3)]
     return lo + hi
+
+
+def shading_error_degrees(scene_id, meshes):
+    """The largest angle, over every corner of `meshes`, between the normal Blender shades
+    with (custom split normals where the add-on set them, its own smooth ones elsewhere) and
+    the daemon's exact normal of that corner."""
+    daemon, worst = cm_api.Daemon(server), 0.0
+    for me in meshes:
+        data = daemon.mesh(scene_id, me["cadmesh_part"])
+        me.calc_normals_split()
+        shaded = np.empty(len(me.loops) * 3, dtype=np.float32)
+        me.loops.foreach_get("normal", shaded)
+        exact = data.normals[data.indices.astype(np.int64).ravel()]
+        cosines = np.einsum("ij,ij->i", shaded.reshape(-1, 3), exact)
+        worst = max(worst, float(np.degrees(np.arccos(np.clip(cosines.min(), -1.0, 1.0)))))
+    daemon.close()
+    return worst
 
 
 def select_only(obj):
@@ -57,7 +80,8 @@ for f in files:
         "mesh_names": sorted(me.name for me in meshes),
         "materials": sorted({m.name for me in meshes for m in me.materials if m}),
         "uv_layers": sorted({layer.name for me in meshes for layer in me.uv_layers}),
-        "custom_normals": all(me.has_custom_normals for me in meshes),
+        "custom_normals": sum(1 for me in meshes if me.has_custom_normals),
+        "shading_error_degrees": shading_error_degrees(new[0]["cadmesh_scene"], meshes),
         # the CAD metadata, as custom properties
         "product_ids": sorted({o["product id"] for o in new if "product id" in o}),
         "layers": sorted({o["layers"] for o in new if "layers" in o}),
@@ -181,10 +205,6 @@ report["charts"]["refused_kept_uvs"] = bool(len(now) == len(kept) and np.abs(now
 
 # Another client re-tessellates a part (here through the add-on's own API module, as the CLI
 # would): Sync pulls exactly that mesh.
-from cadmesh.v1 import cadmesh_pb2 as cm_pb  # noqa: E402
-
-from cadmesh_blender import api as cm_api  # noqa: E402
-
 other = cm_api.Daemon(server)
 victim = min(objs, key=lambda o: len(o.data.polygons))
 before_sync = {o.data.name: len(o.data.polygons) for o in objs}

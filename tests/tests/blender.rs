@@ -139,7 +139,15 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
             "{name}: an empty per assembly"
         );
         assert_eq!(got["uv_layers"], serde_json::json!(["UVMap"]), "{name}");
-        assert_eq!(got["custom_normals"], true, "{name}");
+        // Blender shades with the exact normals: custom split normals where its own smooth
+        // ones would differ by more than the add-on's SAME_NORMAL_DEGREES (0.5°), its own
+        // elsewhere; the margin is the custom normals' 16-bit encoding.
+        let shading = got["shading_error_degrees"].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            shading <= 0.55,
+            "{name}: Blender shades {shading}° from the exact normals ({} meshes with custom normals)",
+            got["custom_normals"]
+        );
         // The CAD metadata as custom properties: every product id the daemon reports, on the
         // objects of its parts and assemblies.
         let mut product_ids: Vec<&str> = scene
