@@ -87,6 +87,10 @@ if big:
         "one part of over 1M triangles (daemon cache warm)",
         lambda: bpy.ops.import_scene.cadmesh(**million),
     )
+    timed(
+        "the same with Exact normals off (Blender's own smooth normals)",
+        lambda: bpy.ops.import_scene.cadmesh(**million, exact_normals=False),
+    )
 
     # Where that part's time goes: the add-on's own steps, timed one by one on the same part.
     from cadmesh_blender import api, build  # noqa: E402

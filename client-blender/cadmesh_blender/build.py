@@ -11,6 +11,7 @@ SCENE_PROP = "cadmesh_scene"
 PART_PROP = "cadmesh_part"
 REVISION_PROP = "cadmesh_revision"
 CHART_ATTR = "cadmesh_chart"
+EXACT_NORMALS_PROP = "cadmesh_exact_normals"
 
 
 def _linear(c: float) -> float:
@@ -46,9 +47,12 @@ def material(scene_pb, index: int):
 SAME_NORMAL_DEGREES = 0.5
 
 
-def fill_mesh(me, data, part_pb, scene_pb, unit: float):
+def fill_mesh(me, data, part_pb, scene_pb, unit: float, exact_normals: bool | None = None):
     """Puts `data` (payload.MeshData) into mesh `me`, replacing what it had; material slots:
-    the part's colour first, then each face colour."""
+    the part's colour first, then each face colour. `exact_normals` (None: as the mesh was
+    imported) sets custom split normals where Blender's own differ from the exact ones."""
+    if exact_normals is None:
+        exact_normals = bool(me.get(EXACT_NORMALS_PROP, True))
     me.clear_geometry()
     v, t = len(data.positions), len(data.indices)
     me.vertices.add(v)
@@ -96,9 +100,10 @@ def fill_mesh(me, data, part_pb, scene_pb, unit: float):
         attr.data.foreach_set("value", data.charts.astype(np.int32))
     me.update()
     normals = data.normals.astype(np.float32)
-    me.use_auto_smooth = not _own_normals_suffice(me, normals)
+    me.use_auto_smooth = exact_normals and not _own_normals_suffice(me, normals)
     if me.use_auto_smooth:
         me.normals_split_custom_set_from_vertices(normals)
+    me[EXACT_NORMALS_PROP] = exact_normals
     me[PART_PROP] = part_pb.part_id
     me[REVISION_PROP] = part_pb.revision
 

@@ -128,7 +128,7 @@ def fetch_scene(daemon, path, params, uv, on_progress, part_triangles=0) -> Fetc
     return Fetched(imported, scene_pb, datas, notes)
 
 
-def materialize(context, fetched: Fetched, path: str):
+def materialize(context, fetched: Fetched, path: str, exact_normals: bool = True):
     """Adds the fetched scene to the file: meshes, then its collection and objects."""
     scene_pb = fetched.scene_pb
     unit = scene_pb.unit_to_meter or 0.001
@@ -136,7 +136,7 @@ def materialize(context, fetched: Fetched, path: str):
     meshes = {}
     for pid, data in fetched.datas.items():
         me = bpy.data.meshes.new(parts[pid].name or pid)
-        build.fill_mesh(me, data, parts[pid], scene_pb, unit)
+        build.fill_mesh(me, data, parts[pid], scene_pb, unit, exact_normals)
         meshes[pid] = me
     collection = bpy.data.collections.new(os.path.basename(scene_pb.source_name or path))
     context.scene.collection.children.link(collection)
@@ -161,6 +161,12 @@ class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFiel
         default="*.step;*.stp;*.step.gz;*.stp.gz;*.igs;*.iges;*.brep;*.zip", options={"HIDDEN"}
     )
     uvs: BoolProperty(name="UVs", default=True)
+    exact_normals: BoolProperty(
+        name="Exact normals",
+        description="Custom split normals from the B-rep where Blender's own smooth normals "
+        "differ; off, Blender's own (a million-triangle part loads about three times faster)",
+        default=True,
+    )
     uv_resolution: IntProperty(name="UV atlas", default=1024, min=64, max=16384)
     lightmap: IntProperty(name="Lightmap atlas (0: none)", default=0, min=0, max=16384)
 
@@ -177,7 +183,7 @@ class IMPORT_SCENE_OT_cadmesh(bpy.types.Operator, ImportHelper, TessellationFiel
         # no half-built hierarchy behind).
         for w in fetched.warnings:
             self.report({"WARNING"}, w)
-        self.report({"INFO"}, materialize(context, fetched, path))
+        self.report({"INFO"}, materialize(context, fetched, path, self.exact_normals))
         return {"FINISHED"}
 
     def execute(self, context):

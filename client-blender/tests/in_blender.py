@@ -236,6 +236,15 @@ assert bpy.ops.cadmesh.export(
 ) == {"FINISHED"}
 report["export"] = {"path": exported, "scene_id": victim["cadmesh_scene"]}
 
+# "Exact normals" off: Blender's own smooth normals, no custom split normals on any mesh.
+known = set(bpy.data.meshes)
+assert bpy.ops.import_scene.cadmesh(filepath=files[0], exact_normals=False) == {"FINISHED"}
+plain = [m for m in bpy.data.meshes if m not in known]
+report["own_normals"] = {
+    "meshes": len(plain),
+    "with_custom_normals": sum(1 for m in plain if m.has_custom_normals),
+}
+
 # Errors are reports (RuntimeError from bpy.ops), and nothing half-built is left.
 junk = os.path.join(os.path.dirname(out_path), "notes.step")
 with open(junk, "w") as f:

@@ -341,6 +341,10 @@ async fn the_addon_imports_retessellates_and_reports_errors() {
     // Sync after another client's change pulls that part's mesh and no other.
     let sync = &report["sync"];
     assert_eq!(sync["changed"], serde_json::json!([sync["part"]]), "{sync}");
+    // With "Exact normals" off the meshes keep Blender's own smooth normals.
+    let own = &report["own_normals"];
+    assert!(own["meshes"].as_u64().unwrap() > 0, "{own}");
+    assert_eq!(own["with_custom_normals"], 0, "{own}");
     let errors = &report["errors"];
     assert!(
         errors["not_step"].as_str().unwrap().contains("notes.step"),
