@@ -42,8 +42,8 @@ def material(scene_pb, index: int):
 # Where Blender's own smooth normals (the angle-weighted average of a vertex's triangles) are
 # within this of the exact ones at every vertex, the mesh keeps them: setting custom split
 # normals costs Blender two passes over every corner (1.3 s on a 1.2M-triangle part, more than
-# everything else together) and changes no pixel at this angle. Elsewhere (coarse meshes, where
-# the exact normals matter) the exact normals are set.
+# the rest of the mesh together), and half a degree does not show in shading. Elsewhere (coarse
+# meshes, slivers) the exact normals are set.
 SAME_NORMAL_DEGREES = 0.5
 
 

@@ -105,6 +105,11 @@ std::optional<TopoDS_Wire> repaired_wire(const TopoDS_Wire& wire, const TopoDS_F
     }
   }
   if (!seam) return std::nullopt;
+  // An edge closed on the face (a seam used twice) has two pcurves here, and moving one with
+  // UpdateEdge would drop the other: such wires are left as they are.
+  for (const Use& use : uses) {
+    if (BRep_Tool::IsClosed(use.edge, face)) return std::nullopt;
+  }
   const double u0 = *seam;
   std::vector<double> shift(uses.size());
   for (size_t i = 0; i < uses.size(); ++i) {
