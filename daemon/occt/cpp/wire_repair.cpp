@@ -48,6 +48,15 @@ bool is_bogus(const Use& use, const BRepAdaptor_Surface& surface, double period)
   return apart > 100.0 * BRep_Tool::Tolerance(use.edge);
 }
 
+// The cheap test every face of every part meets first: only a face with a degenerated edge can
+// hold a bogus one, and most faces have none.
+bool has_degenerated_edge(const TopoDS_Face& face) {
+  for (TopExp_Explorer e(face, TopAbs_EDGE); e.More(); e.Next()) {
+    if (BRep_Tool::Degenerated(TopoDS::Edge(e.Current()))) return true;
+  }
+  return false;
+}
+
 bool is_constant_u(const Use& use, double period) {
   return std::abs(use.start.X() - use.end.X()) < 1e-9 * period && std::abs(use.start.Y() - use.end.Y()) > 0.0;
 }
@@ -177,7 +186,7 @@ TopoDS_Shape repair_doubled_wires(const TopoDS_Shape& shape, const Handle(BRepTo
   TopExp::MapShapes(shape, TopAbs_FACE, faces);
   for (int f = 1; f <= faces.Extent(); ++f) {
     const TopoDS_Face& face = TopoDS::Face(faces(f));
-    if (BRep_Tool::Surface(face).IsNull()) continue;
+    if (!has_degenerated_edge(face) || BRep_Tool::Surface(face).IsNull()) continue;
     const TopoDS_Face forward = TopoDS::Face(face.Oriented(TopAbs_FORWARD));
     const BRepAdaptor_Surface surface(forward, Standard_False);
     if (!surface.IsUPeriodic()) continue;
