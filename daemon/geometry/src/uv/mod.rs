@@ -18,9 +18,11 @@
 //! [`metrics`] measures the result the way the literature and xatlas do.
 
 mod charts;
+mod cut;
 mod flatten;
 mod geom;
 pub mod metrics;
+mod oversized;
 mod pack;
 pub mod raster;
 pub mod repack;
@@ -202,6 +204,10 @@ pub struct UnwrapProfile {
     pub refused_stretch: u64,
     /// Merges refused as they would make a chart too thin to pack.
     pub refused_slender: u64,
+    /// Charts added by cutting long ones so the part packs denser.
+    pub cut_charts: u64,
+    /// Charts laid out far larger than their surface, laid out again per triangle.
+    pub relaid_charts: u64,
 }
 
 impl UnwrapProfile {
@@ -223,6 +229,8 @@ impl UnwrapProfile {
         self.refused_folded += other.refused_folded;
         self.refused_stretch += other.refused_stretch;
         self.refused_slender += other.refused_slender;
+        self.cut_charts += other.cut_charts;
+        self.relaid_charts += other.relaid_charts;
     }
 
     /// All the time it accounts for.
@@ -254,8 +262,25 @@ pub struct Unwrapped {
 /// correctly laid out in f64) can come out with a non-positive area once its corners are
 /// rounded; moving one of its corners by an ulp or two, where that keeps every triangle around
 /// that corner positive, gives it back its orientation without changing anything visible.
+/// The charts' layouts, as the packer takes them.
+fn shapes(charts: &[charts::Chart]) -> Vec<pack::ChartShape<'_>> {
+    charts
+        .iter()
+        .map(|c| pack::ChartShape {
+            points: &c.uv,
+            triangles: &c.corners,
+        })
+        .collect()
+}
+
+/// The UV grid: multiples of 2⁻²⁴, which f32 holds exactly in [0, 1], and so does 1 − v
+/// (glTF's v axis points down): a triangle kept unflipped here stays so in every file.
+const UV_GRID: f64 = (1u64 << 24) as f64;
+
+/// `atlas` rounded to the [`UV_GRID`], nudging a corner of any triangle the rounding flipped.
 fn rounded(atlas: &[DVec2], corners: &[[u32; 3]]) -> Vec<[f32; 2]> {
-    let mut at: Vec<[f32; 2]> = atlas.iter().map(|p| p.as_vec2().to_array()).collect();
+    let on_grid = |x: f64| ((x * UV_GRID).round() / UV_GRID) as f32;
+    let mut at: Vec<[f32; 2]> = atlas.iter().map(|p| [on_grid(p.x), on_grid(p.y)]).collect();
     let area = |at: &[[f32; 2]], c: &[u32; 3]| -> f64 {
         geom::signed_area(c.map(|i| glam::Vec2::from(at[i as usize]).as_dvec2()))
     };
@@ -274,7 +299,7 @@ fn rounded(atlas: &[DVec2], corners: &[[u32; 3]]) -> Vec<[f32; 2]> {
             around[n as usize].push(k);
         }
     }
-    let nudged = |x: f32, steps: i32| f32::from_bits((x.to_bits() as i64 + steps as i64) as u32);
+    let nudged = |x: f32, steps: i32| (f64::from(x) + f64::from(steps) / UV_GRID) as f32;
     'triangle: for k in flipped {
         for &n in &corners[k] {
             let original = at[n as usize];
@@ -324,21 +349,34 @@ pub fn unwrap(
     let built = charts::build(raw, mesh, map, options, edits, plan, stop)?;
     let mut profile = built.profile;
     let packing_started = std::time::Instant::now();
-    let layouts: Vec<pack::ChartShape> = built
-        .charts
-        .iter()
-        .map(|c| pack::ChartShape {
-            points: &c.uv,
-            triangles: &c.corners,
-        })
-        .collect();
-    let packing = pack::pack(
-        &layouts,
-        options.resolution,
-        options.padding,
-        options.texels_per_unit,
-    )
-    .or_else(|| pack::pack(&layouts, options.resolution, 0, None));
+    // A chart the user painted is theirs: it is packed as they made it.
+    let painted = |c: &charts::Chart| {
+        c.faces
+            .iter()
+            .any(|f| edits.merges.iter().any(|g| g.contains(f)))
+    };
+    let (charts, relaid) = oversized::relay(built.charts, mesh);
+    profile.relaid_charts = relaid as u64;
+    let (charts, packing) = match options.texels_per_unit {
+        // At a fixed density cuts would only shrink the atlas, not sharpen the texture.
+        Some(_) => {
+            let packing = pack::pack(
+                &shapes(&charts),
+                options.resolution,
+                options.padding,
+                options.texels_per_unit,
+            );
+            (charts, packing)
+        }
+        None => {
+            let (charts, packing, cuts) =
+                cut::pack_cutting(charts, mesh, options.resolution, options.padding, &painted);
+            profile.cut_charts = cuts as u64;
+            (charts, packing)
+        }
+    };
+    let layouts = shapes(&charts);
+    let packing = packing.or_else(|| pack::pack(&layouts, options.resolution, 0, None));
     let lightmap = options
         .lightmap
         .and_then(|(r, p)| pack::pack(&layouts, r, p, None));
@@ -356,7 +394,7 @@ pub fn unwrap(
     let mut uvs1 = Vec::new();
     let mut index = std::collections::HashMap::new();
     let mut triangle_charts = vec![0u32; mesh.triangles.len()];
-    for (c, chart) in built.charts.iter().enumerate() {
+    for (c, chart) in charts.iter().enumerate() {
         let placed = |pk: &Option<pack::Packing>| -> Vec<[f32; 2]> {
             let atlas: Vec<DVec2> = chart
                 .uv

@@ -409,12 +409,46 @@ pub(super) fn pack(
         all.push(masks(chart, o, scale, padding, resolution)?);
     }
     // Largest first, by the perimeter of the rectangle: long strips go early, while there is
-    // room for them.
-    let mut order: Vec<usize> = (0..charts.len()).collect();
-    order.sort_by_key(|&c| std::cmp::Reverse(all[c][0].width + all[c][0].height));
+    // room for them; or by the texels they cover, when that leaves less room unusable.
+    ORDERS.iter().find_map(|order_by| {
+        let mut order: Vec<usize> = (0..charts.len()).collect();
+        let m = |c: usize| &all[c][0];
+        match order_by {
+            Order::Perimeter => order.sort_by_key(|&c| std::cmp::Reverse(m(c).width + m(c).height)),
+            Order::Area => order.sort_by_key(|&c| std::cmp::Reverse(m(c).area)),
+            Order::LongSide => {
+                order.sort_by_key(|&c| std::cmp::Reverse(m(c).width.max(m(c).height)))
+            }
+        }
+        place_in_order(&all, &order, oriented, scale, resolution, padding)
+    })
+}
+
+/// The orders tried, in turn, until one fits.
+#[derive(Debug, Clone, Copy)]
+enum Order {
+    /// By the perimeter of the chart's rectangle.
+    Perimeter,
+    /// By the texels it covers.
+    Area,
+    /// By its rectangle's long side.
+    LongSide,
+}
+
+const ORDERS: [Order; 3] = [Order::Perimeter, Order::Area, Order::LongSide];
+
+/// Places the charts' masks `all` in `order` at `scale`; `None` if one does not fit.
+fn place_in_order(
+    all: &[Vec<Mask>],
+    order: &[usize],
+    oriented: &[Oriented],
+    scale: f64,
+    resolution: u32,
+    padding: u32,
+) -> Option<Packing> {
     let mut atlas = Occupancy::new(resolution);
-    let mut spots = vec![(0usize, (0u32, 0u32)); charts.len()];
-    for &c in &order {
+    let mut spots = vec![(0usize, (0u32, 0u32)); all.len()];
+    for &c in order {
         let mut best: Option<(usize, (u32, u32))> = None;
         let mut below = u32::MAX;
         for (k, mask) in all[c].iter().enumerate() {

@@ -192,6 +192,18 @@ pub(super) fn aspect(points: &[DVec2]) -> f64 {
     }
 }
 
+/// The direction of a chart layout's long side (that of its tightest rectangle, a unit vector)
+/// and the rectangle's long and short sides.
+pub(super) fn long_axis(points: &[DVec2]) -> (DVec2, f64, f64) {
+    let o = orient(points);
+    // `local` turns a point by (cos, sin): its x is p · (cos, −sin), its y is p · (sin, cos).
+    if o.size[0] >= o.size[1] {
+        (DVec2::new(o.cos, -o.sin), o.size[0], o.size[1])
+    } else {
+        (DVec2::new(o.sin, o.cos), o.size[1], o.size[0])
+    }
+}
+
 /// Packs `charts` into a `resolution`² atlas with `padding` texels around every chart; with
 /// `texels_per_unit`, at that density in the smallest power-of-two atlas (up to 16384) that
 /// holds it. `None` when nothing fits.
@@ -214,23 +226,38 @@ pub fn pack(
             }
             Some(rectangles)
         }
-        None => {
-            let rectangles = skyline::pack_fitted(&oriented, resolution, padding)?;
-            if resolution > bitmap::LARGEST {
-                return Some(rectangles);
-            }
-            Some(
-                bitmap::pack_fitted(
-                    charts,
-                    &oriented,
-                    rectangles.texels_per_unit,
-                    resolution,
-                    padding,
-                )
-                .unwrap_or(rectangles),
-            )
-        }
+        None => pack_fitted_above(charts, &oriented, resolution, padding, 0.0),
     }
+}
+
+/// [`pack`] fitted to a `resolution`² atlas, where a density of `known` is known to fit these
+/// charts or coarser versions of them (an earlier packing before some were cut): the shapes
+/// are searched above it. Nothing denser than `known` is not found, and the skyline's
+/// rectangles are then returned.
+fn pack_fitted_above(
+    charts: &[ChartShape<'_>],
+    oriented: &[Oriented],
+    resolution: u32,
+    padding: u32,
+    known: f64,
+) -> Option<Packing> {
+    let rectangles = skyline::pack_fitted(oriented, resolution, padding)?;
+    if resolution > bitmap::LARGEST {
+        return Some(rectangles);
+    }
+    let floor = rectangles.texels_per_unit.max(known);
+    Some(bitmap::pack_fitted(charts, oriented, floor, resolution, padding).unwrap_or(rectangles))
+}
+
+/// [`pack_fitted_above`] for the packer's callers, which hold charts, not their frames.
+pub(super) fn pack_denser_than(
+    charts: &[ChartShape<'_>],
+    resolution: u32,
+    padding: u32,
+    known: f64,
+) -> Option<Packing> {
+    let oriented: Vec<Oriented> = charts.iter().map(|c| orient(c.points)).collect();
+    pack_fitted_above(charts, &oriented, resolution, padding, known)
 }
 
 #[cfg(test)]
