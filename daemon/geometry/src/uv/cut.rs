@@ -9,7 +9,8 @@
 
 use super::charts::Chart;
 use super::geom::{area3, l2_stretch, signed_area};
-use super::pack::{self, ChartShape, Packing};
+use super::pack::{self, Packing};
+use super::shapes;
 use crate::mesh::Mesh;
 use glam::{DVec2, DVec3};
 use petgraph::unionfind::UnionFind;
@@ -18,19 +19,24 @@ use petgraph::unionfind::UnionFind;
 /// rectangle) squared is at least this many times their area. Strips, arcs and thin rings are
 /// (a strip of aspect 3 just so); across them a cut is short, across a disc it is not.
 const MIN_ASPECT: f64 = 3.0;
+/// Cuts are tried only while the longest chart spans at least this fraction of the atlas side.
+const SPANS: f64 = 0.5;
 /// Charts at least this fraction as long as the longest one bind the density: each round
 /// halves them.
 const BINDING: f64 = 0.8;
 /// Cuts are kept when the packing's density grows by more than this fraction per chart they
 /// add (utilization grows with its square).
-const PER_CHART: f64 = 0.01;
+const PER_CHART: f64 = 0.02;
 /// Rounds of cutting and packing.
-const ROUNDS: usize = 12;
+const ROUNDS: usize = 8;
 /// Cuts may at most double the part's charts, and add this many: seams cost too, and past a
 /// point a denser atlas is confetti.
 const MIN_BUDGET: usize = 4;
+/// Bisection steps of the search above the last density probed (a packing that fails costs
+/// the most, and half the steps fail).
+const SEARCH_STEPS: usize = 4;
 /// Rounds in a row without a denser packing after which cutting stops.
-const PATIENCE: usize = 3;
+const PATIENCE: usize = 2;
 /// A piece below this fraction of its chart's area (a sliver left where the cut ran along a
 /// jagged row of triangles) means the chart is left whole.
 const MIN_PIECE_AREA: f64 = 0.02;
@@ -45,28 +51,23 @@ pub(super) fn pack_cutting(
     padding: u32,
     keep_whole: &dyn Fn(&Chart) -> bool,
 ) -> (Vec<Chart>, Option<Packing>, usize) {
-    let pack_all = |charts: &[Chart], known: f64| {
-        let shapes: Vec<ChartShape> = charts
-            .iter()
-            .map(|c| ChartShape {
-                points: &c.uv,
-                triangles: &c.corners,
-            })
-            .collect();
-        pack::pack_denser_than(&shapes, resolution, padding, known)
-    };
-    let Some(mut best) = pack_all(&charts, 0.0) else {
+    let Some(mut best) = pack::pack(&shapes(&charts), resolution, padding, None) else {
         return (charts, None, 0);
     };
     let first = charts.len();
+    let usable = f64::from(resolution.saturating_sub(2 * padding));
+    let budget = 2 * first + MIN_BUDGET;
     let mut current = charts.clone();
     let mut fruitless = 0;
-    let budget = 2 * first + MIN_BUDGET;
     for _ in 0..ROUNDS {
         // The density is bound by the longest charts: halve those that can be cut.
         let sides: Vec<(DVec2, f64, f64)> =
             current.iter().map(|c| pack::long_axis(&c.uv)).collect();
         let longest = sides.iter().map(|s| s.1).fold(0.0, f64::max);
+        if longest * best.texels_per_unit < SPANS * usable {
+            // The area binds the density, not a length: cuts would only add seams.
+            break;
+        }
         let mut cut_any = false;
         let mut next = Vec::with_capacity(current.len() + 4);
         for (chart, &(axis, long, short)) in current.iter().zip(&sides) {
@@ -87,24 +88,42 @@ pub(super) fn pack_cutting(
         if !cut_any || next.len() > budget {
             break;
         }
-        // The pieces are kept even when they pack no denser yet: halving the longest charts
-        // can leave others binding, which the next round halves.
-        let packed = pack_all(&next, best.texels_per_unit);
+        // One probe, at the density the added charts must buy (a packing that fails costs the
+        // most, so there is no search above it): the pieces are kept even when they do not pack there yet, as
+        // halving the longest charts can leave others binding, which the next round halves.
+        let needed = 1.0 + PER_CHART * (next.len() - charts.len()) as f64;
+        let packed = pack::pack_shapes_at(
+            &shapes(&next),
+            resolution,
+            padding,
+            needed * best.texels_per_unit,
+            0,
+        );
         current = next;
-        // What the charts added since the best packing must buy.
-        let worth = |count: usize| 1.0 + PER_CHART * (count - charts.len()) as f64;
         match packed {
-            Some(p) if p.texels_per_unit > worth(current.len()) * best.texels_per_unit => {
+            Some(p) => {
                 best = p;
                 charts = current.clone();
                 fruitless = 0;
             }
-            _ => {
+            None => {
                 fruitless += 1;
                 if fruitless == PATIENCE {
                     break;
                 }
             }
+        }
+    }
+    if charts.len() > first {
+        // The density found is the one probed: search above it, for the charts kept.
+        if let Some(p) = pack::pack_shapes_at(
+            &shapes(&charts),
+            resolution,
+            padding,
+            best.texels_per_unit,
+            SEARCH_STEPS,
+        ) {
+            best = p;
         }
     }
     let added = charts.len() - first;
@@ -323,14 +342,7 @@ mod tests {
     }
 
     fn pack_all_whole(charts: &[Chart], resolution: u32, padding: u32) -> f64 {
-        let shapes: Vec<ChartShape> = charts
-            .iter()
-            .map(|c| ChartShape {
-                points: &c.uv,
-                triangles: &c.corners,
-            })
-            .collect();
-        pack::pack(&shapes, resolution, padding, None)
+        pack::pack(&shapes(charts), resolution, padding, None)
             .unwrap()
             .texels_per_unit
     }

@@ -416,9 +416,6 @@ pub(super) fn pack(
         match order_by {
             Order::Perimeter => order.sort_by_key(|&c| std::cmp::Reverse(m(c).width + m(c).height)),
             Order::Area => order.sort_by_key(|&c| std::cmp::Reverse(m(c).area)),
-            Order::LongSide => {
-                order.sort_by_key(|&c| std::cmp::Reverse(m(c).width.max(m(c).height)))
-            }
         }
         place_in_order(&all, &order, oriented, scale, resolution, padding)
     })
@@ -431,11 +428,9 @@ enum Order {
     Perimeter,
     /// By the texels it covers.
     Area,
-    /// By its rectangle's long side.
-    LongSide,
 }
 
-const ORDERS: [Order; 3] = [Order::Perimeter, Order::Area, Order::LongSide];
+const ORDERS: [Order; 2] = [Order::Perimeter, Order::Area];
 
 /// Places the charts' masks `all` in `order` at `scale`; `None` if one does not fit.
 fn place_in_order(
@@ -484,14 +479,15 @@ fn place_in_order(
 }
 
 /// In a `resolution`² atlas, at the largest scale above `floor` (the skyline's) at which the
-/// shapes fit; `None` when none above it does. The scale is bisected between `floor` and the
-/// one at which the shapes' texels would fill the whole atlas.
+/// shapes fit; `None` when none above it does. The scale is bisected in `steps` between
+/// `floor` and the one at which the shapes' texels would fill the whole atlas.
 pub(super) fn pack_fitted(
     charts: &[ChartShape<'_>],
     oriented: &[Oriented],
     floor: f64,
     resolution: u32,
     padding: u32,
+    steps: usize,
 ) -> Option<Packing> {
     let covered: u64 = charts
         .iter()
@@ -504,7 +500,7 @@ pub(super) fn pack_fitted(
     }
     let (mut lo, mut hi) = (floor, floor * (atlas / covered as f64).sqrt().min(2.0));
     let mut best = None;
-    for _ in 0..STEPS {
+    for _ in 0..steps {
         let mid = (lo + hi) / 2.0;
         match pack(charts, oriented, mid, resolution, padding) {
             Some(p) => {
@@ -517,5 +513,5 @@ pub(super) fn pack_fitted(
     best
 }
 
-/// Bisection steps of [`pack_fitted`]: the scale is found to 1/32 of its range.
-const STEPS: usize = 5;
+/// Bisection steps of a part's packing: the scale is found to 1/32 of its range.
+pub(super) const STEPS: usize = 5;

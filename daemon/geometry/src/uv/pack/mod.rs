@@ -226,38 +226,45 @@ pub fn pack(
             }
             Some(rectangles)
         }
-        None => pack_fitted_above(charts, &oriented, resolution, padding, 0.0),
+        None => {
+            let rectangles = skyline::pack_fitted(&oriented, resolution, padding)?;
+            if resolution > bitmap::LARGEST {
+                return Some(rectangles);
+            }
+            Some(
+                bitmap::pack_fitted(
+                    charts,
+                    &oriented,
+                    rectangles.texels_per_unit,
+                    resolution,
+                    padding,
+                    bitmap::STEPS,
+                )
+                .unwrap_or(rectangles),
+            )
+        }
     }
 }
 
-/// [`pack`] fitted to a `resolution`² atlas, where a density of `known` is known to fit these
-/// charts or coarser versions of them (an earlier packing before some were cut): the shapes
-/// are searched above it. Nothing denser than `known` is not found, and the skyline's
-/// rectangles are then returned.
-fn pack_fitted_above(
+/// The shapes of `charts` packed into a `resolution`² atlas at `scale` texels per unit, if they
+/// fit there; with `search`, at the largest scale above it at which they do, found in that many
+/// bisection steps.
+pub(super) fn pack_shapes_at(
     charts: &[ChartShape<'_>],
-    oriented: &[Oriented],
     resolution: u32,
     padding: u32,
-    known: f64,
+    scale: f64,
+    search: usize,
 ) -> Option<Packing> {
-    let rectangles = skyline::pack_fitted(oriented, resolution, padding)?;
     if resolution > bitmap::LARGEST {
-        return Some(rectangles);
+        return None;
     }
-    let floor = rectangles.texels_per_unit.max(known);
-    Some(bitmap::pack_fitted(charts, oriented, floor, resolution, padding).unwrap_or(rectangles))
-}
-
-/// [`pack_fitted_above`] for the packer's callers, which hold charts, not their frames.
-pub(super) fn pack_denser_than(
-    charts: &[ChartShape<'_>],
-    resolution: u32,
-    padding: u32,
-    known: f64,
-) -> Option<Packing> {
     let oriented: Vec<Oriented> = charts.iter().map(|c| orient(c.points)).collect();
-    pack_fitted_above(charts, &oriented, resolution, padding, known)
+    let at = bitmap::pack(charts, &oriented, scale, resolution, padding)?;
+    if search == 0 {
+        return Some(at);
+    }
+    Some(bitmap::pack_fitted(charts, &oriented, scale, resolution, padding, search).unwrap_or(at))
 }
 
 #[cfg(test)]
