@@ -131,8 +131,12 @@ def main(cadmesh, resolution, padding, files):
             f"{sum(m['mirrored'] for m, _ in parts)} | {times[tool]:.2f} s |")
     # Per part, where cadmesh loses to xatlas: more charts, or less of the atlas used (by more
     # than half a percentage point: the ruler's own rounding).
-    losses = []
+    losses, unusable = [], []
     for label, (ours, _), (theirs, _) in zip(labels, totals["cadmesh"], totals["xatlas"]):
+        if theirs["utilization"] == 0:
+            # xatlas's UVs for the part cover no texel (it failed on it): nothing to compare with.
+            unusable.append(label)
+            continue
         why = []
         if ours["charts"] > theirs["charts"]:
             why.append(f"charts {ours['charts']} vs {theirs['charts']}")
@@ -144,6 +148,8 @@ def main(cadmesh, resolution, padding, files):
     lines.append(f"cadmesh loses to xatlas on {len(losses)} of {len(labels)} parts:" if losses
                  else f"cadmesh loses to xatlas on none of the {len(labels)} parts.")
     lines.extend(losses)
+    if unusable:
+        lines.append(f"xatlas's UVs cover no texel (no atlas to compare with) for: {', '.join(unusable)}")
     print("\n".join(lines))
 
 
