@@ -253,11 +253,6 @@ pub struct Unwrapped {
     pub plan: Vec<[u32; 2]>,
 }
 
-/// A chart's atlas positions (`atlas`, one per chart node) rounded to f32, with the triangles
-/// that rounding would flip repaired. A sliver that the mesher left (a thousandth of a texel,
-/// correctly laid out in f64) can come out with a non-positive area once its corners are
-/// rounded; moving one of its corners by an ulp or two, where that keeps every triangle around
-/// that corner positive, gives it back its orientation without changing anything visible.
 /// The charts' layouts, as the packer takes them.
 fn shapes(charts: &[charts::Chart]) -> Vec<pack::ChartShape<'_>> {
     charts
@@ -269,11 +264,16 @@ fn shapes(charts: &[charts::Chart]) -> Vec<pack::ChartShape<'_>> {
         .collect()
 }
 
-/// The UV grid: multiples of 2⁻²⁴, which f32 holds exactly in [0, 1], and so does 1 − v
+/// The UV grid: multiples of 2⁻²⁴, which f32 holds exactly from 0 to 1, and so does 1 − v
 /// (glTF's v axis points down): a triangle kept unflipped here stays so in every file.
 const UV_GRID: f64 = (1u64 << 24) as f64;
 
-/// `atlas` rounded to the [`UV_GRID`], nudging a corner of any triangle the rounding flipped.
+/// A chart's atlas positions (`atlas`, one per chart node) rounded to the [`UV_GRID`], with the
+/// triangles that rounding would flip repaired. A sliver that the mesher left (a thousandth of
+/// a texel, correctly laid out in f64) can come out with a non-positive area once its corners
+/// are rounded; moving one of its corners by a grid step or two, where that keeps every
+/// triangle around that corner positive, gives it back its orientation without changing
+/// anything visible.
 fn rounded(atlas: &[DVec2], corners: &[[u32; 3]]) -> Vec<[f32; 2]> {
     let on_grid = |x: f64| ((x * UV_GRID).round() / UV_GRID) as f32;
     let mut at: Vec<[f32; 2]> = atlas.iter().map(|p| [on_grid(p.x), on_grid(p.y)]).collect();
