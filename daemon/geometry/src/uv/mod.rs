@@ -353,8 +353,8 @@ pub fn unwrap(
         options.resolution,
         options.padding,
         options.texels_per_unit,
-    );
-    let packing = packing.or_else(|| pack::pack(&layouts, options.resolution, 0, None));
+    )
+    .or_else(|| pack::pack(&layouts, options.resolution, 0, None));
     let lightmap = options
         .lightmap
         .and_then(|(r, p)| pack::pack(&layouts, r, p, None));

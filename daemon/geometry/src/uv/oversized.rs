@@ -1,7 +1,8 @@
 //! Charts laid out far larger than their surface, laid out again triangle by triangle.
 //!
-//! A needle triangle of a face whose (u, v) degenerates (trj3 has hundreds, in one B-spline
-//! face) can come out of flattening thousands of times longer than it is in 3D. Packed at one
+//! A needle triangle of a face whose (u, v) degenerates (trj3 has hundreds in one B-spline
+//! face, and a few of them came out up to 40,000 units long) can come out of flattening
+//! thousands of times longer than it is in 3D. Packed at one
 //! density with the rest, one such chart shrinks every other chart of the part to nothing (trj3
 //! was packed at 0 % utilization). No flattening of a surface is longer than the sum of its
 //! edges, so such a layout is wrong, not just stretched: each of its triangles becomes a chart
@@ -31,8 +32,15 @@ pub(super) fn relay(charts: Vec<Chart>, mesh: &Mesh) -> (Vec<Chart>, usize) {
                 (p[1] - p[0]).length() + (p[2] - p[1]).length() + (p[0] - p[2]).length()
             })
             .sum();
-        let (_, long, _) = pack::long_axis(&chart.uv);
-        if long <= OVERSIZED * edges {
+        // The tightest rectangle's long side is at most the bounding box's diagonal, which
+        // costs no hull: only a chart over the bound by that measure needs the exact one.
+        let (lo, hi) = chart.uv.iter().fold(
+            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(p), hi.max(p)),
+        );
+        let within = |long: f64| long <= OVERSIZED * edges;
+        if chart.uv.is_empty() || within((hi - lo).length()) || within(pack::long_axis(&chart.uv).1)
+        {
             out.push(chart);
             continue;
         }
