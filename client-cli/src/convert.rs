@@ -445,6 +445,7 @@ fn uv_json(p: &cadmesh_geometry::uv::UnwrapProfile) -> serde_json::Value {
         "refused_folded": p.refused_folded,
         "refused_stretch": p.refused_stretch,
         "refused_slender": p.refused_slender,
+        "cut_charts": p.cut_charts,
         "relaid_charts": p.relaid_charts,
     })
 }

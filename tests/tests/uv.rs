@@ -94,6 +94,44 @@ fn real_parts_get_uvs_without_flips_overlaps_or_mirrors() {
 }
 
 #[test]
+fn strips_as_long_as_the_atlas_are_cut_so_rings_and_pulleys_pack_densely() {
+    // trj6's glands, flange and pulleys: each has a cylinder's side unrolled into a strip
+    // longer than anything else, which one texel density made span the atlas (23 %, 28 %, 22 %
+    // and 17 % used before cuts; xatlas reaches 52 %, 53 %, 36 % and 27 %).
+    let test = "strips_as_long_as_the_atlas_are_cut_so_rings_and_pulleys_pack_densely";
+    let Some(step) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
+        return;
+    };
+    let data = tempfile::tempdir().unwrap();
+    let report = uv_json(data.path(), &step, &[]);
+    for (name, at_least) in [
+        ("Gland_2", 0.45),
+        ("Flange", 0.5),
+        ("Pulley_Up", 0.4),
+        ("Pulley_Bottom", 0.3),
+    ] {
+        let part = report["parts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == name)
+            .unwrap_or_else(|| panic!("no part {name}"));
+        assert_sound("trj6", part);
+        let m = &part["metrics"];
+        assert!(
+            m["utilization"].as_f64().unwrap() >= at_least,
+            "{name}: {m}"
+        );
+        // Cut charts cover one face each, and a face is cut into a few pieces, not confetti.
+        let faces = part["face_charts"].as_array().unwrap().len() as u64;
+        assert!(
+            m["charts"].as_u64().unwrap() <= 2 * faces + 4,
+            "{name}: {m}"
+        );
+    }
+}
+
+#[test]
 fn planes_and_cylinders_unroll_without_stretch() {
     let test = "planes_and_cylinders_unroll_without_stretch";
     let data = tempfile::tempdir().unwrap();

@@ -13,11 +13,14 @@
 //!    flattens without flips or crossings and within `max_stretch`. The user's merges ("paint
 //!    to merge") go first; faces the user split off stay alone.
 //! 4. **Packing** ([`pack`]): one texel density for the part, padding in texels; a second,
-//!    lightmap set on request.
+//!    lightmap set on request. A layout far longer than its surface is laid out again per
+//!    triangle first ([`oversized`]), and strips so long that they, not the part's area, set
+//!    the density are cut across while that packs denser ([`cut`]).
 //!
 //! [`metrics`] measures the result the way the literature and xatlas do.
 
 mod charts;
+mod cut;
 mod flatten;
 mod geom;
 pub mod metrics;
@@ -203,6 +206,8 @@ pub struct UnwrapProfile {
     pub refused_stretch: u64,
     /// Merges refused as they would make a chart too thin to pack.
     pub refused_slender: u64,
+    /// Charts added by cutting long ones so the part packs denser.
+    pub cut_charts: u64,
     /// Charts laid out far larger than their surface, laid out again per triangle.
     pub relaid_charts: u64,
 }
@@ -226,6 +231,7 @@ impl UnwrapProfile {
         self.refused_folded += other.refused_folded;
         self.refused_stretch += other.refused_stretch;
         self.refused_slender += other.refused_slender;
+        self.cut_charts += other.cut_charts;
         self.relaid_charts += other.relaid_charts;
     }
 
@@ -345,16 +351,34 @@ pub fn unwrap(
     let built = charts::build(raw, mesh, map, options, edits, plan, stop)?;
     let mut profile = built.profile;
     let packing_started = std::time::Instant::now();
+    // A chart the user painted is theirs: it is packed as they made it.
+    let painted = |c: &charts::Chart| {
+        c.faces
+            .iter()
+            .any(|f| edits.merges.iter().any(|g| g.contains(f)))
+    };
     let (charts, relaid) = oversized::relay(built.charts, mesh);
     profile.relaid_charts = relaid as u64;
+    let (charts, packing) = match options.texels_per_unit {
+        // At a fixed density cuts would only shrink the atlas, not sharpen the texture.
+        Some(_) => {
+            let packing = pack::pack(
+                &shapes(&charts),
+                options.resolution,
+                options.padding,
+                options.texels_per_unit,
+            );
+            (charts, packing)
+        }
+        None => {
+            let (charts, packing, cuts) =
+                cut::pack_cutting(charts, mesh, options.resolution, options.padding, &painted);
+            profile.cut_charts = cuts as u64;
+            (charts, packing)
+        }
+    };
     let layouts = shapes(&charts);
-    let packing = pack::pack(
-        &layouts,
-        options.resolution,
-        options.padding,
-        options.texels_per_unit,
-    )
-    .or_else(|| pack::pack(&layouts, options.resolution, 0, None));
+    let packing = packing.or_else(|| pack::pack(&layouts, options.resolution, 0, None));
     let lightmap = options
         .lightmap
         .and_then(|(r, p)| pack::pack(&layouts, r, p, None));

@@ -445,12 +445,41 @@ pub(super) fn pack(
         all.push(masks(chart, o, scale, padding, resolution)?);
     }
     // Largest first, by the perimeter of the rectangle: long strips go early, while there is
-    // room for them.
-    let mut order: Vec<usize> = (0..charts.len()).collect();
-    order.sort_by_key(|&c| std::cmp::Reverse(all[c][0].width + all[c][0].height));
+    // room for them; or by the texels they cover, when that leaves less room unusable.
+    ORDERS.iter().find_map(|order_by| {
+        let mut order: Vec<usize> = (0..charts.len()).collect();
+        let m = |c: usize| &all[c][0];
+        match order_by {
+            Order::Perimeter => order.sort_by_key(|&c| std::cmp::Reverse(m(c).width + m(c).height)),
+            Order::Area => order.sort_by_key(|&c| std::cmp::Reverse(m(c).area)),
+        }
+        place_in_order(&all, &order, oriented, scale, resolution, padding)
+    })
+}
+
+/// The orders tried, in turn, until one fits.
+#[derive(Debug, Clone, Copy)]
+enum Order {
+    /// By the perimeter of the chart's rectangle.
+    Perimeter,
+    /// By the texels it covers.
+    Area,
+}
+
+const ORDERS: [Order; 2] = [Order::Perimeter, Order::Area];
+
+/// Places the charts' masks `all` in `order` at `scale`; `None` if one does not fit.
+fn place_in_order(
+    all: &[Vec<Mask>],
+    order: &[usize],
+    oriented: &[Oriented],
+    scale: f64,
+    resolution: u32,
+    padding: u32,
+) -> Option<Packing> {
     let mut atlas = Occupancy::new(resolution);
-    let mut spots = vec![(0usize, (0u32, 0u32)); charts.len()];
-    for &c in &order {
+    let mut spots = vec![(0usize, (0u32, 0u32)); all.len()];
+    for &c in order {
         let mut best: Option<(usize, (u32, u32))> = None;
         let mut below = u32::MAX;
         for (k, mask) in all[c].iter().enumerate() {
@@ -486,14 +515,15 @@ pub(super) fn pack(
 }
 
 /// In a `resolution`² atlas, at the largest scale above `floor` (the skyline's) at which the
-/// shapes fit; `None` when none above it does. The scale is bisected between `floor` and the
-/// one at which the shapes' texels would fill the whole atlas.
+/// shapes fit; `None` when none above it does. The scale is bisected in `steps` between
+/// `floor` and the one at which the shapes' texels would fill the whole atlas.
 pub(super) fn pack_fitted(
     charts: &[ChartShape<'_>],
     oriented: &[Oriented],
     floor: f64,
     resolution: u32,
     padding: u32,
+    steps: usize,
 ) -> Option<Packing> {
     let covered: u64 = charts
         .iter()
@@ -506,7 +536,7 @@ pub(super) fn pack_fitted(
     }
     let (mut lo, mut hi) = (floor, floor * (atlas / covered as f64).sqrt().min(2.0));
     let mut best = None;
-    for _ in 0..STEPS {
+    for _ in 0..steps {
         let mid = (lo + hi) / 2.0;
         match pack(charts, oriented, mid, resolution, padding) {
             Some(p) => {
@@ -519,8 +549,8 @@ pub(super) fn pack_fitted(
     best
 }
 
-/// Bisection steps of [`pack_fitted`]: the scale is found to 1/32 of its range.
-const STEPS: usize = 5;
+/// Bisection steps of a part's packing: the scale is found to 1/32 of its range.
+pub(super) const STEPS: usize = 5;
 
 #[cfg(test)]
 mod tests {

@@ -238,11 +238,33 @@ pub fn pack(
                     rectangles.texels_per_unit,
                     resolution,
                     padding,
+                    bitmap::STEPS,
                 )
                 .unwrap_or(rectangles),
             )
         }
     }
+}
+
+/// The shapes of `charts` packed into a `resolution`² atlas at `scale` texels per unit, if they
+/// fit there; with `search`, at the largest scale above it at which they do, found in that many
+/// bisection steps.
+pub(super) fn pack_shapes_at(
+    charts: &[ChartShape<'_>],
+    resolution: u32,
+    padding: u32,
+    scale: f64,
+    search: usize,
+) -> Option<Packing> {
+    if resolution > bitmap::LARGEST {
+        return None;
+    }
+    let oriented: Vec<Oriented> = charts.iter().map(|c| orient(c.points)).collect();
+    let at = bitmap::pack(charts, &oriented, scale, resolution, padding)?;
+    if search == 0 {
+        return Some(at);
+    }
+    Some(bitmap::pack_fitted(charts, &oriented, scale, resolution, padding, search).unwrap_or(at))
 }
 
 #[cfg(test)]
