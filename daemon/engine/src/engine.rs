@@ -966,7 +966,7 @@ impl Engine {
                 &map,
                 &proto.uv.options,
                 &proto.uv.edits,
-                plan.as_deref(),
+                plan.as_ref(),
                 &stop,
             ) else {
                 return match part_progress.stop_reason() {

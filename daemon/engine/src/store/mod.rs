@@ -6,8 +6,9 @@
 //! - `meshes`: mesh revision ‖ B-rep key ‖ tessellation params ‖ UV settings → mesh record;
 //! - `mesh_counts`: the same key → the mesh's triangle and vertex counts (16 bytes), so that
 //!   statistics never decode meshes;
-//! - `uv_plans`: B-rep key ‖ UV settings → the chart merges its last full unwrap made, so that
-//!   another tessellation of the part replays them instead of searching again;
+//! - `uv_plans`: B-rep key ‖ UV settings → the chart merges its last full unwrap made and how
+//!   it packed them (cut rounds, density), so that another tessellation of the part replays
+//!   them instead of searching again;
 //! - `profiles`: scene id ‖ 0 ‖ name → export profile record, written only while the scene
 //!   is stored and removed with it;
 //! - `used`: kind ‖ key → last use (ms since the epoch), kept only under a size limit
@@ -33,6 +34,7 @@ use crate::stats::MeshCounts;
 use crate::tessellation::TessellationParams;
 use crate::uv::UvSettings;
 use cadmesh_geometry::mesh::Mesh;
+use cadmesh_geometry::uv::Plan;
 use std::path::{Path, PathBuf};
 
 /// Bumped whenever welding or meshing changes what a mesh holds for the same parameters
@@ -477,13 +479,10 @@ impl Store {
         k
     }
 
-    /// The chart plan (merges, in order) an earlier unwrap of B-rep `key` with `uv` made, if any.
-    /// A record that does not decode reads as none: a plan only saves time.
-    pub fn uv_plan(
-        &self,
-        key: &BrepKey,
-        uv: &UvSettings,
-    ) -> Result<Option<Vec<[u32; 2]>>, StoreError> {
+    /// The chart plan (merges, in order, and the packing) an earlier unwrap of B-rep `key`
+    /// with `uv` made, if any. A record that does not decode reads as none: a plan only saves
+    /// time.
+    pub fn uv_plan(&self, key: &BrepKey, uv: &UvSettings) -> Result<Option<Plan>, StoreError> {
         Ok(self
             .uv_plans
             .get(Store::plan_key(key, uv))?
@@ -495,7 +494,7 @@ impl Store {
         &self,
         key: &BrepKey,
         uv: &UvSettings,
-        plan: &[[u32; 2]],
+        plan: &Plan,
     ) -> Result<(), StoreError> {
         let record = records::encode_plan(plan);
         self.room(record.len())?;
@@ -852,9 +851,17 @@ mod tests {
                 records::encode_counts(&MeshCounts::of(&mesh)),
                 |b| records::decode_counts(b).is_ok(),
             ),
-            ("plan", records::encode_plan(&[[1, 2], [3, 4]]), |b| {
-                records::decode_plan(b).is_ok()
-            }),
+            (
+                "plan",
+                records::encode_plan(&Plan {
+                    merges: vec![[1, 2], [3, 4]],
+                    packing: Some(cadmesh_geometry::uv::PackingPlan {
+                        cut_rounds: 2,
+                        texels_per_unit: 12.5,
+                    }),
+                }),
+                |b| records::decode_plan(b).is_ok(),
+            ),
             ("profile", profile, |b| {
                 records::decode_profile(b).is_ok_and(|p| p.options.validate().is_ok())
             }),

@@ -13,7 +13,7 @@ use crate::stats::MeshCounts;
 use crate::tessellation::{Chord, PlanarFaces, TessellationParams};
 use crate::uv::UvSettings;
 use cadmesh_geometry::mesh::Mesh;
-use cadmesh_geometry::uv::{UvEdits, UvOptions};
+use cadmesh_geometry::uv::{PackingPlan, Plan, UvEdits, UvOptions};
 
 const SCENE_MAGIC: &[u8; 4] = b"CMSC";
 const SCENE_V1: u16 = 1;
@@ -643,30 +643,74 @@ pub fn decode_counts(buf: &[u8]) -> Result<MeshCounts, Corrupt> {
 }
 
 const PLAN_MAGIC: &[u8; 4] = b"CMUP";
+/// v1: the merges; v2 adds how the charts were packed (cut rounds, the density found).
 const PLAN_V1: u16 = 1;
+const PLAN_V2: u16 = 2;
 
-/// Encodes a chart plan: the merges an unwrap made, in order, each as two B-rep faces.
-pub fn encode_plan(plan: &[[u32; 2]]) -> Vec<u8> {
-    let mut e = Enc::record(PLAN_MAGIC, PLAN_V1);
-    e.u32(plan.len() as u32);
-    for [a, b] in plan {
+/// Encodes a chart plan: the merges an unwrap made, in order, each as two B-rep faces, and
+/// how it packed the charts.
+pub fn encode_plan(plan: &Plan) -> Vec<u8> {
+    let mut e = Enc::record(PLAN_MAGIC, PLAN_V2);
+    e.u32(plan.merges.len() as u32);
+    for [a, b] in &plan.merges {
         e.u32(*a);
         e.u32(*b);
+    }
+    match plan.packing {
+        Some(p) => {
+            e.u8(1);
+            e.u32(p.cut_rounds);
+            e.f64(p.texels_per_unit);
+        }
+        None => e.u8(0),
     }
     e.buf
 }
 
-/// Decodes a chart plan.
-pub fn decode_plan(buf: &[u8]) -> Result<Vec<[u32; 2]>, Corrupt> {
+/// Decodes a chart plan (a v1 record has no packing).
+pub fn decode_plan(buf: &[u8]) -> Result<Plan, Corrupt> {
     let (mut d, version) = Dec::record(buf, PLAN_MAGIC, "chart plan")?;
-    if version != PLAN_V1 {
+    if version != PLAN_V1 && version != PLAN_V2 {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
     let n = d.len(8)?;
-    let mut plan = Vec::with_capacity(n);
+    let mut merges = Vec::with_capacity(n);
     for _ in 0..n {
-        plan.push([d.u32()?, d.u32()?]);
+        merges.push([d.u32()?, d.u32()?]);
     }
+    let packed = if version == PLAN_V2 { d.u8()? } else { 0 };
+    let packing = match packed {
+        0 => None,
+        1 => Some(PackingPlan {
+            cut_rounds: d.u32()?,
+            texels_per_unit: d.f64()?,
+        }),
+        other => return Err(d.corrupt(format!("unknown packing flag {other}"))),
+    };
     d.finish()?;
-    Ok(plan)
+    Ok(Plan { merges, packing })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plan_keeps_its_packing_and_a_v1_plan_reads_without_one() {
+        let plan = Plan {
+            merges: vec![[3, 7], [7, 9]],
+            packing: Some(PackingPlan {
+                cut_rounds: 3,
+                texels_per_unit: 41.25,
+            }),
+        };
+        assert_eq!(decode_plan(&encode_plan(&plan)).unwrap(), plan);
+        let mut v1 = Enc::record(PLAN_MAGIC, PLAN_V1);
+        v1.u32(1);
+        v1.u32(3);
+        v1.u32(7);
+        let read = decode_plan(&v1.buf).unwrap();
+        assert_eq!(read.merges, [[3, 7]]);
+        assert_eq!(read.packing, None);
+    }
 }

@@ -10,7 +10,7 @@
 use super::charts::Chart;
 use super::geom::{area3, l2_stretch, signed_area};
 use super::pack::{self, Packing};
-use super::shapes;
+use super::{shapes, PackingPlan};
 use crate::mesh::Mesh;
 use glam::{DVec2, DVec3};
 use petgraph::unionfind::UnionFind;
@@ -41,51 +41,53 @@ const PATIENCE: usize = 2;
 /// jagged row of triangles) means the chart is left whole.
 const MIN_PIECE_AREA: f64 = 0.02;
 
+/// Charts as packed, after cutting.
+pub(super) struct Cutting {
+    pub charts: Vec<Chart>,
+    /// `None` when nothing fits.
+    pub packing: Option<Packing>,
+    /// Charts the cuts added.
+    pub added: usize,
+    /// Rounds of cutting kept: [`replay`] makes them again.
+    pub rounds: u32,
+}
+
 /// Packs `charts` (fitted to a `resolution`² atlas), cutting elongated charts while that packs
-/// denser; charts for which `keep_whole` holds are never cut. Returns the charts as packed and
-/// the packing (`None` when nothing fits), and how many charts the cuts added.
+/// denser; charts for which `keep_whole` holds are never cut.
 pub(super) fn pack_cutting(
     mut charts: Vec<Chart>,
     mesh: &Mesh,
     resolution: u32,
     padding: u32,
     keep_whole: &dyn Fn(&Chart) -> bool,
-) -> (Vec<Chart>, Option<Packing>, usize) {
+) -> Cutting {
     let Some(mut best) = pack::pack(&shapes(&charts), resolution, padding, None) else {
-        return (charts, None, 0);
+        return Cutting {
+            charts,
+            packing: None,
+            added: 0,
+            rounds: 0,
+        };
     };
     let first = charts.len();
     let usable = f64::from(resolution.saturating_sub(2 * padding));
     let budget = 2 * first + MIN_BUDGET;
     let mut current = charts.clone();
+    let (mut rounds, mut kept_rounds) = (0, 0);
     let mut fruitless = 0;
     for _ in 0..ROUNDS {
-        // The density is bound by the longest charts: halve those that can be cut.
-        let sides: Vec<(DVec2, f64, f64)> =
-            current.iter().map(|c| pack::long_axis(&c.uv)).collect();
-        let longest = sides.iter().map(|s| s.1).fold(0.0, f64::max);
+        let longest = current
+            .iter()
+            .map(|c| pack::long_axis(&c.uv).1)
+            .fold(0.0, f64::max);
         if longest * best.texels_per_unit < SPANS * usable {
             // The area binds the density, not a length: cuts would only add seams.
             break;
         }
-        let mut cut_any = false;
-        let mut next = Vec::with_capacity(current.len() + 4);
-        for (chart, &(axis, long, short)) in current.iter().zip(&sides) {
-            let binding = long >= BINDING * longest;
-            let elongated = short > 0.0 && layout_area(chart) * MIN_ASPECT <= long * long;
-            if !binding || !elongated || keep_whole(chart) {
-                next.push(chart.clone());
-                continue;
-            }
-            match cut(chart, mesh, axis, 2) {
-                Some(pieces) => {
-                    cut_any = true;
-                    next.extend(pieces);
-                }
-                None => next.push(chart.clone()),
-            }
-        }
-        if !cut_any || next.len() > budget {
+        let Some(next) = halve_binding(&current, mesh, keep_whole) else {
+            break;
+        };
+        if next.len() > budget {
             break;
         }
         // One probe, at the density the added charts must buy (a packing that fails costs the
@@ -101,10 +103,12 @@ pub(super) fn pack_cutting(
             0,
         );
         current = next;
+        rounds += 1;
         match packed {
             Some(p) => {
                 best = p;
                 charts = current.clone();
+                kept_rounds = rounds;
                 fruitless = 0;
             }
             None => {
@@ -128,7 +132,75 @@ pub(super) fn pack_cutting(
         }
     }
     let added = charts.len() - first;
-    (charts, Some(best), added)
+    Cutting {
+        charts,
+        packing: Some(best),
+        added,
+        rounds: kept_rounds,
+    }
+}
+
+/// What [`pack_cutting`] did for an earlier tessellation of the same faces, done again
+/// without its probes: the same rounds of cuts, then the charts packed near the density found
+/// then (a denser or coarser mesh of the same faces lays out alike).
+pub(super) fn replay(
+    charts: Vec<Chart>,
+    mesh: &Mesh,
+    resolution: u32,
+    padding: u32,
+    keep_whole: &dyn Fn(&Chart) -> bool,
+    plan: PackingPlan,
+) -> Cutting {
+    let first = charts.len();
+    let budget = 2 * first + MIN_BUDGET;
+    let mut current = charts;
+    let mut rounds = 0;
+    while rounds < plan.cut_rounds {
+        match halve_binding(&current, mesh, keep_whole) {
+            Some(next) if next.len() <= budget => current = next,
+            _ => break,
+        }
+        rounds += 1;
+    }
+    let layouts = shapes(&current);
+    let packing = pack::pack_near(&layouts, resolution, padding, plan.texels_per_unit)
+        .or_else(|| pack::pack(&layouts, resolution, padding, None));
+    let added = current.len() - first;
+    Cutting {
+        charts: current,
+        packing,
+        added,
+        rounds,
+    }
+}
+
+/// One round of cuts: the elongated charts about as long as the longest one (they bind the
+/// density) halved across their length; `None` when none could be.
+fn halve_binding(
+    current: &[Chart],
+    mesh: &Mesh,
+    keep_whole: &dyn Fn(&Chart) -> bool,
+) -> Option<Vec<Chart>> {
+    let sides: Vec<(DVec2, f64, f64)> = current.iter().map(|c| pack::long_axis(&c.uv)).collect();
+    let longest = sides.iter().map(|s| s.1).fold(0.0, f64::max);
+    let mut cut_any = false;
+    let mut next = Vec::with_capacity(current.len() + 4);
+    for (chart, &(axis, long, short)) in current.iter().zip(&sides) {
+        let binding = long >= BINDING * longest;
+        let elongated = short > 0.0 && layout_area(chart) * MIN_ASPECT <= long * long;
+        if !binding || !elongated || keep_whole(chart) {
+            next.push(chart.clone());
+            continue;
+        }
+        match cut(chart, mesh, axis, 2) {
+            Some(pieces) => {
+                cut_any = true;
+                next.extend(pieces);
+            }
+            None => next.push(chart.clone()),
+        }
+    }
+    cut_any.then_some(next)
 }
 
 /// `chart` cut across `axis` into `count` slabs of equal length, each triangle in the slab of
@@ -296,7 +368,12 @@ mod tests {
     fn a_strip_as_long_as_the_atlas_is_cut_and_the_part_packs_denser() {
         let (mesh, charts) = strip_and_squares(64, 4.0, 6);
         let whole = pack_all_whole(&charts, 256, 2);
-        let (cut_charts, packing, added) = pack_cutting(charts.clone(), &mesh, 256, 2, &|_| false);
+        let Cutting {
+            charts: cut_charts,
+            packing,
+            added,
+            ..
+        } = pack_cutting(charts.clone(), &mesh, 256, 2, &|_| false);
         let packing = packing.unwrap();
         assert!(added > 0);
         assert!(
@@ -326,10 +403,29 @@ mod tests {
     }
 
     #[test]
+    fn a_replay_makes_the_same_cuts_and_packs_as_densely() {
+        let (mesh, charts) = strip_and_squares(64, 4.0, 6);
+        let fresh = pack_cutting(charts.clone(), &mesh, 256, 2, &|_| false);
+        let density = fresh.packing.as_ref().unwrap().texels_per_unit;
+        assert!(fresh.rounds > 0);
+        let plan = PackingPlan {
+            cut_rounds: fresh.rounds,
+            texels_per_unit: density,
+        };
+        let again = replay(charts, &mesh, 256, 2, &|_| false, plan);
+        assert_eq!(again.charts, fresh.charts);
+        assert_eq!(again.rounds, fresh.rounds);
+        assert!(again.packing.unwrap().texels_per_unit >= density);
+    }
+
+    #[test]
     fn a_chart_kept_whole_is_not_cut() {
         let (mesh, charts) = strip_and_squares(64, 4.0, 6);
-        let (cut_charts, _, added) =
-            pack_cutting(charts.clone(), &mesh, 256, 2, &|c| c.faces == [0]);
+        let Cutting {
+            charts: cut_charts,
+            added,
+            ..
+        } = pack_cutting(charts.clone(), &mesh, 256, 2, &|c| c.faces == [0]);
         assert_eq!(added, 0);
         assert_eq!(cut_charts, charts);
     }
@@ -338,7 +434,7 @@ mod tests {
     fn squares_alone_are_not_cut() {
         let (mesh, mut charts) = strip_and_squares(1, 4.0, 8);
         charts.remove(0);
-        let (_, _, added) = pack_cutting(charts, &mesh, 256, 2, &|_| false);
+        let added = pack_cutting(charts, &mesh, 256, 2, &|_| false).added;
         assert_eq!(added, 0);
     }
 

@@ -254,9 +254,29 @@ pub struct Unwrapped {
     pub warnings: Vec<String>,
     /// Where the time went.
     pub profile: UnwrapProfile,
-    /// The merges made, in order, each as a B-rep face of either chart: the `plan` to give
-    /// the next unwrap of another tessellation of this B-rep with the same options and edits.
-    pub plan: Vec<[u32; 2]>,
+    /// The `plan` to give the next unwrap of another tessellation of this B-rep with the same
+    /// options and edits.
+    pub plan: Plan,
+}
+
+/// What an unwrap decided, so that the next unwrap of another tessellation of the same B-rep,
+/// with the same options and edits, makes the same decisions without searching for them (a
+/// denser or coarser mesh of the same faces flattens and packs alike).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Plan {
+    /// The merges made, in order, each as a B-rep face of either chart.
+    pub merges: Vec<[u32; 2]>,
+    /// How the charts were packed; `None` when the density was given, not searched.
+    pub packing: Option<PackingPlan>,
+}
+
+/// How a part's charts were packed at a searched density.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PackingPlan {
+    /// Rounds of cuts kept (the strips that set the density, halved per round).
+    pub cut_rounds: u32,
+    /// The density found, texels per model unit.
+    pub texels_per_unit: f64,
 }
 
 /// The charts' layouts, as the packer takes them.
@@ -345,10 +365,11 @@ pub fn unwrap(
     map: &WeldMap,
     options: &UvOptions,
     edits: &UvEdits,
-    plan: Option<&[[u32; 2]]>,
+    plan: Option<&Plan>,
     stop: &dyn Fn() -> bool,
 ) -> Option<Unwrapped> {
-    let built = charts::build(raw, mesh, map, options, edits, plan, stop)?;
+    let merges = plan.map(|p| p.merges.as_slice());
+    let built = charts::build(raw, mesh, map, options, edits, merges, stop)?;
     let mut profile = built.profile;
     let packing_started = std::time::Instant::now();
     // A chart the user painted is theirs: it is packed as they made it.
@@ -359,7 +380,7 @@ pub fn unwrap(
     };
     let (charts, relaid) = oversized::relay(built.charts, mesh);
     profile.relaid_charts = relaid as u64;
-    let (charts, packing) = match options.texels_per_unit {
+    let (charts, packing, packing_plan) = match options.texels_per_unit {
         // At a fixed density cuts would only shrink the atlas, not sharpen the texture.
         Some(_) => {
             let packing = pack::pack(
@@ -368,13 +389,20 @@ pub fn unwrap(
                 options.padding,
                 options.texels_per_unit,
             );
-            (charts, packing)
+            (charts, packing, None)
         }
         None => {
-            let (charts, packing, cuts) =
-                cut::pack_cutting(charts, mesh, options.resolution, options.padding, &painted);
-            profile.cut_charts = cuts as u64;
-            (charts, packing)
+            let (resolution, padding) = (options.resolution, options.padding);
+            let cutting = match plan.and_then(|p| p.packing) {
+                Some(hint) => cut::replay(charts, mesh, resolution, padding, &painted, hint),
+                None => cut::pack_cutting(charts, mesh, resolution, padding, &painted),
+            };
+            profile.cut_charts = cutting.added as u64;
+            let packing_plan = cutting.packing.as_ref().map(|p| PackingPlan {
+                cut_rounds: cutting.rounds,
+                texels_per_unit: p.texels_per_unit,
+            });
+            (cutting.charts, cutting.packing, packing_plan)
         }
     };
     let layouts = shapes(&charts);
@@ -440,7 +468,10 @@ pub fn unwrap(
         .as_ref()
         .map_or(options.resolution, |p| p.resolution);
     out.uv_resolution = resolution;
-    let plan = built.plan;
+    let plan = Plan {
+        merges: built.plan,
+        packing: packing_plan,
+    };
     Some(Unwrapped {
         mesh: out,
         warnings: built.warnings,
@@ -591,7 +622,7 @@ mod tests {
     fn a_plan_replays_the_merges_of_an_earlier_unwrap() {
         let raw = two_coplanar_faces();
         let (mesh, map) = weld_with_map(&raw, 20.0, 1e-9);
-        let run = |plan: Option<&[[u32; 2]]>| {
+        let run = |plan: Option<&Plan>| {
             unwrap(
                 &raw,
                 &mesh,
@@ -605,14 +636,19 @@ mod tests {
         };
         let fresh = run(None);
         assert_eq!(metrics::charts(&fresh.mesh).len(), 1, "the two faces merge");
-        assert_eq!(fresh.plan.len(), 1);
+        assert_eq!(fresh.plan.merges.len(), 1);
+        assert!(fresh.plan.packing.is_some());
         let replayed = run(Some(&fresh.plan));
         assert_eq!(metrics::charts(&replayed.mesh).len(), 1);
         assert_eq!(
             replayed.profile.merge_attempts, 1,
             "only the planned merge is tried"
         );
+        // The packing starts from the density found before, and ends at least as dense.
+        let density = |u: &Unwrapped| u.plan.packing.expect("searched").texels_per_unit;
+        assert!(density(&replayed) >= density(&fresh));
+        assert!(density(&replayed) <= 1.02 * density(&fresh));
         // An empty plan merges nothing: the plan, not a search, decides.
-        assert_eq!(metrics::charts(&run(Some(&[])).mesh).len(), 2);
+        assert_eq!(metrics::charts(&run(Some(&Plan::default())).mesh).len(), 2);
     }
 }

@@ -186,39 +186,71 @@ fn rasterize(p: [DVec2; 3], grid: &mut [bool], width: u32, height: u32) {
     }
 }
 
-/// Grows the set texels of a row-major grid by `radius` texels in x and y (a square).
+/// Grows the set texels of a row-major grid by `radius` texels in x and y (a square). Both
+/// passes run along rows (the column pass keeps a count per column of the set texels in the
+/// window of rows), so memory is read in order.
 fn dilate(grid: &mut [bool], width: u32, height: u32, radius: u32) {
     if radius == 0 {
         return;
     }
     let (w, h, r) = (width as usize, height as usize, radius as usize);
-    let mut out = vec![false; grid.len()];
-    // Along rows, then along columns: a running count of set texels in the window.
+    // Along rows: every run of set texels grows by the radius on both sides.
+    let mut across = vec![false; grid.len()];
+    for (row, out) in grid.chunks(w).zip(across.chunks_mut(w)) {
+        let mut x = 0;
+        while x < w {
+            if !row[x] {
+                x += 1;
+                continue;
+            }
+            let start = x;
+            while x < w && row[x] {
+                x += 1;
+            }
+            out[start.saturating_sub(r)..(x + r).min(w)].fill(true);
+        }
+    }
+    // Along columns: row y is set where any row of y − r ..= y + r is.
+    let mut count = vec![0u32; w];
+    let add = |count: &mut [u32], row: &[bool], by: i32| {
+        for (c, &v) in count.iter_mut().zip(row) {
+            *c = c.wrapping_add_signed(by * i32::from(v));
+        }
+    };
+    for y in 0..r.min(h) {
+        add(&mut count, &across[y * w..(y + 1) * w], 1);
+    }
     for y in 0..h {
-        let row = &grid[y * w..(y + 1) * w];
-        let mut count = row[..r.min(w)].iter().filter(|&&v| v).count();
-        for x in 0..w {
-            if x + r < w && row[x + r] {
-                count += 1;
-            }
-            out[y * w + x] = count > 0;
-            if x >= r && row[x - r] {
-                count -= 1;
+        if y + r < h {
+            add(&mut count, &across[(y + r) * w..(y + r + 1) * w], 1);
+        }
+        for (out, &c) in grid[y * w..(y + 1) * w].iter_mut().zip(&count) {
+            *out = c > 0;
+        }
+        if y >= r {
+            add(&mut count, &across[(y - r) * w..(y - r + 1) * w], -1);
+        }
+    }
+}
+
+/// The `width × height` grid turned a quarter counter-clockwise (`height × width`): turned
+/// texel (x, y) is texel (y, height − 1 − x). In tiles, so that neither side is read or
+/// written a texel per cache line.
+fn quarter_turn(grid: &[bool], width: u32, height: u32) -> Vec<bool> {
+    const TILE: usize = 32;
+    let (w, h) = (width as usize, height as usize);
+    let mut turned = vec![false; grid.len()];
+    for y0 in (0..h).step_by(TILE) {
+        for x0 in (0..w).step_by(TILE) {
+            for y in y0..(y0 + TILE).min(h) {
+                for x in x0..(x0 + TILE).min(w) {
+                    // Upright (x, y) goes to turned (h − 1 − y, x).
+                    turned[x * h + (h - 1 - y)] = grid[y * w + x];
+                }
             }
         }
     }
-    for x in 0..w {
-        let mut count = (0..r.min(h)).filter(|&y| out[y * w + x]).count();
-        for y in 0..h {
-            if y + r < h && out[(y + r) * w + x] {
-                count += 1;
-            }
-            grid[y * w + x] = count > 0;
-            if y >= r && out[(y - r) * w + x] {
-                count -= 1;
-            }
-        }
-    }
+    turned
 }
 
 /// The distinct quarter turns of one chart at `scale` texels per unit, grown by `padding`;
@@ -246,13 +278,7 @@ fn masks(
         rasterize(t.map(|i| local[i as usize]), &mut grid, width, height);
     }
     dilate(&mut grid, width, height, padding);
-    // A quarter turn counter-clockwise: turned texel (x, y) is texel (y, height − 1 − x).
-    let mut turned = vec![false; grid.len()];
-    for y in 0..width as usize {
-        for x in 0..height as usize {
-            turned[y * height as usize + x] = grid[(height as usize - 1 - x) * width as usize + y];
-        }
-    }
+    let turned = quarter_turn(&grid, width, height);
     let upright = Mask::from_grid(&grid, width, height, 0);
     let quarter = Mask::from_grid(&turned, height, width, 1);
     let mut all = vec![upright.half_turn(), quarter.half_turn()];
@@ -566,6 +592,41 @@ mod tests {
             assert_eq!(order[0], 0);
         }
         assert_eq!(spread(8), [0, 4, 2, 6, 1, 5, 3, 7]);
+    }
+
+    /// Texel by texel, as the definitions say.
+    fn dilated_naively(grid: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
+        let mut out = vec![false; grid.len()];
+        for y in 0..h {
+            for x in 0..w {
+                out[y * w + x] = (y.saturating_sub(r)..(y + r + 1).min(h)).any(|yy| {
+                    (x.saturating_sub(r)..(x + r + 1).min(w)).any(|xx| grid[yy * w + xx])
+                });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn dilation_and_the_quarter_turn_agree_with_their_definitions() {
+        let (w, h) = (70usize, 45usize);
+        // A few scattered texels and a run, near the borders too.
+        let mut grid = vec![false; w * h];
+        for &(x, y) in &[(0, 0), (69, 44), (33, 20), (5, 40), (64, 3)] {
+            grid[y * w + x] = true;
+        }
+        grid[10 * w + 20..10 * w + 31].fill(true);
+        for r in [0, 1, 4] {
+            let mut fast = grid.clone();
+            dilate(&mut fast, w as u32, h as u32, r as u32);
+            assert_eq!(fast, dilated_naively(&grid, w, h, r), "radius {r}");
+        }
+        let turned = quarter_turn(&grid, w as u32, h as u32);
+        for y in 0..w {
+            for x in 0..h {
+                assert_eq!(turned[y * h + x], grid[(h - 1 - x) * w + y]);
+            }
+        }
     }
 
     #[test]

@@ -267,6 +267,28 @@ pub(super) fn pack_shapes_at(
     Some(bitmap::pack_fitted(charts, &oriented, scale, resolution, padding, search).unwrap_or(at))
 }
 
+/// Packs the shapes of `charts` into a `resolution`² atlas near `hint` texels per unit, the
+/// density an earlier packing of the same charts found: at the hint, or a few steps below it
+/// if the charts do not fit there. `None` when they fit at none of these, so that the caller
+/// packs from scratch. One packing, usually, instead of a search's dozen.
+pub(super) fn pack_near(
+    charts: &[ChartShape<'_>],
+    resolution: u32,
+    padding: u32,
+    hint: f64,
+) -> Option<Packing> {
+    if resolution > bitmap::LARGEST || !(hint.is_finite() && hint > 0.0) {
+        return None;
+    }
+    let oriented: Vec<Oriented> = charts.iter().map(|c| orient(c.points)).collect();
+    let at = |scale: f64| bitmap::pack(charts, &oriented, scale, resolution, padding);
+    NEAR.iter().find_map(|&f| at(hint * f))
+}
+
+/// The densities [`pack_near`] tries, as fractions of the hint: the hint, then 2 % and 5 %
+/// below it (a finer mesh of the same faces rasterizes a texel or so larger).
+const NEAR: [f64; 3] = [1.0, 0.98, 0.95];
+
 #[cfg(test)]
 mod tests {
     use super::*;
