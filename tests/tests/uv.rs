@@ -94,6 +94,29 @@ fn real_parts_get_uvs_without_flips_overlaps_or_mirrors() {
 }
 
 #[test]
+fn a_face_flattening_left_as_single_triangles_is_unfolded_into_few_charts() {
+    // trj3's face 42: its (u, v) degenerates, flattening split it into 350 one-triangle
+    // charts and no merge took them (508 charts in the part, xatlas 217). Unfolded across
+    // their own edges they are a few stretch-free charts.
+    let test = "a_face_flattening_left_as_single_triangles_is_unfolded_into_few_charts";
+    let Some(step) = shared(test, "parts/trj3_s1-al-214.stp") else {
+        return;
+    };
+    let data = tempfile::tempdir().unwrap();
+    let report = uv_json(data.path(), &step, &[]);
+    let part = &report["parts"][0];
+    assert_sound("trj3", part);
+    let charts = part["charts"].as_array().unwrap();
+    let singles = charts
+        .iter()
+        .filter(|c| c["faces"] == serde_json::json!([42]) && c["triangles"] == 1)
+        .count();
+    assert!(singles <= 40, "{singles} one-triangle charts of face 42");
+    assert!(charts.len() <= 217, "{} charts", charts.len());
+    assert!(part["metrics"]["utilization"].as_f64().unwrap() >= 0.6);
+}
+
+#[test]
 fn strips_as_long_as_the_atlas_are_cut_so_rings_and_pulleys_pack_densely() {
     // trj6's glands, flange and pulleys: each has a cylinder's side unrolled into a strip
     // longer than anything else, which one texel density made span the atlas (23 %, 28 %, 22 %

@@ -5,10 +5,13 @@
 //! thousands of times longer than it is in 3D. Packed at one
 //! density with the rest, one such chart shrinks every other chart of the part to nothing (trj3
 //! was packed at 0 % utilization). No flattening of a surface is longer than the sum of its
-//! edges, so such a layout is wrong, not just stretched: each of its triangles becomes a chart
-//! of its own, laid out isometrically.
+//! edges, so such a layout is wrong, not just stretched: its triangles are laid out again
+//! isometrically, each with its own side lengths, and unfolded across the edges they share
+//! into as few charts as that can make without overlap ([`unfold`]; trj3's 361 needles of one
+//! face were 361 charts laid out alone).
 
 use super::charts::Chart;
+use super::geom::signed_area;
 use super::pack;
 use crate::mesh::Mesh;
 use glam::{DVec2, DVec3};
@@ -17,12 +20,31 @@ use glam::{DVec2, DVec3};
 /// lengths is oversized (an isometric one is at most half that sum long).
 const OVERSIZED: f64 = 4.0;
 
-/// `charts`, with every oversized chart replaced by one isometric chart per triangle; and how
-/// many charts were replaced.
+/// `charts`, with every oversized chart and every one-triangle chart replaced by isometric
+/// charts of those triangles, unfolded per face; and how many charts were replaced.
+///
+/// One-triangle charts are where a face's (u, v) failed it: flattening split it down to single
+/// triangles (trj3's face 42 into 350), and merging them back refused every seam. Unfolded,
+/// the triangles of one face join without any stretch wherever they do not overlap.
 pub(super) fn relay(charts: Vec<Chart>, mesh: &Mesh) -> (Vec<Chart>, usize) {
     let mut replaced = 0;
     let mut out = Vec::with_capacity(charts.len());
+    // Per face, the triangles to lay out again (a BTreeMap: the same charts every run).
+    let mut loose = std::collections::BTreeMap::<u32, Vec<u32>>::new();
+    let mut loosen = |triangles: &[u32]| {
+        for &t in triangles {
+            loose
+                .entry(mesh.triangle_faces[t as usize])
+                .or_default()
+                .push(t);
+        }
+    };
     for chart in charts {
+        if chart.triangles.len() == 1 {
+            replaced += 1;
+            loosen(&chart.triangles);
+            continue;
+        }
         let corners = |t: u32| mesh.triangles[t as usize].map(|v| point(mesh, v));
         let edges: f64 = chart
             .triangles
@@ -45,15 +67,179 @@ pub(super) fn relay(charts: Vec<Chart>, mesh: &Mesh) -> (Vec<Chart>, usize) {
             continue;
         }
         replaced += 1;
-        out.extend(chart.triangles.iter().map(|&t| Chart {
+        loosen(&chart.triangles);
+    }
+    for triangles in loose.values() {
+        out.extend(unfold(triangles, mesh));
+    }
+    (out, replaced)
+}
+
+/// At most this many triangles are unfolded into one chart: the overlap test is against every
+/// triangle of the chart.
+const MAX_UNFOLDED: usize = 256;
+/// Two unfolded triangles overlap when they share more than this fraction of the smaller's
+/// size across every separating direction (touching along an edge is not overlapping).
+const OVERLAP_TOLERANCE: f64 = 1e-9;
+
+/// Triangles `tris` laid out isometrically and unfolded: a chart grows from a triangle across
+/// its edges, each neighbour (sharing the edge's two points) laid on the far side of the edge
+/// with its own side lengths, while it keeps its orientation and overlaps none of the chart's
+/// triangles. A strip or fan of triangles unfolds into one chart without any stretch; where
+/// it would overlap itself, another chart starts.
+fn unfold(tris: &[u32], mesh: &Mesh) -> Vec<Chart> {
+    let points = |t: u32| mesh.triangles[t as usize].map(|v| mesh.vertex_points[v as usize]);
+    let mut by_edge: rustc_hash::FxHashMap<(u32, u32), Vec<usize>> = Default::default();
+    for (k, &t) in tris.iter().enumerate() {
+        let p = points(t);
+        for j in 0..3 {
+            let (a, b) = (p[j], p[(j + 1) % 3]);
+            by_edge.entry((a.min(b), a.max(b))).or_default().push(k);
+        }
+    }
+    let mut placed = vec![false; tris.len()];
+    let mut charts = Vec::new();
+    for seed in 0..tris.len() {
+        if placed[seed] {
+            continue;
+        }
+        placed[seed] = true;
+        let t = tris[seed];
+        let mut chart = Chart {
             faces: vec![mesh.triangle_faces[t as usize]],
             triangles: vec![t],
             stretch: 1.0,
             corners: vec![[0, 1, 2]],
-            uv: isometric(corners(t)).to_vec(),
-        }));
+            uv: isometric(mesh.triangles[t as usize].map(|v| point(mesh, v))).to_vec(),
+        };
+        // Edges of the chart's triangles still to unfold across: (triangle in chart, side).
+        let mut frontier: std::collections::VecDeque<(usize, usize)> =
+            (0..3).map(|j| (0, j)).collect();
+        while let Some((c, j)) = frontier.pop_front() {
+            if chart.triangles.len() >= MAX_UNFOLDED {
+                break;
+            }
+            let from = chart.triangles[c];
+            let p = points(from);
+            let (pa, pb) = (p[j], p[(j + 1) % 3]);
+            let Some(next) = by_edge[&(pa.min(pb), pa.max(pb))]
+                .iter()
+                .copied()
+                .find(|&k| !placed[k])
+            else {
+                continue;
+            };
+            let (na, nb) = (chart.corners[c][j], chart.corners[c][(j + 1) % 3]);
+            let across = chart.uv[chart.corners[c][(j + 2) % 3] as usize];
+            let Some((corners, apex)) =
+                unfolded(mesh, tris[next], [pa, pb], [na, nb], &chart.uv, across)
+            else {
+                continue;
+            };
+            let mut uv = |n: u32| {
+                if n == u32::MAX {
+                    apex
+                } else {
+                    chart.uv[n as usize]
+                }
+            };
+            let laid = corners.map(&mut uv);
+            if signed_area(laid) <= 0.0 || overlaps(&chart, laid) {
+                continue;
+            }
+            placed[next] = true;
+            let apex_node = chart.uv.len() as u32;
+            chart.uv.push(apex);
+            chart
+                .corners
+                .push(corners.map(|n| if n == u32::MAX { apex_node } else { n }));
+            chart.triangles.push(tris[next]);
+            let added = chart.triangles.len() - 1;
+            frontier.extend((0..3).map(|j| (added, j)));
+        }
+        charts.push(chart);
     }
-    (out, replaced)
+    charts
+}
+
+/// Triangle `t` laid across the edge whose points are `edge` and whose chart nodes are
+/// `nodes`, on the side away from `across`: its corners as chart nodes (the apex as
+/// `u32::MAX`) and the apex's position. `None` when `t` does not have the edge.
+fn unfolded(
+    mesh: &Mesh,
+    t: u32,
+    edge: [u32; 2],
+    nodes: [u32; 2],
+    uv: &[DVec2],
+    across: DVec2,
+) -> Option<([u32; 3], DVec2)> {
+    let vertices = mesh.triangles[t as usize];
+    let corner_points = vertices.map(|v| mesh.vertex_points[v as usize]);
+    let ia = corner_points.iter().position(|&q| q == edge[0])?;
+    let ib = corner_points.iter().position(|&q| q == edge[1])?;
+    let im = 3 - ia - ib;
+    if ia == ib {
+        return None;
+    }
+    let (a, b) = (uv[nodes[0] as usize], uv[nodes[1] as usize]);
+    let apex_3d = point(mesh, vertices[im]);
+    let (to_a, to_b) = (
+        (apex_3d - point(mesh, vertices[ia])).length(),
+        (apex_3d - point(mesh, vertices[ib])).length(),
+    );
+    let side = b - a;
+    let length = side.length();
+    if length == 0.0 {
+        return None;
+    }
+    let along = (to_a * to_a - to_b * to_b + length * length) / (2.0 * length);
+    let height = (to_a * to_a - along * along).max(0.0).sqrt();
+    let dir = side / length;
+    let normal = dir.perp();
+    // The far side of the edge from the triangle already laid.
+    let sign = if normal.dot(across - a) > 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    let apex = a + dir * along + normal * (sign * height);
+    let mut corners = [u32::MAX; 3];
+    corners[ia] = nodes[0];
+    corners[ib] = nodes[1];
+    corners[im] = u32::MAX;
+    Some((corners, apex))
+}
+
+/// Whether triangle `q` overlaps the inside of any triangle of `chart` (separating axes: two
+/// convex shapes are apart when their projections on some edge normal of either are).
+fn overlaps(chart: &Chart, q: [DVec2; 3]) -> bool {
+    let apart_on = |axis: DVec2, p: &[DVec2; 3], scale: f64| {
+        let range = |t: &[DVec2; 3]| {
+            let d = t.map(|v| v.dot(axis));
+            (d[0].min(d[1]).min(d[2]), d[0].max(d[1]).max(d[2]))
+        };
+        let ((lo_p, hi_p), (lo_q, hi_q)) = (range(p), range(&q));
+        hi_p.min(hi_q) - lo_p.max(lo_q) <= OVERLAP_TOLERANCE * scale
+    };
+    chart.corners.iter().any(|c| {
+        let p = c.map(|n| chart.uv[n as usize]);
+        let scale = [p[0], p[1], p[2], q[0], q[1], q[2]]
+            .iter()
+            .map(|v| v.abs().max_element())
+            .fold(1e-300, f64::max);
+        let edges = [
+            p[1] - p[0],
+            p[2] - p[1],
+            p[0] - p[2],
+            q[1] - q[0],
+            q[2] - q[1],
+            q[0] - q[2],
+        ];
+        !edges
+            .iter()
+            .filter(|e| e.length_squared() > 0.0)
+            .any(|e| apart_on(e.perp().normalize(), &p, scale))
+    })
 }
 
 fn point(mesh: &Mesh, vertex: u32) -> DVec3 {
@@ -75,7 +261,6 @@ fn isometric(p: [DVec3; 3]) -> [DVec2; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::uv::geom::signed_area;
 
     #[test]
     fn a_blown_up_layout_is_laid_out_per_triangle_with_its_own_lengths() {
@@ -111,20 +296,63 @@ mod tests {
         assert_eq!((kept, replaced), (vec![sane], 0));
         let (relaid, replaced) = relay(vec![blown], &mesh);
         assert_eq!(replaced, 1);
-        assert_eq!(relaid.len(), 2);
-        for c in &relaid {
-            let t = c.triangles[0];
-            let p = mesh.triangles[t as usize].map(|v| point(&mesh, v));
-            let q = c.corners[0].map(|n| c.uv[n as usize]);
-            assert!(signed_area(q) > 0.0);
-            for k in 0..3 {
-                let (a, b) = (
-                    (p[(k + 1) % 3] - p[k]).length(),
-                    (q[(k + 1) % 3] - q[k]).length(),
-                );
-                assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        // The two triangles share an edge: unfolded into one chart.
+        assert_eq!(relaid.len(), 1);
+        assert_isometric(&relaid, &mesh, 2);
+        assert_eq!(relaid[0].faces, [7]);
+    }
+
+    /// Every triangle of `charts` laid out with its 3D side lengths, unflipped, no two of a
+    /// chart overlapping, and `count` triangles in all.
+    fn assert_isometric(charts: &[Chart], mesh: &Mesh, count: usize) {
+        assert_eq!(
+            charts.iter().map(|c| c.triangles.len()).sum::<usize>(),
+            count
+        );
+        for c in charts {
+            for (k, &t) in c.triangles.iter().enumerate() {
+                let p = mesh.triangles[t as usize].map(|v| point(mesh, v));
+                let q = c.corners[k].map(|n| c.uv[n as usize]);
+                assert!(signed_area(q) > 0.0);
+                for j in 0..3 {
+                    let (a, b) = (
+                        (p[(j + 1) % 3] - p[j]).length(),
+                        (q[(j + 1) % 3] - q[j]).length(),
+                    );
+                    assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+                }
+                let others = Chart {
+                    corners: c.corners[..k].to_vec(),
+                    ..c.clone()
+                };
+                assert!(!overlaps(&others, q), "triangle {t} overlaps its chart");
             }
-            assert_eq!(c.faces, [7]);
         }
+    }
+
+    #[test]
+    fn a_fan_that_would_overlap_itself_unfolds_into_more_charts() {
+        // Twelve triangles around an apex, each spanning 45° once flat: 540° in all, so one
+        // chart cannot hold them without overlap (a saddle's fan).
+        let mut points = vec![[0.0f32, 0.0, 0.0]];
+        for k in 0..12 {
+            let a = k as f32 * std::f32::consts::TAU / 12.0;
+            // Up and down in turn: each 3D triangle is wider than its 30° in plan.
+            let z = if k % 2 == 0 { 0.6 } else { -0.6 };
+            points.push([a.cos(), a.sin(), z]);
+        }
+        let triangles: Vec<[u32; 3]> = (0..12u32).map(|k| [0, 1 + k, 1 + (k + 1) % 12]).collect();
+        let mesh = Mesh {
+            vertex_points: (0..points.len() as u32).collect(),
+            points,
+            triangle_faces: vec![3; triangles.len()],
+            triangles,
+            ..Mesh::default()
+        };
+        let tris: Vec<u32> = (0..12).collect();
+        let charts = unfold(&tris, &mesh);
+        assert!(charts.len() >= 2, "{} charts", charts.len());
+        assert!(charts.len() <= 4, "{} charts", charts.len());
+        assert_isometric(&charts, &mesh, 12);
     }
 }
