@@ -117,6 +117,28 @@ fn a_face_flattening_left_as_single_triangles_is_unfolded_into_few_charts() {
 }
 
 #[test]
+fn faces_without_brep_edges_merge_where_their_triangles_meet() {
+    // The NIST AP242 part's 272 faces come from the file's tessellated geometry, with no
+    // B-rep edges: no two could merge, and it had 272 charts (xatlas 190).
+    let test = "faces_without_brep_edges_merge_where_their_triangles_meet";
+    let Some(step) = shared(test, "parts/nist_ftc_08_asme1_ap242-e1-tg.stp") else {
+        return;
+    };
+    let data = tempfile::tempdir().unwrap();
+    let report = uv_json(data.path(), &step, &[]);
+    let part = report["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "SOLID")
+        .expect("the SOLID part");
+    assert_sound("nist", part);
+    let charts = part["metrics"]["charts"].as_u64().unwrap();
+    assert!(charts <= 190, "{charts} charts");
+    assert!(part["metrics"]["utilization"].as_f64().unwrap() >= 0.5);
+}
+
+#[test]
 fn strips_as_long_as_the_atlas_are_cut_so_rings_and_pulleys_pack_densely() {
     // trj6's glands, flange and pulleys: each has a cylinder's side unrolled into a strip
     // longer than anything else, which one texel density made span the atlas (23 %, 28 %, 22 %

@@ -218,7 +218,11 @@ impl<'a> Ctx<'a> {
             mesh,
             map,
             options,
-            adjacent: adjacency(raw, map, options.smooth_angle_deg),
+            adjacent: if raw.edges.is_empty() {
+                adjacency_of_mesh(raw, mesh, map, options.smooth_angle_deg)
+            } else {
+                adjacency(raw, map, options.smooth_angle_deg)
+            },
             face_triangles,
             profile: RefCell::new(UnwrapProfile::default()),
             merges: RefCell::new(Vec::new()),
@@ -1292,6 +1296,103 @@ fn adjacency(raw: &RawPartMesh, map: &WeldMap, smooth_deg: f64) -> Vec<Vec<Adjac
                 });
             }
         }
+    }
+    out
+}
+
+/// [`adjacency`] for a part whose kernel gave no B-rep edges (faces read from a file's
+/// tessellated geometry, as the NIST AP242 part's 272 faces are): faces are neighbours where
+/// triangles of both share a welded mesh edge, and the node pairs are those edges' ends.
+/// Without it no two faces of such a part could ever merge.
+fn adjacency_of_mesh(
+    raw: &RawPartMesh,
+    mesh: &Mesh,
+    map: &WeldMap,
+    smooth_deg: f64,
+) -> Vec<Vec<Adjacent>> {
+    // A corner's point by its coordinates: such faces are welded nowhere, but the file's
+    // tessellation gave neighbouring faces the very same boundary coordinates.
+    let point = |t: usize, j: usize| {
+        mesh.points[mesh.vertex_points[mesh.triangles[t][j] as usize] as usize].map(f32::to_bits)
+    };
+    // Per mesh edge (its two points), the triangles on it and which side of theirs it is.
+    type Point = [u32; 3];
+    let mut by_edge: HashMap<(Point, Point), Vec<(usize, usize)>> = HashMap::default();
+    for t in 0..mesh.triangles.len().min(map.triangle_nodes.len()) {
+        for j in 0..3 {
+            let (a, b) = (point(t, j), point(t, (j + 1) % 3));
+            by_edge
+                .entry((a.min(b), a.max(b)))
+                .or_default()
+                .push((t, j));
+        }
+    }
+    let cos = smooth_deg.to_radians().cos() as f32;
+    let normal = |g: u32| {
+        let (f, k) = map.face_node(g);
+        raw.faces[f].normals.get(k).copied().map(glam::Vec3::from)
+    };
+    let position = |g: u32| {
+        let (f, k) = map.face_node(g);
+        DVec3::from(raw.faces[f].positions[k])
+    };
+    // Per pair of faces (lower first): the node pairs and the length they share, and whether
+    // the normals agree at every pair.
+    type Shared = (Vec<(u32, u32)>, f64, bool);
+    let mut shared: HashMap<(u32, u32), Shared> = HashMap::default();
+    let mut keys: Vec<(Point, Point)> = by_edge.keys().copied().collect();
+    keys.sort_unstable();
+    for key in keys {
+        let sides = &by_edge[&key];
+        for (x, &(t1, j1)) in sides.iter().enumerate() {
+            for &(t2, j2) in &sides[x + 1..] {
+                let (f1, f2) = (mesh.triangle_faces[t1], mesh.triangle_faces[t2]);
+                if f1 == f2 {
+                    continue;
+                }
+                let ((fa, ta, ja), (fb, tb, jb)) = if f1 < f2 {
+                    ((f1, t1, j1), (f2, t2, j2))
+                } else {
+                    ((f2, t2, j2), (f1, t1, j1))
+                };
+                let nodes_a = [ja, (ja + 1) % 3].map(|j| (point(ta, j), map.triangle_nodes[ta][j]));
+                let nodes_b = [jb, (jb + 1) % 3].map(|j| (point(tb, j), map.triangle_nodes[tb][j]));
+                let entry = shared.entry((fa, fb)).or_insert((Vec::new(), 0.0, true));
+                for (p, ga) in nodes_a {
+                    let Some(&(_, gb)) = nodes_b.iter().find(|(q, _)| *q == p) else {
+                        continue;
+                    };
+                    if !entry.0.contains(&(ga, gb)) {
+                        entry.0.push((ga, gb));
+                    }
+                    match (normal(ga), normal(gb)) {
+                        (Some(u), Some(v)) if u.dot(v) >= cos => {}
+                        _ => entry.2 = false,
+                    }
+                }
+                entry.1 += position(nodes_a[0].1).distance(position(nodes_a[1].1));
+            }
+        }
+    }
+    let mut out: Vec<Vec<Adjacent>> = (0..raw.faces.len()).map(|_| Vec::new()).collect();
+    let mut pairs: Vec<_> = shared.into_iter().collect();
+    pairs.sort_unstable_by_key(|(k, _)| *k);
+    for ((fa, fb), (pairs, length, smooth)) in pairs {
+        if (fa as usize) >= out.len() || (fb as usize) >= out.len() {
+            continue;
+        }
+        out[fb as usize].push(Adjacent {
+            other: fa,
+            pairs: pairs.iter().map(|&(p, q)| (q, p)).collect(),
+            smooth,
+            length,
+        });
+        out[fa as usize].push(Adjacent {
+            other: fb,
+            pairs,
+            smooth,
+            length,
+        });
     }
     out
 }

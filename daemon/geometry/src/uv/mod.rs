@@ -619,6 +619,32 @@ mod tests {
     }
 
     #[test]
+    fn faces_without_edges_merge_where_their_boundaries_meet() {
+        // The same two squares as read from a file's tessellated geometry: no B-rep edges,
+        // so the weld joins nothing; the faces still meet at the same coordinates.
+        let mut raw = two_coplanar_faces();
+        raw.edges.clear();
+        let (mesh, map) = weld_with_map(&raw, 20.0, 1e-9);
+        let unwrapped = unwrap(
+            &raw,
+            &mesh,
+            &map,
+            &UvOptions::default(),
+            &UvEdits::default(),
+            None,
+            &|| false,
+        )
+        .expect("not stopped");
+        assert_eq!(
+            metrics::charts(&unwrapped.mesh).len(),
+            1,
+            "the two faces merge"
+        );
+        let m = metrics::measure(&unwrapped.mesh, 1024);
+        assert_eq!((m.flipped, m.overlapping_pairs), (0, 0));
+    }
+
+    #[test]
     fn a_plan_replays_the_merges_of_an_earlier_unwrap() {
         let raw = two_coplanar_faces();
         let (mesh, map) = weld_with_map(&raw, 20.0, 1e-9);
