@@ -14,6 +14,24 @@ fn uv_json(data: &Path, file: &Path, extra: &[&str]) -> Value {
     serde_json::from_slice(&o.stdout).expect("uv --json prints JSON")
 }
 
+/// `uv --json` of a file of `../shared/fixtures/step`, in a fresh cache; `None` (the test
+/// skipped, and saying so) without `../shared`.
+fn shared_uv_json(test: &str, file: &str) -> Option<Value> {
+    let step = shared(test, file)?;
+    let data = tempfile::tempdir().unwrap();
+    Some(uv_json(data.path(), &step, &[]))
+}
+
+/// The part of a `uv --json` report named `name`.
+fn part_named<'a>(report: &'a Value, name: &str) -> &'a Value {
+    report["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .unwrap_or_else(|| panic!("no part {name}"))
+}
+
 /// The invariants every part's UVs must keep, by cadmesh's own measure.
 fn assert_sound(file: &str, part: &Value) {
     let m = &part["metrics"];
@@ -95,15 +113,13 @@ fn real_parts_get_uvs_without_flips_overlaps_or_mirrors() {
 
 #[test]
 fn a_face_flattening_left_as_single_triangles_is_unfolded_into_few_charts() {
-    // trj3's face 42: its (u, v) degenerates, flattening split it into 350 one-triangle
+    // trj3's face 42: its (u, v) degenerates, flattening split it into 361 one-triangle
     // charts and no merge took them (508 charts in the part, xatlas 217). Unfolded across
     // their own edges they are a few stretch-free charts.
     let test = "a_face_flattening_left_as_single_triangles_is_unfolded_into_few_charts";
-    let Some(step) = shared(test, "parts/trj3_s1-al-214.stp") else {
+    let Some(report) = shared_uv_json(test, "parts/trj3_s1-al-214.stp") else {
         return;
     };
-    let data = tempfile::tempdir().unwrap();
-    let report = uv_json(data.path(), &step, &[]);
     let part = &report["parts"][0];
     assert_sound("trj3", part);
     let charts = part["charts"].as_array().unwrap();
@@ -121,17 +137,10 @@ fn faces_without_brep_edges_merge_where_their_triangles_meet() {
     // The NIST AP242 part's 272 faces come from the file's tessellated geometry, with no
     // B-rep edges: no two could merge, and it had 272 charts (xatlas 190).
     let test = "faces_without_brep_edges_merge_where_their_triangles_meet";
-    let Some(step) = shared(test, "parts/nist_ftc_08_asme1_ap242-e1-tg.stp") else {
+    let Some(report) = shared_uv_json(test, "parts/nist_ftc_08_asme1_ap242-e1-tg.stp") else {
         return;
     };
-    let data = tempfile::tempdir().unwrap();
-    let report = uv_json(data.path(), &step, &[]);
-    let part = report["parts"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "SOLID")
-        .expect("the SOLID part");
+    let part = part_named(&report, "SOLID");
     assert_sound("nist", part);
     let charts = part["metrics"]["charts"].as_u64().unwrap();
     assert!(charts <= 190, "{charts} charts");
@@ -144,23 +153,16 @@ fn strips_as_long_as_the_atlas_are_cut_so_rings_and_pulleys_pack_densely() {
     // longer than anything else, which one texel density made span the atlas (23 %, 28 %, 22 %
     // and 17 % used before cuts; xatlas reaches 52 %, 53 %, 36 % and 27 %).
     let test = "strips_as_long_as_the_atlas_are_cut_so_rings_and_pulleys_pack_densely";
-    let Some(step) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
+    let Some(report) = shared_uv_json(test, "assemblies/trj6_pm4-ec-203.stp") else {
         return;
     };
-    let data = tempfile::tempdir().unwrap();
-    let report = uv_json(data.path(), &step, &[]);
     for (name, at_least) in [
         ("Gland_2", 0.45),
         ("Flange", 0.5),
         ("Pulley_Up", 0.4),
         ("Pulley_Bottom", 0.3),
     ] {
-        let part = report["parts"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|p| p["name"] == name)
-            .unwrap_or_else(|| panic!("no part {name}"));
+        let part = part_named(&report, name);
         assert_sound("trj6", part);
         let m = &part["metrics"];
         assert!(

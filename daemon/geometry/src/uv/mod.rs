@@ -13,9 +13,10 @@
 //!    flattens without flips or crossings and within `max_stretch`. The user's merges ("paint
 //!    to merge") go first; faces the user split off stay alone.
 //! 4. **Packing** ([`pack`]): one texel density for the part, padding in texels; a second,
-//!    lightmap set on request. A layout far longer than its surface is laid out again per
-//!    triangle first ([`oversized`]), and strips so long that they, not the part's area, set
-//!    the density are cut across while that packs denser ([`cut`]).
+//!    lightmap set on request. A layout far longer than its surface, and a chart of a single
+//!    triangle, are laid out again per triangle and unfolded per face first ([`oversized`]),
+//!    and strips so long that they, not the part's area, set the density are cut across while
+//!    that packs denser ([`cut`]).
 //!
 //! [`metrics`] measures the result the way the literature and xatlas do.
 
@@ -208,7 +209,8 @@ pub struct UnwrapProfile {
     pub refused_slender: u64,
     /// Charts added by cutting long ones so the part packs denser.
     pub cut_charts: u64,
-    /// Charts laid out far larger than their surface, laid out again per triangle.
+    /// Charts laid out again per triangle and unfolded (layouts far larger than their surface,
+    /// and one-triangle charts).
     pub relaid_charts: u64,
 }
 
@@ -534,22 +536,27 @@ mod tests {
         }
     }
 
-    #[test]
-    fn every_triangle_ends_in_a_chart_with_valid_vertices() {
-        let raw = awkward_part();
-        let (mesh, map) = weld_with_map(&raw, 20.0, 1e-9);
-        assert_eq!(mesh.triangle_count(), 4);
-        let out = unwrap(
-            &raw,
+    /// `raw` welded and unwrapped with the default options, following `plan` if given.
+    fn unwrapped(raw: &RawPartMesh, plan: Option<&Plan>) -> Unwrapped {
+        let (mesh, map) = weld_with_map(raw, 20.0, 1e-9);
+        unwrap(
+            raw,
             &mesh,
             &map,
             &UvOptions::default(),
             &UvEdits::default(),
-            None,
+            plan,
             &|| false,
         )
         .expect("not stopped")
-        .mesh;
+    }
+
+    #[test]
+    fn every_triangle_ends_in_a_chart_with_valid_vertices() {
+        let raw = awkward_part();
+        let (mesh, _) = weld_with_map(&raw, 20.0, 1e-9);
+        assert_eq!(mesh.triangle_count(), 4);
+        let out = unwrapped(&raw, None).mesh;
         let uvs = out.uvs.as_ref().expect("uvs");
         let charts = out.triangle_charts.as_ref().expect("charts");
         assert_eq!(out.triangles.len(), mesh.triangles.len());
@@ -624,17 +631,7 @@ mod tests {
         // so the weld joins nothing; the faces still meet at the same coordinates.
         let mut raw = two_coplanar_faces();
         raw.edges.clear();
-        let (mesh, map) = weld_with_map(&raw, 20.0, 1e-9);
-        let unwrapped = unwrap(
-            &raw,
-            &mesh,
-            &map,
-            &UvOptions::default(),
-            &UvEdits::default(),
-            None,
-            &|| false,
-        )
-        .expect("not stopped");
+        let unwrapped = unwrapped(&raw, None);
         assert_eq!(
             metrics::charts(&unwrapped.mesh).len(),
             1,
@@ -647,19 +644,7 @@ mod tests {
     #[test]
     fn a_plan_replays_the_merges_of_an_earlier_unwrap() {
         let raw = two_coplanar_faces();
-        let (mesh, map) = weld_with_map(&raw, 20.0, 1e-9);
-        let run = |plan: Option<&Plan>| {
-            unwrap(
-                &raw,
-                &mesh,
-                &map,
-                &UvOptions::default(),
-                &UvEdits::default(),
-                plan,
-                &|| false,
-            )
-            .expect("not stopped")
-        };
+        let run = |plan: Option<&Plan>| unwrapped(&raw, plan);
         let fresh = run(None);
         assert_eq!(metrics::charts(&fresh.mesh).len(), 1, "the two faces merge");
         assert_eq!(fresh.plan.merges.len(), 1);

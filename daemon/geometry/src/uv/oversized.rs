@@ -7,8 +7,8 @@
 //! was packed at 0 % utilization). No flattening of a surface is longer than the sum of its
 //! edges, so such a layout is wrong, not just stretched: its triangles are laid out again
 //! isometrically, each with its own side lengths, and unfolded across the edges they share
-//! into as few charts as that can make without overlap ([`unfold`]; trj3's 361 needles of one
-//! face were 361 charts laid out alone).
+//! into as few charts as that can make without overlap ([`unfold`]). So are one-triangle
+//! charts, per face (see [`relay`]): trj3's face 42 came out of flattening as 361 of them.
 
 use super::charts::Chart;
 use super::geom::signed_area;
@@ -24,7 +24,7 @@ const OVERSIZED: f64 = 4.0;
 /// charts of those triangles, unfolded per face; and how many charts were replaced.
 ///
 /// One-triangle charts are where a face's (u, v) failed it: flattening split it down to single
-/// triangles (trj3's face 42 into 350), and merging them back refused every seam. Unfolded,
+/// triangles (trj3's face 42 into 361), and merging them back refused every seam. Unfolded,
 /// the triangles of one face join without any stretch wherever they do not overlap.
 pub(super) fn relay(charts: Vec<Chart>, mesh: &Mesh) -> (Vec<Chart>, usize) {
     let mut replaced = 0;
