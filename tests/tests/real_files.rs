@@ -224,6 +224,41 @@ fn every_defective_file_fails_cleanly_or_converts() {
 }
 
 #[test]
+fn faces_without_edges_weld_watertight_where_their_points_coincide() {
+    // The NIST AP242 part's 272 faces come from the file's tessellated geometry: the kernel
+    // reports no edges, so edge-based welding joined nothing and every face boundary was open.
+    // (Its shell comes out inside out, signed volume < 0: a defect of its own, not asserted
+    // here.)
+    let test = "faces_without_edges_weld_watertight_where_their_points_coincide";
+    let Some(step) = shared(test, "parts/nist_ftc_08_asme1_ap242-e1-tg.stp") else {
+        return;
+    };
+    let data = tempfile::tempdir().unwrap();
+    let engine = Engine::new(
+        Arc::new(OcctKernel::default()),
+        Store::open(data.path()).unwrap(),
+        Limits::default(),
+    );
+    let imported = engine
+        .import_file(&step, &ImportOptions::default(), &Progress::silent())
+        .unwrap();
+    let (meshes, _) = engine
+        .meshes(&imported.scene, &Progress::silent(), &|_, _, _| {})
+        .unwrap();
+    let (proto, mesh) = imported
+        .scene
+        .prototypes
+        .iter()
+        .zip(&meshes)
+        .find(|(p, _)| p.name == "SOLID")
+        .expect("the SOLID part");
+    let c = mesh.as_ref().expect("meshed").check();
+    assert_eq!(c.boundary_edges, 0, "{}: {c:?}", proto.name);
+    assert_eq!(c.inconsistent_edges, 0, "{}: {c:?}", proto.name);
+    assert_eq!(c.non_manifold_edges, 0, "{}: {c:?}", proto.name);
+}
+
+#[test]
 fn real_closed_solids_weld_watertight_and_outward() {
     let test = "real_closed_solids_weld_watertight_and_outward";
     let data = tempfile::tempdir().unwrap();

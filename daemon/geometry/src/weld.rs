@@ -47,6 +47,30 @@ impl WeldMap {
     }
 }
 
+/// For a part whose kernel reported no edges (faces read from a file's tessellated geometry):
+/// nodes of different faces at bit-identical coordinates are united, as the file's
+/// tessellation gave neighbouring faces the very same boundary points. Nothing is matched
+/// within a tolerance: without edges there is no telling a crack from a gap.
+fn weld_coincident(raw: &RawPartMesh, offsets: &[usize], sets: &mut UnionFind<usize>) {
+    let mut first: HashMap<[u64; 3], (usize, usize)> = HashMap::new();
+    for (f, face) in raw.faces.iter().enumerate() {
+        for (k, p) in face.positions.iter().enumerate() {
+            let g = offsets[f] + k;
+            match first.entry(p.map(f64::to_bits)) {
+                std::collections::hash_map::Entry::Occupied(e) => {
+                    let &(face_of_first, g_first) = e.get();
+                    if face_of_first != f {
+                        sets.union(g_first, g);
+                    }
+                }
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    e.insert((f, g));
+                }
+            }
+        }
+    }
+}
+
 /// [`weld`], also returning the [`WeldMap`].
 pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mesh, WeldMap) {
     let mut offsets = Vec::with_capacity(raw.faces.len() + 1);
@@ -114,6 +138,10 @@ pub fn weld_with_map(raw: &RawPartMesh, crease_deg: f64, tolerance: f64) -> (Mes
                 }
             }
         }
+    }
+
+    if raw.edges.is_empty() {
+        weld_coincident(raw, &offsets, &mut sets);
     }
 
     // Points: one per set, in order of first appearance; a point's position is its first
@@ -300,6 +328,22 @@ mod tests {
         // The copies were listed in opposite directions; matching follows the positions.
         assert_eq!(mesh.check().boundary_edges, 6);
         assert_eq!(mesh.check().non_manifold_edges, 0);
+    }
+
+    #[test]
+    fn without_edges_faces_weld_where_their_nodes_coincide() {
+        let mut raw = folded_pair();
+        raw.edges.clear();
+        let mesh = weld(&raw, 20.0, 1e-6);
+        assert_eq!(
+            mesh.points.len(),
+            6,
+            "the two corners they share are one point each"
+        );
+        assert_eq!(mesh.check().boundary_edges, 6);
+        // A node a hair away is not welded: without edges there is no telling a gap.
+        raw.faces[1].positions[0][0] += 1e-9;
+        assert_eq!(weld(&raw, 20.0, 1e-6).points.len(), 7);
     }
 
     #[test]
