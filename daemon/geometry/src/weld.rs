@@ -5,7 +5,9 @@
 //! edge's parameter order ([`RawEdgeNodes`]). Welding unites the k-th node of every copy of an
 //! edge (a union-find over all face nodes), so faces meet exactly and a closed solid gives a
 //! mesh without boundary edges. Seam edges (a cylinder's) appear twice in one face and weld the
-//! same way; all nodes of a degenerated edge (a cone's apex) become one point.
+//! same way; all nodes of a degenerated edge (a cone's apex) become one point. A part the kernel
+//! reports no edges for (faces read from a file's tessellated geometry) is welded where nodes of
+//! different faces have the same coordinates ([`weld_coincident`]).
 //!
 //! Normals stay smooth inside a face (they are the exact surface normals) and are split where
 //! faces meet at an angle above the crease angle: at each welded point, face corners whose
@@ -56,7 +58,8 @@ fn weld_coincident(raw: &RawPartMesh, offsets: &[usize], sets: &mut UnionFind<us
     for (f, face) in raw.faces.iter().enumerate() {
         for (k, p) in face.positions.iter().enumerate() {
             let g = offsets[f] + k;
-            match first.entry(p.map(f64::to_bits)) {
+            // + 0.0 makes −0.0 the same key as 0.0.
+            match first.entry(p.map(|x| (x + 0.0).to_bits())) {
                 std::collections::hash_map::Entry::Occupied(e) => {
                     let &(face_of_first, g_first) = e.get();
                     if face_of_first != f {
@@ -341,6 +344,9 @@ mod tests {
             "the two corners they share are one point each"
         );
         assert_eq!(mesh.check().boundary_edges, 6);
+        // −0.0 is 0.0.
+        raw.faces[1].positions[1][1] = -0.0;
+        assert_eq!(weld(&raw, 20.0, 1e-6).points.len(), 6);
         // A node a hair away is not welded: without edges there is no telling a gap.
         raw.faces[1].positions[0][0] += 1e-9;
         assert_eq!(weld(&raw, 20.0, 1e-6).points.len(), 7);
