@@ -223,6 +223,41 @@ fn every_defective_file_fails_cleanly_or_converts() {
     }
 }
 
+/// A real engine on a fresh store in `data`.
+fn engine_at(data: &std::path::Path) -> Engine {
+    Engine::new(
+        Arc::new(OcctKernel::default()),
+        Store::open(data).unwrap(),
+        Limits::default(),
+    )
+}
+
+/// Each prototype of `step` as `engine` imports it, with the check of its mesh.
+fn checked_prototypes(
+    engine: &Engine,
+    step: &std::path::Path,
+) -> Vec<(
+    cadmesh_engine::scene::Prototype,
+    cadmesh_geometry::mesh::MeshCheck,
+)> {
+    let imported = engine
+        .import_file(step, &ImportOptions::default(), &Progress::silent())
+        .unwrap();
+    let (meshes, _) = engine
+        .meshes(&imported.scene, &Progress::silent(), &|_, _, _| {})
+        .unwrap();
+    imported
+        .scene
+        .prototypes
+        .into_iter()
+        .zip(&meshes)
+        .map(|(proto, mesh)| {
+            let check = mesh.as_ref().expect("meshed").check();
+            (proto, check)
+        })
+        .collect()
+}
+
 #[test]
 fn faces_without_edges_weld_watertight_where_their_points_coincide() {
     // The NIST AP242 part's 272 faces come from the file's tessellated geometry: the kernel
@@ -234,25 +269,11 @@ fn faces_without_edges_weld_watertight_where_their_points_coincide() {
         return;
     };
     let data = tempfile::tempdir().unwrap();
-    let engine = Engine::new(
-        Arc::new(OcctKernel::default()),
-        Store::open(data.path()).unwrap(),
-        Limits::default(),
-    );
-    let imported = engine
-        .import_file(&step, &ImportOptions::default(), &Progress::silent())
-        .unwrap();
-    let (meshes, _) = engine
-        .meshes(&imported.scene, &Progress::silent(), &|_, _, _| {})
-        .unwrap();
-    let (proto, mesh) = imported
-        .scene
-        .prototypes
+    let checked = checked_prototypes(&engine_at(data.path()), &step);
+    let (proto, c) = checked
         .iter()
-        .zip(&meshes)
         .find(|(p, _)| p.name == "SOLID")
         .expect("the SOLID part");
-    let c = mesh.as_ref().expect("meshed").check();
     assert_eq!(c.boundary_edges, 0, "{}: {c:?}", proto.name);
     assert_eq!(c.inconsistent_edges, 0, "{}: {c:?}", proto.name);
     assert_eq!(c.non_manifold_edges, 0, "{}: {c:?}", proto.name);
@@ -262,11 +283,7 @@ fn faces_without_edges_weld_watertight_where_their_points_coincide() {
 fn real_closed_solids_weld_watertight_and_outward() {
     let test = "real_closed_solids_weld_watertight_and_outward";
     let data = tempfile::tempdir().unwrap();
-    let engine = Engine::new(
-        Arc::new(OcctKernel::default()),
-        Store::open(data.path()).unwrap(),
-        Limits::default(),
-    );
+    let engine = engine_at(data.path());
     for file in [
         "parts/screw.step",
         "parts/rounded-cube.step",
@@ -278,17 +295,10 @@ fn real_closed_solids_weld_watertight_and_outward() {
         let Some(step) = shared(test, file) else {
             return;
         };
-        let imported = engine
-            .import_file(&step, &ImportOptions::default(), &Progress::silent())
-            .unwrap();
-        let (meshes, _) = engine
-            .meshes(&imported.scene, &Progress::silent(), &|_, _, _| {})
-            .unwrap();
-        for (proto, mesh) in imported.scene.prototypes.iter().zip(&meshes) {
+        for (proto, c) in checked_prototypes(&engine, &step) {
             if proto.shape.solids == 0 {
                 continue;
             }
-            let c = mesh.as_ref().expect("meshed").check();
             assert_eq!(c.boundary_edges, 0, "{file}/{}: {c:?}", proto.name);
             assert_eq!(c.inconsistent_edges, 0, "{file}/{}: {c:?}", proto.name);
             assert!(c.signed_volume > 0.0, "{file}/{}: outward", proto.name);
