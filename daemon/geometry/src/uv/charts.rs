@@ -1302,22 +1302,18 @@ fn adjacency(raw: &RawPartMesh, map: &WeldMap, smooth_deg: f64) -> Vec<Vec<Adjac
 
 /// [`adjacency`] for a part whose kernel gave no B-rep edges (faces read from a file's
 /// tessellated geometry, as the NIST AP242 part's 272 faces are): faces are neighbours where
-/// triangles of both share a welded mesh edge, and the node pairs are those edges' ends.
-/// Without it no two faces of such a part could ever merge.
+/// triangles of both share a welded mesh edge (the weld joins such faces where their nodes
+/// coincide), and the node pairs are those edges' ends. Without it no two faces of such a
+/// part could ever merge.
 fn adjacency_of_mesh(
     raw: &RawPartMesh,
     mesh: &Mesh,
     map: &WeldMap,
     smooth_deg: f64,
 ) -> Vec<Vec<Adjacent>> {
-    // A corner's point by its coordinates: such faces are welded nowhere, but the file's
-    // tessellation gave neighbouring faces the very same boundary coordinates.
-    let point = |t: usize, j: usize| {
-        mesh.points[mesh.vertex_points[mesh.triangles[t][j] as usize] as usize].map(f32::to_bits)
-    };
+    let point = |t: usize, j: usize| mesh.vertex_points[mesh.triangles[t][j] as usize];
     // Per mesh edge (its two points), the triangles on it and which side of theirs it is.
-    type Point = [u32; 3];
-    let mut by_edge: HashMap<(Point, Point), Vec<(usize, usize)>> = HashMap::default();
+    let mut by_edge: HashMap<(u32, u32), Vec<(usize, usize)>> = HashMap::default();
     for t in 0..mesh.triangles.len().min(map.triangle_nodes.len()) {
         for j in 0..3 {
             let (a, b) = (point(t, j), point(t, (j + 1) % 3));
@@ -1340,7 +1336,7 @@ fn adjacency_of_mesh(
     // the normals agree at every pair.
     type Shared = (Vec<(u32, u32)>, f64, bool);
     let mut shared: HashMap<(u32, u32), Shared> = HashMap::default();
-    let mut keys: Vec<(Point, Point)> = by_edge.keys().copied().collect();
+    let mut keys: Vec<(u32, u32)> = by_edge.keys().copied().collect();
     keys.sort_unstable();
     for key in keys {
         let sides = &by_edge[&key];

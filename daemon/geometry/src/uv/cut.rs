@@ -76,15 +76,12 @@ pub(super) fn pack_cutting(
     let (mut rounds, mut kept_rounds) = (0, 0);
     let mut fruitless = 0;
     for _ in 0..ROUNDS {
-        let longest = current
-            .iter()
-            .map(|c| pack::long_axis(&c.uv).1)
-            .fold(0.0, f64::max);
-        if longest * best.texels_per_unit < SPANS * usable {
+        let sides = long_sides(&current);
+        if longest(&sides) * best.texels_per_unit < SPANS * usable {
             // The area binds the density, not a length: cuts would only add seams.
             break;
         }
-        let Some(next) = halve_binding(&current, mesh, keep_whole) else {
+        let Some(next) = halve_binding(&current, &sides, mesh, keep_whole) else {
             break;
         };
         if next.len() > budget {
@@ -156,7 +153,7 @@ pub(super) fn replay(
     let mut current = charts;
     let mut rounds = 0;
     while rounds < plan.cut_rounds {
-        match halve_binding(&current, mesh, keep_whole) {
+        match halve_binding(&current, &long_sides(&current), mesh, keep_whole) {
             Some(next) if next.len() <= budget => current = next,
             _ => break,
         }
@@ -174,18 +171,30 @@ pub(super) fn replay(
     }
 }
 
+/// Per chart, the direction of its tightest rectangle's long side and the rectangle's long
+/// and short sides ([`pack::long_axis`]: a convex hull each, so computed once per round).
+fn long_sides(charts: &[Chart]) -> Vec<(DVec2, f64, f64)> {
+    charts.iter().map(|c| pack::long_axis(&c.uv)).collect()
+}
+
+/// The longest of the long sides.
+fn longest(sides: &[(DVec2, f64, f64)]) -> f64 {
+    sides.iter().map(|s| s.1).fold(0.0, f64::max)
+}
+
 /// One round of cuts: the elongated charts about as long as the longest one (they bind the
-/// density) halved across their length; `None` when none could be.
+/// density) halved across their length; `sides` are the charts' [`long_sides`]. `None` when
+/// none could be.
 fn halve_binding(
     current: &[Chart],
+    sides: &[(DVec2, f64, f64)],
     mesh: &Mesh,
     keep_whole: &dyn Fn(&Chart) -> bool,
 ) -> Option<Vec<Chart>> {
-    let sides: Vec<(DVec2, f64, f64)> = current.iter().map(|c| pack::long_axis(&c.uv)).collect();
-    let longest = sides.iter().map(|s| s.1).fold(0.0, f64::max);
+    let longest = longest(sides);
     let mut cut_any = false;
     let mut next = Vec::with_capacity(current.len() + 4);
-    for (chart, &(axis, long, short)) in current.iter().zip(&sides) {
+    for (chart, &(axis, long, short)) in current.iter().zip(sides) {
         let binding = long >= BINDING * longest;
         let elongated = short > 0.0 && layout_area(chart) * MIN_ASPECT <= long * long;
         if !binding || !elongated || keep_whole(chart) {

@@ -628,7 +628,7 @@ mod tests {
     #[test]
     fn faces_without_edges_merge_where_their_boundaries_meet() {
         // The same two squares as read from a file's tessellated geometry: no B-rep edges,
-        // so the weld joins nothing; the faces still meet at the same coordinates.
+        // only nodes at the same coordinates where the faces meet.
         let mut raw = two_coplanar_faces();
         raw.edges.clear();
         let unwrapped = unwrapped(&raw, None);

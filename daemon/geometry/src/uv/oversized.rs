@@ -129,30 +129,26 @@ fn unfold(tris: &[u32], mesh: &Mesh) -> Vec<Chart> {
             else {
                 continue;
             };
-            let (na, nb) = (chart.corners[c][j], chart.corners[c][(j + 1) % 3]);
+            let nodes = [chart.corners[c][j], chart.corners[c][(j + 1) % 3]];
             let across = chart.uv[chart.corners[c][(j + 2) % 3] as usize];
-            let Some((corners, apex)) =
-                unfolded(mesh, tris[next], [pa, pb], [na, nb], &chart.uv, across)
-            else {
+            let apex_node = chart.uv.len() as u32;
+            let Some((corners, laid, apex)) = unfolded(
+                mesh,
+                tris[next],
+                [pa, pb],
+                nodes,
+                apex_node,
+                &chart.uv,
+                across,
+            ) else {
                 continue;
             };
-            let mut uv = |n: u32| {
-                if n == u32::MAX {
-                    apex
-                } else {
-                    chart.uv[n as usize]
-                }
-            };
-            let laid = corners.map(&mut uv);
             if signed_area(laid) <= 0.0 || overlaps(&chart, laid) {
                 continue;
             }
             placed[next] = true;
-            let apex_node = chart.uv.len() as u32;
-            chart.uv.push(apex);
-            chart
-                .corners
-                .push(corners.map(|n| if n == u32::MAX { apex_node } else { n }));
+            chart.uv.push(laid[apex]);
+            chart.corners.push(corners);
             chart.triangles.push(tris[next]);
             let added = chart.triangles.len() - 1;
             frontier.extend((0..3).map(|j| (added, j)));
@@ -164,23 +160,26 @@ fn unfold(tris: &[u32], mesh: &Mesh) -> Vec<Chart> {
 
 /// Triangle `t` laid across the edge whose points are `edge` and whose chart nodes are
 /// `nodes`, on the side away from `across`: its corners as chart nodes (the apex as
-/// `u32::MAX`) and the apex's position. `None` when `t` does not have the edge.
+/// `apex_node`) and their positions, in `t`'s corner order, and which corner is the apex.
+/// `None` when `t` does not have the edge.
 fn unfolded(
     mesh: &Mesh,
     t: u32,
     edge: [u32; 2],
     nodes: [u32; 2],
+    apex_node: u32,
     uv: &[DVec2],
     across: DVec2,
-) -> Option<([u32; 3], DVec2)> {
+) -> Option<([u32; 3], [DVec2; 3], usize)> {
     let vertices = mesh.triangles[t as usize];
     let corner_points = vertices.map(|v| mesh.vertex_points[v as usize]);
     let ia = corner_points.iter().position(|&q| q == edge[0])?;
     let ib = corner_points.iter().position(|&q| q == edge[1])?;
-    let im = 3 - ia - ib;
     if ia == ib {
+        // A degenerate edge (both ends one point): nothing to unfold across.
         return None;
     }
+    let im = 3 - ia - ib;
     let (a, b) = (uv[nodes[0] as usize], uv[nodes[1] as usize]);
     let apex_3d = point(mesh, vertices[im]);
     let (to_a, to_b) = (
@@ -202,12 +201,11 @@ fn unfolded(
     } else {
         1.0
     };
-    let apex = a + dir * along + normal * (sign * height);
-    let mut corners = [u32::MAX; 3];
-    corners[ia] = nodes[0];
-    corners[ib] = nodes[1];
-    corners[im] = u32::MAX;
-    Some((corners, apex))
+    let mut corners = [apex_node; 3];
+    let mut laid = [a + dir * along + normal * (sign * height); 3];
+    (corners[ia], laid[ia]) = (nodes[0], a);
+    (corners[ib], laid[ib]) = (nodes[1], b);
+    Some((corners, laid, im))
 }
 
 /// Whether triangle `q` overlaps the inside of any triangle of `chart` (separating axes: two

@@ -71,20 +71,11 @@ impl Mask {
         let mut area = 0;
         for (y, row) in grid.chunks(width as usize).enumerate() {
             row_start.push(runs.len() as u32);
-            let mut x = 0;
-            while x < row.len() {
-                if !row[x] {
-                    x += 1;
-                    continue;
-                }
-                let start = x;
-                while x < row.len() && row[x] {
-                    x += 1;
-                }
-                runs.push((start as u32, x as u32));
-                area += (x - start) as u64;
-                if (x - start) as u32 > widest.1 {
-                    widest = (y as u32, (x - start) as u32);
+            for (start, end) in set_runs(row) {
+                runs.push((start as u32, end as u32));
+                area += (end - start) as u64;
+                if (end - start) as u32 > widest.1 {
+                    widest = (y as u32, (end - start) as u32);
                 }
             }
         }
@@ -186,6 +177,21 @@ fn rasterize(p: [DVec2; 3], grid: &mut [bool], width: u32, height: u32) {
     }
 }
 
+/// The runs `[start, end)` of set texels in one row of a grid, left to right.
+fn set_runs(row: &[bool]) -> impl Iterator<Item = (usize, usize)> + '_ {
+    let mut x = 0;
+    std::iter::from_fn(move || {
+        let start = x + row[x..].iter().position(|&v| v)?;
+        let end = start
+            + row[start..]
+                .iter()
+                .position(|&v| !v)
+                .unwrap_or(row.len() - start);
+        x = end;
+        Some((start, end))
+    })
+}
+
 /// Grows the set texels of a row-major grid by `radius` texels in x and y (a square). Both
 /// passes run along rows (the column pass keeps a count per column of the set texels in the
 /// window of rows), so memory is read in order.
@@ -197,17 +203,8 @@ fn dilate(grid: &mut [bool], width: u32, height: u32, radius: u32) {
     // Along rows: every run of set texels grows by the radius on both sides.
     let mut across = vec![false; grid.len()];
     for (row, out) in grid.chunks(w).zip(across.chunks_mut(w)) {
-        let mut x = 0;
-        while x < w {
-            if !row[x] {
-                x += 1;
-                continue;
-            }
-            let start = x;
-            while x < w && row[x] {
-                x += 1;
-            }
-            out[start.saturating_sub(r)..(x + r).min(w)].fill(true);
+        for (start, end) in set_runs(row) {
+            out[start.saturating_sub(r)..(end + r).min(w)].fill(true);
         }
     }
     // Along columns: row y is set where any row of y − r ..= y + r is.
