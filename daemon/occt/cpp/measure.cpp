@@ -1,8 +1,11 @@
 // Measured, not trusted: BRepMesh checks its deflection at the nodes it inserts, while the
-// error that shows is between them. Each triangle is sampled inside and along its edges and
-// every sample is projected onto the exact surface with OCCT's local extremum search
-// (Extrema_GenLocateExtPS), started from the sample's own (u, v), which the triangulation
-// carries per node. The local search can settle on the wrong point where that (u, v) is a poor
+// error that shows is between them. Each triangle is sampled inside and along its edges, and
+// each sample's own (u, v) (mixed from the nodes', which the triangulation carries) gives a
+// surface point whose distance bounds the sample's error from above. Samples are projected onto
+// the exact surface in order of that bound, farthest first, with OCCT's local extremum search
+// (Extrema_GenLocateExtPS) started from that (u, v), until the largest distance found reaches
+// the next bound: the rest cannot change the face's error, which is the same as with every
+// sample projected, for a fraction of the projections. The local search can settle on the wrong point where that (u, v) is a poor
 // guess — next to a pole, whose node has an arbitrary u — so a sample found farther than the
 // tolerance is projected again globally (GeomAPI_ProjectPointOnSurf over the face's parameter
 // range) and the nearer answer kept: a face is called over the tolerance only when both say
@@ -24,7 +27,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <memory>
+#include <vector>
 
 namespace cadmesh {
 
@@ -35,6 +40,17 @@ namespace {
 constexpr double kSamples[7][3] = {
     {1.0 / 3, 1.0 / 3, 1.0 / 3}, {0.5, 0.5, 0.0},       {0.0, 0.5, 0.5},       {0.5, 0.0, 0.5},
     {2.0 / 3, 1.0 / 6, 1.0 / 6}, {1.0 / 6, 2.0 / 3, 1.0 / 6}, {1.0 / 6, 1.0 / 6, 2.0 / 3},
+};
+
+// One sample of a triangle: the point, the (u, v) it is measured from, an upper bound on its
+// distance to the surface, and its triangle's unit normal.
+struct Sample {
+  gp_Pnt q;
+  double u = 0.0;
+  double v = 0.0;
+  double bound = 0.0;
+  gp_Vec facet;
+  bool has_normal = false;
 };
 
 constexpr double kPi = 3.14159265358979323846;
@@ -92,6 +108,10 @@ FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation)
       global->LowerDistanceParameters(u, v);
     }
   };
+  // Every sample first with its own (u, v): the distance to that surface point bounds the
+  // distance to the surface from above, at the cost of one evaluation.
+  std::vector<Sample> samples;
+  samples.reserve(static_cast<size_t>(tri->NbTriangles()) * std::size(kSamples));
   for (int t = 1; t <= tri->NbTriangles(); ++t) {
     int n[3];
     tri->Triangle(t).Get(n[0], n[1], n[2]);
@@ -105,32 +125,48 @@ FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation)
     const bool has_normal = facet.SquareMagnitude() > 1e-30;
     if (has_normal) facet.Normalize();
     for (const auto& w : kSamples) {
-      const gp_Pnt q(w[0] * p[0].X() + w[1] * p[1].X() + w[2] * p[2].X(),
-                     w[0] * p[0].Y() + w[1] * p[1].Y() + w[2] * p[2].Y(),
-                     w[0] * p[0].Z() + w[1] * p[1].Z() + w[2] * p[2].Z());
-      double u = w[0] * uv[0].X() + w[1] * uv[1].X() + w[2] * uv[2].X();
-      double v = w[0] * uv[0].Y() + w[1] * uv[1].Y() + w[2] * uv[2].Y();
-      double distance = q.Distance(surface.Value(u, v));
-      search.Perform(q, u, v, Standard_True);
-      if (search.IsDone()) {
-        const double found = std::sqrt(search.SquareDistance());
-        if (found < distance) {
-          distance = found;
-          search.Point().Parameter(u, v);
-        }
-      }
-      if (distance > tolerance) project_globally(q, u, v, distance);
-      out.chord_error = std::max(out.chord_error, distance);
-      if (!has_normal) continue;
-      gp_Pnt s;
-      gp_Vec du, dv;
-      surface.D1(u, v, s, du, dv);
-      gp_Vec normal = du.Crossed(dv);
-      // At a pole or an apex the surface has no normal: nothing to compare there.
-      if (normal.SquareMagnitude() < 1e-30) continue;
-      normal.Normalize();
-      out.normal_deviation_deg = std::max(out.normal_deviation_deg, degrees_between(normal, facet));
+      Sample s;
+      s.q = gp_Pnt(w[0] * p[0].X() + w[1] * p[1].X() + w[2] * p[2].X(),
+                   w[0] * p[0].Y() + w[1] * p[1].Y() + w[2] * p[2].Y(),
+                   w[0] * p[0].Z() + w[1] * p[1].Z() + w[2] * p[2].Z());
+      s.u = w[0] * uv[0].X() + w[1] * uv[1].X() + w[2] * uv[2].X();
+      s.v = w[0] * uv[0].Y() + w[1] * uv[1].Y() + w[2] * uv[2].Y();
+      s.bound = s.q.Distance(surface.Value(s.u, s.v));
+      s.facet = facet;
+      s.has_normal = has_normal;
+      samples.push_back(s);
     }
+  }
+  // Farthest bound first: once a projected distance reaches the next sample's bound, no
+  // projection left can raise the face's largest error, so they are not run and the error is
+  // the same as if every sample had been projected.
+  std::sort(samples.begin(), samples.end(), [](const Sample& a, const Sample& b) { return a.bound > b.bound; });
+  for (Sample& s : samples) {
+    if (s.bound <= out.chord_error) break;
+    double distance = s.bound;
+    search.Perform(s.q, s.u, s.v, Standard_True);
+    if (search.IsDone()) {
+      const double found = std::sqrt(search.SquareDistance());
+      if (found < distance) {
+        distance = found;
+        search.Point().Parameter(s.u, s.v);
+      }
+    }
+    if (distance > tolerance) project_globally(s.q, s.u, s.v, distance);
+    out.chord_error = std::max(out.chord_error, distance);
+  }
+  // The surface's normal at the point each sample settled on: its projection where it was
+  // projected, else its own (u, v), no farther from the surface than the largest error.
+  for (const Sample& s : samples) {
+    if (!s.has_normal) continue;
+    gp_Pnt at;
+    gp_Vec du, dv;
+    surface.D1(s.u, s.v, at, du, dv);
+    gp_Vec normal = du.Crossed(dv);
+    // At a pole or an apex the surface has no normal: nothing to compare there.
+    if (normal.SquareMagnitude() < 1e-30) continue;
+    normal.Normalize();
+    out.normal_deviation_deg = std::max(out.normal_deviation_deg, degrees_between(normal, s.facet));
   }
   return out;
 }

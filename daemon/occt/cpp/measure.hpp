@@ -15,8 +15,9 @@ struct FaceCheck {
 };
 
 // Samples every triangle of `tri` (its corners' barycentric mix: centre, edge midpoints, and
-// three points between centre and corners) and projects each sample onto the face's surface
-// from the (u, v) mixed the same way (a local search: the sample lies close to that point).
+// three points between centre and corners) and projects onto the face's surface, from the
+// (u, v) mixed the same way (a local search: the sample lies close to that point), each sample
+// that could still raise the face's largest error.
 // `tolerance` (the chord tolerance meshing was given) only decides which samples deserve a
 // second, global projection (those the local search finds beyond it).
 FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation) & tri,
