@@ -12,16 +12,13 @@
 //! upward order made 36 run tests per spot tried, the spread one 3: 55× fewer tests in all,
 //! the packing 4× faster, the same spots.
 
+use super::texels::Texels;
 use super::{ChartShape, Oriented, Packer, Packing};
 use glam::DVec2;
 
 /// The largest atlas this packer handles (its bitmap is resolution² bits: 2 MiB at 4096);
 /// larger atlases keep the skyline's rectangles.
 pub(super) const LARGEST: u32 = 4096;
-
-/// How far past the exact triangle a texel still counts as touched, in texels: UVs are rounded
-/// to f32 after packing, and a corner that moves by an ulp must not reach an unmarked texel.
-const MARGIN: f64 = 1e-3;
 
 /// One chart, rasterized in one quarter turn: runs `[start, end)` of set texels per row.
 struct Mask {
@@ -63,19 +60,20 @@ impl Mask {
         &self.runs[self.row_start[r as usize] as usize..self.row_start[r as usize + 1] as usize]
     }
 
-    /// From a `width × height` grid of texels, row-major, in quarter turn `quarter_turns`.
-    fn from_grid(grid: &[bool], width: u32, height: u32, quarter_turns: u32) -> Mask {
+    /// From `texels`, in quarter turn `quarter_turns`.
+    fn from_texels(texels: &Texels, quarter_turns: u32) -> Mask {
+        let (width, height) = (texels.width, texels.height);
         let mut row_start = Vec::with_capacity(height as usize + 1);
         let mut runs = Vec::new();
         let mut widest = (0, 0);
         let mut area = 0;
-        for (y, row) in grid.chunks(width as usize).enumerate() {
+        for y in 0..height {
             row_start.push(runs.len() as u32);
-            for (start, end) in set_runs(row) {
-                runs.push((start as u32, end as u32));
-                area += (end - start) as u64;
-                if (end - start) as u32 > widest.1 {
-                    widest = (y as u32, (end - start) as u32);
+            for (start, end) in texels.runs(y) {
+                runs.push((start, end));
+                area += u64::from(end - start);
+                if end - start > widest.1 {
+                    widest = (y, end - start);
                 }
             }
         }
@@ -138,118 +136,6 @@ impl Mask {
     }
 }
 
-/// Marks every texel of the `width × height` grid that triangle `p` (texel units) touches,
-/// with [`MARGIN`], a row at a time: within a row's band the triangle is a convex polygon,
-/// and the texels it touches are those over that polygon's extent in x.
-fn rasterize(p: [DVec2; 3], grid: &mut [bool], width: u32, height: u32) {
-    if p.iter().any(|q| !q.is_finite()) {
-        return;
-    }
-    let lo_y = p[0].y.min(p[1].y).min(p[2].y) - MARGIN;
-    let hi_y = p[0].y.max(p[1].y).max(p[2].y) + MARGIN;
-    let clamp = |v: f64, n: u32| (v.max(0.0) as u32).min(n);
-    for y in clamp(lo_y.floor(), height)..clamp(hi_y.ceil(), height) {
-        let (band_lo, band_hi) = (y as f64 - MARGIN, y as f64 + 1.0 + MARGIN);
-        let (mut x_lo, mut x_hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        let mut extend = |x: f64| {
-            x_lo = x_lo.min(x);
-            x_hi = x_hi.max(x);
-        };
-        for k in 0..3 {
-            let (a, b) = (p[k], p[(k + 1) % 3]);
-            if (band_lo..=band_hi).contains(&a.y) {
-                extend(a.x);
-            }
-            // Where the edge crosses the band's two sides.
-            for line in [band_lo, band_hi] {
-                if (a.y - line) * (b.y - line) < 0.0 {
-                    extend(a.x + (b.x - a.x) * (line - a.y) / (b.y - a.y));
-                }
-            }
-        }
-        if x_lo > x_hi {
-            continue;
-        }
-        let start = clamp((x_lo - 1.0 - MARGIN).ceil(), width);
-        let end = clamp((x_hi + MARGIN).floor() + 1.0, width);
-        let row = y as usize * width as usize;
-        grid[row + start as usize..row + end.max(start) as usize].fill(true);
-    }
-}
-
-/// The runs `[start, end)` of set texels in one row of a grid, left to right.
-fn set_runs(row: &[bool]) -> impl Iterator<Item = (usize, usize)> + '_ {
-    let mut x = 0;
-    std::iter::from_fn(move || {
-        let start = x + row[x..].iter().position(|&v| v)?;
-        let end = start
-            + row[start..]
-                .iter()
-                .position(|&v| !v)
-                .unwrap_or(row.len() - start);
-        x = end;
-        Some((start, end))
-    })
-}
-
-/// Grows the set texels of a row-major grid by `radius` texels in x and y (a square). Both
-/// passes run along rows (the column pass keeps a count per column of the set texels in the
-/// window of rows), so memory is read in order.
-fn dilate(grid: &mut [bool], width: u32, height: u32, radius: u32) {
-    if radius == 0 {
-        return;
-    }
-    let (w, h, r) = (width as usize, height as usize, radius as usize);
-    // Along rows: every run of set texels grows by the radius on both sides.
-    let mut across = vec![false; grid.len()];
-    for (row, out) in grid.chunks(w).zip(across.chunks_mut(w)) {
-        for (start, end) in set_runs(row) {
-            out[start.saturating_sub(r)..(end + r).min(w)].fill(true);
-        }
-    }
-    // Along columns: row y is set where any row of y − r ..= y + r is.
-    let mut count = vec![0u32; w];
-    let add = |count: &mut [u32], row: &[bool], by: i32| {
-        for (c, &v) in count.iter_mut().zip(row) {
-            *c = c.wrapping_add_signed(by * i32::from(v));
-        }
-    };
-    for y in 0..r.min(h) {
-        add(&mut count, &across[y * w..(y + 1) * w], 1);
-    }
-    for y in 0..h {
-        if y + r < h {
-            add(&mut count, &across[(y + r) * w..(y + r + 1) * w], 1);
-        }
-        for (out, &c) in grid[y * w..(y + 1) * w].iter_mut().zip(&count) {
-            *out = c > 0;
-        }
-        if y >= r {
-            add(&mut count, &across[(y - r) * w..(y - r + 1) * w], -1);
-        }
-    }
-}
-
-/// The `width × height` grid turned a quarter counter-clockwise (`height × width`): turned
-/// texel (x, y) is texel (y, height − 1 − x). In tiles, so that neither side is read or
-/// written a texel per cache line.
-fn quarter_turn(grid: &[bool], width: u32, height: u32) -> Vec<bool> {
-    const TILE: usize = 32;
-    let (w, h) = (width as usize, height as usize);
-    let mut turned = vec![false; grid.len()];
-    for y0 in (0..h).step_by(TILE) {
-        for x0 in (0..w).step_by(TILE) {
-            for y in y0..(y0 + TILE).min(h) {
-                for x in x0..(x0 + TILE).min(w) {
-                    // Upright (x, y) goes to turned (h − 1 − y, x).
-                    turned[x * h + (h - 1 - y)] = grid[y * w + x];
-                }
-            }
-        }
-    }
-    turned
-}
-
 /// The distinct quarter turns of one chart at `scale` texels per unit, grown by `padding`;
 /// `None` when the chart is larger than a `resolution` atlas.
 fn masks(
@@ -265,19 +151,19 @@ fn masks(
         (texels.is_finite() && texels <= resolution as f64).then_some(texels as u32)
     };
     let (width, height) = (extent(o.size[0])?, extent(o.size[1])?);
-    let mut grid = vec![false; width as usize * height as usize];
     let local: Vec<DVec2> = chart
         .points
         .iter()
         .map(|&p| o.local(p) * scale + pad)
         .collect();
-    for t in chart.triangles {
-        rasterize(t.map(|i| local[i as usize]), &mut grid, width, height);
-    }
-    dilate(&mut grid, width, height, padding);
-    let turned = quarter_turn(&grid, width, height);
-    let upright = Mask::from_grid(&grid, width, height, 0);
-    let quarter = Mask::from_grid(&turned, height, width, 1);
+    let triangles = || chart.triangles.iter().map(|t| t.map(|i| local[i as usize]));
+    let upright = Texels::of_triangles(triangles(), width, height).grown(padding);
+    // Turned a quarter counter-clockwise the grid is `height × width`, and upright point
+    // (x, y) is at (height − y, x).
+    let turn = |p: DVec2| DVec2::new(f64::from(height) - p.y, p.x);
+    let quarter = Texels::of_triangles(triangles().map(|t| t.map(turn)), height, width);
+    let upright = Mask::from_texels(&upright, 0);
+    let quarter = Mask::from_texels(&quarter.grown(padding), 1);
     let mut all = vec![upright.half_turn(), quarter.half_turn()];
     all.insert(0, quarter);
     all.insert(0, upright);
@@ -313,48 +199,23 @@ fn corner(mask: &Mask, o: &Oriented, scale: f64, padding: u32, spot: (u32, u32))
 /// The atlas: one bit per texel, set where a chart (grown by the padding) is.
 struct Occupancy {
     resolution: u32,
-    words_per_row: usize,
-    bits: Vec<u64>,
+    texels: Texels,
     /// Per row, the longest run of free texels.
     longest_free: Vec<u32>,
 }
 
 impl Occupancy {
     fn new(resolution: u32) -> Occupancy {
-        let words_per_row = resolution.div_ceil(64) as usize;
         Occupancy {
             resolution,
-            words_per_row,
-            bits: vec![0; words_per_row * resolution as usize],
+            texels: Texels::new(resolution, resolution),
             longest_free: vec![resolution; resolution as usize],
         }
     }
 
-    fn row(&self, y: u32) -> &[u64] {
-        let start = y as usize * self.words_per_row;
-        &self.bits[start..start + self.words_per_row]
-    }
-
     /// The first column at or after `x` whose bit is `set`, or the resolution.
     fn next(&self, y: u32, x: u32, set: bool) -> u32 {
-        if x >= self.resolution {
-            return self.resolution;
-        }
-        let row = self.row(y);
-        let mut word = x as usize / 64;
-        let flip = if set { 0 } else { u64::MAX };
-        let mut bits = (row[word] ^ flip) & (u64::MAX << (x % 64));
-        loop {
-            if bits != 0 {
-                let found = word as u32 * 64 + bits.trailing_zeros();
-                return found.min(self.resolution);
-            }
-            word += 1;
-            if word == row.len() {
-                return self.resolution;
-            }
-            bits = row[word] ^ flip;
-        }
+        self.texels.next(y, x, set)
     }
 
     /// Does row `y` have every texel of `[start, end)` free? If not, the first set one.
@@ -423,21 +284,8 @@ impl Occupancy {
 
     fn place(&mut self, mask: &Mask, (x, y): (u32, u32)) {
         for row in 0..mask.height {
-            let at = (y + row) as usize * self.words_per_row;
             for &(a, b) in mask.row(row) {
-                let (mut start, end) = (x + a, x + b);
-                // A word at a time: the part of the run in each word it crosses.
-                while start < end {
-                    let in_word = start % 64;
-                    let count = (64 - in_word).min(end - start);
-                    let ones = if count == 64 {
-                        u64::MAX
-                    } else {
-                        ((1u64 << count) - 1) << in_word
-                    };
-                    self.bits[at + start as usize / 64] |= ones;
-                    start += count;
-                }
+                self.texels.fill(y + row, x + a, x + b);
             }
             self.longest_free[(y + row) as usize] = self.longest_free_in(y + row);
         }
@@ -591,47 +439,14 @@ mod tests {
         assert_eq!(spread(8), [0, 4, 2, 6, 1, 5, 3, 7]);
     }
 
-    /// Texel by texel, as the definitions say.
-    fn dilated_naively(grid: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
-        let mut out = vec![false; grid.len()];
-        for y in 0..h {
-            for x in 0..w {
-                out[y * w + x] = (y.saturating_sub(r)..(y + r + 1).min(h)).any(|yy| {
-                    (x.saturating_sub(r)..(x + r + 1).min(w)).any(|xx| grid[yy * w + xx])
-                });
-            }
-        }
-        out
-    }
-
-    #[test]
-    fn dilation_and_the_quarter_turn_agree_with_their_definitions() {
-        let (w, h) = (70usize, 45usize);
-        // A few scattered texels and a run, near the borders too.
-        let mut grid = vec![false; w * h];
-        for &(x, y) in &[(0, 0), (69, 44), (33, 20), (5, 40), (64, 3)] {
-            grid[y * w + x] = true;
-        }
-        grid[10 * w + 20..10 * w + 31].fill(true);
-        for r in [0, 1, 4] {
-            let mut fast = grid.clone();
-            dilate(&mut fast, w as u32, h as u32, r as u32);
-            assert_eq!(fast, dilated_naively(&grid, w, h, r), "radius {r}");
-        }
-        let turned = quarter_turn(&grid, w as u32, h as u32);
-        for y in 0..w {
-            for x in 0..h {
-                assert_eq!(turned[y * h + x], grid[(h - 1 - x) * w + y]);
-            }
-        }
-    }
-
     #[test]
     fn a_stretch_is_found_past_shorter_gaps() {
         let mut atlas = Occupancy::new(128);
         // Row 0: set [10, 20) and [23, 40); free gaps of 10, 3 and 88 texels.
-        let grid: Vec<bool> = (0..40).map(|x| (10..20).contains(&x) || x >= 23).collect();
-        atlas.place(&Mask::from_grid(&grid, 40, 1, 0), (0, 0));
+        let mut row = Texels::new(40, 1);
+        row.fill(0, 10, 20);
+        row.fill(0, 23, 40);
+        atlas.place(&Mask::from_texels(&row, 0), (0, 0));
         assert_eq!(atlas.stretch(0, 12, 3), Some(20));
         assert_eq!(atlas.stretch(0, 12, 4), Some(40));
         assert_eq!(atlas.stretch(0, 0, 10), Some(0));

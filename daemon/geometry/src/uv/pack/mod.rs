@@ -16,6 +16,7 @@
 
 mod bitmap;
 mod skyline;
+mod texels;
 
 use super::geom::convex_hull;
 use glam::DVec2;
