@@ -156,14 +156,11 @@ fn masks(
         .iter()
         .map(|&p| o.local(p) * scale + pad)
         .collect();
-    let triangles = || chart.triangles.iter().map(|t| t.map(|i| local[i as usize]));
-    let upright = Texels::of_triangles(triangles(), width, height).grown(padding);
-    // Turned a quarter counter-clockwise the grid is `height × width`, and upright point
-    // (x, y) is at (height − y, x).
-    let turn = |p: DVec2| DVec2::new(f64::from(height) - p.y, p.x);
-    let quarter = Texels::of_triangles(triangles().map(|t| t.map(turn)), height, width);
+    let triangles = chart.triangles.iter().map(|t| t.map(|i| local[i as usize]));
+    // Grown, then turned: growing by a square is the same either way round.
+    let upright = Texels::of_triangles(triangles, width, height).grown(padding);
+    let quarter = Mask::from_texels(&upright.turned(), 1);
     let upright = Mask::from_texels(&upright, 0);
-    let quarter = Mask::from_texels(&quarter.grown(padding), 1);
     let mut all = vec![upright.half_turn(), quarter.half_turn()];
     all.insert(0, quarter);
     all.insert(0, upright);

@@ -100,6 +100,37 @@ impl Texels {
         })
     }
 
+    /// These texels turned a quarter counter-clockwise (`height × width`): turned texel
+    /// (x, y) is texel (y, height − 1 − x), i.e. the rows taken in reverse order, then
+    /// transposed, 64 × 64 bits at a time.
+    pub fn turned(&self) -> Texels {
+        let mut turned = Texels::new(self.height, self.width);
+        let mut block = [0u64; 64];
+        for by in (0..self.height).step_by(64) {
+            for bx in 0..self.words_per_row {
+                // Block row i: reversed row by + i, word bx.
+                for (i, b) in block.iter_mut().enumerate() {
+                    let r = by + i as u32;
+                    *b = if r < self.height {
+                        self.row(self.height - 1 - r)[bx]
+                    } else {
+                        0
+                    };
+                }
+                transpose64(&mut block);
+                // Word j now holds column 64 bx + j: turned row 64 bx + j, turned texels
+                // by .. by + 64 (a whole word of the turned row).
+                for (j, &b) in block.iter().enumerate() {
+                    let row = bx * 64 + j;
+                    if row < self.width as usize && b != 0 {
+                        turned.bits[row * turned.words_per_row + by as usize / 64] = b;
+                    }
+                }
+            }
+        }
+        turned
+    }
+
     /// These texels grown by `radius` in x and y (a square), clipped to the grid: each run
     /// widened, then each row the union of the rows within the radius, a word at a time.
     pub fn grown(&self, radius: u32) -> Texels {
@@ -133,11 +164,31 @@ impl Texels {
     }
 }
 
+/// Transposes a 64 × 64 bit matrix in place, word `i` bit `j` to word `j` bit `i`, by
+/// swapping ever smaller off-diagonal blocks (32 × 32, then 16 × 16, ... 1 × 1).
+fn transpose64(m: &mut [u64; 64]) {
+    let mut width = 32;
+    let mut low: u64 = 0x0000_0000_FFFF_FFFF;
+    while width != 0 {
+        let mut k = 0;
+        while k < 64 {
+            // Rows k and k + width: the high `width` bits of each block of row k swap with the
+            // low ones of row k + width.
+            let t = ((m[k] >> width) ^ m[k + width]) & low;
+            m[k] ^= t << width;
+            m[k + width] ^= t;
+            k = (k + width + 1) & !width;
+        }
+        width >>= 1;
+        low ^= low << width;
+    }
+}
+
 /// Calls `span(y, start, end)` for the texels `[start, end)` of each row `y` of a `width ×
 /// height` grid that triangle `p` (texel units) touches, with [`MARGIN`]: within a row's band
 /// the triangle is a convex polygon, and the texels it touches are those over that polygon's
-/// extent in x. The test is the same under a quarter turn of the grid (texels are squares), so
-/// a chart's turned texels are those of its turned triangles.
+/// extent in x. The test is the same under a quarter turn of the grid (texels are squares):
+/// the turned triangles touch the turned texels.
 fn rasterize(p: [DVec2; 3], width: u32, height: u32, mut span: impl FnMut(u32, u32, u32)) {
     if p.iter().any(|q| !q.is_finite()) {
         return;
@@ -221,9 +272,8 @@ mod tests {
         })
     }
 
-    /// Triangles of three sizes scattered over a 70 × 45 grid (wider than a word), some
-    /// reaching past its borders.
-    fn scattered(seed: u64) -> Vec<[DVec2; 3]> {
+    /// Triangles of three sizes scattered over a `w × h` grid, some reaching past its borders.
+    fn scattered(seed: u64, w: u32, h: u32) -> Vec<[DVec2; 3]> {
         let mut state = seed;
         let mut next = move || {
             state = state
@@ -233,7 +283,7 @@ mod tests {
         };
         (0..12)
             .map(|t| {
-                let centre = DVec2::new(next() * 70.0, next() * 45.0);
+                let centre = DVec2::new(next() * f64::from(w), next() * f64::from(h));
                 let size = [0.3, 2.0, 12.0][t % 3];
                 [(); 3].map(|_| centre + DVec2::new(next() - 0.5, next() - 0.5) * size)
             })
@@ -241,11 +291,33 @@ mod tests {
     }
 
     #[test]
+    fn a_block_transposes_bit_by_bit() {
+        let mut state = 12345u64;
+        let mut m = [0u64; 64];
+        for w in &mut m {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            *w = state;
+        }
+        let original = m;
+        transpose64(&mut m);
+        for i in 0..64 {
+            for j in 0..64 {
+                assert_eq!(m[j] >> i & 1, original[i] >> j & 1, "bit ({i}, {j})");
+            }
+        }
+    }
+
+    #[test]
     fn texels_agree_with_their_definitions() {
-        let (w, h) = (70u32, 45u32);
         let mut set = 0;
-        for seed in 1..=20 {
-            let triangles = scattered(seed);
+        // Wider than a word; then taller than a word, over whole and partial blocks.
+        for (seed, (w, h)) in (1..=20)
+            .map(|s| (s, (70u32, 45u32)))
+            .chain((21..=26).map(|s| (s, (45, 150))))
+        {
+            let triangles = scattered(seed, w, h);
             let upright = Texels::of_triangles(triangles.iter().copied(), w, h);
             let grid = grid_of(&upright);
             // Exactly the texels whose box, grown by the margin, a triangle meets.
@@ -271,11 +343,12 @@ mod tests {
             // The turned triangles' texels are the upright texels turned: turned texel (x, y)
             // is upright texel (y, h − 1 − x).
             let turn = |p: DVec2| DVec2::new(f64::from(h) - p.y, p.x);
-            let turned = Texels::of_triangles(triangles.iter().map(|t| t.map(turn)), h, w);
-            let turned = grid_of(&turned);
+            let rasterized = Texels::of_triangles(triangles.iter().map(|t| t.map(turn)), h, w);
+            let (rasterized, turned) = (grid_of(&rasterized), grid_of(&upright.turned()));
             for y in 0..w {
                 for x in 0..h {
                     let upright = grid[((h - 1 - x) * w + y) as usize];
+                    assert_eq!(rasterized[(y * h + x) as usize], upright, "seed {seed}");
                     assert_eq!(turned[(y * h + x) as usize], upright, "seed {seed}");
                 }
             }
