@@ -726,7 +726,17 @@ impl<'a> Ctx<'a> {
             }
         }
         for rings in RELAX_RINGS {
-            let Some(uv) = self.relax_seam(&geometry, &layout, &seam, rings) else {
+            let free = band(&geometry, &seam, rings);
+            // Relaxing moves only the band: where two boundary edges outside it already cross,
+            // they cross after it too, and the merge is refused as folded without a solve (on
+            // plant-215 most folds are a chart wrapping round onto itself, far from the seam).
+            let held = |i: u32| !free[i as usize];
+            if free.iter().filter(|&&f| !f).count() >= 2
+                && boundary_crosses_among(&geometry, &layout, |a, b| held(a) && held(b))
+            {
+                continue;
+            }
+            let Some(uv) = self.relax_seam(&geometry, &layout, &free) else {
                 continue;
             };
             if slender(&uv) {
@@ -761,37 +771,10 @@ impl<'a> Ctx<'a> {
         RigidFit::of(&pairs)
     }
 
-    /// `layout` with the nodes within `rings` steps of the seam relaxed to a conformal fit, the
-    /// rest held; the whole chart solved (from `layout`) when the band covers it.
-    fn relax_seam(
-        &self,
-        g: &Geometry,
-        layout: &[DVec2],
-        seam: &[bool],
-        rings: usize,
-    ) -> Option<Vec<DVec2>> {
+    /// `layout` with the `free` nodes (a [`band`]) relaxed to a conformal fit, the rest held;
+    /// the whole chart solved (from `layout`) when the band covers it.
+    fn relax_seam(&self, g: &Geometry, layout: &[DVec2], free: &[bool]) -> Option<Vec<DVec2>> {
         let n = g.positions.len();
-        let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
-        for c in &g.corners {
-            for k in 0..3 {
-                neighbours[c[k] as usize].push(c[(k + 1) % 3]);
-                neighbours[c[k] as usize].push(c[(k + 2) % 3]);
-            }
-        }
-        let mut free = seam.to_vec();
-        let mut front: Vec<u32> = (0..n as u32).filter(|&i| seam[i as usize]).collect();
-        for _ in 0..rings {
-            let mut next = Vec::new();
-            for &i in &front {
-                for &j in &neighbours[i as usize] {
-                    if !free[j as usize] {
-                        free[j as usize] = true;
-                        next.push(j);
-                    }
-                }
-            }
-            front = next;
-        }
         let started = Instant::now();
         let mut iterations = 0;
         // Fewer than two held nodes cannot hold the band's scale: solve the whole chart then.
@@ -1164,9 +1147,41 @@ fn valid_stretch(g: &Geometry, uv: &[DVec2]) -> Option<f64> {
     Some((sum / a3).sqrt())
 }
 
+/// The nodes within `rings` steps (along triangle edges) of the `seam` nodes.
+fn band(g: &Geometry, seam: &[bool], rings: usize) -> Vec<bool> {
+    let n = g.positions.len();
+    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for c in &g.corners {
+        for k in 0..3 {
+            neighbours[c[k] as usize].push(c[(k + 1) % 3]);
+            neighbours[c[k] as usize].push(c[(k + 2) % 3]);
+        }
+    }
+    let mut free = seam.to_vec();
+    let mut front: Vec<u32> = (0..n as u32).filter(|&i| seam[i as usize]).collect();
+    for _ in 0..rings {
+        let mut next = Vec::new();
+        for &i in &front {
+            for &j in &neighbours[i as usize] {
+                if !free[j as usize] {
+                    free[j as usize] = true;
+                    next.push(j);
+                }
+            }
+        }
+        front = next;
+    }
+    free
+}
+
 /// Whether two boundary edges of the chart cross in the plane (a chart laid over itself).
-/// A uniform grid of about one edge per cell keeps it near O(boundary edges).
 fn boundary_crosses(g: &Geometry, uv: &[DVec2]) -> bool {
+    boundary_crosses_among(g, uv, |_, _| true)
+}
+
+/// Whether two boundary edges `(a, b)` for which `counted(a, b)` cross in the plane. A uniform
+/// grid of about one edge per cell keeps it near O(boundary edges).
+fn boundary_crosses_among(g: &Geometry, uv: &[DVec2], counted: impl Fn(u32, u32) -> bool) -> bool {
     let mut count: HashMap<(u32, u32), u32> = HashMap::default();
     for c in &g.corners {
         for k in 0..3 {
@@ -1176,7 +1191,7 @@ fn boundary_crosses(g: &Geometry, uv: &[DVec2]) -> bool {
     }
     let edges: Vec<(u32, u32)> = count
         .into_iter()
-        .filter(|&(_, n)| n == 1)
+        .filter(|&((a, b), n)| n == 1 && counted(a, b))
         .map(|(e, _)| e)
         .collect();
     if edges.len() < 4 {

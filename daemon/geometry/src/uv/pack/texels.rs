@@ -302,9 +302,9 @@ mod tests {
         }
         let original = m;
         transpose64(&mut m);
-        for i in 0..64 {
-            for j in 0..64 {
-                assert_eq!(m[j] >> i & 1, original[i] >> j & 1, "bit ({i}, {j})");
+        for (i, row) in original.iter().enumerate() {
+            for (j, column) in m.iter().enumerate() {
+                assert_eq!(column >> i & 1, row >> j & 1, "bit ({i}, {j})");
             }
         }
     }
