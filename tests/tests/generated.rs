@@ -275,9 +275,12 @@ fn closed_solids_mesh_watertight_outward_and_true_to_volume() {
 }
 
 /// A kernel that counts calls, around the real one.
+#[derive(Default)]
 struct Counting {
     reads: AtomicUsize,
     meshes: AtomicUsize,
+    /// Per meshing call, a hash of the B-rep and the chord asked for.
+    meshings: std::sync::Mutex<Vec<(u64, u64)>>,
 }
 
 impl Kernel for Counting {
@@ -298,6 +301,14 @@ impl Kernel for Counting {
         p: &Progress,
     ) -> Result<RawPartMesh, KernelError> {
         self.meshes.fetch_add(1, Ordering::SeqCst);
+        let hash = {
+            use std::hash::{Hash, Hasher};
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            brep.hash(&mut h);
+            h.finish()
+        };
+        let call = (hash, params.deflection.to_bits());
+        self.meshings.lock().unwrap().push(call);
         OcctKernel::default().tessellate(brep, params, p)
     }
     fn version(&self) -> String {
@@ -309,10 +320,7 @@ impl Kernel for Counting {
 fn a_second_conversion_reads_nothing_but_the_cache() {
     let data = tempfile::tempdir().unwrap();
     let file = fixture("bracket_assembly.step");
-    let counting = Arc::new(Counting {
-        reads: AtomicUsize::new(0),
-        meshes: AtomicUsize::new(0),
-    });
+    let counting = Arc::new(Counting::default());
     let first_scene = {
         let e = engine(data.path(), counting.clone());
         let a = e
@@ -539,4 +547,51 @@ fn two_clients_tuning_different_parts_keep_both_changes() {
     let stored = e.scene(&scene.id).unwrap();
     assert_eq!(stored.prototypes[plate].params, fine);
     assert_eq!(stored.prototypes[screw].params, coarse);
+}
+
+#[test]
+fn identical_parts_are_meshed_once_and_share_the_mesh() {
+    // enclosures.step has six parts, two of them copies of others (same B-rep, other names).
+    let data = tempfile::tempdir().unwrap();
+    let counting = Arc::new(Counting::default());
+    let e = engine(data.path(), counting.clone());
+    let imported = e
+        .import_file(
+            &fixture("enclosures.step"),
+            &ImportOptions::default(),
+            &Progress::silent(),
+        )
+        .unwrap();
+    let scene = &imported.scene;
+    let distinct: std::collections::BTreeSet<_> =
+        scene.prototypes.iter().map(|p| p.brep.0).collect();
+    assert_eq!((scene.prototypes.len(), distinct.len()), (6, 4));
+    let announced = std::sync::Mutex::new(Vec::new());
+    let (meshes, report) = e
+        .meshes(scene, &Progress::silent(), &|done, total, part| {
+            announced.lock().unwrap().push((done, total, part));
+        })
+        .unwrap();
+    assert_eq!((report.meshed, report.cached), (4, 2), "{report:?}");
+    // No B-rep meshed twice at one chord (a refinement round is another chord).
+    let calls = counting.meshings.lock().unwrap().clone();
+    let unique: std::collections::BTreeSet<_> = calls.iter().collect();
+    assert_eq!(unique.len(), calls.len(), "{calls:?}");
+    // Every part announced once, the count running to the total; copies have their
+    // original's mesh.
+    let mut announced = announced.into_inner().unwrap();
+    announced.sort_unstable();
+    let parts: std::collections::BTreeSet<usize> = announced.iter().map(|a| a.2).collect();
+    assert_eq!(parts.len(), 6);
+    assert_eq!(
+        announced.iter().map(|a| (a.0, a.1)).collect::<Vec<_>>(),
+        (1..=6).map(|d| (d, 6)).collect::<Vec<_>>()
+    );
+    for (a, pa) in scene.prototypes.iter().enumerate() {
+        for (b, pb) in scene.prototypes.iter().enumerate() {
+            if pa.brep == pb.brep {
+                assert_eq!(meshes[a], meshes[b], "{} and {}", pa.name, pb.name);
+            }
+        }
+    }
 }

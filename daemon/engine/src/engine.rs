@@ -18,6 +18,7 @@ use crate::uv::{UvChange, UvSettings};
 use cadmesh_geometry::mesh::Mesh;
 use cadmesh_geometry::uv;
 use cadmesh_geometry::weld::weld_with_map;
+use std::collections::HashMap;
 use std::io::{Seek, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -679,9 +680,61 @@ impl Engine {
             }
         }
         let todo: Vec<usize> = (0..scene.prototypes.len()).filter(|&i| chosen[i]).collect();
-        let results = self.for_parts(scene, &todo, on_part, &|i| {
+        // Prototypes with one B-rep, parameters and UV settings have one mesh: the first of
+        // them makes it and the copies share it. Meshed side by side (they sort together),
+        // each copy did all the work again, and one that finished meshing after another had
+        // stored its chart plan replayed that plan: the output depended on timing.
+        let mut first_of: HashMap<String, usize> = HashMap::new();
+        let mut copies: Vec<Vec<usize>> = vec![Vec::new(); scene.prototypes.len()];
+        let mut firsts = Vec::new();
+        for &i in &todo {
+            let p = &scene.prototypes[i];
+            let key = Store::mesh_revision(&p.brep, &p.params, &p.uv);
+            match first_of.get(&key) {
+                Some(&first) => copies[first].push(i),
+                None => {
+                    first_of.insert(key, i);
+                    firsts.push(i);
+                }
+            }
+        }
+        let done = AtomicUsize::new(0);
+        let announce = |_: usize, _: usize, i: usize| {
+            for &part in std::iter::once(&i).chain(&copies[i]) {
+                on_part(done.fetch_add(1, Ordering::Relaxed) + 1, todo.len(), part);
+            }
+        };
+        let mut results = self.for_parts(scene, &firsts, &announce, &|i| {
             self.part_mesh(&scene.prototypes[i], progress)
         });
+        let mut again = Vec::new();
+        for &first in &firsts {
+            for &copy in &copies[first] {
+                results[copy] = match &results[first] {
+                    PartOutcome::Mesh { mesh, .. } => PartOutcome::Mesh {
+                        mesh: mesh.clone(),
+                        cached: true,
+                        uv: None,
+                    },
+                    PartOutcome::Empty => PartOutcome::Empty,
+                    // Its own attempt, and its own error.
+                    PartOutcome::Failed(_) => {
+                        again.push(copy);
+                        continue;
+                    }
+                };
+            }
+        }
+        if !again.is_empty() {
+            let retried = self.for_parts(scene, &again, &|_, _, _| {}, &|i| {
+                self.part_mesh(&scene.prototypes[i], progress)
+            });
+            for (i, outcome) in retried.into_iter().enumerate() {
+                if again.contains(&i) {
+                    results[i] = outcome;
+                }
+            }
+        }
         if progress.stop_reason() == Some(StopReason::Cancelled) {
             return Err(Error::Cancelled);
         }
