@@ -29,6 +29,7 @@ pub mod import;
 pub mod kernel;
 pub mod lod;
 pub mod names;
+pub mod part21;
 pub mod profile;
 pub mod progress;
 pub mod scene;

@@ -1,0 +1,371 @@
+//! One pass over a Part 21 file's bytes that finds every entity record of its DATA section —
+//! where it starts and ends, its type names, the entities it references — without building
+//! any of them.
+//!
+//! The lexical rules that matter for finding a record's end and its references: strings are
+//! in single quotes with `''` for a quote, binary literals in double quotes, comments between
+//! `/*` and `*/`; a record ends at the first `;` outside all three.
+
+use std::collections::HashMap;
+use std::ops::Range;
+
+/// Why a file cannot be indexed; offsets are bytes from the start of the file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScanError {
+    /// No `DATA` section.
+    #[error("no DATA section")]
+    NoData,
+    /// A record that does not start `#id =`.
+    #[error("at byte {at}: expected an entity record (#id = ...)")]
+    NotARecord {
+        /// Where.
+        at: usize,
+    },
+    /// The file ends inside a record, string or comment.
+    #[error("entity #{id} (from byte {at}) is cut off: the file ends inside it")]
+    Unterminated {
+        /// The record's id.
+        id: u64,
+        /// Where it starts.
+        at: usize,
+    },
+    /// Two records with one id.
+    #[error("entity #{id} is defined twice (bytes {first} and {second})")]
+    Duplicate {
+        /// The id.
+        id: u64,
+        /// Where each starts.
+        first: usize,
+        /// See `first`.
+        second: usize,
+    },
+}
+
+/// One entity record: `#id = TYPE(...);` or a complex `#id = (A(...) B(...));`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Record {
+    /// Its id.
+    pub id: u64,
+    /// The whole record, `#` to `;` included.
+    pub text: Range<usize>,
+    /// Where its value starts (after `=` and blanks).
+    pub body: usize,
+    /// Its references, in [`Index::refs_of`].
+    refs: Range<u32>,
+}
+
+/// The records of a file's DATA section, in file order.
+#[derive(Debug, Default)]
+pub struct Index {
+    /// The bytes before the DATA section's first record (the header, `DATA;` included).
+    pub preamble: Range<usize>,
+    /// Every record.
+    pub records: Vec<Record>,
+    refs: Vec<u64>,
+    by_id: HashMap<u64, u32>,
+}
+
+impl Index {
+    /// Indexes `data` (Part 21 text).
+    pub fn scan(data: &[u8]) -> Result<Index, ScanError> {
+        let start = data_section(data).ok_or(ScanError::NoData)?;
+        let mut index = Index {
+            preamble: 0..start,
+            ..Index::default()
+        };
+        let mut at = start;
+        loop {
+            at = skip_blanks_and_comments(data, at);
+            if at >= data.len() || data[at..].starts_with(b"ENDSEC") {
+                break;
+            }
+            let record_start = at;
+            let (id, after) = record_head(data, at).ok_or(ScanError::NotARecord { at })?;
+            let body = skip_blanks_and_comments(data, after);
+            let refs_start = index.refs.len() as u32;
+            let end = scan_value(data, body, &mut index.refs).ok_or(ScanError::Unterminated {
+                id,
+                at: record_start,
+            })?;
+            let n = index.records.len() as u32;
+            if let Some(&first) = index.by_id.get(&id) {
+                return Err(ScanError::Duplicate {
+                    id,
+                    first: index.records[first as usize].text.start,
+                    second: record_start,
+                });
+            }
+            index.by_id.insert(id, n);
+            index.records.push(Record {
+                id,
+                text: record_start..end,
+                body,
+                refs: refs_start..index.refs.len() as u32,
+            });
+            at = end;
+        }
+        Ok(index)
+    }
+
+    /// The record with id `id`.
+    pub fn get(&self, id: u64) -> Option<&Record> {
+        self.by_id.get(&id).map(|&i| &self.records[i as usize])
+    }
+
+    /// Where the record with id `id` is in file order.
+    pub fn position(&self, id: u64) -> Option<usize> {
+        self.by_id.get(&id).map(|&i| i as usize)
+    }
+
+    /// The ids `record` references, in text order (repeats kept).
+    pub fn refs_of(&self, record: &Record) -> &[u64] {
+        &self.refs[record.refs.start as usize..record.refs.end as usize]
+    }
+
+    /// The closure of `roots` under references: every record reachable from them, roots
+    /// included, as ids in no particular order. References to ids with no record are left out.
+    pub fn closure(&self, roots: impl IntoIterator<Item = u64>) -> Vec<u64> {
+        let mut seen: HashMap<u64, ()> = HashMap::new();
+        let mut stack: Vec<u64> = roots.into_iter().collect();
+        let mut out = Vec::new();
+        while let Some(id) = stack.pop() {
+            if seen.insert(id, ()).is_some() {
+                continue;
+            }
+            let Some(record) = self.get(id) else {
+                continue;
+            };
+            out.push(id);
+            stack.extend(self.refs_of(record).iter().copied());
+        }
+        out
+    }
+}
+
+/// The type name of a simple record (`TYPE` of `TYPE(...)`), or of every part of a complex one
+/// (`(A(...) B(...))`), from the text at `body`.
+pub fn type_names(data: &[u8], body: usize) -> Vec<&[u8]> {
+    let ident = |at: usize| -> &[u8] {
+        let len = data[at..]
+            .iter()
+            .take_while(|b| b.is_ascii_alphanumeric() || **b == b'_')
+            .count();
+        &data[at..at + len]
+    };
+    if data.get(body) != Some(&b'(') {
+        return vec![ident(body)];
+    }
+    // A complex record: names at depth 1, each followed by its parenthesized arguments.
+    let mut names = Vec::new();
+    let mut at = body + 1;
+    loop {
+        at = skip_blanks_and_comments(data, at);
+        if at >= data.len() || data[at] == b')' {
+            return names;
+        }
+        let name = ident(at);
+        if name.is_empty() {
+            return names;
+        }
+        names.push(name);
+        at = skip_blanks_and_comments(data, at + name.len());
+        if data.get(at) != Some(&b'(') {
+            return names;
+        }
+        let mut ignored = Vec::new();
+        match scan_group(data, at, &mut ignored) {
+            Some(end) => at = end,
+            None => return names,
+        }
+    }
+}
+
+/// The offset just past the `DATA;` (or `DATA(...);`) that opens the data section.
+fn data_section(data: &[u8]) -> Option<usize> {
+    let mut at = 0;
+    loop {
+        at = skip_blanks_and_comments(data, at);
+        if at >= data.len() {
+            return None;
+        }
+        if data[at..].starts_with(b"DATA") {
+            let after = skip_blanks_and_comments(data, at + 4);
+            match data.get(after)? {
+                b';' => return Some(after + 1),
+                b'(' => {
+                    let mut ignored = Vec::new();
+                    let end = scan_group(data, after, &mut ignored)?;
+                    let end = skip_blanks_and_comments(data, end);
+                    return (data.get(end) == Some(&b';')).then_some(end + 1);
+                }
+                _ => {}
+            }
+        }
+        // Past the next statement of the header.
+        let mut ignored = Vec::new();
+        at = scan_value(data, at, &mut ignored)?;
+    }
+}
+
+/// `#id =` at `at`: the id and the offset after `=`.
+fn record_head(data: &[u8], at: usize) -> Option<(u64, usize)> {
+    let digits = at + 1;
+    if data.get(at) != Some(&b'#') {
+        return None;
+    }
+    let len = data[digits..]
+        .iter()
+        .take_while(|b| b.is_ascii_digit())
+        .count();
+    let id = std::str::from_utf8(&data[digits..digits + len])
+        .ok()?
+        .parse()
+        .ok()?;
+    let eq = skip_blanks_and_comments(data, digits + len);
+    (data.get(eq) == Some(&b'=')).then_some((id, eq + 1))
+}
+
+/// From `at` to just past the `;` that ends the statement there, collecting `#id`
+/// references (outside strings and comments) into `refs`. `None` if the data ends first.
+fn scan_value(data: &[u8], mut at: usize, refs: &mut Vec<u64>) -> Option<usize> {
+    while at < data.len() {
+        match data[at] {
+            b';' => return Some(at + 1),
+            b'\'' => at = past_string(data, at)?,
+            b'"' => at = at + 1 + memchr::memchr(b'"', &data[at + 1..])? + 1,
+            b'/' if data.get(at + 1) == Some(&b'*') => at = past_comment(data, at)?,
+            b'#' => at = scan_reference(data, at, refs),
+            _ => at += 1,
+        }
+    }
+    None
+}
+
+/// From the `(` at `at` to just past its matching `)`, collecting references like
+/// [`scan_value`].
+fn scan_group(data: &[u8], mut at: usize, refs: &mut Vec<u64>) -> Option<usize> {
+    let mut depth = 0usize;
+    while at < data.len() {
+        match data[at] {
+            b'(' => {
+                depth += 1;
+                at += 1;
+            }
+            b')' => {
+                depth -= 1;
+                at += 1;
+                if depth == 0 {
+                    return Some(at);
+                }
+            }
+            b'\'' => at = past_string(data, at)?,
+            b'"' => at = at + 1 + memchr::memchr(b'"', &data[at + 1..])? + 1,
+            b'/' if data.get(at + 1) == Some(&b'*') => at = past_comment(data, at)?,
+            b'#' => at = scan_reference(data, at, refs),
+            _ => at += 1,
+        }
+    }
+    None
+}
+
+/// Past the `#id` at `at`, its id pushed onto `refs`.
+fn scan_reference(data: &[u8], at: usize, refs: &mut Vec<u64>) -> usize {
+    let digits = &data[at + 1..];
+    let len = digits.iter().take_while(|b| b.is_ascii_digit()).count();
+    if let Some(id) = std::str::from_utf8(&digits[..len])
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        refs.push(id);
+    }
+    at + 1 + len
+}
+
+/// Just past the string whose opening quote is at `at` (`''` is a quote inside it).
+pub(super) fn past_string(data: &[u8], at: usize) -> Option<usize> {
+    let mut i = at + 1;
+    loop {
+        let quote = i + memchr::memchr(b'\'', &data[i..])?;
+        if data.get(quote + 1) == Some(&b'\'') {
+            i = quote + 2;
+        } else {
+            return Some(quote + 1);
+        }
+    }
+}
+
+/// Just past the comment opening at `at`.
+fn past_comment(data: &[u8], at: usize) -> Option<usize> {
+    memchr::memmem::find(&data[at + 2..], b"*/").map(|end| at + 2 + end + 2)
+}
+
+fn skip_blanks_and_comments(data: &[u8], mut at: usize) -> usize {
+    loop {
+        while at < data.len() && data[at].is_ascii_whitespace() {
+            at += 1;
+        }
+        if data[at..].starts_with(b"/*") {
+            match past_comment(data, at) {
+                Some(end) => at = end,
+                None => return data.len(),
+            }
+        } else {
+            return at;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FILE: &[u8] =
+        b"ISO-10303-21;\nHEADER;\nFILE_DESCRIPTION(('a;b'),'2;1');\nENDSEC;\nDATA;\n\
+        #1=PRODUCT('it''s; #9','n',$,(#2));\n\
+        /* #77 in a comment; */ #2 = PRODUCT_CONTEXT('',#3,'mechanical');\n\
+        #3=(NAMED_UNIT(*) LENGTH_UNIT() SI_UNIT(.MILLI.,.METRE.));\n\
+        #4=SHAPE_DEFINITION_REPRESENTATION(#1,#3,\"0F\");\nENDSEC;\nEND-ISO-10303-21;\n";
+
+    #[test]
+    fn records_their_types_and_references_are_found_past_strings_and_comments() {
+        let index = Index::scan(FILE).unwrap();
+        let ids: Vec<u64> = index.records.iter().map(|r| r.id).collect();
+        assert_eq!(ids, [1, 2, 3, 4]);
+        let one = index.get(1).unwrap();
+        assert_eq!(index.refs_of(one), [2]);
+        assert!(FILE[one.text.clone()].ends_with(b"(#2));"));
+        assert_eq!(index.refs_of(index.get(2).unwrap()), [3]);
+        assert_eq!(
+            type_names(FILE, index.get(2).unwrap().body),
+            [b"PRODUCT_CONTEXT"]
+        );
+        let complex = type_names(FILE, index.get(3).unwrap().body);
+        assert_eq!(complex, [&b"NAMED_UNIT"[..], b"LENGTH_UNIT", b"SI_UNIT"]);
+        let mut closure = index.closure([1]);
+        closure.sort_unstable();
+        assert_eq!(closure, [1, 2, 3]);
+        assert!(FILE[index.preamble.clone()].ends_with(b"\nDATA;"));
+    }
+
+    #[test]
+    fn bad_files_are_named_by_what_is_wrong_where() {
+        let error = |data: &[u8]| Index::scan(data).unwrap_err();
+        assert_eq!(
+            error(b"ISO-10303-21;\nHEADER;\nENDSEC;\n"),
+            ScanError::NoData
+        );
+        let cut = b"ISO-10303-21;\nDATA;\n#1=PRODUCT('a',(#2));\n#2=PRODUCT('b";
+        assert_eq!(error(cut), ScanError::Unterminated { id: 2, at: 42 });
+        let twice = b"DATA;\n#1=A();\n#1=B();\nENDSEC;";
+        let duplicate = ScanError::Duplicate {
+            id: 1,
+            first: 6,
+            second: 14,
+        };
+        assert_eq!(error(twice), duplicate);
+        assert_eq!(
+            error(b"DATA;\nPRODUCT();\nENDSEC;"),
+            ScanError::NotARecord { at: 6 }
+        );
+    }
+}
