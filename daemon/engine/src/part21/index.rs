@@ -6,7 +6,7 @@
 //! in single quotes with `''` for a quote, binary literals in double quotes, comments between
 //! `/*` and `*/`; a record ends at the first `;` outside all three.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 use std::ops::Range;
 
 /// Why a file cannot be indexed; offsets are bytes from the start of the file.
@@ -125,7 +125,7 @@ impl Index {
     /// The closure of `roots` under references: every record reachable from them, roots
     /// included, as ids in no particular order. References to ids with no record are left out.
     pub fn closure(&self, roots: impl IntoIterator<Item = u64>) -> Vec<u64> {
-        let mut seen: HashMap<u64, ()> = HashMap::new();
+        let mut seen: HashMap<u64, ()> = HashMap::default();
         let mut stack: Vec<u64> = roots.into_iter().collect();
         let mut out = Vec::new();
         while let Some(id) = stack.pop() {

@@ -12,7 +12,7 @@
 //! and are never part of a part.
 
 use super::index::{past_string, type_names, Index};
-use std::collections::{HashMap, HashSet};
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 
 /// Why a file's parts cannot be read one by one: it then goes through the single reader.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -77,15 +77,15 @@ const PLACEMENT: &[u8] = b"AXIS2_PLACEMENT_3D";
 /// The parts of the file `data` indexed as `index`, in file order of their definitions.
 pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
     let mut definitions = Vec::new();
-    let mut shape_of: HashMap<u64, u64> = HashMap::new(); // PDS -> what it defines
+    let mut shape_of: HashMap<u64, u64> = HashMap::default(); // PDS -> what it defines
     let mut sdrs: Vec<(u64, u64, u64)> = Vec::new(); // (SDR, PDS, representation)
-    let mut joined: HashMap<u64, Vec<(u64, u64)>> = HashMap::new(); // rep -> (SRR, other rep)
-    let mut components: HashSet<u64> = HashSet::new(); // assemblies (relating PDs)
+    let mut joined: HashMap<u64, Vec<(u64, u64)>> = HashMap::default(); // rep -> (SRR, other rep)
+    let mut components: HashSet<u64> = HashSet::default(); // assemblies (relating PDs)
     let mut styled = Vec::new();
     let mut lists = Vec::new();
     // Records about a definition: shape aspects (of its shape), property definitions (of it,
     // its shape or an aspect), and the representations of those (their SDRs and PDRs).
-    let mut about: HashMap<u64, Vec<u64>> = HashMap::new();
+    let mut about: HashMap<u64, Vec<u64>> = HashMap::default();
     for record in &index.records {
         let names = type_names(data, record.body);
         let refs = index.refs_of(record);
@@ -143,7 +143,7 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
         }
     }
     // Each definition's shape definitions and representations.
-    let mut shapes: HashMap<u64, Vec<(u64, u64)>> = HashMap::new();
+    let mut shapes: HashMap<u64, Vec<(u64, u64)>> = HashMap::default();
     for &(sdr, pds, rep) in &sdrs {
         if let Some(&definition) = shape_of.get(&pds) {
             shapes.entry(definition).or_default().push((sdr, rep));
@@ -157,12 +157,12 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
     // Reverse maps, so that each part costs what it holds, not what the file holds: the
     // shape definitions of each definition, the styled items referencing each record, the
     // lists naming it.
-    let mut pds_of: HashMap<u64, Vec<u64>> = HashMap::new();
+    let mut pds_of: HashMap<u64, Vec<u64>> = HashMap::default();
     for (&pds, &definition) in &shape_of {
         pds_of.entry(definition).or_default().push(pds);
     }
     let by_reference = |records: &[u64]| {
-        let mut map: HashMap<u64, Vec<u64>> = HashMap::new();
+        let mut map: HashMap<u64, Vec<u64>> = HashMap::default();
         for &id in records {
             for &r in index.get(id).map_or(&[][..], |r| index.refs_of(r)) {
                 map.entry(r).or_default().push(id);
@@ -172,7 +172,7 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
     };
     let (styling, listing) = (by_reference(&styled), by_reference(&lists));
     let styled: HashSet<u64> = styled.into_iter().collect();
-    let mut owner: HashMap<u64, u64> = HashMap::new();
+    let mut owner: HashMap<u64, u64> = HashMap::default();
     let mut parts = Vec::new();
     for &definition in &definitions {
         let Some(own) = shapes.get(&definition) else {
@@ -246,7 +246,7 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
         let mut records: HashSet<u64> = geometry;
         records.extend(index.closure(own_styled));
         // Lists of styled items or layer members, cut down to this part's.
-        let mut kept: HashMap<u64, Vec<u64>> = HashMap::new();
+        let mut kept: HashMap<u64, Vec<u64>> = HashMap::default();
         for &id in &records {
             // A member is a styled item or a geometric item, not a list's context.
             if !styled.contains(&id) && !is_item(type_of(id)) {
@@ -259,18 +259,21 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
         let mut part_lists: Vec<(u64, Vec<u64>)> = kept.into_iter().collect();
         part_lists.sort_unstable();
         for (list, _) in &part_lists {
-            // The list's own context (a presentation representation's) comes along.
+            // The list's own context (a presentation representation's, its last reference)
+            // comes along.
             let refs = index.get(*list).map_or(&[][..], |r| index.refs_of(r));
-            let others: Vec<u64> = refs
-                .iter()
-                .copied()
-                .filter(|i| !records.contains(i) && !styled.contains(i) && !is_item(type_of(*i)))
-                .collect();
-            records.extend(index.closure(others));
+            if let Some(&context) = refs.last().filter(|&&c| !is_item(type_of(c))) {
+                records.extend(index.closure([context]));
+            }
             records.insert(*list);
         }
-        let mut records: Vec<u64> = records.into_iter().collect();
-        records.sort_unstable_by_key(|&id| index.position(id));
+        // In file order: by position, looked up once each.
+        let mut placed: Vec<(usize, u64)> = records
+            .into_iter()
+            .filter_map(|id| Some((index.position(id)?, id)))
+            .collect();
+        placed.sort_unstable();
+        let records: Vec<u64> = placed.into_iter().map(|(_, id)| id).collect();
         parts.push(Part {
             definition,
             records,
