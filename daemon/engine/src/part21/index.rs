@@ -225,36 +225,30 @@ fn record_head(data: &[u8], at: usize) -> Option<(u64, usize)> {
     (data.get(eq) == Some(&b'=')).then_some((id, eq + 1))
 }
 
-/// From `at` to just past the `;` that ends the statement there, collecting `#id`
-/// references (outside strings and comments) into `refs`. `None` if the data ends first.
-fn scan_value(data: &[u8], mut at: usize, refs: &mut Vec<u64>) -> Option<usize> {
-    while at < data.len() {
-        match data[at] {
-            b';' => return Some(at + 1),
-            b'\'' => at = past_string(data, at)?,
-            b'"' => at = at + 1 + memchr::memchr(b'"', &data[at + 1..])? + 1,
-            b'/' if data.get(at + 1) == Some(&b'*') => at = past_comment(data, at)?,
-            b'#' => at = scan_reference(data, at, refs),
-            _ => at += 1,
-        }
-    }
-    None
+/// Where a scan ends.
+#[derive(Clone, Copy, PartialEq)]
+enum End {
+    /// Just past the `;` that ends the statement.
+    Statement,
+    /// Just past the `)` that closes the group opening where the scan starts.
+    Group,
 }
 
-/// From the `(` at `at` to just past its matching `)`, collecting references like
-/// [`scan_value`].
-fn scan_group(data: &[u8], mut at: usize, refs: &mut Vec<u64>) -> Option<usize> {
+/// From `at` to its [`End`], collecting `#id` references (outside strings, binary literals
+/// and comments) into `refs`. `None` if the data ends first.
+fn scan_to(end: End, data: &[u8], mut at: usize, refs: &mut Vec<u64>) -> Option<usize> {
     let mut depth = 0usize;
     while at < data.len() {
         match data[at] {
+            b';' if end == End::Statement => return Some(at + 1),
             b'(' => {
                 depth += 1;
                 at += 1;
             }
             b')' => {
-                depth -= 1;
+                depth = depth.saturating_sub(1);
                 at += 1;
-                if depth == 0 {
+                if end == End::Group && depth == 0 {
                     return Some(at);
                 }
             }
@@ -266,6 +260,14 @@ fn scan_group(data: &[u8], mut at: usize, refs: &mut Vec<u64>) -> Option<usize> 
         }
     }
     None
+}
+
+fn scan_value(data: &[u8], at: usize, refs: &mut Vec<u64>) -> Option<usize> {
+    scan_to(End::Statement, data, at, refs)
+}
+
+fn scan_group(data: &[u8], at: usize, refs: &mut Vec<u64>) -> Option<usize> {
+    scan_to(End::Group, data, at, refs)
 }
 
 /// Past the `#id` at `at`, its id pushed onto `refs`.

@@ -3,7 +3,7 @@
 //!
 //! One bit per texel, not one byte: every scale the packer tries rasterizes every chart again,
 //! and on plant-215 building the byte grids (filling, growing and turning them, and the zeroed
-//! pages behind them) was most of the packing's time.
+//! pages behind them) was about a third of the packing's time.
 
 use glam::DVec2;
 
