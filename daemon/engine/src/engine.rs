@@ -699,13 +699,22 @@ impl Engine {
             }
         }
         let done = AtomicUsize::new(0);
+        let report =
+            |part: usize| on_part(done.fetch_add(1, Ordering::Relaxed) + 1, todo.len(), part);
+        // A first that failed: its copies are announced after their own attempts.
+        let failed: Vec<std::sync::atomic::AtomicBool> = (0..scene.prototypes.len())
+            .map(|_| Default::default())
+            .collect();
         let announce = |_: usize, _: usize, i: usize| {
-            for &part in std::iter::once(&i).chain(&copies[i]) {
-                on_part(done.fetch_add(1, Ordering::Relaxed) + 1, todo.len(), part);
+            report(i);
+            if !failed[i].load(Ordering::Relaxed) {
+                copies[i].iter().for_each(|&copy| report(copy));
             }
         };
         let mut results = self.for_parts(scene, &firsts, &announce, &|i| {
-            self.part_mesh(&scene.prototypes[i], progress)
+            let outcome = self.part_mesh(&scene.prototypes[i], progress);
+            failed[i].store(matches!(outcome, PartOutcome::Failed(_)), Ordering::Relaxed);
+            outcome
         });
         let mut again = Vec::new();
         for &first in &firsts {
@@ -726,7 +735,7 @@ impl Engine {
             }
         }
         if !again.is_empty() {
-            let retried = self.for_parts(scene, &again, &|_, _, _| {}, &|i| {
+            let retried = self.for_parts(scene, &again, &|_, _, i| report(i), &|i| {
                 self.part_mesh(&scene.prototypes[i], progress)
             });
             for (i, outcome) in retried.into_iter().enumerate() {
