@@ -145,13 +145,7 @@ impl Index {
 /// The type name of a simple record (`TYPE` of `TYPE(...)`), or of every part of a complex one
 /// (`(A(...) B(...))`), from the text at `body`.
 pub fn type_names(data: &[u8], body: usize) -> Vec<&[u8]> {
-    let ident = |at: usize| -> &[u8] {
-        let len = data[at..]
-            .iter()
-            .take_while(|b| b.is_ascii_alphanumeric() || **b == b'_')
-            .count();
-        &data[at..at + len]
-    };
+    let ident = |at: usize| identifier(data, at);
     if data.get(body) != Some(&b'(') {
         return vec![ident(body)];
     }
@@ -178,6 +172,25 @@ pub fn type_names(data: &[u8], body: usize) -> Vec<&[u8]> {
             None => return names,
         }
     }
+}
+
+/// The first type name of the record whose value starts at `body`, as [`type_names`] gives it,
+/// without collecting the others.
+pub fn first_type_name(data: &[u8], body: usize) -> &[u8] {
+    if data.get(body) == Some(&b'(') {
+        identifier(data, skip_blanks_and_comments(data, body + 1))
+    } else {
+        identifier(data, body)
+    }
+}
+
+/// The identifier (letters, digits, `_`) at `at`; empty if there is none.
+fn identifier(data: &[u8], at: usize) -> &[u8] {
+    let len = data[at..]
+        .iter()
+        .take_while(|b| b.is_ascii_alphanumeric() || **b == b'_')
+        .count();
+    &data[at..at + len]
 }
 
 /// The offset just past the `DATA;` (or `DATA(...);`) that opens the data section.

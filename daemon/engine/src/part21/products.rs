@@ -11,7 +11,7 @@
 //! another (the relationships with a transformation, the usage occurrences) are the assembly's
 //! and are never part of a part.
 
-use super::index::{past_string, type_names, Index};
+use super::index::{first_type_name, past_string, type_names, Index};
 use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 
 /// Why a file's parts cannot be read one by one: it then goes through the single reader.
@@ -149,11 +149,7 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
             shapes.entry(definition).or_default().push((sdr, rep));
         }
     }
-    let type_of = |id: u64| {
-        index
-            .get(id)
-            .and_then(|r| type_names(data, r.body).first().copied())
-    };
+    let type_of = |id: u64| index.get(id).map(|r| first_type_name(data, r.body));
     // Reverse maps, so that each part costs what it holds, not what the file holds: the
     // shape definitions of each definition, the styled items referencing each record, the
     // lists naming it.
@@ -289,12 +285,7 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
 /// Whether a record of this type is geometry a list may name (a layer's members): such
 /// records are kept only when the part has them.
 fn is_item(name: Option<&[u8]>) -> bool {
-    name.is_some_and(|n| {
-        !matches!(
-            n,
-            b"GEOMETRIC_REPRESENTATION_CONTEXT" | b"REPRESENTATION_CONTEXT"
-        ) && !n.ends_with(b"_CONTEXT")
-    })
+    name.is_some_and(|n| !n.ends_with(b"_CONTEXT"))
 }
 
 /// The Part 21 text of `part` alone: the file's header, its records (its lists rewritten to

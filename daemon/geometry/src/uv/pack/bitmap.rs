@@ -195,7 +195,7 @@ fn corner(mask: &Mask, o: &Oriented, scale: f64, padding: u32, spot: (u32, u32))
 
 /// The atlas: one bit per texel, set where a chart (grown by the padding) is.
 struct Occupancy {
-    resolution: u32,
+    /// `resolution × resolution`.
     texels: Texels,
     /// Per row, the longest run of free texels.
     longest_free: Vec<u32>,
@@ -204,7 +204,6 @@ struct Occupancy {
 impl Occupancy {
     fn new(resolution: u32) -> Occupancy {
         Occupancy {
-            resolution,
             texels: Texels::new(resolution, resolution),
             longest_free: vec![resolution; resolution as usize],
         }
@@ -227,7 +226,7 @@ impl Occupancy {
 
     /// The lowest, then leftmost, spot for `mask` whose top is below `below`.
     fn find(&self, mask: &Mask, below: u32) -> Option<(u32, u32)> {
-        let r = self.resolution;
+        let r = self.texels.width;
         if mask.width > r || mask.height > r {
             return None;
         }
@@ -269,7 +268,7 @@ impl Occupancy {
     /// The start of the first run of at least `length` free texels at or after `x` in row `y`.
     fn stretch(&self, y: u32, x: u32, length: u32) -> Option<u32> {
         let mut start = self.next(y, x, false);
-        while start < self.resolution {
+        while start < self.texels.width {
             let end = self.next(y, start, true);
             if end - start >= length {
                 return Some(start);
@@ -291,7 +290,7 @@ impl Occupancy {
     fn longest_free_in(&self, y: u32) -> u32 {
         let mut longest = 0;
         let mut x = self.next(y, 0, false);
-        while x < self.resolution {
+        while x < self.texels.width {
             let end = self.next(y, x, true);
             longest = longest.max(end - x);
             x = self.next(y, end, false);
