@@ -6,6 +6,7 @@
 use cadmesh_engine::kernel::{ImportedDocument, ImportedPrototype, Kernel};
 use cadmesh_engine::part21::{self, Index};
 use cadmesh_engine::progress::Progress;
+use cadmesh_engine::split;
 use cadmesh_occt::OcctKernel;
 use cadmesh_tests::{fixture, shared};
 use std::io::Read;
@@ -163,5 +164,153 @@ fn real_parts_read_alone_as_in_the_whole_file() {
             },
             None => outcome.unwrap_or_else(|e| panic!("{rel}: {e}")),
         }
+    }
+}
+
+/// One node as both readers must give it: depth, names, placement, colour and what it places
+/// (its prototype's summary).
+type NodeView = (
+    usize,
+    String,
+    String,
+    Option<String>,
+    Option<String>,
+    Vec<(String, String)>,
+);
+
+fn nodes_of(doc: &ImportedDocument) -> Vec<(NodeView, [f64; 12], u32)> {
+    let mut depth = vec![0usize; doc.nodes.len()];
+    doc.nodes
+        .iter()
+        .enumerate()
+        .map(|(k, n)| {
+            depth[k] = n.parent.map_or(0, |p| depth[p] + 1);
+            // What it places, but for its edge count (compared apart: healing at another
+            // precision may merge or split an edge).
+            let prototype = n.prototype.map(|p| {
+                let ((name, types, solids, _, colours), _) = summary(doc, &doc.prototypes[p]);
+                format!("{:?}", (name, types, solids, colours))
+            });
+            // An occurrence's colour that repeats its part's own changes nothing shown; OCCT
+            // puts one there when a styled item of the part's shape also matches the placed
+            // shape (Hall_Effect_XY_Endstop: a part placed once, at the origin).
+            let own = n.prototype.and_then(|p| doc.prototypes[p].color);
+            let colour = n
+                .color
+                .filter(|&c| own.is_none_or(|o| doc.colors[o] != doc.colors[c]))
+                .map(|c| format!("{:?}", doc.colors[c].0));
+            // XCAF names a component no occurrence of the file names after the label it
+            // refers to ("=>[0:1:1:3]"): the labels of one document, not of the other.
+            let mut instance = String::from_utf16_lossy(&n.instance_name);
+            if instance.starts_with("=>[") {
+                instance = "=>[label]".to_owned();
+            }
+            let view = (
+                depth[k],
+                String::from_utf16_lossy(&n.name),
+                instance,
+                prototype,
+                colour,
+                n.metadata
+                    .iter()
+                    .map(|(k, v)| (String::from_utf16_lossy(k), String::from_utf16_lossy(v)))
+                    .collect(),
+            );
+            let edges = n.prototype.map_or(0, |p| doc.prototypes[p].shape.edges);
+            (view, n.transform, edges)
+        })
+        .collect()
+}
+
+/// The file read part by part, tree and all, equals the file read whole: the same nodes in the
+/// same order, with the same names, placements (to 1e-9 of the largest), colours and
+/// prototypes. `Err` says why it cannot be split.
+fn document_matches(path: &Path) -> Result<(), String> {
+    let name = path.file_name().unwrap().to_string_lossy().into_owned();
+    let data = read(path);
+    let kernel = OcctKernel::default();
+    let whole = kernel
+        .read_step(&data, &name, &[], &Progress::silent())
+        .map_err(|e| format!("the whole file: {e}"))?;
+    let (split, _) = split::read_by_parts(&kernel, &data, &name, 1, &Progress::silent())
+        .unwrap()
+        .map_err(|route| route.describe())?;
+    assert_eq!(split.unit_to_meter, whole.unit_to_meter, "{name}");
+    let (a, b) = (nodes_of(&split), nodes_of(&whole));
+    for (k, (s, w)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(s.0, w.0, "{name}: node {k}");
+        let size = w.1.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        assert!(
+            s.1.iter()
+                .zip(&w.1)
+                .all(|(x, y)| (x - y).abs() <= 1e-9 * size),
+            "{name}: node {k} ({}) placed at {:?}, whole file {:?}",
+            s.0 .1,
+            s.1,
+            w.1
+        );
+        assert!(
+            s.2.abs_diff(w.2) * 100 <= w.2,
+            "{name}: node {k} ({}) has {} edges, {} in the whole file",
+            s.0 .1,
+            s.2,
+            w.2
+        );
+    }
+    assert_eq!(a.len(), b.len(), "{name}: nodes");
+    Ok(())
+}
+
+#[test]
+fn generated_files_read_by_parts_as_whole() {
+    for file in [
+        "bracket_assembly.step",
+        "enclosures.step",
+        "filleted_block.step",
+    ] {
+        document_matches(&fixture(file)).unwrap();
+    }
+}
+
+#[test]
+fn real_files_read_by_parts_as_whole() {
+    let test = "real_files_read_by_parts_as_whole";
+    let Some(root) = shared(test, "") else {
+        return;
+    };
+    let mut failures = Vec::new();
+    for dir in ["assemblies", "defects", "parts"] {
+        let mut files: Vec<_> = std::fs::read_dir(root.join(dir))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        files.sort();
+        for file in files {
+            let outcome = std::panic::catch_unwind(|| document_matches(&file));
+            match outcome {
+                Ok(Ok(())) => eprintln!("{}: same", file.display()),
+                Ok(Err(why)) => eprintln!("{}: {why}", file.display()),
+                Err(e) => {
+                    let why = e
+                        .downcast_ref::<String>()
+                        .cloned()
+                        .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                        .unwrap_or_default();
+                    failures.push(format!("{}: {why}", file.display()));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+#[ignore]
+fn plants_read_by_parts_as_whole() {
+    let Some(root) = shared("plants_read_by_parts_as_whole", "") else {
+        return;
+    };
+    for file in ["large/plant-215.step.gz", "large/plant-1435.step.gz"] {
+        document_matches(&root.join(file)).unwrap();
     }
 }

@@ -36,6 +36,7 @@ pub mod scene;
 pub mod schedule;
 pub mod select;
 pub mod source;
+pub mod split;
 pub mod stats;
 pub mod store;
 pub mod structure_scan;

@@ -185,7 +185,7 @@ pub fn first_type_name(data: &[u8], body: usize) -> &[u8] {
 }
 
 /// The identifier (letters, digits, `_`) at `at`; empty if there is none.
-fn identifier(data: &[u8], at: usize) -> &[u8] {
+pub(super) fn identifier(data: &[u8], at: usize) -> &[u8] {
     let len = data[at..]
         .iter()
         .take_while(|b| b.is_ascii_alphanumeric() || **b == b'_')
@@ -314,7 +314,7 @@ fn past_comment(data: &[u8], at: usize) -> Option<usize> {
     memchr::memmem::find(&data[at + 2..], b"*/").map(|end| at + 2 + end + 2)
 }
 
-fn skip_blanks_and_comments(data: &[u8], mut at: usize) -> usize {
+pub(super) fn skip_blanks_and_comments(data: &[u8], mut at: usize) -> usize {
     loop {
         while at < data.len() && data[at].is_ascii_whitespace() {
             at += 1;

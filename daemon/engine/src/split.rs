@@ -1,0 +1,304 @@
+//! Reading a STEP file part by part: each part's records ([`part21::parts`]) written as a
+//! document of its own and translated by the kernel, several at once, largest first; the
+//! assembly tree read in Rust ([`part21::tree`]); the two put together as the one
+//! [`ImportedDocument`] the whole file's translation gives.
+//!
+//! A file the split cannot handle (see [`part21::Unsplittable`], [`part21::TreeError`]) is
+//! reported as [`Route::Whole`] with the reason, and the caller reads it whole.
+
+use crate::kernel::{ImportedDocument, ImportedNode, ImportedPrototype, Kernel, KernelError};
+use crate::part21::{self, Index, TreeNode};
+use crate::progress::{Progress, StopReason};
+use rustc_hash::FxHashMap as HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Which reader an import went through, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Route {
+    /// Part by part, `parts` documents on up to `workers` kernels at once.
+    Split {
+        /// Documents translated.
+        parts: usize,
+        /// Translations at once.
+        workers: usize,
+    },
+    /// The whole file in one translation, for this reason.
+    Whole(String),
+}
+
+impl Route {
+    /// For reports: "split into 71 parts, 2 at once" or "whole file: <reason>".
+    pub fn describe(&self) -> String {
+        match self {
+            Route::Split { parts, workers } => {
+                format!("split into {parts} parts, read {workers} at once")
+            }
+            Route::Whole(why) => format!("whole file: {why}"),
+        }
+    }
+}
+
+/// Files smaller than this are read whole: the split's own cost (a scan, a document per
+/// part, a translation start per part) is then more than it saves.
+pub const MIN_SPLIT_BYTES: usize = 4 << 20;
+
+/// The file `data` read part by part on up to `workers` kernel calls at once; `Ok(Err(route))`
+/// when it cannot be split (the route says why), `Err` when the kernel was stopped (cancelled,
+/// out of time). A part the kernel fails on is left out with a warning naming it; the rest of
+/// the file is kept.
+pub fn read_by_parts(
+    kernel: &dyn Kernel,
+    data: &[u8],
+    file_name: &str,
+    workers: usize,
+    progress: &Progress,
+) -> Result<Result<(ImportedDocument, Route), Route>, KernelError> {
+    let whole = |why: String| Ok(Err(Route::Whole(why)));
+    let index = match Index::scan(data) {
+        Ok(index) => index,
+        Err(e) => return whole(e.to_string()),
+    };
+    let parts = match part21::parts(data, &index) {
+        Ok(parts) => parts,
+        Err(e) => return whole(e.to_string()),
+    };
+    let tree = match part21::tree(data, &index) {
+        Ok(tree) => tree,
+        Err(e) => return whole(e.to_string()),
+    };
+    let mut documents: Vec<(usize, Vec<u8>)> = parts
+        .iter()
+        .enumerate()
+        .map(|(k, p)| (k, part21::document(data, &index, p)))
+        .collect();
+    drop(index);
+    documents.sort_by_key(|(_, d)| std::cmp::Reverse(d.len()));
+    let workers = workers.clamp(1, documents.len().max(1));
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<ImportedDocument, KernelError>>>> =
+        Mutex::new(vec![None; parts.len()]);
+    let total = documents.len();
+    // Each part's read stops when the import does; its own progress reports stay inside it
+    // (each part's fraction is not the file's).
+    let quiet = progress.reporting(|_| {});
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|| loop {
+                if progress.should_stop() {
+                    return;
+                }
+                let Some((k, document)) = documents.get(next.fetch_add(1, Ordering::Relaxed))
+                else {
+                    return;
+                };
+                let read = kernel.read_step(document, file_name, &[], &quiet);
+                let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
+                progress.report("reading parts", finished as f64 / total as f64);
+                if let Ok(mut results) = results.lock() {
+                    results[*k] = Some(read);
+                }
+            });
+        }
+    });
+    if let Some(reason) = progress.stop_reason() {
+        return Err(stopped(reason));
+    }
+    let results = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    let mut read = HashMap::default();
+    let mut warnings = Vec::new();
+    for (part, result) in parts.iter().zip(results) {
+        match result {
+            Some(Ok(doc)) => {
+                read.insert(part.definition, doc);
+            }
+            Some(Err(e @ (KernelError::Cancelled | KernelError::TimedOut))) => return Err(e),
+            Some(Err(e)) => {
+                let name = tree
+                    .iter()
+                    .find(|n| n.definition == part.definition)
+                    .map_or_else(String::new, |n| String::from_utf16_lossy(&n.name));
+                warnings.push(format!(
+                    "part '{name}' (PRODUCT_DEFINITION #{}) could not be read and is left out: {e}",
+                    part.definition
+                ));
+            }
+            None => return Err(KernelError::Cancelled),
+        }
+    }
+    let route = Route::Split {
+        parts: parts.len(),
+        workers,
+    };
+    match assemble(&tree, read, warnings) {
+        Ok(doc) => Ok(Ok((doc, route))),
+        Err(why) => whole(why),
+    }
+}
+
+/// The tree with each part's own document put in place of its occurrences.
+fn assemble(
+    tree: &[TreeNode],
+    mut parts: HashMap<u64, ImportedDocument>,
+    mut warnings: Vec<String>,
+) -> Result<ImportedDocument, String> {
+    let mut units = parts
+        .values()
+        .map(|d| (d.unit_to_meter, d.file_unit.clone()));
+    let Some((unit_to_meter, file_unit)) = units.next() else {
+        return Err("no part could be read".to_owned());
+    };
+    if let Some((other, _)) = units.find(|(u, _)| *u != unit_to_meter) {
+        return Err(format!(
+            "its parts are read in different units ({unit_to_meter} and {other} m)"
+        ));
+    }
+    let mut out = ImportedDocument {
+        nodes: Vec::new(),
+        prototypes: Vec::new(),
+        colors: Vec::new(),
+        unit_to_meter,
+        file_unit,
+        warnings: Vec::new(),
+        missing_references: Vec::new(),
+        phases: Vec::new(),
+    };
+    // Each part's prototypes and colours, once, in the tree's order of first use.
+    let mut placed: HashMap<u64, (Vec<ImportedNode>, usize)> = HashMap::default();
+    for node in tree.iter().filter(|n| !n.assembly) {
+        let Some(mut doc) = parts.remove(&node.definition) else {
+            continue;
+        };
+        let colours: Vec<usize> = doc
+            .colors
+            .iter()
+            .map(|c| match out.colors.iter().position(|o| o == c) {
+                Some(k) => k,
+                None => {
+                    out.colors.push(*c);
+                    out.colors.len() - 1
+                }
+            })
+            .collect();
+        let remap = |c: Option<usize>| c.and_then(|c| colours.get(c).copied());
+        let base = out.prototypes.len();
+        let many = doc.prototypes.len() > 1;
+        for (k, p) in doc.prototypes.drain(..).enumerate() {
+            out.prototypes.push(ImportedPrototype {
+                color: remap(p.color),
+                face_colors: p.face_colors.into_iter().map(remap).collect(),
+                entry: entry(node.definition, many.then_some(k)),
+                ..p
+            });
+        }
+        for n in &mut doc.nodes {
+            n.prototype = n.prototype.map(|p| p + base);
+            n.color = remap(n.color);
+            n.entry = entry(node.definition, None);
+        }
+        warnings.extend(doc.warnings);
+        for (phase, seconds) in doc.phases {
+            match out.phases.iter_mut().find(|(p, _)| *p == phase) {
+                Some((_, s)) => *s += seconds,
+                None => out.phases.push((phase, seconds)),
+            }
+        }
+        let roots = doc.nodes.iter().filter(|n| n.parent.is_none()).count();
+        if roots != 1 {
+            return Err(format!(
+                "part #{} reads as {roots} shapes, not one",
+                node.definition
+            ));
+        }
+        placed.insert(node.definition, (doc.nodes, base));
+    }
+    // The tree, with each part's nodes in place of its occurrence; subtrees with no part left
+    // out, as OCCT leaves out shapes with nothing in them.
+    let scale = 1.0 / unit_to_meter;
+    let mut index_of: Vec<Option<usize>> = vec![None; tree.len()];
+    let has_part = has_part_below(tree, &placed);
+    for (k, node) in tree.iter().enumerate() {
+        if !has_part[k] {
+            continue;
+        }
+        let parent = match node.parent {
+            Some(p) => match index_of[p] {
+                Some(p) => Some(p),
+                None => continue,
+            },
+            None => None,
+        };
+        let mut transform = node.transform;
+        for r in 0..3 {
+            transform[r * 4 + 3] *= scale;
+        }
+        let at = out.nodes.len();
+        index_of[k] = Some(at);
+        if node.assembly {
+            out.nodes.push(ImportedNode {
+                parent,
+                name: node.name.clone(),
+                instance_name: node.instance_name.clone(),
+                transform,
+                prototype: None,
+                color: None,
+                entry: entry(node.definition, None),
+                metadata: node.product.metadata(unit_to_meter),
+            });
+            continue;
+        }
+        let Some((nodes, _)) = placed.get(&node.definition) else {
+            continue;
+        };
+        for (j, n) in nodes.iter().enumerate() {
+            let mut n = n.clone();
+            if j == 0 {
+                n.parent = parent;
+                n.instance_name = node.instance_name.clone();
+                n.transform = transform;
+            } else {
+                n.parent = n.parent.map(|p| p + at);
+            }
+            out.nodes.push(n);
+        }
+    }
+    out.warnings = warnings;
+    Ok(out)
+}
+
+/// Per tree node, whether a read part is at or below it.
+fn has_part_below(
+    tree: &[TreeNode],
+    placed: &HashMap<u64, (Vec<ImportedNode>, usize)>,
+) -> Vec<bool> {
+    let mut has = vec![false; tree.len()];
+    // Children come after their parents: one backward pass carries the answer up.
+    for k in (0..tree.len()).rev() {
+        if !tree[k].assembly && placed.contains_key(&tree[k].definition) {
+            has[k] = true;
+        }
+        if has[k] {
+            if let Some(p) = tree[k].parent {
+                has[p] = true;
+            }
+        }
+    }
+    has
+}
+
+/// A node's or prototype's entry: the STEP entity it comes from (`#12`), and which of its
+/// shapes (`#12:1`) where it has several.
+fn entry(definition: u64, shape: Option<usize>) -> String {
+    match shape {
+        Some(k) => format!("#{definition}:{}", k + 1),
+        None => format!("#{definition}"),
+    }
+}
+
+fn stopped(reason: StopReason) -> KernelError {
+    match reason {
+        StopReason::Cancelled => KernelError::Cancelled,
+        StopReason::TimedOut => KernelError::TimedOut,
+    }
+}
