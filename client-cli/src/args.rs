@@ -17,6 +17,17 @@ use std::time::Duration;
 /// Exit codes: 0 success; 2 bad arguments; 3 the input cannot be used (missing, not STEP, no
 /// geometry); 4 the output cannot be written; 5 the conversion failed; 6 the cache failed;
 /// 130 interrupted.
+/// See [`Cli::read`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ReadMode {
+    /// Part by part from 4 MB.
+    Auto,
+    /// Part by part, any size.
+    Parts,
+    /// Whole.
+    Whole,
+}
+
 #[derive(Debug, Parser)]
 #[command(name = "cadmesh", version, about, long_about = None)]
 pub struct Cli {
@@ -46,6 +57,13 @@ pub struct Cli {
     /// file fails that part or file with a message instead of taking the command down.
     #[arg(long, global = true)]
     pub isolate: bool,
+    /// How STEP files are translated: `auto` reads a file of 4 MB or more part by part, each
+    /// part in a worker process, several at once, when its structure allows; `parts` does so
+    /// whatever its size; `whole` always in one translation. Files that cannot be split are
+    /// read whole either way; `inspect --json` says under "reader" which way a scene was read
+    /// and why. Embedded engine only (the daemon reads as `auto`).
+    #[arg(long, global = true, value_enum, default_value_t = ReadMode::Auto)]
+    pub read: ReadMode,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -786,7 +804,7 @@ impl MeshArgs {
         Ok(Limits {
             triangle_budget: self.max_triangles,
             part_time_budget: Duration::from_secs_f64(self.part_time_budget),
-            import_time_budget: None,
+            ..Limits::default()
         })
     }
 }

@@ -153,6 +153,7 @@ pub fn summarize(scene: &Scene, triangles: &[usize], failures: &[String]) -> Val
         "file_unit": scene.file_unit,
         "unit_to_meter": scene.unit_to_meter,
         "codepage": scene.codepage,
+        "reader": scene.reader,
         "counts": {
             "nodes": scene.nodes.len(),
             "leaves": leaves,

@@ -14,7 +14,8 @@ mod scenecmds;
 mod ui;
 mod uvcmd;
 
-use args::{Cli, Command};
+use args::{Cli, Command, ReadMode};
+use cadmesh_engine::engine::Limits;
 use cadmesh_engine::kernel::Kernel;
 use cadmesh_engine::progress::Progress;
 use cadmesh_engine::store::{default_data_dir, Store};
@@ -67,7 +68,10 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
     // Several inputs at once import in worker processes: OCCT's STEP reader keeps global
     // state and must not run twice at once in one process.
     let batch = matches!(&cli.command, Command::Convert(a) if a.inputs.len() > 1);
-    let kernel: Arc<dyn Kernel> = if cli.isolate || batch {
+    // Worker processes, started only when something asks them: the whole job's kernel with
+    // --isolate or a batch; otherwise the reader of a large file's parts, several at once,
+    // beside the in-process kernel that meshes.
+    let workers = || -> Result<Arc<dyn Kernel>, Failure> {
         let program = std::env::current_exe().map_err(|e| {
             Failure::new(
                 failure::EXIT_CONVERT,
@@ -79,11 +83,32 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
             program,
             args: vec!["worker".to_owned()],
         };
-        Arc::new(WorkerPool::new(command, size))
-    } else {
-        Arc::new(cadmesh_occt::OcctKernel::default())
+        Ok(Arc::new(WorkerPool::new(command, size)))
     };
-    let mut embedded = client::Embedded::new(Engine::new(kernel, store, limits));
+    let (kernel, part_reader): (Arc<dyn Kernel>, _) = if cli.isolate || batch {
+        (workers()?, None)
+    } else if cli.read == ReadMode::Whole {
+        (Arc::new(cadmesh_occt::OcctKernel::default()), None)
+    } else {
+        (
+            Arc::new(cadmesh_occt::OcctKernel::default()),
+            Some(workers()?),
+        )
+    };
+    let limits = match cli.read {
+        ReadMode::Parts => Limits {
+            split_from_bytes: 0,
+            ..limits
+        },
+        _ => limits,
+    };
+    let engine = Engine::new(kernel, store, limits);
+    let engine = match cli.read {
+        ReadMode::Whole => engine.with_part_reader(None),
+        _ if part_reader.is_some() => engine.with_part_reader(part_reader),
+        _ => engine,
+    };
+    let mut embedded = client::Embedded::new(engine);
     let result = dispatch(&mut embedded, &cli.command, &ui, root);
     embedded.engine().store().flush()?;
     result

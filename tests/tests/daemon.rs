@@ -249,6 +249,19 @@ async fn a_designer_tunes_one_part_and_exports() {
         ("Screw M8x20", 4, 10)
     );
     assert!(part.triangles > 0);
+    // Which reader ran, and why: a file this small is not split.
+    let scene = c
+        .get_scene(pb::SceneRef {
+            scene_id: id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(
+        scene.reader.starts_with("whole file: "),
+        "{:?}",
+        scene.reader
+    );
 
     // Precise status codes.
     let err = c

@@ -5,12 +5,13 @@ use crate::error::{Error, PartFailure, Result};
 use crate::export::structure::{StructureOptions, StructureReport};
 use crate::export::{self, ExportScene, Format};
 use crate::import::{build_scene, ImportOptions};
-use crate::kernel::{Kernel, KernelError};
+use crate::kernel::{ImportedDocument, Kernel, KernelError};
 use crate::lod::LodChain;
 use crate::progress::{Progress, StopReason};
 use crate::scene::Scene;
 use crate::schedule::{Class, Scheduler, Ticket};
 use crate::source::StepSource;
+use crate::split::{self, Route};
 use crate::stats::{self, MeshCounts, Stats};
 use crate::store::Store;
 use crate::tessellation::{self, TessellationParams};
@@ -44,6 +45,10 @@ pub struct Limits {
     pub part_time_budget: Duration,
     /// Longest a STEP import may take; `None` for no limit. Default value: `None`.
     pub import_time_budget: Option<Duration>,
+    /// Smallest file (bytes) read part by part when the engine has a part reader; smaller
+    /// ones cost more to split (a scan, a translation start per part) than they save.
+    /// Default value: [`split::MIN_SPLIT_BYTES`] (4 MB).
+    pub split_from_bytes: usize,
 }
 
 impl Default for Limits {
@@ -52,6 +57,7 @@ impl Default for Limits {
             triangle_budget: 5_000_000,
             part_time_budget: Duration::from_secs(120),
             import_time_budget: None,
+            split_from_bytes: split::MIN_SPLIT_BYTES,
         }
     }
 }
@@ -133,6 +139,10 @@ pub struct Engine {
     scene_writes: Arc<std::sync::Mutex<()>>,
     /// Who runs next when more units of kernel work wait than there are slots.
     scheduler: Scheduler,
+    /// The kernel that reads a large file's parts, several at once ([`crate::split`]): the
+    /// kernel itself when it reads concurrently (worker processes), else one given with
+    /// [`Engine::with_part_reader`]; none, and every file is read whole.
+    part_reader: Option<Arc<dyn Kernel>>,
 }
 
 impl Engine {
@@ -152,12 +162,20 @@ impl Engine {
         scheduler: Scheduler,
     ) -> Engine {
         Engine {
+            part_reader: (kernel.concurrent_reads() > 1).then(|| kernel.clone()),
             kernel,
             store,
             limits,
             scene_writes: Arc::new(std::sync::Mutex::new(())),
             scheduler,
         }
+    }
+
+    /// This engine, with large files read part by part through `reader` (worker processes
+    /// beside an in-process kernel), or always whole when `None`.
+    pub fn with_part_reader(mut self, reader: Option<Arc<dyn Kernel>>) -> Engine {
+        self.part_reader = reader.filter(|r| r.concurrent_reads() > 1);
+        self
     }
 
     /// The scheduler of kernel work.
@@ -229,18 +247,16 @@ impl Engine {
             .import_time_budget
             .map(|cap| crate::import::read_budget(source.data.len(), cap));
         let import_progress = progress.child(None);
+        let mut route = None;
         let doc = self
             .scheduler
             .run(&ticket, progress, || {
                 // The file's share of the budget counts from when its read starts: time spent
                 // queued behind other bulk work is not the file's slowness.
                 import_progress.set_budget(budget);
-                self.kernel.read_step(
-                    &source.data,
-                    &source.name,
-                    &source.references,
-                    &import_progress,
-                )
+                let (doc, how) = self.read(&source, &import_progress)?;
+                route = Some(how);
+                Ok(doc)
             })
             .map_err(Error::from)?
             .map_err(|e| match stop_error(&import_progress, e) {
@@ -284,6 +300,7 @@ impl Engine {
             ));
         }
         let phases = doc.phases.clone();
+        let route = route.map_or_else(String::new, |r| r.describe());
         let (mut scene, breps) = build_scene(
             id,
             &source.name,
@@ -292,6 +309,7 @@ impl Engine {
             TessellationParams::default(),
         )?;
         scene.source_bytes = source.raw_bytes;
+        scene.reader = route;
         scene.imported_at = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
@@ -301,6 +319,7 @@ impl Engine {
             nodes = scene.nodes.len(),
             elapsed_ms = started.elapsed().as_millis() as u64,
             phases = ?phases,
+            reader = %scene.reader,
             "imported"
         );
         Ok(Imported {
@@ -309,6 +328,43 @@ impl Engine {
             elapsed: started.elapsed(),
             phases,
         })
+    }
+
+    /// Translates a file: part by part when it is large, the engine has a part reader and the
+    /// file splits ([`crate::split`]), else whole; with the route taken and why.
+    fn read(
+        &self,
+        source: &StepSource,
+        progress: &Progress,
+    ) -> std::result::Result<(ImportedDocument, Route), KernelError> {
+        let why = match &self.part_reader {
+            None => Some("one reader, nothing to read parts on in parallel".to_owned()),
+            Some(_) if !source.references.is_empty() => Some("it refers to other files".to_owned()),
+            Some(_) if source.data.len() < self.limits.split_from_bytes => Some(format!(
+                "smaller than the {} bytes a file is split from",
+                self.limits.split_from_bytes
+            )),
+            Some(reader) => {
+                let workers = reader.concurrent_reads();
+                match split::read_by_parts(
+                    reader.as_ref(),
+                    &source.data,
+                    &source.name,
+                    workers,
+                    progress,
+                )? {
+                    Ok(read) => return Ok(read),
+                    Err(Route::Whole(why)) => Some(why),
+                    Err(route) => Some(route.describe()),
+                }
+            }
+        };
+        let why = why.unwrap_or_default();
+        info!(reason = %why, "read whole");
+        let doc =
+            self.kernel
+                .read_step(&source.data, &source.name, &source.references, progress)?;
+        Ok((doc, Route::Whole(why)))
     }
 
     /// The scene with `id` from the cache.

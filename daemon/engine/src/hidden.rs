@@ -511,6 +511,7 @@ mod tests {
             warnings: Vec::new(),
             source_bytes: 0,
             imported_at: 0,
+            reader: String::new(),
         };
         let housing = boxes(&[([-1.0; 3], [1.0; 3]), ([-0.9, -0.9, 0.6], [0.9, 0.9, 0.8])]);
         let block = boxes(&[([-0.3; 3], [0.3; 3])]);

@@ -179,6 +179,7 @@ pub fn build_scene(
         warnings,
         source_bytes: 0,
         imported_at: 0,
+        reader: String::new(),
     };
     Ok((scene, breps))
 }

@@ -35,6 +35,13 @@ pub trait Kernel: Send + Sync {
 
     /// The kernel's name and version, e.g. "OCCT 7.8.1", for logs and `inspect`.
     fn version(&self) -> String;
+
+    /// How many [`Kernel::read_step`] calls it runs at once, each on its own core: a file
+    /// split into parts ([`crate::split`]) is read that many parts at a time. One for a kernel
+    /// that reads in the caller's process (OCCT's readers share global state).
+    fn concurrent_reads(&self) -> usize {
+        1
+    }
 }
 
 /// A kernel failure.

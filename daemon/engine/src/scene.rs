@@ -220,6 +220,10 @@ pub struct Scene {
     pub source_bytes: u64,
     /// When it was imported, seconds since the Unix epoch (0 when not known).
     pub imported_at: u64,
+    /// Which reader translated it and why ([`crate::split::Route::describe`]): "split into
+    /// 71 parts, read 2 at once", or "whole file: <why it was not split>"; empty when not
+    /// recorded (scenes stored before it was).
+    pub reader: String,
 }
 
 /// Each node's placement in its root's frame, from each node's parent and placement relative

@@ -93,7 +93,9 @@ pub fn read_by_parts(
                 else {
                     return;
                 };
-                let read = kernel.read_step(document, file_name, &[], &quiet);
+                // Named for the kernel's messages (and the crash tests' fault injection).
+                let name = format!("{file_name}, part #{}", parts[*k].definition);
+                let read = kernel.read_step(document, &name, &[], &quiet);
                 let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
                 progress.report("reading parts", finished as f64 / total as f64);
                 if let Ok(mut results) = results.lock() {
@@ -263,9 +265,68 @@ fn assemble(
             out.nodes.push(n);
         }
     }
-    out.warnings = warnings;
+    out.warnings = capped(warnings);
     Ok(out)
 }
+
+/// The translator's messages (see `append_checks` in the bridge), as many per phase as one
+/// read of the whole file shows: the first [`MESSAGES_PER_PHASE`] by entity, then a count of
+/// the rest. Each part's read capped its own; together they would say far more. Other
+/// warnings are kept as they are, first.
+fn capped(warnings: Vec<String>) -> Vec<String> {
+    let mut out = Vec::new();
+    // Per phase: its messages with their entity's id, and the count of those not shown.
+    type Phase = (String, Vec<(u64, String)>, usize);
+    let mut phases: Vec<Phase> = Vec::new();
+    for w in warnings {
+        let Some((phase, rest)) = w.split_once([',', ':']) else {
+            out.push(w);
+            continue;
+        };
+        if !phase.bytes().all(|b| b.is_ascii_lowercase() || b == b' ') || phase.is_empty() {
+            out.push(w);
+            continue;
+        }
+        let at = match phases.iter().position(|(p, _, _)| p == phase) {
+            Some(k) => k,
+            None => {
+                phases.push((phase.to_owned(), Vec::new(), 0));
+                phases.len() - 1
+            }
+        };
+        let rest = rest.trim_start();
+        if let Some(count) = rest.strip_suffix(" more messages") {
+            match count.parse::<usize>() {
+                Ok(n) => phases[at].2 += n,
+                Err(_) => out.push(w),
+            }
+            continue;
+        }
+        let entity = rest
+            .strip_prefix('#')
+            .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0);
+        phases[at].1.push((entity, w));
+    }
+    for (phase, mut messages, mut more) in phases {
+        messages.sort_by_key(|(entity, _)| *entity);
+        more += messages.len().saturating_sub(MESSAGES_PER_PHASE);
+        out.extend(
+            messages
+                .into_iter()
+                .take(MESSAGES_PER_PHASE)
+                .map(|(_, m)| m),
+        );
+        if more > 0 {
+            out.push(format!("{phase}: {more} more messages"));
+        }
+    }
+    out
+}
+
+/// Messages shown per phase: the bridge's `kMaxChecks`.
+const MESSAGES_PER_PHASE: usize = 40;
 
 /// Per tree node, whether a read part is at or below it.
 fn has_part_below(
@@ -300,5 +361,41 @@ fn stopped(reason: StopReason) -> KernelError {
     match reason {
         StopReason::Cancelled => KernelError::Cancelled,
         StopReason::TimedOut => KernelError::TimedOut,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_are_capped_per_phase_as_one_read_caps_them() {
+        let mut warnings = vec!["part 'a' has no faces".to_owned()];
+        for part in 0..3 {
+            for k in 0..30 {
+                let id = 1000 - part * 100 - k;
+                warnings.push(format!("translation, #{id} StepGeom_Circle: warning: poor"));
+            }
+            warnings.push("translation: 5 more messages".to_owned());
+        }
+        warnings.push("reading, file: warning: header".to_owned());
+        let out = capped(warnings);
+        assert_eq!(out[0], "part 'a' has no faces");
+        let translation: Vec<&String> = out
+            .iter()
+            .filter(|w| w.starts_with("translation,"))
+            .collect();
+        assert_eq!(translation.len(), 40);
+        // The lowest entities first, as the whole file's read lists them.
+        assert!(
+            translation[0].starts_with("translation, #771 "),
+            "{}",
+            translation[0]
+        );
+        assert!(
+            out.contains(&"translation: 65 more messages".to_owned()),
+            "{out:?}"
+        );
+        assert!(out.contains(&"reading, file: warning: header".to_owned()));
     }
 }

@@ -144,7 +144,8 @@ fn run(args: Args) -> Result<(), StartupError> {
         import_time_budget: Some(settings.import_time_budget),
         ..Limits::default()
     };
-    // One slot per worker: a slot's unit of work uses at most one worker at a time.
+    // One slot per worker: a slot's unit of work uses at most one worker at a time, but for a
+    // large file's import, which reads its parts on every worker (the pool queues what waits).
     let scheduler = Scheduler::new(size, settings.max_bulk_requests);
     let engine = Engine::with_scheduler(Arc::new(pool), store.clone(), limits, scheduler.clone());
     watch_scheduler(scheduler);

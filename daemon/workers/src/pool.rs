@@ -431,6 +431,10 @@ impl Kernel for WorkerPool {
     fn version(&self) -> String {
         format!("worker processes ({} at most)", self.inner.size)
     }
+
+    fn concurrent_reads(&self) -> usize {
+        self.inner.size
+    }
 }
 
 impl Drop for Inner {

@@ -289,6 +289,7 @@ pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
         unit_to_meter: s.unit_to_meter,
         file_unit: s.file_unit.clone(),
         codepage: s.codepage.clone(),
+        reader: s.reader.clone(),
         nodes: s
             .nodes
             .iter()
@@ -452,6 +453,7 @@ pub fn scene_from_pb(s: &pb::Scene) -> Scene {
         warnings: s.warnings.clone(),
         source_bytes: 0,
         imported_at: 0,
+        reader: s.reader.clone(),
     }
 }
 

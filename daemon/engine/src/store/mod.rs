@@ -610,6 +610,7 @@ mod tests {
             warnings: vec!["w".into()],
             source_bytes: 1234,
             imported_at: 1_700_000_000,
+            reader: "split into 1 parts, read 1 at once".into(),
         }
     }
 

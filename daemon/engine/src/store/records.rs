@@ -26,6 +26,8 @@ const SCENE_V4: u16 = 4;
 /// V5: per-prototype and per-node metadata (product data, attributes, layers, validation
 /// properties), after everything V4 holds.
 const SCENE_V5: u16 = 5;
+/// V6: which reader translated the file, after everything V5 holds.
+const SCENE_V6: u16 = 6;
 const PROFILE_MAGIC: &[u8; 4] = b"CMEP";
 const PROFILE_V1: u16 = 1;
 const MESH_MAGIC: &[u8; 4] = b"CMME";
@@ -37,7 +39,7 @@ const MESH_V3: u16 = 3;
 
 /// Encodes a scene.
 pub fn encode_scene(s: &Scene) -> Vec<u8> {
-    let mut e = Enc::record(SCENE_MAGIC, SCENE_V5);
+    let mut e = Enc::record(SCENE_MAGIC, SCENE_V6);
     e.str(&s.id.0);
     e.str(&s.source_name);
     e.f64(s.unit_to_meter);
@@ -89,6 +91,7 @@ pub fn encode_scene(s: &Scene) -> Vec<u8> {
             e.str(value);
         }
     }
+    e.str(&s.reader);
     e.buf
 }
 
@@ -205,7 +208,7 @@ pub fn decode_profile(buf: &[u8]) -> Result<ExportProfile, Corrupt> {
 /// Decodes a scene.
 pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
     let (mut d, version) = Dec::record(buf, SCENE_MAGIC, "scene")?;
-    if !(SCENE_V1..=SCENE_V5).contains(&version) {
+    if !(SCENE_V1..=SCENE_V6).contains(&version) {
         return Err(d.corrupt(format!("unknown version {version}")));
     }
     let id = SceneId(d.str()?);
@@ -291,6 +294,11 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
             }
         }
     }
+    let reader = if version >= SCENE_V6 {
+        d.str()?
+    } else {
+        String::new()
+    };
     d.finish()?;
     // Indices are checked here so that nothing downstream can index out of bounds.
     let (n_nodes, n_protos, n_materials) = (nodes.len(), prototypes.len(), materials.len());
@@ -331,6 +339,7 @@ pub fn decode_scene(buf: &[u8]) -> Result<Scene, Corrupt> {
         warnings,
         source_bytes,
         imported_at,
+        reader,
     })
 }
 
