@@ -64,6 +64,10 @@ pub struct Cli {
     /// and why. Embedded engine only (the daemon reads as `auto`).
     #[arg(long, global = true, value_enum, default_value_t = ReadMode::Auto)]
     pub read: ReadMode,
+    /// Worker processes, for --isolate, for several inputs at once and for reading a file's
+    /// parts (default: one per core).
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub workers: Option<u32>,
     #[command(subcommand)]
     pub command: Command,
 }

@@ -78,7 +78,10 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
                 format!("cannot find the cadmesh binary for workers: {e}"),
             )
         })?;
-        let size = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let size = cli.workers.map_or_else(
+            || std::thread::available_parallelism().map_or(2, |n| n.get()),
+            |n| n as usize,
+        );
         let command = WorkerCommand {
             program,
             args: vec!["worker".to_owned()],

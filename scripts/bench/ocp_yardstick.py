@@ -28,6 +28,10 @@ except ImportError:
     from OCP.TDF import TDF_LabelSequence as LabelSequence
 
 
+# The downcast is a static method: `Face_s` in OCP 7.8's bindings, `Face` in OCP 8's.
+AS_FACE = getattr(TopoDS, "Face_s", None) or TopoDS.Face
+
+
 def peak_bytes():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
@@ -70,7 +74,7 @@ def main(path, relative, angle_deg):
         explorer = TopExp_Explorer(shape, TopAbs_FACE)
         while explorer.More():
             loc = TopLoc_Location()
-            tri = BRep_Tool.Triangulation_s(TopoDS.Face(explorer.Current()), loc)
+            tri = BRep_Tool.Triangulation_s(AS_FACE(explorer.Current()), loc)
             if tri is not None:
                 triangles += tri.NbTriangles()
             explorer.Next()

@@ -172,9 +172,10 @@ impl Engine {
     }
 
     /// This engine, with large files read part by part through `reader` (worker processes
-    /// beside an in-process kernel), or always whole when `None`.
+    /// beside an in-process kernel; even one keeps each read's memory to one part's), or
+    /// always whole when `None`.
     pub fn with_part_reader(mut self, reader: Option<Arc<dyn Kernel>>) -> Engine {
-        self.part_reader = reader.filter(|r| r.concurrent_reads() > 1);
+        self.part_reader = reader;
         self
     }
 

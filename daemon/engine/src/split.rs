@@ -55,6 +55,7 @@ pub fn read_by_parts(
     progress: &Progress,
 ) -> Result<Result<(ImportedDocument, Route), Route>, KernelError> {
     let whole = |why: String| Ok(Err(Route::Whole(why)));
+    let started = std::time::Instant::now();
     let index = match Index::scan(data) {
         Ok(index) => index,
         Err(e) => return whole(e.to_string()),
@@ -67,19 +68,29 @@ pub fn read_by_parts(
         Ok(tree) => tree,
         Err(e) => return whole(e.to_string()),
     };
-    let mut documents: Vec<(usize, Vec<u8>)> = parts
+    // Largest first, so that the last part to finish is a small one. Each document is written
+    // by the thread that sends it and dropped once read: at most one per worker is in memory.
+    let mut order: Vec<(usize, usize)> = parts
         .iter()
         .enumerate()
-        .map(|(k, p)| (k, part21::document(data, &index, p)))
+        .map(|(k, p)| {
+            let bytes = p
+                .records
+                .iter()
+                .filter_map(|&id| index.get(id))
+                .map(|r| r.text.len())
+                .sum();
+            (k, bytes)
+        })
         .collect();
-    drop(index);
-    documents.sort_by_key(|(_, d)| std::cmp::Reverse(d.len()));
-    let workers = workers.clamp(1, documents.len().max(1));
+    order.sort_by_key(|&(_, bytes)| std::cmp::Reverse(bytes));
+    let indexed = started.elapsed().as_secs_f64();
+    let workers = workers.clamp(1, order.len().max(1));
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<ImportedDocument, KernelError>>>> =
         Mutex::new(vec![None; parts.len()]);
-    let total = documents.len();
+    let total = order.len();
     // Each part's read stops when the import does; its own progress reports stay inside it
     // (each part's fraction is not the file's).
     let quiet = progress.reporting(|_| {});
@@ -89,17 +100,18 @@ pub fn read_by_parts(
                 if progress.should_stop() {
                     return;
                 }
-                let Some((k, document)) = documents.get(next.fetch_add(1, Ordering::Relaxed))
-                else {
+                let Some(&(k, _)) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
                     return;
                 };
+                let document = part21::document(data, &index, &parts[k]);
                 // Named for the kernel's messages (and the crash tests' fault injection).
-                let name = format!("{file_name}, part #{}", parts[*k].definition);
-                let read = kernel.read_step(document, &name, &[], &quiet);
+                let name = format!("{file_name}, part #{}", parts[k].definition);
+                let read = kernel.read_step(&document, &name, &[], &quiet);
+                drop(document);
                 let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
                 progress.report("reading parts", finished as f64 / total as f64);
                 if let Ok(mut results) = results.lock() {
-                    results[*k] = Some(read);
+                    results[k] = Some(read);
                 }
             });
         }
@@ -107,6 +119,7 @@ pub fn read_by_parts(
     if let Some(reason) = progress.stop_reason() {
         return Err(stopped(reason));
     }
+    drop(index);
     let results = results.into_inner().unwrap_or_else(|p| p.into_inner());
     let mut read = HashMap::default();
     let mut warnings = Vec::new();
@@ -129,12 +142,24 @@ pub fn read_by_parts(
             None => return Err(KernelError::Cancelled),
         }
     }
+    let read_wall = started.elapsed().as_secs_f64() - indexed;
     let route = Route::Split {
         parts: parts.len(),
         workers,
     };
     match assemble(&tree, read, warnings) {
-        Ok(doc) => Ok(Ok((doc, route))),
+        Ok(mut doc) => {
+            // The split's own phases beside the parts' summed kernel phases: the index (scan,
+            // parts, tree), the parts' reads (their documents written) as the clock saw them,
+            // and putting the parts together.
+            doc.phases.push(("split index".to_owned(), indexed));
+            doc.phases
+                .push(("split reads (wall)".to_owned(), read_wall));
+            let total = started.elapsed().as_secs_f64();
+            doc.phases
+                .push(("split assemble".to_owned(), total - indexed - read_wall));
+            Ok(Ok((doc, route)))
+        }
         Err(why) => whole(why),
     }
 }

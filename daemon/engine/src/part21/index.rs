@@ -117,6 +117,11 @@ impl Index {
         self.by_id.get(&id).map(|&i| i as usize)
     }
 
+    /// The record at `position` in file order.
+    pub fn at(&self, position: u32) -> &Record {
+        &self.records[position as usize]
+    }
+
     /// The ids `record` references, in text order (repeats kept).
     pub fn refs_of(&self, record: &Record) -> &[u64] {
         &self.refs[record.refs.start as usize..record.refs.end as usize]
@@ -125,20 +130,74 @@ impl Index {
     /// The closure of `roots` under references: every record reachable from them, roots
     /// included, as ids in no particular order. References to ids with no record are left out.
     pub fn closure(&self, roots: impl IntoIterator<Item = u64>) -> Vec<u64> {
-        let mut seen: HashMap<u64, ()> = HashMap::default();
+        let mut marks = Marks::new(self);
+        self.mark_closure(roots, &mut marks);
+        marks
+            .positions()
+            .iter()
+            .map(|&p| self.records[p as usize].id)
+            .collect()
+    }
+
+    /// Marks the closure of `roots` (see [`Index::closure`]) in `marks`, past what it holds.
+    pub fn mark_closure(&self, roots: impl IntoIterator<Item = u64>, marks: &mut Marks) {
         let mut stack: Vec<u64> = roots.into_iter().collect();
-        let mut out = Vec::new();
         while let Some(id) = stack.pop() {
-            if seen.insert(id, ()).is_some() {
-                continue;
-            }
-            let Some(record) = self.get(id) else {
+            let Some(&position) = self.by_id.get(&id) else {
                 continue;
             };
-            out.push(id);
-            stack.extend(self.refs_of(record).iter().copied());
+            if marks.mark(position) {
+                let record = &self.records[position as usize];
+                stack.extend(self.refs_of(record).iter().copied());
+            }
         }
-        out
+    }
+}
+
+/// A set of an index's records by position, emptied in constant time: one per pass over many
+/// parts, where a hash set per part would cost a hash per record each time.
+pub struct Marks {
+    /// Per record, the generation that last marked it.
+    stamp: Vec<u32>,
+    generation: u32,
+    marked: Vec<u32>,
+}
+
+impl Marks {
+    /// An empty set over the records of `index`.
+    pub fn new(index: &Index) -> Marks {
+        Marks {
+            stamp: vec![0; index.records.len()],
+            generation: 1,
+            marked: Vec::new(),
+        }
+    }
+
+    /// Empties it.
+    pub fn clear(&mut self) {
+        self.generation += 1;
+        self.marked.clear();
+    }
+
+    /// Adds the record at `position`; false if it was in already.
+    pub fn mark(&mut self, position: u32) -> bool {
+        let stamp = &mut self.stamp[position as usize];
+        if *stamp == self.generation {
+            return false;
+        }
+        *stamp = self.generation;
+        self.marked.push(position);
+        true
+    }
+
+    /// Whether the record at `position` is in.
+    pub fn contains(&self, position: u32) -> bool {
+        self.stamp[position as usize] == self.generation
+    }
+
+    /// The positions in it, in the order they were added.
+    pub fn positions(&self) -> &[u32] {
+        &self.marked
     }
 }
 

@@ -11,7 +11,7 @@
 //! another (the relationships with a transformation, the usage occurrences) are the assembly's
 //! and are never part of a part.
 
-use super::index::{first_type_name, past_string, type_names, Index};
+use super::index::{first_type_name, past_string, type_names, Index, Marks};
 use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 
 /// Why a file's parts cannot be read one by one: it then goes through the single reader.
@@ -87,12 +87,9 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
     // its shape or an aspect), and the representations of those (their SDRs and PDRs).
     let mut about: HashMap<u64, Vec<u64>> = HashMap::default();
     for record in &index.records {
-        let names = type_names(data, record.body);
         let refs = index.refs_of(record);
-        let Some(&first) = names.first() else {
-            continue;
-        };
-        if names.len() > 1 {
+        let first = first_type_name(data, record.body);
+        if first.is_empty() || is_complex(data, record) && type_names(data, record.body).len() > 1 {
             // Complex records: the relationships with a transformation are the assembly's.
             continue;
         }
@@ -170,6 +167,7 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
     let styled: HashSet<u64> = styled.into_iter().collect();
     let mut owner: HashMap<u64, u64> = HashMap::default();
     let mut parts = Vec::new();
+    let mut marks = Marks::new(index);
     for &definition in &definitions {
         let Some(own) = shapes.get(&definition) else {
             continue;
@@ -228,22 +226,24 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
             k += 1;
         }
         roots.extend(&subjects);
-        let geometry: HashSet<u64> = index.closure(roots.iter().copied()).into_iter().collect();
+        marks.clear();
+        index.mark_closure(roots.iter().copied(), &mut marks);
 
         // Styled items of its geometry (their styles are their own closure).
-        let mut own_styled: Vec<u64> = geometry
+        let mut own_styled: Vec<u64> = marks
+            .positions()
             .iter()
-            .filter_map(|id| styling.get(id))
+            .filter_map(|&p| styling.get(&index.at(p).id))
             .flatten()
             .copied()
             .collect();
         own_styled.sort_unstable();
         own_styled.dedup();
-        let mut records: HashSet<u64> = geometry;
-        records.extend(index.closure(own_styled));
+        index.mark_closure(own_styled, &mut marks);
         // Lists of styled items or layer members, cut down to this part's.
         let mut kept: HashMap<u64, Vec<u64>> = HashMap::default();
-        for &id in &records {
+        for &position in marks.positions() {
+            let id = index.at(position).id;
             // A member is a styled item or a geometric item, not a list's context.
             if !styled.contains(&id) && !is_item(type_of(id)) {
                 continue;
@@ -259,17 +259,16 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
             // comes along.
             let refs = index.get(*list).map_or(&[][..], |r| index.refs_of(r));
             if let Some(&context) = refs.last().filter(|&&c| !is_item(type_of(c))) {
-                records.extend(index.closure([context]));
+                index.mark_closure([context], &mut marks);
             }
-            records.insert(*list);
+            if let Some(position) = index.position(*list) {
+                marks.mark(position as u32);
+            }
         }
-        // In file order: by position, looked up once each.
-        let mut placed: Vec<(usize, u64)> = records
-            .into_iter()
-            .filter_map(|id| Some((index.position(id)?, id)))
-            .collect();
+        // In file order.
+        let mut placed: Vec<u32> = marks.positions().to_vec();
         placed.sort_unstable();
-        let records: Vec<u64> = placed.into_iter().map(|(_, id)| id).collect();
+        let records: Vec<u64> = placed.into_iter().map(|p| index.at(p).id).collect();
         parts.push(Part {
             definition,
             records,
@@ -280,6 +279,11 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
         return Err(Unsplittable::NoProducts);
     }
     Ok(parts)
+}
+
+/// Whether a record is complex (`(A(...) B(...))`) with more than one type.
+fn is_complex(data: &[u8], record: &super::index::Record) -> bool {
+    data.get(record.body) == Some(&b'(')
 }
 
 /// Whether a record of this type is geometry a list may name (a layer's members): such
