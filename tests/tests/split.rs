@@ -186,10 +186,15 @@ fn nodes_of(doc: &ImportedDocument) -> Vec<(NodeView, [f64; 12], u32)> {
         .map(|(k, n)| {
             depth[k] = n.parent.map_or(0, |p| depth[p] + 1);
             // What it places, but for its edge count (compared apart: healing at another
-            // precision may merge or split an edge).
+            // precision may merge or split an edge), with the part's metadata.
             let prototype = n.prototype.map(|p| {
                 let ((name, types, solids, _, colours), _) = summary(doc, &doc.prototypes[p]);
-                format!("{:?}", (name, types, solids, colours))
+                let metadata: Vec<(String, String)> = doc.prototypes[p]
+                    .metadata
+                    .iter()
+                    .map(|(k, v)| (String::from_utf16_lossy(k), String::from_utf16_lossy(v)))
+                    .collect();
+                format!("{:?}", (name, types, solids, colours, metadata))
             });
             // An occurrence's colour that repeats its part's own changes nothing shown; OCCT
             // puts one there when a styled item of the part's shape also matches the placed
@@ -270,6 +275,16 @@ fn generated_files_read_by_parts_as_whole() {
     ] {
         document_matches(&fixture(file)).unwrap();
     }
+}
+
+/// The large-file benchmark's plant, at a small size: skids of parts of many solids each, with
+/// instanced screws.
+#[test]
+fn a_generated_plant_reads_by_parts_as_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("plant.step");
+    cadmesh_occt::fixtures::write_large(&file, 45, 3, 2).unwrap();
+    document_matches(&file).unwrap();
 }
 
 #[test]

@@ -91,6 +91,12 @@ pub fn read_by_parts(
     let results: Mutex<Vec<Option<Result<ImportedDocument, KernelError>>>> =
         Mutex::new(vec![None; parts.len()]);
     let total = order.len();
+    // Each part's name, for the progress that tells who watches which parts are in.
+    let names: HashMap<u64, String> = tree
+        .iter()
+        .map(|n| (n.definition, String::from_utf16_lossy(&n.name)))
+        .collect();
+    let first_read: Mutex<Option<f64>> = Mutex::new(None);
     // Each part's read stops when the import does; its own progress reports stay inside it
     // (each part's fraction is not the file's).
     let quiet = progress.reporting(|_| {});
@@ -109,7 +115,14 @@ pub fn read_by_parts(
                 let read = kernel.read_step(&document, &name, &[], &quiet);
                 drop(document);
                 let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
-                progress.report("reading parts", finished as f64 / total as f64);
+                if let Ok(mut first) = first_read.lock() {
+                    first.get_or_insert_with(|| started.elapsed().as_secs_f64());
+                }
+                let name = names.get(&parts[k].definition).map_or("", String::as_str);
+                progress.report(
+                    &format!("read {finished} of {total} parts, the last '{name}'"),
+                    finished as f64 / total as f64,
+                );
                 if let Ok(mut results) = results.lock() {
                     results[k] = Some(read);
                 }
@@ -130,10 +143,7 @@ pub fn read_by_parts(
             }
             Some(Err(e @ (KernelError::Cancelled | KernelError::TimedOut))) => return Err(e),
             Some(Err(e)) => {
-                let name = tree
-                    .iter()
-                    .find(|n| n.definition == part.definition)
-                    .map_or_else(String::new, |n| String::from_utf16_lossy(&n.name));
+                let name = names.get(&part.definition).map_or("", String::as_str);
                 warnings.push(format!(
                     "part '{name}' (PRODUCT_DEFINITION #{}) could not be read and is left out: {e}",
                     part.definition
@@ -141,6 +151,10 @@ pub fn read_by_parts(
             }
             None => return Err(KernelError::Cancelled),
         }
+    }
+    if read.is_empty() {
+        let first = warnings.first().map_or("", String::as_str);
+        return whole(format!("no part could be read by itself ({first})"));
     }
     let read_wall = started.elapsed().as_secs_f64() - indexed;
     let route = Route::Split {
@@ -153,6 +167,9 @@ pub fn read_by_parts(
             // parts, tree), the parts' reads (their documents written) as the clock saw them,
             // and putting the parts together.
             doc.phases.push(("split index".to_owned(), indexed));
+            let first = first_read.into_inner().ok().flatten().unwrap_or(0.0);
+            doc.phases
+                .push(("split first part read (wall)".to_owned(), first));
             doc.phases
                 .push(("split reads (wall)".to_owned(), read_wall));
             let total = started.elapsed().as_secs_f64();
@@ -174,7 +191,7 @@ fn assemble(
         .values()
         .map(|d| (d.unit_to_meter, d.file_unit.clone()));
     let Some((unit_to_meter, file_unit)) = units.next() else {
-        return Err("no part could be read".to_owned());
+        return Err("no part could be read by itself".to_owned());
     };
     if let Some((other, _)) = units.find(|(u, _)| *u != unit_to_meter) {
         return Err(format!(

@@ -25,6 +25,7 @@ XDocument read_step(rust::Slice<const uint8_t> data, rust::Str file_name, rust::
                     const ProgressSink& progress);
 std::unique_ptr<XShape> decode_brep(rust::Slice<const uint8_t> brep);
 XPartMesh tessellate_shape(XShape& shape, const XMeshParams& params, const ProgressSink& progress);
+void write_large_step(rust::Str path, uint32_t parts, uint32_t bodies, uint32_t fasteners);
 void write_fixture_step(rust::Str path, rust::Str assembly_name, const rust::Vec<rust::String>& group_names,
                         const rust::Vec<XFixturePart>& parts, const rust::Vec<XFixtureInstance>& instances);
 }  // namespace cadmesh

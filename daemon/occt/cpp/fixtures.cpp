@@ -14,6 +14,9 @@
 #include <BRepPrimAPI_MakePrism.hxx>
 #include <BRepBuilderAPI_MakePolygon.hxx>
 #include <BRepBuilderAPI_MakeFace.hxx>
+#include <BRepBuilderAPI_Transform.hxx>
+#include <BRep_Builder.hxx>
+#include <TopoDS_Compound.hxx>
 #include <Bnd_Box.hxx>
 #include <Interface_Static.hxx>
 #include <Quantity_ColorRGBA.hxx>
@@ -197,6 +200,76 @@ void write_fixture_step(rust::Str path, rust::Str assembly_name, const rust::Vec
     writer.SetLayerMode(Standard_False);
     Interface_Static::SetCVal("write.step.schema", "AP214IS");
     if (!writer.Transfer(doc.get(), STEPControl_AsIs)) throw std::runtime_error("STEP transfer of the fixture failed");
+    const std::string out(path);
+    if (writer.Write(out.c_str()) != IFSelect_RetDone) throw std::runtime_error("cannot write " + out);
+  });
+}
+
+// A plant of `parts` distinct parts in skids of 40, each part a frame of `bodies` solids (the
+// fixtures' plate, filleted block, cross-drilled pin and windowed housing, each body a full
+// copy of its geometry, as an export without instancing writes them), named and coloured, each
+// fastened by `fasteners` instances of one screw: a large STEP file of the kind
+// ../shared/fixtures/step/large holds, at any size.
+void write_large_step(rust::Str path, uint32_t parts, uint32_t bodies, uint32_t fasteners) {
+  guarded("large fixture writer", [&]() {
+    ScopedDocument doc;
+    Handle(XCAFDoc_ShapeTool) st = XCAFDoc_DocumentTool::ShapeTool(doc.get()->Main());
+    Handle(XCAFDoc_ColorTool) ct = XCAFDoc_DocumentTool::ColorTool(doc.get()->Main());
+    const std::vector<TopoDS_Shape> solids{make("plate"), make("filleted_block"), make("cross_pin"),
+                                           make("housing_window")};
+    const std::vector<Quantity_Color> palette{
+        Quantity_Color(0.55, 0.60, 0.68, Quantity_TOC_sRGB), Quantity_Color(0.80, 0.20, 0.15, Quantity_TOC_sRGB),
+        Quantity_Color(0.95, 0.75, 0.10, Quantity_TOC_sRGB), Quantity_Color(0.20, 0.45, 0.75, Quantity_TOC_sRGB),
+        Quantity_Color(0.30, 0.60, 0.30, Quantity_TOC_sRGB), Quantity_Color(0.15, 0.15, 0.17, Quantity_TOC_sRGB)};
+    const TDF_Label root = st->NewShape();
+    set_name(root, "Generated plant");
+    const TDF_Label screw = st->AddShape(make("screw"), Standard_False);
+    set_name(screw, "Screw M8x20");
+    ct->SetColor(screw, palette[5], XCAFDoc_ColorSurf);
+    const int per_skid = 40;
+    std::vector<TDF_Label> skids;
+    BRep_Builder builder;
+    for (uint32_t p = 0; p < parts; ++p) {
+      if (p % per_skid == 0) {
+        skids.push_back(st->NewShape());
+        set_name(skids.back(), "Skid " + std::to_string(skids.size()));
+      }
+      TopoDS_Compound frame;
+      builder.MakeCompound(frame);
+      for (uint32_t k = 0; k < bodies; ++k) {
+        gp_Trsf at;
+        at.SetTranslation(gp_Vec(130.0 * (k % 4), 130.0 * (k / 4), 0.0));
+        // Which solid goes where varies from part to part (a small linear congruential
+        // sequence), so parts are distinct shapes, not copies the cache would share.
+        const uint32_t pick = (p * 2654435761u + k * 40503u) >> 13;
+        builder.Add(frame, BRepBuilderAPI_Transform(solids[pick % solids.size()], at, Standard_True).Shape());
+      }
+      const TDF_Label part = st->AddShape(frame, Standard_False);
+      char name[32];
+      std::snprintf(name, sizeof name, "Frame %05u", p + 1);
+      set_name(part, name);
+      ct->SetColor(part, palette[p % 5], XCAFDoc_ColorSurf);
+      gp_Trsf place;
+      place.SetTranslation(gp_Vec(600.0 * (p % 8), 600.0 * ((p % per_skid) / 8), 0.0));
+      st->AddComponent(skids.back(), part, TopLoc_Location(place));
+      for (uint32_t f = 0; f < fasteners; ++f) {
+        gp_Trsf bolt;
+        bolt.SetTranslation(gp_Vec(600.0 * (p % 8) + 25.0 * f, 600.0 * ((p % per_skid) / 8) - 30.0, 0.0));
+        st->AddComponent(skids.back(), screw, TopLoc_Location(bolt));
+      }
+    }
+    for (size_t s = 0; s < skids.size(); ++s) {
+      gp_Trsf place;
+      place.SetTranslation(gp_Vec(0.0, 4000.0 * s, 0.0));
+      st->AddComponent(root, skids[s], TopLoc_Location(place));
+    }
+    st->UpdateAssemblies();
+    STEPCAFControl_Writer writer;
+    writer.SetColorMode(Standard_True);
+    writer.SetNameMode(Standard_True);
+    writer.SetLayerMode(Standard_False);
+    Interface_Static::SetCVal("write.step.schema", "AP214IS");
+    if (!writer.Transfer(doc.get(), STEPControl_AsIs)) throw std::runtime_error("STEP transfer of the plant failed");
     const std::string out(path);
     if (writer.Write(out.c_str()) != IFSelect_RetDone) throw std::runtime_error("cannot write " + out);
   });

@@ -240,6 +240,10 @@ pub(crate) mod ffi {
             parts: &Vec<XFixturePart>,
             instances: &Vec<XFixtureInstance>,
         ) -> Result<()>;
+
+        /// Writes a large plant of `parts` distinct parts of `bodies` solids each, with
+        /// `fasteners` screws per part (the large-file benchmark's input).
+        fn write_large_step(path: &str, parts: u32, bodies: u32, fasteners: u32) -> Result<()>;
     }
 }
 

@@ -167,3 +167,12 @@ fn replace_all(haystack: &[u8], needle: &[u8], with: &[u8]) -> Vec<u8> {
     }
     out
 }
+
+/// Writes a plant of `parts` distinct parts (`bodies` solids each) and `fasteners` screws per
+/// part to `path`, with OCCT's STEP writer: the large-file benchmark's input, never committed.
+/// About 0.8 MB per part of 16 bodies.
+pub fn write_large(path: &Path, parts: u32, bodies: u32, fasteners: u32) -> Result<(), String> {
+    let shown = path.display().to_string();
+    ffi::write_large_step(&shown, parts, bodies, fasteners)
+        .map_err(|e| format!("{shown}: {}", e.what()))
+}

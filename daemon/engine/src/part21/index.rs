@@ -62,7 +62,7 @@ pub struct Index {
     /// Every record.
     pub records: Vec<Record>,
     refs: Vec<u64>,
-    by_id: HashMap<u64, u32>,
+    by_id: Positions,
 }
 
 impl Index {
@@ -88,14 +88,14 @@ impl Index {
                 at: record_start,
             })?;
             let n = index.records.len() as u32;
-            if let Some(&first) = index.by_id.get(&id) {
+            if let Some(first) = index.by_id.get(id) {
                 return Err(ScanError::Duplicate {
                     id,
                     first: index.records[first as usize].text.start,
                     second: record_start,
                 });
             }
-            index.by_id.insert(id, n);
+            index.by_id.insert(id, n, index.records.len());
             index.records.push(Record {
                 id,
                 text: record_start..end,
@@ -109,12 +109,12 @@ impl Index {
 
     /// The record with id `id`.
     pub fn get(&self, id: u64) -> Option<&Record> {
-        self.by_id.get(&id).map(|&i| &self.records[i as usize])
+        self.by_id.get(id).map(|i| &self.records[i as usize])
     }
 
     /// Where the record with id `id` is in file order.
     pub fn position(&self, id: u64) -> Option<usize> {
-        self.by_id.get(&id).map(|&i| i as usize)
+        self.by_id.get(id).map(|i| i as usize)
     }
 
     /// The record at `position` in file order.
@@ -143,13 +143,69 @@ impl Index {
     pub fn mark_closure(&self, roots: impl IntoIterator<Item = u64>, marks: &mut Marks) {
         let mut stack: Vec<u64> = roots.into_iter().collect();
         while let Some(id) = stack.pop() {
-            let Some(&position) = self.by_id.get(&id) else {
+            let Some(position) = self.by_id.get(id) else {
                 continue;
             };
             if marks.mark(position) {
                 let record = &self.records[position as usize];
                 stack.extend(self.refs_of(record).iter().copied());
             }
+        }
+    }
+}
+
+/// Each id's position in file order. Writers number records densely from 1 (OCCT, most CAD
+/// systems): then a plain array, a quarter of a hash map's memory on a 19-million-record file
+/// and no hashing on every lookup; ids far sparser than the records fall back to a map.
+#[derive(Debug, Default)]
+struct Positions {
+    dense: Vec<u32>,
+    sparse: Option<HashMap<u64, u32>>,
+}
+
+/// The dense array's mark of an id with no record.
+const NONE: u32 = u32::MAX;
+
+impl Positions {
+    fn get(&self, id: u64) -> Option<u32> {
+        match &self.sparse {
+            Some(map) => map.get(&id).copied(),
+            None => self
+                .dense
+                .get(usize::try_from(id).ok()?)
+                .copied()
+                .filter(|&p| p != NONE),
+        }
+    }
+
+    /// Records `id` at `position`; `count` is how many records there are so far.
+    fn insert(&mut self, id: u64, position: u32, count: usize) {
+        if self.sparse.is_none() {
+            let dense_enough = id <= 4 * count as u64 + (1 << 20);
+            match usize::try_from(id) {
+                Ok(at) if dense_enough => {
+                    if at >= self.dense.len() {
+                        let grown = (at + 1).max(self.dense.len() * 2);
+                        self.dense.resize(grown, NONE);
+                    }
+                    self.dense[at] = position;
+                    return;
+                }
+                _ => {
+                    let map = self
+                        .dense
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, &p)| p != NONE)
+                        .map(|(id, &p)| (id as u64, p))
+                        .collect();
+                    self.dense = Vec::new();
+                    self.sparse = Some(map);
+                }
+            }
+        }
+        if let Some(map) = &mut self.sparse {
+            map.insert(id, position);
         }
     }
 }
@@ -419,6 +475,21 @@ mod tests {
         closure.sort_unstable();
         assert_eq!(closure, [1, 2, 3]);
         assert!(FILE[index.preamble.clone()].ends_with(b"\nDATA;"));
+    }
+
+    #[test]
+    fn sparse_ids_are_found_as_dense_ones_are() {
+        // Ids far apart (a writer numbering by blocks) move the positions to a map midway.
+        let file =
+            b"DATA;\n#1=A(#900000000000);\n#7=B(#1);\n#900000000000=C(#7);\n#3=D();\nENDSEC;";
+        let index = Index::scan(file).unwrap();
+        for (id, position) in [(1, 0), (7, 1), (900000000000, 2), (3, 3)] {
+            assert_eq!(index.position(id), Some(position), "#{id}");
+        }
+        assert_eq!(index.position(2), None);
+        let mut closure = index.closure([7]);
+        closure.sort_unstable();
+        assert_eq!(closure, [1, 7, 900000000000]);
     }
 
     #[test]
