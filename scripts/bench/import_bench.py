@@ -4,11 +4,12 @@
   cold conversion without UVs read whole and read part by part (its default for large files),
   as ratios;
 - the same import read part by part with 1 and with 2 worker processes: the speed-up, the
-  serial fraction it implies (Amdahl: t2 / t1 = s + (1 - s) / 2) and what that predicts for
+  serial fraction it implies (the import's time outside the parts' reads, over the 1-worker import) and what that predicts for
   16 and 64 cores;
 - peak resident memory of the cadmesh process and of its largest worker, sampled from /proc.
 
 Usage: python import_bench.py CADMESH_BIN FILE... [--no-yardstick FILE...] [--json OUT]
+       python import_bench.py --table OUT   (the table again, from a run's --json)
 Files after --no-yardstick (a generated 1 GB plant) skip the yardstick and the whole read,
 which would take minutes and tens of GB.
 """
@@ -53,6 +54,14 @@ def children(pid):
     return out
 
 
+def is_worker(pid):
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read().rstrip(b"\0").split(b"\0")[1:] == [b"worker"]
+    except OSError:
+        return False
+
+
 def run_sampled(cmd):
     """Runs `cmd`, sampling its and its children's peak resident memory every 50 ms."""
     started = time.perf_counter()
@@ -62,7 +71,10 @@ def run_sampled(cmd):
     while proc.poll() is None:
         peak_main = max(peak_main, rss_kb(proc.pid, "VmHWM"))
         for c in children(proc.pid):
-            peak_worker[c] = max(peak_worker.get(c, 0), rss_kb(c, "VmHWM"))
+            # Only once it runs as a worker: a child between fork and exec still shows the
+            # parent's memory.
+            if is_worker(c):
+                peak_worker[c] = max(peak_worker.get(c, 0), rss_kb(c, "VmHWM"))
         time.sleep(0.05)
     out, err = proc.communicate()
     wall = time.perf_counter() - started
@@ -133,13 +145,17 @@ def bench(cadmesh, path, workdir, with_yardstick):
 
 def table(results):
     rows = [
-        "| file | OCP yardstick | cadmesh, read whole | cadmesh, by parts (2 workers) | by parts vs yardstick | import, 1 worker → 2 | serial fraction; model for 16 / 64 cores | peak memory: cadmesh, largest worker |",
-        "|---|---|---|---|---|---|---|---|",
+        "| file | OCP yardstick | cadmesh, read whole | cadmesh, by parts (2 workers) | by parts vs yardstick | import, 1 worker → 2 | serial share (time); Amdahl for 16 / 64 cores | first part read (2 workers) | peak memory: cadmesh, largest worker |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         p1, p2 = r["parts1"], r["parts2"]
         speedup = p1["import"] / p2["import"]
-        serial = max(0.0, min(1.0, 2 * p2["import"] / p1["import"] - 1))
+        # The serial part: everything in the import but the parts' reads (the index, putting
+        # the tree together, the scene and its B-reps stored), measured, as a share of the
+        # 1-worker import; Amdahl's law from it for more workers.
+        serial_s = p2["import"] - p2["phases"].get("split reads (wall)", 0.0)
+        serial = max(0.0, min(1.0, serial_s / p1["import"]))
         model = [1 / (serial + (1 - serial) / n) for n in (16, 64)]
         ocp, whole = r.get("ocp"), r.get("whole")
         ocp_cell = f"{ocp['total']:.2f} s" if ocp else "-"
@@ -149,7 +165,8 @@ def table(results):
             f"| {r['file']} ({r['bytes'] / 1e6:.0f} MB, {p2['parts']} parts) | {ocp_cell} | {whole_cell} "
             f"| {p2['total']:.2f} s (import {p2['import']:.2f} s; index {p2['phases'].get('split index', 0):.2f} s) "
             f"| {ratio_cell} | {p1['import']:.2f} → {p2['import']:.2f} s: {speedup:.2f}× "
-            f"| {serial:.2f}; {model[0]:.1f}× / {model[1]:.1f}× "
+            f"| {serial:.2f} ({serial_s:.1f} s); {model[0]:.1f}× / {model[1]:.1f}× "
+            f"| {p2['phases'].get('split first part read (wall)', 0):.1f} s "
             f"| {gb(p2['peak_main'])}, {gb(p2['peak_worker'])} (1 worker: {gb(p1['peak_main'])}, {gb(p1['peak_worker'])}) |"
         )
     return "\n".join(rows)
@@ -161,6 +178,11 @@ def main(argv):
         i = argv.index("--json")
         out_json = argv[i + 1]
         argv = argv[:i] + argv[i + 2:]
+    if "--table" in argv:
+        # Prints the table of figures written before with --json.
+        with open(argv[argv.index("--table") + 1]) as fh:
+            print(table(json.load(fh)))
+        return
     cadmesh, rest = argv[0], argv[1:]
     if "--no-yardstick" in rest:
         i = rest.index("--no-yardstick")

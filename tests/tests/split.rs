@@ -237,7 +237,8 @@ fn document_matches(path: &Path) -> Result<(), String> {
     let whole = kernel
         .read_step(&data, &name, &[], &Progress::silent())
         .map_err(|e| format!("the whole file: {e}"))?;
-    let (split, _) = split::read_by_parts(&kernel, &data, &name, 1, &Progress::silent())
+    let at_once = |read: &dyn Fn() -> split::PartRead| read();
+    let (split, _) = split::read_by_parts(&kernel, &data, &name, 1, &Progress::silent(), &at_once)
         .unwrap()
         .map_err(|route| route.describe())?;
     assert_eq!(split.unit_to_meter, whole.unit_to_meter, "{name}");

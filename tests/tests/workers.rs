@@ -40,8 +40,15 @@ fn workers_give_the_same_scene_and_meshes_as_in_process() {
     };
     let (scene_a, meshes_a) = run(Arc::new(OcctKernel::default()));
     let (mut scene_b, meshes_b) = run(Arc::new(pool(2)));
-    // When each was imported is not what is compared.
+    // When each was imported is not what is compared, nor why each read the file whole (the
+    // pool could read it by parts, but it is small).
     scene_b.imported_at = scene_a.imported_at;
+    assert!(
+        scene_b.reader.starts_with("whole file: smaller than"),
+        "{}",
+        scene_b.reader
+    );
+    scene_b.reader = scene_a.reader.clone();
     assert_eq!(scene_a, scene_b);
     assert_eq!(meshes_a, meshes_b);
 }

@@ -248,17 +248,12 @@ impl Engine {
             .import_time_budget
             .map(|cap| crate::import::read_budget(source.data.len(), cap));
         let import_progress = progress.child(None);
-        let mut route = None;
-        let doc = self
-            .scheduler
-            .run(&ticket, progress, || {
-                // The file's share of the budget counts from when its read starts: time spent
-                // queued behind other bulk work is not the file's slowness.
-                import_progress.set_budget(budget);
-                let (doc, how) = self.read(&source, &import_progress)?;
-                route = Some(how);
-                Ok(doc)
-            })
+        // The file's share of the budget counts from when its read starts: time spent queued
+        // behind other bulk work is not the file's slowness.
+        let budget_started = std::sync::Once::new();
+        let start_budget = || budget_started.call_once(|| import_progress.set_budget(budget));
+        let (doc, route) = self
+            .read(&source, &ticket, &import_progress, &start_budget)
             .map_err(Error::from)?
             .map_err(|e| match stop_error(&import_progress, e) {
                 KernelError::Cancelled => Error::Cancelled,
@@ -301,7 +296,7 @@ impl Engine {
             ));
         }
         let phases = doc.phases.clone();
-        let route = route.map_or_else(String::new, |r| r.describe());
+        let route = route.describe();
         let (mut scene, breps) = build_scene(
             id,
             &source.name,
@@ -332,12 +327,20 @@ impl Engine {
     }
 
     /// Translates a file: part by part when it is large, the engine has a part reader and the
-    /// file splits ([`crate::split`]), else whole; with the route taken and why.
+    /// file splits ([`crate::split`]), else whole; with the route taken and why. The whole
+    /// file is one unit of `ticket`'s work for the scheduler, a file by parts one unit per
+    /// part, so that interactive work runs between them (`start_budget` is called as the first
+    /// unit starts).
     fn read(
         &self,
         source: &StepSource,
+        ticket: &Ticket,
         progress: &Progress,
-    ) -> std::result::Result<(ImportedDocument, Route), KernelError> {
+        start_budget: &(dyn Fn() + Sync),
+    ) -> std::result::Result<
+        std::result::Result<(ImportedDocument, Route), KernelError>,
+        crate::schedule::Refusal,
+    > {
         let why = match &self.part_reader {
             None => Some("one reader, nothing to read parts on in parallel".to_owned()),
             Some(_) if !source.references.is_empty() => Some("it refers to other files".to_owned()),
@@ -347,25 +350,38 @@ impl Engine {
             )),
             Some(reader) => {
                 let workers = reader.concurrent_reads();
-                match split::read_by_parts(
+                let unit = |read: &dyn Fn() -> split::PartRead| -> split::PartRead {
+                    let run = self.scheduler.run(ticket, progress, || {
+                        start_budget();
+                        read()
+                    });
+                    // Refused while waiting: the import was stopped (stop_error says why).
+                    run.unwrap_or(Err(KernelError::Cancelled))
+                };
+                let by_parts = split::read_by_parts(
                     reader.as_ref(),
                     &source.data,
                     &source.name,
                     workers,
                     progress,
-                )? {
-                    Ok(read) => return Ok(read),
-                    Err(Route::Whole(why)) => Some(why),
-                    Err(route) => Some(route.describe()),
+                    &unit,
+                );
+                match by_parts {
+                    Err(e) => return Ok(Err(e)),
+                    Ok(Ok(read)) => return Ok(Ok(read)),
+                    Ok(Err(Route::Whole(why))) => Some(why),
+                    Ok(Err(route)) => Some(route.describe()),
                 }
             }
         };
         let why = why.unwrap_or_default();
         info!(reason = %why, "read whole");
-        let doc =
+        let doc = self.scheduler.run(ticket, progress, || {
+            start_budget();
             self.kernel
-                .read_step(&source.data, &source.name, &source.references, progress)?;
-        Ok((doc, Route::Whole(why)))
+                .read_step(&source.data, &source.name, &source.references, progress)
+        })?;
+        Ok(doc.map(|doc| (doc, Route::Whole(why))))
     }
 
     /// The scene with `id` from the cache.

@@ -39,20 +39,28 @@ impl Route {
     }
 }
 
+/// One part's read, as the kernel gives it.
+pub type PartRead = Result<ImportedDocument, KernelError>;
+
+/// Runs one part's read as a unit of work: the engine's takes a scheduler slot for it; `|read|
+/// read()` runs it at once.
+pub type Unit<'a> = dyn Fn(&dyn Fn() -> PartRead) -> PartRead + Sync + 'a;
+
 /// Files smaller than this are read whole: the split's own cost (a scan, a document per
 /// part, a translation start per part) is then more than it saves.
 pub const MIN_SPLIT_BYTES: usize = 4 << 20;
 
-/// The file `data` read part by part on up to `workers` kernel calls at once; `Ok(Err(route))`
-/// when it cannot be split (the route says why), `Err` when the kernel was stopped (cancelled,
-/// out of time). A part the kernel fails on is left out with a warning naming it; the rest of
-/// the file is kept.
+/// The file `data` read part by part on up to `workers` kernel calls at once, each run through
+/// `unit`; `Ok(Err(route))` when it cannot be split (the route says why), `Err` when the kernel
+/// was stopped (cancelled, out of time). A part the kernel fails on is left out with a warning
+/// naming it; the rest of the file is kept.
 pub fn read_by_parts(
     kernel: &dyn Kernel,
     data: &[u8],
     file_name: &str,
     workers: usize,
     progress: &Progress,
+    unit: &Unit,
 ) -> Result<Result<(ImportedDocument, Route), Route>, KernelError> {
     let whole = |why: String| Ok(Err(Route::Whole(why)));
     let started = std::time::Instant::now();
@@ -112,7 +120,7 @@ pub fn read_by_parts(
                 let document = part21::document(data, &index, &parts[k]);
                 // Named for the kernel's messages (and the crash tests' fault injection).
                 let name = format!("{file_name}, part #{}", parts[k].definition);
-                let read = kernel.read_step(&document, &name, &[], &quiet);
+                let read = unit(&|| kernel.read_step(&document, &name, &[], &quiet));
                 drop(document);
                 let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
                 if let Ok(mut first) = first_read.lock() {
