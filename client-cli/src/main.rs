@@ -88,15 +88,16 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         };
         Ok(Arc::new(WorkerPool::new(command, size)))
     };
-    let (kernel, part_reader): (Arc<dyn Kernel>, _) = if cli.isolate || batch {
-        (workers()?, None)
-    } else if cli.read == ReadMode::Whole {
-        (Arc::new(cadmesh_occt::OcctKernel::default()), None)
+    let isolated = cli.isolate || batch;
+    let kernel: Arc<dyn Kernel> = if isolated {
+        workers()?
     } else {
-        (
-            Arc::new(cadmesh_occt::OcctKernel::default()),
-            Some(workers()?),
-        )
+        Arc::new(cadmesh_occt::OcctKernel::default())
+    };
+    let part_reader = match cli.read {
+        ReadMode::Whole => None,
+        _ if isolated => Some(kernel.clone()),
+        _ => Some(workers()?),
     };
     let limits = match cli.read {
         ReadMode::Parts => Limits {
@@ -105,12 +106,7 @@ fn run(cli: &Cli, root: &Progress) -> Result<(), Failure> {
         },
         _ => limits,
     };
-    let engine = Engine::new(kernel, store, limits);
-    let engine = match cli.read {
-        ReadMode::Whole => engine.with_part_reader(None),
-        _ if part_reader.is_some() => engine.with_part_reader(part_reader),
-        _ => engine,
-    };
+    let engine = Engine::new(kernel, store, limits).with_part_reader(part_reader);
     let mut embedded = client::Embedded::new(engine);
     let result = dispatch(&mut embedded, &cli.command, &ui, root);
     embedded.engine().store().flush()?;

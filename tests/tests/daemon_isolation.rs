@@ -216,8 +216,11 @@ async fn a_worker_out_of_memory_fails_its_request_alone() {
     };
     let data = tempfile::tempdir().unwrap();
     // Enough for the generated fixtures (a worker idles at ~60 MB), too little for the large
-    // assembly (~300 MB).
-    let daemon = Daemon::start(data.path(), &["--worker-memory-limit", "200M"]);
+    // assembly read whole (~300 MB).
+    let daemon = Daemon::start(
+        data.path(),
+        &["--worker-memory-limit", "200M", "--read-whole"],
+    );
     let mut c = daemon.client().await;
     let s = import(&mut c, &big)
         .await
@@ -232,4 +235,25 @@ async fn a_worker_out_of_memory_fails_its_request_alone() {
     let name = big.file_name().unwrap().to_string_lossy().into_owned();
     assert!(s.message().contains(&name), "{s:?}");
     still_serves(&mut c, "a worker out of memory").await;
+    drop(c);
+    drop(daemon);
+
+    // Read part by part, the same file fits in the same limit: each worker holds one part.
+    let data = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(data.path(), &["--worker-memory-limit", "200M"]);
+    let mut c = daemon.client().await;
+    let imported = import(&mut c, &big)
+        .await
+        .expect("read by parts in 200 MB workers");
+    let scene = imported.scene.expect("a scene");
+    assert_eq!(scene.reader, "split into 71 parts, read 2 at once");
+    assert!(
+        scene
+            .warnings
+            .iter()
+            .all(|w| !w.contains("could not be read")),
+        "{:?}",
+        scene.warnings
+    );
+    assert_eq!(scene.parts.len(), 71);
 }

@@ -342,12 +342,12 @@ impl Engine {
         crate::schedule::Refusal,
     > {
         let why = match &self.part_reader {
-            None => Some("one reader, nothing to read parts on in parallel".to_owned()),
-            Some(_) if !source.references.is_empty() => Some("it refers to other files".to_owned()),
-            Some(_) if source.data.len() < self.limits.split_from_bytes => Some(format!(
+            None => "one reader, nothing to read parts on in parallel".to_owned(),
+            Some(_) if !source.references.is_empty() => "it refers to other files".to_owned(),
+            Some(_) if source.data.len() < self.limits.split_from_bytes => format!(
                 "smaller than the {} bytes a file is split from",
                 self.limits.split_from_bytes
-            )),
+            ),
             Some(reader) => {
                 let workers = reader.concurrent_reads();
                 let unit = |read: &dyn Fn() -> split::PartRead| -> split::PartRead {
@@ -369,12 +369,13 @@ impl Engine {
                 match by_parts {
                     Err(e) => return Ok(Err(e)),
                     Ok(Ok(read)) => return Ok(Ok(read)),
-                    Ok(Err(Route::Whole(why))) => Some(why),
-                    Ok(Err(route)) => Some(route.describe()),
+                    Ok(Err(route)) => match route {
+                        Route::Whole(why) => why,
+                        split => split.describe(),
+                    },
                 }
             }
         };
-        let why = why.unwrap_or_default();
         info!(reason = %why, "read whole");
         let doc = self.scheduler.run(ticket, progress, || {
             start_budget();

@@ -58,6 +58,10 @@ pub struct Args {
     /// Longest one part may take to mesh, seconds [default: 120].
     #[arg(long, env = "CADMESH_PART_BUDGET")]
     pub part_time_budget: Option<f64>,
+    /// Read every STEP file in one translation; by default a file of 4 MB or more is read part
+    /// by part, each part in a worker, several at once, when its structure allows.
+    #[arg(long, env = "CADMESH_READ_WHOLE")]
+    pub read_whole: bool,
     /// Longest one STEP import may take, seconds [default: 600].
     #[arg(long, env = "CADMESH_IMPORT_BUDGET")]
     pub import_time_budget: Option<f64>,
@@ -113,6 +117,7 @@ struct File {
     max_upload_bytes: Option<Size>,
     cache_size_limit: Option<Size>,
     part_time_budget: Option<f64>,
+    read_whole: Option<bool>,
     import_time_budget: Option<f64>,
     upload_idle_timeout: Option<f64>,
     max_bulk_requests: Option<usize>,
@@ -204,6 +209,7 @@ pub struct Settings {
     pub max_upload_bytes: u64,
     pub cache_size_limit: Option<u64>,
     pub part_time_budget: Duration,
+    pub read_whole: bool,
     pub import_time_budget: Duration,
     pub upload_idle_timeout: Duration,
     pub max_bulk_requests: usize,
@@ -305,6 +311,7 @@ impl Settings {
                 file.cache_size_limit,
                 "cache-size-limit",
             )?,
+            read_whole: args.read_whole || file.read_whole.unwrap_or(false),
             part_time_budget: seconds(
                 args.part_time_budget.or(file.part_time_budget),
                 120.0,
@@ -476,6 +483,10 @@ mod tests {
         assert_eq!(s.part_time_budget, Duration::from_secs(30));
         assert_eq!(s.import_time_budget, Duration::from_secs(600));
         assert_eq!(s.max_upload_bytes, 2 << 30);
+        assert!(!s.read_whole);
+        std::fs::write(&path, "read_whole = true\n").unwrap();
+        let s = Settings::resolve(args(&["--config", config])).unwrap();
+        assert!(s.read_whole);
     }
 
     #[test]

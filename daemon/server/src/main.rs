@@ -148,6 +148,11 @@ fn run(args: Args) -> Result<(), StartupError> {
     // large file's import, which reads its parts on every worker (the pool queues what waits).
     let scheduler = Scheduler::new(size, settings.max_bulk_requests);
     let engine = Engine::with_scheduler(Arc::new(pool), store.clone(), limits, scheduler.clone());
+    let engine = if settings.read_whole {
+        engine.with_part_reader(None)
+    } else {
+        engine
+    };
     watch_scheduler(scheduler);
     let runtime = tokio::runtime::Runtime::new().map_err(StartupError::Runtime)?;
     let farm = match &settings.nats {
