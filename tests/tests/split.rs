@@ -108,13 +108,16 @@ fn parts_match(path: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// The committed fixtures with more than one face.
+const GENERATED: [&str; 3] = [
+    "bracket_assembly.step",
+    "enclosures.step",
+    "filleted_block.step",
+];
+
 #[test]
 fn generated_parts_read_alone_as_in_the_whole_file() {
-    for file in [
-        "bracket_assembly.step",
-        "enclosures.step",
-        "filleted_block.step",
-    ] {
+    for file in GENERATED {
         parts_match(&fixture(file)).unwrap();
     }
 }
@@ -269,11 +272,7 @@ fn document_matches(path: &Path) -> Result<(), String> {
 
 #[test]
 fn generated_files_read_by_parts_as_whole() {
-    for file in [
-        "bracket_assembly.step",
-        "enclosures.step",
-        "filleted_block.step",
-    ] {
+    for file in GENERATED {
         document_matches(&fixture(file)).unwrap();
     }
 }

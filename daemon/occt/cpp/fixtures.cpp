@@ -141,6 +141,17 @@ void set_name(const TDF_Label& label, rust::Str utf8) {
   TDataStd_Name::Set(label, TCollection_ExtendedString(s.c_str(), Standard_True));
 }
 
+// Writes `doc` as AP214 STEP with names and colours; `what` names it in errors.
+void write_step(const ScopedDocument& doc, const std::string& path, const char* what) {
+  STEPCAFControl_Writer writer;
+  writer.SetColorMode(Standard_True);
+  writer.SetNameMode(Standard_True);
+  writer.SetLayerMode(Standard_False);
+  Interface_Static::SetCVal("write.step.schema", "AP214IS");
+  if (!writer.Transfer(doc.get(), STEPControl_AsIs)) throw std::runtime_error(std::string("STEP transfer of the ") + what + " failed");
+  if (writer.Write(path.c_str()) != IFSelect_RetDone) throw std::runtime_error("cannot write " + path);
+}
+
 }  // namespace
 
 void write_fixture_step(rust::Str path, rust::Str assembly_name, const rust::Vec<rust::String>& group_names,
@@ -194,14 +205,7 @@ void write_fixture_step(rust::Str path, rust::Str assembly_name, const rust::Vec
       st->UpdateAssemblies();
     }
 
-    STEPCAFControl_Writer writer;
-    writer.SetColorMode(Standard_True);
-    writer.SetNameMode(Standard_True);
-    writer.SetLayerMode(Standard_False);
-    Interface_Static::SetCVal("write.step.schema", "AP214IS");
-    if (!writer.Transfer(doc.get(), STEPControl_AsIs)) throw std::runtime_error("STEP transfer of the fixture failed");
-    const std::string out(path);
-    if (writer.Write(out.c_str()) != IFSelect_RetDone) throw std::runtime_error("cannot write " + out);
+    write_step(doc, std::string(path), "fixture");
   });
 }
 
@@ -264,14 +268,7 @@ void write_large_step(rust::Str path, uint32_t parts, uint32_t bodies, uint32_t 
       st->AddComponent(root, skids[s], TopLoc_Location(place));
     }
     st->UpdateAssemblies();
-    STEPCAFControl_Writer writer;
-    writer.SetColorMode(Standard_True);
-    writer.SetNameMode(Standard_True);
-    writer.SetLayerMode(Standard_False);
-    Interface_Static::SetCVal("write.step.schema", "AP214IS");
-    if (!writer.Transfer(doc.get(), STEPControl_AsIs)) throw std::runtime_error("STEP transfer of the plant failed");
-    const std::string out(path);
-    if (writer.Write(out.c_str()) != IFSelect_RetDone) throw std::runtime_error("cannot write " + out);
+    write_step(doc, std::string(path), "plant");
   });
 }
 

@@ -32,6 +32,9 @@ pub enum TreeError {
     /// A representation with no length unit the tree can read.
     #[error("representation #{0} has no length unit")]
     NoUnit(u64),
+    /// An expanded tree past [`MAX_NODES`].
+    #[error("its assembly tree expands to more than {0} nodes")]
+    TooManyNodes(usize),
 }
 
 /// One node of the expanded tree.
@@ -163,64 +166,91 @@ pub fn tree(data: &[u8], index: &Index) -> Result<Vec<TreeNode>, TreeError> {
         });
     }
     let about = About::build(data, index);
+    let mut products: HashMap<u64, ProductData> = HashMap::default();
+    let mut read_product = |definition: u64| {
+        products
+            .entry(definition)
+            .or_insert_with(|| product_data(data, index, &about, definition))
+            .clone()
+    };
     let mut nodes = Vec::new();
     for &root in definitions.iter().filter(|d| !used.contains(d)) {
-        let mut path = Vec::new();
-        expand(
-            &|definition| product_data(data, index, &about, definition),
-            &components,
-            root,
-            None,
-            Vec::new(),
-            IDENTITY,
-            &mut path,
-            &mut nodes,
-        )?;
+        expand(&mut read_product, &components, root, &mut nodes)?;
     }
     Ok(nodes)
 }
 
-/// Appends `definition`'s node and, depth first, its components'.
-#[allow(clippy::too_many_arguments)]
+/// Most nodes an expanded tree may have: an assembly used twice on each of 40 levels would
+/// expand to 2⁴⁰. Beyond it the file is read whole, in a worker, whose memory limit holds it.
+pub const MAX_NODES: usize = 1_000_000;
+
+/// Appends `root`'s node and, depth first, its components', in file order. Iterative, with the
+/// path kept apart: a file may nest assemblies 10,000 deep (one does, in the tests), which a
+/// recursion would pay for in stack.
 fn expand(
-    read_product: &dyn Fn(u64) -> ProductData,
+    read_product: &mut dyn FnMut(u64) -> ProductData,
     components: &HashMap<u64, Vec<Usage>>,
-    definition: u64,
-    parent: Option<usize>,
-    instance_name: Vec<u16>,
-    transform: [f64; 12],
-    path: &mut Vec<u64>,
+    root: u64,
     nodes: &mut Vec<TreeNode>,
 ) -> Result<(), TreeError> {
-    if path.contains(&definition) {
-        return Err(TreeError::Cycle(definition));
+    enum Step<'a> {
+        Enter {
+            definition: u64,
+            parent: Option<usize>,
+            instance_name: &'a [u16],
+            transform: [f64; 12],
+        },
+        Leave(u64),
     }
-    let children = components.get(&definition);
-    let product = read_product(definition);
-    let at = nodes.len();
-    nodes.push(TreeNode {
-        parent,
-        definition,
-        assembly: children.is_some(),
-        name: product.name.clone(),
-        instance_name,
-        transform,
-        product,
-    });
-    path.push(definition);
-    for usage in children.into_iter().flatten() {
-        expand(
-            read_product,
-            components,
-            usage.child,
-            Some(at),
-            usage.name.clone(),
-            usage.transform,
-            path,
-            nodes,
-        )?;
+    let mut on_path: rustc_hash::FxHashSet<u64> = Default::default();
+    let mut steps = vec![Step::Enter {
+        definition: root,
+        parent: None,
+        instance_name: &[],
+        transform: IDENTITY,
+    }];
+    while let Some(step) = steps.pop() {
+        let (definition, parent, instance_name, transform) = match step {
+            Step::Leave(definition) => {
+                on_path.remove(&definition);
+                continue;
+            }
+            Step::Enter {
+                definition,
+                parent,
+                instance_name,
+                transform,
+            } => (definition, parent, instance_name, transform),
+        };
+        if !on_path.insert(definition) {
+            return Err(TreeError::Cycle(definition));
+        }
+        if nodes.len() >= MAX_NODES {
+            return Err(TreeError::TooManyNodes(MAX_NODES));
+        }
+        let children = components.get(&definition);
+        let product = read_product(definition);
+        let at = nodes.len();
+        nodes.push(TreeNode {
+            parent,
+            definition,
+            assembly: children.is_some(),
+            name: product.name.clone(),
+            instance_name: instance_name.to_vec(),
+            transform,
+            product,
+        });
+        steps.push(Step::Leave(definition));
+        // Reversed onto the stack, so that they come off in file order.
+        for usage in children.into_iter().flatten().rev() {
+            steps.push(Step::Enter {
+                definition: usage.child,
+                parent: Some(at),
+                instance_name: &usage.name,
+                transform: usage.transform,
+            });
+        }
     }
-    path.pop();
     Ok(())
 }
 
@@ -541,6 +571,37 @@ mod tests {
         let metadata = nodes[1].product.metadata(1e-3);
         let keys: Vec<String> = metadata.iter().map(|(k, _)| text(k)).collect();
         assert_eq!(keys, ["product id", "product name"]);
+    }
+
+    #[test]
+    fn a_tree_that_expands_past_the_bound_is_refused() {
+        // 21 assemblies, each placing the next twice: 2^21 leaves.
+        let mut file = String::from("ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n");
+        let levels = 21u64;
+        for i in 0..=levels {
+            file += &format!("#{}=PRODUCT_DEFINITION('','',$,$);\n", 1000 + i);
+        }
+        let mut id = 5000;
+        for i in 0..levels {
+            for _ in 0..2 {
+                let (nauo, pds, cdsr, rr) = (id, id + 1, id + 2, id + 3);
+                id += 4;
+                file += &format!(
+                    "#{nauo}=NEXT_ASSEMBLY_USAGE_OCCURRENCE('','','',#{},#{},$);\n\
+                     #{pds}=PRODUCT_DEFINITION_SHAPE('','',#{nauo});\n\
+                     #{cdsr}=CONTEXT_DEPENDENT_SHAPE_REPRESENTATION(#{rr},#{pds});\n\
+                     #{rr}=(REPRESENTATION_RELATIONSHIP('','',#1,#2)SHAPE_REPRESENTATION_RELATIONSHIP());\n",
+                    1000 + i,
+                    1001 + i
+                );
+            }
+        }
+        file += "ENDSEC;\nEND-ISO-10303-21;\n";
+        let index = Index::scan(file.as_bytes()).unwrap();
+        assert_eq!(
+            tree(file.as_bytes(), &index),
+            Err(TreeError::TooManyNodes(MAX_NODES))
+        );
     }
 
     #[test]

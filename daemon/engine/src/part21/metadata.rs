@@ -95,10 +95,7 @@ impl About {
 
 /// The name and metadata of product definition `definition`.
 pub fn product_data(data: &[u8], index: &Index, about: &About, definition: u64) -> ProductData {
-    let args = |id: u64| -> Option<(&[u8], Vec<Value<'_>>)> {
-        let record = index.get(id)?;
-        values::parts(data, record.body)?.into_iter().next()
-    };
+    let args = |id: u64| first_part(data, index, id);
     let text = |args: &[Value], k: usize| -> Vec<u8> {
         args.get(k)
             .and_then(Value::as_str)
@@ -194,20 +191,12 @@ fn user_property(
     out: &mut Vec<(Vec<u16>, Vec<u16>)>,
 ) {
     for rep in representations(data, index, about, property) {
-        let Some(record) = index.get(rep) else {
-            continue;
-        };
-        let Some((_, args)) = values::parts(data, record.body).and_then(|p| p.into_iter().next())
-        else {
+        let Some((_, args)) = first_part(data, index, rep) else {
             continue;
         };
         let material = args.first().and_then(Value::as_str) == Some(b"material name");
         for item in args.get(1).and_then(Value::as_list).unwrap_or_default() {
-            let Some(item) = item.as_ref().and_then(|i| index.get(i)) else {
-                continue;
-            };
-            let Some((kind, a)) = values::parts(data, item.body).and_then(|p| p.into_iter().next())
-            else {
+            let Some((kind, a)) = item.as_ref().and_then(|i| first_part(data, index, i)) else {
                 continue;
             };
             let key = a.first().and_then(Value::as_str).unwrap_or_default();
@@ -249,20 +238,12 @@ fn user_property(
 /// The validation measures of one property; a later statement replaces an earlier one.
 fn stated(data: &[u8], index: &Index, about: &About, property: u64, out: &mut ProductData) {
     for rep in representations(data, index, about, property) {
-        let Some(record) = index.get(rep) else {
-            continue;
-        };
-        let Some((_, args)) = values::parts(data, record.body).and_then(|p| p.into_iter().next())
-        else {
+        let Some((_, args)) = first_part(data, index, rep) else {
             continue;
         };
         let context = args.get(2).and_then(Value::as_ref);
         for item in args.get(1).and_then(Value::as_list).unwrap_or_default() {
-            let Some(item) = item.as_ref().and_then(|i| index.get(i)) else {
-                continue;
-            };
-            let Some((kind, a)) = values::parts(data, item.body).and_then(|p| p.into_iter().next())
-            else {
+            let Some((kind, a)) = item.as_ref().and_then(|i| first_part(data, index, i)) else {
                 continue;
             };
             match kind {
@@ -315,6 +296,11 @@ fn stated(data: &[u8], index: &Index, about: &About, property: u64, out: &mut Pr
             }
         }
     }
+}
+
+/// The type and parameters of record `id` (its first part, when complex).
+fn first_part<'a>(data: &'a [u8], index: &Index, id: u64) -> Option<(&'a [u8], Vec<Value<'a>>)> {
+    values::parts(data, index.get(id)?.body)?.into_iter().next()
 }
 
 /// The representations a property's PROPERTY_DEFINITION_REPRESENTATIONs use, in file order.

@@ -93,6 +93,10 @@ pub fn part<'a>(data: &'a [u8], body: usize, name: &[u8]) -> Option<Vec<Value<'a
 
 /// `TYPE( … )` at `at`: its name, parameters and the offset past its `)`.
 fn typed(data: &[u8], at: usize) -> Option<(&[u8], Vec<Value<'_>>, usize)> {
+    typed_at(data, at, 0)
+}
+
+fn typed_at(data: &[u8], at: usize, depth: usize) -> Option<(&[u8], Vec<Value<'_>>, usize)> {
     let name = identifier(data, at);
     if name.is_empty() {
         return None;
@@ -101,19 +105,27 @@ fn typed(data: &[u8], at: usize) -> Option<(&[u8], Vec<Value<'_>>, usize)> {
     if data.get(open)? != &b'(' {
         return None;
     }
-    let (args, end) = list(data, open)?;
+    let (args, end) = list_at(data, open, depth)?;
     Some((name, args, end))
 }
 
-/// The list opening at `at` (a `(`): its elements and the offset past its `)`.
-fn list(data: &[u8], at: usize) -> Option<(Vec<Value<'_>>, usize)> {
+/// Deepest nesting of lists and typed values read: the records this reader reads nest 3 deep;
+/// a hostile one nested thousands deep must not take the stack.
+const MAX_DEPTH: usize = 32;
+
+/// The list opening at `at` (a `(`), `depth` lists deep: its elements and the offset past
+/// its `)`.
+fn list_at(data: &[u8], at: usize, depth: usize) -> Option<(Vec<Value<'_>>, usize)> {
+    if depth > MAX_DEPTH {
+        return None;
+    }
     let mut items = Vec::new();
     let mut at = skip_blanks_and_comments(data, at + 1);
     if data.get(at)? == &b')' {
         return Some((items, at + 1));
     }
     loop {
-        let (value, end) = value(data, at)?;
+        let (value, end) = value(data, at, depth)?;
         items.push(value);
         at = skip_blanks_and_comments(data, end);
         match data.get(at)? {
@@ -124,8 +136,8 @@ fn list(data: &[u8], at: usize) -> Option<(Vec<Value<'_>>, usize)> {
     }
 }
 
-/// The value at `at` and the offset past it.
-fn value(data: &[u8], at: usize) -> Option<(Value<'_>, usize)> {
+/// The value at `at` (inside lists `depth` deep) and the offset past it.
+fn value(data: &[u8], at: usize, depth: usize) -> Option<(Value<'_>, usize)> {
     let c = *data.get(at)?;
     match c {
         b'$' => Some((Value::Null, at + 1)),
@@ -154,7 +166,7 @@ fn value(data: &[u8], at: usize) -> Option<(Value<'_>, usize)> {
             Some((Value::Ref(id), at + 1 + digits))
         }
         b'(' => {
-            let (items, end) = list(data, at)?;
+            let (items, end) = list_at(data, at, depth + 1)?;
             Some((Value::List(items), end))
         }
         c if c == b'-' || c == b'+' || c.is_ascii_digit() => {
@@ -167,7 +179,7 @@ fn value(data: &[u8], at: usize) -> Option<(Value<'_>, usize)> {
             Some((Value::Number(text.parse().ok()?), at + len))
         }
         c if c.is_ascii_alphabetic() => {
-            let (name, args, end) = typed(data, at)?;
+            let (name, args, end) = typed_at(data, at, depth + 1)?;
             Some((Value::Typed(name, args), end))
         }
         _ => None,
@@ -290,6 +302,14 @@ mod tests {
             .collect();
         assert_eq!(xyz, [1.0, -25.0, 3.0]);
         assert_eq!(args[2], Value::Null);
+    }
+
+    #[test]
+    fn a_record_nested_past_reason_does_not_parse() {
+        let deep = format!("A({}1{})", "(".repeat(100_000), ")".repeat(100_000));
+        assert!(parts(deep.as_bytes(), 0).is_none());
+        let fine = format!("A({}1{})", "(".repeat(8), ")".repeat(8));
+        assert!(parts(fine.as_bytes(), 0).is_some());
     }
 
     #[test]
