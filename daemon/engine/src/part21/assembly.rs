@@ -58,7 +58,7 @@ pub struct TreeNode {
 
 const IDENTITY: [f64; 12] = [1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0.];
 
-/// One occurrence: its record, its child, its name and its placement.
+/// One occurrence: its child, its name and its placement.
 struct Usage {
     child: u64,
     name: Vec<u16>,
