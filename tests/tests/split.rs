@@ -243,7 +243,7 @@ fn document_matches(path: &Path) -> Result<(), String> {
     let at_once = |read: &dyn Fn() -> split::PartRead| read();
     let (split, _) = split::read_by_parts(&kernel, &data, &name, 1, &Progress::silent(), &at_once)
         .unwrap()
-        .map_err(|route| route.describe())?;
+        .map_err(|why| format!("whole file: {why}"))?;
     assert_eq!(split.unit_to_meter, whole.unit_to_meter, "{name}");
     let (a, b) = (nodes_of(&split), nodes_of(&whole));
     for (k, (s, w)) in a.iter().zip(&b).enumerate() {

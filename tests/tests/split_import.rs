@@ -81,7 +81,7 @@ fn a_part_that_crashes_its_worker_is_left_out_by_name() {
     let name = tree
         .iter()
         .find(|n| n.definition == victim)
-        .map(|n| String::from_utf16_lossy(&n.name))
+        .map(|n| String::from_utf16_lossy(&n.product.name))
         .unwrap();
     let dir = tempfile::tempdir().unwrap();
     // The workers abort (SIGABRT, as a kernel crash ends them) reading that part's document.

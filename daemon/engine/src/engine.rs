@@ -369,10 +369,7 @@ impl Engine {
                 match by_parts {
                     Err(e) => return Ok(Err(e)),
                     Ok(Ok(read)) => return Ok(Ok(read)),
-                    Ok(Err(route)) => match route {
-                        Route::Whole(why) => why,
-                        split => split.describe(),
-                    },
+                    Ok(Err(why)) => why,
                 }
             }
         };

@@ -4,7 +4,7 @@
 //! [`ImportedDocument`] the whole file's translation gives.
 //!
 //! A file the split cannot handle (see [`part21::Unsplittable`], [`part21::TreeError`]) is
-//! reported as [`Route::Whole`] with the reason, and the caller reads it whole.
+//! reported with the reason, and the caller reads it whole ([`Route::Whole`]).
 
 use crate::kernel::{ImportedDocument, ImportedNode, ImportedPrototype, Kernel, KernelError};
 use crate::part21::{self, Index, TreeNode};
@@ -51,7 +51,7 @@ pub type Unit<'a> = dyn Fn(&dyn Fn() -> PartRead) -> PartRead + Sync + 'a;
 pub const MIN_SPLIT_BYTES: usize = 4 << 20;
 
 /// The file `data` read part by part on up to `workers` kernel calls at once, each run through
-/// `unit`; `Ok(Err(route))` when it cannot be split (the route says why), `Err` when the kernel
+/// `unit`; `Ok(Err(why))` when it cannot be split, `Err` when the kernel
 /// was stopped (cancelled, out of time). A part the kernel fails on is left out with a warning
 /// naming it; the rest of the file is kept.
 pub fn read_by_parts(
@@ -61,8 +61,8 @@ pub fn read_by_parts(
     workers: usize,
     progress: &Progress,
     unit: &Unit,
-) -> Result<Result<(ImportedDocument, Route), Route>, KernelError> {
-    let whole = |why: String| Ok(Err(Route::Whole(why)));
+) -> Result<Result<(ImportedDocument, Route), String>, KernelError> {
+    let whole = |why: String| Ok(Err(why));
     let started = std::time::Instant::now();
     let index = match Index::scan(data) {
         Ok(index) => index,
@@ -102,7 +102,7 @@ pub fn read_by_parts(
     // Each part's name, for the progress that tells who watches which parts are in.
     let names: HashMap<u64, String> = tree
         .iter()
-        .map(|n| (n.definition, String::from_utf16_lossy(&n.name)))
+        .map(|n| (n.definition, String::from_utf16_lossy(&n.product.name)))
         .collect();
     let first_read: Mutex<Option<f64>> = Mutex::new(None);
     // Each part's read stops when the import does; its own progress reports stay inside it
@@ -217,7 +217,7 @@ fn assemble(
         phases: Vec::new(),
     };
     // Each part's prototypes and colours, once, in the tree's order of first use.
-    let mut placed: HashMap<u64, (Vec<ImportedNode>, usize)> = HashMap::default();
+    let mut placed: HashMap<u64, Vec<ImportedNode>> = HashMap::default();
     for node in tree.iter().filter(|n| !n.assembly) {
         let Some(mut doc) = parts.remove(&node.definition) else {
             continue;
@@ -263,7 +263,7 @@ fn assemble(
                 node.definition
             ));
         }
-        placed.insert(node.definition, (doc.nodes, base));
+        placed.insert(node.definition, doc.nodes);
     }
     // The tree, with each part's nodes in place of its occurrence; subtrees with no part left
     // out, as OCCT leaves out shapes with nothing in them.
@@ -290,7 +290,7 @@ fn assemble(
         if node.assembly {
             out.nodes.push(ImportedNode {
                 parent,
-                name: node.name.clone(),
+                name: node.product.name.clone(),
                 instance_name: node.instance_name.clone(),
                 transform,
                 prototype: None,
@@ -300,7 +300,7 @@ fn assemble(
             });
             continue;
         }
-        let Some((nodes, _)) = placed.get(&node.definition) else {
+        let Some(nodes) = placed.get(&node.definition) else {
             continue;
         };
         for (j, n) in nodes.iter().enumerate() {
@@ -379,10 +379,7 @@ fn capped(warnings: Vec<String>) -> Vec<String> {
 const MESSAGES_PER_PHASE: usize = 40;
 
 /// Per tree node, whether a read part is at or below it.
-fn has_part_below(
-    tree: &[TreeNode],
-    placed: &HashMap<u64, (Vec<ImportedNode>, usize)>,
-) -> Vec<bool> {
+fn has_part_below(tree: &[TreeNode], placed: &HashMap<u64, Vec<ImportedNode>>) -> Vec<bool> {
     let mut has = vec![false; tree.len()];
     // Children come after their parents: one backward pass carries the answer up.
     for k in (0..tree.len()).rev() {

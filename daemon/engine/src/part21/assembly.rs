@@ -46,13 +46,12 @@ pub struct TreeNode {
     pub definition: u64,
     /// Whether that definition has components (else it is a part, or has no shape).
     pub assembly: bool,
-    /// The product's name, as OCCT decodes it.
-    pub name: Vec<u16>,
     /// The occurrence's name; empty for a root.
     pub instance_name: Vec<u16>,
     /// Placement in the parent: 3x4 row-major, translation in metres.
     pub transform: [f64; 12],
-    /// What the product says about itself: an assembly's node metadata.
+    /// What the product says about itself: its name as OCCT decodes it, and an assembly's
+    /// node metadata.
     pub product: ProductData,
 }
 
@@ -235,7 +234,6 @@ fn expand(
             parent,
             definition,
             assembly: children.is_some(),
-            name: product.name.clone(),
             instance_name: instance_name.to_vec(),
             transform,
             product,
@@ -541,7 +539,7 @@ mod tests {
                 (
                     n.parent,
                     n.definition,
-                    text(&n.name),
+                    text(&n.product.name),
                     text(&n.instance_name),
                 )
             })
