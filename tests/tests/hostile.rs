@@ -345,3 +345,41 @@ async fn deep_and_cyclic_assemblies_import_or_are_refused_by_name() {
     }
     d.stop();
 }
+
+/// An entity that refers to itself (an oriented edge whose edge is itself) sent OCCT's
+/// translator recursing through its reader's whole 1 GiB stack, and the worker died after a
+/// second or more — or ran out of time first, on a loaded machine. The reference is unset
+/// before OCCT reads the file: the part imports as the undamaged file does (OCCT's wire
+/// fixing closes the wire without the edge), with warnings that name the entity.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_entity_that_refers_to_itself_is_read_with_the_reference_unset() {
+    let name = "cp1251_named_part.step";
+    // Bytes: the file's names are in windows-1251.
+    let good = std::fs::read(fixture(name)).unwrap();
+    let edge: &[u8] = b"#140 = ORIENTED_EDGE('',*,*,#141,.F.);";
+    let at = good
+        .windows(edge.len())
+        .position(|w| w == edge)
+        .expect("the fixture changed: pick another edge");
+    let mut damaged = good.clone();
+    damaged[at + edge.len() - 9..at + edge.len() - 6].copy_from_slice(b"140");
+    let dir = tempfile::tempdir().unwrap();
+    let d = Daemon::start(dir.path(), &["--workers", "1"]);
+    let mut c = d.client().await;
+    let faces = |r: &pb::ImportResult| -> Vec<(u32, u32)> {
+        let scene = r.scene.as_ref().unwrap();
+        scene.parts.iter().map(|p| (p.faces, p.edges)).collect()
+    };
+    let read = upload(&mut c, name, &damaged)
+        .await
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let warnings = &read.scene.as_ref().unwrap().warnings;
+    assert!(
+        warnings.iter().any(|w| w.contains(name)
+            && w.contains("entity #140 (ORIENTED_EDGE) refers to itself")),
+        "{warnings:?}"
+    );
+    let undamaged = upload(&mut c, name, &good).await.unwrap();
+    assert_eq!(faces(&read), faces(&undamaged));
+    d.stop();
+}

@@ -1,6 +1,6 @@
 //! Times the Rust side of reading a STEP file part by part (issue 15), with no kernel: the
-//! index of its records, its parts, its assembly tree and the parts' documents. Prints one
-//! line per file; `scripts/bench-split.sh` runs it.
+//! structure check every import makes first, the index of its records, its parts, its assembly
+//! tree and the parts' documents. Prints one line per file; `scripts/bench-split.sh` runs it.
 //!
 //! Usage: part21_index STEP...
 
@@ -22,6 +22,9 @@ fn time(path: &Path) -> Result<String, String> {
     let source = StepSource::read(path).map_err(|e| e.to_string())?;
     let data = &source.data;
     let t = Instant::now();
+    cadmesh_engine::structure_scan::check(data).map_err(|e| e.to_string())?;
+    let checked = t.elapsed().as_secs_f64();
+    let t = Instant::now();
     let index = Index::scan(data).map_err(|e| e.to_string())?;
     let scan = t.elapsed().as_secs_f64();
     let t = Instant::now();
@@ -37,7 +40,7 @@ fn time(path: &Path) -> Result<String, String> {
         .sum();
     let written = t.elapsed().as_secs_f64();
     Ok(format!(
-        "{}: {} MB, {} records: scan {scan:.2} s, {} parts {found:.2} s, tree of {} nodes {treed:.2} s, documents ({} MB) {written:.2} s",
+        "{}: {} MB, {} records: structure check {checked:.2} s, scan {scan:.2} s, {} parts {found:.2} s, tree of {} nodes {treed:.2} s, documents ({} MB) {written:.2} s",
         source.name,
         data.len() >> 20,
         index.records.len(),

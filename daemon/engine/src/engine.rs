@@ -218,7 +218,7 @@ impl Engine {
     /// Imports checked bytes.
     pub fn import_source(
         &self,
-        source: StepSource,
+        mut source: StepSource,
         options: &ImportOptions,
         progress: &Progress,
     ) -> Result<Imported> {
@@ -238,6 +238,7 @@ impl Engine {
             file: source.name.clone(),
             problem,
         })?;
+        let unset = unset_self_references(&mut source);
         // An import is one unit of bulk work, whoever asks.
         let ticket = Ticket {
             class: Class::Bulk,
@@ -269,6 +270,7 @@ impl Engine {
                 },
             })?;
         let mut doc = doc;
+        doc.warnings.splice(0..0, unset);
         // The kernel tries every external document; those whose names cannot be files are
         // documents of another kind (no part is missing for them).
         let (names, not_files): (Vec<String>, Vec<String>) =
@@ -1218,4 +1220,40 @@ fn stop_error(progress: &Progress, e: KernelError) -> KernelError {
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// How many self-referencing entities the warnings name one by one.
+const SELF_REFERENCES_NAMED: usize = 10;
+
+/// Unsets every reference of a STEP file's entity to itself
+/// ([`crate::structure_scan::self_references`]) in `source.data`, so that OCCT does not recurse
+/// into it until its stack is gone; the warnings that say so, the first few by entity, then a
+/// count. `source.hash` stays the file's own.
+fn unset_self_references(source: &mut StepSource) -> Vec<String> {
+    if source.format != crate::source::CadFormat::Step {
+        return Vec::new();
+    }
+    let found = crate::structure_scan::self_references(&source.data);
+    if found.is_empty() {
+        return Vec::new();
+    }
+    warn!(
+        entities = found.len(),
+        first = found[0].id,
+        "self-references unset"
+    );
+    source.data = crate::structure_scan::unset(&source.data, &found);
+    let mut warnings: Vec<String> = found
+        .iter()
+        .take(SELF_REFERENCES_NAMED)
+        .map(|r| format!("{}: {r}", source.name))
+        .collect();
+    if found.len() > SELF_REFERENCES_NAMED {
+        warnings.push(format!(
+            "{}: {} more entities refer to themselves, each such reference read as unset ($)",
+            source.name,
+            found.len() - SELF_REFERENCES_NAMED
+        ));
+    }
+    warnings
 }

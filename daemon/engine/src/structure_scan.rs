@@ -1,11 +1,18 @@
-//! A look at a STEP file's assembly structure before OCCT translates it.
+//! A look at a STEP file's structure before OCCT translates it.
 //!
-//! OCCT's translator follows NEXT_ASSEMBLY_USAGE_OCCURRENCE links by recursion, with no guard
-//! against a cycle: an assembly that contains itself (no CAD system writes one, a damaged or
-//! hostile file can) recurses until the stack is gone, and the worker dies with nothing to say.
-//! Scanning the Part 21 text for those links is a pass of `memchr` over the bytes (milliseconds
-//! for a plant of 40 MB), and a cycle found here is an error that names its entities.
+//! OCCT's translator follows references by recursion, with no guard against a cycle: an
+//! assembly that contains itself, or an entity that refers to itself (no CAD system writes
+//! either; a damaged or hostile file can), recurses until the stack is gone, and the worker
+//! dies with nothing to say — after touching all of the read's 1 GiB stack, a second or more,
+//! so that whether it dies first or its time runs out first depends on the machine's load.
+//! Scanning the Part 21 text finds both: the assembly links by a pass of `memchr` over the
+//! bytes (milliseconds for a plant of 40 MB), self-references by one pass of the record
+//! scanner in the memory of one record (0.13 s on a plant of 62 MB, 1 % of its import). An
+//! assembly cycle is an error that names its entities; a self-reference is unset before OCCT
+//! reads the file, with a warning that names it (OCCT reads many such files well when it does
+//! not follow the reference, and they should go on importing).
 
+use crate::part21::index::{first_type_name, scan_records, ScanError};
 use memchr::memmem;
 use std::collections::HashMap;
 
@@ -17,6 +24,69 @@ const NAUO: &[u8] = b"NEXT_ASSEMBLY_USAGE_OCCURRENCE";
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("its assembly structure is a cycle: product definition {} (an assembly that contains itself, which no CAD system writes)", .0.iter().map(|id| format!("#{id}")).collect::<Vec<_>>().join(" contains "))]
 pub struct AssemblyCycle(pub Vec<u64>);
+
+/// An entity among whose attributes is the entity itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelfReference {
+    /// The entity.
+    pub id: u64,
+    /// Its (first) type name.
+    pub type_name: String,
+    /// Where each `#id` of it that names itself starts.
+    pub at: Vec<usize>,
+}
+
+impl std::fmt::Display for SelfReference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "entity #{} ({}) refers to itself, which no STEP schema allows: the reference is read as unset ($)",
+            self.id, self.type_name
+        )
+    }
+}
+
+/// Every entity of `data` (Part 21 text) that refers to itself, in file order. A file the
+/// record scanner cannot walk is walked as far as it can (OCCT judges the rest).
+pub fn self_references(data: &[u8]) -> Vec<SelfReference> {
+    let mut found = Vec::new();
+    let mut refs: Vec<(u64, usize)> = Vec::new();
+    let _walked = scan_records(data, &mut refs, |record, refs| {
+        let at: Vec<usize> = refs[record.refs]
+            .iter()
+            .filter(|&&(id, _)| id == record.id)
+            .map(|&(_, at)| at)
+            .collect();
+        if !at.is_empty() {
+            found.push(SelfReference {
+                id: record.id,
+                type_name: String::from_utf8_lossy(first_type_name(data, record.body)).into_owned(),
+                at,
+            });
+        }
+        refs.clear();
+        Ok::<(), ScanError>(())
+    });
+    found
+}
+
+/// `data` with each reference of `found` replaced by `$` (unset), so that OCCT reads the
+/// entity as one with a missing attribute (which it reports, or reads past) instead of
+/// recursing into it.
+pub fn unset(data: &[u8], found: &[SelfReference]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(data.len());
+    let mut copied = 0;
+    for r in found {
+        let digits = r.id.to_string().len();
+        for &at in &r.at {
+            out.extend_from_slice(&data[copied..at]);
+            out.push(b'$');
+            copied = at + 1 + digits;
+        }
+    }
+    out.extend_from_slice(&data[copied..]);
+    out
+}
 
 /// Checks `data` (Part 21 text) for an assembly that contains itself.
 pub fn check(data: &[u8]) -> Result<(), AssemblyCycle> {
@@ -168,5 +238,38 @@ mod tests {
     fn a_chain_100000_deep_is_walked_without_recursion() {
         let text: String = (1..100_000u64).map(|n| nauo(n, n + 1)).collect();
         assert_eq!(check(text.as_bytes()), Ok(()));
+    }
+
+    fn step(records: &str) -> String {
+        format!("ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n{records}ENDSEC;\nEND-ISO-10303-21;\n")
+    }
+
+    #[test]
+    fn an_entity_that_refers_to_itself_is_found_and_its_reference_unset() {
+        let file = step(
+            "#1 = EDGE_CURVE('',#2,#2,#3,.T.);\n#2 = VERTEX_POINT('',#4);\n\
+             #3 = ORIENTED_EDGE('#3 in a string',*,*,#3,.F.);\n#33 = A((#33,#3),#33);\n",
+        );
+        let found = self_references(file.as_bytes());
+        let ids: Vec<(u64, &str, usize)> = found
+            .iter()
+            .map(|r| (r.id, r.type_name.as_str(), r.at.len()))
+            .collect();
+        assert_eq!(ids, [(3, "ORIENTED_EDGE", 1), (33, "A", 2)]);
+        assert!(found[0]
+            .to_string()
+            .contains("entity #3 (ORIENTED_EDGE) refers to itself"));
+        let repaired = String::from_utf8(unset(file.as_bytes(), &found)).unwrap();
+        assert!(repaired.contains("#3 = ORIENTED_EDGE('#3 in a string',*,*,$,.F.);"));
+        assert!(repaired.contains("#33 = A(($,#3),$);"));
+        assert!(repaired.contains("#1 = EDGE_CURVE('',#2,#2,#3,.T.);"));
+        assert!(self_references(repaired.as_bytes()).is_empty());
+        // A reference to another entity, or to itself only inside a string, is no
+        // self-reference; a file the scanner cannot walk is walked as far as it goes.
+        let fine =
+            step("#1 = ORIENTED_EDGE('#1',*,*,#2,.F.);\n#2 = EDGE_CURVE('',#3,#3,#4,.T.);\n");
+        assert!(self_references(fine.as_bytes()).is_empty());
+        let cut = b"ISO-10303-21;\nDATA;\n#1 = A(#1);\n#2 = B(#2";
+        assert_eq!(self_references(cut).len(), 1);
     }
 }

@@ -68,42 +68,28 @@ pub struct Index {
 impl Index {
     /// Indexes `data` (Part 21 text).
     pub fn scan(data: &[u8]) -> Result<Index, ScanError> {
-        let start = data_section(data).ok_or(ScanError::NoData)?;
-        let mut index = Index {
-            preamble: 0..start,
-            ..Index::default()
-        };
-        let mut at = start;
-        loop {
-            at = skip_blanks_and_comments(data, at);
-            if at >= data.len() || data[at..].starts_with(b"ENDSEC") {
-                break;
-            }
-            let record_start = at;
-            let (id, after) = record_head(data, at).ok_or(ScanError::NotARecord { at })?;
-            let body = skip_blanks_and_comments(data, after);
-            let refs_start = index.refs.len() as u32;
-            let end = scan_value(data, body, &mut index.refs).ok_or(ScanError::Unterminated {
-                id,
-                at: record_start,
-            })?;
+        let mut index = Index::default();
+        let mut refs = Vec::new();
+        let preamble = scan_records(data, &mut refs, |record, _| {
             let n = index.records.len() as u32;
-            if let Some(first) = index.by_id.get(id) {
+            if let Some(first) = index.by_id.get(record.id) {
                 return Err(ScanError::Duplicate {
-                    id,
+                    id: record.id,
                     first: index.records[first as usize].text.start,
-                    second: record_start,
+                    second: record.text.start,
                 });
             }
-            index.by_id.insert(id, n, index.records.len());
+            index.by_id.insert(record.id, n, index.records.len());
             index.records.push(Record {
-                id,
-                text: record_start..end,
-                body,
-                refs: refs_start..index.refs.len() as u32,
+                id: record.id,
+                text: record.text,
+                body: record.body,
+                refs: record.refs.start as u32..record.refs.end as u32,
             });
-            at = end;
-        }
+            Ok(())
+        })?;
+        index.preamble = preamble;
+        index.refs = refs;
         Ok(index)
     }
 
@@ -281,12 +267,89 @@ pub fn type_names(data: &[u8], body: usize) -> Vec<&[u8]> {
         if data.get(at) != Some(&b'(') {
             return names;
         }
-        let mut ignored = Vec::new();
+        let mut ignored: Vec<u64> = Vec::new();
         match scan_group(data, at, &mut ignored) {
             Some(end) => at = end,
             None => return names,
         }
     }
+}
+
+/// Where a scan puts the references it finds.
+pub trait References {
+    /// A reference to `id`, its `#` at byte `at`.
+    fn push_reference(&mut self, id: u64, at: usize);
+    /// How many it holds.
+    fn count(&self) -> usize;
+}
+
+/// The ids alone.
+impl References for Vec<u64> {
+    fn push_reference(&mut self, id: u64, _at: usize) {
+        self.push(id);
+    }
+    fn count(&self) -> usize {
+        self.len()
+    }
+}
+
+/// Each id with where its `#` is.
+impl References for Vec<(u64, usize)> {
+    fn push_reference(&mut self, id: u64, at: usize) {
+        self.push((id, at));
+    }
+    fn count(&self) -> usize {
+        self.len()
+    }
+}
+
+/// One record as [`scan_records`] meets it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scanned {
+    /// Its id.
+    pub id: u64,
+    /// The whole record, `#` to `;` included.
+    pub text: Range<usize>,
+    /// Where its value starts (after `=` and blanks).
+    pub body: usize,
+    /// Its references: this range of the list the scan appends them to.
+    pub refs: Range<usize>,
+}
+
+/// Walks the DATA section of `data` record by record, in file order: each record's references
+/// are appended to `refs`, then `each` sees the record (and may empty `refs`, to walk a file
+/// of any size in the memory of one record). Returns the preamble (the bytes before the first
+/// record, `DATA;` included); stops at the first error, the scan's or `each`'s.
+pub fn scan_records<R: References, E: From<ScanError>>(
+    data: &[u8],
+    refs: &mut R,
+    mut each: impl FnMut(Scanned, &mut R) -> Result<(), E>,
+) -> Result<Range<usize>, E> {
+    let start = data_section(data).ok_or(ScanError::NoData)?;
+    let mut at = start;
+    loop {
+        at = skip_blanks_and_comments(data, at);
+        if at >= data.len() || data[at..].starts_with(b"ENDSEC") {
+            break;
+        }
+        let record_start = at;
+        let (id, after) = record_head(data, at).ok_or(ScanError::NotARecord { at })?;
+        let body = skip_blanks_and_comments(data, after);
+        let refs_start = refs.count();
+        let end = scan_value(data, body, refs).ok_or(ScanError::Unterminated {
+            id,
+            at: record_start,
+        })?;
+        let record = Scanned {
+            id,
+            text: record_start..end,
+            body,
+            refs: refs_start..refs.count(),
+        };
+        each(record, refs)?;
+        at = end;
+    }
+    Ok(0..start)
 }
 
 /// The first type name of the record whose value starts at `body`, as [`type_names`] gives it,
@@ -321,7 +384,7 @@ fn data_section(data: &[u8]) -> Option<usize> {
             match data.get(after)? {
                 b';' => return Some(after + 1),
                 b'(' => {
-                    let mut ignored = Vec::new();
+                    let mut ignored: Vec<u64> = Vec::new();
                     let end = scan_group(data, after, &mut ignored)?;
                     let end = skip_blanks_and_comments(data, end);
                     return (data.get(end) == Some(&b';')).then_some(end + 1);
@@ -330,7 +393,7 @@ fn data_section(data: &[u8]) -> Option<usize> {
             }
         }
         // Past the next statement of the header.
-        let mut ignored = Vec::new();
+        let mut ignored: Vec<u64> = Vec::new();
         at = scan_value(data, at, &mut ignored)?;
     }
 }
@@ -364,7 +427,7 @@ enum End {
 
 /// From `at` to its [`End`], collecting `#id` references (outside strings, binary literals
 /// and comments) into `refs`. `None` if the data ends first.
-fn scan_to(end: End, data: &[u8], mut at: usize, refs: &mut Vec<u64>) -> Option<usize> {
+fn scan_to(end: End, data: &[u8], mut at: usize, refs: &mut impl References) -> Option<usize> {
     let mut depth = 0usize;
     while at < data.len() {
         match data[at] {
@@ -390,23 +453,23 @@ fn scan_to(end: End, data: &[u8], mut at: usize, refs: &mut Vec<u64>) -> Option<
     None
 }
 
-fn scan_value(data: &[u8], at: usize, refs: &mut Vec<u64>) -> Option<usize> {
+fn scan_value(data: &[u8], at: usize, refs: &mut impl References) -> Option<usize> {
     scan_to(End::Statement, data, at, refs)
 }
 
-fn scan_group(data: &[u8], at: usize, refs: &mut Vec<u64>) -> Option<usize> {
+fn scan_group(data: &[u8], at: usize, refs: &mut impl References) -> Option<usize> {
     scan_to(End::Group, data, at, refs)
 }
 
 /// Past the `#id` at `at`, its id pushed onto `refs`.
-fn scan_reference(data: &[u8], at: usize, refs: &mut Vec<u64>) -> usize {
+fn scan_reference(data: &[u8], at: usize, refs: &mut impl References) -> usize {
     let digits = &data[at + 1..];
     let len = digits.iter().take_while(|b| b.is_ascii_digit()).count();
     if let Some(id) = std::str::from_utf8(&digits[..len])
         .ok()
         .and_then(|s| s.parse().ok())
     {
-        refs.push(id);
+        refs.push_reference(id, at);
     }
     at + 1 + len
 }
