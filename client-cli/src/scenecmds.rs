@@ -78,13 +78,22 @@ pub fn scenes(c: &mut dyn Client, a: &JsonArgs) -> Result<(), Failure> {
     if a.json {
         let list: Vec<_> = scenes
             .iter()
-            .map(|s| json!({"scene_id": s.id.0, "file": s.source_name, "parts": s.parts, "nodes": s.nodes}))
+            .map(|s| {
+                let importing = s.importing.map(|i| json!({"parts_read": i.parts_read, "parts_total": i.parts_total}));
+                json!({"scene_id": s.id.0, "file": s.source_name, "parts": s.parts, "nodes": s.nodes, "importing": importing})
+            })
             .collect();
         println!("{}", json!({ "scenes": list }));
     } else {
         for s in scenes {
+            let importing = s.importing.map_or(String::new(), |i| {
+                format!(
+                    ", importing: {} of {} parts read",
+                    i.parts_read, i.parts_total
+                )
+            });
             println!(
-                "{}  {}  ({} parts, {} nodes)",
+                "{}  {}  ({} parts, {} nodes{importing})",
                 s.id, s.source_name, s.parts, s.nodes
             );
         }

@@ -241,9 +241,18 @@ fn document_matches(path: &Path) -> Result<(), String> {
         .read_step(&data, &name, &[], &Progress::silent())
         .map_err(|e| format!("the whole file: {e}"))?;
     let at_once = |read: &dyn Fn() -> split::PartRead| read();
-    let (split, _) = split::read_by_parts(&kernel, &data, &name, 1, &Progress::silent(), &at_once)
-        .unwrap()
-        .map_err(|why| format!("whole file: {why}"))?;
+    let nothing = |_: split::PartDone| {};
+    let (split, _) = split::read_by_parts(
+        &kernel,
+        &data,
+        &name,
+        1,
+        &Progress::silent(),
+        &at_once,
+        &nothing,
+    )
+    .unwrap()
+    .map_err(|why| format!("whole file: {why}"))?;
     assert_eq!(split.unit_to_meter, whole.unit_to_meter, "{name}");
     let (a, b) = (nodes_of(&split), nodes_of(&whole));
     for (k, (s, w)) in a.iter().zip(&b).enumerate() {

@@ -340,6 +340,7 @@ impl Client for Remote {
             .map(|s| SceneListing {
                 id: cadmesh_engine::scene::SceneId(s.scene_id),
                 source_name: s.source_name,
+                importing: s.importing.map(convert::import_state_from_pb),
                 parts: s.parts as usize,
                 nodes: s.nodes as usize,
                 source_bytes: s.source_bytes,

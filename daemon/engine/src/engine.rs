@@ -32,6 +32,7 @@ mod check;
 mod lod;
 mod profile;
 mod refine;
+mod streaming;
 pub use check::{MeshCheck, PartCheck};
 pub use lod::{LevelMade, Lods};
 
@@ -239,6 +240,30 @@ impl Engine {
             problem,
         })?;
         let unset = unset_self_references(&mut source);
+        let streaming =
+            streaming::Streaming::new(&self.store, &id, &source.name, options, progress);
+        let imported = self.import_new(&source, &id, unset, options, progress, &streaming, started);
+        if imported.is_err() && streaming.wrote() {
+            if let Err(e) = self.store.forget_import(&id) {
+                warn!(error = %e, "cannot remove the parts of a failed import");
+            }
+        }
+        imported
+    }
+
+    /// Reads a file not in the cache and stores its scene; `streaming` stores its parts as
+    /// they are read, when it is read part by part.
+    #[allow(clippy::too_many_arguments)]
+    fn import_new(
+        &self,
+        source: &StepSource,
+        id: &crate::scene::SceneId,
+        unset: Vec<String>,
+        options: &ImportOptions,
+        progress: &Progress,
+        streaming: &streaming::Streaming<'_>,
+        started: Instant,
+    ) -> Result<Imported> {
         // An import is one unit of bulk work, whoever asks.
         let ticket = Ticket {
             class: Class::Bulk,
@@ -254,7 +279,9 @@ impl Engine {
         let budget_started = std::sync::Once::new();
         let start_budget = || budget_started.call_once(|| import_progress.set_budget(budget));
         let (doc, route) = self
-            .read(&source, &ticket, &import_progress, &start_budget)
+            .read(source, &ticket, &import_progress, &start_budget, &|done| {
+                streaming.part_read(done)
+            })
             .map_err(Error::from)?
             .map_err(|e| match stop_error(&import_progress, e) {
                 KernelError::Cancelled => Error::Cancelled,
@@ -300,7 +327,7 @@ impl Engine {
         let phases = doc.phases.clone();
         let route = route.describe();
         let (mut scene, breps) = build_scene(
-            id,
+            id.clone(),
             &source.name,
             doc,
             options,
@@ -339,6 +366,7 @@ impl Engine {
         ticket: &Ticket,
         progress: &Progress,
         start_budget: &(dyn Fn() + Sync),
+        on_read: &split::OnRead,
     ) -> std::result::Result<
         std::result::Result<(ImportedDocument, Route), KernelError>,
         crate::schedule::Refusal,
@@ -367,6 +395,7 @@ impl Engine {
                     workers,
                     progress,
                     &unit,
+                    on_read,
                 );
                 match by_parts {
                     Err(e) => return Ok(Err(e)),
@@ -384,11 +413,31 @@ impl Engine {
         Ok(doc.map(|doc| (doc, Route::Whole(why))))
     }
 
-    /// The scene with `id` from the cache.
+    /// The scene with `id` from the cache; a scene still being imported is refused as such
+    /// (what needs the whole scene, an export or an edit, waits for its import to end).
     pub fn scene(&self, id: &crate::scene::SceneId) -> Result<Scene> {
-        self.store
-            .scene(id)?
-            .ok_or_else(|| Error::UnknownScene(id.0.clone()))
+        match self.scene_so_far(id)? {
+            (scene, None) => Ok(scene),
+            (_, Some(state)) => Err(Error::StillImporting {
+                scene: id.0.clone(),
+                state,
+            }),
+        }
+    }
+
+    /// The scene with `id`, or while it is being imported part by part the parts read so far
+    /// and how far the import is: for what only looks at parts (a listing, a part's mesh).
+    pub fn scene_so_far(
+        &self,
+        id: &crate::scene::SceneId,
+    ) -> Result<(Scene, Option<crate::store::ImportState>)> {
+        if let Some(scene) = self.store.scene(id)? {
+            return Ok((scene, None));
+        }
+        match self.store.importing_scene(id)? {
+            Some((scene, state)) => Ok((scene, Some(state))),
+            None => Err(Error::UnknownScene(id.0.clone())),
+        }
     }
 
     /// Sets the tessellation parameters of the given prototypes (all when `parts` is None) and

@@ -122,6 +122,14 @@ pub enum Error {
     /// The cache failed.
     #[error(transparent)]
     Store(#[from] StoreError),
+    /// A scene whose import is under way (read part by part): only its parts so far exist.
+    #[error("scene {scene} is still being imported ({} of {} parts read): its parts can be listed and meshed, but exports and edits wait for the import to end", state.parts_read, state.parts_total)]
+    StillImporting {
+        /// The scene.
+        scene: String,
+        /// How far its import is.
+        state: crate::store::ImportState,
+    },
     /// A scene id that the cache does not hold.
     #[error("no scene with id {0} in the cache")]
     UnknownScene(String),
@@ -241,6 +249,7 @@ impl Error {
             | Error::UnmergeableCharts { .. }
             | Error::EmptyPart { .. } => ErrorKind::BadInput,
             Error::ReadTooSlow { .. } => ErrorKind::TooSlow,
+            Error::StillImporting { .. } => ErrorKind::BadInput,
             Error::Structure { .. } => ErrorKind::BadInput,
             Error::Import { source, .. } => match source {
                 KernelError::Failed(_) => ErrorKind::BadInput,

@@ -4,6 +4,7 @@ use crate::kernel::ImportedDocument;
 use crate::names::{Codepage, NameDecoder};
 use crate::scene::{BrepKey, Material, Node, PartId, Prototype, Scene, SceneId, Transform};
 use crate::tessellation::TessellationParams;
+use std::collections::HashMap;
 
 /// Options that change what an import produces (and so are part of the scene's id).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -84,6 +85,28 @@ pub fn build_scene(
     options: &ImportOptions,
     params: TessellationParams,
 ) -> Result<(Scene, Vec<BrepRecord>), NoGeometry> {
+    build_scene_with(id, source_name, doc, options, params, &HashMap::new())
+}
+
+/// The id a part of scene `scene` has whose prototype has `entry` in its document: the same
+/// however the file is read, and whichever of its parts are read yet.
+pub fn part_id(scene: &SceneId, entry: &str) -> PartId {
+    let mut h = blake3::Hasher::new();
+    h.update(scene.0.as_bytes());
+    h.update(entry.as_bytes());
+    PartId(h.finalize().to_hex()[..16].to_owned())
+}
+
+/// [`build_scene`], with the B-rep keys of prototypes whose B-reps are stored already, by
+/// entry (their bytes may be left empty in `doc`; they are not returned to store).
+pub fn build_scene_with(
+    id: SceneId,
+    source_name: &str,
+    doc: ImportedDocument,
+    options: &ImportOptions,
+    params: TessellationParams,
+    stored: &HashMap<String, BrepKey>,
+) -> Result<(Scene, Vec<BrepRecord>), NoGeometry> {
     let faces: u32 = doc.prototypes.iter().map(|p| p.shape.faces()).sum();
     if doc.prototypes.is_empty() || faces == 0 {
         let detail = if doc.nodes.is_empty() {
@@ -134,12 +157,15 @@ pub fn build_scene(
                 p.entry
             ));
         }
-        let mut h = blake3::Hasher::new();
-        h.update(id.0.as_bytes());
-        h.update(p.entry.as_bytes());
-        let part_id = PartId(h.finalize().to_hex()[..16].to_owned());
-        let key = BrepKey(*blake3::hash(&p.brep).as_bytes());
-        breps.push((key, p.brep));
+        let part_id = part_id(&id, &p.entry);
+        let key = match stored.get(&p.entry) {
+            Some(key) => *key,
+            None => {
+                let key = BrepKey(*blake3::hash(&p.brep).as_bytes());
+                breps.push((key, p.brep));
+                key
+            }
+        };
         prototypes.push(Prototype {
             id: part_id,
             name,

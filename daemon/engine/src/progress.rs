@@ -16,6 +16,22 @@ pub struct ProgressEvent {
     pub phase: String,
     /// Fraction done within the phase, 0..=1; OCCT's phases that cannot tell report 0.
     pub fraction: f64,
+    /// A part that has just become available while its file is still being imported.
+    pub available: Option<PartAvailable>,
+}
+
+/// A part of a file being imported part by part that can be seen and meshed already: the
+/// scene's importing record holds it ([`crate::store::Store::importing_scene`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartAvailable {
+    /// The scene being imported.
+    pub scene_id: String,
+    /// The part (its id in the scene, as it will be in the whole scene).
+    pub part_id: String,
+    /// Parts read so far, and in the file.
+    pub read: usize,
+    /// See `read`.
+    pub total: usize,
 }
 
 type Reporter = dyn Fn(&ProgressEvent) + Send + Sync;
@@ -210,6 +226,23 @@ impl Progress {
         reporter(&ProgressEvent {
             phase: phase.to_owned(),
             fraction,
+            available: None,
+        });
+    }
+
+    /// Reports that a part has become available, not rate-limited (one is sent per stored
+    /// importing record: at most a few a second).
+    pub fn report_available(&self, phase: &str, available: PartAvailable) {
+        let Some(reporter) = &self.inner.reporter else {
+            if let Some(parent) = &self.inner.parent {
+                parent.report_available(phase, available);
+            }
+            return;
+        };
+        reporter(&ProgressEvent {
+            phase: phase.to_owned(),
+            fraction: available.read as f64 / available.total.max(1) as f64,
+            available: Some(available),
         });
     }
 }

@@ -46,6 +46,51 @@ pub type PartRead = Result<ImportedDocument, KernelError>;
 /// read()` runs it at once.
 pub type Unit<'a> = dyn Fn(&dyn Fn() -> PartRead) -> PartRead + Sync + 'a;
 
+/// Told as each part's read ends, in the thread that read it (so, from several at once).
+pub type OnRead<'a> = dyn Fn(PartDone<'_>) + Sync + 'a;
+
+/// A part whose read has just ended, and the parts read so far.
+pub struct PartDone<'a> {
+    /// Its B-reps (none when its read failed), each with the entry its prototype has in the
+    /// document the file reads as (and in [`PartDone::so_far`]'s).
+    pub breps: Vec<(String, &'a [u8])>,
+    /// Parts read so far (failed ones included), and in the file.
+    pub read: usize,
+    /// See `read`.
+    pub total: usize,
+    /// The parts read so far put together as the file's document would be with only them
+    /// ([`assemble`]), their prototypes' B-reps left empty (their entries say whose they are);
+    /// None while none can be put together.
+    pub so_far: &'a dyn Fn() -> Option<ImportedDocument>,
+}
+
+/// `doc` without its B-reps' bytes: what [`PartDone::so_far`] assembles, cheap to keep and
+/// to copy for every part.
+fn without_breps(doc: &ImportedDocument) -> ImportedDocument {
+    ImportedDocument {
+        nodes: doc.nodes.clone(),
+        prototypes: doc
+            .prototypes
+            .iter()
+            .map(|p| ImportedPrototype {
+                name: p.name.clone(),
+                entry: p.entry.clone(),
+                brep: Vec::new(),
+                color: p.color,
+                face_colors: p.face_colors.clone(),
+                shape: p.shape,
+                metadata: p.metadata.clone(),
+            })
+            .collect(),
+        colors: doc.colors.clone(),
+        unit_to_meter: doc.unit_to_meter,
+        file_unit: doc.file_unit.clone(),
+        warnings: Vec::new(),
+        missing_references: Vec::new(),
+        phases: Vec::new(),
+    }
+}
+
 /// Files smaller than this are read whole: the split's own cost (a scan, a document per
 /// part, a translation start per part) is then more than it saves.
 pub const MIN_SPLIT_BYTES: usize = 4 << 20;
@@ -53,7 +98,7 @@ pub const MIN_SPLIT_BYTES: usize = 4 << 20;
 /// The file `data` read part by part on up to `workers` kernel calls at once, each run through
 /// `unit`; `Ok(Err(why))` when it cannot be split, `Err` when the kernel
 /// was stopped (cancelled, out of time). A part the kernel fails on is left out with a warning
-/// naming it; the rest of the file is kept.
+/// naming it; the rest of the file is kept. `on_read` hears of each part as its read ends.
 pub fn read_by_parts(
     kernel: &dyn Kernel,
     data: &[u8],
@@ -61,6 +106,7 @@ pub fn read_by_parts(
     workers: usize,
     progress: &Progress,
     unit: &Unit,
+    on_read: &OnRead,
 ) -> Result<Result<(ImportedDocument, Route), String>, KernelError> {
     let whole = |why: String| Ok(Err(why));
     let started = std::time::Instant::now();
@@ -105,6 +151,12 @@ pub fn read_by_parts(
         .map(|n| (n.definition, String::from_utf16_lossy(&n.product.name)))
         .collect();
     let first_read: Mutex<Option<f64>> = Mutex::new(None);
+    // The parts read so far without their B-reps, for `on_read`.
+    let light: Mutex<HashMap<u64, ImportedDocument>> = Mutex::default();
+    let so_far = || {
+        let parts = light.lock().ok()?.clone();
+        assemble(&tree, parts, Vec::new()).ok()
+    };
     // Each part's read stops when the import does; its own progress reports stay inside it
     // (each part's fraction is not the file's).
     let quiet = progress.reporting(|_| {});
@@ -131,6 +183,23 @@ pub fn read_by_parts(
                     &format!("read {finished} of {total} parts, the last '{name}'"),
                     finished as f64 / total as f64,
                 );
+                let definition = parts[k].definition;
+                let mut breps = Vec::new();
+                if let Ok(doc) = &read {
+                    if let Ok(mut light) = light.lock() {
+                        light.insert(definition, without_breps(doc));
+                    }
+                    let many = doc.prototypes.len() > 1;
+                    for (j, p) in doc.prototypes.iter().enumerate() {
+                        breps.push((entry(definition, many.then_some(j)), p.brep.as_slice()));
+                    }
+                }
+                on_read(PartDone {
+                    breps,
+                    read: finished,
+                    total,
+                    so_far: &so_far,
+                });
                 if let Ok(mut results) = results.lock() {
                     results[k] = Some(read);
                 }

@@ -22,6 +22,7 @@ use cadmesh_engine::schedule::{Admission, Class, Ticket};
 use cadmesh_engine::select::Selector;
 use cadmesh_engine::source::StepSource;
 use cadmesh_engine::stats::MeshCounts;
+use cadmesh_engine::store::ImportState;
 use cadmesh_engine::uv::PartCharts;
 use cadmesh_engine::{Engine, Error};
 use cadmesh_proto::convert;
@@ -415,12 +416,28 @@ impl Service {
         self.engine.scene(&SceneId(id.to_owned())).map_err(status)
     }
 
+    /// The scene with `id`, or the parts of it read so far while it is being imported, with
+    /// how far the import is ([`Engine::scene_so_far`]).
+    fn scene_so_far(&self, id: &str) -> Result<(Scene, Option<ImportState>), Status> {
+        if id.is_empty() {
+            return Err(status::invalid("scene_id: empty"));
+        }
+        self.engine
+            .scene_so_far(&SceneId(id.to_owned()))
+            .map_err(status)
+    }
+
     /// The scene and the index of part `part_id` in it.
     fn part(&self, scene_id: &str, part_id: &str) -> Result<(Scene, usize), Status> {
         let scene = self.scene(scene_id)?;
-        let i = Selector::Parts(vec![part_id.to_owned()])
-            .resolve(&scene)
-            .map_err(|e| status(e.into()))?[0];
+        let i = part_index(&scene, part_id)?;
+        Ok((scene, i))
+    }
+
+    /// [`Self::part`], also for a part of a scene still being imported.
+    fn part_so_far(&self, scene_id: &str, part_id: &str) -> Result<(Scene, usize), Status> {
+        let (scene, _) = self.scene_so_far(scene_id)?;
+        let i = part_index(&scene, part_id)?;
         Ok((scene, i))
     }
 
@@ -610,7 +627,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let id = request.into_inner().scene_id;
         let this = self.clone();
         let scene_id = id.clone();
-        work::unary(move |_| this.scene(&scene_id).map(|_| ())).await?;
+        work::unary(move |_| this.scene_so_far(&scene_id).map(|_| ())).await?;
         let mut events = self.watchers.subscribe(&id);
         let (tx, rx) = tokio::sync::mpsc::channel(crate::watch::BACKLOG);
         tokio::spawn(async move {
@@ -690,9 +707,11 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let this = self.clone();
         let id = request.into_inner().scene_id;
         work::unary(move |_| {
-            let scene = this.scene(&id)?;
+            let (scene, importing) = this.scene_so_far(&id)?;
             let triangles = this.triangle_counts(&scene)?;
-            Ok(Response::new(convert::scene_to_pb(&scene, &triangles)))
+            let mut answer = convert::scene_to_pb(&scene, &triangles);
+            answer.importing = importing.map(convert::import_state_to_pb);
+            Ok(Response::new(answer))
         })
         .await
     }
@@ -701,7 +720,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
         let this = self.clone();
         let r = request.into_inner();
         work::unary(move |_| {
-            let (scene, i) = this.part(&r.scene_id, &r.part_id)?;
+            let (scene, i) = this.part_so_far(&r.scene_id, &r.part_id)?;
             let triangles = this
                 .engine
                 .mesh_counts(&scene.prototypes[i])
@@ -732,6 +751,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
                         nodes: s.nodes as u32,
                         source_bytes: s.source_bytes,
                         imported_at: s.imported_at,
+                        importing: s.importing.map(convert::import_state_to_pb),
                     })
                     .collect(),
             }))
@@ -1090,7 +1110,7 @@ impl pb::cadmesh_server::Cadmesh for Service {
             mesh_progress,
             move |progress, out: &Out<pb::MeshChunk>| {
                 let progress = &progress.with_ticket(ticket);
-                let (scene, i) = this.part(&r.scene_id, &r.part_id)?;
+                let (scene, i) = this.part_so_far(&r.scene_id, &r.part_id)?;
                 let mesh = this
                     .engine
                     .part_mesh_now(&scene, i, progress)
@@ -1238,4 +1258,11 @@ fn lexically_normal(path: &Path) -> PathBuf {
         }
     }
     out
+}
+
+/// The index of part `part_id` in `scene`.
+fn part_index(scene: &Scene, part_id: &str) -> Result<usize, Status> {
+    Ok(Selector::Parts(vec![part_id.to_owned()])
+        .resolve(scene)
+        .map_err(|e| status(e.into()))?[0])
 }

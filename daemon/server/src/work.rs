@@ -81,6 +81,7 @@ impl<T> Out<T> {
             done: done as u32,
             total: total as u32,
             part_id: part_id.to_owned(),
+            scene_id: String::new(),
         })));
     }
 
@@ -130,12 +131,17 @@ fn watched<T: Send + 'static>(out: &Out<T>) -> Progress {
     Progress::silent()
         .cancelled_when(move || watch.upgrade().is_none_or(|tx| tx.is_closed()))
         .reporting(move |e: &ProgressEvent| {
-            let _ = tx.try_send(Ok(wrap(pb::Progress {
+            let mut p = pb::Progress {
                 phase: e.phase.clone(),
                 fraction: e.fraction,
-                done: 0,
-                total: 0,
-                part_id: String::new(),
-            })));
+                ..Default::default()
+            };
+            if let Some(a) = &e.available {
+                p.scene_id = a.scene_id.clone();
+                p.part_id = a.part_id.clone();
+                p.done = a.read as u32;
+                p.total = a.total as u32;
+            }
+            let _ = tx.try_send(Ok(wrap(p)));
         })
 }

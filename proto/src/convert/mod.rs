@@ -281,6 +281,22 @@ fn from_index(i: i32, len: usize) -> Option<u32> {
 }
 
 /// The API's scene; `triangles[i]` is prototype i's current triangle count (0 if unknown).
+/// How far an import under way is.
+pub fn import_state_to_pb(s: cadmesh_engine::store::ImportState) -> pb::ImportState {
+    pb::ImportState {
+        parts_read: s.parts_read as u32,
+        parts_total: s.parts_total as u32,
+    }
+}
+
+/// [`import_state_to_pb`] back.
+pub fn import_state_from_pb(s: pb::ImportState) -> cadmesh_engine::store::ImportState {
+    cadmesh_engine::store::ImportState {
+        parts_read: s.parts_read as usize,
+        parts_total: s.parts_total as usize,
+    }
+}
+
 pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
     let counts = s.instance_counts();
     pb::Scene {
@@ -290,6 +306,7 @@ pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
         file_unit: s.file_unit.clone(),
         codepage: s.codepage.clone(),
         reader: s.reader.clone(),
+        importing: None,
         nodes: s
             .nodes
             .iter()

@@ -87,7 +87,7 @@ impl Store {
         Ok(trimmed)
     }
 
-    /// Removes B-reps no scene refers to, and their meshes.
+    /// Removes B-reps no scene (and no import under way) refers to, and their meshes.
     pub(super) fn remove_orphans(&self, freed: &mut u64) -> Result<usize, StoreError> {
         let mut live = HashSet::new();
         for item in self.scenes.iter() {
@@ -95,6 +95,7 @@ impl Store {
             let scene = super::records::decode_scene(&bytes)?;
             live.extend(scene.prototypes.iter().map(|p| p.brep.0));
         }
+        live.extend(self.importing_breps()?);
         let mut removed = 0;
         // Profiles of scenes no longer stored (keys are scene id ‖ 0 ‖ name).
         let mut scene_ids = HashSet::new();

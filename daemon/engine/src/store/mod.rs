@@ -12,17 +12,21 @@
 //! - `profiles`: scene id ‖ 0 ‖ name → export profile record, written only while the scene
 //!   is stored and removed with it;
 //! - `used`: kind ‖ key → last use (ms since the epoch), kept only under a size limit
-//!   ([`limit`]).
+//!   ([`limit`]);
+//! - `importing`: scene id → the parts of a file read so far, while it is read part by part
+//!   ([`importing`]): never in `scenes`, so that every scene there is whole.
 //!
 //! **Invariant**: a scene is written only after all its B-reps, so a scene in the store can
-//! always be tessellated. Records are explicit versioned encodings, never engine structs.
+//! always be tessellated; so is an importing record. Records are explicit versioned encodings, never engine structs.
 //! Every handle of one process shares one `sled::Db` (sled allows one process per directory).
 
 pub mod codec;
+mod importing;
 mod limit;
 pub mod records;
 mod room;
 
+pub use importing::ImportState;
 pub use limit::Trimmed;
 use limit::{used_key, Kind};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -99,6 +103,7 @@ pub struct Store {
     uv_plans: sled::Tree,
     profiles: sled::Tree,
     used: sled::Tree,
+    importing: sled::Tree,
     limit: Arc<SizeLimit>,
     dir: PathBuf,
 }
@@ -117,6 +122,8 @@ pub struct SceneListing {
     pub id: SceneId,
     /// The file it came from.
     pub source_name: String,
+    /// While it is being imported: how far (its parts so far are listed).
+    pub importing: Option<ImportState>,
     /// Number of distinct parts.
     pub parts: usize,
     /// Number of nodes.
@@ -163,6 +170,7 @@ impl Store {
             uv_plans: db.open_tree("uv_plans")?,
             profiles: db.open_tree("profiles")?,
             used: db.open_tree("used")?,
+            importing: db.open_tree("importing")?,
             db,
             limit: Arc::new(SizeLimit {
                 max_bytes,
@@ -171,6 +179,7 @@ impl Store {
             }),
             dir: dir.to_owned(),
         };
+        store.forget_interrupted_imports()?;
         if max_bytes.is_some() {
             let mut size = 0;
             for tree in [&store.scenes, &store.breps, &store.meshes] {
@@ -257,12 +266,24 @@ impl Store {
     }
 
     /// Stores a scene and its B-reps (B-reps first). B-reps are content-addressed: those
-    /// already stored (shared with another scene) are not written again.
+    /// already stored (shared with another scene) are not written again. The scene's
+    /// importing record, if any, goes (the scene is whole now).
     pub fn put_scene(&self, scene: &Scene, breps: &[(BrepKey, Vec<u8>)]) -> Result<(), StoreError> {
         // Trimming must not see the new B-reps before the scene that refers to them.
         let writing = lock(&self.limit.trimming);
         let record = records::encode_scene(scene);
         self.room(record.len() + breps.iter().map(|(_, b)| b.len()).sum::<usize>())?;
+        self.put_breps(breps)?;
+        self.insert(&self.scenes, scene.id.0.as_bytes(), &record)?;
+        self.importing.remove(scene.id.0.as_bytes())?;
+        self.touch(Kind::Scene, scene.id.0.as_bytes())?;
+        drop(writing);
+        self.enforce_limit(Some(scene.id.0.as_bytes()))?;
+        Ok(())
+    }
+
+    /// Writes the B-reps not stored yet, and flushes them (callers hold the trimming lock).
+    fn put_breps(&self, breps: &[(BrepKey, Vec<u8>)]) -> Result<(), StoreError> {
         let mut batch = sled::Batch::default();
         for (key, bytes) in breps {
             if !self.breps.contains_key(key.0)? {
@@ -272,10 +293,6 @@ impl Store {
         }
         self.breps.apply_batch(batch)?;
         self.breps.flush()?;
-        self.insert(&self.scenes, scene.id.0.as_bytes(), &record)?;
-        self.touch(Kind::Scene, scene.id.0.as_bytes())?;
-        drop(writing);
-        self.enforce_limit(Some(scene.id.0.as_bytes()))?;
         Ok(())
     }
 
@@ -305,12 +322,14 @@ impl Store {
             out.push(SceneListing {
                 id: s.id,
                 source_name: s.source_name,
+                importing: None,
                 parts: s.prototypes.len(),
                 nodes: s.nodes.len(),
                 source_bytes: s.source_bytes,
                 imported_at: s.imported_at,
             });
         }
+        out.extend(self.importing_listings()?);
         Ok(out)
     }
 
@@ -612,6 +631,62 @@ mod tests {
             imported_at: 1_700_000_000,
             reader: "split into 1 parts, read 1 at once".into(),
         }
+    }
+
+    #[test]
+    fn an_import_under_way_is_listed_apart_keeps_its_breps_and_ends_in_its_scene() {
+        let dir = tempfile::tempdir().unwrap();
+        let full = scene();
+        let brep = (full.prototypes[0].brep, b"brep".to_vec());
+        let state = ImportState {
+            parts_read: 1,
+            parts_total: 3,
+        };
+        {
+            let store = Store::open(dir.path()).unwrap();
+            store
+                .put_importing(&full, state, std::slice::from_ref(&brep))
+                .unwrap();
+            // Not a scene: readers of whole scenes do not see it; the listing marks it.
+            assert_eq!(store.scene(&full.id).unwrap(), None);
+            let (partial, read) = store.importing_scene(&full.id).unwrap().unwrap();
+            assert_eq!((partial, read), (full.clone(), state));
+            let listed = store.scenes().unwrap();
+            assert_eq!(listed.len(), 1);
+            assert_eq!(listed[0].importing, Some(state));
+            // Another scene's deletion sweeps orphans: the import's B-rep is not one.
+            let mut other = scene();
+            other.id = SceneId("other".into());
+            other.prototypes[0].brep = BrepKey([7; 32]);
+            store
+                .put_scene(&other, &[(BrepKey([7; 32]), b"x".to_vec())])
+                .unwrap();
+            assert!(store.delete_scene(&other.id).unwrap());
+            assert_eq!(store.brep(&brep.0).unwrap().as_deref(), Some(&b"brep"[..]));
+            // The whole scene replaces the record; a late partial write changes nothing.
+            store.put_scene(&full, std::slice::from_ref(&brep)).unwrap();
+            assert_eq!(store.importing_scene(&full.id).unwrap(), None);
+            store.put_importing(&full, state, &[]).unwrap();
+            assert_eq!(store.importing_scene(&full.id).unwrap(), None);
+            assert!(store.delete_scene(&full.id).unwrap());
+            // An import left unfinished by a process that stopped is forgotten at the next
+            // open, with the B-reps only it held.
+            store
+                .put_importing(&full, state, std::slice::from_ref(&brep))
+                .unwrap();
+            store.flush().unwrap();
+        }
+        let store = Store::open(dir.path()).unwrap();
+        assert_eq!(store.importing_scene(&full.id).unwrap(), None);
+        assert!(store.scenes().unwrap().is_empty());
+        assert_eq!(store.brep(&brep.0).unwrap(), None);
+        // A failed import is forgotten the same way.
+        store
+            .put_importing(&full, state, std::slice::from_ref(&brep))
+            .unwrap();
+        store.forget_import(&full.id).unwrap();
+        assert_eq!(store.importing_scene(&full.id).unwrap(), None);
+        assert_eq!(store.brep(&brep.0).unwrap(), None);
     }
 
     #[test]

@@ -1,0 +1,135 @@
+//! Parts available while their file is still being read: as the parts of a file read part by
+//! part come in, their B-reps are stored and the scene of the parts so far is written as the
+//! scene's importing record ([`crate::store::Store::put_importing`]), and the import's
+//! progress tells who watches which part is there, so that a client shows and meshes parts
+//! long before the last one is read.
+//!
+//! Building that scene costs time that grows with the parts read, so it is written at most
+//! every [`MIN_INTERVAL`], and never more often than [`COST_SHARE`] of the time allows: a
+//! plant of 1,400 parts gets a few dozen records, not 1,400. B-reps wait in memory for the next
+//! record (they are written with it, so that none is stored without a record that keeps it).
+
+use crate::import::{build_scene_with, part_id, ImportOptions};
+use crate::progress::{PartAvailable, Progress};
+use crate::scene::{BrepKey, SceneId};
+use crate::split::PartDone;
+use crate::store::{ImportState, Store};
+use crate::tessellation::TessellationParams;
+use std::collections::HashMap;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+use tracing::warn;
+
+/// At most one importing record per this long.
+const MIN_INTERVAL: Duration = Duration::from_millis(500);
+/// Writing records takes at most this share of the import's time (a record that took 0.1 s
+/// waits 0.9 s before the next).
+const COST_SHARE: f64 = 0.1;
+
+/// The parts of one import so far, and when they were last written.
+pub(super) struct Streaming<'a> {
+    store: &'a Store,
+    id: &'a SceneId,
+    source_name: &'a str,
+    options: &'a ImportOptions,
+    progress: &'a Progress,
+    state: Mutex<State>,
+}
+
+#[derive(Default)]
+struct State {
+    /// The B-rep key of each prototype read, by entry.
+    keys: HashMap<String, BrepKey>,
+    /// B-reps read since the last record.
+    pending: Vec<(BrepKey, Vec<u8>)>,
+    /// When the last record was written, and what it cost.
+    last: Option<(Instant, Duration)>,
+    /// Whether any record was written (the import must then remove it if it fails).
+    wrote: bool,
+}
+
+impl<'a> Streaming<'a> {
+    pub(super) fn new(
+        store: &'a Store,
+        id: &'a SceneId,
+        source_name: &'a str,
+        options: &'a ImportOptions,
+        progress: &'a Progress,
+    ) -> Streaming<'a> {
+        Streaming {
+            store,
+            id,
+            source_name,
+            options,
+            progress,
+            state: Mutex::default(),
+        }
+    }
+
+    /// Takes in one part whose read ended; writes the record of the parts so far when it is
+    /// due. The last part writes none: the whole scene follows at once.
+    pub(super) fn part_read(&self, done: PartDone<'_>) {
+        let mut state = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        let mut last_entry = None;
+        for (entry, brep) in &done.breps {
+            let key = BrepKey(*blake3::hash(brep).as_bytes());
+            state.keys.insert(entry.clone(), key);
+            state.pending.push((key, brep.to_vec()));
+            last_entry = Some(entry.clone());
+        }
+        let due = match state.last {
+            None => true,
+            Some((at, cost)) => {
+                at.elapsed() >= MIN_INTERVAL.max(cost.mul_f64(1.0 / COST_SHARE - 1.0))
+            }
+        };
+        let Some(entry) = last_entry.filter(|_| due && done.read < done.total) else {
+            return;
+        };
+        let started = Instant::now();
+        let Some(doc) = (done.so_far)() else {
+            return;
+        };
+        let Ok((mut scene, _)) = build_scene_with(
+            self.id.clone(),
+            self.source_name,
+            doc,
+            self.options,
+            TessellationParams::default(),
+            &state.keys,
+        ) else {
+            // Nothing with faces yet.
+            return;
+        };
+        let read = ImportState {
+            parts_read: done.read,
+            parts_total: done.total,
+        };
+        scene.reader = format!(
+            "importing: {} of {} parts read",
+            read.parts_read, read.parts_total
+        );
+        if let Err(e) = self.store.put_importing(&scene, read, &state.pending) {
+            // The import goes on; only its parts are not seen before it ends.
+            warn!(error = %e, "cannot store the parts read so far");
+            return;
+        }
+        state.pending.clear();
+        state.wrote = true;
+        state.last = Some((Instant::now(), started.elapsed()));
+        self.progress.report_available(
+            "parts read",
+            PartAvailable {
+                scene_id: self.id.0.clone(),
+                part_id: part_id(self.id, &entry).0,
+                read: done.read,
+                total: done.total,
+            },
+        );
+    }
+
+    /// Whether an importing record may be in the store.
+    pub(super) fn wrote(&self) -> bool {
+        self.state.lock().unwrap_or_else(|p| p.into_inner()).wrote
+    }
+}
