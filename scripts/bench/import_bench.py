@@ -6,6 +6,7 @@
 - the same import read part by part with 1 and with 2 worker processes: the speed-up, the
   serial fraction it implies (the import's time outside the parts' reads, over the 1-worker import) and what that predicts for
   16 and 64 cores;
+- when the first part was available to clients (stored and meshable) against the whole import;
 - peak resident memory of the cadmesh process and of its largest worker, sampled from /proc.
 
 Usage: python import_bench.py CADMESH_BIN FILE... [--no-yardstick FILE...] [--json OUT]
@@ -143,9 +144,20 @@ def bench(cadmesh, path, workdir, with_yardstick):
     return r
 
 
+def first_available(run):
+    """When a client could see and mesh the first part (its importing record stored), from the
+    import's start, against the whole import; runs from before it was measured give the first
+    part's read."""
+    phases = run["phases"]
+    if "first part available (wall)" in phases:
+        first = phases["first part available (wall)"]
+        return f"{first:.1f} s / {run['import']:.1f} s ({first / run['import']:.0%})"
+    return f"read {phases.get('split first part read (wall)', 0):.1f} s"
+
+
 def table(results):
     rows = [
-        "| file | OCP yardstick | cadmesh, read whole | cadmesh, by parts (2 workers) | by parts vs yardstick | import, 1 worker → 2 | serial share (time); Amdahl for 16 / 64 cores | first part read (2 workers) | peak memory: cadmesh, largest worker |",
+        "| file | OCP yardstick | cadmesh, read whole | cadmesh, by parts (2 workers) | by parts vs yardstick | import, 1 worker → 2 | serial share (time); Amdahl for 16 / 64 cores | first part available / whole import (2 workers) | peak memory: cadmesh, largest worker |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
@@ -166,7 +178,7 @@ def table(results):
             f"| {p2['total']:.2f} s (import {p2['import']:.2f} s; index {p2['phases'].get('split index', 0):.2f} s) "
             f"| {ratio_cell} | {p1['import']:.2f} → {p2['import']:.2f} s: {speedup:.2f}× "
             f"| {serial:.2f} ({serial_s:.1f} s); {model[0]:.1f}× / {model[1]:.1f}× "
-            f"| {p2['phases'].get('split first part read (wall)', 0):.1f} s "
+            f"| {first_available(p2)} "
             f"| {gb(p2['peak_main'])}, {gb(p2['peak_worker'])} (1 worker: {gb(p1['peak_main'])}, {gb(p1['peak_worker'])}) |"
         )
     return "\n".join(rows)

@@ -983,7 +983,9 @@ export class Editor {
           el(
             "span",
             { class: "meta" },
-            `${s.parts} parts · ${s.sourceBytes ? formatBytes(Number(s.sourceBytes)) : "?"} · ${date}`,
+            s.importing
+              ? `importing: ${s.importing.partsRead} of ${s.importing.partsTotal} parts read`
+              : `${s.parts} parts · ${s.sourceBytes ? formatBytes(Number(s.sourceBytes)) : "?"} · ${date}`,
           ),
         );
         li.onclick = () => {

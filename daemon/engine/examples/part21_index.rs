@@ -23,7 +23,11 @@ fn time(path: &Path) -> Result<String, String> {
     let data = &source.data;
     let t = Instant::now();
     cadmesh_engine::structure_scan::check(data).map_err(|e| e.to_string())?;
+    let _ = cadmesh_engine::structure_scan::self_references(data);
     let checked = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    drop(Index::scan_on_one_thread(data).map_err(|e| e.to_string())?);
+    let scan_one = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let index = Index::scan(data).map_err(|e| e.to_string())?;
     let scan = t.elapsed().as_secs_f64();
@@ -40,7 +44,7 @@ fn time(path: &Path) -> Result<String, String> {
         .sum();
     let written = t.elapsed().as_secs_f64();
     Ok(format!(
-        "{}: {} MB, {} records: structure check {checked:.2} s, scan {scan:.2} s, {} parts {found:.2} s, tree of {} nodes {treed:.2} s, documents ({} MB) {written:.2} s",
+        "{}: {} MB, {} records: structure check {checked:.2} s, scan {scan:.2} s (one thread {scan_one:.2} s), {} parts {found:.2} s, tree of {} nodes {treed:.2} s, documents ({} MB) {written:.2} s",
         source.name,
         data.len() >> 20,
         index.records.len(),

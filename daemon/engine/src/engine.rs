@@ -241,9 +241,9 @@ impl Engine {
         })?;
         let unset = unset_self_references(&mut source);
         let streaming =
-            streaming::Streaming::new(&self.store, &id, &source.name, options, progress);
+            streaming::Streaming::new(&self.store, &id, &source.name, options, progress, started);
         let imported = self.import_new(&source, &id, unset, options, progress, &streaming, started);
-        if imported.is_err() && streaming.wrote() {
+        if imported.is_err() && streaming.first_available().is_some() {
             if let Err(e) = self.store.forget_import(&id) {
                 warn!(error = %e, "cannot remove the parts of a failed import");
             }
@@ -298,6 +298,12 @@ impl Engine {
             })?;
         let mut doc = doc;
         doc.warnings.splice(0..0, unset);
+        if let Some(first) = streaming.first_available() {
+            doc.phases.push((
+                "first part available (wall)".to_owned(),
+                first.as_secs_f64(),
+            ));
+        }
         // The kernel tries every external document; those whose names cannot be files are
         // documents of another kind (no part is missing for them).
         let (names, not_files): (Vec<String>, Vec<String>) =

@@ -138,6 +138,12 @@ pub fn read_by_parts(
         })
         .collect();
     order.sort_by_key(|&(_, bytes)| std::cmp::Reverse(bytes));
+    // But the smallest part first of all: it is read in a moment, so that a client watching
+    // the import sees a part at once rather than after the largest one's read; read last it
+    // would have shortened the tail by as little.
+    if order.len() > 2 {
+        order.rotate_right(1);
+    }
     let indexed = started.elapsed().as_secs_f64();
     let workers = workers.clamp(1, order.len().max(1));
     let next = AtomicUsize::new(0);

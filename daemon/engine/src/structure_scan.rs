@@ -6,13 +6,16 @@
 //! dies with nothing to say — after touching all of the read's 1 GiB stack, a second or more,
 //! so that whether it dies first or its time runs out first depends on the machine's load.
 //! Scanning the Part 21 text finds both: the assembly links by a pass of `memchr` over the
-//! bytes (milliseconds for a plant of 40 MB), self-references by one pass of the record
-//! scanner in the memory of one record (0.13 s on a plant of 62 MB, 1 % of its import). An
+//! bytes (milliseconds for a plant of 40 MB), self-references by the record scanner, in the
+//! memory of one record per core (0.08 s on a plant of 62 MB on two cores, under 1 % of its
+//! import). An
 //! assembly cycle is an error that names its entities; a self-reference is unset before OCCT
 //! reads the file, with a warning that names it (OCCT reads many such files well when it does
 //! not follow the reference, and they should go on importing).
 
-use crate::part21::index::{first_type_name, scan_records, ScanError};
+use crate::part21::index::{
+    data_section, first_type_name, in_stretches, stretches_for, walk, ScanError, Stretch,
+};
 use memchr::memmem;
 use std::collections::HashMap;
 
@@ -46,12 +49,38 @@ impl std::fmt::Display for SelfReference {
     }
 }
 
-/// Every entity of `data` (Part 21 text) that refers to itself, in file order. A file the
-/// record scanner cannot walk is walked as far as it can (OCCT judges the rest).
+/// Every entity of `data` (Part 21 text) that refers to itself, in file order; a large file
+/// in stretches at once ([`in_stretches`]). A file the record scanner cannot walk is walked as
+/// far as it can (OCCT judges the rest).
 pub fn self_references(data: &[u8]) -> Vec<SelfReference> {
+    let Some(start) = data_section(data) else {
+        return Vec::new();
+    };
+    let found = in_stretches(data, start, stretches_for(data), |data, from, until| {
+        Ok(self_references_in(data, from, until))
+    });
+    found
+        .map(|stretches| stretches.into_iter().flat_map(|s| s.found).collect())
+        .unwrap_or_default()
+}
+
+/// The self-references of one stretch, and where its walk stopped (the end of the file when
+/// the scanner could go no further).
+struct Found {
+    found: Vec<SelfReference>,
+    stopped: usize,
+}
+
+impl Stretch for Found {
+    fn stopped(&self) -> usize {
+        self.stopped
+    }
+}
+
+fn self_references_in(data: &[u8], from: usize, until: usize) -> Found {
     let mut found = Vec::new();
     let mut refs: Vec<(u64, usize)> = Vec::new();
-    let _walked = scan_records(data, &mut refs, |record, refs| {
+    let walked = walk(data, from, until, &mut refs, |record, refs| {
         let at: Vec<usize> = refs[record.refs]
             .iter()
             .filter(|&&(id, _)| id == record.id)
@@ -67,7 +96,10 @@ pub fn self_references(data: &[u8]) -> Vec<SelfReference> {
         refs.clear();
         Ok::<(), ScanError>(())
     });
-    found
+    Found {
+        found,
+        stopped: walked.unwrap_or(data.len()),
+    }
 }
 
 /// `data` with each reference of `found` replaced by `$` (unset), so that OCCT reads the

@@ -33,6 +33,8 @@ pub(super) struct Streaming<'a> {
     source_name: &'a str,
     options: &'a ImportOptions,
     progress: &'a Progress,
+    /// When the import started.
+    started: Instant,
     state: Mutex<State>,
 }
 
@@ -44,8 +46,9 @@ struct State {
     pending: Vec<(BrepKey, Vec<u8>)>,
     /// When the last record was written, and what it cost.
     last: Option<(Instant, Duration)>,
-    /// Whether any record was written (the import must then remove it if it fails).
-    wrote: bool,
+    /// When the first record was written, from the import's start: the time a client waits
+    /// for its first part.
+    first: Option<Duration>,
 }
 
 impl<'a> Streaming<'a> {
@@ -55,6 +58,7 @@ impl<'a> Streaming<'a> {
         source_name: &'a str,
         options: &'a ImportOptions,
         progress: &'a Progress,
+        started: Instant,
     ) -> Streaming<'a> {
         Streaming {
             store,
@@ -62,6 +66,7 @@ impl<'a> Streaming<'a> {
             source_name,
             options,
             progress,
+            started,
             state: Mutex::default(),
         }
     }
@@ -115,7 +120,7 @@ impl<'a> Streaming<'a> {
             return;
         }
         state.pending.clear();
-        state.wrote = true;
+        state.first.get_or_insert_with(|| self.started.elapsed());
         state.last = Some((Instant::now(), started.elapsed()));
         self.progress.report_available(
             "parts read",
@@ -128,8 +133,9 @@ impl<'a> Streaming<'a> {
         );
     }
 
-    /// Whether an importing record may be in the store.
-    pub(super) fn wrote(&self) -> bool {
-        self.state.lock().unwrap_or_else(|p| p.into_inner()).wrote
+    /// When the first part was available, from the import's start; None when no importing
+    /// record was written (then none is in the store).
+    pub(super) fn first_available(&self) -> Option<Duration> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner()).first
     }
 }

@@ -9,6 +9,20 @@
 use rustc_hash::FxHashMap as HashMap;
 use std::ops::Range;
 
+/// Files this large are scanned in stretches on several threads (below, one thread is faster
+/// than starting others).
+pub const PARALLEL_FROM: usize = 16 << 20;
+/// At most this many stretches: beyond, the stitching on one thread is the bottleneck.
+const MAX_SCAN_THREADS: usize = 8;
+
+/// How many stretches to scan `data` in: one per core, one for a small file.
+pub fn stretches_for(data: &[u8]) -> usize {
+    if data.len() < PARALLEL_FROM {
+        return 1;
+    }
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(MAX_SCAN_THREADS))
+}
+
 /// Why a file cannot be indexed; offsets are bytes from the start of the file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScanError {
@@ -66,30 +80,54 @@ pub struct Index {
 }
 
 impl Index {
-    /// Indexes `data` (Part 21 text).
+    /// Indexes `data` (Part 21 text): a large file in stretches, one per core, at once.
     pub fn scan(data: &[u8]) -> Result<Index, ScanError> {
-        let mut index = Index::default();
-        let mut refs = Vec::new();
-        let preamble = scan_records(data, &mut refs, |record, _| {
-            let n = index.records.len() as u32;
-            if let Some(first) = index.by_id.get(record.id) {
-                return Err(ScanError::Duplicate {
-                    id: record.id,
-                    first: index.records[first as usize].text.start,
-                    second: record.text.start,
-                });
+        Index::scan_with(data, stretches_for(data), 0)
+    }
+
+    /// [`Index::scan`] on one thread, whatever the file's size (to measure what the stretches
+    /// gain).
+    pub fn scan_on_one_thread(data: &[u8]) -> Result<Index, ScanError> {
+        Index::scan_with(data, 1, usize::MAX)
+    }
+
+    /// [`Index::scan`] on up to `threads` threads ([`in_stretches`]), when the file is at
+    /// least `parallel_from` bytes.
+    fn scan_with(data: &[u8], threads: usize, parallel_from: usize) -> Result<Index, ScanError> {
+        let start = data_section(data).ok_or(ScanError::NoData)?;
+        let pieces = if data.len() < parallel_from {
+            1
+        } else {
+            threads
+        };
+        let scanned = in_stretches(data, start, pieces, scan_span)?;
+        let mut index = Index {
+            preamble: 0..start,
+            ..Index::default()
+        };
+        index
+            .records
+            .reserve(scanned.iter().map(|s| s.records.len()).sum());
+        index
+            .refs
+            .reserve(scanned.iter().map(|s| s.refs.len()).sum());
+        for mut span in scanned {
+            let offset = index.refs.len() as u32;
+            for mut r in span.records.drain(..) {
+                r.refs = r.refs.start + offset..r.refs.end + offset;
+                let n = index.records.len() as u32;
+                if let Some(first) = index.by_id.get(r.id) {
+                    return Err(ScanError::Duplicate {
+                        id: r.id,
+                        first: index.records[first as usize].text.start,
+                        second: r.text.start,
+                    });
+                }
+                index.by_id.insert(r.id, n, index.records.len());
+                index.records.push(r);
             }
-            index.by_id.insert(record.id, n, index.records.len());
-            index.records.push(Record {
-                id: record.id,
-                text: record.text,
-                body: record.body,
-                refs: record.refs.start as u32..record.refs.end as u32,
-            });
-            Ok(())
-        })?;
-        index.preamble = preamble;
-        index.refs = refs;
+            index.refs.append(&mut span.refs);
+        }
         Ok(index)
     }
 
@@ -303,7 +341,7 @@ impl References for Vec<(u64, usize)> {
     }
 }
 
-/// One record as [`scan_records`] meets it.
+/// One record as [`walk`] meets it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scanned {
     /// Its id.
@@ -316,21 +354,23 @@ pub struct Scanned {
     pub refs: Range<usize>,
 }
 
-/// Walks the DATA section of `data` record by record, in file order: each record's references
-/// are appended to `refs`, then `each` sees the record (and may empty `refs`, to walk a file
-/// of any size in the memory of one record). Returns the preamble (the bytes before the first
-/// record, `DATA;` included); stops at the first error, the scan's or `each`'s.
-pub fn scan_records<R: References, E: From<ScanError>>(
+/// Walks the DATA section of `data` record by record, in file order, from `from` (a record's
+/// start) until the end of the section or the first record that starts at or after `until`:
+/// each record's references are appended to `refs`, then `each` sees the record (and may
+/// empty `refs`, to walk a file of any size in the memory of one record). Returns where it
+/// stopped; stops at the first error, the scan's or `each`'s.
+pub(crate) fn walk<R: References, E: From<ScanError>>(
     data: &[u8],
+    from: usize,
+    until: usize,
     refs: &mut R,
     mut each: impl FnMut(Scanned, &mut R) -> Result<(), E>,
-) -> Result<Range<usize>, E> {
-    let start = data_section(data).ok_or(ScanError::NoData)?;
-    let mut at = start;
+) -> Result<usize, E> {
+    let mut at = from;
     loop {
         at = skip_blanks_and_comments(data, at);
-        if at >= data.len() || data[at..].starts_with(b"ENDSEC") {
-            break;
+        if at >= data.len() || at >= until || data[at..].starts_with(b"ENDSEC") {
+            return Ok(at);
         }
         let record_start = at;
         let (id, after) = record_head(data, at).ok_or(ScanError::NotARecord { at })?;
@@ -349,7 +389,108 @@ pub fn scan_records<R: References, E: From<ScanError>>(
         each(record, refs)?;
         at = end;
     }
-    Ok(0..start)
+}
+
+/// The records of one stretch of the DATA section, scanned on a thread of its own.
+struct Span {
+    /// Where it stopped: the next stretch is right only if it was scanned from here.
+    stopped: usize,
+    records: Vec<Record>,
+    /// Their references; each record's range counts from the stretch's first.
+    refs: Vec<u64>,
+}
+
+fn scan_span(data: &[u8], from: usize, until: usize) -> Result<Span, ScanError> {
+    let mut records = Vec::new();
+    let mut refs = Vec::new();
+    let stopped = walk(data, from, until, &mut refs, |r, _| {
+        records.push(Record {
+            id: r.id,
+            text: r.text,
+            body: r.body,
+            refs: r.refs.start as u32..r.refs.end as u32,
+        });
+        Ok::<(), ScanError>(())
+    })?;
+    Ok(Span {
+        stopped,
+        records,
+        refs,
+    })
+}
+
+/// What one stretch of the DATA section gives: its result, and where it stopped.
+pub trait Stretch {
+    /// Where the walk of the stretch stopped ([`walk`]'s answer).
+    fn stopped(&self) -> usize;
+}
+
+impl Stretch for Span {
+    fn stopped(&self) -> usize {
+        self.stopped
+    }
+}
+
+/// `each` run over the DATA section (from `start`) in up to `pieces` stretches at once, one
+/// thread each: `each(from, until)` walks the records from `from` until the first that starts
+/// at or after `until`. The stretches' results in file order, each from the record where the
+/// one before stopped: a stretch cut where no record starts (inside a string) is dropped,
+/// and the rest walked again, on this thread, from where the one before stopped.
+pub fn in_stretches<T: Stretch + Send>(
+    data: &[u8],
+    start: usize,
+    pieces: usize,
+    each: impl Fn(&[u8], usize, usize) -> Result<T, ScanError> + Sync,
+) -> Result<Vec<T>, ScanError> {
+    let cuts = cuts(data, start, pieces);
+    let each = &each;
+    let results: Vec<Result<T, ScanError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = cuts
+            .iter()
+            .enumerate()
+            .map(|(k, &from)| {
+                let until = cuts.get(k + 1).copied().unwrap_or(usize::MAX);
+                s.spawn(move || each(data, from, until))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    });
+    let mut out = Vec::with_capacity(results.len());
+    let mut at = start;
+    for (result, &from) in results.into_iter().zip(&cuts) {
+        if from != at {
+            out.push(each(data, at, usize::MAX)?);
+            break;
+        }
+        let stretch = result?;
+        at = stretch.stopped();
+        out.push(stretch);
+    }
+    Ok(out)
+}
+
+/// Where to cut the DATA section `start..` of `data` into up to `pieces` stretches: at the
+/// first `#id =` at a line's start after each even cut. A cut may fall inside a string that
+/// holds such a line; the stretch before it then stops elsewhere, and the stitching notices.
+fn cuts(data: &[u8], start: usize, pieces: usize) -> Vec<usize> {
+    let mut out = vec![start];
+    let step = (data.len() - start) / pieces.max(1);
+    for k in 1..pieces {
+        let mut at = start + k * step;
+        while let Some(nl) = memchr::memchr(b'\n', &data[at..]) {
+            at += nl + 1;
+            if record_head(data, at).is_some() {
+                break;
+            }
+        }
+        if at > *out.last().unwrap_or(&start) && at < data.len() {
+            out.push(at);
+        }
+    }
+    out
 }
 
 /// The first type name of the record whose value starts at `body`, as [`type_names`] gives it,
@@ -372,7 +513,7 @@ pub(super) fn identifier(data: &[u8], at: usize) -> &[u8] {
 }
 
 /// The offset just past the `DATA;` (or `DATA(...);`) that opens the data section.
-fn data_section(data: &[u8]) -> Option<usize> {
+pub(crate) fn data_section(data: &[u8]) -> Option<usize> {
     let mut at = 0;
     loop {
         at = skip_blanks_and_comments(data, at);
@@ -518,6 +659,64 @@ mod tests {
         /* #77 in a comment; */ #2 = PRODUCT_CONTEXT('',#3,'mechanical');\n\
         #3=(NAMED_UNIT(*) LENGTH_UNIT() SI_UNIT(.MILLI.,.METRE.));\n\
         #4=SHAPE_DEFINITION_REPRESENTATION(#1,#3,\"0F\");\nENDSEC;\nEND-ISO-10303-21;\n";
+
+    /// The records and references of `index`, to compare two scans.
+    fn listing(index: &Index) -> Vec<(u64, Range<usize>, usize, Vec<u64>)> {
+        index
+            .records
+            .iter()
+            .map(|r| (r.id, r.text.clone(), r.body, index.refs_of(r).to_vec()))
+            .collect()
+    }
+
+    #[test]
+    fn a_scan_in_stretches_equals_one_on_one_thread_even_when_a_cut_falls_in_a_string() {
+        let mut file = String::from("ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n");
+        for id in 1..400u64 {
+            if id % 37 == 0 {
+                // A string holding lines that look like records: a cut may land on them.
+                let fake: String = (0..20)
+                    .map(|k| format!("\n#{} = FAKE(#{id});", 9000 + k))
+                    .collect();
+                file.push_str(&format!("#{id} = NOTE('{fake}\n',#{});\n", id - 1));
+            } else {
+                file.push_str(&format!(
+                    "#{id} = EDGE('',#{},(#{},#{}));\n",
+                    id + 1,
+                    id / 2,
+                    id / 3
+                ));
+            }
+        }
+        file.push_str("ENDSEC;\nEND-ISO-10303-21;\n");
+        let data = file.as_bytes();
+        let one = Index::scan_with(data, 1, 0).unwrap();
+        assert_eq!(one.records.len(), 399);
+        let starts: Vec<usize> = one.records.iter().map(|r| r.text.start).collect();
+        assert!(
+            cuts(data, one.preamble.end, 64)
+                .iter()
+                .any(|c| !starts.contains(c)),
+            "no cut falls in a string: the test tests less than it says"
+        );
+        for threads in [2, 3, 7, 16, 64] {
+            let many = Index::scan_with(data, threads, 0).unwrap();
+            assert_eq!(listing(&many), listing(&one), "{threads} stretches");
+            assert_eq!(many.get(200).map(|r| r.id), Some(200));
+            assert_eq!(many.preamble, one.preamble);
+        }
+        // Errors are found whichever stretch holds them.
+        let twice = file.replace("#300 = EDGE", "#10 = EDGE");
+        for threads in [1, 4] {
+            let e = Index::scan_with(twice.as_bytes(), threads, 0).unwrap_err();
+            assert!(matches!(e, ScanError::Duplicate { id: 10, .. }), "{e:?}");
+        }
+        let cut = &data[..data.len() * 3 / 4];
+        for threads in [1, 4] {
+            let e = Index::scan_with(cut, threads, 0).unwrap_err();
+            assert!(matches!(e, ScanError::Unterminated { .. }), "{e:?}");
+        }
+    }
 
     #[test]
     fn records_their_types_and_references_are_found_past_strings_and_comments() {
