@@ -8,6 +8,17 @@ use cadmesh_tests::daemon::Daemon;
 use cadmesh_tests::shared;
 use tonic::Code;
 
+type Client = pb::cadmesh_client::CadmeshClient<tonic::transport::Channel>;
+
+/// The scenes the daemon lists.
+async fn listed(c: &mut Client) -> Vec<pb::SceneListing> {
+    c.list_scenes(pb::ListScenesRequest {})
+        .await
+        .unwrap()
+        .into_inner()
+        .scenes
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn parts_are_listed_and_meshed_while_the_file_is_still_read() {
     let test = "parts_are_listed_and_meshed_while_the_file_is_still_read";
@@ -63,12 +74,7 @@ async fn parts_are_listed_and_meshed_while_the_file_is_still_read() {
                     partial.reader
                 );
                 // Listed as importing.
-                let listed = watcher
-                    .list_scenes(pb::ListScenesRequest {})
-                    .await
-                    .unwrap()
-                    .into_inner()
-                    .scenes;
+                let listed = listed(&mut watcher).await;
                 let entry = listed.iter().find(|s| s.scene_id == p.scene_id).unwrap();
                 assert!(entry.importing.is_some(), "{entry:?}");
                 // Meshable now.
@@ -126,12 +132,7 @@ async fn parts_are_listed_and_meshed_while_the_file_is_still_read() {
     }
     // A few records, not one per part.
     assert!((1..71).contains(&announced), "{announced} records");
-    let listed = watcher
-        .list_scenes(pb::ListScenesRequest {})
-        .await
-        .unwrap()
-        .into_inner()
-        .scenes;
+    let listed = listed(&mut watcher).await;
     assert!(listed.iter().all(|s| s.importing.is_none()), "{listed:?}");
     println!(
         "first part available after {} of {} parts read; {announced} importing records",

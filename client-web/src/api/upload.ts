@@ -3,7 +3,7 @@
 
 import { sha256 } from "@noble/hashes/sha2.js";
 import type { Api } from "./client.js";
-import type { ImportResult } from "../gen/cadmesh/v1/cadmesh_pb.js";
+import type { ImportResult, Progress } from "../gen/cadmesh/v1/cadmesh_pb.js";
 
 const CHUNK = 1 << 20;
 
@@ -11,6 +11,18 @@ export interface UploadProgress {
   phase: "upload" | "import";
   fraction: number;
   detail: string;
+  /** While a large file is read part by part: the scene whose parts so far can be shown. */
+  importing?: string;
+}
+
+/** An import's progress event as an UploadProgress. */
+function importProgress(p: Progress): UploadProgress {
+  return {
+    phase: "import",
+    fraction: p.fraction,
+    detail: p.sceneId ? `${p.done} of ${p.total} parts read` : p.phase,
+    importing: p.sceneId || undefined,
+  };
 }
 
 function resumeKey(file: File): string {
@@ -71,8 +83,7 @@ export async function uploadFile(
     { signal },
   )) {
     if (e.body.case === "progress") {
-      const p = e.body.value;
-      onProgress({ phase: "import", fraction: p.fraction, detail: p.phase });
+      onProgress(importProgress(e.body.value));
     } else if (e.body.case === "result") {
       localStorage.removeItem(key);
       return e.body.value;
@@ -90,7 +101,7 @@ export async function importPath(
 ): Promise<ImportResult> {
   for await (const e of api.importPath({ path, codepage: "" }, { signal })) {
     if (e.body.case === "progress") {
-      onProgress({ phase: "import", fraction: e.body.value.fraction, detail: e.body.value.phase });
+      onProgress(importProgress(e.body.value));
     } else if (e.body.case === "result") {
       return e.body.value;
     }

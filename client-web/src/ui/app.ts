@@ -70,6 +70,16 @@ export class Editor {
   private online = true;
   /** The scene whose opening finished (meshes drawn, view framed, part selected). */
   private opened: string | null = null;
+  /** The scene being shown while its import is under way ([`showImporting`]). */
+  private importing: {
+    sceneId: string;
+    busy: boolean;
+    again: boolean;
+    /** Where the view was put to frame the parts so far; null before the first. */
+    framed: THREE.Vector3 | null;
+    /** Whether the user moved the view since: it is then left where it is. */
+    moved: boolean;
+  } | null = null;
   readonly metrics: Metrics = {
     loadStarted: performance.now(),
     sceneShown: 0,
@@ -231,6 +241,71 @@ export class Editor {
     void this.loadProfiles(id);
     this.watch(id);
     this.opened = id;
+  }
+
+  /** Shows the parts of scene `sceneId` read so far, while the daemon still reads its file
+   *  part by part: its tree, and each part's mesh (FetchMesh meshes a part on request); called
+   *  on each progress event that names the scene, one showing at a time (a call meanwhile
+   *  shows again when it ends). Nothing here edits: the whole scene opens when its import
+   *  ends. */
+  private showImporting(sceneId: string): void {
+    if (this.importing?.sceneId !== sceneId)
+      this.importing = { sceneId, busy: false, again: false, framed: null, moved: false };
+    const state = this.importing;
+    if (state.busy) {
+      state.again = true;
+      return;
+    }
+    state.busy = true;
+    void (async () => {
+      try {
+        do {
+          state.again = false;
+          const scene = await this.api.getScene({ sceneId }).catch(() => null);
+          // Ended meanwhile (or another import began): the result opens it.
+          if (!scene?.importing || this.importing !== state) return;
+          this.opened = null;
+          this.scene = scene;
+          this.setEmpty(false);
+          byId("scene-name").textContent =
+            `${scene.sourceName} · importing: ${scene.importing.partsRead} of ` +
+            `${scene.importing.partsTotal} parts read`;
+          const camera = this.viewer.camera.position.clone();
+          const target = this.viewer.controls.target.clone();
+          this.assembly = new Assembly(scene);
+          this.viewer.show(this.assembly);
+          this.tree.show(
+            scene.nodes.map((n) => ({ name: n.name, parent: n.parent, partId: n.partId })),
+            new Map(scene.parts.map((p) => [p.partId, p.instances])),
+          );
+          this.selection.select([]);
+          byId("stats")
+            .querySelector(".body")!
+            .replaceChildren(
+              kv([
+                ["parts read", `${scene.importing.partsRead} of ${scene.importing.partsTotal}`],
+                ["parts shown", `${scene.parts.length}`],
+              ]),
+            );
+          await Promise.all(scene.parts.map((p, i) => (p.faces > 0 ? this.loadPart(i) : null)));
+          const box = this.assembly.bounds();
+          this.viewer.updateGrid(box);
+          // The view follows the parts as they come, until the user moves it.
+          if (state.framed && camera.distanceTo(state.framed) > 1e-6 * camera.length())
+            state.moved = true;
+          if (state.moved) {
+            this.viewer.camera.position.copy(camera);
+            this.viewer.controls.target.copy(target);
+            this.viewer.controls.update();
+          } else {
+            this.viewer.frame(box);
+            state.framed = this.viewer.camera.position.clone();
+          }
+        } while (state.again);
+      } finally {
+        state.busy = false;
+      }
+    })();
   }
 
   /** Every part's mesh at its own parameters: meshed by the daemon where needed (one
@@ -955,16 +1030,20 @@ export class Editor {
       uploadFile(
         this.api,
         file,
-        (p) =>
+        (p) => {
           this.progress.update(
             `${p.phase === "upload" ? "Uploading" : "Importing"} ${file.name}: ${p.detail}`,
             p.fraction,
-          ),
+          );
+          if (p.importing) this.showImporting(p.importing);
+        },
         abort.signal,
       ),
     );
     this.progress.done();
-    if (result?.scene) await this.openScene(result.scene.sceneId);
+    const moved = this.importing?.moved;
+    this.importing = null;
+    if (result?.scene) await this.openScene(result.scene.sceneId, null, moved);
     else if (!abort.signal.aborted && hasPendingUpload(file))
       toast(`Open ${file.name} again to resume: the daemon keeps what it received.`);
   }
@@ -1035,12 +1114,17 @@ export class Editor {
       importPath(
         this.api,
         path,
-        (p) => this.progress.update(`Importing: ${p.detail}`, p.fraction),
+        (p) => {
+          this.progress.update(`Importing: ${p.detail}`, p.fraction);
+          if (p.importing) this.showImporting(p.importing);
+        },
         abort.signal,
       ),
     );
     this.progress.done();
-    if (result?.scene) await this.openScene(result.scene.sceneId);
+    const moved = this.importing?.moved;
+    this.importing = null;
+    if (result?.scene) await this.openScene(result.scene.sceneId, null, moved);
   }
 
   // ---- hotkeys ---------------------------------------------------------------------------

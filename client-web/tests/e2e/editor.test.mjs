@@ -754,3 +754,42 @@ test("a daemon with a token asks for it, refuses a wrong one and works with the 
     dir.remove();
   }
 });
+
+const plant = join(shared, "step/large/plant-215.step.gz");
+
+test(
+  "a large file's parts show while it is still read, then the whole scene opens",
+  { skip: !existsSync(plant) },
+  async () => {
+    // 71 parts read part by part, for seconds: the page shows those read so far.
+    await page.click("#open");
+    await page.setInputFiles("#file", plant);
+    await page.waitForFunction(
+      () =>
+        /importing: \d+ of 71 parts read/.test(document.querySelector("#scene-name").textContent) &&
+        window.cadmesh.probe().loaded > 0,
+      null,
+      { timeout: 60_000, polling: 50 },
+    );
+    const early = await probe(page);
+    assert.ok(early.loaded > 0 && early.parts.length <= 71, JSON.stringify(early.parts.length));
+    await shot(page, "24-large-file-importing");
+    await page.waitForFunction(
+      () => {
+        const p = window.cadmesh.probe();
+        const name = document.querySelector("#scene-name").textContent;
+        return !/importing/.test(name) && p.parts.length === 71 && p.loaded === 71;
+      },
+      null,
+      { timeout: 120_000, polling: 100 },
+    );
+    const whole = await waitLoaded(page);
+    // Every part shown early is in the whole scene under the same id.
+    const ids = new Set(whole.parts.map((p) => p.id));
+    assert.ok(early.parts.every((p) => ids.has(p.id)));
+    assert.match(await page.textContent("#scene-name"), /plant-215.* · 71 parts/);
+    // Framed whole, the plant's small parts are far apart (kilometres): the view holds
+    // little colour, which the blank-view check would take for nothing drawn.
+    await shot(page, "25-large-file-imported", { drawn: false });
+  },
+);

@@ -303,6 +303,10 @@ impl Engine {
                 "first part available (wall)".to_owned(),
                 first.as_secs_f64(),
             ));
+            doc.phases.push((
+                "parts stored as read".to_owned(),
+                streaming.spent().as_secs_f64(),
+            ));
         }
         // The kernel tries every external document; those whose names cannot be files are
         // documents of another kind (no part is missing for them).

@@ -139,8 +139,8 @@ pub fn read_by_parts(
         .collect();
     order.sort_by_key(|&(_, bytes)| std::cmp::Reverse(bytes));
     // But the smallest part first of all: it is read in a moment, so that a client watching
-    // the import sees a part at once rather than after the largest one's read; read last it
-    // would have shortened the tail by as little.
+    // the import sees a part at once rather than after the largest one's read (taken from the
+    // end of the order, it lengthens the import's tail by no more than its own short read).
     if order.len() > 2 {
         order.rotate_right(1);
     }

@@ -49,6 +49,9 @@ struct State {
     /// When the first record was written, from the import's start: the time a client waits
     /// for its first part.
     first: Option<Duration>,
+    /// Time the readers' threads spent here (hashing, building and writing records): what
+    /// streaming costs the import.
+    spent: Duration,
 }
 
 impl<'a> Streaming<'a> {
@@ -74,7 +77,13 @@ impl<'a> Streaming<'a> {
     /// Takes in one part whose read ended; writes the record of the parts so far when it is
     /// due. The last part writes none: the whole scene follows at once.
     pub(super) fn part_read(&self, done: PartDone<'_>) {
+        let entered = Instant::now();
         let mut state = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        self.record(&mut state, done);
+        state.spent += entered.elapsed();
+    }
+
+    fn record(&self, state: &mut State, done: PartDone<'_>) {
         let mut last_entry = None;
         for (entry, brep) in &done.breps {
             let key = BrepKey(*blake3::hash(brep).as_bytes());
@@ -131,6 +140,11 @@ impl<'a> Streaming<'a> {
                 total: done.total,
             },
         );
+    }
+
+    /// Time the readers spent storing parts as they came.
+    pub(super) fn spent(&self) -> Duration {
+        self.state.lock().unwrap_or_else(|p| p.into_inner()).spent
     }
 
     /// When the first part was available, from the import's start; None when no importing

@@ -82,25 +82,19 @@ pub struct Index {
 impl Index {
     /// Indexes `data` (Part 21 text): a large file in stretches, one per core, at once.
     pub fn scan(data: &[u8]) -> Result<Index, ScanError> {
-        Index::scan_with(data, stretches_for(data), 0)
+        Index::scan_with(data, stretches_for(data))
     }
 
     /// [`Index::scan`] on one thread, whatever the file's size (to measure what the stretches
     /// gain).
     pub fn scan_on_one_thread(data: &[u8]) -> Result<Index, ScanError> {
-        Index::scan_with(data, 1, usize::MAX)
+        Index::scan_with(data, 1)
     }
 
-    /// [`Index::scan`] on up to `threads` threads ([`in_stretches`]), when the file is at
-    /// least `parallel_from` bytes.
-    fn scan_with(data: &[u8], threads: usize, parallel_from: usize) -> Result<Index, ScanError> {
+    /// [`Index::scan`] in up to `stretches` stretches at once ([`in_stretches`]).
+    fn scan_with(data: &[u8], stretches: usize) -> Result<Index, ScanError> {
         let start = data_section(data).ok_or(ScanError::NoData)?;
-        let pieces = if data.len() < parallel_from {
-            1
-        } else {
-            threads
-        };
-        let scanned = in_stretches(data, start, pieces, scan_span)?;
+        let scanned = in_stretches(data, start, stretches, scan_span)?;
         let mut index = Index {
             preamble: 0..start,
             ..Index::default()
@@ -690,7 +684,7 @@ mod tests {
         }
         file.push_str("ENDSEC;\nEND-ISO-10303-21;\n");
         let data = file.as_bytes();
-        let one = Index::scan_with(data, 1, 0).unwrap();
+        let one = Index::scan_with(data, 1).unwrap();
         assert_eq!(one.records.len(), 399);
         let starts: Vec<usize> = one.records.iter().map(|r| r.text.start).collect();
         assert!(
@@ -700,7 +694,7 @@ mod tests {
             "no cut falls in a string: the test tests less than it says"
         );
         for threads in [2, 3, 7, 16, 64] {
-            let many = Index::scan_with(data, threads, 0).unwrap();
+            let many = Index::scan_with(data, threads).unwrap();
             assert_eq!(listing(&many), listing(&one), "{threads} stretches");
             assert_eq!(many.get(200).map(|r| r.id), Some(200));
             assert_eq!(many.preamble, one.preamble);
@@ -708,12 +702,12 @@ mod tests {
         // Errors are found whichever stretch holds them.
         let twice = file.replace("#300 = EDGE", "#10 = EDGE");
         for threads in [1, 4] {
-            let e = Index::scan_with(twice.as_bytes(), threads, 0).unwrap_err();
+            let e = Index::scan_with(twice.as_bytes(), threads).unwrap_err();
             assert!(matches!(e, ScanError::Duplicate { id: 10, .. }), "{e:?}");
         }
         let cut = &data[..data.len() * 3 / 4];
         for threads in [1, 4] {
-            let e = Index::scan_with(cut, threads, 0).unwrap_err();
+            let e = Index::scan_with(cut, threads).unwrap_err();
             assert!(matches!(e, ScanError::Unterminated { .. }), "{e:?}");
         }
     }

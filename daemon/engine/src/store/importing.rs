@@ -88,7 +88,9 @@ impl Store {
         Ok(())
     }
 
-    /// Forgets the imports a previous process left unfinished (it stopped while reading).
+    /// Forgets the imports a previous process left unfinished (it stopped while reading): at
+    /// open, before any import of this process (sled's lock lets one process open the cache,
+    /// and each opens it once).
     pub(super) fn forget_interrupted_imports(&self) -> Result<(), StoreError> {
         if self.importing.is_empty() {
             return Ok(());

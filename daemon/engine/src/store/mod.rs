@@ -17,7 +17,8 @@
 //!   ([`importing`]): never in `scenes`, so that every scene there is whole.
 //!
 //! **Invariant**: a scene is written only after all its B-reps, so a scene in the store can
-//! always be tessellated; so is an importing record. Records are explicit versioned encodings, never engine structs.
+//! always be tessellated; so is an importing record. Records are explicit versioned
+//! encodings, never engine structs.
 //! Every handle of one process shares one `sled::Db` (sled allows one process per directory).
 
 pub mod codec;
