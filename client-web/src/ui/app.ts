@@ -211,23 +211,14 @@ export class Editor {
     const scene = await this.guarded("Opening the scene", () => this.api.getScene({ sceneId: id }));
     if (!scene) return;
     this.opened = null;
-    this.scene = scene;
-    this.setEmpty(false);
-    byId("scene-name").textContent = `${scene.sourceName} · ${scene.parts.length} parts`;
     history.replaceState(null, "", `?scene=${encodeURIComponent(id)}`);
     const camera = keepView ? this.viewer.camera.position.clone() : null;
     const target = keepView ? this.viewer.controls.target.clone() : null;
-    this.assembly = new Assembly(scene);
-    this.viewer.show(this.assembly);
-    this.tree.show(
-      scene.nodes.map((n) => ({ name: n.name, parent: n.parent, partId: n.partId })),
-      new Map(scene.parts.map((p) => [p.partId, p.instances])),
-    );
-    this.selection.select([]);
+    const assembly = this.present(scene, `${scene.sourceName} · ${scene.parts.length} parts`);
     this.metrics.sceneShown = performance.now();
     await this.loadMeshes();
     this.metrics.allDrawn = performance.now();
-    const box = this.assembly.bounds();
+    const box = assembly.bounds();
     this.viewer.updateGrid(box);
     if (camera && target) {
       this.viewer.camera.position.copy(camera);
@@ -241,6 +232,28 @@ export class Editor {
     void this.loadProfiles(id);
     this.watch(id);
     this.opened = id;
+  }
+
+  /** Makes `scene` the one shown under `title`: its occurrences in the view (their meshes
+   *  come after) and its tree, nothing selected, no part's charts. */
+  private present(scene: Scene, title: string): Assembly {
+    this.scene = scene;
+    this.setEmpty(false);
+    byId("scene-name").textContent = title;
+    const assembly = new Assembly(scene);
+    this.assembly = assembly;
+    this.viewer.show(assembly);
+    this.tree.show(
+      scene.nodes.map((n) => ({ name: n.name, parent: n.parent, partId: n.partId })),
+      new Map(scene.parts.map((p) => [p.partId, p.instances])),
+    );
+    this.selection.select([]);
+    // The last scene's charts are not this one's (with nothing selected before and after,
+    // the selection did not change and would not clear them).
+    this.charts = null;
+    this.paintSet.clear();
+    this.renderUv();
+    return assembly;
   }
 
   /** Shows the parts of scene `sceneId` read so far, while the daemon still reads its file
@@ -265,20 +278,13 @@ export class Editor {
           // Ended meanwhile (or another import began): the result opens it.
           if (!scene?.importing || this.importing !== state) return;
           this.opened = null;
-          this.scene = scene;
-          this.setEmpty(false);
-          byId("scene-name").textContent =
-            `${scene.sourceName} · importing: ${scene.importing.partsRead} of ` +
-            `${scene.importing.partsTotal} parts read`;
           const camera = this.viewer.camera.position.clone();
           const target = this.viewer.controls.target.clone();
-          this.assembly = new Assembly(scene);
-          this.viewer.show(this.assembly);
-          this.tree.show(
-            scene.nodes.map((n) => ({ name: n.name, parent: n.parent, partId: n.partId })),
-            new Map(scene.parts.map((p) => [p.partId, p.instances])),
+          const assembly = this.present(
+            scene,
+            `${scene.sourceName} · importing: ${scene.importing.partsRead} of ` +
+              `${scene.importing.partsTotal} parts read`,
           );
-          this.selection.select([]);
           byId("stats")
             .querySelector(".body")!
             .replaceChildren(
@@ -288,7 +294,7 @@ export class Editor {
               ]),
             );
           await Promise.all(scene.parts.map((p, i) => (p.faces > 0 ? this.loadPart(i) : null)));
-          const box = this.assembly.bounds();
+          const box = assembly.bounds();
           this.viewer.updateGrid(box);
           // The view follows the parts as they come, until the user moves it.
           if (state.framed && camera.distanceTo(state.framed) > 1e-6 * camera.length())
