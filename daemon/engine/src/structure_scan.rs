@@ -7,11 +7,10 @@
 //! so that whether it dies first or its time runs out first depends on the machine's load.
 //! Scanning the Part 21 text finds both: the assembly links by a pass of `memchr` over the
 //! bytes (milliseconds for a plant of 40 MB), self-references by the record scanner, in the
-//! memory of one record per core (0.08 s on a plant of 62 MB on two cores, under 1 % of its
-//! import). An
-//! assembly cycle is an error that names its entities; a self-reference is unset before OCCT
-//! reads the file, with a warning that names it (OCCT reads many such files well when it does
-//! not follow the reference, and they should go on importing).
+//! memory of one record per core (0.09 s on a plant of 62 MB on two cores, under 1 % of its
+//! import). An assembly cycle is an error that names its entities; a self-reference is unset
+//! before OCCT reads the file, with a warning that names it (OCCT reads many such files well
+//! when it does not follow the reference, and they should go on importing).
 
 use crate::part21::index::{
     data_section, first_type_name, in_stretches, stretches_for, walk, ScanError, Stretch,

@@ -280,7 +280,6 @@ fn from_index(i: i32, len: usize) -> Option<u32> {
     (i >= 0 && (i as usize) < len).then_some(i as u32)
 }
 
-/// The API's scene; `triangles[i]` is prototype i's current triangle count (0 if unknown).
 /// How far an import under way is.
 pub fn import_state_to_pb(s: cadmesh_engine::store::ImportState) -> pb::ImportState {
     pb::ImportState {
@@ -297,6 +296,7 @@ pub fn import_state_from_pb(s: pb::ImportState) -> cadmesh_engine::store::Import
     }
 }
 
+/// The API's scene; `triangles[i]` is prototype i's current triangle count (0 if unknown).
 pub fn scene_to_pb(s: &Scene, triangles: &[u64]) -> pb::Scene {
     let counts = s.instance_counts();
     pb::Scene {
