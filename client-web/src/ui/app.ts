@@ -15,6 +15,7 @@ import {
   token,
 } from "../api/client.js";
 import { cachedMesh, keepMesh } from "../api/cache.js";
+import type { MeshData } from "../model/payload.js";
 import { fetchMesh } from "../api/mesh.js";
 import { hasPendingUpload, importPath, uploadFile } from "../api/upload.js";
 import {
@@ -79,6 +80,8 @@ export class Editor {
     framed: THREE.Vector3 | null;
     /** Whether the user moved the view since: it is then left where it is. */
     moved: boolean;
+    /** The meshes drawn so far. */
+    meshes: Map<string, MeshData>;
   } | null = null;
   readonly metrics: Metrics = {
     loadStarted: performance.now(),
@@ -263,7 +266,14 @@ export class Editor {
    *  ends. */
   private showImporting(sceneId: string): void {
     if (this.importing?.sceneId !== sceneId)
-      this.importing = { sceneId, busy: false, again: false, framed: null, moved: false };
+      this.importing = {
+        sceneId,
+        busy: false,
+        again: false,
+        framed: null,
+        moved: false,
+        meshes: new Map(),
+      };
     const state = this.importing;
     if (state.busy) {
       state.again = true;
@@ -293,7 +303,11 @@ export class Editor {
                 ["parts shown", `${scene.parts.length}`],
               ]),
             );
-          await Promise.all(scene.parts.map((p, i) => (p.faces > 0 ? this.loadPart(i) : null)));
+          // Each showing draws every part read so far: those drawn before come from memory,
+          // not again from the browser's cache.
+          await Promise.all(
+            scene.parts.map((p, i) => (p.faces > 0 ? this.loadPart(i, state.meshes) : null)),
+          );
           const box = assembly.bounds();
           this.viewer.updateGrid(box);
           // The view follows the parts as they come, until the user moves it.
@@ -370,14 +384,18 @@ export class Editor {
     this.progress.done();
   }
 
-  /** Part `i`'s mesh at its current revision, from the browser's cache or the daemon. */
-  private async loadPart(i: number): Promise<void> {
+  /** Part `i`'s mesh at its current revision: from `kept` (meshes the page already holds, by
+   *  scene, part and revision), the browser's cache or the daemon; then kept there too. */
+  private async loadPart(i: number, kept?: Map<string, MeshData>): Promise<void> {
     const scene = this.scene!;
     const part = scene.parts[i];
     const key = `${scene.sceneId}/${part.partId}/${part.revision}`;
-    let mesh = await cachedMesh(key);
-    if (mesh) this.metrics.fromBrowserCache++;
-    else {
+    let mesh = kept?.get(key) ?? null;
+    if (!mesh) {
+      mesh = await cachedMesh(key);
+      if (mesh) this.metrics.fromBrowserCache++;
+    }
+    if (!mesh) {
       mesh =
         (await this.guarded(`Fetching ${part.name || part.partId}`, () =>
           fetchMesh(this.api, scene.sceneId, part.partId),
@@ -387,6 +405,7 @@ export class Editor {
       this.metrics.meshBytes += mesh.bytes;
       void keepMesh(key, mesh);
     }
+    kept?.set(key, mesh);
     if (this.scene !== scene || !this.assembly) return;
     // A scene opened straight after its import counts no triangles yet: the mesh does.
     part.triangles = BigInt(mesh.indices.length / 3);

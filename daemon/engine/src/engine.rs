@@ -242,7 +242,7 @@ impl Engine {
         let unset = unset_self_references(&mut source);
         let streaming =
             streaming::Streaming::new(&self.store, &id, &source.name, options, progress, started);
-        let imported = self.import_new(&source, &id, unset, options, progress, &streaming, started);
+        let imported = self.import_new(&source, &id, unset, options, progress, &streaming);
         if imported.is_err() && streaming.first_available().is_some() {
             if let Err(e) = self.store.forget_import(&id) {
                 warn!(error = %e, "cannot remove the parts of a failed import");
@@ -252,8 +252,7 @@ impl Engine {
     }
 
     /// Reads a file not in the cache and stores its scene; `streaming` stores its parts as
-    /// they are read, when it is read part by part.
-    #[allow(clippy::too_many_arguments)]
+    /// they are read, when it is read part by part, and knows when the import started.
     fn import_new(
         &self,
         source: &StepSource,
@@ -262,8 +261,8 @@ impl Engine {
         options: &ImportOptions,
         progress: &Progress,
         streaming: &streaming::Streaming<'_>,
-        started: Instant,
     ) -> Result<Imported> {
+        let started = streaming.started();
         // An import is one unit of bulk work, whoever asks.
         let ticket = Ticket {
             class: Class::Bulk,

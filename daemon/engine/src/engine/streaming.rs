@@ -142,6 +142,11 @@ impl<'a> Streaming<'a> {
         );
     }
 
+    /// When the import started.
+    pub(super) fn started(&self) -> Instant {
+        self.started
+    }
+
     /// Time the readers spent storing parts as they came.
     pub(super) fn spent(&self) -> Duration {
         self.state.lock().unwrap_or_else(|p| p.into_inner()).spent
