@@ -80,6 +80,75 @@ fn quick_job_works(p: &WorkerPool) {
     assert_eq!(doc.prototypes.len(), 1);
 }
 
+/// The parts of bracket_assembly.step as the split import gives them to the kernel.
+fn part_documents() -> Vec<Vec<u8>> {
+    use cadmesh_engine::part21::{self, index::Index};
+    let data = std::fs::read(fixture("bracket_assembly.step")).unwrap();
+    let index = Index::scan(&data).unwrap();
+    let parts = part21::parts(&data, &index).unwrap();
+    assert!(parts.len() >= 3, "{} parts", parts.len());
+    parts
+        .iter()
+        .map(|p| part21::document(&data, &index, p))
+        .collect()
+}
+
+#[test]
+fn the_parts_of_one_file_share_a_worker_which_yields_its_place_to_other_requests() {
+    let documents = part_documents();
+    let p = pool(1);
+    let mut reader = p.part_reader();
+    for (k, document) in documents.iter().enumerate() {
+        let doc = reader
+            .read(document, &format!("part {k}"), &Progress::silent())
+            .unwrap();
+        assert!(!doc.prototypes.is_empty(), "part {k}");
+    }
+    assert_eq!(
+        p.workers_started(),
+        1,
+        "one process reads the parts of a file"
+    );
+    // The pool is full with the reader's worker parked: another request takes its place
+    // rather than waiting for the reader to end, and the reader goes on in a new worker.
+    let (brep, mut params) = slow_job();
+    params.deflection = 0.5;
+    params.angle = 0.5;
+    let mesh = p.tessellate(&brep, &params, &Progress::silent()).unwrap();
+    assert!(!mesh.faces.is_empty());
+    assert_eq!(p.workers_started(), 2);
+    reader
+        .read(&documents[0], "part 0 again", &Progress::silent())
+        .unwrap();
+    assert_eq!(p.workers_started(), 3);
+    drop(reader);
+    // A whole file never goes to a worker that read anything before.
+    quick_job_works(&p);
+    assert_eq!(p.workers_started(), 4);
+}
+
+#[test]
+fn a_part_that_fails_is_not_followed_by_another_in_its_worker() {
+    let documents = part_documents();
+    let p = pool(1);
+    let mut reader = p.part_reader();
+    reader
+        .read(&documents[0], "part 0", &Progress::silent())
+        .unwrap();
+    let broken = b"ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n#1=FOO(;\nENDSEC;\nEND-ISO-10303-21;\n";
+    assert!(reader
+        .read(broken, "broken part", &Progress::silent())
+        .is_err());
+    reader
+        .read(&documents[1], "part 1", &Progress::silent())
+        .unwrap();
+    assert_eq!(
+        p.workers_started(),
+        2,
+        "the part after a failed one is read by a fresh worker"
+    );
+}
+
 #[test]
 fn a_killed_worker_fails_its_request_and_is_replaced() {
     let p = pool(1);

@@ -42,6 +42,40 @@ pub trait Kernel: Send + Sync {
     fn concurrent_reads(&self) -> usize {
         1
     }
+
+    /// A reader for the parts of one file, read one after another ([`crate::split`] takes
+    /// one per concurrent read). A kernel may serve them from one process where it gives each
+    /// whole file a process of its own: the parts of one file share the fate of the file, as
+    /// they do when it is read whole. By default each part is a [`Kernel::read_step`].
+    fn part_reader(&self) -> Box<dyn PartReader + '_> {
+        Box::new(ReadEach(self))
+    }
+}
+
+/// Reads the parts of one file: see [`Kernel::part_reader`].
+pub trait PartReader {
+    /// Reads one part's self-contained STEP document (already decompressed); `file_name` is
+    /// for messages.
+    fn read(
+        &mut self,
+        data: &[u8],
+        file_name: &str,
+        progress: &Progress,
+    ) -> Result<ImportedDocument, KernelError>;
+}
+
+/// The default [`PartReader`]: every part a read of its own.
+struct ReadEach<'a, K: Kernel + ?Sized>(&'a K);
+
+impl<K: Kernel + ?Sized> PartReader for ReadEach<'_, K> {
+    fn read(
+        &mut self,
+        data: &[u8],
+        file_name: &str,
+        progress: &Progress,
+    ) -> Result<ImportedDocument, KernelError> {
+        self.0.read_step(data, file_name, &[], progress)
+    }
 }
 
 /// A kernel failure.

@@ -168,46 +168,49 @@ pub fn read_by_parts(
     let quiet = progress.reporting(|_| {});
     std::thread::scope(|s| {
         for _ in 0..workers {
-            s.spawn(|| loop {
-                if progress.should_stop() {
-                    return;
-                }
-                let Some(&(k, _)) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
-                    return;
-                };
-                let document = part21::document(data, &index, &parts[k]);
-                // Named for the kernel's messages (and the crash tests' fault injection).
-                let name = format!("{file_name}, part #{}", parts[k].definition);
-                let read = unit(&|| kernel.read_step(&document, &name, &[], &quiet));
-                drop(document);
-                let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
-                if let Ok(mut first) = first_read.lock() {
-                    first.get_or_insert_with(|| started.elapsed().as_secs_f64());
-                }
-                let name = names.get(&parts[k].definition).map_or("", String::as_str);
-                progress.report(
-                    &format!("read {finished} of {total} parts, the last '{name}'"),
-                    finished as f64 / total as f64,
-                );
-                let definition = parts[k].definition;
-                let mut breps = Vec::new();
-                if let Ok(doc) = &read {
-                    if let Ok(mut light) = light.lock() {
-                        light.insert(definition, without_breps(doc));
+            s.spawn(|| {
+                let reader = std::cell::RefCell::new(kernel.part_reader());
+                loop {
+                    if progress.should_stop() {
+                        return;
                     }
-                    let many = doc.prototypes.len() > 1;
-                    for (j, p) in doc.prototypes.iter().enumerate() {
-                        breps.push((entry(definition, many.then_some(j)), p.brep.as_slice()));
+                    let Some(&(k, _)) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                        return;
+                    };
+                    let document = part21::document(data, &index, &parts[k]);
+                    // Named for the kernel's messages (and the crash tests' fault injection).
+                    let name = format!("{file_name}, part #{}", parts[k].definition);
+                    let read = unit(&|| reader.borrow_mut().read(&document, &name, &quiet));
+                    drop(document);
+                    let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
+                    if let Ok(mut first) = first_read.lock() {
+                        first.get_or_insert_with(|| started.elapsed().as_secs_f64());
                     }
-                }
-                on_read(PartDone {
-                    breps,
-                    read: finished,
-                    total,
-                    so_far: &so_far,
-                });
-                if let Ok(mut results) = results.lock() {
-                    results[k] = Some(read);
+                    let name = names.get(&parts[k].definition).map_or("", String::as_str);
+                    progress.report(
+                        &format!("read {finished} of {total} parts, the last '{name}'"),
+                        finished as f64 / total as f64,
+                    );
+                    let definition = parts[k].definition;
+                    let mut breps = Vec::new();
+                    if let Ok(doc) = &read {
+                        if let Ok(mut light) = light.lock() {
+                            light.insert(definition, without_breps(doc));
+                        }
+                        let many = doc.prototypes.len() > 1;
+                        for (j, p) in doc.prototypes.iter().enumerate() {
+                            breps.push((entry(definition, many.then_some(j)), p.brep.as_slice()));
+                        }
+                    }
+                    on_read(PartDone {
+                        breps,
+                        read: finished,
+                        total,
+                        so_far: &so_far,
+                    });
+                    if let Ok(mut results) = results.lock() {
+                        results[k] = Some(read);
+                    }
                 }
             });
         }

@@ -283,8 +283,20 @@ class Walker {
       }
     }
     std::vector<std::string> errors(n), notes(n), mismatches(n);
+    // Each step's time per part, summed into the document's phases after: what the describe
+    // phase spends where (the import benchmark prints them).
+    enum Step { Heal, Repair, Serialize, Summary, Validation, Steps };
+    static const char* const step_names[Steps] = {"describe: heal", "describe: repair wires", "describe: serialize",
+                                                  "describe: summary", "describe: validation"};
+    std::vector<std::array<double, Steps>> spent(n, std::array<double, Steps>{});
     auto one = [&](int i) {
       if (progress_.should_stop()) return;
+      auto since = std::chrono::steady_clock::now();
+      const auto lap_step = [&](Step step) {
+        const auto now = std::chrono::steady_clock::now();
+        spent[i][step] += std::chrono::duration<double>(now - since).count();
+        since = now;
+      };
       // Healing is a repair, not a requirement: a part it fails on is kept as the file has it.
       try {
         Handle(ShapeBuild_ReShape) history;
@@ -296,6 +308,7 @@ class Walker {
       } catch (const std::exception& e) {
         notes[i] = e.what();
       }
+      lap_step(Heal);
       try {
         Handle(BRepTools_ReShape) repairs = new BRepTools_ReShape;
         int repaired = 0;
@@ -307,9 +320,12 @@ class Walker {
       } catch (const Standard_Failure&) {
         // A repair is a bonus: the part stays as healing left it.
       }
+      lap_step(Repair);
       try {
         out_.prototypes[i].brep = encode_shape(shapes_of_[i]);
+        lap_step(Serialize);
         describe_shape(shapes_of_[i], out_.prototypes[i]);
+        lap_step(Summary);
       } catch (const Standard_Failure& e) {
         errors[i] = failure_message(e);
       } catch (const std::exception& e) {
@@ -321,12 +337,19 @@ class Walker {
       } catch (const Standard_Failure& e) {
         mismatches[i] = "its validation properties could not be checked (" + failure_message(e) + ")";
       }
+      lap_step(Validation);
     };
     std::vector<int> parallel, serial;
     for (int i = 0; i < n; ++i) (shared[i] ? serial : parallel).push_back(i);
     OSD_Parallel::For(0, static_cast<int>(parallel.size()), [&](int k) { one(parallel[k]); });
     for (int i : serial) one(i);
     if (progress_.should_stop()) throw Stopped{};
+    for (int step = 0; step < Steps; ++step) {
+      double seconds = 0.0;
+      for (const auto& part : spent) seconds += part[step];
+      out_.phases.push_back(rust::String(step_names[step]));
+      out_.phase_seconds.push_back(seconds);
+    }
     for (int i = 0; i < n; ++i) {
       std::string name;
       for (uint16_t c : out_.prototypes[i].name) name.push_back(c < 0x80 ? static_cast<char>(c) : '?');

@@ -6,11 +6,19 @@
 //! fresh worker at once but sent one that had read other files into a loop until its budget.
 //! Reads are few and slow (a worker starts in milliseconds), so none is ever served by a
 //! process that did anything before, and none leaves one behind for the next request.
+//!
+//! The parts of one file read part by part are the exception ([`Kernel::part_reader`]): a
+//! worker reads one after another of them, as one process reads them all when the file is
+//! read whole, so what they share is the file's own fate. A plant of 71 parts then starts 2
+//! processes rather than 71 (their start and first-touch page faults were 0.8 s of CPU). The
+//! worker waits between parts *parked*: its place is still taken, but any other request
+//! that finds the pool full stops it and takes the place, so an import holds no worker while
+//! it waits for the engine's scheduler, and interactive work is never queued behind it.
 
 use crate::convert;
 use crate::protocol::{self, request, response, Request, Response};
 use cadmesh_engine::kernel::{
-    ImportedDocument, Kernel, KernelError, KernelMeshParams, RawPartMesh, Reference,
+    ImportedDocument, Kernel, KernelError, KernelMeshParams, PartReader, RawPartMesh, Reference,
 };
 use cadmesh_engine::progress::{Progress, StopReason};
 use std::io::{self, BufReader};
@@ -52,13 +60,31 @@ struct Inner {
     state: Mutex<State>,
     changed: Condvar,
     next_id: AtomicU64,
+    /// Workers started so far.
+    started: AtomicU64,
 }
 
 #[derive(Default)]
 struct State {
     idle: Vec<Worker>,
+    /// Workers between two parts of one file, each with its part reader's token.
+    parked: Vec<(u64, Worker)>,
     running: usize,
     busy_pids: Vec<u32>,
+}
+
+impl State {
+    /// Stops a parked worker, freeing its place; false when none is parked.
+    fn stop_a_parked_worker(&mut self) -> bool {
+        let Some((_, mut w)) = self.parked.pop() else {
+            return false;
+        };
+        let _ = w.child.kill();
+        let _ = w.child.wait();
+        self.running -= 1;
+        info!(pid = w.pid(), "parked worker stopped for another request");
+        true
+    }
 }
 
 struct Worker {
@@ -110,6 +136,7 @@ impl WorkerPool {
                 state: Mutex::new(State::default()),
                 changed: Condvar::new(),
                 next_id: AtomicU64::new(1),
+                started: AtomicU64::new(0),
             }),
         }
     }
@@ -117,6 +144,11 @@ impl WorkerPool {
     /// Process ids of the workers now serving a request (for supervision and tests).
     pub fn busy_pids(&self) -> Vec<u32> {
         self.lock().busy_pids.clone()
+    }
+
+    /// How many worker processes the pool has started so far (for logs and tests).
+    pub fn workers_started(&self) -> u64 {
+        self.inner.started.load(Ordering::Relaxed)
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, State> {
@@ -152,6 +184,7 @@ impl WorkerPool {
                 }
             }
         });
+        self.inner.started.fetch_add(1, Ordering::Relaxed);
         info!(pid = child.id(), "worker started");
         Ok(Worker {
             child,
@@ -167,7 +200,7 @@ impl WorkerPool {
                 state.busy_pids.push(w.pid());
                 return Ok(w);
             }
-            if state.running < self.inner.size {
+            if state.running < self.inner.size || state.stop_a_parked_worker() {
                 state.running += 1;
                 drop(state);
                 return self.spawn_in_place();
@@ -192,6 +225,9 @@ impl WorkerPool {
                 let _ = old.child.kill();
                 let _ = old.child.wait();
                 state.running -= 1;
+                break;
+            }
+            if state.stop_a_parked_worker() {
                 break;
             }
             state = self
@@ -234,6 +270,26 @@ impl WorkerPool {
         info!(pid, "worker retired after its read");
     }
 
+    /// Keeps a worker that read a part for its part reader's next one (see the module's
+    /// doc); a request waiting for a place may take it from there.
+    fn park(&self, token: u64, w: Worker) {
+        let mut state = self.lock();
+        let pid = w.pid();
+        state.busy_pids.retain(|&p| p != pid);
+        state.parked.push((token, w));
+        drop(state);
+        self.inner.changed.notify_one();
+    }
+
+    /// The worker parked for `token`, busy again, if no other request took its place.
+    fn unpark(&self, token: u64) -> Option<Worker> {
+        let mut state = self.lock();
+        let at = state.parked.iter().position(|(t, _)| *t == token)?;
+        let (_, w) = state.parked.swap_remove(at);
+        state.busy_pids.push(w.pid());
+        Some(w)
+    }
+
     fn release(&self, w: Worker) {
         let mut state = self.lock();
         let pid = w.pid();
@@ -272,15 +328,7 @@ impl WorkerPool {
         alone: bool,
         progress: &Progress,
     ) -> Result<response::Body, KernelError> {
-        let id = self.inner.next_id.fetch_add(1, Ordering::Relaxed);
-        let budget_ms = progress
-            .remaining()
-            .map_or(0, |d| d.as_millis().max(1) as u64);
-        let request = Request {
-            id,
-            budget_ms,
-            body: Some(body),
-        };
+        let request = self.request(body, progress);
         let acquire = || {
             if alone {
                 self.acquire_fresh()
@@ -288,23 +336,56 @@ impl WorkerPool {
                 self.acquire()
             }
         };
-        let done = |worker: Worker| {
+        let (worker, answer) = self.exchange(acquire()?, &acquire, what, &request, progress);
+        if let Some(worker) = worker {
             if alone {
                 self.retire(worker)
             } else {
                 self.release(worker)
             }
-        };
-        let mut worker = acquire()?;
-        if protocol::write_frame(&mut worker.stdin, &request).is_err() {
-            // A worker that died while idle: one fresh try.
+        }
+        answer
+    }
+
+    /// A request with a fresh id and the time `progress` has left.
+    fn request(&self, body: request::Body, progress: &Progress) -> Request {
+        let budget_ms = progress
+            .remaining()
+            .map_or(0, |d| d.as_millis().max(1) as u64);
+        Request {
+            id: self.inner.next_id.fetch_add(1, Ordering::Relaxed),
+            budget_ms,
+            body: Some(body),
+        }
+    }
+
+    /// Sends `request` to `worker` and waits for its final answer, relaying progress; gives
+    /// the worker back with the answer unless it had to be stopped (it died, overran, grew
+    /// too large, or the caller cancelled). A worker that died while idle is replaced by one
+    /// from `acquire` for a second try.
+    fn exchange(
+        &self,
+        mut worker: Worker,
+        acquire: &dyn Fn() -> Result<Worker, KernelError>,
+        what: &str,
+        request: &Request,
+        progress: &Progress,
+    ) -> (Option<Worker>, Result<response::Body, KernelError>) {
+        let id = request.id;
+        if protocol::write_frame(&mut worker.stdin, request).is_err() {
             self.discard(worker);
-            worker = acquire()?;
-            if let Err(e) = protocol::write_frame(&mut worker.stdin, &request) {
+            worker = match acquire() {
+                Ok(w) => w,
+                Err(e) => return (None, Err(e)),
+            };
+            if let Err(e) = protocol::write_frame(&mut worker.stdin, request) {
                 let how = self.discard(worker);
-                return Err(KernelError::Crashed(format!(
-                    "the worker {how} before {what} could start: {e}"
-                )));
+                return (
+                    None,
+                    Err(KernelError::Crashed(format!(
+                        "the worker {how} before {what} could start: {e}"
+                    ))),
+                );
             }
         }
         let mut overran: Option<Instant> = None;
@@ -313,23 +394,25 @@ impl WorkerPool {
             match worker.frames.recv_timeout(CHECK_EVERY) {
                 Ok(Ok(Some(response))) if response.id == id => match response.body {
                     Some(response::Body::Progress(p)) => progress.report(&p.phase, p.fraction),
-                    Some(body) => {
-                        done(worker);
-                        return Ok(body);
-                    }
+                    Some(body) => return (Some(worker), Ok(body)),
                     None => {
-                        done(worker);
-                        return Err(KernelError::Failed(
-                            "the worker sent an empty answer".into(),
-                        ));
+                        return (
+                            Some(worker),
+                            Err(KernelError::Failed(
+                                "the worker sent an empty answer".into(),
+                            )),
+                        )
                     }
                 },
                 Ok(Ok(Some(_))) => {} // a stale answer to a request abandoned earlier
                 Ok(Ok(None)) | Ok(Err(_)) | Err(RecvTimeoutError::Disconnected) => {
                     let how = self.discard(worker);
-                    return Err(KernelError::Crashed(format!(
-                        "the worker process {how} while {what}"
-                    )));
+                    return (
+                        None,
+                        Err(KernelError::Crashed(format!(
+                            "the worker process {how} while {what}"
+                        ))),
+                    );
                 }
                 Err(RecvTimeoutError::Timeout) => {}
             }
@@ -341,24 +424,25 @@ impl WorkerPool {
                     let used = resident_bytes(worker.pid()).unwrap_or(0);
                     if used > limit {
                         self.discard(worker);
-                        return Err(KernelError::OutOfMemory {
+                        let error = KernelError::OutOfMemory {
                             limit_mb: limit >> 20,
                             used_mb: used >> 20,
-                        });
+                        };
+                        return (None, Err(error));
                     }
                 }
             }
             match progress.stop_reason() {
                 Some(StopReason::Cancelled) => {
                     self.discard(worker);
-                    return Err(KernelError::Cancelled);
+                    return (None, Err(KernelError::Cancelled));
                 }
                 Some(StopReason::TimedOut) => {
                     // The worker stops itself at the same budget; kill it if it cannot.
                     let since = *overran.get_or_insert_with(Instant::now);
                     if since.elapsed() > GRACE {
                         self.discard(worker);
-                        return Err(KernelError::TimedOut);
+                        return (None, Err(KernelError::TimedOut));
                     }
                 }
                 None => {}
@@ -387,22 +471,8 @@ impl Kernel for WorkerPool {
         references: &[Reference],
         progress: &Progress,
     ) -> Result<ImportedDocument, KernelError> {
-        let body = request::Body::ReadStep(protocol::ReadStep {
-            data: data.to_vec(),
-            file_name: file_name.to_owned(),
-            references: references
-                .iter()
-                .map(|r| protocol::Reference {
-                    name: r.name.clone(),
-                    data: r.data.clone(),
-                })
-                .collect(),
-        });
-        match self.call(&format!("reading {file_name}"), body, true, progress)? {
-            response::Body::Document(d) => convert::document_from_wire(d),
-            response::Body::Error(e) => Err(convert::error_from_wire(e)),
-            _ => Err(unexpected("a STEP read")),
-        }
+        let body = read_step_body(data, file_name, references);
+        document_from_answer(self.call(&format!("reading {file_name}"), body, true, progress)?)
     }
 
     fn tessellate(
@@ -435,12 +505,91 @@ impl Kernel for WorkerPool {
     fn concurrent_reads(&self) -> usize {
         self.inner.size
     }
+
+    fn part_reader(&self) -> Box<dyn PartReader + '_> {
+        static NEXT_TOKEN: AtomicU64 = AtomicU64::new(1);
+        Box::new(PartWorker {
+            pool: self,
+            token: NEXT_TOKEN.fetch_add(1, Ordering::Relaxed),
+        })
+    }
+}
+
+fn read_step_body(data: &[u8], file_name: &str, references: &[Reference]) -> request::Body {
+    request::Body::ReadStep(protocol::ReadStep {
+        data: data.to_vec(),
+        file_name: file_name.to_owned(),
+        references: references
+            .iter()
+            .map(|r| protocol::Reference {
+                name: r.name.clone(),
+                data: r.data.clone(),
+            })
+            .collect(),
+    })
+}
+
+fn document_from_answer(answer: response::Body) -> Result<ImportedDocument, KernelError> {
+    match answer {
+        response::Body::Document(d) => convert::document_from_wire(d),
+        response::Body::Error(e) => Err(convert::error_from_wire(e)),
+        _ => Err(unexpected("a STEP read")),
+    }
+}
+
+/// The pool's [`PartReader`]: the parts of one file read one after another by one worker,
+/// started fresh for the first and parked between them (see the module's doc). A worker that
+/// answers anything but a document is retired, so a part that failed is never followed by
+/// another in the same process.
+struct PartWorker<'a> {
+    pool: &'a WorkerPool,
+    token: u64,
+}
+
+impl PartReader for PartWorker<'_> {
+    fn read(
+        &mut self,
+        data: &[u8],
+        file_name: &str,
+        progress: &Progress,
+    ) -> Result<ImportedDocument, KernelError> {
+        let pool = self.pool;
+        let request = pool.request(read_step_body(data, file_name, &[]), progress);
+        let worker = match pool.unpark(self.token) {
+            Some(w) => w,
+            None => pool.acquire_fresh()?,
+        };
+        let acquire = || pool.acquire_fresh();
+        let what = format!("reading {file_name}");
+        let (worker, answer) = pool.exchange(worker, &acquire, &what, &request, progress);
+        let read = answer.and_then(document_from_answer);
+        if let Some(worker) = worker {
+            if read.is_ok() {
+                pool.park(self.token, worker);
+            } else {
+                pool.retire(worker);
+            }
+        }
+        read
+    }
+}
+
+impl Drop for PartWorker<'_> {
+    fn drop(&mut self) {
+        if let Some(worker) = self.pool.unpark(self.token) {
+            self.pool.retire(worker);
+        }
+    }
 }
 
 impl Drop for Inner {
     fn drop(&mut self) {
         let state = self.state.get_mut().unwrap_or_else(|p| p.into_inner());
-        for w in &mut state.idle {
+        for w in state
+            .idle
+            .iter_mut()
+            .chain(state.parked.iter_mut().map(|(_, w)| w))
+        {
             let _ = w.child.kill();
             let _ = w.child.wait();
         }
