@@ -95,7 +95,8 @@ fn without_breps(doc: &ImportedDocument) -> ImportedDocument {
 /// part, a translation start per part) is then more than it saves.
 pub const MIN_SPLIT_BYTES: usize = 4 << 20;
 
-/// The file `data` read part by part on up to `workers` kernel calls at once, each run through
+/// The file `data` read part by part on up to `workers` kernel calls at once, each through a
+/// [`Kernel::part_reader`] of its own and run through
 /// `unit`; `Ok(Err(why))` when it cannot be split, `Err` when the kernel
 /// was stopped (cancelled, out of time). A part the kernel fails on is left out with a warning
 /// naming it; the rest of the file is kept. `on_read` hears of each part as its read ends.
