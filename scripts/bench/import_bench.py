@@ -7,7 +7,9 @@
   serial fraction it implies (the import's time outside the parts' reads, over the 1-worker import) and what that predicts for
   16 and 64 cores;
 - when the first part was available to clients (stored and meshable) against the whole import;
-- peak resident memory of the cadmesh process and of its largest worker, sampled from /proc.
+- peak resident memory of the cadmesh process and of its largest worker, sampled from /proc;
+- and, in a second table, where the parts' reads spent their CPU (parse, transfer, healing,
+  the summary's coarse triangulation, ...), from the import's kernel phases.
 
 Usage: python import_bench.py CADMESH_BIN FILE... [--no-yardstick FILE...] [--json OUT]
        python import_bench.py --table OUT   (the table again, from a run's --json)
@@ -181,6 +183,24 @@ def table(results):
             f"| {first_available(p2)} "
             f"| {gb(p2['peak_main'])}, {gb(p2['peak_worker'])} (1 worker: {gb(p1['peak_main'])}, {gb(p1['peak_worker'])}) |"
         )
+    rows += ["", where_reads_go(results)]
+    return "\n".join(rows)
+
+
+# The kernel's phases of a part's read, summed over the parts (CPU seconds), in the order a
+# read runs them; the describe phase's steps after it.
+READ_PHASES = ["parse", "transfer", "walk", "describe", "describe: heal", "describe: repair wires",
+               "describe: serialize", "describe: summary", "describe: validation"]
+
+
+def where_reads_go(results):
+    """A second table: where the parts' reads (2 workers) spent their CPU, per phase."""
+    rows = ["| file (by parts, 2 workers; CPU s over the parts) | " + " | ".join(READ_PHASES) + " |",
+            "|---|" + "---|" * len(READ_PHASES)]
+    for r in results:
+        phases = r["parts2"]["phases"]
+        cells = [f"{phases[k]:.2f}" if k in phases else "-" for k in READ_PHASES]
+        rows.append(f"| {r['file']} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
 
