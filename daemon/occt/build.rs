@@ -45,6 +45,7 @@ const CPP_SOURCES: &[&str] = &[
     "measure.cpp",
     "metadata.cpp",
     "step_import.cpp",
+    "subdivide.cpp",
     "tessellate.cpp",
     "wire_repair.cpp",
 ];

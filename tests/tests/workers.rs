@@ -68,6 +68,7 @@ fn slow_job() -> (Vec<u8>, KernelMeshParams) {
         planar_minimal: false,
         parallel: false,
         measure: false,
+        refine_faces: false,
     };
     (doc.prototypes[0].brep.clone(), params)
 }

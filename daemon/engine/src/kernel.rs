@@ -227,6 +227,9 @@ pub struct KernelMeshParams {
     pub parallel: bool,
     /// Also measure every face against its surface ([`RawPartMesh::checks`]).
     pub measure: bool,
+    /// With `measure`: make each face measured over the chord tolerance finer alone, its
+    /// boundary nodes kept (so it still welds), until it is within.
+    pub refine_faces: bool,
 }
 
 /// Surface types of B-rep faces, numbered as OCCT's `GeomAbs_SurfaceType`.

@@ -238,6 +238,7 @@ pub fn resolve(
         planar_minimal: params.planar == PlanarFaces::Minimal,
         parallel: true,
         measure: false,
+        refine_faces: false,
     })
 }
 

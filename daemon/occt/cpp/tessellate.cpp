@@ -4,6 +4,7 @@
 #include "brep.hpp"
 #include "fill.hpp"
 #include "measure.hpp"
+#include "subdivide.hpp"
 
 #include <BRepLib_ToolTriangulatedShape.hxx>
 #include <BRepMesh_IncrementalMesh.hxx>
@@ -116,6 +117,15 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
 
 // Triangles a face BRepMesh left empty may get from the fallback (fill.cpp), at most.
 constexpr size_t kFillMaxTriangles = 200000;
+// A face made finer alone (subdivide.cpp) may grow to this many times its triangles (plus a
+// few, for faces of one or two), at most; a face that needs more is left to a finer chord for
+// the whole part (the engine's refine.rs).
+constexpr size_t kSubdivideGrowth = 8;
+constexpr size_t kSubdivideSlack = 64;
+// Subdivision aims this far inside the tolerance: its estimate bounds the measured error from
+// above, the margin only absorbs rounding.
+constexpr double kSubdivideMargin = 0.99;
+constexpr double kPi = 3.14159265358979323846;
 
 XPartMesh tessellate_shape(XShape& decoded, const XMeshParams& params, const ProgressSink& progress) {
   try {
@@ -185,14 +195,34 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
       }
       return filled;
     };
+    const double angle_deg = params.angle * 180.0 / kPi;
     const auto add_face = [&](const TopoDS_Face& face, const Handle(Poly_Triangulation)& tri,
                               const TopLoc_Location& loc) {
-      out.faces.push_back(face_mesh(face, tri, loc));
-      if (params.measure) {
-        const FaceCheck check = measure_face(face, tri, loc, params.deflection);
-        out.chord_errors.push_back(check.chord_error);
-        out.normal_deviations.push_back(check.normal_deviation_deg);
+      if (!params.measure) {
+        out.faces.push_back(face_mesh(face, tri, loc));
+        return;
       }
+      FaceCheck check = measure_face(face, tri, loc, params.deflection);
+      Handle(Poly_Triangulation) kept = tri;
+      // A face over the tolerance made finer alone; kept only if the measurer finds it nearer
+      // the surface with normals no worse than the tolerance or the face's own were.
+      if (params.refine_faces && check.chord_error > params.deflection) {
+        const size_t n = static_cast<size_t>(tri->NbTriangles());
+        const size_t limit = std::min(kSubdivideGrowth * n + kSubdivideSlack, n + kFillMaxTriangles);
+        const Handle(Poly_Triangulation) finer =
+            subdivide_face(face, tri, loc, kSubdivideMargin * params.deflection, angle_deg, limit);
+        if (!finer.IsNull()) {
+          const FaceCheck again = measure_face(face, finer, loc, params.deflection);
+          if (again.chord_error < check.chord_error &&
+              again.normal_deviation_deg <= std::max(angle_deg, check.normal_deviation_deg)) {
+            kept = finer;
+            check = again;
+          }
+        }
+      }
+      out.faces.push_back(face_mesh(face, kept, loc));
+      out.chord_errors.push_back(check.chord_error);
+      out.normal_deviations.push_back(check.normal_deviation_deg);
     };
     out.faces.reserve(faces.Extent());
     for (int f = 1; f <= faces.Extent(); ++f) {

@@ -110,6 +110,9 @@ pub(crate) mod ffi {
         parallel: bool,
         /// Measure each face's chord error and normal deviation against its surface.
         measure: bool,
+        /// With `measure`: split the inside edges of each face measured over the chord
+        /// tolerance until it is within (`subdivide.cpp`), its boundary nodes kept.
+        refine_faces: bool,
     }
 
     /// The triangulation of one B-rep face, in the part's frame.

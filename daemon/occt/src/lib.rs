@@ -145,6 +145,7 @@ impl Kernel for OcctKernel {
             planar_minimal: params.planar_minimal,
             parallel: params.parallel,
             measure: params.measure,
+            refine_faces: params.refine_faces,
         };
         progress.report("decode", 0.0);
         let mesh = match &self.shapes {

@@ -139,6 +139,7 @@ mod tests {
             planar_minimal: false,
             parallel: false,
             measure: false,
+            refine_faces: false,
         };
         let triangles = |kernel: &OcctKernel, deflection| -> usize {
             let mesh = kernel

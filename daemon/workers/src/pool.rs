@@ -490,6 +490,7 @@ impl Kernel for WorkerPool {
             measure: params.measure,
             max_edge: params.max_edge,
             planar_minimal: params.planar_minimal,
+            refine_faces: params.refine_faces,
         });
         match self.call("tessellating", body, false, progress)? {
             response::Body::PartMesh(m) => convert::mesh_from_wire(m),

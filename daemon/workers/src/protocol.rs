@@ -126,6 +126,9 @@ pub struct Tessellate {
     /// Planar faces from their boundary nodes alone.
     #[prost(bool, tag = "8")]
     pub planar_minimal: bool,
+    /// Faces over the chord tolerance made finer alone.
+    #[prost(bool, tag = "9")]
+    pub refine_faces: bool,
 }
 
 /// A worker's answer.

@@ -59,6 +59,7 @@ pub fn serve(
                     planar_minimal: t.planar_minimal,
                     parallel: t.parallel,
                     measure: t.measure,
+                    refine_faces: t.refine_faces,
                 };
                 match kernel.tessellate(&t.brep, &params, &progress) {
                     Ok(mesh) => response::Body::PartMesh(convert::mesh_to_wire(&mesh)),

@@ -1,8 +1,14 @@
 //! Meshing that keeps its promise: the kernel measures every face it meshed against the exact
-//! surface (see `check.rs`), and a part with a face over the chord tolerance is meshed again,
-//! whole, at a chord scaled down by how far over it was, until every face is within or a bound
-//! is hit. The whole part, not the face alone: one meshing run discretizes each shared edge
-//! once for both of its faces, so the weld stays crack-free without stitching.
+//! surface (see `check.rs`). A part with a face over the chord tolerance is meshed again with
+//! those faces made finer alone (the kernel splits their inside edges, keeping the nodes on
+//! their boundary, so they still weld to their neighbours): the triangles go only where the
+//! error was. Faces that stay over (the subdivision refused, or the error is not the chord's)
+//! get the old remedy: the whole part meshed again at a chord scaled down by how far over it
+//! was, until every face is within or a bound is hit. The whole part there, because one meshing
+//! run discretizes each shared edge once for both of its faces.
+//!
+//! The first run is measured without subdivision: its figures are the mesher's alone, which
+//! `cadmesh check` reports beside ours.
 
 use super::Engine;
 use crate::kernel::{KernelError, KernelMeshParams, RawPartMesh};
@@ -66,6 +72,7 @@ impl Engine {
         let tolerance = params.deflection;
         let measured = KernelMeshParams {
             measure: true,
+            refine_faces: false,
             ..*params
         };
         let mut raw = self.kernel.tessellate(brep, &measured, progress)?;
@@ -74,7 +81,22 @@ impl Engine {
         let first_faces_over = faces_over;
         let mut chord = tolerance;
         let mut rounds = 0;
-        while faces_over > 0 && rounds < ROUNDS {
+        let refining = KernelMeshParams {
+            refine_faces: true,
+            ..measured
+        };
+        if faces_over > 0 {
+            let finer = self.kernel.tessellate(brep, &refining, progress)?;
+            // Each face is kept as it was unless subdividing brought it nearer, so this round
+            // never loses; only the budget can refuse it.
+            if triangles(&finer) as u64 <= self.limits.triangle_budget {
+                rounds += 1;
+                (faces_over, worst_ratio) = over(&finer, tolerance);
+                raw = finer;
+            }
+        }
+        let local_rounds = rounds;
+        while faces_over > 0 && rounds - local_rounds < ROUNDS {
             let next = (chord * MARGIN / worst_ratio).max(tolerance * MIN_CHORD_FRACTION);
             // Triangles grow about as the chord shrinks: a round that would pass the growth
             // bound or the engine's triangle budget is not run.
@@ -87,7 +109,7 @@ impl Engine {
                 brep,
                 &KernelMeshParams {
                     deflection: next,
-                    ..measured
+                    ..refining
                 },
                 progress,
             )?;
