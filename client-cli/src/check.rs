@@ -47,6 +47,7 @@ fn to_json(c: &MeshCheck) -> serde_json::Value {
             "faces_within": p.faces_within,
             "failed_faces": p.failed_faces,
             "filled_faces": p.filled_faces,
+            "collapsed_faces": p.collapsed_faces,
             "max_chord_error": p.max_chord_error,
             "chord_tolerance": p.chord_tolerance,
             "max_normal_deviation_deg": p.max_normal_deviation_deg,

@@ -128,17 +128,29 @@ fn a_sphere_brepmesh_leaves_over_its_tolerance_is_refined_and_measured_as_an_ind
         "measured {ours} mm, the sphere fit says {independent} mm"
     );
     // BRepMesh alone misses the tolerance on this face (its own check is at its nodes); the
-    // part was meshed again at a finer chord until the measured error was within, and what
+    // face was made finer where its error was until the measured error was within, and what
     // convert wrote is that mesh.
     let tolerance = sphere["chord_tolerance"].as_f64().unwrap();
     assert_eq!(sphere["faces_within_unrefined"], 0, "{sphere}");
     assert!(sphere["refinements"].as_u64().unwrap() >= 1, "{sphere}");
     assert!(ours <= tolerance, "{sphere}");
     assert_eq!(sphere["faces_within"], 1, "{sphere}");
+    let (triangles, unrefined) = (
+        sphere["triangles"].as_u64().unwrap(),
+        sphere["triangles_unrefined"].as_u64().unwrap(),
+    );
+    // Only where the error was: meshing the face again at a finer chord doubled its
+    // triangles (1,486 -> 3,054); splitting the triangles over the tolerance adds a few.
     assert!(
-        sphere["triangles"].as_u64() > sphere["triangles_unrefined"].as_u64(),
+        triangles > unrefined && triangles * 4 <= unrefined * 5,
         "{sphere}"
     );
+    // The other parts were within from the start and keep the mesher's triangles.
+    for p in report["parts"].as_array().unwrap() {
+        if p["faces_within_unrefined"] == p["faces"] {
+            assert_eq!(p["triangles"], p["triangles_unrefined"], "{p}");
+        }
+    }
     assert_eq!(report["faces_within_fraction"], 1.0, "{report}");
 }
 
@@ -244,6 +256,43 @@ fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
 /// BRepMesh triangulated across that doubled domain (up to 76x the chord off the surface).
 /// Repaired on import (wire_repair.cpp), every face is within the tolerance, as in the STEP
 /// file the IGES was written from, from BRepMesh alone.
+/// Alias's spaceship has 7 faces whose one wire does not close: a single edge whose ends are
+/// 1.6 mm apart, enclosing 0.011 mm² of surface along it. Neither BRepMesh nor the fallback can
+/// triangulate them (the gap has no edge to put nodes on), and they need no triangles: the
+/// whole face lies within the chord tolerance of its edge's nodes, which its neighbour's mesh
+/// has. They are counted within, as collapsed, not as holes.
+#[test]
+fn slivers_along_an_open_wire_need_no_triangles_and_are_measured_within() {
+    let test = "slivers_along_an_open_wire_need_no_triangles_and_are_measured_within";
+    let Some(step) = shared(test, "parts/trj3_s1-al-214.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let report = check_json(&["--data-dir", path(&data), "check", path(&step)]);
+    let ship = part(&report, "space_ship");
+    assert_eq!(ship["collapsed_faces"], 7, "{ship}");
+    assert_eq!(ship["failed_faces"], 0, "{ship}");
+    assert_eq!(ship["faces_within"], ship["faces"], "{ship}");
+    assert!(
+        ship["max_chord_error"].as_f64() <= ship["chord_tolerance"].as_f64(),
+        "{ship}"
+    );
+    assert_eq!(report["faces_within_fraction"], 1.0, "{report}");
+    // A tighter chord than the slivers are wide (about 0.03 mm): they are holes again.
+    let fine = check_json(&[
+        "--data-dir",
+        path(&data),
+        "check",
+        path(&step),
+        "--chord-tolerance",
+        "0.02",
+    ]);
+    let ship = part(&fine, "space_ship");
+    assert_eq!(ship["collapsed_faces"], 0, "{ship}");
+    assert!(ship["failed_faces"].as_u64() > Some(0), "{ship}");
+}
+
 #[test]
 fn the_iges_motor_s_doubled_wires_are_repaired_and_every_face_is_within_the_chord() {
     let test = "the_iges_motor_s_doubled_wires_are_repaired_and_every_face_is_within_the_chord";
@@ -282,7 +331,9 @@ fn the_iges_motor_s_doubled_wires_are_repaired_and_every_face_is_within_the_chor
 
 /// The faces a part's mesh lacks are in the scene's statistics (`GetStats`, `cadmesh stats`),
 /// from the count records kept beside the meshes, the same embedded and through the daemon:
-/// trj3's seven zero-area slivers, which neither BRepMesh nor the fill can triangulate.
+/// none at the default chord (trj3's open-wire slivers need no triangles there), five at a
+/// chord finer than those slivers are wide, where neither BRepMesh nor the fill can
+/// triangulate them.
 #[test]
 fn statistics_count_the_faces_a_mesh_lacks() {
     let test = "statistics_count_the_faces_a_mesh_lacks";
@@ -300,8 +351,23 @@ fn statistics_count_the_faces_a_mesh_lacks() {
         let imported = check_json(&[&mode[..], &["import", path(&step)]].concat());
         let scene = imported["scene_id"].as_str().unwrap();
         let stats = check_json(&[&mode[..], &["stats", scene]].concat());
-        assert_eq!(stats["holes"], 7, "{mode:?}: {stats}");
-        assert_eq!(stats["per_part"][0]["holes"], 7, "{mode:?}: {stats}");
+        assert_eq!(stats["holes"], 0, "{mode:?}: {stats}");
+        let finer = run(&[
+            &mode[..],
+            &[
+                "-q",
+                "retessellate",
+                scene,
+                "--all",
+                "--chord-tolerance",
+                "0.02",
+            ],
+        ]
+        .concat());
+        assert!(finer.status.success(), "{}", stderr(&finer));
+        let stats = check_json(&[&mode[..], &["stats", scene]].concat());
+        assert_eq!(stats["holes"], 5, "{mode:?}: {stats}");
+        assert_eq!(stats["per_part"][0]["holes"], 5, "{mode:?}: {stats}");
         assert!(stats["faces_over_tolerance"].is_u64(), "{stats}");
         seen.push((
             stats["holes"].clone(),

@@ -102,7 +102,10 @@ pub struct RawPartMesh {
     pub failed_faces: u32,
     /// Faces its mesher gave no triangles for that the kernel's fallback triangulated.
     pub filled_faces: u32,
-    /// When the kernel was asked to measure: per face, its check, None for a face without
-    /// triangles. Empty otherwise.
+    /// Faces without triangles that need none: slivers whose boundary nodes meet each other
+    /// (no opening in the weld), measured within the chord tolerance. Not in `failed_faces`.
+    pub collapsed_faces: u32,
+    /// When the kernel was asked to measure: per face, its check, None for a face left a hole
+    /// (a collapsed face has one, without triangles). Empty otherwise.
     pub checks: Vec<Option<FaceCheck>>,
 }

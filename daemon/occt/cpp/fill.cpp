@@ -19,6 +19,7 @@
 #include <BRepAdaptor_Surface.hxx>
 #include <BRepTools.hxx>
 #include <BRepTools_WireExplorer.hxx>
+#include <BRepTopAdaptor_FClass2d.hxx>
 #include <BRep_Tool.hxx>
 #include <GCPnts_TangentialDeflection.hxx>
 #include <Geom2d_Curve.hxx>
@@ -35,7 +36,10 @@
 #include <TopoDS_Wire.hxx>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
+#include <map>
 
 namespace cadmesh {
 
@@ -156,27 +160,28 @@ std::pair<double, double> metric_scale(const Handle(Geom_Surface)& surface, doub
   return {su / n, sv / n};
 }
 
-}  // namespace
-
-FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
-                     const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
-                     const TopTools_IndexedMapOfShape& edges, double deflection, double angle, double max_edge,
-                     size_t max_triangles) {
-  FilledFace out;
-  TopLoc_Location surface_loc;
-  const Handle(Geom_Surface) surface = BRep_Tool::Surface(face, surface_loc);
-  if (surface.IsNull()) {
-    out.failure = "it has no surface";
-    return out;
-  }
-  out.loc = surface_loc;
-  const gp_Trsf to_face = surface_loc.Transformation().Inverted();
-  const double closing = std::max(BRep_Tool::MaxTolerance(face, TopAbs_VERTEX), Precision::Confusion());
-
-  // The boundary loops: 3D points (face frame) and (u, v), one loop per wire.
+// A face's boundary as its neighbours' meshes have it: per wire, a loop of nodes (in the
+// face's frame; the last node joins the first) with their (u, v); and the nodes on each edge, as
+// indices into the loops. `failure` says why it could not be had.
+struct Boundary {
   std::vector<gp_Pnt> points;
   std::vector<double> uv;
   std::vector<uint32_t> loop_ends;
+  // Per loop: its wire does not close in space (its last edge ends away from where its first
+  // began, a defect of the file); the segment joining its ends is then no edge of any mesh.
+  std::vector<char> open;
+  std::vector<XEdgeNodes> edges;
+  std::string failure;
+};
+
+Boundary boundary_of(const TopoDS_Face& face, uint32_t face_index,
+                     const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
+                     const TopTools_IndexedMapOfShape& edges, double deflection, double angle, double max_edge,
+                     const gp_Trsf& to_face) {
+  const double closing = std::max(BRep_Tool::MaxTolerance(face, TopAbs_VERTEX), Precision::Confusion());
+  Boundary out;
+  std::vector<gp_Pnt>& points = out.points;
+  std::vector<double>& uv = out.uv;
   for (TopExp_Explorer wires(face, TopAbs_WIRE); wires.More(); wires.Next()) {
     const TopoDS_Wire wire = TopoDS::Wire(wires.Current());
     const size_t start = points.size();
@@ -229,11 +234,42 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
       points.pop_back();
       uv.resize(uv.size() - 2);
     }
-    if (points.size() < start + 3) {
+    out.loop_ends.push_back(static_cast<uint32_t>(points.size()));
+    out.open.push_back(points.size() > start + 1 && points.back().Distance(points[start]) > closing);
+  }
+  return out;
+}
+
+}  // namespace
+
+FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
+                     const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
+                     const TopTools_IndexedMapOfShape& edges, double deflection, double angle, double max_edge,
+                     size_t max_triangles) {
+  FilledFace out;
+  TopLoc_Location surface_loc;
+  const Handle(Geom_Surface) surface = BRep_Tool::Surface(face, surface_loc);
+  if (surface.IsNull()) {
+    out.failure = "it has no surface";
+    return out;
+  }
+  out.loc = surface_loc;
+  const gp_Trsf to_face = surface_loc.Transformation().Inverted();
+
+  Boundary loops = boundary_of(face, face_index, edge_faces, edges, deflection, angle, max_edge, to_face);
+  if (!loops.failure.empty()) {
+    out.failure = loops.failure;
+    return out;
+  }
+  std::vector<gp_Pnt>& points = loops.points;
+  std::vector<double>& uv = loops.uv;
+  const std::vector<uint32_t>& loop_ends = loops.loop_ends;
+  out.edges = std::move(loops.edges);
+  for (size_t k = 0; k < loop_ends.size(); ++k) {
+    if (loop_ends[k] < (k == 0 ? 0 : loop_ends[k - 1]) + 3) {
       out.failure = "a boundary loop has fewer than three nodes";
       return out;
     }
-    loop_ends.push_back(static_cast<uint32_t>(points.size()));
   }
   if (loop_ends.empty()) {
     out.failure = "it has no boundary";
@@ -391,4 +427,106 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
   return out;
 }
 
+namespace {
+
+// Distance from `p` to the segment (a, b).
+double to_segment(const gp_Pnt& p, const gp_Pnt& a, const gp_Pnt& b) {
+  const gp_Vec ab(a, b);
+  const double length2 = ab.SquareMagnitude();
+  if (length2 < 1e-300) return p.Distance(a);
+  const double t = std::clamp(gp_Vec(a, p).Dot(ab) / length2, 0.0, 1.0);
+  return p.Distance(a.Translated(t * ab));
+}
+
+// Calls `segment(a, b)` for each segment between two nodes of the loops that is an edge of a
+// mesh (not the gap of an open wire).
+template <class F>
+void for_each_segment(const Boundary& boundary, F segment) {
+  uint32_t start = 0;
+  for (size_t loop = 0; loop < boundary.loop_ends.size(); ++loop) {
+    const uint32_t end = boundary.loop_ends[loop];
+    for (uint32_t k = start; k < end; ++k) {
+      if (k + 1 == end && boundary.open[loop]) break;
+      segment(boundary.points[k], boundary.points[k + 1 < end ? k + 1 : start]);
+    }
+    start = end;
+  }
+}
+
+// Whether every closed loop runs back along itself: each of its segments (by the positions of
+// its nodes) is walked an even number of times, so it encloses nothing and the neighbours'
+// meshes meet across it. An open loop encloses nothing in any mesh: the file's gap is the
+// mesh's.
+bool encloses_nothing(const Boundary& boundary) {
+  using Key = std::array<long long, 3>;
+  const auto key = [](const gp_Pnt& p) {
+    const double q = Precision::Confusion();
+    return Key{std::llround(p.X() / q), std::llround(p.Y() / q), std::llround(p.Z() / q)};
+  };
+  std::map<std::pair<Key, Key>, int> walked;
+  uint32_t start = 0;
+  for (size_t loop = 0; loop < boundary.loop_ends.size(); ++loop) {
+    const uint32_t end = boundary.loop_ends[loop];
+    for (uint32_t k = start; k < end && !boundary.open[loop]; ++k) {
+      Key a = key(boundary.points[k]), b = key(boundary.points[k + 1 < end ? k + 1 : start]);
+      if (a == b) continue;
+      if (b < a) std::swap(a, b);
+      walked[{a, b}] += 1;
+    }
+    start = end;
+  }
+  return std::all_of(walked.begin(), walked.end(), [](const auto& w) { return w.second % 2 == 0; });
+}
+
+// Samples per side of the (u, v) grid a collapsed face is measured on, and per edge.
+constexpr int kCollapsedGrid = 33;
+constexpr int kCollapsedEdgeSamples = 17;
+
+}  // namespace
+
+double collapsed_face_error(const TopoDS_Face& face, const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
+                            const TopTools_IndexedMapOfShape& edges, double deflection, double angle) {
+  TopLoc_Location surface_loc;
+  const Handle(Geom_Surface) surface = BRep_Tool::Surface(face, surface_loc);
+  if (surface.IsNull()) return -1.0;
+  const gp_Trsf to_face = surface_loc.Transformation().Inverted();
+  const Boundary boundary = boundary_of(face, 0, edge_faces, edges, deflection, angle, 0.0, to_face);
+  if (!boundary.failure.empty() || boundary.loop_ends.empty() || !encloses_nothing(boundary)) return -1.0;
+  const auto distance = [&](const gp_Pnt& p) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for_each_segment(boundary, [&](const gp_Pnt& a, const gp_Pnt& b) { nearest = std::min(nearest, to_segment(p, a, b)); });
+    return nearest;
+  };
+  // The face's inside, on a grid over its (u, v) box...
+  double u0, u1, v0, v1;
+  BRepTools::UVBounds(face, u0, u1, v0, v1);
+  BRepTopAdaptor_FClass2d inside(face, Precision::PConfusion());
+  double worst = 0.0;
+  int found = 0;
+  for (int i = 0; i < kCollapsedGrid; ++i) {
+    for (int j = 0; j < kCollapsedGrid; ++j) {
+      const double u = u0 + (u1 - u0) * (i + 0.5) / kCollapsedGrid;
+      const double v = v0 + (v1 - v0) * (j + 0.5) / kCollapsedGrid;
+      if (inside.Perform(gp_Pnt2d(u, v)) != TopAbs_IN) continue;
+      worst = std::max(worst, distance(surface->Value(u, v)));
+      ++found;
+    }
+  }
+  // ...with nothing inside to measure, no claim is made.
+  if (found == 0) return -1.0;
+  // ...and its exact edges.
+  for (TopExp_Explorer ex(face, TopAbs_EDGE); ex.More(); ex.Next()) {
+    const TopoDS_Edge edge = TopoDS::Edge(ex.Current());
+    if (BRep_Tool::Degenerated(edge)) continue;
+    BRepAdaptor_Curve curve(edge);
+    for (int k = 0; k < kCollapsedEdgeSamples; ++k) {
+      const double t = curve.FirstParameter() + (curve.LastParameter() - curve.FirstParameter()) * k /
+                                                    (kCollapsedEdgeSamples - 1);
+      worst = std::max(worst, distance(curve.Value(t).Transformed(to_face)));
+    }
+  }
+  return worst;
+}
+
 }  // namespace cadmesh
+

@@ -40,4 +40,13 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
                      const TopTools_IndexedMapOfShape& edges, double deflection, double angle, double max_edge,
                      size_t max_triangles);
 
+// A face with no area to triangulate: its boundary nodes (the neighbours', as `fill_face` takes
+// them) run out and back along themselves, so the neighbours' meshes meet across it and the
+// weld has no opening there — a sliver narrower than the nodes' spacing (trj3's). Returns the
+// largest distance from the face (sampled inside and along its edges) to that boundary, the
+// chord error of representing it by no triangles; -1 when the boundary encloses something, or
+// no sample falls inside the face.
+double collapsed_face_error(const TopoDS_Face& face, const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
+                            const TopTools_IndexedMapOfShape& edges, double deflection, double angle);
+
 }  // namespace cadmesh

@@ -133,6 +133,8 @@ XPartMesh tessellate_shape(XShape& decoded, const XMeshParams& params, const Pro
   } catch (const Stopped&) {
     XPartMesh stopped;
     stopped.failed_faces = 0;
+    stopped.filled_faces = 0;
+    stopped.collapsed_faces = 0;
     stopped.stopped = true;
     return stopped;
   }
@@ -173,6 +175,7 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
     XPartMesh out;
     out.failed_faces = 0;
     out.filled_faces = 0;
+    out.collapsed_faces = 0;
     out.stopped = false;
     TopTools_IndexedMapOfShape faces, edges;
     TopExp::MapShapes(shape, TopAbs_FACE, faces);
@@ -249,6 +252,21 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
         empty.surface_type = surface_type(face);
         empty.reversed = face.Orientation() == TopAbs_REVERSED;
         out.faces.push_back(std::move(empty));
+        // A sliver whose boundary nodes meet each other is no opening: within the chord, it
+        // needs no triangles.
+        double collapsed = -1.0;
+        try {
+          collapsed = collapsed_face_error(face, edge_faces, edges, params.deflection, params.angle);
+        } catch (const Standard_Failure&) {
+        }
+        if (collapsed >= 0.0 && collapsed <= params.deflection) {
+          out.collapsed_faces += 1;
+          if (params.measure) {
+            out.chord_errors.push_back(collapsed);
+            out.normal_deviations.push_back(0.0);
+          }
+          continue;
+        }
         out.failed_faces += 1;
         if (params.measure) {
           // No triangles: the face is a hole, whatever the tolerance.

@@ -152,6 +152,10 @@ pub(crate) mod ffi {
         failed_faces: u32,
         /// Faces BRepMesh gave no triangles for that the fallback triangulated.
         filled_faces: u32,
+        /// Faces without triangles that need none: slivers whose boundary nodes run out and
+        /// back along themselves, so the neighbours meet across them, no wider than the chord
+        /// tolerance (measured; `fill.cpp`). Not in `failed_faces`.
+        collapsed_faces: u32,
         /// With `measure`, per face: the largest distance from its triangles to its surface
         /// (model units) and the largest angle between a triangle's and the surface's normal
         /// (degrees); -1 for a face without triangles. Empty without `measure`.

@@ -92,6 +92,7 @@ pub(crate) fn part_mesh(mesh: ffi::XPartMesh) -> RawPartMesh {
             .collect(),
         failed_faces: mesh.failed_faces,
         filled_faces: mesh.filled_faces,
+        collapsed_faces: mesh.collapsed_faces,
         checks: FaceCheck::from_arrays(&mesh.chord_errors, &mesh.normal_deviations),
     }
 }

@@ -183,6 +183,7 @@ pub(crate) fn mesh_to_wire(m: &RawPartMesh) -> p::PartMesh {
             .collect(),
         failed_faces: m.failed_faces,
         filled_faces: m.filled_faces,
+        collapsed_faces: m.collapsed_faces,
         chord_errors: m
             .checks
             .iter()
@@ -224,6 +225,7 @@ pub(crate) fn mesh_from_wire(m: p::PartMesh) -> Result<RawPartMesh, KernelError>
             .collect(),
         failed_faces: m.failed_faces,
         filled_faces: m.filled_faces,
+        collapsed_faces: m.collapsed_faces,
         checks: FaceCheck::from_arrays(&m.chord_errors, &m.normal_deviations),
     })
 }
@@ -303,6 +305,7 @@ mod tests {
             }],
             failed_faces: 0,
             filled_faces: 1,
+            collapsed_faces: 2,
             checks: vec![Some(FaceCheck {
                 chord_error: 0.25,
                 normal_deviation_deg: 3.5,

@@ -294,6 +294,8 @@ pub struct PartMesh {
     pub normal_deviations: Vec<f64>,
     #[prost(uint32, tag = "6")]
     pub filled_faces: u32,
+    #[prost(uint32, tag = "7")]
+    pub collapsed_faces: u32,
 }
 
 /// One face's triangulation, arrays flattened.

@@ -27,13 +27,16 @@ pub struct PartCheck {
     pub name: String,
     /// B-rep faces.
     pub faces: u32,
-    /// Faces with triangles whose measured chord error is within the tolerance.
+    /// Faces whose measured chord error is within the tolerance (with triangles, or collapsed).
     pub faces_within: u32,
     /// Faces left without triangles (holes): the mesher gave none and neither did the
     /// kernel's fallback.
     pub failed_faces: u32,
     /// Faces the mesher gave no triangles that the kernel's fallback triangulated.
     pub filled_faces: u32,
+    /// Faces without triangles that need none: slivers whose boundary nodes meet each other,
+    /// so the mesh has no opening there, measured within the tolerance of that boundary.
+    pub collapsed_faces: u32,
     /// The largest measured distance from the mesh to the surface, model units.
     pub max_chord_error: f64,
     /// The chord tolerance asked for, model units.
@@ -177,6 +180,7 @@ impl Engine {
             faces_within: 0,
             failed_faces: 0,
             filled_faces: raw.filled_faces,
+            collapsed_faces: raw.collapsed_faces,
             max_chord_error: 0.0,
             chord_tolerance: tolerance,
             max_normal_deviation_deg: 0.0,

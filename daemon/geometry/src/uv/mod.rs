@@ -532,6 +532,7 @@ mod tests {
             }],
             failed_faces: 0,
             filled_faces: 0,
+            collapsed_faces: 0,
             checks: Vec::new(),
         }
     }
@@ -621,6 +622,7 @@ mod tests {
             ],
             failed_faces: 0,
             filled_faces: 0,
+            collapsed_faces: 0,
             checks: Vec::new(),
         }
     }
