@@ -48,6 +48,7 @@ fn to_json(c: &MeshCheck) -> serde_json::Value {
             "failed_faces": p.failed_faces,
             "filled_faces": p.filled_faces,
             "collapsed_faces": p.collapsed_faces,
+            "unfolded_faces": p.unfolded_faces,
             "max_chord_error": p.max_chord_error,
             "chord_tolerance": p.chord_tolerance,
             "max_normal_deviation_deg": p.max_normal_deviation_deg,

@@ -2,7 +2,8 @@
 the chord tolerance from BRepMesh alone ("mesher") and after cadmesh refined the parts over it,
 the worst ratio of measured chord error to tolerance after refining, faces BRepMesh left
 empty that cadmesh's own triangulation filled, slivers that need no triangles (their boundary
-nodes meet each other; "slivr"), holes (faces still without triangles), triangles and what the
+nodes meet each other; "slivr"), faces triangulated again because BRepMesh's triangles folded
+over the surface ("unfld"), holes (faces still without triangles), triangles and what the
 refinement cost in triangles, and seconds. Extra arguments before `--` go to every
 `cadmesh check`.
 
@@ -19,10 +20,10 @@ def main():
     cadmesh, data = sys.argv[1:3]
     split = sys.argv.index("--")
     extra, files = sys.argv[3:split], sys.argv[split + 1 :]
-    print(f"{'file':<44} {'faces':>7} {'mesher':>8} {'cadmesh':>8} {'worst':>6} {'filled':>6} {'slivr':>5} {'holes':>6} "
+    print(f"{'file':<44} {'faces':>7} {'mesher':>8} {'cadmesh':>8} {'worst':>6} {'filled':>6} {'slivr':>5} {'unfld':>5} {'holes':>6} "
           f"{'triangles':>10} {'cost':>7} {'s':>6}")
     totals = {"faces": 0, "within": 0, "within0": 0, "holes": 0, "triangles": 0, "triangles0": 0,
-              "seconds": 0.0, "failed": 0, "filled": 0, "collapsed": 0}
+              "seconds": 0.0, "failed": 0, "filled": 0, "collapsed": 0, "unfolded": 0}
     worst_all = (0.0, "")
     for f in files:
         t0 = time.monotonic()
@@ -40,6 +41,7 @@ def main():
         holes = sum(p["failed_faces"] for p in r["parts"])
         filled = sum(p.get("filled_faces", 0) for p in r["parts"])
         collapsed = sum(p.get("collapsed_faces", 0) for p in r["parts"])
+        unfolded = sum(p.get("unfolded_faces", 0) for p in r["parts"])
         triangles = sum(p["triangles"] for p in r["parts"])
         within0 = sum(p["faces_within_unrefined"] for p in r["parts"])
         triangles0 = sum(p["triangles_unrefined"] for p in r["parts"])
@@ -47,18 +49,18 @@ def main():
         if worst > worst_all[0]:
             worst_all = (worst, name)
         for k, v in (("faces", faces), ("within", within), ("within0", within0), ("holes", holes), ("filled", filled),
-                     ("collapsed", collapsed),
+                     ("collapsed", collapsed), ("unfolded", unfolded),
                      ("triangles", triangles), ("triangles0", triangles0), ("seconds", seconds)):
             totals[k] += v
         pct = lambda a, b: 100.0 * a / b if b else 100.0
         print(f"{name[:44]:<44} {faces:>7} {pct(within0, faces):>7.2f}% {pct(within, faces):>7.2f}% "
-              f"{worst:>6.2f} {filled:>6} {collapsed:>5} {holes:>6} {triangles:>10} {pct(triangles, triangles0) - 100:>+6.1f}% {seconds:>6.2f}")
+              f"{worst:>6.2f} {filled:>6} {collapsed:>5} {unfolded:>5} {holes:>6} {triangles:>10} {pct(triangles, triangles0) - 100:>+6.1f}% {seconds:>6.2f}")
     t = totals
     pct = lambda a, b: 100.0 * a / b if b else 100.0
     print(f"total: {len(files)} files ({t['failed']} failed), {t['faces']} faces within the chord tolerance: "
           f"BRepMesh alone {pct(t['within0'], t['faces']):.2f} % ({t['faces'] - t['within0']} not), "
           f"cadmesh {pct(t['within'], t['faces']):.2f} % ({t['faces'] - t['within']} not, of them "
-          f"{t['holes']} holes; {t['filled']} faces filled where BRepMesh left none, {t['collapsed']} slivers that need no triangles); triangles {t['triangles0']} -> {t['triangles']} "
+          f"{t['holes']} holes; {t['filled']} faces filled where BRepMesh left none, {t['collapsed']} slivers that need no triangles, {t['unfolded']} faces triangulated again where BRepMesh's triangles folded); triangles {t['triangles0']} -> {t['triangles']} "
           f"({pct(t['triangles'], t['triangles0']) - 100:+.2f} %); worst ratio {worst_all[0]:.2f} "
           f"({worst_all[1]}); {t['seconds']:.1f} s")
 

@@ -1,11 +1,24 @@
 """Loads a .glb with trimesh (an independent reader) and prints, per glTF mesh, whether its
 vertices merged by position form a watertight, consistently wound volume, its signed volume in
-cubic metres, its open edges (used by one triangle only) and its longest edge in metres; plus the scene's bounds in
-metres."""
+cubic metres, its open edges (used by one triangle only), its longest edge in metres and its
+triangles facing away from the normals the file gives their corners (folded over the surface
+the normals come from); plus the scene's bounds in metres."""
 import json
 import sys
 
+import numpy as np
 import trimesh
+
+
+def facing_away(mesh):
+    """Triangles with area whose normal points against the mean of their corners' normals."""
+    v, f = mesh.vertices, mesh.faces
+    if len(f) == 0:
+        return 0
+    normals = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    corners = mesh.vertex_normals[f].mean(axis=1)
+    has_area = np.linalg.norm(normals, axis=1) > 1e-18
+    return int(((np.einsum("ij,ij->i", normals, corners) < 0) & has_area).sum())
 
 
 def main(path):
@@ -16,6 +29,7 @@ def main(path):
         m = geom.copy()
         m.merge_vertices(merge_tex=True, merge_norm=True)
         meshes[name] = {
+            "facing_away": facing_away(geom),
             "triangles": int(len(m.faces)),
             "watertight": bool(m.is_watertight),
             "winding_consistent": bool(m.is_winding_consistent),

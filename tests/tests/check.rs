@@ -256,6 +256,33 @@ fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
 /// BRepMesh triangulated across that doubled domain (up to 76x the chord off the surface).
 /// Repaired on import (wire_repair.cpp), every face is within the tolerance, as in the STEP
 /// file the IGES was written from, from BRepMesh alone.
+/// BRepMesh folds one triangle over the surface on eight B-spline faces of trj6's bottom cover
+/// (its normal against the surface's): those faces are triangulated again on their own edge
+/// nodes, and trimesh finds no triangle of the written meshes facing away from the surface
+/// normals the file gives its corners.
+#[test]
+fn faces_brepmesh_folds_over_are_triangulated_again() {
+    let test = "faces_brepmesh_folds_over_are_triangulated_again";
+    let Some(trj6) = shared(test, "assemblies/trj6_pm4-ec-203.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let report = check_json(&["--data-dir", path(&data), "check", path(&trj6)]);
+    let cover = part(&report, "Cover_Bottom");
+    assert_eq!(cover["unfolded_faces"], 8, "{cover}");
+    assert_eq!(cover["faces_within"], cover["faces"], "{cover}");
+    let glb = dir.path().join("trj6.glb");
+    let out = convert(&data, &trj6, &glb, &["--no-uv"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let Some(read) = cadmesh_tests::readers::trimesh(test, &glb) else {
+        return;
+    };
+    for (name, mesh) in read["meshes"].as_object().unwrap() {
+        assert_eq!(mesh["facing_away"], 0, "{name}: {mesh}");
+    }
+}
+
 /// Alias's spaceship has 7 faces whose one wire does not close: a single edge whose ends are
 /// 1.6 mm apart, enclosing 0.011 mm² of surface along it. Neither BRepMesh nor the fallback can
 /// triangulate them (the gap has no edge to put nodes on), and they need no triangles: the

@@ -105,6 +105,9 @@ pub struct RawPartMesh {
     /// Faces without triangles that need none: slivers whose boundary nodes meet each other
     /// (no opening in the weld), measured within the chord tolerance. Not in `failed_faces`.
     pub collapsed_faces: u32,
+    /// Faces whose mesher's triangles folded over the surface that the kernel's fallback
+    /// triangulated again, with fewer folds.
+    pub unfolded_faces: u32,
     /// When the kernel was asked to measure: per face, its check, None for a face left a hole
     /// (a collapsed face has one, without triangles). Empty otherwise.
     pub checks: Vec<Option<FaceCheck>>,

@@ -321,6 +321,7 @@ mod tests {
             failed_faces: 0,
             filled_faces: 0,
             collapsed_faces: 0,
+            unfolded_faces: 0,
             checks: Vec::new(),
         }
     }

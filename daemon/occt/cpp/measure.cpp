@@ -22,6 +22,7 @@
 #include <GeomAPI_ProjectPointOnSurf.hxx>
 #include <Extrema_GenLocateExtPS.hxx>
 #include <Extrema_POnSurf.hxx>
+#include <Precision.hxx>
 #include <gp_Pln.hxx>
 #include <gp_Vec.hxx>
 
@@ -64,7 +65,9 @@ double degrees_between(const gp_Vec& a, const gp_Vec& b) {
 // planes, so this is most of the measuring saved.
 FaceCheck measure_plane(const gp_Pln& plane, const Handle(Poly_Triangulation) & tri, const gp_Trsf& trsf) {
   FaceCheck out;
-  const gp_Vec normal(plane.Axis().Direction());
+  // du x dv, which the triangulation's winding follows: the axis of a plane with an indirect
+  // (left-handed) frame points the other way.
+  const gp_Vec normal = gp_Vec(plane.XAxis().Direction()).Crossed(gp_Vec(plane.YAxis().Direction()));
   for (int i = 1; i <= tri->NbNodes(); ++i) {
     out.chord_error = std::max(out.chord_error, plane.Distance(tri->Node(i).Transformed(trsf)));
   }
@@ -169,6 +172,38 @@ FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation)
     out.normal_deviation_deg = std::max(out.normal_deviation_deg, degrees_between(normal, s.facet));
   }
   return out;
+}
+
+int folded_triangles(const TopoDS_Face& face, const Handle(Poly_Triangulation) & tri, const TopLoc_Location& loc) {
+  if (BRep_Tool::Surface(face).IsNull() || !tri->HasUVNodes()) return 0;
+  BRepAdaptor_Surface surface(face, Standard_True);
+  const gp_Trsf trsf = loc.Transformation();
+  int folded = 0;
+  for (int t = 1; t <= tri->NbTriangles(); ++t) {
+    int n[3];
+    tri->Triangle(t).Get(n[0], n[1], n[2]);
+    const gp_Pnt p0 = tri->Node(n[0]).Transformed(trsf);
+    const gp_Pnt p1 = tri->Node(n[1]).Transformed(trsf);
+    const gp_Pnt p2 = tri->Node(n[2]).Transformed(trsf);
+    const gp_Vec facet = gp_Vec(p0, p1).Crossed(gp_Vec(p0, p2));
+    // No area: relative to the triangle's size, so a small part is judged as a large one. Two
+    // corners at one point (a pole's nodes) make a segment the weld drops; three distinct
+    // corners in a line make a sliver that stays.
+    const double size2 = std::max({p0.SquareDistance(p1), p1.SquareDistance(p2), p2.SquareDistance(p0)});
+    if (facet.Magnitude() <= 1e-12 * size2) {
+      const double tiny = Precision::SquareConfusion();
+      if (p0.SquareDistance(p1) > tiny && p1.SquareDistance(p2) > tiny && p2.SquareDistance(p0) > tiny) folded += 1;
+      continue;
+    }
+    const gp_Pnt2d uv = gp_Pnt2d((tri->UVNode(n[0]).XY() + tri->UVNode(n[1]).XY() + tri->UVNode(n[2]).XY()) / 3.0);
+    gp_Pnt at;
+    gp_Vec du, dv;
+    surface.D1(uv.X(), uv.Y(), at, du, dv);
+    const gp_Vec normal = du.Crossed(dv);
+    if (normal.SquareMagnitude() < 1e-30) continue;
+    if (facet.Dot(normal) < 0.0) folded += 1;
+  }
+  return folded;
 }
 
 }  // namespace cadmesh

@@ -23,4 +23,10 @@ struct FaceCheck {
 FaceCheck measure_face(const TopoDS_Face& face, const Handle(Poly_Triangulation) & tri,
                        const TopLoc_Location& loc, double tolerance);
 
+// Triangles of `tri` that fold over the surface: a normal more than 90° from the surface's at
+// the triangle's (u, v) centre (both in the surface's own orientation, as `measure_face` takes
+// them), or three distinct corners in a line. Two corners at one point (a pole's nodes) make a
+// segment the weld drops, not counted; nor is a centre where the surface has no normal.
+int folded_triangles(const TopoDS_Face& face, const Handle(Poly_Triangulation) & tri, const TopLoc_Location& loc);
+
 }  // namespace cadmesh

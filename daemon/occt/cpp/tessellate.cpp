@@ -135,6 +135,7 @@ XPartMesh tessellate_shape(XShape& decoded, const XMeshParams& params, const Pro
     stopped.failed_faces = 0;
     stopped.filled_faces = 0;
     stopped.collapsed_faces = 0;
+    stopped.unfolded_faces = 0;
     stopped.stopped = true;
     return stopped;
   }
@@ -176,6 +177,7 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
     out.failed_faces = 0;
     out.filled_faces = 0;
     out.collapsed_faces = 0;
+    out.unfolded_faces = 0;
     out.stopped = false;
     TopTools_IndexedMapOfShape faces, edges;
     TopExp::MapShapes(shape, TopAbs_FACE, faces);
@@ -208,7 +210,8 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
       FaceCheck check = measure_face(face, tri, loc, params.deflection);
       Handle(Poly_Triangulation) kept = tri;
       // A face over the tolerance made finer alone; kept only if the measurer finds it nearer
-      // the surface with normals no worse than the tolerance or the face's own were.
+      // the surface with normals no worse than the tolerance or the face's own were, and no
+      // more of its triangles fold over.
       if (params.refine_faces && check.chord_error > params.deflection) {
         const size_t n = static_cast<size_t>(tri->NbTriangles());
         const size_t limit = std::min(kSubdivideGrowth * n + kSubdivideSlack, n + kFillMaxTriangles);
@@ -217,7 +220,8 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
         if (!finer.IsNull()) {
           const FaceCheck again = measure_face(face, finer, loc, params.deflection);
           if (again.chord_error < check.chord_error &&
-              again.normal_deviation_deg <= std::max(angle_deg, check.normal_deviation_deg)) {
+              again.normal_deviation_deg <= std::max(angle_deg, check.normal_deviation_deg) &&
+              folded_triangles(face, finer, loc) <= folded_triangles(face, tri, loc)) {
             kept = finer;
             check = again;
           }
@@ -275,6 +279,23 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
         }
         continue;
       }
+      // BRepMesh's triangles folding over the surface (a flipped one, a sliver with no area):
+      // the face triangulated again on its own edge nodes, kept if fewer fold and it keeps
+      // within the chord (or no farther than BRepMesh's).
+      const int folded = params.measure ? folded_triangles(face, tri, loc) : 0;
+      if (folded > 0) {
+        FilledFace filled = fill(face, f);
+        if (!filled.tri.IsNull() && folded_triangles(face, filled.tri, filled.loc) < folded) {
+          const double before = measure_face(face, tri, loc, params.deflection).chord_error;
+          const double after = measure_face(face, filled.tri, filled.loc, params.deflection).chord_error;
+          if (after <= std::max(params.deflection, before)) {
+            add_face(face, filled.tri, filled.loc);
+            for (XEdgeNodes& e : filled.edges) out.edges.push_back(std::move(e));
+            out.unfolded_faces += 1;
+            continue;
+          }
+        }
+      }
       add_face(face, tri, loc);
       for (TopExp_Explorer ex(face, TopAbs_EDGE); ex.More(); ex.Next()) {
         const TopoDS_Edge edge = TopoDS::Edge(ex.Current());
@@ -293,3 +314,4 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
 }
 
 }  // namespace cadmesh
+

@@ -156,6 +156,9 @@ pub(crate) mod ffi {
         /// back along themselves, so the neighbours meet across them, no wider than the chord
         /// tolerance (measured; `fill.cpp`). Not in `failed_faces`.
         collapsed_faces: u32,
+        /// Faces whose BRepMesh triangles folded over the surface (a normal more than 90° off
+        /// the surface's, or no area) that the fallback triangulated again, with fewer folds.
+        unfolded_faces: u32,
         /// With `measure`, per face: the largest distance from its triangles to its surface
         /// (model units) and the largest angle between a triangle's and the surface's normal
         /// (degrees); -1 for a face without triangles. Empty without `measure`.

@@ -93,6 +93,7 @@ pub(crate) fn part_mesh(mesh: ffi::XPartMesh) -> RawPartMesh {
         failed_faces: mesh.failed_faces,
         filled_faces: mesh.filled_faces,
         collapsed_faces: mesh.collapsed_faces,
+        unfolded_faces: mesh.unfolded_faces,
         checks: FaceCheck::from_arrays(&mesh.chord_errors, &mesh.normal_deviations),
     }
 }

@@ -184,6 +184,7 @@ pub(crate) fn mesh_to_wire(m: &RawPartMesh) -> p::PartMesh {
         failed_faces: m.failed_faces,
         filled_faces: m.filled_faces,
         collapsed_faces: m.collapsed_faces,
+        unfolded_faces: m.unfolded_faces,
         chord_errors: m
             .checks
             .iter()
@@ -226,6 +227,7 @@ pub(crate) fn mesh_from_wire(m: p::PartMesh) -> Result<RawPartMesh, KernelError>
         failed_faces: m.failed_faces,
         filled_faces: m.filled_faces,
         collapsed_faces: m.collapsed_faces,
+        unfolded_faces: m.unfolded_faces,
         checks: FaceCheck::from_arrays(&m.chord_errors, &m.normal_deviations),
     })
 }
@@ -306,6 +308,7 @@ mod tests {
             failed_faces: 0,
             filled_faces: 1,
             collapsed_faces: 2,
+            unfolded_faces: 3,
             checks: vec![Some(FaceCheck {
                 chord_error: 0.25,
                 normal_deviation_deg: 3.5,

@@ -296,6 +296,8 @@ pub struct PartMesh {
     pub filled_faces: u32,
     #[prost(uint32, tag = "7")]
     pub collapsed_faces: u32,
+    #[prost(uint32, tag = "8")]
+    pub unfolded_faces: u32,
 }
 
 /// One face's triangulation, arrays flattened.

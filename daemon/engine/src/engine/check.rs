@@ -37,6 +37,9 @@ pub struct PartCheck {
     /// Faces without triangles that need none: slivers whose boundary nodes meet each other,
     /// so the mesh has no opening there, measured within the tolerance of that boundary.
     pub collapsed_faces: u32,
+    /// Faces whose mesher's triangles folded over the surface that the kernel's fallback
+    /// triangulated again, with fewer folds.
+    pub unfolded_faces: u32,
     /// The largest measured distance from the mesh to the surface, model units.
     pub max_chord_error: f64,
     /// The chord tolerance asked for, model units.
@@ -181,6 +184,7 @@ impl Engine {
             failed_faces: 0,
             filled_faces: raw.filled_faces,
             collapsed_faces: raw.collapsed_faces,
+            unfolded_faces: raw.unfolded_faces,
             max_chord_error: 0.0,
             chord_tolerance: tolerance,
             max_normal_deviation_deg: 0.0,

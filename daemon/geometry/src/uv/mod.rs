@@ -533,6 +533,7 @@ mod tests {
             failed_faces: 0,
             filled_faces: 0,
             collapsed_faces: 0,
+            unfolded_faces: 0,
             checks: Vec::new(),
         }
     }
@@ -623,6 +624,7 @@ mod tests {
             failed_faces: 0,
             filled_faces: 0,
             collapsed_faces: 0,
+            unfolded_faces: 0,
             checks: Vec::new(),
         }
     }
