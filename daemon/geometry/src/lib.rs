@@ -2,6 +2,7 @@
 //! the exporters, as plain functions over slices.
 //!
 //! - [`raw`]: a kernel's per-face triangulation of one part (the input);
+//! - [`conform`]: the copies of each edge given the same nodes, so the weld leaves no T-junction;
 //! - [`weld`]: per-face triangulations → one crack-free [`mesh::Mesh`] with crease-aware normals;
 //! - [`uv`]: texture coordinates from the B-rep's faces — charts, conformal flattening, packing —
 //!   and [`uv::metrics`], their quality measured as the literature and xatlas measure it;
@@ -29,6 +30,7 @@
 #![deny(missing_docs)]
 
 pub mod combine;
+pub mod conform;
 pub mod mesh;
 pub mod raw;
 pub mod simplify;

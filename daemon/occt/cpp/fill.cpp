@@ -240,6 +240,37 @@ Boundary boundary_of(const TopoDS_Face& face, uint32_t face_index,
   return out;
 }
 
+// Where two edges' discretizations crossed, spade split both at the crossing: that point is a
+// node of this face on both edges, which the neighbours lack. It goes into the edges' node
+// lists here (between the two nodes of the segment it lies on, in (u, v)), so the engine can
+// give the neighbours the same node (`cadmesh_geometry::conform`) and the weld has no
+// T-junction there.
+void add_crossings_to_edges(const std::vector<double>& uv, size_t boundary, std::vector<XEdgeNodes>& edges) {
+  const size_t count = uv.size() / 2;
+  for (size_t k = boundary; k < count; ++k) {
+    const double x = uv[2 * k], y = uv[2 * k + 1];
+    for (XEdgeNodes& e : edges) {
+      for (size_t s = 0; s + 1 < e.nodes.size(); ++s) {
+        const uint32_t a = e.nodes[s], b = e.nodes[s + 1];
+        const double dx = uv[2 * b] - uv[2 * a], dy = uv[2 * b + 1] - uv[2 * a + 1];
+        const double px = x - uv[2 * a], py = y - uv[2 * a + 1];
+        const double length2 = dx * dx + dy * dy;
+        const double along = px * dx + py * dy;
+        if (!(length2 > 0.0) || along <= 0.0 || along >= length2) continue;
+        if (std::abs(px * dy - py * dx) > 1e-9 * length2) continue;
+        rust::Vec<uint32_t> with;
+        with.reserve(e.nodes.size() + 1);
+        for (size_t i = 0; i < e.nodes.size(); ++i) {
+          with.push_back(e.nodes[i]);
+          if (i == s) with.push_back(static_cast<uint32_t>(k));
+        }
+        e.nodes = std::move(with);
+        break;
+      }
+    }
+  }
+}
+
 }  // namespace
 
 FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
@@ -413,6 +444,7 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
     out.failure = "no triangle lies inside its boundary";
     return out;
   }
+  add_crossings_to_edges(uv, boundary, out.edges);
   Handle(Poly_Triangulation) tri = new Poly_Triangulation(nodes, triangles, Standard_True);
   for (int i = 0; i < nodes; ++i) {
     tri->SetNode(i + 1, points[i]);

@@ -8,11 +8,16 @@
 //! run discretizes each shared edge once for both of its faces.
 //!
 //! The first run is measured without subdivision: its figures are the mesher's alone, which
-//! `cadmesh check` reports beside ours.
+//! `cadmesh check` reports beside ours. The mesh handed on has its edges' copies conformed
+//! (`cadmesh_geometry::conform`): a node one face put on an edge and its neighbour did not
+//! (where the fallback split crossing discretizations) is added to the neighbour, so the weld
+//! leaves no T-junction.
 
 use super::Engine;
 use crate::kernel::{KernelError, KernelMeshParams, RawPartMesh};
 use crate::progress::Progress;
+use cadmesh_geometry::conform::conform_edges;
+use tracing::debug;
 
 /// Meshing runs after the first, at most.
 const ROUNDS: usize = 3;
@@ -131,6 +136,10 @@ impl Engine {
             chord = next;
             (faces_over, worst_ratio) = (finer_over, finer_worst);
             raw = finer;
+        }
+        let added = conform_edges(&mut raw, tolerance);
+        if added > 0 {
+            debug!(added, "nodes added where the copies of an edge disagreed");
         }
         Ok(Refined {
             raw,
