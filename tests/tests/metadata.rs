@@ -59,6 +59,39 @@ fn product_data_layers_and_validation_properties_come_from_the_file() {
     assert_eq!(ship["layers"], "main_body, tail_middle, feet", "{ship}");
 }
 
+/// A stated centroid is checked against the B-rep's, like volume and area: as1's rod, its
+/// centroid moved 50 mm along its axis in a copy of the file, is named in a warning; the
+/// unchanged file has none.
+#[test]
+fn a_stated_centroid_away_from_the_b_rep_s_is_reported() {
+    let test = "a_stated_centroid_away_from_the_b_rep_s_is_reported";
+    let Some(oc) = shared(test, "assemblies/as1-oc-214.stp") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(&oc).unwrap();
+    let stated = "CARTESIAN_POINT('centre point',(0.E+000,0.E+000,99.997966412822)";
+    assert_eq!(
+        text.matches(stated).count(),
+        1,
+        "the rod's centroid moved in the fixture"
+    );
+    let moved = dir.path().join("as1-moved-centroid.stp");
+    let edited = text.replace(
+        stated,
+        "CARTESIAN_POINT('centre point',(0.E+000,0.E+000,149.997966412822)",
+    );
+    std::fs::write(&moved, edited).unwrap();
+    let report = inspect(&moved, &dir.path().join("moved"));
+    let warnings = validation_warnings(&report);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("part 'rod'") && warnings[0].contains("centroid"),
+        "{warnings:?}"
+    );
+    assert!(warnings[0].contains(": 50.0000"), "{warnings:?}");
+}
+
 #[test]
 fn user_attributes_and_materials_of_ap242_files() {
     let test = "user_attributes_and_materials_of_ap242_files";

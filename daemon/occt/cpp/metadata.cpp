@@ -1,7 +1,9 @@
 #include "metadata.hpp"
 #include "common.hpp"
 
+#include <BRepBndLib.hxx>
 #include <BRepGProp.hxx>
+#include <Bnd_Box.hxx>
 #include <GProp_GProps.hxx>
 #include <Interface_EntityIterator.hxx>
 #include <Interface_Graph.hxx>
@@ -235,6 +237,10 @@ static StatedProperties label_metadata_or_throw(const Handle(TDocStd_Document) &
     out.emplace_back(bytes("validation area"), bytes(number(stated.area).c_str()));
   }
   if (XCAFDoc_Centroid::Get(label, centroid)) {
+    stated.has_centroid = true;
+    stated.centroid[0] = centroid.X();
+    stated.centroid[1] = centroid.Y();
+    stated.centroid[2] = centroid.Z();
     out.emplace_back(bytes("validation centroid"),
                      bytes((number(centroid.X()) + " " + number(centroid.Y()) + " " + number(centroid.Z())).c_str()));
   }
@@ -251,15 +257,25 @@ std::string validation_mismatch(const StatedProperties& stated, const TopoDS_Sha
                  number(100.0 * std::abs(file_value - brep_value) / scale) + " % apart)";
     }
   };
-  if (stated.has_volume) {
-    GProp_GProps props;
-    BRepGProp::VolumeProperties(shape, props);
-    check("volume", stated.volume, std::abs(props.Mass()));
-  }
-  if (stated.has_area) {
-    GProp_GProps props;
-    BRepGProp::SurfaceProperties(shape, props);
-    check("area", stated.area, props.Mass());
+  GProp_GProps volume, surface;
+  if (stated.has_volume || stated.has_centroid) BRepGProp::VolumeProperties(shape, volume);
+  if (stated.has_area || stated.has_centroid) BRepGProp::SurfaceProperties(shape, surface);
+  if (stated.has_volume) check("volume", stated.volume, std::abs(volume.Mass()));
+  if (stated.has_area) check("area", stated.area, surface.Mass());
+  if (stated.has_centroid) {
+    // A solid's centroid is its volume's; a sheet's, its surface's.
+    const gp_Pnt brep = std::abs(volume.Mass()) > 0.0 ? volume.CentreOfMass() : surface.CentreOfMass();
+    const gp_Pnt file(stated.centroid[0], stated.centroid[1], stated.centroid[2]);
+    Bnd_Box box;
+    BRepBndLib::Add(shape, box);
+    const double size = box.IsVoid() ? 0.0 : std::sqrt(box.SquareExtent());
+    const double apart = file.Distance(brep);
+    if (size > 0.0 && apart > 0.01 * size) {
+      message += std::string(message.empty() ? "" : "; ") + "the file states its centroid as (" + number(file.X()) +
+                 " " + number(file.Y()) + " " + number(file.Z()) + "), the B-rep's is (" + number(brep.X()) + " " +
+                 number(brep.Y()) + " " + number(brep.Z()) + "): " + number(apart) + " apart, " +
+                 number(100.0 * apart / size) + " % of its size";
+    }
   }
   return message;
 }

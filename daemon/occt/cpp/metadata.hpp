@@ -28,8 +28,10 @@ std::map<std::string, std::vector<MetadataEntry>> step_product_metadata(STEPCAFC
 struct StatedProperties {
   bool has_volume = false;
   bool has_area = false;
+  bool has_centroid = false;
   double volume = 0.0;
   double area = 0.0;
+  double centroid[3] = {0.0, 0.0, 0.0};
 };
 
 // What the document itself holds on `label`: the layers of the part and of its sub-shapes, and
@@ -39,7 +41,9 @@ StatedProperties label_metadata(const Handle(TDocStd_Document) & doc, const TDF_
 
 // How the stated properties differ from `shape`'s, measured exactly on the B-rep (after
 // healing: without the pcurves healing adds, the integration goes wrong on some files): a
-// message per volume or area more than 1 % apart, empty when they agree.
+// message per volume or area more than 1 % apart, and for a centroid more than 1 % of the
+// shape's size (its bounding box's diagonal) away from the B-rep's (of its volume, or of its
+// surface when it has none); empty when they agree.
 std::string validation_mismatch(const StatedProperties& stated, const TopoDS_Shape& shape);
 
 }  // namespace cadmesh
