@@ -4,7 +4,8 @@ the worst ratio of measured chord error to tolerance after refining, faces BRepM
 empty that cadmesh's own triangulation filled, slivers that need no triangles (their boundary
 nodes meet each other; "slivr"), faces triangulated again because BRepMesh's triangles folded
 over the surface ("unfld"), holes (faces still without triangles), triangles and what the
-refinement cost in triangles, and seconds. Extra arguments before `--` go to every
+refinement cost in triangles, and seconds; then, for each model the corpus has both as IGES and
+as STEP (same file stem), the import time of each. Extra arguments before `--` go to every
 `cadmesh check`.
 
 Usage: python check_bench.py CADMESH DATA_DIR [CHECK_ARGS...] -- FILE...
@@ -63,6 +64,39 @@ def main():
           f"{t['holes']} holes; {t['filled']} faces filled where BRepMesh left none, {t['collapsed']} slivers that need no triangles, {t['unfolded']} faces triangulated again where BRepMesh's triangles folded); triangles {t['triangles0']} -> {t['triangles']} "
           f"({pct(t['triangles'], t['triangles0']) - 100:+.2f} %); worst ratio {worst_all[0]:.2f} "
           f"({worst_all[1]}); {t['seconds']:.1f} s")
+    iges_against_step(cadmesh, data, files)
+
+
+def import_seconds(cadmesh, data, f, runs=3):
+    """Median wall time of `cadmesh inspect` (an import: read, heal, describe) into a fresh
+    cache, and the faces it found."""
+    times, faces = [], 0
+    for k in range(runs):
+        fresh = os.path.join(data, f"import-{os.path.basename(f)}-{k}")
+        t0 = time.monotonic()
+        out = subprocess.run([cadmesh, "--data-dir", fresh, "--quiet", "inspect", f, "--json"],
+                             capture_output=True, text=True)
+        times.append(time.monotonic() - t0)
+        if out.returncode != 0:
+            return None, 0
+        faces = sum(p["faces"] for p in json.loads(out.stdout)["parts"])
+    return sorted(times)[len(times) // 2], faces
+
+
+def iges_against_step(cadmesh, data, files):
+    """The same model as IGES and as STEP (files of one stem in the corpus): import times."""
+    stem = lambda f: os.path.splitext(os.path.basename(f))[0].lower()
+    steps = {stem(f): f for f in files if f.lower().endswith((".step", ".stp"))}
+    pairs = [(steps[stem(f)], f) for f in files if f.lower().endswith((".igs", ".iges")) and stem(f) in steps]
+    if not pairs:
+        return
+    print(f"\n{'model (import, median of 3)':<32} {'STEP s':>8} {'faces':>7} {'IGES s':>8} {'faces':>7} {'IGES/STEP':>10}")
+    for step, iges in pairs:
+        (ts, fs), (ti, fi) = import_seconds(cadmesh, data, step), import_seconds(cadmesh, data, iges)
+        if ts is None or ti is None:
+            print(f"{stem(step):<32} failed")
+            continue
+        print(f"{stem(step):<32} {ts:>8.2f} {fs:>7} {ti:>8.2f} {fi:>7} {ti / ts:>9.2f}x")
 
 
 if __name__ == "__main__":
