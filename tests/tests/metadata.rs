@@ -92,6 +92,62 @@ fn a_stated_centroid_away_from_the_b_rep_s_is_reported() {
     assert!(warnings[0].contains(": 50.0000"), "{warnings:?}");
 }
 
+/// An assembly's stated validation properties are checked against its parts' B-reps, summed
+/// over every occurrence and placed in its frame. as1's three assemblies agree (from two
+/// systems). I-DEAS's dm1 states an assembly centroid that its own parts do not give: the
+/// volume-weighted mean of the occurrence centroids and part volumes the same file states is
+/// (33.26, 16.95, 50.0) mm — the B-reps' (33.28, 16.97, 50.0) — not the stated
+/// (31.91, 14.83, 50.0). And dm1's assembly volume made 10 % larger in a copy of the file is
+/// reported too.
+#[test]
+fn an_assembly_s_validation_properties_are_checked_against_its_parts() {
+    let test = "an_assembly_s_validation_properties_are_checked_against_its_parts";
+    let (Some(oc), Some(tu), Some(dm1)) = (
+        shared(test, "assemblies/as1-oc-214.stp"),
+        shared(test, "assemblies/as1-tu-203.stp"),
+        shared(test, "assemblies/dm1-id-214.stp"),
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    for (name, file) in [("oc", &oc), ("tu", &tu)] {
+        let report = inspect(file, &dir.path().join(name));
+        assert!(
+            report["tree"][0]["metadata"]["validation volume"].is_string(),
+            "{report}"
+        );
+        assert!(validation_warnings(&report).is_empty(), "{report}");
+    }
+    let report = inspect(&dm1, &dir.path().join("dm1"));
+    let warnings = validation_warnings(&report);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].starts_with("assembly 'dm1'")
+            && warnings[0].contains("centroid as (31.90526297 14.82546297 50.00001033)")
+            && warnings[0].contains("(33.27"),
+        "{warnings:?}"
+    );
+    assert!(!warnings[0].contains("volume"), "{warnings:?}");
+
+    let text = std::fs::read_to_string(&dm1).unwrap();
+    let stated = "6.661344319766239),#590";
+    assert_eq!(
+        text.matches(stated).count(),
+        1,
+        "dm1's assembly volume in the fixture"
+    );
+    let larger = dir.path().join("dm1-larger.stp");
+    std::fs::write(&larger, text.replace(stated, "7.327478751742863),#590")).unwrap();
+    let report = inspect(&larger, &dir.path().join("larger"));
+    let warnings = validation_warnings(&report);
+    assert!(
+        warnings.iter().any(|w| w.starts_with("assembly 'dm1'")
+            && w.contains("volume as 120075")
+            && w.contains("9.16")),
+        "{warnings:?}"
+    );
+}
+
 #[test]
 fn user_attributes_and_materials_of_ap242_files() {
     let test = "user_attributes_and_materials_of_ap242_files";

@@ -247,7 +247,20 @@ static StatedProperties label_metadata_or_throw(const Handle(TDocStd_Document) &
   return stated;
 }
 
-std::string validation_mismatch(const StatedProperties& stated, const TopoDS_Shape& shape) {
+MeasuredProperties measure_properties(const TopoDS_Shape& shape) {
+  GProp_GProps volume, surface;
+  BRepGProp::VolumeProperties(shape, volume);
+  BRepGProp::SurfaceProperties(shape, surface);
+  MeasuredProperties out;
+  out.volume = std::abs(volume.Mass());
+  out.area = surface.Mass();
+  out.volume_centroid = volume.CentreOfMass();
+  out.area_centroid = surface.CentreOfMass();
+  BRepBndLib::Add(shape, out.box);
+  return out;
+}
+
+std::string compare_properties(const StatedProperties& stated, const MeasuredProperties& brep) {
   std::string message;
   auto check = [&](const char* what, double file_value, double brep_value) {
     const double scale = std::max(std::abs(file_value), std::abs(brep_value));
@@ -257,27 +270,27 @@ std::string validation_mismatch(const StatedProperties& stated, const TopoDS_Sha
                  number(100.0 * std::abs(file_value - brep_value) / scale) + " % apart)";
     }
   };
-  GProp_GProps volume, surface;
-  if (stated.has_volume || stated.has_centroid) BRepGProp::VolumeProperties(shape, volume);
-  if (stated.has_area || stated.has_centroid) BRepGProp::SurfaceProperties(shape, surface);
-  if (stated.has_volume) check("volume", stated.volume, std::abs(volume.Mass()));
-  if (stated.has_area) check("area", stated.area, surface.Mass());
+  if (stated.has_volume) check("volume", stated.volume, brep.volume);
+  if (stated.has_area) check("area", stated.area, brep.area);
   if (stated.has_centroid) {
     // A solid's centroid is its volume's; a sheet's, its surface's.
-    const gp_Pnt brep = std::abs(volume.Mass()) > 0.0 ? volume.CentreOfMass() : surface.CentreOfMass();
+    const gp_Pnt centroid = brep.volume > 0.0 ? brep.volume_centroid : brep.area_centroid;
     const gp_Pnt file(stated.centroid[0], stated.centroid[1], stated.centroid[2]);
-    Bnd_Box box;
-    BRepBndLib::Add(shape, box);
-    const double size = box.IsVoid() ? 0.0 : std::sqrt(box.SquareExtent());
-    const double apart = file.Distance(brep);
+    const double size = brep.box.IsVoid() ? 0.0 : std::sqrt(brep.box.SquareExtent());
+    const double apart = file.Distance(centroid);
     if (size > 0.0 && apart > 0.01 * size) {
       message += std::string(message.empty() ? "" : "; ") + "the file states its centroid as (" + number(file.X()) +
-                 " " + number(file.Y()) + " " + number(file.Z()) + "), the B-rep's is (" + number(brep.X()) + " " +
-                 number(brep.Y()) + " " + number(brep.Z()) + "): " + number(apart) + " apart, " +
+                 " " + number(file.Y()) + " " + number(file.Z()) + "), the B-rep's is (" + number(centroid.X()) +
+                 " " + number(centroid.Y()) + " " + number(centroid.Z()) + "): " + number(apart) + " apart, " +
                  number(100.0 * apart / size) + " % of its size";
     }
   }
   return message;
+}
+
+std::string validation_mismatch(const StatedProperties& stated, const TopoDS_Shape& shape) {
+  if (!stated.any()) return {};
+  return compare_properties(stated, measure_properties(shape));
 }
 
 }  // namespace cadmesh

@@ -209,8 +209,11 @@ class Walker {
       if (node.color < 0) node.color = color_of(label);
       std::vector<MetadataEntry> metadata;
       if (auto found = products_.find(std::string(node.entry)); found != products_.end()) metadata = found->second;
-      assembly_stated_.push_back(label_metadata(doc_, label, metadata));
+      const StatedProperties stated = label_metadata(doc_, label, metadata);
+      assembly_stated_.push_back(stated);
+      if (stated.any()) stated_assemblies_.emplace_back(index, stated);
       append_metadata(metadata, node.metadata);
+      node_locs_.push_back(loc);
       out_.nodes.push_back(std::move(node));
       TDF_LabelSequence components;
       shapes_->GetComponents(label, components, Standard_False);
@@ -223,6 +226,7 @@ class Walker {
       return;
     }
     node.prototype = prototype_of(label);
+    node_locs_.push_back(loc);
     out_.nodes.push_back(std::move(node));
   }
 
@@ -358,9 +362,64 @@ class Walker {
       if (!notes[i].empty()) out_.warnings.push_back(rust::String::lossy(part + ": shape healing failed (" + notes[i] + "); kept as the file has it"));
       if (!mismatches[i].empty()) out_.warnings.push_back(rust::String::lossy(part + ": " + mismatches[i]));
     }
+    check_assemblies();
   }
 
  private:
+  // An assembly's stated validation properties against its parts' B-reps (healed): volumes and
+  // areas summed over every occurrence under it, centroids weighted by them, all placed in the
+  // assembly's own frame. Only files that state them for an assembly pay for the measuring.
+  void check_assemblies() {
+    if (stated_assemblies_.empty()) return;
+    std::vector<std::vector<int>> children(out_.nodes.size());
+    for (size_t i = 0; i < out_.nodes.size(); ++i) {
+      if (out_.nodes[i].parent >= 0) children[out_.nodes[i].parent].push_back(static_cast<int>(i));
+    }
+    std::map<int, MeasuredProperties> measured;
+    for (const auto& [root, stated] : stated_assemblies_) {
+      if (progress_.should_stop()) throw Stopped{};
+      MeasuredProperties sum;
+      gp_XYZ by_volume(0, 0, 0), by_area(0, 0, 0);
+      std::string failure;
+      std::vector<std::pair<int, TopLoc_Location>> todo{{root, TopLoc_Location()}};
+      while (!todo.empty()) {
+        const auto [i, loc] = todo.back();
+        todo.pop_back();
+        const int p = out_.nodes[i].prototype;
+        if (p >= 0) {
+          auto found = measured.find(p);
+          if (found == measured.end()) {
+            MeasuredProperties m;
+            try {
+              m = measure_properties(shapes_of_[p]);
+            } catch (const Standard_Failure& e) {
+              failure = failure_message(e);
+            }
+            found = measured.emplace(p, m).first;
+          }
+          const MeasuredProperties& m = found->second;
+          const gp_Trsf t = loc.Transformation();
+          sum.volume += m.volume;
+          sum.area += m.area;
+          by_volume += m.volume * m.volume_centroid.Transformed(t).XYZ();
+          by_area += m.area * m.area_centroid.Transformed(t).XYZ();
+          if (!m.box.IsVoid()) sum.box.Add(m.box.Transformed(t));
+        }
+        for (int c : children[i]) todo.emplace_back(c, loc * node_locs_[c]);
+      }
+      if (sum.volume > 0.0) sum.volume_centroid = gp_Pnt(by_volume / sum.volume);
+      if (sum.area > 0.0) sum.area_centroid = gp_Pnt(by_area / sum.area);
+      std::string name;
+      for (uint16_t c : out_.nodes[root].name) name.push_back(c < 0x80 ? static_cast<char>(c) : '?');
+      const std::string assembly = "assembly '" + name + "' (" + std::string(out_.nodes[root].entry) + ")";
+      const std::string mismatch =
+          failure.empty() ? compare_properties(stated, sum)
+                          : "its validation properties could not be checked (" + failure + ")";
+      if (!mismatch.empty()) {
+        out_.warnings.push_back(rust::String::lossy(assembly + ", its parts' B-reps summed: " + mismatch));
+      }
+    }
+  }
 
   // Colours on sub-shape labels (solids, shells, faces) of a part, resolved per face. Colours on
   // faces win over colours on the bodies that contain them.
@@ -450,6 +509,10 @@ class Walker {
   std::vector<TopoDS_Shape> shapes_of_;
   std::vector<StatedProperties> stated_;           // per prototype
   std::vector<StatedProperties> assembly_stated_;  // of the assemblies met so far
+  // Assemblies (node index) that state validation properties, and what they state.
+  std::vector<std::pair<int, StatedProperties>> stated_assemblies_;
+  // Per node, its placement in its parent (a root's in the world).
+  std::vector<TopLoc_Location> node_locs_;
   double precision_ = 1e-7;
 };
 
