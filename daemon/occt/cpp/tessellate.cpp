@@ -314,4 +314,3 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
 }
 
 }  // namespace cadmesh
-
