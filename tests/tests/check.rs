@@ -221,9 +221,8 @@ fn check_reports_every_part_and_agrees_embedded_and_through_the_daemon() {
 /// A face BRepMesh leaves without triangles — the SolidWorks shell's planar face 228, whose
 /// outer wire's coarse chord crosses the finely meshed arc it meets at a tangent — is
 /// triangulated on the nodes its neighbours put on the shared edges, and welds to them: the
-/// hole's 244 open edges are gone but for the sliver between the chord and the arc before
-/// they cross (3 edges; the crossing's T-junction, 3 more, is closed by giving the crossing
-/// node to the edges' copies).
+/// hole's 244 open edges are gone, the T-junction where the two discretizations cross too (6
+/// open edges before the crossing node went to both edges' copies).
 #[test]
 fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
     let test = "a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes";
@@ -250,7 +249,7 @@ fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
     assert_eq!(meshes.len(), 1, "{read}");
     let mesh = meshes.values().next().unwrap();
     let open = mesh["open_edges"].as_u64().unwrap();
-    assert!(open <= 3, "the filled face left {open} open edges: {mesh}");
+    assert_eq!(open, 0, "the filled face left {open} open edges: {mesh}");
 }
 
 /// as1_motor.igs, as OCCT's IGES reader builds it, has 18 surfaces of revolution whose wire

@@ -13,8 +13,8 @@ use glam::DVec3;
 use std::collections::HashMap;
 
 /// Adds to each copy of an edge the nodes another copy has and it lacks (within `tolerance` of
-/// one of its segments, and not within `tolerance` of one of its nodes), splitting the
-/// triangles on those segments. Returns how many nodes were added. Copies whose nodes are out
+/// one of its segments, and not at one of its nodes), splitting the triangles on those
+/// segments. Returns how many nodes were added. Copies whose nodes are out
 /// of range, and degenerated edges (all one point), are left alone.
 pub fn conform_edges(raw: &mut RawPartMesh, tolerance: f64) -> usize {
     let mut by_edge: HashMap<u32, Vec<usize>> = HashMap::new();
@@ -50,6 +50,9 @@ pub fn conform_edges(raw: &mut RawPartMesh, tolerance: f64) -> usize {
     added
 }
 
+/// Two nodes closer than this share of the tolerance are one.
+const SAME: f64 = 1e-6;
+
 fn node_position(raw: &RawPartMesh, copy: usize, k: usize) -> DVec3 {
     let e = &raw.edges[copy];
     DVec3::from(raw.faces[e.face as usize].positions[e.nodes[k] as usize])
@@ -64,7 +67,9 @@ fn add_missing(raw: &mut RawPartMesh, from: usize, to: usize, tolerance: f64) ->
     for q in wanted {
         let n = raw.edges[to].nodes.len();
         let nodes: Vec<DVec3> = (0..n).map(|k| node_position(raw, to, k)).collect();
-        if nodes.iter().any(|p| p.distance(q) <= tolerance) {
+        // Shared nodes are copies of one point; a node merely near another (within the chord
+        // of a tangency) is a different one, which matching by position would stitch to it.
+        if nodes.iter().any(|p| p.distance(q) <= SAME * tolerance) {
             continue;
         }
         // The segment it lies on, and where along it.
@@ -209,5 +214,16 @@ mod tests {
         let unchanged = raw.clone();
         assert_eq!(conform_edges(&mut raw, 1e-6), 0);
         assert_eq!(raw, unchanged);
+    }
+
+    #[test]
+    fn a_node_near_another_within_the_tolerance_is_still_added() {
+        // Near a tangency two different points lie within the chord of each other: the middle
+        // node moved 0.01 from the end is added (tolerance 0.1), not taken for the end.
+        let mut raw = t_junction();
+        raw.faces[0].positions[1] = [0.01, 0.0, 0.0];
+        assert_eq!(conform_edges(&mut raw, 0.1), 1);
+        assert_eq!(raw.faces[1].positions[3], [0.01, 0.0, 0.0]);
+        assert_eq!(raw.edges[1].nodes, vec![0, 3, 1]);
     }
 }
