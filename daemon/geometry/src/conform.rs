@@ -52,6 +52,10 @@ pub fn conform_edges(raw: &mut RawPartMesh, tolerance: f64) -> usize {
 
 /// Two nodes closer than this share of the tolerance are one.
 const SAME: f64 = 1e-6;
+/// A node this close to a segment's end (as a share of the segment) is not put on it: the
+/// triangles it would split off are slivers, which flatten badly; the weld matches it to the
+/// end by position instead.
+const ENDS: f64 = 0.05;
 
 fn node_position(raw: &RawPartMesh, copy: usize, k: usize) -> DVec3 {
     let e = &raw.edges[copy];
@@ -81,7 +85,7 @@ fn add_missing(raw: &mut RawPartMesh, from: usize, to: usize, tolerance: f64) ->
                     ((q - a).dot(ab) / ab.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
                 (k, t, q.distance(a + t * ab))
             })
-            .filter(|&(_, t, d)| d <= tolerance && t > 0.0 && t < 1.0)
+            .filter(|&(_, t, d)| d <= tolerance && t > ENDS && t < 1.0 - ENDS)
             .min_by(|x, y| x.2.total_cmp(&y.2));
         if let Some((k, t, _)) = on {
             if split_segment(raw, to, k, q, t) {
@@ -219,11 +223,15 @@ mod tests {
     #[test]
     fn a_node_near_another_within_the_tolerance_is_still_added() {
         // Near a tangency two different points lie within the chord of each other: the middle
-        // node moved 0.01 from the end is added (tolerance 0.1), not taken for the end.
+        // node moved to 0.2 from the end is added (tolerance 0.5), not taken for the end...
         let mut raw = t_junction();
-        raw.faces[0].positions[1] = [0.01, 0.0, 0.0];
-        assert_eq!(conform_edges(&mut raw, 0.1), 1);
-        assert_eq!(raw.faces[1].positions[3], [0.01, 0.0, 0.0]);
+        raw.faces[0].positions[1] = [0.2, 0.0, 0.0];
+        assert_eq!(conform_edges(&mut raw, 0.5), 1);
+        assert_eq!(raw.faces[1].positions[3], [0.2, 0.0, 0.0]);
         assert_eq!(raw.edges[1].nodes, vec![0, 3, 1]);
+        // ...but one at 2 % of the segment would split off slivers: left to the weld.
+        let mut raw = t_junction();
+        raw.faces[0].positions[1] = [0.04, 0.0, 0.0];
+        assert_eq!(conform_edges(&mut raw, 0.5), 0);
     }
 }
