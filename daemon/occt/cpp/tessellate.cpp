@@ -23,6 +23,7 @@
 #include <TopoDS_Face.hxx>
 
 #include <algorithm>
+#include <optional>
 
 namespace cadmesh {
 
@@ -201,13 +202,16 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
       return filled;
     };
     const double angle_deg = params.angle * 180.0 / kPi;
+    // `measured` and `folded`, when the caller has them, are `tri`'s check and folded triangles
+    // (not measured again).
     const auto add_face = [&](const TopoDS_Face& face, const Handle(Poly_Triangulation)& tri,
-                              const TopLoc_Location& loc) {
+                              const TopLoc_Location& loc, const FaceCheck* measured = nullptr,
+                              int folded = -1) {
       if (!params.measure) {
         out.faces.push_back(face_mesh(face, tri, loc));
         return;
       }
-      FaceCheck check = measure_face(face, tri, loc, params.deflection);
+      FaceCheck check = measured ? *measured : measure_face(face, tri, loc, params.deflection);
       Handle(Poly_Triangulation) kept = tri;
       // A face over the tolerance made finer alone; kept only if the measurer finds it nearer
       // the surface with normals no worse than the tolerance or the face's own were, and no
@@ -221,7 +225,7 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
           const FaceCheck again = measure_face(face, finer, loc, params.deflection);
           if (again.chord_error < check.chord_error &&
               again.normal_deviation_deg <= std::max(angle_deg, check.normal_deviation_deg) &&
-              folded_triangles(face, finer, loc) <= folded_triangles(face, tri, loc)) {
+              folded_triangles(face, finer, loc) <= (folded >= 0 ? folded : folded_triangles(face, tri, loc))) {
             kept = finer;
             check = again;
           }
@@ -283,20 +287,22 @@ static XPartMesh mesh_shape(XShape& decoded, const XMeshParams& params, const Pr
       // the face triangulated again on its own edge nodes, kept if fewer fold and it keeps
       // within the chord (or no farther than BRepMesh's).
       const int folded = params.measure ? folded_triangles(face, tri, loc) : 0;
+      std::optional<FaceCheck> before;
       if (folded > 0) {
         FilledFace filled = fill(face, f);
-        if (!filled.tri.IsNull() && folded_triangles(face, filled.tri, filled.loc) < folded) {
-          const double before = measure_face(face, tri, loc, params.deflection).chord_error;
-          const double after = measure_face(face, filled.tri, filled.loc, params.deflection).chord_error;
-          if (after <= std::max(params.deflection, before)) {
-            add_face(face, filled.tri, filled.loc);
+        const int folded_after = filled.tri.IsNull() ? folded : folded_triangles(face, filled.tri, filled.loc);
+        if (folded_after < folded) {
+          before = measure_face(face, tri, loc, params.deflection);
+          const FaceCheck after = measure_face(face, filled.tri, filled.loc, params.deflection);
+          if (after.chord_error <= std::max(params.deflection, before->chord_error)) {
+            add_face(face, filled.tri, filled.loc, &after, folded_after);
             for (XEdgeNodes& e : filled.edges) out.edges.push_back(std::move(e));
             out.unfolded_faces += 1;
             continue;
           }
         }
       }
-      add_face(face, tri, loc);
+      add_face(face, tri, loc, before ? &*before : nullptr, params.measure ? folded : -1);
       for (TopExp_Explorer ex(face, TopAbs_EDGE); ex.More(); ex.Next()) {
         const TopoDS_Edge edge = TopoDS::Edge(ex.Current());
         const Handle(Poly_PolygonOnTriangulation) & poly = BRep_Tool::PolygonOnTriangulation(edge, tri, loc);
