@@ -221,8 +221,8 @@ fn check_reports_every_part_and_agrees_embedded_and_through_the_daemon() {
 /// A face BRepMesh leaves without triangles — the SolidWorks shell's planar face 228, whose
 /// outer wire's coarse chord crosses the finely meshed arc it meets at a tangent — is
 /// triangulated on the nodes its neighbours put on the shared edges, and welds to them: the
-/// hole's 244 open edges are gone, the T-junction where the two discretizations cross too (6
-/// open edges before the crossing node went to both edges' copies).
+/// hole's 244 open edges are gone, and so are the T-junction (6 open edges) and the fold (3
+/// edges walked twice) the crossing itself made.
 #[test]
 fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
     let test = "a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes";
@@ -250,13 +250,61 @@ fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
     let mesh = meshes.values().next().unwrap();
     let open = mesh["open_edges"].as_u64().unwrap();
     assert_eq!(open, 0, "the filled face left {open} open edges: {mesh}");
+    // Nor a fold: the coarse chord was split on its own curve until it no longer crossed the
+    // arc, so no edge is walked the same way by both its triangles.
+    assert_eq!(mesh["winding_consistent"], true, "{mesh}");
 }
 
-/// as1_motor.igs, as OCCT's IGES reader builds it, has 18 surfaces of revolution whose wire
-/// runs one end circle backwards and closes with a degenerated edge two turns long at no pole:
-/// BRepMesh triangulated across that doubled domain (up to 76x the chord off the surface).
-/// Repaired on import (wire_repair.cpp), every face is within the tolerance, as in the STEP
-/// file the IGES was written from, from BRepMesh alone.
+/// The generated disk with nine holes 0.001 mm from its rim (`fixtures/rim_holes_disk.step`): at
+/// a 1 mm chord the rim's chords cut through the holes and BRepMesh gives up on both caps.
+/// cadmesh fills them on the nodes the wall and the holes have; a rim segment that crosses a
+/// hole's is split on the rim's own circle until none does, and the wall gets the same nodes.
+/// The part is then closed and wound one way, nothing faces away from its normals, and every
+/// face is measured within the chord.
+#[test]
+fn caps_brepmesh_gives_up_on_at_a_coarse_chord_are_filled_closed_and_within() {
+    let test = "caps_brepmesh_gives_up_on_at_a_coarse_chord_are_filled_closed_and_within";
+    let disk = fixture("rim_holes_disk.step");
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let coarse = ["--chord-tolerance", "1"];
+    let mut args = vec!["--data-dir", path(&data), "check", path(&disk)];
+    args.extend(coarse);
+    let report = check_json(&args);
+    let p = &report["parts"][0];
+    assert_eq!(p["filled_faces"], 2, "{p}");
+    assert_eq!(p["failed_faces"], 0, "{p}");
+    assert_eq!(p["faces_within"], p["faces"], "{p}");
+    assert!(
+        p["max_chord_error"].as_f64() <= p["chord_tolerance"].as_f64(),
+        "{p}"
+    );
+
+    let glb = dir.path().join("disk.glb");
+    let mut flags = vec!["--no-uv"];
+    flags.extend(coarse);
+    let out = convert(&data, &disk, &glb, &flags);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let Some(read) = cadmesh_tests::readers::trimesh(test, &glb) else {
+        return;
+    };
+    let meshes = read["meshes"].as_object().unwrap();
+    assert_eq!(meshes.len(), 1, "{read}");
+    let mesh = meshes.values().next().unwrap();
+    assert_eq!(mesh["open_edges"], 0, "{mesh}");
+    assert_eq!(mesh["watertight"], true, "{mesh}");
+    assert_eq!(mesh["winding_consistent"], true, "{mesh}");
+    assert_eq!(mesh["facing_away"], 0, "{mesh}");
+    // Inside the exact solid (every chord cuts inwards), and close to it (the angle tolerance
+    // keeps the rim's chords short); the glb is in metres.
+    let exact = std::f64::consts::PI * (20.0f64.powi(2) - 9.0 * 0.75f64.powi(2)) * 5.0 * 1e-9;
+    let volume = mesh["volume"].as_f64().unwrap();
+    assert!(
+        volume < exact && volume > 0.99 * exact,
+        "{volume} m³ against the exact {exact} m³"
+    );
+}
+
 /// BRepMesh folds one triangle over the surface on eight B-spline faces of trj6's bottom cover
 /// (its normal against the surface's): those faces are triangulated again on their own edge
 /// nodes, and trimesh finds no triangle of the written meshes facing away from the surface
@@ -321,6 +369,11 @@ fn slivers_along_an_open_wire_need_no_triangles_and_are_measured_within() {
     assert!(ship["failed_faces"].as_u64() > Some(0), "{ship}");
 }
 
+/// as1_motor.igs, as OCCT's IGES reader builds it, has 18 surfaces of revolution whose wire
+/// runs one end circle backwards and closes with a degenerated edge two turns long at no pole:
+/// BRepMesh triangulated across that doubled domain (up to 76x the chord off the surface).
+/// Repaired on import (wire_repair.cpp), every face is within the tolerance, as in the STEP
+/// file the IGES was written from, from BRepMesh alone.
 #[test]
 fn the_iges_motor_s_doubled_wires_are_repaired_and_every_face_is_within_the_chord() {
     let test = "the_iges_motor_s_doubled_wires_are_repaired_and_every_face_is_within_the_chord";

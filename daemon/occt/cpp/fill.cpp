@@ -174,33 +174,145 @@ struct Boundary {
   std::string failure;
 };
 
+// One edge of a wire as the face's boundary takes it: its nodes and its curve on the face.
+struct WireEdge {
+  TopoDS_Edge edge;  // oriented as the wire runs
+  Handle(Geom2d_Curve) pcurve;
+  EdgeNodes nodes;
+};
+
+// Rounds of splitting crossed segments at most, and nodes added in all.
+constexpr int kUntangleRounds = 16;
+constexpr size_t kUntangleNodes = 4096;
+
+// Whether segments (a, b) and (c, d) in (u, v) cross properly: each one's ends strictly on
+// both sides of the other (segments meeting at a shared node do not).
+bool cross(const gp_Pnt2d& a, const gp_Pnt2d& b, const gp_Pnt2d& c, const gp_Pnt2d& d) {
+  const auto side = [](const gp_Pnt2d& p, const gp_Pnt2d& q, const gp_Pnt2d& r) {
+    return (q.X() - p.X()) * (r.Y() - p.Y()) - (q.Y() - p.Y()) * (r.X() - p.X());
+  };
+  const double eps = 1e-12 * a.Distance(b) * c.Distance(d);
+  const double d1 = side(a, b, c), d2 = side(a, b, d), d3 = side(c, d, a), d4 = side(c, d, b);
+  return ((d1 > eps && d2 < -eps) || (d1 < -eps && d2 > eps)) && ((d3 > eps && d4 < -eps) || (d3 < -eps && d4 > eps));
+}
+
+// Near a tangency (two arcs meeting at a cusp, an arc touching another from inside) one edge's
+// coarse chords cut across the other's finer ones in (u, v): the boundary is no simple polygon,
+// which is why BRepMesh gives up on such a face, and any triangulation of it folds. The longer
+// of two crossing segments (in space) is split at its parameter's middle, on the edge's own
+// curve, until none cross: the chords shorten and the sagitta that made them cross goes with
+// the square of their length. The neighbours get the new nodes through
+// `cadmesh_geometry::conform`. Degenerated edges and seams (whose other copy in this face would
+// lack the node) are not split. Returns how many nodes were added.
+size_t untangle(std::vector<WireEdge>& boundary, const TopoDS_Face& face, const gp_Trsf& to_face) {
+  struct Segment {
+    size_t edge, k;
+    gp_Pnt2d a, b;
+    double u0, u1;  // the segment's span in u, for the sweep
+  };
+  std::vector<char> splittable(boundary.size());
+  for (size_t e = 0; e < boundary.size(); ++e) {
+    splittable[e] = !BRep_Tool::Degenerated(boundary[e].edge) && !BRep_Tool::IsClosed(boundary[e].edge, face);
+  }
+  size_t added = 0;
+  for (int round = 0; round < kUntangleRounds && added < kUntangleNodes; ++round) {
+    std::vector<Segment> segments;
+    for (size_t e = 0; e < boundary.size(); ++e) {
+      const WireEdge& w = boundary[e];
+      for (size_t k = 0; k + 1 < w.nodes.points.size(); ++k) {
+        const gp_Pnt2d p = w.pcurve->Value(w.nodes.params[k]), q = w.pcurve->Value(w.nodes.params[k + 1]);
+        segments.push_back({e, k, p, q, std::min(p.X(), q.X()), std::max(p.X(), q.X())});
+      }
+    }
+    std::sort(segments.begin(), segments.end(), [](const Segment& x, const Segment& y) { return x.u0 < y.u0; });
+    const auto length = [&](const Segment& s) {
+      const EdgeNodes& n = boundary[s.edge].nodes;
+      return n.points[s.k].Distance(n.points[s.k + 1]);
+    };
+    // Per edge, the segments to split this round.
+    std::vector<std::vector<char>> split(boundary.size());
+    bool any = false;
+    for (size_t i = 0; i < segments.size(); ++i) {
+      const Segment& x = segments[i];
+      for (size_t j = i + 1; j < segments.size() && segments[j].u0 <= x.u1; ++j) {
+        const Segment& y = segments[j];
+        if (!cross(x.a, x.b, y.a, y.b)) continue;
+        const Segment* longer = length(x) >= length(y) ? &x : &y;
+        const Segment* shorter = longer == &x ? &y : &x;
+        if (!splittable[longer->edge]) longer = shorter;
+        if (!splittable[longer->edge]) continue;
+        std::vector<char>& marks = split[longer->edge];
+        marks.resize(boundary[longer->edge].nodes.points.size(), 0);
+        marks[longer->k] = 1;
+        any = true;
+      }
+    }
+    if (!any) break;
+    for (size_t e = 0; e < boundary.size(); ++e) {
+      if (split[e].empty()) continue;
+      EdgeNodes& nodes = boundary[e].nodes;
+      BRepAdaptor_Curve curve(boundary[e].edge);
+      EdgeNodes out;
+      for (size_t k = 0; k < nodes.points.size(); ++k) {
+        out.points.push_back(nodes.points[k]);
+        out.params.push_back(nodes.params[k]);
+        if (k < split[e].size() && split[e][k]) {
+          const double t = (nodes.params[k] + nodes.params[k + 1]) / 2.0;
+          out.points.push_back(curve.Value(t).Transformed(to_face));
+          out.params.push_back(t);
+          ++added;
+        }
+      }
+      nodes = std::move(out);
+    }
+  }
+  return added;
+}
+
+// `untangle_crossings`: split crossing segments first (for a face to triangulate, not one to
+// measure as collapsed, whose boundary runs back along itself by nature).
 Boundary boundary_of(const TopoDS_Face& face, uint32_t face_index,
                      const TopTools_IndexedDataMapOfShapeListOfShape& edge_faces,
                      const TopTools_IndexedMapOfShape& edges, double deflection, double angle, double max_edge,
-                     const gp_Trsf& to_face) {
-  const double closing = std::max(BRep_Tool::MaxTolerance(face, TopAbs_VERTEX), Precision::Confusion());
+                     const gp_Trsf& to_face, bool untangle_crossings) {
   Boundary out;
-  std::vector<gp_Pnt>& points = out.points;
-  std::vector<double>& uv = out.uv;
+  // Every wire's edges with their nodes first, as the wires run...
+  std::vector<WireEdge> walked;
+  std::vector<size_t> wire_ends;
   for (TopExp_Explorer wires(face, TopAbs_WIRE); wires.More(); wires.Next()) {
     const TopoDS_Wire wire = TopoDS::Wire(wires.Current());
-    const size_t start = points.size();
-    const size_t first_edge = out.edges.size();
     for (BRepTools_WireExplorer walk(wire, face); walk.More(); walk.Next()) {
       const TopoDS_Edge& edge = walk.Current();  // oriented as the wire runs
       double f, l;
-      const Handle(Geom2d_Curve) pcurve = BRep_Tool::CurveOnSurface(edge, face, f, l);
+      Handle(Geom2d_Curve) pcurve = BRep_Tool::CurveOnSurface(edge, face, f, l);
       if (pcurve.IsNull()) {
         out.failure = "an edge has no curve on the face";
         return out;
       }
       EdgeNodes nodes = edge_nodes(edge, face, to_face, edge_faces, deflection, angle);
       split_longer_than(nodes, edge, to_face, max_edge);
-      const size_t n = nodes.points.size();
-      if (n < 2) {
+      if (nodes.points.size() < 2) {
         out.failure = "an edge could not be discretized";
         return out;
       }
+      walked.push_back({edge, std::move(pcurve), std::move(nodes)});
+    }
+    wire_ends.push_back(walked.size());
+  }
+  // ...crossings undone where asked...
+  if (untangle_crossings) untangle(walked, face, to_face);
+  // ...then the loops, each edge's nodes in the wire's direction, a shared vertex once.
+  const double closing = std::max(BRep_Tool::MaxTolerance(face, TopAbs_VERTEX), Precision::Confusion());
+  std::vector<gp_Pnt>& points = out.points;
+  std::vector<double>& uv = out.uv;
+  size_t wire_start = 0;
+  for (const size_t wire_end : wire_ends) {
+    const size_t start = points.size();
+    const size_t first_edge = out.edges.size();
+    for (size_t w = wire_start; w < wire_end; ++w) {
+      const TopoDS_Edge& edge = walked[w].edge;
+      const EdgeNodes& nodes = walked[w].nodes;
+      const size_t n = nodes.points.size();
       XEdgeNodes reported;
       reported.face = face_index;
       reported.edge = static_cast<uint32_t>(edges.FindIndex(edge) - 1);
@@ -214,7 +326,7 @@ Boundary boundary_of(const TopoDS_Face& face, uint32_t face_index,
           index[k] = static_cast<uint32_t>(points.size() - 1);
           continue;
         }
-        const gp_Pnt2d q = pcurve->Value(nodes.params[k]);
+        const gp_Pnt2d q = walked[w].pcurve->Value(nodes.params[k]);
         index[k] = static_cast<uint32_t>(points.size());
         points.push_back(nodes.points[k]);
         uv.push_back(q.X());
@@ -223,6 +335,7 @@ Boundary boundary_of(const TopoDS_Face& face, uint32_t face_index,
       for (uint32_t i : index) reported.nodes.push_back(i);
       out.edges.push_back(std::move(reported));
     }
+    wire_start = wire_end;
     // A closed wire ends at the vertex it started from: that node is the first one.
     const size_t last = points.size() - 1;
     if (points.size() >= start + 3 && points[last].Distance(points[start]) <= closing) {
@@ -287,7 +400,7 @@ FilledFace fill_face(const TopoDS_Face& face, uint32_t face_index,
   out.loc = surface_loc;
   const gp_Trsf to_face = surface_loc.Transformation().Inverted();
 
-  Boundary loops = boundary_of(face, face_index, edge_faces, edges, deflection, angle, max_edge, to_face);
+  Boundary loops = boundary_of(face, face_index, edge_faces, edges, deflection, angle, max_edge, to_face, true);
   if (!loops.failure.empty()) {
     out.failure = loops.failure;
     return out;
@@ -522,7 +635,7 @@ double collapsed_face_error(const TopoDS_Face& face, const TopTools_IndexedDataM
   const Handle(Geom_Surface) surface = BRep_Tool::Surface(face, surface_loc);
   if (surface.IsNull()) return -1.0;
   const gp_Trsf to_face = surface_loc.Transformation().Inverted();
-  const Boundary boundary = boundary_of(face, 0, edge_faces, edges, deflection, angle, 0.0, to_face);
+  const Boundary boundary = boundary_of(face, 0, edge_faces, edges, deflection, angle, 0.0, to_face, false);
   if (!boundary.failure.empty() || boundary.loop_ends.empty() || !encloses_nothing(boundary)) return -1.0;
   const auto distance = [&](const gp_Pnt& p) {
     double nearest = std::numeric_limits<double>::infinity();

@@ -103,6 +103,23 @@ TopoDS_Shape housing(const std::string& opening) {
   return s;
 }
 
+// A 40 mm disk, 5 mm thick, with nine 1.5 mm holes whose walls come within 0.001 mm of its
+// rim (a sliver of material, as thin walls left by a modelling slip are). At a coarse chord
+// the rim's chords cut through the holes, and BRepMesh (OCCT 7.8.1) gives up on both caps
+// at chord tolerances of 1 to 2 mm; it meshes them at 0.7 mm and finer.
+TopoDS_Shape rim_holes_disk() {
+  constexpr double kRadius = 20.0, kHole = 0.75, kWall = 0.001, kFirst = 0.39;
+  constexpr int kHoles = 9;
+  TopoDS_Shape s = BRepPrimAPI_MakeCylinder(kRadius, 5.0).Shape();
+  const double d = kRadius - kWall - kHole;
+  for (int k = 0; k < kHoles; ++k) {
+    const double a = kFirst + 2.0 * M_PI * k / kHoles;
+    const gp_Ax2 axis(gp_Pnt(d * std::cos(a), d * std::sin(a), -1.0), gp::DZ());
+    s = cut(s, BRepPrimAPI_MakeCylinder(axis, kHole, 7.0).Shape());
+  }
+  return s;
+}
+
 TopoDS_Shape make(const std::string& kind) {
   if (kind == "housing") return housing("");
   if (kind == "housing_window") return housing("window");
@@ -112,6 +129,7 @@ TopoDS_Shape make(const std::string& kind) {
   if (kind == "filleted_block") return filleted_block();
   if (kind == "cross_pin") return cross_pin();
   if (kind == "screw") return screw();
+  if (kind == "rim_holes_disk") return rim_holes_disk();
   throw std::runtime_error("unknown fixture shape '" + kind + "'");
 }
 

@@ -81,6 +81,15 @@ pub fn write_all(dir: &Path) -> Result<Vec<PathBuf>, String> {
         "cross_drilled_pin.step",
         part("cross_pin", "Cross-drilled pin", grey, NO_COLOR),
     )?;
+    single(
+        "rim_holes_disk.step",
+        part(
+            "rim_holes_disk",
+            "Disk with holes at its rim",
+            steel,
+            NO_COLOR,
+        ),
+    )?;
 
     // A named, coloured assembly: plate, block on it, pin on the block, and four instances of
     // one screw prototype in a "Fasteners" sub-assembly.
