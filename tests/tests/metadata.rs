@@ -175,6 +175,14 @@ fn user_attributes_and_materials_of_ap242_files() {
     let multi = &report["tree"][0]["metadata"];
     assert_eq!(multi["product id"], "MULTI", "{multi}");
     assert_eq!(multi["material"], "STAHL_ALLGEMEIN", "{multi}");
+    // Creo writes the part's parameters onto the shape-less material product the part is made
+    // from (MAKE_FROM_USAGE_OPTION): they are the part's.
+    assert_eq!(
+        multi["PTC_COMMON_NAME"], "prozessschritte_quader.prt",
+        "{multi}"
+    );
+    assert_eq!(multi["STANDARD_TOL_CLASS"], "ISO 2768-mK", "{multi}");
+    assert_eq!(multi["PTC_MASTER_MATERIAL"], "STAHL_ALLGEMEIN", "{multi}");
     assert!(multi["validation volume"].is_string(), "{multi}");
     for p in report["parts"].as_array().unwrap() {
         assert!(p["metadata"].get("validation volume").is_none(), "{p}");

@@ -14,6 +14,7 @@
 #include <StepBasic_ProductDefinitionFormation.hxx>
 #include <StepGeom_CartesianPoint.hxx>
 #include <StepRepr_DescriptiveRepresentationItem.hxx>
+#include <StepRepr_MakeFromUsageOption.hxx>
 #include <StepRepr_MeasureRepresentationItem.hxx>
 #include <StepRepr_ProductDefinitionShape.hxx>
 #include <StepRepr_PropertyDefinition.hxx>
@@ -36,6 +37,7 @@
 #include <XSControl_TransferReader.hxx>
 #include <XSControl_WorkSession.hxx>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <set>
@@ -138,6 +140,42 @@ void add_properties(const Interface_Graph& graph, const Handle(StepBasic_Product
   }
 }
 
+// The material a part is made from: a MAKE_FROM_USAGE_OPTION whose relating definition is the
+// part's and whose related one is the material's, a product of its own with no shape. Its name
+// is the part's material unless the part names one itself. Creo writes the part's own
+// parameters onto that material definition (bug33569: PTC_COMMON_NAME names the .prt file,
+// beside PART_NO, DRAWING_NO, the density), so its user-defined attributes are the part's,
+// each unless the part states that key itself. The first option in the file only:
+// alternatives are ranked, and the first is the one in use.
+void add_make_from(const Interface_Graph& graph, const Handle(StepBasic_ProductDefinition) & definition,
+                   std::vector<MetadataEntry>& out) {
+  for (Interface_EntityIterator it = graph.Sharings(definition); it.More(); it.Next()) {
+    const Handle(StepRepr_MakeFromUsageOption) option = Handle(StepRepr_MakeFromUsageOption)::DownCast(it.Value());
+    if (option.IsNull() || option->RelatingProductDefinition() != definition) continue;
+    const Handle(StepBasic_ProductDefinition) material = option->RelatedProductDefinition();
+    if (material.IsNull()) continue;
+    std::vector<uint16_t> name;
+    if (!material->Formation().IsNull() && !material->Formation()->OfProduct().IsNull()) {
+      const Handle(StepBasic_Product) product = material->Formation()->OfProduct();
+      name = bytes(product->Name());
+      if (name.empty()) name = bytes(product->Id());
+    }
+    const std::vector<uint16_t> material_key = bytes("material");
+    // Entries with no value say nothing (they are dropped after).
+    const auto states = [&](const std::vector<uint16_t>& key) {
+      return std::any_of(out.begin(), out.end(),
+                         [&](const MetadataEntry& e) { return e.first == key && !e.second.empty(); });
+    };
+    if (!states(material_key)) out.emplace_back(material_key, name);
+    std::vector<MetadataEntry> attributes;
+    add_properties(graph, material, attributes);
+    for (auto& [key, value] : attributes) {
+      if (!states(key)) out.emplace_back(std::move(key), std::move(value));
+    }
+    return;
+  }
+}
+
 void layers_of(const Handle(XCAFDoc_LayerTool) & layers, const TDF_Label& label, std::set<TCollection_ExtendedString>& seen,
                std::vector<TCollection_ExtendedString>& ordered) {
   Handle(TColStd_HSequenceOfExtendedString) names = new TColStd_HSequenceOfExtendedString;
@@ -185,6 +223,7 @@ std::map<std::string, std::vector<MetadataEntry>> step_product_metadata(STEPCAFC
     }
     out.emplace_back(bytes("definition description"), bytes(definition->Description()));
     add_properties(graph, definition, out);
+    add_make_from(graph, definition, out);
     // Empty values say nothing ("", "NOT SPECIFIED" stays: the file said it).
     std::vector<MetadataEntry> kept;
     for (auto& e : out) {

@@ -65,7 +65,8 @@ impl ProductData {
 }
 
 /// The records about other records, by the record they are about: shapes (PDS), property
-/// definitions, shape aspects and property representations, each in file order.
+/// definitions, shape aspects, property representations and make-from options (by their
+/// relating definition), each in file order.
 pub struct About {
     of: HashMap<u64, Vec<u64>>,
 }
@@ -78,7 +79,9 @@ impl About {
             let refs = index.refs_of(record);
             let subject = match first_type_name(data, record.body) {
                 b"PRODUCT_DEFINITION_SHAPE" | b"PROPERTY_DEFINITION" => refs.last(),
-                b"SHAPE_ASPECT" | b"PROPERTY_DEFINITION_REPRESENTATION" => refs.first(),
+                b"SHAPE_ASPECT"
+                | b"PROPERTY_DEFINITION_REPRESENTATION"
+                | b"MAKE_FROM_USAGE_OPTION" => refs.first(),
                 _ => None,
             };
             if let Some(&subject) = subject {
@@ -95,6 +98,61 @@ impl About {
 
 /// The name and metadata of product definition `definition`.
 pub fn product_data(data: &[u8], index: &Index, about: &About, definition: u64) -> ProductData {
+    let mut out = definition_data(data, index, about, definition);
+    add_make_from(data, index, about, definition, &mut out.entries);
+    out.entries.retain(|(_, v)| !v.is_empty());
+    out
+}
+
+/// The material a part is made from: a MAKE_FROM_USAGE_OPTION(id, name, description, relating,
+/// related, ranking, rationale, quantity) whose relating definition is the part's and whose
+/// related one is the material's, a product of its own with no shape. Its name is the part's
+/// material unless the part names one itself. Creo writes the part's own parameters onto that
+/// material definition (bug33569: PTC_COMMON_NAME names the .prt file, beside PART_NO,
+/// DRAWING_NO, the density), so its user-defined attributes are the part's, each unless the
+/// part states that key itself. The first option in the file only: alternatives are ranked,
+/// and the first is the one in use.
+fn add_make_from(
+    data: &[u8],
+    index: &Index,
+    about: &About,
+    definition: u64,
+    entries: &mut Vec<(Vec<u16>, Vec<u16>)>,
+) {
+    let related = about.of(definition).iter().find_map(|&r| {
+        let (kind, args) = first_part(data, index, r)?;
+        let relating = args.get(3).and_then(Value::as_ref);
+        (kind == b"MAKE_FROM_USAGE_OPTION" && relating == Some(definition))
+            .then(|| args.get(4).and_then(Value::as_ref))
+            .flatten()
+    });
+    let Some(material) = related else {
+        return;
+    };
+    let of_material = definition_data(data, index, about, material);
+    let key = units("material");
+    if !entries.iter().any(|(k, _)| *k == key) {
+        // As the kernel hands a value over: its UTF-8 bytes, one unit each.
+        let name = bytes(&String::from_utf16_lossy(&of_material.name));
+        entries.push((key.clone(), name));
+    }
+    // Its product's own entries describe the material product, not the part.
+    let product = [
+        "product id",
+        "product name",
+        "product description",
+        "definition description",
+    ]
+    .map(units);
+    for (k, v) in of_material.entries {
+        if !product.contains(&k) && !entries.iter().any(|(e, _)| *e == k) {
+            entries.push((k, v));
+        }
+    }
+}
+
+/// [`product_data`] without the material it is made from.
+fn definition_data(data: &[u8], index: &Index, about: &About, definition: u64) -> ProductData {
     let args = |id: u64| first_part(data, index, id);
     let text = |args: &[Value], k: usize| -> Vec<u8> {
         args.get(k)

@@ -134,6 +134,17 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
                     about.entry(of).or_default().push(record.id);
                 }
             }
+            b"MAKE_FROM_USAGE_OPTION" => {
+                // The material a part is made from (a shape-less product of its own): the
+                // option and the material's definition come with the part, so that its
+                // properties do too (they are about the material's definition).
+                if let [relating, related, ..] = refs[..] {
+                    about
+                        .entry(relating)
+                        .or_default()
+                        .extend([record.id, related]);
+                }
+            }
             name if STYLED_ITEMS.contains(&name) => styled.push(record.id),
             name if LISTS.contains(&name) => lists.push(record.id),
             _ => {}
@@ -213,7 +224,7 @@ pub fn parts(data: &[u8], index: &Index) -> Result<Vec<Part>, Unsplittable> {
         }
         // What the file says about the part, transitively: its shape's aspects (bodies, as
         // Creo writes them, which OCCT makes parts of), properties (validation properties,
-        // attributes) and their representations.
+        // attributes) and their representations, the material it is made from.
         let mut subjects = vec![definition];
         subjects.extend(pds_of.get(&definition).into_iter().flatten());
         let mut k = 0;
