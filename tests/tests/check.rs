@@ -369,6 +369,45 @@ fn slivers_along_an_open_wire_need_no_triangles_and_are_measured_within() {
     assert!(ship["failed_faces"].as_u64() > Some(0), "{ship}");
 }
 
+/// The files of `defects/` that convert: every face within the chord, and every mesh closed
+/// where its B-rep is. The open ones are open in the file (OCCT's own count of free edges,
+/// ShapeAnalysis through OCP): the toroidal face and the slow file are single faces, and of
+/// bug32314's 13 shells 11 are closed while 2 are loose faces, which arrive as one mesh.
+#[test]
+fn defective_files_mesh_closed_where_their_b_rep_is_and_within_the_chord() {
+    let test = "defective_files_mesh_closed_where_their_b_rep_is_and_within_the_chord";
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    // (file, meshes, of them closed)
+    for (file, meshes, closed) in [
+        ("bug25169_box-openshell.stp", 1, 1),
+        ("bug28414_toroidal_surface.stp", 1, 0),
+        ("bug29715_slow.stp", 1, 0),
+        ("bug32314_corrupted.stp", 12, 11),
+        ("trj10_ch1-id-chs.stp", 1, 1),
+    ] {
+        let Some(step) = shared(test, &format!("defects/{file}")) else {
+            return;
+        };
+        let report = check_json(&["--data-dir", path(&data), "check", path(&step)]);
+        assert_eq!(report["faces_within_fraction"], 1.0, "{file}: {report}");
+        let glb = dir.path().join(format!("{file}.glb"));
+        let out = convert(&data, &step, &glb, &["--no-uv"]);
+        assert!(out.status.success(), "{file}: {}", stderr(&out));
+        let Some(read) = cadmesh_tests::readers::trimesh(test, &glb) else {
+            return;
+        };
+        let all: Vec<&Value> = read["meshes"].as_object().unwrap().values().collect();
+        assert_eq!(all.len(), meshes, "{file}: {read}");
+        let watertight = all.iter().filter(|m| m["watertight"] == true).count();
+        assert_eq!(watertight, closed, "{file}: {read}");
+        for m in all {
+            assert_eq!(m["winding_consistent"], true, "{file}: {m}");
+            assert_eq!(m["facing_away"], 0, "{file}: {m}");
+        }
+    }
+}
+
 /// as1_motor.igs, as OCCT's IGES reader builds it, has 18 surfaces of revolution whose wire
 /// runs one end circle backwards and closes with a degenerated edge two turns long at no pole:
 /// BRepMesh triangulated across that doubled domain (up to 76x the chord off the surface).
