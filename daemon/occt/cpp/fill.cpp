@@ -196,9 +196,11 @@ bool cross(const gp_Pnt2d& a, const gp_Pnt2d& b, const gp_Pnt2d& c, const gp_Pnt
   return ((d1 > eps && d2 < -eps) || (d1 < -eps && d2 > eps)) && ((d3 > eps && d4 < -eps) || (d3 < -eps && d4 > eps));
 }
 
-// Near a tangency (two arcs meeting at a cusp, an arc touching another from inside) one edge's
-// coarse chords cut across the other's finer ones in (u, v): the boundary is no simple polygon,
-// which is why BRepMesh gives up on such a face, and any triangulation of it folds. The longer
+// Where an edge passes closer to another than its chords' sagitta — an outline within a hair of
+// a hole (the rim-holed disk fixture), a coarse chord meeting a fine arc at a tangent (the
+// upper-leg shell's face 228) — its chords cut across the other's in (u, v): the boundary is
+// no simple polygon, which is why BRepMesh gave up on the face, and any triangulation of it
+// folds or leaves a gap. The longer
 // of two crossing segments (in space) is split at its parameter's middle, on the edge's own
 // curve, until none cross: the chords shorten and the sagitta that made them cross goes with
 // the square of their length. The neighbours get the new nodes through
