@@ -23,6 +23,23 @@ fn part<'a>(report: &'a Value, name: &str) -> &'a Value {
         .unwrap_or_else(|| panic!("no part {name} in {report}"))
 }
 
+/// `step` converted into `glb` (with `flags`) in the store at `data`, and trimesh's reading of
+/// its one mesh; `None` when trimesh is not installed (outside CI).
+fn converted_mesh(
+    test: &str,
+    data: &Path,
+    step: &Path,
+    glb: &Path,
+    flags: &[&str],
+) -> Option<Value> {
+    let out = convert(data, step, glb, flags);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let read = cadmesh_tests::readers::trimesh(test, glb)?;
+    let meshes = read["meshes"].as_object().unwrap();
+    assert_eq!(meshes.len(), 1, "{read}");
+    meshes.values().next().cloned()
+}
+
 /// The sphere through `points` by least squares: |p|² = 2 c·p + (r² − |c|²), linear in
 /// (c, r² − |c|²); the normal equations solved by Gaussian elimination.
 fn fit_sphere(points: &[[f64; 3]]) -> ([f64; 3], f64) {
@@ -240,14 +257,9 @@ fn a_face_brepmesh_leaves_empty_is_filled_on_its_neighbours_nodes() {
     assert_eq!(report["faces_within_fraction"], 1.0, "{report}");
 
     let glb = dir.path().join("shell.glb");
-    let out = convert(&data, &step, &glb, &["--no-uv"]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let Some(read) = cadmesh_tests::readers::trimesh(test, &glb) else {
+    let Some(mesh) = converted_mesh(test, &data, &step, &glb, &["--no-uv"]) else {
         return;
     };
-    let meshes = read["meshes"].as_object().unwrap();
-    assert_eq!(meshes.len(), 1, "{read}");
-    let mesh = meshes.values().next().unwrap();
     let open = mesh["open_edges"].as_u64().unwrap();
     assert_eq!(open, 0, "the filled face left {open} open edges: {mesh}");
     // Nor a fold: the coarse chord was split on its own curve until it no longer crossed the
@@ -283,14 +295,9 @@ fn caps_brepmesh_gives_up_on_at_a_coarse_chord_are_filled_closed_and_within() {
     let glb = dir.path().join("disk.glb");
     let mut flags = vec!["--no-uv"];
     flags.extend(coarse);
-    let out = convert(&data, &disk, &glb, &flags);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let Some(read) = cadmesh_tests::readers::trimesh(test, &glb) else {
+    let Some(mesh) = converted_mesh(test, &data, &disk, &glb, &flags) else {
         return;
     };
-    let meshes = read["meshes"].as_object().unwrap();
-    assert_eq!(meshes.len(), 1, "{read}");
-    let mesh = meshes.values().next().unwrap();
     assert_eq!(mesh["open_edges"], 0, "{mesh}");
     assert_eq!(mesh["watertight"], true, "{mesh}");
     assert_eq!(mesh["winding_consistent"], true, "{mesh}");

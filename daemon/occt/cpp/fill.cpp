@@ -205,8 +205,8 @@ bool cross(const gp_Pnt2d& a, const gp_Pnt2d& b, const gp_Pnt2d& c, const gp_Pnt
 // curve, until none cross: the chords shorten and the sagitta that made them cross goes with
 // the square of their length. The neighbours get the new nodes through
 // `cadmesh_geometry::conform`. Degenerated edges and seams (whose other copy in this face would
-// lack the node) are not split. Returns how many nodes were added.
-size_t untangle(std::vector<WireEdge>& boundary, const TopoDS_Face& face, const gp_Trsf& to_face) {
+// lack the node) are not split.
+void untangle(std::vector<WireEdge>& boundary, const TopoDS_Face& face, const gp_Trsf& to_face) {
   struct Segment {
     size_t edge, k;
     gp_Pnt2d a, b;
@@ -268,7 +268,6 @@ size_t untangle(std::vector<WireEdge>& boundary, const TopoDS_Face& face, const 
       nodes = std::move(out);
     }
   }
-  return added;
 }
 
 // `untangle_crossings`: split crossing segments first (for a face to triangulate, not one to
